@@ -1,0 +1,48 @@
+"""The ``objnav`` command line (typer). Each sub-command is a thin layer over a library call."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+import yaml
+
+from objnav import __version__
+from objnav.config import ConfigError, load_config, to_dict
+
+app = typer.Typer(help="Object Goal Navigation on a built-in 3-D simulator.", no_args_is_help=True)
+config_app = typer.Typer(help="Inspect configuration profiles.", no_args_is_help=True)
+app.add_typer(config_app, name="config")
+
+
+def _fail(message: str) -> None:
+    typer.secho(f"error: {message}", fg=typer.colors.RED, err=True)
+    raise typer.Exit(code=2)
+
+
+@app.callback()
+def main(
+    version: bool = typer.Option(False, "--version", help="Print the version and exit.", is_eager=True),
+) -> None:
+    if version:
+        typer.echo(__version__)
+        raise typer.Exit()
+
+
+@config_app.command("show")
+def config_show(
+    profile: str = typer.Option("cpu", help="Profile: cpu or paper."),
+    config_file: Optional[Path] = typer.Option(None, "--config", help="YAML file merged over the profile."),
+    overrides: Optional[list[str]] = typer.Argument(None, help="section.key=value overrides."),
+) -> None:
+    """Print the resolved configuration as YAML."""
+    try:
+        cfg = load_config(profile, config_file, overrides or [])
+    except ConfigError as err:
+        _fail(str(err))
+    typer.echo(yaml.safe_dump(to_dict(cfg), sort_keys=False))
+
+
+if __name__ == "__main__":
+    app()

@@ -1,0 +1,7 @@
+# The paper's settings (Gireesh et al., "Object Goal Navigation using DrQ"): 640x480 RGB-D.
+seed: 0
+sim:
+  width: 640
+  height: 480
+task:
+  max_episode_steps: 500

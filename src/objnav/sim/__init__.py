@@ -1,0 +1,1 @@
+"""The built-in 3-D simulator: houses, meshes, rendering and the navigable grid."""

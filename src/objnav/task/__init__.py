@@ -1,0 +1,1 @@
+"""The ObjectNav task: episodes, the gymnasium environment and the metrics."""
