@@ -17,6 +17,8 @@ from typing import Any, TypeVar
 
 import yaml
 
+from objnav.mapping.config import MappingConfig
+from objnav.planning.config import PlannerConfig
 from objnav.sim.config import SimConfig
 from objnav.task.config import TaskConfig
 
@@ -38,6 +40,8 @@ class Config:
     seed: int = 0
     sim: SimConfig = field(default_factory=SimConfig)
     task: TaskConfig = field(default_factory=TaskConfig)
+    mapping: MappingConfig = field(default_factory=MappingConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
 
 
 def _convert(value: Any, annotation: Any, where: str, source: str) -> Any:
