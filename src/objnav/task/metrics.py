@@ -1,0 +1,217 @@
+"""ObjectNav metrics (SPEC section 1): Success, SPL, SoftSPL, DTS, path length, collisions.
+
+Definitions, for one episode:
+
+- **Success** S: under the ``"end"`` protocol (the paper's, as in SemExp's code) the episode
+  ended -- by STOP or by the step limit -- with the agent inside the *success region*, the
+  navigable points within the success distance (1.0 m) of any target instance
+  (:mod:`objnav.task.goals`). Under ``"stop"`` (Habitat's) the agent must also have called STOP.
+- **SPL** = S * l / max(p, l). ``l`` is the geodesic distance from the start to the success
+  region -- *not* SemExp's ``l + 1 m`` -- and ``p`` the sum of the Euclidean displacements the
+  agent actually travelled (a blocked move adds what it really moved, possibly 0; turns add 0).
+- **SoftSPL** (Habitat's ``SoftSPL``) = max(0, 1 - d_T / d_0) * l / max(p, l), with d_T the
+  final and d_0 = l the start geodesic distance to the success region. Habitat measures d to
+  the goal view points; we measure it to the success region, consistently with SPL.
+- **DTS** (distance to success) = geodesic distance from the final position to the success
+  region, 0 inside it. The paper writes it with an L2 norm; SemExp's code, which produced its
+  numbers, uses the geodesic distance, and so do we.
+
+Aggregates report the mean and a 95% confidence interval. The default is the normal
+approximation (mean +- 1.96 s / sqrt(n), s the sample standard deviation), which is what
+1000-episode evaluations need; ``method="bootstrap"`` gives a percentile bootstrap
+(10000 resamples, fixed seed) for small or skewed samples. With n < 2 the interval is NaN.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Iterable, Mapping, Sequence
+
+import numpy as np
+
+from objnav.task.config import SUCCESS_PROTOCOLS
+from objnav.types import Action
+
+Z_95 = 1.959963984540054  # two-sided 95% quantile of the standard normal
+BOOTSTRAP_RESAMPLES = 10000
+BOOTSTRAP_SEED = 0
+CI_METHODS = ("normal", "bootstrap")
+# Keys of the per-episode metric dict that aggregate() summarises by default.
+METRIC_KEYS = ("success", "spl", "softspl", "dts", "path_length", "collisions")
+
+
+def is_success(distance_to_region_m: float, called_stop: bool, protocol: str = "end") -> bool:
+    """Whether an episode that ends now counts as a success under ``protocol``."""
+    if protocol not in SUCCESS_PROTOCOLS:
+        raise ValueError(f"unknown success protocol '{protocol}' (choose one of {SUCCESS_PROTOCOLS})")
+    inside = bool(distance_to_region_m <= 0.0)
+    return inside and (called_stop or protocol == "end")
+
+
+def path_efficiency(shortest_m: float, path_m: float) -> float:
+    """l / max(p, l); 1 when both are 0 (a start inside the region that never moved)."""
+    _check_distance("shortest path length", shortest_m)
+    _check_distance("path length", path_m)
+    denom = max(path_m, shortest_m)
+    return 1.0 if denom == 0.0 else shortest_m / denom
+
+
+def spl(success: bool, shortest_m: float, path_m: float) -> float:
+    """Success weighted by path length: S * l / max(p, l)."""
+    return float(success) * path_efficiency(shortest_m, path_m)
+
+
+def soft_spl(final_distance_m: float, start_distance_m: float, path_m: float) -> float:
+    """Habitat's SoftSPL: max(0, 1 - d_T / d_0) * l / max(p, l), with d_0 = l."""
+    _check_distance("final distance", final_distance_m)
+    if start_distance_m == 0.0:
+        progress = 1.0 if final_distance_m == 0.0 else 0.0
+    else:
+        progress = max(0.0, 1.0 - final_distance_m / start_distance_m)
+    return progress * path_efficiency(start_distance_m, path_m)
+
+
+def dts(final_distance_m: float) -> float:
+    """Distance to success: the geodesic distance to the success region (0 inside)."""
+    _check_distance("final distance", final_distance_m)
+    return float(max(0.0, final_distance_m))
+
+
+def _check_distance(name: str, value: float) -> None:
+    if not (value >= 0.0):  # also rejects NaN
+        raise ValueError(f"{name} must be >= 0, got {value}")
+
+
+@dataclass
+class EpisodeMetrics:
+    """Per-step tracker of one episode's metrics.
+
+    Call :meth:`step` after every action with what really happened. Before the episode is
+    over, :attr:`success` and the derived metrics say what they would be if it ended now.
+    """
+
+    start_distance_m: float
+    protocol: str = "end"
+    path_length_m: float = 0.0
+    collisions: int = 0
+    steps: int = 0
+    distance_to_goal_m: float = math.nan
+    called_stop: bool = False
+    done: bool = False
+
+    def __post_init__(self) -> None:
+        if self.protocol not in SUCCESS_PROTOCOLS:
+            raise ValueError(f"unknown success protocol '{self.protocol}' (choose one of {SUCCESS_PROTOCOLS})")
+        if not (math.isfinite(self.start_distance_m) and self.start_distance_m >= 0.0):
+            raise ValueError(f"start distance must be finite and >= 0, got {self.start_distance_m}")
+        if math.isnan(self.distance_to_goal_m):
+            self.distance_to_goal_m = self.start_distance_m
+
+    def step(self, action: int, displacement_m: float, collided: bool, distance_to_goal_m: float) -> None:
+        """Record one action: how far the agent really moved, whether it was blocked, where it is."""
+        if self.done:
+            raise RuntimeError("episode already ended; start a new EpisodeMetrics")
+        _check_distance("displacement", displacement_m)
+        _check_distance("distance to goal", distance_to_goal_m)
+        self.steps += 1
+        self.path_length_m += float(displacement_m)
+        self.collisions += int(bool(collided))
+        self.distance_to_goal_m = float(distance_to_goal_m)
+        if int(action) == Action.STOP:
+            self.called_stop = True
+            self.done = True
+
+    def end(self) -> None:
+        """Mark the episode over without STOP (the step limit)."""
+        self.done = True
+
+    @property
+    def success(self) -> bool:
+        return is_success(self.distance_to_goal_m, self.called_stop, self.protocol)
+
+    @property
+    def spl(self) -> float:
+        return spl(self.success, self.start_distance_m, self.path_length_m)
+
+    @property
+    def softspl(self) -> float:
+        return soft_spl(self.distance_to_goal_m, self.start_distance_m, self.path_length_m)
+
+    @property
+    def dts(self) -> float:
+        return dts(self.distance_to_goal_m)
+
+    def as_dict(self) -> dict[str, float | int | bool]:
+        """The metric values under the names used in ``info`` and result files."""
+        return {
+            "distance_to_goal": self.distance_to_goal_m,
+            "success": float(self.success),
+            "spl": self.spl,
+            "softspl": self.softspl,
+            "dts": self.dts,
+            "path_length": self.path_length_m,
+            "collisions": self.collisions,
+            "steps": self.steps,
+            "called_stop": self.called_stop,
+            "start_distance": self.start_distance_m,
+        }
+
+
+@dataclass(frozen=True)
+class MetricSummary:
+    """Mean of one metric over episodes with its 95% confidence interval."""
+
+    mean: float
+    ci_low: float
+    ci_high: float
+    n: int
+    std: float
+
+    @property
+    def half_width(self) -> float:
+        return (self.ci_high - self.ci_low) / 2.0
+
+    def __str__(self) -> str:
+        return f"{self.mean:.3f} +- {self.half_width:.3f}"
+
+
+def summarize(values: Sequence[float], method: str = "normal") -> MetricSummary:
+    """Mean and 95% CI of per-episode values (normal approximation or percentile bootstrap)."""
+    if method not in CI_METHODS:
+        raise ValueError(f"unknown CI method '{method}' (choose one of {CI_METHODS})")
+    x = np.asarray(values, dtype=np.float64)
+    if x.ndim != 1 or len(x) == 0:
+        raise ValueError("summarize needs a non-empty 1-D sequence of values")
+    if not np.all(np.isfinite(x)):
+        raise ValueError("summarize got non-finite values")
+    n = len(x)
+    mean = float(x.mean())
+    std = float(x.std(ddof=1)) if n > 1 else math.nan
+    if n < 2:
+        return MetricSummary(mean, math.nan, math.nan, n, std)
+    if method == "normal":
+        half = Z_95 * std / math.sqrt(n)
+        return MetricSummary(mean, mean - half, mean + half, n, std)
+    rng = np.random.default_rng(BOOTSTRAP_SEED)
+    means = x[rng.integers(0, n, size=(BOOTSTRAP_RESAMPLES, n))].mean(axis=1)
+    low, high = np.quantile(means, [0.025, 0.975])
+    return MetricSummary(mean, float(low), float(high), n, std)
+
+
+def aggregate(
+    episodes: Iterable[Mapping[str, float]],
+    keys: Sequence[str] = METRIC_KEYS,
+    method: str = "normal",
+) -> dict[str, MetricSummary]:
+    """Summarise per-episode metric dicts (e.g. :meth:`EpisodeMetrics.as_dict`) key by key."""
+    rows = list(episodes)
+    if not rows:
+        raise ValueError("aggregate needs at least one episode")
+    out = {}
+    for key in keys:
+        missing = [i for i, row in enumerate(rows) if key not in row]
+        if missing:
+            raise KeyError(f"metric '{key}' missing from episode #{missing[0]}")
+        out[key] = summarize([float(row[key]) for row in rows], method=method)
+    return out

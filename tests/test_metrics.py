@@ -1,0 +1,123 @@
+"""Metrics of hand-built trajectories, numbers computed by hand (SPEC section 1)."""
+
+import math
+
+import pytest
+
+from objnav.task.metrics import (
+    EpisodeMetrics,
+    aggregate,
+    dts,
+    is_success,
+    soft_spl,
+    spl,
+    summarize,
+)
+from objnav.types import Action
+
+F, L, R, S = Action.MOVE_FORWARD, Action.TURN_LEFT, Action.TURN_RIGHT, Action.STOP
+
+
+def run(start: float, steps: list[tuple[int, float, bool, float]], protocol: str = "end") -> EpisodeMetrics:
+    m = EpisodeMetrics(start_distance_m=start, protocol=protocol)
+    for action, moved, collided, dist in steps:
+        m.step(action, moved, collided, dist)
+    if not m.done:
+        m.end()
+    return m
+
+
+def test_straight_corridor_is_perfect() -> None:
+    # 4 m corridor to the region: 16 forward steps of 0.25 m, then STOP inside.
+    steps = [(F, 0.25, False, 4.0 - 0.25 * (i + 1)) for i in range(16)] + [(S, 0.0, False, 0.0)]
+    m = run(4.0, steps)
+    assert m.success and m.spl == pytest.approx(1.0) and m.softspl == pytest.approx(1.0)
+    assert m.dts == 0.0 and m.path_length_m == pytest.approx(4.0) and m.steps == 17
+
+
+def test_detour_spl_is_shortest_over_travelled() -> None:
+    # l = 3 m but the agent walks 5 m (20 moves) with two turns, one blocked move.
+    steps = [(F, 0.25, False, 2.0)] * 10 + [(L, 0.0, False, 2.0), (F, 0.0, True, 2.0)]
+    steps += [(F, 0.25, False, 1.0)] * 10 + [(R, 0.0, False, 0.0), (S, 0.0, False, 0.0)]
+    m = run(3.0, steps)
+    assert m.success and m.collisions == 1
+    assert m.path_length_m == pytest.approx(5.0)
+    assert m.spl == pytest.approx(3.0 / 5.0)
+    assert m.softspl == pytest.approx(3.0 / 5.0)
+
+
+def test_failed_episode_scores_zero_spl_and_partial_softspl() -> None:
+    # Start 6 m away, walk 2.5 m, end 4 m from the region at the step limit.
+    m = run(6.0, [(F, 0.25, False, 6.0 - 0.2 * (i + 1)) for i in range(10)])
+    assert not m.success and m.spl == 0.0
+    assert m.dts == pytest.approx(4.0)
+    # SoftSPL = (1 - 4/6) * 6 / max(2.5, 6) = 1/3.
+    assert m.softspl == pytest.approx(1.0 / 3.0)
+
+
+def test_stop_outside_fails_under_both_protocols() -> None:
+    for protocol in ("end", "stop"):
+        m = run(2.0, [(F, 0.25, False, 1.75), (S, 0.0, False, 1.75)], protocol)
+        assert not m.success and m.spl == 0.0 and m.dts == pytest.approx(1.75)
+
+
+def test_inside_without_stop_depends_on_protocol() -> None:
+    steps = [(F, 0.25, False, 1.75 - 0.25 * (i + 1)) for i in range(7)]  # ends at 0 m
+    end = run(1.75, steps, "end")
+    stop = run(1.75, steps, "stop")
+    assert end.success and end.spl == pytest.approx(1.0)
+    assert not stop.success and stop.spl == 0.0
+    # SoftSPL does not need STOP: the agent made all the progress.
+    assert stop.softspl == pytest.approx(1.0)
+    with_stop = run(1.75, steps + [(S, 0.0, False, 0.0)], "stop")
+    assert with_stop.success and with_stop.spl == pytest.approx(1.0)
+
+
+def test_spl_uses_shortest_when_travelled_is_shorter() -> None:
+    # Discretisation can make p < l; max(p, l) caps SPL at 1.
+    assert spl(True, 2.0, 1.9) == 1.0
+    assert spl(False, 2.0, 2.0) == 0.0
+    assert spl(True, 0.0, 0.0) == 1.0
+
+
+def test_pure_functions_and_errors() -> None:
+    assert is_success(0.0, False, "end") and not is_success(0.0, False, "stop")
+    assert not is_success(0.01, True, "stop")
+    assert soft_spl(10.0, 5.0, 5.0) == 0.0  # moved away: clipped at 0
+    assert dts(0.0) == 0.0
+    with pytest.raises(ValueError, match="protocol"):
+        is_success(0.0, True, "maybe")
+    with pytest.raises(ValueError, match="start distance"):
+        EpisodeMetrics(start_distance_m=math.inf)
+    m = run(1.0, [(S, 0.0, False, 0.0)])
+    with pytest.raises(RuntimeError):
+        m.step(F, 0.25, False, 0.0)
+
+
+def test_summary_normal_ci_by_hand() -> None:
+    # values 0, 1, 1, 0: mean 0.5, s = sqrt(1/3), half width 1.96 s / 2.
+    s = summarize([0.0, 1.0, 1.0, 0.0])
+    half = 1.959963984540054 * math.sqrt(1.0 / 3.0) / 2.0
+    assert s.mean == 0.5 and s.n == 4
+    assert (s.ci_low, s.ci_high) == pytest.approx((0.5 - half, 0.5 + half))
+    assert math.isnan(summarize([1.0]).ci_low)
+
+
+def test_bootstrap_ci_brackets_mean_and_is_deterministic() -> None:
+    values = [0.0] * 30 + [1.0] * 70
+    a = summarize(values, method="bootstrap")
+    b = summarize(values, method="bootstrap")
+    assert a == b and a.ci_low < 0.7 < a.ci_high
+    # Close to the normal interval for a sample this size.
+    assert a.half_width == pytest.approx(summarize(values).half_width, rel=0.15)
+
+
+def test_aggregate_over_episode_dicts() -> None:
+    good = run(1.0, [(F, 0.25, False, 0.0), (S, 0.0, False, 0.0)]).as_dict()
+    bad = run(1.0, [(S, 0.0, False, 1.0)]).as_dict()
+    out = aggregate([good, bad, good, bad])
+    assert out["success"].mean == 0.5
+    assert out["dts"].mean == pytest.approx(0.5)
+    assert out["spl"].mean == pytest.approx(0.5)  # l = 1 > p = 0.25 -> SPL 1 for the good ones
+    with pytest.raises(KeyError, match="nope"):
+        aggregate([good], keys=("nope",))
