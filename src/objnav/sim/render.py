@@ -1,0 +1,302 @@
+"""RGB-D, semantic and instance rendering of a :class:`~objnav.sim.scene.Scene` with Embree.
+
+One first-hit ray per pixel (embreex, one thread). Everything that does not depend on the
+pose is done once: camera-frame rays per resolution, and per-face tables (shaded colour with
+texture-noise levels, semantic id, instance id) indexed by Embree's ``primID``. Each table
+has one extra row at the end for misses, so ``primID == -1`` indexes it without a branch.
+Per frame the work is: fill the origins, one (N x 3) @ (3 x 3) matmul for the directions,
+the ray cast, a clip for depth and a few table lookups.
+
+Camera convention (shared with mapping, see :func:`camera_to_world`): camera frame x right,
+y down, z forward (as :meth:`CameraIntrinsics.pixel_rays`); the camera sits at
+``(x, y, floor_height + camera_height)`` facing heading ``yaw`` (CCW from +x, Z up) and
+pitched down by ``tilt_deg``. A world point is ``position + R @ (depth * ray)``.
+
+A :class:`Renderer` keeps scratch buffers, so use one per thread. It pickles (the Embree
+scene is dropped and rebuilt on first use), so it can be sent to worker processes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from embreex import mesh_construction, rtcore_scene
+
+from objnav.sim.config import SimConfig
+from objnav.sim.scene import Scene
+from objnav.types import CameraIntrinsics
+
+# Fixed directional light (unit vector towards the light, world frame) and the split
+# between ambient and diffuse: colour = face_colour * (AMBIENT + DIFFUSE * |n . l|).
+# Walls facing x and walls facing y get different brightness, which helps perception.
+LIGHT_DIRECTION: tuple[float, float, float] = (0.3, 0.5, 0.81)
+AMBIENT = 0.35
+DIFFUSE = 1.0 - AMBIENT
+BACKGROUND_RGB: tuple[int, int, int] = (0, 0, 0)  # misses, as Habitat renders the void
+
+# Texture noise: each face gets a grid of texels of about TEXEL_M in its barycentric
+# coordinates; a texel's hash picks one of ``levels`` brightness factors spread uniformly in
+# [1 - rgb_noise, 1 + rgb_noise]. The colour table holds every (face, level) pair, capped
+# at MAX_COLOR_TABLE_ROWS rows so huge scans keep a bounded table.
+TEXEL_M = 0.04
+MAX_NOISE_LEVELS = 16
+MIN_NOISE_LEVELS = 2
+MAX_COLOR_TABLE_ROWS = 1 << 22
+NOISE_TABLE_SIZE = 1 << 12  # power of two: the hash is masked, not taken modulo
+# Odd multipliers of the texel hash (large primes, as in spatial hashing).
+HASH_U = 73856093
+HASH_V = 19349663
+HASH_FACE = 83492791
+MAX_TEXELS_PER_EDGE = 1 << 16  # keeps u * scale far inside int32
+
+
+@dataclass
+class Frame:
+    """One rendered view.
+
+    ``depth`` is metric z-depth (along the optical axis, not ray length) clipped to the
+    depth range; a miss reads the far limit. ``semantic`` / ``instance`` label every hit,
+    also beyond the far limit (as Habitat's semantic sensor does); 0 means no hit.
+    """
+
+    rgb: np.ndarray  # (H, W, 3) uint8
+    depth: np.ndarray  # (H, W) float32 metres
+    semantic: np.ndarray  # (H, W) uint8 category ids, 0 = void
+    instance: np.ndarray  # (H, W) int32 instance ids, 0 = no hit
+
+
+def camera_to_world(yaw: float, tilt_deg: float = 0.0) -> np.ndarray:
+    """Rotation (3 x 3, float64) taking camera-frame vectors (x right, y down, z forward) to world.
+
+    Columns are the camera's right, down and forward axes in the world (Z up): forward is
+    ``(cos yaw cos t, sin yaw cos t, -sin t)`` for tilt ``t`` (positive looks down).
+    """
+    t = math.radians(tilt_deg)
+    cy, sy, ct, st = math.cos(yaw), math.sin(yaw), math.cos(t), math.sin(t)
+    right = (sy, -cy, 0.0)
+    down = (-cy * st, -sy * st, -ct)
+    forward = (cy * ct, sy * ct, -st)
+    return np.array([right, down, forward], dtype=np.float64).T
+
+
+def build_embree_scene(scene: Scene) -> rtcore_scene.EmbreeScene:
+    """An Embree scene of ``scene``'s triangles; triangle ``i`` comes back as ``primID == i``."""
+    embree = rtcore_scene.EmbreeScene()
+    mesh_construction.TriangleMesh(embree, scene.vertices, scene.faces)
+    return embree
+
+
+def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Unit normals (F x 3, float64); degenerate triangles get a zero normal."""
+    tri = vertices[faces].astype(np.float64)
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norm = np.linalg.norm(n, axis=1, keepdims=True)
+    return np.divide(n, norm, out=np.zeros_like(n), where=norm > 0)
+
+
+def lambert_factors(normals: np.ndarray) -> np.ndarray:
+    """Two-sided Lambertian brightness per face: AMBIENT + DIFFUSE * |n . l|."""
+    light = np.asarray(LIGHT_DIRECTION, dtype=np.float64)
+    light = light / np.linalg.norm(light)
+    return AMBIENT + DIFFUSE * np.abs(normals @ light)
+
+
+def fill_rows(out: np.ndarray, row: np.ndarray) -> None:
+    """Set every row of ``out`` (N x 3) to ``row`` by doubling copies.
+
+    About 9x faster than ``out[:] = row``, whose broadcast over a length-3 inner axis is
+    slow; each step here is one contiguous block copy.
+    """
+    n = len(out)
+    out[0] = row
+    done = 1
+    while done < n:
+        step = min(done, n - done)
+        out[done : done + step] = out[:step]
+        done += step
+
+
+class _RayCache:
+    """Pose-independent per-resolution data and scratch buffers."""
+
+    def __init__(self, intrinsics: CameraIntrinsics) -> None:
+        self.shape = (intrinsics.height, intrinsics.width)
+        self.camera_rays = np.ascontiguousarray(intrinsics.pixel_rays().reshape(-1, 3))
+        n = len(self.camera_rays)
+        self.origins = np.empty((n, 3), dtype=np.float32)
+        self.directions = np.empty((n, 3), dtype=np.float32)
+
+
+class Renderer:
+    """Renders :class:`Frame` s of one scene at one set of intrinsics (others on request)."""
+
+    def __init__(
+        self,
+        scene: Scene,
+        intrinsics: CameraIntrinsics,
+        depth_range: tuple[float, float] = (0.5, 5.0),
+        rgb_noise: float = 0.03,
+        seed: int = 0,
+    ) -> None:
+        depth_min, depth_max = (float(v) for v in depth_range)
+        if not 0.0 <= depth_min < depth_max:
+            raise ValueError(f"Renderer depth_range must satisfy 0 <= min < max, got {depth_range}")
+        if not 0.0 <= rgb_noise < 1.0:
+            raise ValueError(f"Renderer rgb_noise must be in [0, 1), got {rgb_noise}")
+        if scene.num_triangles == 0:
+            raise ValueError(f"scene '{scene.name}' has no triangles to render")
+        self.scene = scene
+        self.intrinsics = intrinsics
+        self.depth_range = (depth_min, depth_max)
+        self.rgb_noise = float(rgb_noise)
+        self.seed = int(seed)
+        self._build_tables()
+        self._embree: rtcore_scene.EmbreeScene | None = None
+        self._rays: dict[CameraIntrinsics, _RayCache] = {}
+
+    @classmethod
+    def from_config(cls, scene: Scene, sim_cfg: SimConfig, seed: int = 0) -> "Renderer":
+        """A renderer with the sensor settings of ``sim_cfg`` (resolution, HFOV, depth range, noise)."""
+        sim_cfg.validate()
+        intrinsics = CameraIntrinsics.from_hfov(sim_cfg.width, sim_cfg.height, sim_cfg.hfov_deg)
+        return cls(
+            scene,
+            intrinsics,
+            depth_range=(sim_cfg.depth_min_m, sim_cfg.depth_max_m),
+            rgb_noise=sim_cfg.rgb_noise,
+            seed=seed,
+        )
+
+    # -- construction -------------------------------------------------------------------
+
+    def _build_tables(self) -> None:
+        """Per-face lookup tables, each with a trailing miss row (``primID == -1``)."""
+        scene = self.scene
+        n_faces = scene.num_triangles
+        self._semantic = np.append(scene.face_semantic, np.uint8(0))
+        self._instance = np.append(scene.face_instance, np.int32(0))
+
+        shaded = scene.face_colors.astype(np.float64) * lambert_factors(
+            face_normals(scene.vertices, scene.faces)
+        )[:, None]
+        if self.rgb_noise > 0.0:
+            levels = int(np.clip(MAX_COLOR_TABLE_ROWS // (n_faces + 1), MIN_NOISE_LEVELS, MAX_NOISE_LEVELS))
+        else:
+            levels = 1
+        gains = 1.0 + self.rgb_noise * np.linspace(-1.0, 1.0, levels) if levels > 1 else np.ones(1)
+        table = shaded[:, None, :] * gains[None, :, None]  # (F, L, 3)
+        background = np.broadcast_to(np.asarray(BACKGROUND_RGB, dtype=np.float64), (1, levels, 3))
+        table = np.concatenate([table, background])
+        self._levels = levels
+        self._colors = np.ascontiguousarray(np.clip(np.round(table), 0, 255).astype(np.uint8).reshape(-1, 3))
+
+        if levels > 1:
+            rng = np.random.default_rng(self.seed)
+            self._noise_level = rng.integers(0, levels, NOISE_TABLE_SIZE).astype(np.int32)
+            tri = scene.vertices[scene.faces].astype(np.float64)
+            edge_u = np.linalg.norm(tri[:, 1] - tri[:, 0], axis=1)  # barycentric u runs along v0->v1
+            edge_v = np.linalg.norm(tri[:, 2] - tri[:, 0], axis=1)
+            self._texels_u = np.append(np.clip(edge_u / TEXEL_M, 1, MAX_TEXELS_PER_EDGE), 1).astype(np.float32)
+            self._texels_v = np.append(np.clip(edge_v / TEXEL_M, 1, MAX_TEXELS_PER_EDGE), 1).astype(np.float32)
+
+    @property
+    def embree_scene(self) -> rtcore_scene.EmbreeScene:
+        """The Embree scene, built on first use (it cannot be pickled)."""
+        if self._embree is None:
+            self._embree = build_embree_scene(self.scene)
+        return self._embree
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_embree"] = None
+        state["_rays"] = {}  # scratch buffers: cheap to rebuild, large to send
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+
+    # -- per frame -----------------------------------------------------------------------
+
+    def _ray_cache(self, intrinsics: CameraIntrinsics) -> _RayCache:
+        cache = self._rays.get(intrinsics)
+        if cache is None:
+            cache = self._rays[intrinsics] = _RayCache(intrinsics)
+        return cache
+
+    def camera_position(self, x: float, y: float, camera_height: float) -> np.ndarray:
+        """World position of the camera (3,) for an agent at (x, y)."""
+        return np.array([x, y, self.scene.floor_height + camera_height], dtype=np.float64)
+
+    def _set_rays(
+        self, cache: _RayCache, x: float, y: float, yaw: float, camera_height: float, tilt_deg: float
+    ) -> None:
+        fill_rows(cache.origins, self.camera_position(x, y, camera_height).astype(np.float32))
+        rotation_t = camera_to_world(yaw, tilt_deg).T.astype(np.float32)
+        np.matmul(cache.camera_rays, rotation_t, out=cache.directions)
+
+    def world_rays(
+        self,
+        x: float,
+        y: float,
+        yaw: float,
+        camera_height: float,
+        tilt_deg: float = 0.0,
+        intrinsics: CameraIntrinsics | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of the (N x 3) float32 origins and directions :meth:`render` casts for this pose."""
+        cache = self._ray_cache(intrinsics or self.intrinsics)
+        self._set_rays(cache, x, y, yaw, camera_height, tilt_deg)
+        return cache.origins.copy(), cache.directions.copy()
+
+    def render(
+        self,
+        x: float,
+        y: float,
+        yaw: float,
+        camera_height: float,
+        tilt_deg: float = 0.0,
+        intrinsics: CameraIntrinsics | None = None,
+    ) -> Frame:
+        """Render the view of a camera at (x, y) and ``camera_height`` above the floor.
+
+        ``yaw`` is the heading in radians (CCW from +x); ``tilt_deg`` > 0 looks down.
+        ``intrinsics`` overrides the renderer's resolution/FOV for this call. The returned
+        arrays are fresh (not reused by later calls).
+        """
+        cache = self._ray_cache(intrinsics or self.intrinsics)
+        self._set_rays(cache, x, y, yaw, camera_height, tilt_deg)
+        hit = self.embree_scene.run(cache.origins, cache.directions, output=1)
+        prim = hit["primID"]
+        height, width = cache.shape
+        # Directions have unit forward component, so the ray parameter is the z-depth.
+        depth = np.clip(hit["tfar"], self.depth_range[0], self.depth_range[1], out=hit["tfar"])
+        semantic = self._semantic.take(prim)
+        instance = self._instance.take(prim)
+        rgb = self._colors.take(self._color_rows(prim, hit["u"], hit["v"]), axis=0)
+        return Frame(
+            rgb=rgb.reshape(height, width, 3),
+            depth=depth.reshape(height, width),
+            semantic=semantic.reshape(height, width),
+            instance=instance.reshape(height, width),
+        )
+
+    def _color_rows(self, prim: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Row of the colour table per pixel: face * levels + the texel's noise level.
+
+        Misses (-1) land in the trailing background rows through negative indexing.
+        """
+        if self._levels == 1:
+            return prim
+        texel_u = np.multiply(u, self._texels_u.take(prim), out=u).astype(np.int32)
+        texel_v = np.multiply(v, self._texels_v.take(prim), out=v).astype(np.int32)
+        texel_u *= np.int32(HASH_U)  # int32 arithmetic wraps, which is what a hash wants
+        texel_v *= np.int32(HASH_V)
+        texel_u += texel_v
+        texel_u += prim * np.int32(HASH_FACE)
+        texel_u &= NOISE_TABLE_SIZE - 1
+        rows = prim * np.int32(self._levels)
+        rows += self._noise_level.take(texel_u)
+        return rows
