@@ -279,9 +279,9 @@ class PPO:
                     log_ratio = log_probs - batch["old_log_prob"]
                     sums["approx_kl"] += float((torch.exp(log_ratio) - 1.0 - log_ratio).mean())
                     sums["clip_fraction"] += float(((log_ratio.exp() - 1.0).abs() > cfg.clip_param).float().mean())
-                sums["value_loss"] += float(v_loss)
-                sums["action_loss"] += float(action_loss)
-                sums["entropy"] += float(entropy)
+                sums["value_loss"] += v_loss.item()
+                sums["action_loss"] += action_loss.item()
+                sums["entropy"] += entropy.item()
                 count += 1
         self.num_updates += 1
         metrics = {key: value / count for key, value in sums.items()}

@@ -51,9 +51,14 @@ def conv_output_side(input_size: int) -> int:
 
 
 def orientation_bin(heading_rad: torch.Tensor, bins: int = 72) -> torch.Tensor:
-    """Heading (radians, CCW from +x) -> bin index in [0, bins); bin 0 starts at 0 deg."""
-    degrees = torch.remainder(torch.rad2deg(torch.as_tensor(heading_rad, dtype=torch.float64)), DEGREES_PER_TURN)
-    return torch.remainder(torch.floor(degrees * bins / DEGREES_PER_TURN).long(), bins)
+    """Heading (radians, CCW from +x) -> bin index in [0, bins).
+
+    Bins are *centred* on multiples of 5 degrees (bin k covers [5k - 2.5, 5k + 2.5)), not
+    floored as in SemExp: 30-degree turns land on bin centres, so float noise in a pose
+    (5 deg stored as 4.99999) cannot flip the bin.
+    """
+    degrees = torch.rad2deg(torch.as_tensor(heading_rad, dtype=torch.float64))
+    return torch.remainder(torch.round(degrees * bins / DEGREES_PER_TURN).long(), bins)
 
 
 def action_to_unit(action: torch.Tensor) -> torch.Tensor:
