@@ -1,0 +1,390 @@
+"""DrQ long-term-goal agent (paper Sec. III-C, equations (1)-(2), Algorithm 1).
+
+Read top to bottom: helpers, networks, then :class:`DrqAgent` with ``act``,
+``update_critic`` (equations (1) and (2)), ``update_actor`` (SAC actor and temperature
+losses) and ``update`` (one step of Algorithm 1 on a replay batch).
+
+Sharing, following DrQ (Kostrikov et al.) and the paper: one conv trunk (4 x conv 3x3, 32
+channels, ReLU) belongs to the critic. Actor and critic each have their own FC + LayerNorm
++ tanh "encoder" head on top of it, so they have "separate encoders sharing the conv
+weights". The actor reads the conv output without gradient (computed under ``no_grad``,
+DrQ's ``detach``), so only the critic's optimiser moves the conv weights. The goal
+category enters both heads as a one-hot vector concatenated to the 50-d features.
+
+The action is the long-term goal, a point of the local map in [-1, 1]^2; see
+:func:`action_to_cell` and :func:`cell_to_action`.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from objnav.agents.augment import centre_crop, make_augmentation
+from objnav.agents.drq_config import ACTION_DIM, DrqConfig
+from objnav.agents.replay import ReplayBatch
+from objnav.sim.categories import NUM_GOALS
+
+CONV_KERNEL = 3
+HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
+
+
+# ---------------------------------------------------------------- action <-> map cell
+def action_to_cell(action: Tensor | np.ndarray, size: int) -> tuple[Tensor | np.ndarray, Tensor | np.ndarray]:
+    """Map actions (..., 2) in [-1, 1] to (row, col) cells of a size x size local map.
+
+    ``action[..., 0]`` is the row (-1 = top, row 0), ``action[..., 1]`` the column (-1 =
+    left). [-1, 1] is cut into ``size`` equal bins; +1 falls into the last cell.
+    """
+    if isinstance(action, Tensor):
+        cells = ((action + 1.0) * 0.5 * size).floor().long().clamp(0, size - 1)
+    else:
+        cells = np.clip(np.floor((np.asarray(action) + 1.0) * 0.5 * size), 0, size - 1).astype(np.int64)
+    return cells[..., 0], cells[..., 1]
+
+
+def cell_to_action(row: Any, col: Any, size: int) -> Tensor | np.ndarray:
+    """Inverse of :func:`action_to_cell`: the action at the centre of cell (row, col)."""
+    if isinstance(row, Tensor):
+        return torch.stack([row, col], -1).float().add(0.5).mul(2.0 / size).sub(1.0)
+    return (np.stack([np.asarray(row), np.asarray(col)], -1) + 0.5) * (2.0 / size) - 1.0
+
+
+# ---------------------------------------------------------------- tiny helpers
+def soft_update(target: nn.Module, online: nn.Module, tau: float) -> None:
+    """target <- (1 - tau) target + tau online, parameter by parameter."""
+    with torch.no_grad():
+        for t, o in zip(target.parameters(), online.parameters(), strict=True):
+            t.lerp_(o, tau)
+
+
+@contextmanager
+def eval_mode(*modules: nn.Module) -> Iterator[None]:
+    """Put modules in eval mode for the block, then restore each one's previous mode."""
+    was = [m.training for m in modules]
+    for m in modules:
+        m.train(False)
+    try:
+        yield
+    finally:
+        for m, mode in zip(modules, was):
+            m.train(mode)
+
+
+def orthogonal_init(module: nn.Module) -> None:
+    """Orthogonal weights (ReLU gain on convs), zero biases (paper Sec. III-C)."""
+    if isinstance(module, nn.Conv2d):
+        nn.init.orthogonal_(module.weight, gain=nn.init.calculate_gain("relu"))
+        nn.init.zeros_(module.bias)
+    elif isinstance(module, nn.Linear):
+        nn.init.orthogonal_(module.weight)
+        nn.init.zeros_(module.bias)
+
+
+def mlp(in_dim: int, hidden: int, out_dim: int) -> nn.Sequential:
+    """Three linear layers with ReLU after all but the last."""
+    return nn.Sequential(
+        nn.Linear(in_dim, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, out_dim)
+    )
+
+
+# ---------------------------------------------------------------- networks
+class ConvTrunk(nn.Module):
+    """4 x (conv 3x3, 32 channels, ReLU), valid padding; stride ``first_stride`` then 1."""
+
+    def __init__(self, in_channels: int, cfg: DrqConfig) -> None:
+        super().__init__()
+        layers: list[nn.Module] = []
+        for i in range(cfg.conv_layers):
+            layers.append(
+                nn.Conv2d(in_channels if i == 0 else cfg.conv_channels, cfg.conv_channels, CONV_KERNEL,
+                          stride=cfg.first_stride if i == 0 else 1)
+            )
+            layers.append(nn.ReLU())
+        self.convs = nn.Sequential(*layers)
+        self.out_dim = cfg.conv_channels * cfg.conv_out_size() ** 2
+
+    def forward(self, x: Tensor) -> Tensor:
+        return self.convs(x).flatten(1)
+
+
+class FeatureHead(nn.Module):
+    """FC to ``feature_dim``, LayerNorm, tanh: the per-network part of the encoder."""
+
+    def __init__(self, conv_dim: int, feature_dim: int) -> None:
+        super().__init__()
+        self.fc = nn.Linear(conv_dim, feature_dim)
+        self.norm = nn.LayerNorm(feature_dim)
+
+    def forward(self, conv: Tensor) -> Tensor:
+        return torch.tanh(self.norm(self.fc(conv)))
+
+
+class Critic(nn.Module):
+    """Clipped double Q (Q1, Q2), each an MLP on [features, one-hot goal, action]."""
+
+    def __init__(self, conv_dim: int, num_goals: int, cfg: DrqConfig) -> None:
+        super().__init__()
+        self.head = FeatureHead(conv_dim, cfg.feature_dim)
+        in_dim = cfg.feature_dim + num_goals + ACTION_DIM
+        self.q1 = mlp(in_dim, cfg.hidden_dim, 1)
+        self.q2 = mlp(in_dim, cfg.hidden_dim, 1)
+
+    def forward(self, conv: Tensor, goal: Tensor, action: Tensor) -> tuple[Tensor, Tensor]:
+        x = torch.cat([self.head(conv), goal, action], dim=-1)
+        return self.q1(x), self.q2(x)
+
+
+class Actor(nn.Module):
+    """Diagonal Gaussian policy: MLP on [features, one-hot goal] -> mean, log-std."""
+
+    def __init__(self, conv_dim: int, num_goals: int, cfg: DrqConfig) -> None:
+        super().__init__()
+        self.head = FeatureHead(conv_dim, cfg.feature_dim)
+        self.policy = mlp(cfg.feature_dim + num_goals, cfg.hidden_dim, 2 * ACTION_DIM)
+        self.log_std_min, self.log_std_max = cfg.log_std_min, cfg.log_std_max
+
+    def forward(self, conv: Tensor, goal: Tensor) -> tuple[Tensor, Tensor]:
+        mu, log_std = self.policy(torch.cat([self.head(conv), goal], dim=-1)).chunk(2, dim=-1)
+        # As DrQ: tanh, then affine into [log_std_min, log_std_max].
+        log_std = self.log_std_min + 0.5 * (self.log_std_max - self.log_std_min) * (torch.tanh(log_std) + 1.0)
+        return mu, log_std
+
+
+def squashed_sample(mu: Tensor, log_std: Tensor, noise: Tensor) -> tuple[Tensor, Tensor]:
+    """a = tanh(mu + std * noise) and log pi(a), with the tanh change-of-variables term."""
+    u = mu + log_std.exp() * noise
+    log_prob = (-0.5 * noise.pow(2) - log_std - HALF_LOG_2PI).sum(-1, keepdim=True)
+    # log(1 - tanh(u)^2) = 2 (log 2 - u - softplus(-2u)), stable for large |u|.
+    log_prob = log_prob - (2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))).sum(-1, keepdim=True)
+    return torch.tanh(u), log_prob
+
+
+# ---------------------------------------------------------------- the agent
+class DrqAgent:
+    """SAC with DrQ's augmentation-averaged target (K) and Q loss (M)."""
+
+    def __init__(
+        self,
+        cfg: DrqConfig,
+        in_channels: int,
+        num_goals: int = NUM_GOALS,
+        device: str | torch.device = "cpu",
+        seed: int = 0,
+    ) -> None:
+        self.cfg, self.in_channels, self.num_goals = cfg, in_channels, num_goals
+        self.device = torch.device(device)
+        self.generator = torch.Generator(device=self.device).manual_seed(seed)  # every later draw
+        with torch.random.fork_rng(devices=[]):  # seeded init without touching the global RNG
+            torch.manual_seed(seed)
+            self.encoder = ConvTrunk(in_channels, cfg)
+            self.critic = Critic(self.encoder.out_dim, num_goals, cfg)
+            self.actor = Actor(self.encoder.out_dim, num_goals, cfg)
+            for net in (self.encoder, self.critic, self.actor):
+                net.apply(orthogonal_init)
+        self.encoder.to(self.device), self.critic.to(self.device), self.actor.to(self.device)
+        self.encoder_target = copy.deepcopy(self.encoder)
+        self.critic_target = copy.deepcopy(self.critic)
+        self.log_alpha = torch.tensor(math.log(cfg.init_temperature), device=self.device, requires_grad=True)
+        self.target_entropy = cfg.entropy_target
+        # Only the critic's optimiser holds the conv weights.
+        self.critic_opt = torch.optim.Adam([*self.encoder.parameters(), *self.critic.parameters()], lr=cfg.lr_critic)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr_actor)
+        self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=cfg.lr_alpha)
+        self.augmentation = make_augmentation(cfg.augmentation, cfg)
+        self.critic_updates = 0
+        self.actor_updates = 0
+
+    @property
+    def alpha(self) -> Tensor:
+        return self.log_alpha.exp()
+
+    def _onehot(self, goal: Tensor) -> Tensor:
+        return F.one_hot(goal.long(), self.num_goals).float()
+
+    def _noise(self, rows: int) -> Tensor:
+        return torch.randn((rows, ACTION_DIM), generator=self.generator, device=self.device)
+
+    # ------------------------------------------------------------ inputs
+    def preprocess(self, maps: Tensor) -> Tensor:
+        """(B, C, S, S) maps -> (B, C, input_size, input_size) by adaptive max-pool (binary
+        stays binary; a no-op at input_size). Store the result in the replay buffer."""
+        maps = maps.to(self.device, torch.float32)
+        if maps.ndim != 4 or maps.shape[1] != self.in_channels or maps.shape[-1] != maps.shape[-2]:
+            raise ValueError(f"policy input must be (B, {self.in_channels}, S, S), got {tuple(maps.shape)}")
+        if maps.shape[-1] == self.cfg.input_size:
+            return maps
+        if maps.shape[-1] < self.cfg.input_size:
+            raise ValueError(f"map size {maps.shape[-1]} is below drq.input_size {self.cfg.input_size}")
+        return F.adaptive_max_pool2d(maps, self.cfg.input_size)
+
+    def augment_views(self, maps: Tensor, views: int) -> Tensor:
+        """``views`` independent augmentations of preprocessed maps: (views, B, C, crop, crop)."""
+        b = maps.shape[0]
+        stacked = maps.unsqueeze(0).expand(views, *maps.shape).reshape(views * b, *maps.shape[1:])
+        out = self.augmentation(stacked, self.generator)
+        return out.reshape(views, b, *out.shape[1:])
+
+    # ------------------------------------------------------------ acting
+    @torch.no_grad()
+    def act(self, obs: Tensor, goal: Tensor, sample: bool) -> Tensor:
+        """Long-term goals (B, 2) in [-1, 1]: the centre crop of the map, a sample of pi
+        (training) or its mode tanh(mu) (evaluation)."""
+        x = centre_crop(self.preprocess(obs), self.cfg.crop_size)
+        with eval_mode(self.encoder, self.actor):
+            mu, log_std = self.actor(self.encoder(x), self._onehot(goal.to(self.device)))
+        if not sample:
+            return torch.tanh(mu)
+        return squashed_sample(mu, log_std, self._noise(mu.shape[0]))[0]
+
+    def random_action(self, batch: int) -> Tensor:
+        """Uniform goals in [-1, 1]^2, for the ``seed_decisions`` first decisions."""
+        return torch.rand((batch, ACTION_DIM), generator=self.generator, device=self.device) * 2.0 - 1.0
+
+    # ------------------------------------------------------------ critic: equations (1), (2)
+    @torch.no_grad()
+    def compute_target(self, next_obs: Tensor, reward: Tensor, discount: Tensor, next_goal: Tensor) -> Tensor:
+        """Equation (1) with SAC's entropy term, averaged over the K views of s':
+
+        y_i = r_i + discount_i * 1/K sum_k [min_j Q'_j(f(s'_i, v'_ik), a'_ik, g'_i)
+                                            - alpha log pi(a'_ik | f(s'_i, v'_ik), g'_i)],
+        a'_ik ~ pi(. | f(s'_i, v'_ik), g'_i); Q' is the target critic (own conv trunk),
+        pi the online actor. ``next_obs`` is (K, B, C, crop, crop); the noise of a'_ik is
+        one (K * B, 2) standard normal draw from ``self.generator``, view-major. Returns
+        (B, 1); ``discount`` is gamma * (1 - terminal).
+        """
+        k, b = next_obs.shape[:2]
+        flat = next_obs.reshape(k * b, *next_obs.shape[2:])
+        goal = self._onehot(next_goal).repeat(k, 1)
+        mu, log_std = self.actor(self.encoder(flat), goal)
+        next_action, log_prob = squashed_sample(mu, log_std, self._noise(k * b))
+        q1, q2 = self.critic_target(self.encoder_target(flat), goal, next_action)
+        value = (torch.min(q1, q2) - self.alpha * log_prob).view(k, b, 1).mean(0)
+        return reward.view(b, 1) + discount.view(b, 1) * value
+
+    def update_critic(
+        self,
+        obs: Tensor,
+        action: Tensor,
+        reward: Tensor,
+        discount: Tensor,
+        next_obs: Tensor,
+        goal: Tensor,
+        next_goal: Tensor,
+    ) -> dict[str, float]:
+        """One critic step on augmented views: ``obs`` (M, B, C, crop, crop), ``next_obs`` (K, ...).
+
+        Equation (2), for both Q heads: J_Q = 1/(N M) sum_{i,m} sum_j (Q_j(f(s_i, v_im),
+        a_i, g_i) - y_i)^2. Then the target moves (Algorithm 1): the encoder (conv + FC +
+        LayerNorm) by tau_enc, the Q heads by tau_Q, every critic_target_update_freq steps.
+        """
+        m, b = obs.shape[:2]
+        target = self.compute_target(next_obs, reward, discount, next_goal)
+        conv = self.encoder(obs.reshape(m * b, *obs.shape[2:]))
+        q1, q2 = self.critic(conv, self._onehot(goal).repeat(m, 1), action.repeat(m, 1))
+        target_m = target.repeat(m, 1)
+        loss = F.mse_loss(q1, target_m) + F.mse_loss(q2, target_m)
+        self.critic_opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.critic_opt.step()
+        self.critic_updates += 1
+        if self.critic_updates % self.cfg.critic_target_update_freq == 0:
+            self.update_targets()
+        return {
+            "critic_loss": loss.item(),
+            "critic_q1": q1.mean().item(),
+            "critic_q2": q2.mean().item(),
+            "critic_target_q": target.mean().item(),
+        }
+
+    def update_targets(self) -> None:
+        soft_update(self.encoder_target, self.encoder, self.cfg.tau_enc)
+        soft_update(self.critic_target.head, self.critic.head, self.cfg.tau_enc)
+        soft_update(self.critic_target.q1, self.critic.q1, self.cfg.tau_q)
+        soft_update(self.critic_target.q2, self.critic.q2, self.cfg.tau_q)
+
+    # ------------------------------------------------------------ actor and temperature
+    def update_actor(self, obs: Tensor, goal: Tensor) -> dict[str, float]:
+        """SAC actor loss E[alpha log pi(a|s) - min_j Q_j(s, a)] and temperature loss
+        E[alpha (-log pi - target_entropy)] on one view ``obs`` (B, C, crop, crop)."""
+        with torch.no_grad():  # the stop-gradient: actor gradients never reach the convs
+            conv = self.encoder(obs)
+        onehot = self._onehot(goal)
+        mu, log_std = self.actor(conv, onehot)
+        action, log_prob = squashed_sample(mu, log_std, self._noise(obs.shape[0]))
+        q1, q2 = self.critic(conv, onehot, action)
+        actor_loss = (self.alpha.detach() * log_prob - torch.min(q1, q2)).mean()
+        self.actor_opt.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        self.actor_opt.step()
+        self.critic_opt.zero_grad(set_to_none=True)  # the critic heads' grads from this loss are unused
+
+        alpha_loss = (self.alpha * (-log_prob - self.target_entropy).detach()).mean()
+        self.alpha_opt.zero_grad(set_to_none=True)
+        alpha_loss.backward()
+        self.alpha_opt.step()
+        self.actor_updates += 1
+        return {
+            "actor_loss": actor_loss.item(),
+            "actor_entropy": -log_prob.mean().item(),
+            "alpha": self.alpha.item(),
+            "alpha_loss": alpha_loss.item(),
+        }
+
+    # ------------------------------------------------------------ one step of Algorithm 1
+    def shape_reward(self, reward: Tensor) -> Tensor:
+        """reward_scale * r, clipped to [-reward_clip, reward_clip] when set."""
+        reward = reward * self.cfg.reward_scale
+        clip = self.cfg.reward_clip
+        return reward if clip is None else reward.clamp(-clip, clip)
+
+    def update(self, batch: ReplayBatch) -> dict[str, float]:
+        """Augment (M views of s, K of s'), update the critic, then the actor on view 1."""
+        batch = batch.to(self.device)
+        obs = self.augment_views(self.preprocess(batch.obs), self.cfg.num_q_augs)
+        next_obs = self.augment_views(self.preprocess(batch.next_obs), self.cfg.num_target_augs)
+        discount = self.cfg.gamma * batch.not_done
+        metrics = {"batch_reward": batch.reward.mean().item()}
+        metrics |= self.update_critic(
+            obs, batch.action, self.shape_reward(batch.reward), discount, next_obs, batch.goal, batch.next_goal
+        )
+        if self.critic_updates % self.cfg.actor_update_freq == 0:
+            metrics |= self.update_actor(obs[0], batch.goal)
+        return metrics
+
+    # ------------------------------------------------------------ checkpoints
+    _MODULES = ("encoder", "encoder_target", "critic", "critic_target", "actor")
+    _OPTIMS = ("critic_opt", "actor_opt", "alpha_opt")
+
+    def state_dict(self) -> dict[str, Any]:
+        state: dict[str, Any] = {name: getattr(self, name).state_dict() for name in self._MODULES + self._OPTIMS}
+        state.update(
+            log_alpha=self.log_alpha.detach().clone(),
+            critic_updates=self.critic_updates,
+            actor_updates=self.actor_updates,
+            generator=self.generator.get_state(),
+            in_channels=self.in_channels,
+            num_goals=self.num_goals,
+        )
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        if (state["in_channels"], state["num_goals"]) != (self.in_channels, self.num_goals):
+            raise ValueError(
+                f"checkpoint is for {state['in_channels']} channels / {state['num_goals']} goals, "
+                f"agent has {self.in_channels} / {self.num_goals}"
+            )
+        for name in self._MODULES + self._OPTIMS:
+            getattr(self, name).load_state_dict(state[name])
+        with torch.no_grad():
+            self.log_alpha.copy_(state["log_alpha"])
+        self.critic_updates, self.actor_updates = int(state["critic_updates"]), int(state["actor_updates"])
+        self.generator.set_state(state["generator"])
