@@ -269,3 +269,14 @@ def test_from_config_and_bad_input():
         Renderer(wall_scene(2.0), SMALL, depth_range=(3.0, 1.0))
     with pytest.raises(ValueError, match="rgb_noise"):
         Renderer(wall_scene(2.0), SMALL, rgb_noise=-0.1)
+
+
+def test_world_rays_are_the_rays_render_casts():
+    r = Renderer(wall_scene(2.0), SMALL, depth_range=(0.0, 100.0), rgb_noise=0.0)
+    origins, directions = r.world_rays(0.2, 0.1, 0.25, EYE, 12.0)
+    assert origins.shape == directions.shape == (160 * 120, 3)
+    assert origins.flags["C_CONTIGUOUS"] and directions.flags["C_CONTIGUOUS"]
+    np.testing.assert_allclose(origins, np.broadcast_to([0.2, 0.1, EYE], origins.shape), atol=1e-6)
+    tfar = r.embree_scene.run(origins, directions, output=1)["tfar"]
+    depth = r.render(0.2, 0.1, 0.25, EYE, 12.0).depth
+    np.testing.assert_array_equal(tfar.reshape(120, 160), depth)

@@ -4,7 +4,7 @@ One first-hit ray per pixel (embreex, one thread). Everything that does not depe
 pose is done once: camera-frame rays per resolution, and per-face tables (shaded colour with
 texture-noise levels, semantic id, instance id) indexed by Embree's ``primID``. Each table
 has one extra row at the end for misses, so ``primID == -1`` indexes it without a branch.
-Per frame the work is: fill the origins, one (N x 3) @ (3 x 3) matmul for the directions,
+Per frame the work is: set the origin, one (3 x 3) @ (3 x N) matmul for the directions,
 the ray cast, a clip for depth and a few table lookups.
 
 Camera convention (shared with mapping, see :func:`camera_to_world`): camera frame x right,
@@ -18,11 +18,15 @@ scene is dropped and rebuilt on first use), so it can be sent to worker processe
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import math
+import platform
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numpy.lib.stride_tricks import as_strided
 from embreex import mesh_construction, rtcore_scene
 
 from objnav.sim.config import SimConfig
@@ -51,6 +55,12 @@ HASH_U = 73856093
 HASH_V = 19349663
 HASH_FACE = 83492791
 MAX_TEXELS_PER_EDGE = 1 << 16  # keeps u * scale far inside int32
+# glibc mallopt parameters and the values tune_malloc_for_frames sets (the mmap threshold
+# cannot exceed 32 MiB on 64-bit glibc).
+M_TRIM_THRESHOLD = -1
+M_MMAP_THRESHOLD = -3
+MMAP_THRESHOLD_BYTES = 32 << 20
+TRIM_THRESHOLD_BYTES = 128 << 20
 
 
 @dataclass
@@ -104,30 +114,53 @@ def lambert_factors(normals: np.ndarray) -> np.ndarray:
     return AMBIENT + DIFFUSE * np.abs(normals @ light)
 
 
-def fill_rows(out: np.ndarray, row: np.ndarray) -> None:
-    """Set every row of ``out`` (N x 3) to ``row`` by doubling copies.
+@functools.cache
+def tune_malloc_for_frames() -> bool:
+    """Keep freed frame-sized buffers in the heap instead of returning them to the OS.
 
-    About 9x faster than ``out[:] = row``, whose broadcast over a length-3 inner axis is
-    slow; each step here is one contiguous block copy.
+    Embree's per-call result arrays and the frame images are megabytes each; with glibc's
+    default (dynamic) thresholds they are unmapped or trimmed after every frame and
+    faulted in again on the next (thousands of page faults per 640x480 frame). This raises
+    the mmap and trim thresholds for the whole process (at most TRIM_THRESHOLD_BYTES of
+    freed memory stay mapped). Opt-in, because it is process-wide: call it once in a
+    process (e.g. an env worker) that renders large frames. Returns whether it applied
+    (glibc only).
     """
-    n = len(out)
-    out[0] = row
-    done = 1
-    while done < n:
-        step = min(done, n - done)
-        out[done : done + step] = out[:step]
-        done += step
+    if platform.system() != "Linux" or platform.libc_ver()[0] != "glibc":
+        return False
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:
+        return False
+    return bool(libc.mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)) and bool(
+        libc.mallopt(M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES)
+    )
 
 
 class _RayCache:
-    """Pose-independent per-resolution data and scratch buffers."""
+    """Pose-independent per-resolution data and scratch buffers.
+
+    Scratch buffers matter for speed: fresh multi-megabyte temporaries each frame cost
+    thousands of page faults (about 25% of a 640x480 frame), more than the arithmetic.
+    """
 
     def __init__(self, intrinsics: CameraIntrinsics) -> None:
         self.shape = (intrinsics.height, intrinsics.width)
-        self.camera_rays = np.ascontiguousarray(intrinsics.pixel_rays().reshape(-1, 3))
-        n = len(self.camera_rays)
-        self.origins = np.empty((n, 3), dtype=np.float32)
-        self.directions = np.empty((n, 3), dtype=np.float32)
+        # Rays as 3 x N so the per-frame rotation is a (3, 3) @ (3, N) GEMM (twice as fast
+        # as (N, 3) @ (3, 3)); Embree reads the transposed, strided view directly.
+        self.camera_rays_t = np.ascontiguousarray(intrinsics.pixel_rays().reshape(-1, 3).T)
+        n = self.camera_rays_t.shape[1]
+        self.directions_t = np.empty((3, n), dtype=np.float32)
+        # All rays share the camera position: a zero-stride (N, 3) view of one point.
+        self.position = np.zeros(3, dtype=np.float32)
+        self.origins = as_strided(self.position, shape=(n, 3), strides=(0, self.position.itemsize), writeable=True)
+        self.scale = np.empty(n, dtype=np.float32)
+        self.hash = np.empty(n, dtype=np.int32)
+        self.work = np.empty(n, dtype=np.int32)
+
+    @property
+    def directions(self) -> np.ndarray:
+        return self.directions_t.T
 
 
 class Renderer:
@@ -233,9 +266,8 @@ class Renderer:
     def _set_rays(
         self, cache: _RayCache, x: float, y: float, yaw: float, camera_height: float, tilt_deg: float
     ) -> None:
-        fill_rows(cache.origins, self.camera_position(x, y, camera_height).astype(np.float32))
-        rotation_t = camera_to_world(yaw, tilt_deg).T.astype(np.float32)
-        np.matmul(cache.camera_rays, rotation_t, out=cache.directions)
+        cache.position[:] = self.camera_position(x, y, camera_height)
+        np.matmul(camera_to_world(yaw, tilt_deg).astype(np.float32), cache.camera_rays_t, out=cache.directions_t)
 
     def world_rays(
         self,
@@ -246,10 +278,10 @@ class Renderer:
         tilt_deg: float = 0.0,
         intrinsics: CameraIntrinsics | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Copies of the (N x 3) float32 origins and directions :meth:`render` casts for this pose."""
+        """Contiguous copies of the (N x 3) float32 origins and directions :meth:`render` casts."""
         cache = self._ray_cache(intrinsics or self.intrinsics)
         self._set_rays(cache, x, y, yaw, camera_height, tilt_deg)
-        return cache.origins.copy(), cache.directions.copy()
+        return np.ascontiguousarray(cache.origins), np.ascontiguousarray(cache.directions)
 
     def render(
         self,
@@ -273,30 +305,38 @@ class Renderer:
         height, width = cache.shape
         # Directions have unit forward component, so the ray parameter is the z-depth.
         depth = np.clip(hit["tfar"], self.depth_range[0], self.depth_range[1], out=hit["tfar"])
-        semantic = self._semantic.take(prim)
-        instance = self._instance.take(prim)
-        rgb = self._colors.take(self._color_rows(prim, hit["u"], hit["v"]), axis=0)
+        # mode="wrap": primID -1 picks the trailing miss row, and "raise" would buffer ``out``.
+        semantic = self._semantic.take(prim, mode="wrap")
+        instance = self._instance.take(prim, mode="wrap")
+        rgb = np.empty((height, width, 3), dtype=np.uint8)
+        rows = self._color_rows(cache, prim, hit["u"], hit["v"])
+        self._colors.take(rows, axis=0, mode="wrap", out=rgb.reshape(-1, 3))
         return Frame(
-            rgb=rgb.reshape(height, width, 3),
+            rgb=rgb,
             depth=depth.reshape(height, width),
             semantic=semantic.reshape(height, width),
             instance=instance.reshape(height, width),
         )
 
-    def _color_rows(self, prim: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    def _color_rows(self, cache: _RayCache, prim: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Row of the colour table per pixel: face * levels + the texel's noise level.
 
-        Misses (-1) land in the trailing background rows through negative indexing.
+        Misses (-1) land in the trailing background rows by wrapping. Works in the cache's
+        scratch buffers (and overwrites ``u`` and ``v``); the result is ``cache.hash``.
         """
         if self._levels == 1:
             return prim
-        texel_u = np.multiply(u, self._texels_u.take(prim), out=u).astype(np.int32)
-        texel_v = np.multiply(v, self._texels_v.take(prim), out=v).astype(np.int32)
-        texel_u *= np.int32(HASH_U)  # int32 arithmetic wraps, which is what a hash wants
-        texel_v *= np.int32(HASH_V)
-        texel_u += texel_v
-        texel_u += prim * np.int32(HASH_FACE)
-        texel_u &= NOISE_TABLE_SIZE - 1
-        rows = prim * np.int32(self._levels)
-        rows += self._noise_level.take(texel_u)
+        texel, work, scale = cache.hash, cache.work, cache.scale
+        np.multiply(u, self._texels_u.take(prim, mode="wrap", out=scale), out=u)
+        np.multiply(v, self._texels_v.take(prim, mode="wrap", out=scale), out=v)
+        np.copyto(texel, u, casting="unsafe")  # floor: barycentrics are >= 0
+        np.copyto(work, v, casting="unsafe")
+        texel *= np.int32(HASH_U)  # int32 arithmetic wraps, which is what a hash wants
+        work *= np.int32(HASH_V)
+        texel += work
+        texel += np.multiply(prim, np.int32(HASH_FACE), out=work)
+        texel &= NOISE_TABLE_SIZE - 1
+        level = self._noise_level.take(texel, mode="wrap", out=work)
+        rows = np.multiply(prim, np.int32(self._levels), out=texel)
+        rows += level
         return rows
