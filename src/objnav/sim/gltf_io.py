@@ -188,8 +188,8 @@ def save_scene(scene: Scene, path: Path) -> None:
     if path.suffix.lower() != ".glb":
         raise ValueError(f"{path}: scene files must end in .glb (the sidecar takes .json)")
     doc, blob, table = _scene_to_gltf(scene)
-    side = sidecar_dict(scene, path.name, table)
     try:
+        side = sidecar_dict(scene, path.name, table)
         side_bytes = json.dumps(side, indent=1, allow_nan=False).encode("utf-8")
     except (TypeError, ValueError) as e:
         raise ValueError(f"scene '{scene.name}': metadata or layout is not JSON-serialisable: {e}") from None
