@@ -22,6 +22,8 @@ from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 from typing import TYPE_CHECKING, Any, Iterable, Sequence
 
+import numpy as np
+
 from objnav.sim.categories import GOAL_CATEGORIES, goal_index, goal_semantic_id
 from objnav.task.fileio import read_json, write_json
 
@@ -291,7 +293,7 @@ def _parse_doc(path: Path, doc: dict[str, Any], navgrids: Mapping[str, "NavGrid"
             goal_cache[ep.goals_key] = _parse_goals(path, ep, raw_goals)
         ep = Episode(**{**_fields(ep), "goals": goal_cache[ep.goals_key]})
         grid = None if navgrids is None else navgrids.get(ep.scene_id)
-        if grid is not None and not grid.is_navigable(ep.start_position[0], ep.start_position[1]):
+        if grid is not None and not grid.is_navigable(np.asarray(ep.start_position[:2])):
             raise EpisodeFileError(
                 f"{path}: episode '{ep.episode_id}': field 'start_position' "
                 f"{list(ep.start_position)} is off the navigable area of '{ep.scene_id}'"

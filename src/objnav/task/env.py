@@ -1,0 +1,283 @@
+"""``ObjectNavEnv``: the ObjectNav task as a gymnasium environment on the built-in simulator.
+
+Observation (a ``Dict`` space):
+
+- ``rgb``: (H, W, 3) uint8; ``depth``: (H, W, 1) float32 metric z-depth clipped to
+  [depth_min, depth_max] (the far limit also means "no return"); ``semantic``: (H, W) uint8
+  ground-truth category ids (:mod:`objnav.sim.categories`), only when
+  ``sim_cfg.semantic_sensor``;
+- ``pose``: (3,) float32 (x, y, theta) relative to the episode start: the start is the
+  origin facing +x, y to the agent's left at the start, theta counter-clockwise in radians,
+  wrapped to (-pi, pi]. With odometry noise it is the noisy integrated estimate;
+- ``objectgoal``: Discrete(6), the index into ``GOAL_CATEGORIES``.
+
+The camera intrinsics are :attr:`ObjectNavEnv.intrinsics`, the camera mount
+:attr:`ObjectNavEnv.camera`. Actions are :class:`objnav.types.Action` (Discrete(4)).
+
+Reward: the decrease of the geodesic distance to the success region during the step, in
+metres (positive when approaching, 0 for turns); training code scales or aggregates it.
+An episode *terminates* on STOP and is *truncated* after ``max_episode_steps``. ``info``
+carries the metrics of :class:`objnav.task.metrics.EpisodeMetrics` at every step ("if the
+episode ended now"), final at the end, plus the episode's identity and ``collided``.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Sequence
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from objnav.sim.categories import CATEGORIES, NUM_GOALS
+from objnav.sim.config import SimConfig
+from objnav.task.config import TaskConfig
+from objnav.task.episodes import Episode, load_episodes
+from objnav.task.houses import House, HouseCache
+from objnav.task.metrics import EpisodeMetrics
+from objnav.task.motion import (
+    ACTUATION_FORWARD_SIGMA,
+    ACTUATION_TURN_SIGMA,
+    ODOMETRY_SIGMA,
+    SEGMENT_SAMPLE_FRACTION,
+    Pose2D,
+    body_delta,
+    compose,
+    move,
+    noisy,
+    wrap_angle,
+)
+from objnav.task.registration import ENV_ID  # noqa: F401  (re-exported)
+from objnav.types import Action, CameraIntrinsics, CameraPose
+
+RENDER_FPS = 10
+# Bound of the pose observation's x, y (m): far beyond any house, finite for space checks.
+POSE_LIMIT_M = 1000.0
+
+
+class ObjectNavEnv(gymnasium.Env):
+    """ObjectNav episodes of one or more houses (see the module docstring for the spaces).
+
+    ``episodes`` is a list of :class:`Episode` or an episode file; ``scenes_dir`` the folder
+    that episode ``scene_id`` s are relative to. Without ``episodes``, the ``split`` of the
+    default dataset under ``root`` is used (built first if missing). ``reset(options=
+    {"episode_index": i})`` or ``{"episode_id": ...}`` picks an episode (paired evaluation);
+    otherwise episodes run in order, or reshuffled every pass when ``shuffle``; a ``seed``
+    restarts that sequence (so ``reset(seed=s)`` is reproducible).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": RENDER_FPS}
+
+    def __init__(
+        self,
+        episodes: Sequence[Episode] | str | Path | None = None,
+        scenes_dir: str | Path | None = None,
+        *,
+        split: str = "val",
+        root: str | Path | None = None,
+        sim_cfg: SimConfig | None = None,
+        task_cfg: TaskConfig | None = None,
+        shuffle: bool = False,
+        render_mode: str | None = None,
+        max_cached_houses: int = 2,
+    ) -> None:
+        self.sim_cfg = sim_cfg or SimConfig()
+        self.task_cfg = task_cfg or TaskConfig()
+        self.sim_cfg.validate()
+        self.task_cfg.validate()
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self.render_mode = render_mode
+        self.episodes, scenes = _resolve_episodes(episodes, scenes_dir, split, root)
+        if not self.episodes:
+            raise ValueError("ObjectNavEnv needs at least one episode")
+        self._index_of_id = {ep.episode_id: i for i, ep in enumerate(self.episodes)}
+        self.houses = HouseCache(scenes, self.sim_cfg, self.task_cfg.success_distance_m, max_cached_houses)
+        self.shuffle = shuffle
+        self.intrinsics = CameraIntrinsics.from_hfov(self.sim_cfg.width, self.sim_cfg.height, self.sim_cfg.hfov_deg)
+        self.camera = CameraPose(self.sim_cfg.camera_height_m, self.sim_cfg.camera_tilt_deg)
+        self.action_space = spaces.Discrete(len(Action))
+        self.observation_space = self._make_observation_space()
+        self._order: list[int] = []
+        self._cursor = 0
+        self._episode: Episode | None = None
+        self._house: House | None = None
+        self._region = None
+        self._last_rgb: np.ndarray | None = None
+
+    def _make_observation_space(self) -> spaces.Dict:
+        h, w = self.sim_cfg.height, self.sim_cfg.width
+        pose_hi = np.array([POSE_LIMIT_M, POSE_LIMIT_M, math.pi], dtype=np.float32)
+        obs = {
+            "rgb": spaces.Box(0, 255, (h, w, 3), np.uint8),
+            "depth": spaces.Box(0.0, self.sim_cfg.depth_max_m, (h, w, 1), np.float32),
+            "pose": spaces.Box(-pose_hi, pose_hi, (3,), np.float32),
+            "objectgoal": spaces.Discrete(NUM_GOALS),
+        }
+        if self.sim_cfg.semantic_sensor:
+            obs["semantic"] = spaces.Box(0, len(CATEGORIES) - 1, (h, w), np.uint8)
+        return spaces.Dict(obs)
+
+    # -- episode selection ----------------------------------------------------------------
+
+    def _next_index(self) -> int:
+        if self._cursor >= len(self._order):
+            n = len(self.episodes)
+            self._order = [int(i) for i in self.np_random.permutation(n)] if self.shuffle else list(range(n))
+            self._cursor = 0
+        i = self._order[self._cursor]
+        self._cursor += 1
+        return i
+
+    def _pick(self, options: dict[str, Any] | None) -> int:
+        options = options or {}
+        unknown = set(options) - {"episode_index", "episode_id"}
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; use episode_index or episode_id")
+        if "episode_id" in options:
+            eid = str(options["episode_id"])
+            if eid not in self._index_of_id:
+                raise KeyError(f"no episode with id '{eid}' among {len(self.episodes)} episodes")
+            return self._index_of_id[eid]
+        if "episode_index" in options:
+            i = int(options["episode_index"])
+            if not 0 <= i < len(self.episodes):
+                raise IndexError(f"episode_index {i} out of range 0..{len(self.episodes) - 1}")
+            return i
+        return self._next_index()
+
+    # -- gymnasium API ------------------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self._cursor = len(self._order)  # seeding restarts the episode sequence
+        ep = self.episodes[self._pick(options)]
+        house = self.houses.get(ep.scene_id)
+        region = house.goals.region(ep.object_category)
+        if region is None:
+            raise ValueError(f"episode '{ep.episode_id}': scene '{ep.scene_id}' has no reachable {ep.object_category}")
+        x, y = ep.start_position[0], ep.start_position[1]
+        if not house.navgrid.is_navigable(np.array([x, y])):
+            raise ValueError(f"episode '{ep.episode_id}': start {ep.start_position[:2]} is off the navigable area")
+        self._episode, self._house, self._region = ep, house, region
+        self._start = Pose2D(x, y, ep.start_heading)
+        self._pose = Pose2D(x, y, ep.start_heading)
+        self._odom = np.zeros(3)
+        distance = region.distance(x, y)
+        if not math.isfinite(distance):
+            raise ValueError(f"episode '{ep.episode_id}': start is not connected to any {ep.object_category}")
+        self._metrics = EpisodeMetrics(start_distance_m=distance, protocol=self.task_cfg.success_protocol)
+        return self._observe(), self._info(collided=False)
+
+    def step(self, action):
+        if self._episode is None:
+            raise RuntimeError("call reset() before step()")
+        if self._metrics.done:
+            raise RuntimeError("episode is over; call reset()")
+        if not self.action_space.contains(action):
+            raise ValueError(f"invalid action {action!r}; expected 0..{len(Action) - 1} (objnav.types.Action)")
+        action = Action(int(action))
+        before = Pose2D(self._pose.x, self._pose.y, self._pose.theta)
+        collided = self._act(action)
+        after = self._pose
+        if self.task_cfg.odometry_noise and action != Action.STOP:
+            self._odom = compose(self._odom, noisy(body_delta(before, after), ODOMETRY_SIGMA, self.np_random))
+        moved = math.hypot(after.x - before.x, after.y - before.y)
+        prev = self._metrics.distance_to_goal_m
+        dist = self._region.distance(after.x, after.y)
+        self._metrics.step(action, moved, collided, dist)
+        terminated = action == Action.STOP
+        truncated = not terminated and self._metrics.steps >= self.task_cfg.max_episode_steps
+        if truncated:
+            self._metrics.end()
+        return self._observe(), float(prev - dist), terminated, truncated, self._info(collided)
+
+    def _act(self, action: Action) -> bool:
+        """Execute ``action`` on the true pose; returns whether the move was blocked."""
+        if action == Action.STOP:
+            return False
+        forward = action == Action.MOVE_FORWARD
+        turn = 0.0 if forward else math.radians(self.task_cfg.turn_angle_deg)
+        turn = -turn if action == Action.TURN_RIGHT else turn
+        delta = (self.task_cfg.forward_step_m if forward else 0.0, 0.0, turn)
+        if self.task_cfg.actuation_noise:
+            delta = noisy(delta, ACTUATION_FORWARD_SIGMA if forward else ACTUATION_TURN_SIGMA, self.np_random)
+        p = self._pose
+        c, s = math.cos(p.theta), math.sin(p.theta)
+        dx, dy = c * delta[0] - s * delta[1], s * delta[0] + c * delta[1]
+        grid = self._house.navgrid
+        x, y, collided = move(p.x, p.y, dx, dy, grid.is_navigable, grid.cell_m * SEGMENT_SAMPLE_FRACTION,
+                              self.task_cfg.allow_sliding)
+        self._pose = Pose2D(x, y, wrap_angle(p.theta + delta[2]))
+        return collided and forward
+
+    def _observe(self) -> dict[str, Any]:
+        p = self._pose
+        frame = self._house.renderer.render(p.x, p.y, p.theta, self.camera.height_m, self.camera.tilt_deg)
+        pose = self._odom if self.task_cfg.odometry_noise else p.to_frame(self._start)
+        obs = {
+            "rgb": frame.rgb,
+            "depth": frame.depth[..., None],
+            "pose": np.asarray(pose, dtype=np.float32),
+            "objectgoal": self._episode.goal_index,
+        }
+        if self.sim_cfg.semantic_sensor:
+            obs["semantic"] = frame.semantic
+        self._last_rgb = frame.rgb
+        return obs
+
+    def _info(self, collided: bool) -> dict[str, Any]:
+        ep = self._episode
+        info: dict[str, Any] = self._metrics.as_dict()
+        info.update(
+            episode_id=ep.episode_id,
+            scene_id=ep.scene_id,
+            object_category=ep.object_category,
+            collided=bool(collided),
+            agent_position=np.array([self._pose.x, self._pose.y, self._pose.theta]),
+        )
+        return info
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode == "rgb_array":
+            return self._last_rgb
+        return None
+
+    @property
+    def agent_pose(self) -> Pose2D:
+        """The true world pose (x, y, heading) -- for oracles, debugging and tests."""
+        return self._pose
+
+    @property
+    def current_episode(self) -> Episode | None:
+        return self._episode
+
+
+def _resolve_episodes(
+    episodes: Sequence[Episode] | str | Path | None,
+    scenes_dir: str | Path | None,
+    split: str,
+    root: str | Path | None,
+) -> tuple[list[Episode], Path]:
+    """Episodes and their scenes folder from a list, a file, or the default dataset's split."""
+    if episodes is None:
+        from objnav.task.dataset import DEFAULT_ROOT, ensure_dataset, load_split
+
+        root = Path(root) if root is not None else DEFAULT_ROOT
+        ensure_dataset(root, split)
+        return load_split(root, split), Path(scenes_dir) if scenes_dir else root / "scenes"
+    if isinstance(episodes, (str, Path)):
+        path = Path(episodes)
+        loaded = load_episodes(path)
+        if scenes_dir is None:
+            guess = path.resolve().parents[2] / "scenes" if len(path.resolve().parents) > 2 else None
+            if guess is None or not guess.is_dir():
+                raise ValueError(f"{path}: pass scenes_dir (the folder the episodes' scene_id are relative to)")
+            scenes_dir = guess
+        return loaded, Path(scenes_dir)
+    if scenes_dir is None:
+        raise ValueError("pass scenes_dir with an episode list")
+    return list(episodes), Path(scenes_dir)
