@@ -133,3 +133,84 @@ def test_unreadable_and_missing_files(tmp_path: Path) -> None:
     (tmp_path / "junk.json.gz").write_bytes(b"not gzip")
     with pytest.raises(EpisodeFileError, match=r"junk\.json\.gz.*not a readable"):
         load_episodes(tmp_path / "junk.json.gz")
+
+
+# --- goal regions and sampling on a hand-built scene --------------------------------------
+
+from objnav.sim.navgrid import NavGrid  # noqa: E402
+from objnav.task.goals import GoalIndex  # noqa: E402
+from objnav.task.sampling import category_quota, sample_episodes  # noqa: E402
+from scenes_helpers import make_room_scene  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def house():
+    # 6 x 4 room split by a wall at x in [2.9, 3.1] from y = 0 to 3 (gap of 1 m at the top);
+    # a chair on each side, a tv on the wall at 1.2-1.8 m (above the agent: not an obstacle).
+    scene = make_room_scene(
+        6.0, 4.0,
+        inner_walls=[((2.9, 0.0), (3.1, 3.0))],
+        objects=[("chair", (0.3, 0.3, 0.0), (0.8, 0.8, 0.9)),
+                 ("chair", (5.2, 0.3, 0.0), (5.7, 0.8, 0.9)),
+                 ("tv", (5.95, 2.0, 1.2), (6.0, 3.0, 1.8))],
+        name="two_rooms",
+    )
+    return scene, NavGrid.from_scene(scene)
+
+
+def test_wall_tv_region_is_within_a_metre_of_the_panel(house) -> None:
+    scene, grid = house
+    reg = GoalIndex(scene, grid).region("tv")
+    assert reg is not None and reg.region.any()
+    xy = grid.cell_to_world(np.argwhere(reg.region))
+    # Distance from each region cell centre to the panel's rectangle [5.95, 6] x [2, 3].
+    dx = np.maximum(5.95 - xy[:, 0], 0.0)
+    dy = np.maximum(np.maximum(2.0 - xy[:, 1], xy[:, 1] - 3.0), 0.0)
+    assert np.hypot(dx, dy).max() <= 1.0 + grid.cell_m  # a cell of rasterisation slack
+    assert reg.distance(5.5, 2.5) == 0.0 and reg.distance(1.0, 2.0) > 3.0
+    assert GoalIndex(scene, grid).region("bed") is None  # not in the house
+
+
+def test_sampled_episodes_obey_the_rules(house, tmp_path: Path) -> None:
+    scene, grid = house
+    eps = sample_episodes(scene, grid, 30, np.random.default_rng(0), scene_id="val/two_rooms.glb")
+    assert len(eps) == 30
+    counts = {c: sum(e.object_category == c for e in eps) for c in ("chair", "tv")}
+    assert counts == {"chair": 15, "tv": 15}
+    goals = GoalIndex(scene, grid)
+    ratios = []
+    for e in eps:
+        assert 1.5 <= e.geodesic_distance <= 30.0 and math.isfinite(e.geodesic_distance)
+        assert scene.objects_of(e.object_category)
+        assert grid.is_navigable(np.asarray(e.start_position[:2]))
+        reg = goals.region(e.object_category)
+        assert reg.distance(*e.start_position[:2]) == pytest.approx(e.geodesic_distance)
+        assert e.closest_goal_object_id in {g.object_id for g in e.goals}
+        assert e.euclidean_distance <= e.geodesic_distance + 0.05
+        ratios.append(e.geodesic_distance / e.euclidean_distance)
+    assert any(r >= 1.05 for r in ratios)  # the dividing wall forces detours
+    assert all(g.view_points for e in eps for g in e.goals)
+    assert all(0.0 <= v.iou <= 1.0 for e in eps for g in e.goals for v in g.view_points)
+    again = sample_episodes(scene, grid, 30, np.random.default_rng(0), scene_id="val/two_rooms.glb")
+    assert again == eps
+    # Round trip with the navigable check on.
+    path = tmp_path / "two.json.gz"
+    save_episodes(path, eps)
+    back = load_episodes(path, navgrids={"val/two_rooms.glb": grid})
+    assert [e.episode_id for e in back] == [e.episode_id for e in eps]
+
+
+def test_start_off_navigable_area_is_an_error(house, tmp_path: Path) -> None:
+    scene, grid = house
+    eps = sample_episodes(scene, grid, 2, np.random.default_rng(1), scene_id="val/two_rooms.glb")
+    bad = [Episode(**{**eps[0].__dict__, "start_position": (3.0, 1.0, 0.0)})]  # inside the wall
+    path = tmp_path / "off.json.gz"
+    save_episodes(path, bad)
+    with pytest.raises(EpisodeFileError, match=rf"off\.json\.gz.*{bad[0].episode_id}.*start_position.*off the navigable"):
+        load_episodes(path, navgrids={"val/two_rooms.glb": grid})
+
+
+def test_category_quota_is_balanced() -> None:
+    q = category_quota(["chair", "bed", "tv"], 10, np.random.default_rng(0))
+    counts = sorted(q.count(c) for c in ("chair", "bed", "tv"))
+    assert counts == [3, 3, 4] and len(q) == 10
