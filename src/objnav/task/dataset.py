@@ -1,0 +1,294 @@
+"""The default ObjectNav dataset: procedural houses and episodes, deterministic from seeds.
+
+Layout under ``root`` (default ``data/objnav_v1``, relative to the working directory)::
+
+    manifest.json                              generator version, seeds, settings, counts
+    scenes/<split>/<house>.glb                 the mesh (glTF, labelled nodes)
+    scenes/<split>/<house>.json                layout sidecar (rooms, doors, objects)
+    scenes/<split>/<house>.navgrid.npz         cached navigable grid (derivable from the mesh)
+    episodes/<split>/<split>.json.gz           Habitat split file (category maps, no episodes)
+    episodes/<split>/content/<house>.json.gz   the house's episodes and goals (Habitat layout)
+
+Episode ``scene_id`` s are ``"<split>/<house>.glb"``, relative to ``root/scenes`` (Habitat's
+scenes_dir). House seeds of the splits are disjoint (named constants below); episodes of a
+house come from ``np.random.default_rng([episode_seed, house_seed])``, so any subset of
+houses builds the same files in any order, and a second build is byte-identical.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from objnav.sim.config import SimConfig
+from objnav.sim.gltf_io import load_scene, save_scene
+from objnav.task.config import SUCCESS_DISTANCE_M
+from objnav.task.episodes import CONTENT_DIR, EPISODE_SUFFIX, Episode, category_maps, load_episodes, save_episodes
+from objnav.task.fileio import atomic_write_bytes, write_json
+from objnav.task.goals import GoalIndex
+from objnav.task.houses import load_cached_navgrid, navgrid_for, navgrid_path
+from objnav.task import sampling
+
+DEFAULT_ROOT = Path("data/objnav_v1")
+DATASET_FORMAT = "objnav-objectnav-dataset"
+DATASET_VERSION = 1
+MANIFEST = "manifest.json"
+SPLITS = ("train", "val", "test")
+TRAIN_SEED_BASE, TRAIN_HOUSES, TRAIN_EPISODES_PER_HOUSE = 100_000, 25, 500
+VAL_SEED_BASE, VAL_HOUSES, VAL_EPISODES_PER_HOUSE = 200_000, 5, 200
+TEST_SEED_BASE, TEST_HOUSES, TEST_EPISODES_PER_HOUSE = 300_000, 5, 200
+EPISODE_SEED = 7
+STATS_DIGITS = 3
+
+
+class DatasetError(RuntimeError):
+    """A dataset folder that does not match what was asked for."""
+
+
+@dataclass(frozen=True)
+class SplitSpec:
+    """What one split holds: its houses (by generator seed) and episodes per house."""
+
+    name: str
+    house_seeds: tuple[int, ...]
+    episodes_per_house: int
+    episode_seed: int = EPISODE_SEED
+
+    def house_name(self, seed: int) -> str:
+        return f"house_{seed:06d}"
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"house_seeds": list(self.house_seeds), "episodes_per_house": self.episodes_per_house,
+                "episode_seed": self.episode_seed}
+
+
+DEFAULT_SPLITS: dict[str, SplitSpec] = {
+    "train": SplitSpec("train", tuple(range(TRAIN_SEED_BASE, TRAIN_SEED_BASE + TRAIN_HOUSES)), TRAIN_EPISODES_PER_HOUSE),
+    "val": SplitSpec("val", tuple(range(VAL_SEED_BASE, VAL_SEED_BASE + VAL_HOUSES)), VAL_EPISODES_PER_HOUSE),
+    "test": SplitSpec("test", tuple(range(TEST_SEED_BASE, TEST_SEED_BASE + TEST_HOUSES)), TEST_EPISODES_PER_HOUSE),
+}
+
+
+def _spec(split: str | SplitSpec) -> SplitSpec:
+    if isinstance(split, SplitSpec):
+        return split
+    if split not in DEFAULT_SPLITS:
+        raise ValueError(f"unknown split '{split}' (default splits: {', '.join(SPLITS)}; or pass a SplitSpec)")
+    return DEFAULT_SPLITS[split]
+
+
+def scene_path(root: Path, split: str, house: str) -> Path:
+    return Path(root) / "scenes" / split / f"{house}.glb"
+
+
+def split_file(root: Path, split: str) -> Path:
+    return Path(root) / "episodes" / split / f"{split}{EPISODE_SUFFIX}"
+
+
+def content_file(root: Path, split: str, house: str) -> Path:
+    return Path(root) / "episodes" / split / CONTENT_DIR / f"{house}{EPISODE_SUFFIX}"
+
+
+def _generator_version() -> str:
+    from objnav.sim import house as house_mod
+
+    return str(getattr(house_mod, "GENERATOR_VERSION", "unversioned"))
+
+
+def _settings(sim_cfg: SimConfig) -> dict[str, Any]:
+    """Everything besides the seeds that the files depend on (checked against the manifest)."""
+    return {
+        "generator_version": _generator_version(),
+        "agent_radius_m": sim_cfg.agent_radius_m,
+        "agent_height_m": sim_cfg.agent_height_m,
+        "nav_cell_m": sim_cfg.nav_cell_m,
+        "obstacle_min_height_m": sim_cfg.obstacle_min_height_m,
+        "camera_height_m": sim_cfg.camera_height_m,
+        "success_distance_m": SUCCESS_DISTANCE_M,
+        "min_geodesic_m": sampling.MIN_GEODESIC_M,
+        "max_geodesic_m": sampling.MAX_GEODESIC_M,
+        "ratio_threshold": sampling.RATIO_THRESHOLD,
+        "straight_keep_prob": sampling.STRAIGHT_KEEP_PROB,
+    }
+
+
+def read_manifest(root: Path) -> dict[str, Any] | None:
+    path = Path(root) / MANIFEST
+    if not path.is_file():
+        return None
+    try:
+        doc = json.loads(path.read_text())
+    except ValueError as err:
+        raise DatasetError(f"{path}: not valid JSON: {err}") from err
+    if not isinstance(doc, dict) or doc.get("format") != DATASET_FORMAT:
+        raise DatasetError(f"{path}: not an objnav dataset manifest (field 'format')")
+    return doc
+
+
+def _check_compatible(root: Path, manifest: dict[str, Any] | None, spec: SplitSpec, settings: dict[str, Any]) -> None:
+    if manifest is None:
+        return
+    where = Path(root) / MANIFEST
+    if manifest.get("settings") != settings:
+        raise DatasetError(f"{where}: built with other settings ({manifest.get('settings')}); "
+                           f"delete {root} or pick another root")
+    old = manifest.get("splits", {}).get(spec.name)
+    if old is not None and {k: old.get(k) for k in spec.as_dict()} != spec.as_dict():
+        raise DatasetError(f"{where}: split '{spec.name}' was built with other seeds/sizes; "
+                           f"delete {root} or pick another root")
+
+
+def build_house(root: Path, spec: SplitSpec, seed: int, sim_cfg: SimConfig) -> list[Episode]:
+    """Generate (or reuse) one house's scene files and write its episodes."""
+    from objnav.sim.house import generate_house
+
+    name = spec.house_name(seed)
+    path = scene_path(root, spec.name, name)
+    if not (path.is_file() and path.with_suffix(".json").is_file()):
+        save_scene(generate_house(seed, name=name), path)
+    # Work on the scene as read back from the file: exactly what the env will see.
+    scene = load_scene(path)
+    grid = navgrid_for(scene, path, sim_cfg)
+    goals = GoalIndex(scene, grid, SUCCESS_DISTANCE_M)
+    rng = np.random.default_rng([spec.episode_seed, seed])
+    episodes = sampling.sample_episodes(
+        scene, grid, spec.episodes_per_house, rng, scene_id=f"{spec.name}/{name}.glb",
+        goals=goals, camera_height_m=sim_cfg.camera_height_m,
+    )
+    save_episodes(content_file(root, spec.name, name), episodes)
+    return episodes
+
+
+def _house_complete(root: Path, spec: SplitSpec, seed: int) -> bool:
+    name = spec.house_name(seed)
+    path = scene_path(root, spec.name, name)
+    return all(p.is_file() for p in (path, path.with_suffix(".json"), navgrid_path(path),
+                                     content_file(root, spec.name, name)))
+
+
+def split_complete(root: Path, split: str | SplitSpec) -> bool:
+    spec = _spec(split)
+    manifest = read_manifest(root)
+    done = manifest is not None and spec.name in manifest.get("splits", {})
+    return done and split_file(root, spec.name).is_file() and all(_house_complete(root, spec, s) for s in spec.house_seeds)
+
+
+def build_dataset(
+    root: Path | str = DEFAULT_ROOT,
+    splits: Iterable[str | SplitSpec] = SPLITS,
+    progress: bool = True,
+    sim_cfg: SimConfig | None = None,
+) -> dict[str, Any]:
+    """Build whatever of ``splits`` is missing under ``root``; returns the manifest.
+
+    Re-running is cheap (complete houses are skipped) and gives byte-identical files.
+    """
+    from tqdm import tqdm
+
+    root = Path(root)
+    sim_cfg = sim_cfg or SimConfig()
+    settings = _settings(sim_cfg)
+    specs = [_spec(s) for s in splits]
+    for spec in specs:
+        manifest = read_manifest(root)
+        _check_compatible(root, manifest, spec, settings)
+        todo = [s for s in spec.house_seeds if not _house_complete(root, spec, s)]
+        for seed in tqdm(todo, desc=f"objnav data {spec.name}", unit="house", disable=not progress or not todo):
+            build_house(root, spec, seed, sim_cfg)
+        # The split file lists no episodes (Habitat reads content/); write it after the houses.
+        write_json(split_file(root, spec.name), {"episodes": [], "goals_by_category": {},
+                                                 **category_maps()})
+        count = sum(len(load_episodes(content_file(root, spec.name, spec.house_name(s)))) for s in spec.house_seeds)
+        manifest = read_manifest(root) or {"format": DATASET_FORMAT, "version": DATASET_VERSION,
+                                           "settings": settings, "splits": {}}
+        manifest["splits"][spec.name] = {
+            **spec.as_dict(),
+            "houses": [spec.house_name(s) for s in spec.house_seeds],
+            "episodes": count,
+        }
+        manifest["splits"] = {k: manifest["splits"][k] for k in sorted(manifest["splits"])}
+        atomic_write_bytes(root / MANIFEST, (json.dumps(manifest, indent=1) + "\n").encode("utf-8"))
+    return read_manifest(root) or {}
+
+
+def ensure_dataset(
+    root: Path | str = DEFAULT_ROOT, split: str | SplitSpec = "val", progress: bool = True,
+    sim_cfg: SimConfig | None = None,
+) -> Path:
+    """Make sure ``split`` exists under ``root`` (building what is missing); returns its split file."""
+    root = Path(root)
+    if not split_complete(root, split):
+        build_dataset(root, [split], progress=progress, sim_cfg=sim_cfg)
+    return split_file(root, _spec(split).name)
+
+
+def load_split(root: Path | str, split: str | SplitSpec, check_navigable: bool = False,
+               sim_cfg: SimConfig | None = None) -> list[Episode]:
+    """All episodes of a built split (house by house); optionally check starts on the grids."""
+    root = Path(root)
+    spec = _spec(split)
+    path = split_file(root, spec.name)
+    navgrids = None
+    if check_navigable:
+        sim_cfg = sim_cfg or SimConfig()
+        navgrids = {}
+        for seed in spec.house_seeds:
+            name = spec.house_name(seed)
+            p = scene_path(root, spec.name, name)
+            navgrids[f"{spec.name}/{name}.glb"] = navgrid_for(load_scene(p), p, sim_cfg)
+    return load_episodes(path, navgrids)
+
+
+def _summary(values: Sequence[float]) -> dict[str, float]:
+    a = np.asarray(values, dtype=np.float64)
+    if len(a) == 0:
+        return {"min": float("nan"), "median": float("nan"), "mean": float("nan"), "max": float("nan")}
+    return {k: round(float(v), STATS_DIGITS) for k, v in
+            (("min", a.min()), ("median", np.median(a)), ("mean", a.mean()), ("max", a.max()))}
+
+
+def dataset_stats(root: Path | str = DEFAULT_ROOT, splits: Iterable[str] | None = None,
+                  sim_cfg: SimConfig | None = None) -> dict[str, Any]:
+    """Numbers for the README table, per built split (reads files only, builds nothing)."""
+    from objnav.sim.categories import GOAL_CATEGORIES
+
+    root = Path(root)
+    manifest = read_manifest(root)
+    if manifest is None:
+        raise DatasetError(f"{root / MANIFEST}: no dataset manifest (build the dataset first)")
+    sim_cfg = sim_cfg or SimConfig()
+    out: dict[str, Any] = {}
+    for split in splits or list(manifest["splits"]):
+        info = manifest["splits"].get(split)
+        if info is None:
+            raise DatasetError(f"{root / MANIFEST}: split '{split}' is not built")
+        rooms, areas, objects = [], [], {c: 0 for c in GOAL_CATEGORIES}
+        for house in info["houses"]:
+            p = scene_path(root, split, house)
+            side = json.loads(p.with_suffix(".json").read_text())
+            rooms.append(len(side["rooms"]))
+            for obj in side["objects"]:
+                if obj["category"] in objects:
+                    objects[obj["category"]] += 1
+            grid = load_cached_navgrid(p, sim_cfg) or navgrid_for(load_scene(p), p, sim_cfg, write_cache=False)
+            areas.append(grid.area_m2)
+        eps = load_episodes(split_file(root, split))
+        per_cat = {c: sum(e.object_category == c for e in eps) for c in GOAL_CATEGORIES}
+        geo = [e.geodesic_distance for e in eps]
+        ratio = [e.geodesic_distance / e.euclidean_distance for e in eps if e.euclidean_distance > 0]
+        out[split] = {
+            "houses": len(info["houses"]),
+            "episodes": len(eps),
+            "rooms_per_house": _summary(rooms),
+            "navigable_area_m2": _summary(areas),
+            "objects_per_category": objects,
+            "episodes_per_category": per_cat,
+            "start_geodesic_m": _summary(geo),
+            "share_ratio_ge_1_05": round(float(np.mean([r >= sampling.RATIO_THRESHOLD for r in ratio])), STATS_DIGITS)
+            if ratio else 0.0,
+        }
+    return out
