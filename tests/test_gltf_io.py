@@ -58,7 +58,7 @@ def test_round_trip_is_exact(tmp_path: Path) -> None:
     assert {o["category"] for o in side["objects"]} == {"chair", "tv", "potted plant"}
 
 
-def test_colours_convert_exactly_and_alternating_colours_stay_compact(tmp_path: Path) -> None:
+def test_colours_convert_exactly_and_many_colours_stay_compact(tmp_path: Path) -> None:
     every_byte = np.arange(256)
     assert np.array_equal(linear_to_srgb(srgb_to_linear(every_byte)), every_byte)
     assert srgb_to_linear(np.array([128]))[0] == pytest.approx(0.2158605, abs=1e-6)  # sRGB standard
@@ -70,9 +70,22 @@ def test_colours_convert_exactly_and_alternating_colours_stay_compact(tmp_path: 
     scene = b.build()
     save_scene(scene, tmp_path / "s.glb")
     back = load_scene(tmp_path / "s.glb")
-    assert np.array_equal(_triangles(back), _triangles(scene))  # same faces, regrouped by colour
+    for name in ("vertices", "faces", "face_colors"):
+        assert np.array_equal(getattr(back, name), getattr(scene, name)), name
+    # 40 runs > MAX_COLOR_RUNS: one primitive in the commonest colour (for viewers), exact bytes aside
     doc = pygltflib.GLTF2().load(str(tmp_path / "s.glb"))
-    assert len(doc.materials) == 2 and len(doc.meshes[0].primitives) == 2
+    assert len(doc.materials) == 1 and len(doc.meshes[0].primitives) == 1
+    exact = doc.accessors[doc.meshes[0].extras["objnav_face_colors"]]
+    assert (exact.count, exact.type, exact.componentType) == (40, "VEC3", 5121)
+    # a few runs: one primitive and material per run, so every viewer shows the exact colours
+    few = SceneBuilder("few")
+    iid = few.new_instance("cabinet")
+    few.add(v, np.arange(120).reshape(40, 3), np.repeat([(1, 2, 3), (4, 5, 6), (1, 2, 3)], [10, 10, 20], axis=0), iid)
+    save_scene(few.build(), tmp_path / "few.glb")
+    doc = pygltflib.GLTF2().load(str(tmp_path / "few.glb"))
+    assert [p.material for p in doc.meshes[0].primitives] == [0, 1, 0] and len(doc.materials) == 2
+    assert "objnav_face_colors" not in doc.meshes[0].extras
+    assert np.array_equal(load_scene(tmp_path / "few.glb").face_colors, few.build().face_colors)
 
 
 def test_other_readers_see_the_labels(tmp_path: Path) -> None:

@@ -5,11 +5,13 @@ File layout written by :func:`save_scene`:
 - one glTF node (and one mesh) per instance, objects and structure alike, named like
   ``chair_12``; the labels ``{"category": ..., "instance_id": ...}`` sit in the node's
   ``extras`` *and* the mesh's ``extras`` (``trimesh.load`` keeps only the latter);
-- flat per-face colours as one material per distinct colour (``baseColorFactor``, linear
-  as glTF requires; our colours are sRGB bytes and convert back exactly). A mesh has one
-  primitive per run of equally coloured faces, so face order survives; an instance whose
-  colours alternate more than :data:`MAX_COLOR_RUNS` times gets one primitive per colour
-  instead (same triangles, regrouped by colour). Vertices are shared, never duplicated;
+- flat per-face colours as materials (``baseColorFactor``, linear as glTF requires; our
+  colours are sRGB bytes and convert back exactly), one per distinct colour. A mesh has
+  one primitive per run of equally coloured faces, so face order survives and any viewer
+  shows the exact colours. An instance with more than :data:`MAX_COLOR_RUNS` runs (e.g.
+  per-face jitter) gets one primitive in its commonest colour plus the exact per-face
+  bytes in an accessor named by the mesh extras' ``objnav_face_colors`` (read here,
+  ignored by other readers). Vertices are shared, never duplicated;
 - positions in glTF's +Y-up frame: world (x, y, z) -> glTF (x, z, -y);
 - the sidecar ``<name>.json`` holds the layout (rooms, doors, floor height, objects with
   bounds and room ids, metadata) and the instance -> category table.
@@ -50,7 +52,9 @@ from objnav.sim.sidecar import read_sidecar, sidecar_dict
 
 __all__ = ["SceneFileError", "save_scene", "load_scene", "srgb_to_linear", "linear_to_srgb", "MAX_COLOR_RUNS"]
 
-MAX_COLOR_RUNS = 32
+MAX_COLOR_RUNS = 16
+FACE_COLORS_KEY = "objnav_face_colors"  # mesh extras: accessor of exact per-face sRGB bytes
+COMPONENT_UBYTE = 5121
 DEFAULT_GREY = (128, 128, 128)
 UP_AXES = ("y", "z")
 MODE_TRIANGLES, MODE_STRIP, MODE_FAN = 4, 5, 6
@@ -78,15 +82,82 @@ def node_name(category: str, instance_id: int) -> str:
 # ----------------------------------------------------------------------------- writing
 
 
-def _color_primitives(colors: np.ndarray) -> list[tuple[tuple[int, int, int], np.ndarray]]:
-    """Split an instance's faces into (colour, face positions) groups; runs keep order."""
+def _color_runs(colors: np.ndarray) -> list[tuple[tuple[int, int, int], np.ndarray]] | None:
+    """(colour, face positions) per run of equal colours; None when there are too many runs."""
     change = np.flatnonzero(np.any(colors[1:] != colors[:-1], axis=1)) + 1
+    if len(change) + 1 > MAX_COLOR_RUNS:
+        return None
     bounds = np.concatenate([[0], change, [len(colors)]])
-    if len(bounds) - 1 <= MAX_COLOR_RUNS:
-        return [(tuple(int(v) for v in colors[a]), np.arange(a, b)) for a, b in zip(bounds[:-1], bounds[1:])]
-    uniq, inverse = np.unique(colors, axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1)
-    return [(tuple(int(v) for v in u), np.flatnonzero(inverse == k)) for k, u in enumerate(uniq)]
+    return [(tuple(int(v) for v in colors[a]), np.arange(a, b)) for a, b in zip(bounds[:-1], bounds[1:])]
+
+
+def _modal_color(colors: np.ndarray) -> tuple[int, int, int]:
+    uniq, counts = np.unique(colors, axis=0, return_counts=True)
+    return tuple(int(v) for v in uniq[int(np.argmax(counts))])
+
+
+class _Writer:
+    """Accumulates accessors into three buffer views: positions, indices, face colours."""
+
+    def __init__(self) -> None:
+        self.chunks: list[list[bytes]] = [[], [], []]
+        self.sizes = [0, 0, 0]
+        self.accessors: list[dict[str, Any]] = []
+        self.materials: list[dict[str, Any]] = []
+        self.material_of: dict[tuple[int, int, int], int] = {}
+
+    def accessor(self, view: int, data: np.ndarray, ctype: int, atype: str, count: int, **extra: Any) -> int:
+        self.accessors.append({"bufferView": view, "byteOffset": self.sizes[view], "componentType": ctype,
+                               "count": count, "type": atype, **extra})
+        self.chunks[view].append(data.tobytes())
+        self.sizes[view] += data.nbytes
+        return len(self.accessors) - 1
+
+    def material(self, color: tuple[int, int, int]) -> int:
+        if color not in self.material_of:
+            lin = srgb_to_linear(np.array(color)).tolist()
+            self.material_of[color] = len(self.materials)
+            self.materials.append(
+                {"name": "rgb_%02x%02x%02x" % color, "doubleSided": True,
+                 "pbrMetallicRoughness": {"baseColorFactor": [*lin, 1.0], "metallicFactor": 0.0, "roughnessFactor": 1.0}}
+            )
+        return self.material_of[color]
+
+    def mesh(self, name: str, labels: dict[str, Any], vertices: np.ndarray, faces: np.ndarray, colors: np.ndarray) -> dict[str, Any]:
+        """One mesh: shared vertices; a primitive per colour run, or one primitive plus exact face colours."""
+        used, local = np.unique(faces, return_inverse=True)
+        local = local.reshape(-1, 3).astype(np.uint32)
+        v = vertices[used]
+        pos = np.ascontiguousarray(np.stack([v[:, 0], v[:, 2], -v[:, 1]], axis=1), dtype=np.float32)
+        a_pos = self.accessor(0, pos, COMPONENT_FLOAT, "VEC3", len(pos),
+                              min=pos.min(axis=0).tolist(), max=pos.max(axis=0).tolist())
+        extras = dict(labels)
+        runs = _color_runs(colors)
+        if runs is None:  # e.g. per-face jitter: viewers get the commonest colour, we the exact ones
+            runs = [(_modal_color(colors), np.arange(len(colors)))]
+            extras[FACE_COLORS_KEY] = self.accessor(2, np.ascontiguousarray(colors, dtype=np.uint8),
+                                                    COMPONENT_UBYTE, "VEC3", len(colors))
+        primitives = []
+        for color, which in runs:
+            tri = np.ascontiguousarray(local[which])
+            a_idx = self.accessor(1, tri, COMPONENT_UINT, "SCALAR", tri.size)
+            primitives.append({"attributes": {"POSITION": a_pos}, "indices": a_idx,
+                               "material": self.material(color), "mode": MODE_TRIANGLES})
+        return {"name": name, "primitives": primitives, "extras": extras}
+
+    def blob_and_views(self) -> tuple[bytes, list[dict[str, Any]]]:
+        blobs, views, offset = [], [], 0
+        for i, (chunks, target) in enumerate(zip(self.chunks, (TARGET_ARRAY_BUFFER, TARGET_ELEMENT_ARRAY_BUFFER, None))):
+            data = b"".join(chunks)
+            data += b"\0" * (-len(data) % 4)
+            view = {"buffer": 0, "byteOffset": offset, "byteLength": self.sizes[i]}
+            if target is not None:
+                view["target"] = target
+            if self.sizes[i] or i < 2:
+                views.append(view)
+            blobs.append(data)
+            offset += len(data)
+        return b"".join(blobs), views
 
 
 def _scene_to_gltf(scene: Scene) -> tuple[dict[str, Any], bytes, dict[int, tuple[str, str]]]:
@@ -97,16 +168,9 @@ def _scene_to_gltf(scene: Scene) -> tuple[dict[str, Any], bytes, dict[int, tuple
     ids, first = np.unique(inst, return_index=True)
     cuts = np.searchsorted(inst[order], ids)
     groups = dict(zip(ids.tolist(), np.split(order, cuts[1:])))
-    node_order = ids[np.argsort(first)].tolist()
-
-    pos_chunks: list[bytes] = []
-    idx_chunks: list[bytes] = []
-    pos_bytes = idx_bytes = 0
-    accessors: list[dict[str, Any]] = []
-    materials: list[dict[str, Any]] = []
-    material_of: dict[tuple[int, int, int], int] = {}
+    writer = _Writer()
     meshes, nodes, table = [], [], {}
-    for iid in node_order:
+    for iid in ids[np.argsort(first)].tolist():
         fidx = groups[iid]
         sem = np.unique(scene.face_semantic[fidx])
         if len(sem) != 1 or CATEGORIES[sem[0]] == VOID:
@@ -115,41 +179,12 @@ def _scene_to_gltf(scene: Scene) -> tuple[dict[str, Any], bytes, dict[int, tuple
         if iid <= 0:
             raise ValueError(f"scene '{scene.name}': instance id {iid} is reserved (ids start at 1)")
         category = CATEGORIES[sem[0]]
-        used, local = np.unique(scene.faces[fidx], return_inverse=True)
-        local = local.reshape(-1, 3).astype(np.uint32)
-        v = scene.vertices[used]
-        pos = np.ascontiguousarray(np.stack([v[:, 0], v[:, 2], -v[:, 1]], axis=1), dtype=np.float32)
-        accessors.append(
-            {"bufferView": 0, "byteOffset": pos_bytes, "componentType": COMPONENT_FLOAT, "count": len(pos),
-             "type": "VEC3", "min": pos.min(axis=0).tolist(), "max": pos.max(axis=0).tolist()}
-        )
-        pos_chunks.append(pos.tobytes())
-        pos_bytes += pos.nbytes
-        a_pos = len(accessors) - 1
-        primitives = []
-        for color, which in _color_primitives(scene.face_colors[fidx]):
-            if color not in material_of:
-                lin = srgb_to_linear(np.array(color)).tolist()
-                material_of[color] = len(materials)
-                materials.append(
-                    {"name": "rgb_%02x%02x%02x" % color, "doubleSided": True,
-                     "pbrMetallicRoughness": {"baseColorFactor": [*lin, 1.0], "metallicFactor": 0.0, "roughnessFactor": 1.0}}
-                )
-            tri = np.ascontiguousarray(local[which])
-            accessors.append(
-                {"bufferView": 1, "byteOffset": idx_bytes, "componentType": COMPONENT_UINT,
-                 "count": tri.size, "type": "SCALAR"}
-            )
-            idx_chunks.append(tri.tobytes())
-            idx_bytes += tri.nbytes
-            primitives.append({"attributes": {"POSITION": a_pos}, "indices": len(accessors) - 1,
-                               "material": material_of[color], "mode": MODE_TRIANGLES})
         name = node_name(category, int(iid))
         labels = {"category": category, "instance_id": int(iid)}
         table[int(iid)] = (category, name)
-        meshes.append({"name": name, "primitives": primitives, "extras": dict(labels)})
+        meshes.append(writer.mesh(name, labels, scene.vertices, scene.faces[fidx], scene.face_colors[fidx]))
         nodes.append({"name": name, "mesh": len(meshes) - 1, "extras": dict(labels)})
-    blob = b"".join(pos_chunks) + b"".join(idx_chunks)
+    blob, views = writer.blob_and_views()
     doc = {
         "asset": {"version": "2.0", "generator": GENERATOR},
         "scene": 0,
@@ -157,12 +192,9 @@ def _scene_to_gltf(scene: Scene) -> tuple[dict[str, Any], bytes, dict[int, tuple
                     "extras": {"objnav": {"name": scene.name, "floor_height": float(scene.floor_height)}}}],
         "nodes": nodes,
         "meshes": meshes,
-        "materials": materials,
-        "accessors": accessors,
-        "bufferViews": [
-            {"buffer": 0, "byteOffset": 0, "byteLength": pos_bytes, "target": TARGET_ARRAY_BUFFER},
-            {"buffer": 0, "byteOffset": pos_bytes, "byteLength": idx_bytes, "target": TARGET_ELEMENT_ARRAY_BUFFER},
-        ],
+        "materials": writer.materials,
+        "accessors": writer.accessors,
+        "bufferViews": views,
         "buffers": [{"byteLength": len(blob)}],
     }
     return doc, blob, table
@@ -277,15 +309,24 @@ def _primitive_colors(glb: Glb, prim: dict[str, Any], faces: np.ndarray, nverts:
     return np.broadcast_to(np.array(DEFAULT_GREY, dtype=np.uint8), (len(faces), 3)).copy()
 
 
-def _to_world(vertices: np.ndarray, faces: np.ndarray, matrix: np.ndarray, up_axis: str) -> tuple[np.ndarray, np.ndarray]:
+def _to_world(vertices: np.ndarray, matrix: np.ndarray, up_axis: str) -> np.ndarray:
     v = vertices.astype(np.float64)
     if not np.array_equal(matrix, np.eye(4)):
         v = v @ matrix[:3, :3].T + matrix[:3, 3]
-        if np.linalg.det(matrix[:3, :3]) < 0:  # mirrored: keep normals pointing outwards
-            faces = faces[:, [0, 2, 1]]
     if up_axis == "y":
         v = np.stack([v[:, 0], -v[:, 2], v[:, 1]], axis=1)
-    return v.astype(np.float32), faces
+    return v.astype(np.float32)
+
+
+def _exact_face_colors(glb: Glb, mesh: dict[str, Any], nfaces: int, where: str) -> np.ndarray | None:
+    """Per-face sRGB bytes written by :func:`save_scene` for instances with many colours."""
+    extras = mesh.get("extras")
+    if not isinstance(extras, dict) or FACE_COLORS_KEY not in extras:
+        return None
+    colors = glb.accessor(extras[FACE_COLORS_KEY], f"{where} extras.{FACE_COLORS_KEY}")
+    if colors.dtype != np.uint8 or colors.shape != (nfaces, 3):
+        raise glb.error(f"{where}: extras.{FACE_COLORS_KEY} must be {nfaces} x 3 bytes, got {colors.shape} {colors.dtype}")
+    return colors
 
 
 def _read_parts(glb: Glb, up_axis: str) -> list[_Part]:
@@ -294,29 +335,36 @@ def _read_parts(glb: Glb, up_axis: str) -> list[_Part]:
         node = glb.doc["nodes"][i]
         if "mesh" not in node:
             continue
+        where = f"node {i} ('{node.get('name', '')}') mesh {node['mesh']}"
         mesh = glb._item("meshes", node["mesh"], f"node {i}")
         category, iid = _labels(glb, i, node, mesh)
+        mirrored = np.linalg.det(matrix[:3, :3]) < 0
         verts, faces, colors = [], [], []
+        offset_of: dict[int, int] = {}  # primitives sharing a POSITION accessor share vertices
         count = 0
         for p, prim in enumerate(mesh.get("primitives", [])):
-            where = f"node {i} ('{node.get('name', '')}') mesh {node['mesh']} primitive {p}"
+            pwhere = f"{where} primitive {p}"
             if prim.get("mode", MODE_TRIANGLES) not in (MODE_TRIANGLES, MODE_STRIP, MODE_FAN):
                 continue
-            if "POSITION" not in prim.get("attributes", {}):
-                raise glb.error(f"{where} has no POSITION attribute")
-            pos = glb.accessor(prim["attributes"]["POSITION"], f"{where} POSITION")
+            a_pos = prim.get("attributes", {}).get("POSITION")
+            if a_pos is None:
+                raise glb.error(f"{pwhere} has no POSITION attribute")
+            pos = glb.accessor(a_pos, f"{pwhere} POSITION")
             if pos.shape[1] != 3 or pos.dtype.kind != "f":
-                raise glb.error(f"{where}: POSITION must be float VEC3")
-            tri = _primitive_faces(glb, prim, len(pos), where)
-            col = _primitive_colors(glb, prim, tri, len(pos), where)
-            w, tri = _to_world(pos, tri, matrix, up_axis)
-            verts.append(w)
-            faces.append(tri + count)
-            colors.append(col)
-            count += len(w)
-        if verts:
-            parts.append(_Part(i, str(node.get("name", f"node_{i}")), category, iid,
-                               np.concatenate(verts), np.concatenate(faces).astype(np.int32), np.concatenate(colors)))
+                raise glb.error(f"{pwhere}: POSITION must be float VEC3")
+            tri = _primitive_faces(glb, prim, len(pos), pwhere)
+            colors.append(_primitive_colors(glb, prim, tri, len(pos), pwhere))
+            if a_pos not in offset_of:
+                offset_of[a_pos] = count
+                verts.append(_to_world(pos, matrix, up_axis))
+                count += len(pos)
+            faces.append((tri[:, [0, 2, 1]] if mirrored else tri) + offset_of[a_pos])
+        if not verts:
+            continue
+        face_arr = np.concatenate(faces).astype(np.int32)
+        exact = _exact_face_colors(glb, mesh, len(face_arr), where)
+        parts.append(_Part(i, str(node.get("name", f"node_{i}")), category, iid, np.concatenate(verts), face_arr,
+                           np.concatenate(colors) if exact is None else exact))
     return parts
 
 
