@@ -34,10 +34,12 @@ RESOLUTIONS = ((160, 120), (640, 480))
 NUM_POSES = 48
 POSES_PER_ROUND = 8
 POSE_SEED = 0
-HOUSE_SEED = 1_000_000  # a seed outside the training range, like a val house
+HOUSE_SEED = 200_000  # the first val house of objnav.task.dataset (VAL_SEED_BASE)
 TARGET_TRIANGLES = 6500  # the SPEC's reference house size
 MAX_POSE_TRIES = 100_000
 CLEARANCE_RAYS = 8  # horizontal rays that check no obstacle is within the agent radius
+ENV_EPISODES = 12
+ENV_ACTION_P = (0.6, 0.2, 0.2)  # MOVE_FORWARD, TURN_LEFT, TURN_RIGHT
 
 
 def single_thread() -> None:
@@ -223,8 +225,50 @@ def time_resolution(renderer: "Renderer", poses: list[tuple[float, float, float]
     }
 
 
-# Env steps/s: to be added as env_steps_per_second(...) once objnav.task.env exists
-# (the task engineer owns it); main() then reports it beside the frame rates.
+# -- env steps ----------------------------------------------------------------------------
+
+
+def env_steps_per_second(scene: "Scene", width: int, height: int, seconds: float,
+                         num_episodes: int = ENV_EPISODES, seed: int = POSE_SEED) -> dict[str, float]:
+    """Steps/s of :class:`ObjectNavEnv` on ``scene`` with random moves and turns (one thread).
+
+    The scene is written to a temporary folder and episodes are sampled on its navigable
+    grid, so this is the whole step: actuation, collision check, rendering, pose, metrics.
+    STOP is never chosen (it would end episodes early); resets after the 500-step limit are
+    included in the time, the first reset (house loading, navgrid) is not.
+    """
+    import tempfile
+
+    import numpy as np
+
+    from objnav.sim.config import SimConfig
+    from objnav.sim.gltf_io import save_scene
+    from objnav.task.env import ObjectNavEnv
+    from objnav.task.houses import build_navgrid
+    from objnav.task.sampling import sample_episodes
+    from objnav.types import Action
+
+    cfg = SimConfig(width=width, height=height)
+    rng = np.random.default_rng(seed)
+    moves = np.array([Action.MOVE_FORWARD, Action.TURN_LEFT, Action.TURN_RIGHT])
+    with tempfile.TemporaryDirectory(prefix="objnav-bench-") as folder:
+        scene_id = "bench.glb"
+        save_scene(scene, Path(folder) / scene_id)
+        episodes = sample_episodes(scene, build_navgrid(scene, cfg), num_episodes, rng, scene_id=scene_id)
+        env = ObjectNavEnv(episodes, folder, sim_cfg=cfg)
+        env.reset(seed=seed)
+        steps = episodes_done = 0
+        start = time.perf_counter()
+        while time.perf_counter() - start < seconds:
+            _, _, terminated, truncated, _ = env.step(int(rng.choice(moves, p=ENV_ACTION_P)))
+            steps += 1
+            if terminated or truncated:
+                episodes_done += 1
+                env.reset()
+        elapsed = time.perf_counter() - start
+        env.close()
+    return {"steps_per_s": steps / elapsed, "steps": steps, "episodes_ended": episodes_done}
+
 
 
 def git_commit() -> str:
@@ -272,6 +316,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         for width, height in RESOLUTIONS:
             figures = time_resolution(renderer, poses, width, height, cfg.camera_height_m, args.seconds)
             result["resolutions"].setdefault(f"{width}x{height}", {})[f"{malloc}_malloc"] = figures
+    result["env_steps_per_s"] = {}
+    for width, height in RESOLUTIONS:
+        result["env_steps_per_s"][f"{width}x{height}"] = env_steps_per_second(scene, width, height, args.seconds)
     if args.json:
         print(json.dumps(result, indent=2))
     else:
@@ -285,7 +332,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                       f"{f['ratio']:6.2f} {f['render_ms']:10.2f} {f['raw_embree_ms']:8.2f} "
                       f"{f['raw_mrays_per_s']:8.2f} "
                       f"{f['render_fps_median']:12.1f} / {f['raw_embree_fps_median']:.1f}")
-        print("env steps/s: not measured (objnav.task.env does not exist yet)")
+        malloc_note = "tuned malloc" if tune_malloc_for_frames() else "default malloc"
+        for name, e in result["env_steps_per_s"].items():
+            print(f"env steps/s at {name} (ObjectNavEnv.step, random moves/turns, {malloc_note}): "
+                  f"{e['steps_per_s']:.1f} ({e['steps']} steps, {e['episodes_ended']} episodes ended)")
     return result
 
 
