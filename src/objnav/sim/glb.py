@@ -34,6 +34,7 @@ COMPONENT_DTYPES: dict[int, np.dtype] = {
 TYPE_COMPONENTS: dict[str, int] = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 COMPONENT_FLOAT = 5126
 COMPONENT_UINT = 5125
+COMPONENT_UBYTE = 5121
 TARGET_ARRAY_BUFFER = 34962
 TARGET_ELEMENT_ARRAY_BUFFER = 34963
 
@@ -57,7 +58,7 @@ class Glb:
     def error(self, what: str) -> SceneFileError:
         return SceneFileError(f"{self.path}: {what}")
 
-    def _item(self, kind: str, index: Any, where: str) -> dict[str, Any]:
+    def item(self, kind: str, index: Any, where: str) -> dict[str, Any]:
         items = self.doc.get(kind, [])
         if not isinstance(index, int) or isinstance(index, bool) or not 0 <= index < len(items):
             raise self.error(f"{where} refers to {kind}[{index}], but the file has {len(items)} {kind}")
@@ -68,7 +69,7 @@ class Glb:
 
     def accessor(self, index: Any, where: str) -> np.ndarray:
         """Accessor ``index`` as an (count, components) array; normalised ints become floats."""
-        acc = self._item("accessors", index, where)
+        acc = self.item("accessors", index, where)
         name = f"accessors[{index}] (used by {where})"
         if "sparse" in acc:
             raise self.error(f"{name} is sparse; sparse accessors are not supported")
@@ -81,20 +82,21 @@ class Glb:
         if "bufferView" not in acc:  # the spec says: all zeros
             data = np.zeros((count, ncomp), dtype=dtype)
         else:
-            view = self._item("bufferViews", acc["bufferView"], name)
+            view = self.item("bufferViews", acc["bufferView"], name)
             buf = self.buffers[self._buffer_index(view, acc["bufferView"])]
-            v_off, v_len = int(view.get("byteOffset", 0)), int(view.get("byteLength", -1))
-            if v_off < 0 or v_len < 0 or v_off + v_len > len(buf):
+            v_off = self._int(view, "byteOffset", 0, f"bufferViews[{acc['bufferView']}]")
+            v_len = self._int(view, "byteLength", None, f"bufferViews[{acc['bufferView']}]")
+            if v_off + v_len > len(buf):
                 raise self.error(
                     f"bufferViews[{acc['bufferView']}] spans bytes {v_off}..{v_off + v_len} "
                     f"of a {len(buf)}-byte buffer (out of range)"
                 )
             elem = dtype.itemsize * ncomp
-            stride = int(view.get("byteStride", 0)) or elem
-            a_off = int(acc.get("byteOffset", 0))
+            stride = self._int(view, "byteStride", 0, f"bufferViews[{acc['bufferView']}]") or elem
+            a_off = self._int(acc, "byteOffset", 0, name)
             span = (count - 1) * stride + elem if count else 0
             need = a_off + span
-            if a_off < 0 or stride < elem or need > v_len:
+            if stride < elem or need > v_len:
                 raise self.error(
                     f"{name} is out of range: needs {need} bytes (offset {a_off}, {count} x stride "
                     f"{stride}) of bufferViews[{acc['bufferView']}], which has {v_len}"
@@ -109,11 +111,30 @@ class Glb:
             data = np.maximum(data, -1.0)
         return data
 
+    def _int(self, d: dict[str, Any], key: str, default: int | None, where: str) -> int:
+        value = d.get(key, default)
+        if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+            raise self.error(f"{where}.{key} must be a non-negative integer, got {value!r}")
+        return value
+
     def _buffer_index(self, view: dict[str, Any], view_index: int) -> int:
         b = view.get("buffer")
         if not isinstance(b, int) or not 0 <= b < len(self.buffers):
             raise self.error(f"bufferViews[{view_index}] refers to buffers[{b}], but the file has {len(self.buffers)}")
         return b
+
+
+def srgb_to_linear(rgb: np.ndarray) -> np.ndarray:
+    """sRGB bytes (0-255) -> linear floats (0-1), the colour space of glTF factors."""
+    c = np.asarray(rgb, dtype=np.float64) / 255.0
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def linear_to_srgb(lin: np.ndarray) -> np.ndarray:
+    """Linear floats (0-1) -> sRGB bytes; inverts :func:`srgb_to_linear` exactly on bytes."""
+    c = np.clip(np.asarray(lin, dtype=np.float64), 0.0, 1.0)
+    s = np.where(c <= 0.0031308, c * 12.92, 1.055 * c ** (1.0 / 2.4) - 0.055)
+    return np.clip(np.round(s * 255.0), 0, 255).astype(np.uint8)
 
 
 def read_glb(path: Path) -> Glb:
@@ -206,7 +227,7 @@ def walk_nodes(glb: Glb) -> list[tuple[int, np.ndarray]]:
     scenes = glb.doc.get("scenes", [])
     if scenes:
         s = glb.doc.get("scene", 0)
-        roots = glb._item("scenes", s, "the 'scene' field").get("nodes", [])
+        roots = glb.item("scenes", s, "the 'scene' field").get("nodes", [])
     else:
         children = {c for n in nodes if isinstance(n, dict) for c in n.get("children", [])}
         roots = [i for i in range(len(nodes)) if i not in children]
@@ -215,7 +236,7 @@ def walk_nodes(glb: Glb) -> list[tuple[int, np.ndarray]]:
     stack = [(r, np.eye(4), "scene root") for r in reversed(list(roots))]
     while stack:
         i, parent, where = stack.pop()
-        node = glb._item("nodes", i, where)
+        node = glb.item("nodes", i, where)
         if i in seen:
             raise glb.error(f"nodes[{i}] is reached twice (a cycle or a shared child); the hierarchy must be a tree")
         seen.add(i)
