@@ -276,3 +276,15 @@ def test_saving_is_atomic_and_validates(tmp_path: Path) -> None:
     np_meta = replace(_scene(), metadata={"seed": np.int64(3), "size": np.array([1.5, 2.0])})
     save_scene(np_meta, path)
     assert load_scene(path).metadata == {"seed": 3, "size": [1.5, 2.0]}
+
+
+def test_generated_house_round_trips_exactly(tmp_path: Path) -> None:
+    from objnav.sim.house import generate_house
+
+    scene = generate_house(0)
+    save_scene(scene, tmp_path / "h.glb")
+    back = load_scene(tmp_path / "h.glb")
+    for name in ("vertices", "faces", "face_colors", "face_semantic", "face_instance"):
+        assert np.array_equal(getattr(back, name), getattr(scene, name)), name
+    assert (back.objects, back.rooms, back.doors, back.metadata) == (scene.objects, scene.rooms, scene.doors, scene.metadata)
+    assert np.array_equal(NavGrid.from_scene(back).navigable, NavGrid.from_scene(scene).navigable)

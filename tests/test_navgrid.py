@@ -191,3 +191,15 @@ def test_erosion_of_arrays_and_input_checks() -> None:
         NavGrid.from_scene(b.build())
     quad(b, (0, 0), (2, 2), 0.0, (5, 5, 5), b.new_instance("floor"))
     assert NavGrid.from_scene(b.build()).area_m2 > 0
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_generated_house_doors_join_every_room(seed: int) -> None:
+    from objnav.sim.house import generate_house
+
+    scene = generate_house(seed)
+    grid = NavGrid.from_scene(scene)
+    floor_area = grid.floor.sum() * CELL**2
+    assert 0.3 * floor_area < grid.area_m2 < floor_area
+    # doors are wider than the agent and kept clear, so each is on the one kept component
+    assert grid.is_navigable(np.array([d.center for d in scene.doors])).all()

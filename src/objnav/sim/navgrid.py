@@ -20,6 +20,8 @@ The zero level set is placed on the edge neighbours of the targets (phi = Euclid
 distance to the nearest target centre minus one cell), which keeps the first-order start
 error small: against straight-line distances in the open, mean +0.7 cm, worst +1.6 cm /
 -0.7 cm, at most 2.5 % beyond 0.5 m (Dijkstra on an 8-connected grid errs up to 8 %).
+Around an eroded wall end (3-5 m paths, vs the taut-string length by hand) the grid path
+is 1.2 to 4.6 cm longer (at most 1.3 %); the eroded edge itself is exact to half a cell.
 Unreachable or non-navigable cells read ``np.inf``.
 """
 
@@ -37,6 +39,8 @@ from objnav.sim.config import AGENT_HEIGHT_M, AGENT_RADIUS_M, NAV_CELL_M, OBSTAC
 from objnav.sim.raster import Grid, band_cells, floor_cells
 from objnav.sim.scene import Scene
 
+# Bump when the rasterisation or erosion changes, so caches of grids can be invalidated.
+ALGORITHM_VERSION = 1
 FLOOR_BAND_M = 0.05
 FLOOR_NORMAL_MIN_Z = 0.9
 GRID_PAD_CELLS = 3  # non-floor border so the erosion sees the floor's edge
