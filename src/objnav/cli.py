@@ -9,16 +9,15 @@ import typer
 import yaml
 
 from objnav import __version__
+from objnav.cli_common import fail
+from objnav.cli_data import data_app, scenes_app
 from objnav.config import ConfigError, load_config, to_dict
 
 app = typer.Typer(help="Object Goal Navigation on a built-in 3-D simulator.", no_args_is_help=True)
 config_app = typer.Typer(help="Inspect configuration profiles.", no_args_is_help=True)
 app.add_typer(config_app, name="config")
-
-
-def _fail(message: str) -> None:
-    typer.secho(f"error: {message}", fg=typer.colors.RED, err=True)
-    raise typer.Exit(code=2)
+app.add_typer(data_app, name="data")
+app.add_typer(scenes_app, name="scenes")
 
 
 @app.callback()
@@ -40,7 +39,7 @@ def config_show(
     try:
         cfg = load_config(profile, config_file, overrides or [])
     except ConfigError as err:
-        _fail(str(err))
+        fail(str(err))
     typer.echo(yaml.safe_dump(to_dict(cfg), sort_keys=False))
 
 

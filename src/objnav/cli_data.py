@@ -1,0 +1,143 @@
+"""``objnav data ...`` and ``objnav scenes ...``: build the dataset, look at houses."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+import typer
+
+from objnav.cli_common import fail
+from objnav.config import ConfigError, load_config
+
+data_app = typer.Typer(help="Build and describe the built-in ObjectNav dataset.", no_args_is_help=True)
+scenes_app = typer.Typer(help="Look at scenes: top-down plans and first-person views.", no_args_is_help=True)
+
+ROOT_HELP = "Dataset folder (built there when missing)."
+
+
+@data_app.command("build")
+def data_build(
+    root: Path = typer.Option(Path("data/objnav_v1"), help=ROOT_HELP),
+    split: Optional[list[str]] = typer.Option(None, "--split", help="Splits to build (default: all)."),
+    quiet: bool = typer.Option(False, help="No progress bar."),
+) -> None:
+    """Build the default dataset deterministically (only what is missing)."""
+    from objnav.task.dataset import SPLITS, DatasetError, build_dataset
+
+    splits = split or list(SPLITS)
+    unknown = [s for s in splits if s not in SPLITS]
+    if unknown:
+        fail(f"unknown split '{unknown[0]}' (choose from {', '.join(SPLITS)})")
+    try:
+        manifest = build_dataset(root, splits, progress=not quiet)
+    except DatasetError as err:
+        fail(str(err))
+    for name, info in manifest.get("splits", {}).items():
+        typer.echo(f"{name}: {len(info['houses'])} houses, {info['episodes']} episodes under {root}")
+
+
+@data_app.command("stats")
+def data_stats(
+    root: Path = typer.Option(Path("data/objnav_v1"), help=ROOT_HELP),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a Markdown table."),
+) -> None:
+    """Describe the built dataset (the README's dataset table)."""
+    from objnav.task.dataset import DatasetError, dataset_stats
+
+    try:
+        stats = dataset_stats(root)
+    except DatasetError as err:
+        fail(str(err))
+    typer.echo(json.dumps(stats, indent=1) if as_json else dataset_table(stats))
+
+
+def dataset_table(stats: dict) -> str:
+    """The README's dataset table (Markdown) from :func:`objnav.task.dataset.dataset_stats`."""
+    from objnav.sim.categories import GOAL_CATEGORIES
+
+    splits = list(stats)
+    rows = [
+        "| | " + " | ".join(splits) + " |",
+        "|---|" + "---|" * len(splits),
+        "| houses | " + " | ".join(str(stats[s]["houses"]) for s in splits) + " |",
+        "| episodes | " + " | ".join(str(stats[s]["episodes"]) for s in splits) + " |",
+    ]
+
+    def span(key: str, fmt: str) -> str:
+        return " | ".join(
+            f"{stats[s][key]['min']:{fmt}} / {stats[s][key]['median']:{fmt}} / {stats[s][key]['max']:{fmt}}"
+            for s in splits)
+
+    rows.append("| rooms per house (min / median / max) | " + span("rooms_per_house", ".0f") + " |")
+    rows.append("| navigable area m2 (min / median / max) | " + span("navigable_area_m2", ".1f") + " |")
+    rows.append("| start geodesic distance m (min / median / max) | " + span("start_geodesic_m", ".2f") + " |")
+    rows.append("| share of episodes with geodesic/Euclidean >= 1.05 | "
+                + " | ".join(f"{stats[s]['share_ratio_ge_1_05']:.2f}" for s in splits) + " |")
+    for cat in GOAL_CATEGORIES:
+        rows.append(f"| {cat}: objects / episodes | "
+                    + " | ".join(f"{stats[s]['objects_per_category'][cat]} / {stats[s]['episodes_per_category'][cat]}"
+                                 for s in splits) + " |")
+    return "\n".join(rows)
+
+
+def _resolve_scene(scene: str, root: Path) -> Path:
+    path = Path(scene)
+    if path.suffix == ".glb":
+        if not path.is_file():
+            fail(f"{path}: scene file not found")
+        return path
+    from objnav.task.dataset import scene_path, ensure_dataset
+
+    if "/" not in scene:
+        fail(f"scene '{scene}': give a .glb path or SPLIT/HOUSE (e.g. val/house_200000)")
+    split, house = scene.split("/", 1)
+    ensure_dataset(root, split)
+    path = scene_path(root, split, house)
+    if not path.is_file():
+        fail(f"{path}: no house '{house}' in split '{split}'")
+    return path
+
+
+@scenes_app.command("show")
+def scenes_show(
+    scene: str = typer.Argument(..., help="A .glb file, or SPLIT/HOUSE of the dataset (e.g. val/house_200000)."),
+    out: Path = typer.Option(..., "--out", help="PNG file to write."),
+    root: Path = typer.Option(Path("data/objnav_v1"), help=ROOT_HELP),
+    start: Optional[str] = typer.Option(None, help="First-person pose 'x,y,yaw_deg' (default: a telling view)."),
+    up_axis: str = typer.Option("y", help="Up axis of an external .glb: y (glTF) or z."),
+    profile: str = typer.Option("paper", help="Config profile giving the camera (resolution, FOV, height)."),
+    seed: int = typer.Option(0, help="Seed for picking the default view."),
+) -> None:
+    """Draw the top-down plan and an RGB / depth / semantic panel of a scene."""
+    from objnav.sim.gltf_io import SceneFileError, load_scene
+    from objnav.sim.pictures import best_view, save_scene_picture
+    from objnav.sim.render import Renderer
+    from objnav.task.houses import build_navgrid
+
+    try:
+        cfg = load_config(profile)
+    except ConfigError as err:
+        fail(str(err))
+    path = _resolve_scene(scene, root)
+    try:
+        loaded = load_scene(path, up_axis=up_axis)
+    except SceneFileError as err:
+        fail(str(err))
+    grid = build_navgrid(loaded, cfg.sim)
+    renderer = Renderer.from_config(loaded, cfg.sim)
+    if start:
+        try:
+            x, y, yaw_deg = (float(v) for v in start.split(","))
+        except ValueError:
+            fail(f"--start '{start}': expected three numbers x,y,yaw_deg")
+        pose = (x, y, float(np.radians(yaw_deg)))
+    else:
+        pose = best_view(renderer, grid, np.random.default_rng(seed), cfg.sim.camera_height_m)
+    frame = renderer.render(pose[0], pose[1], pose[2], cfg.sim.camera_height_m, cfg.sim.camera_tilt_deg)
+    save_scene_picture(loaded, out, navgrid=grid, frame=frame, start=pose,
+                       depth_range=(cfg.sim.depth_min_m, cfg.sim.depth_max_m))
+    typer.echo(f"wrote {out} ({loaded.name}: {loaded.num_triangles} triangles, "
+               f"{len(loaded.rooms)} rooms, navigable {grid.area_m2:.1f} m2)")
