@@ -195,9 +195,11 @@ class DrqAgent:
         self.critic_target = copy.deepcopy(self.critic)
         self.log_alpha = torch.tensor(math.log(cfg.init_temperature), device=self.device, requires_grad=True)
         self.target_entropy = cfg.entropy_target
-        # Only the critic's optimiser holds the conv weights.
-        self.critic_opt = torch.optim.Adam([*self.encoder.parameters(), *self.critic.parameters()], lr=cfg.lr_critic)
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr_actor)
+        # Only the critic's optimiser holds the conv weights. Fused Adam: same update, ~3x
+        # faster on 2 cores than the default (benchmarks/drq_update.py).
+        critic_params = [*self.encoder.parameters(), *self.critic.parameters()]
+        self.critic_opt = torch.optim.Adam(critic_params, lr=cfg.lr_critic, fused=True)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr_actor, fused=True)
         self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=cfg.lr_alpha)
         self.augmentation = make_augmentation(cfg.augmentation, cfg)
         self.critic_updates = 0
