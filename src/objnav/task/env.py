@@ -81,7 +81,7 @@ class ObjectNavEnv(gymnasium.Env):
         task_cfg: TaskConfig | None = None,
         shuffle: bool = False,
         render_mode: str | None = None,
-        max_cached_houses: int = 2,
+        max_cached_houses: int = 8,
     ) -> None:
         self.sim_cfg = sim_cfg or SimConfig()
         self.task_cfg = task_cfg or TaskConfig()

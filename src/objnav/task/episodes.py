@@ -8,8 +8,9 @@ requires. A split is ``<split>.json.gz`` (the category maps, no episodes) plus o
 
 Frames: Habitat files are Y up with the agent facing -Z at the identity rotation;
 quaternions are [x, y, z, w]. Our world is Z up with headings CCW from +x. The conversion
-happens here and only here: ours (x, y, z) <-> Habitat (X, Y, Z) = (x, z, -y), and a
-rotation by phi about +Y is our heading theta = phi + pi/2.
+happens at this file boundary only (helpers in :mod:`objnav.task.episode_types`): ours
+(x, y, z) <-> Habitat (X, Y, Z) = (x, z, -y), and a rotation by phi about +Y is our
+heading theta = phi + pi/2.
 
 Episode sampling lives in :mod:`objnav.task.sampling` (re-exported here).
 """
@@ -18,126 +19,43 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
-from typing import TYPE_CHECKING, Any, Iterable, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
 from objnav.sim.categories import GOAL_CATEGORIES, goal_index, goal_semantic_id
+from objnav.task.episode_types import (  # re-exported: the public names live here too
+    Episode,
+    GoalObject,
+    ViewPoint,
+    round_float,
+    episodes_by_scene,
+    from_habitat_position,
+    goals_key,
+    heading_to_quaternion,
+    quaternion_to_heading,
+    to_habitat_position,
+    wrap_angle,
+)
 from objnav.task.fileio import read_json, write_json
+
+__all__ = [
+    "CONTENT_DIR", "EPISODE_SUFFIX", "Episode", "EpisodeFileError", "GoalObject", "ViewPoint",
+    "category_maps", "episodes_by_scene", "episodes_json", "from_habitat_position", "goals_key",
+    "heading_to_quaternion", "load_episodes", "quaternion_to_heading", "sample_episodes",
+    "save_episodes", "save_split", "to_habitat_position", "wrap_angle",
+]
 
 if TYPE_CHECKING:
     from objnav.sim.navgrid import NavGrid
 
-# Digits kept in files: 1e-6 m and 1e-6 of a unit quaternion are far below a 5 cm cell.
-FLOAT_DIGITS = 6
-QUATERNION_NORM_TOL = 1e-3
 CONTENT_DIR = "content"
 EPISODE_SUFFIX = ".json.gz"
 
 
 class EpisodeFileError(ValueError):
     """An episode file that is not valid; the message names the file, episode and field."""
-
-
-@dataclass(frozen=True)
-class ViewPoint:
-    """A navigable pose near a goal object (our frame) and how much of the object it sees."""
-
-    position: tuple[float, float, float]
-    heading: float
-    iou: float
-
-
-@dataclass(frozen=True)
-class GoalObject:
-    """One instance of the goal category in the episode's scene (our frame)."""
-
-    object_id: int
-    object_name: str
-    object_category: str
-    position: tuple[float, float, float]
-    view_points: tuple[ViewPoint, ...] = ()
-    room_id: str | None = None
-    room_name: str | None = None
-
-
-@dataclass(frozen=True)
-class Episode:
-    """One ObjectNav episode in our frame: start pose, target category and its goals.
-
-    ``start_position`` is (x, y, z) with z the floor height; ``start_heading`` radians CCW
-    from +x. ``geodesic_distance`` is the start's distance to the success region.
-    """
-
-    episode_id: str
-    scene_id: str
-    start_position: tuple[float, float, float]
-    start_heading: float
-    object_category: str
-    geodesic_distance: float
-    euclidean_distance: float
-    closest_goal_object_id: int | None = None
-    goals: tuple[GoalObject, ...] = field(default=(), compare=False)
-
-    @property
-    def goal_index(self) -> int:
-        """Index into GOAL_CATEGORIES (the ``objectgoal`` observation)."""
-        return goal_index(self.object_category)
-
-    @property
-    def goals_key(self) -> str:
-        return goals_key(self.scene_id, self.object_category)
-
-
-def goals_key(scene_id: str, category: str) -> str:
-    """Habitat's ``goals_by_category`` key: scene file name, underscore, category."""
-    return f"{PurePosixPath(scene_id).name}_{category}"
-
-
-# --- frame conversion -------------------------------------------------------------------
-
-
-def to_habitat_position(p: Sequence[float]) -> list[float]:
-    x, y, z = (float(v) for v in p)
-    return [_r(x), _r(z), _r(-y)]
-
-
-def from_habitat_position(p: Sequence[float]) -> tuple[float, float, float]:
-    x, y, z = (float(v) for v in p)
-    return (x, -z, y)
-
-
-def heading_to_quaternion(theta: float) -> list[float]:
-    """Habitat rotation [x, y, z, w] about +Y for our heading ``theta``."""
-    phi = theta - math.pi / 2.0
-    return [0.0, _r(math.sin(phi / 2.0)), 0.0, _r(math.cos(phi / 2.0))]
-
-
-def quaternion_to_heading(q: Sequence[float]) -> float:
-    """Our heading of the horizontal part of Habitat's forward (-Z) rotated by ``q``."""
-    x, y, z, w = (float(v) for v in q)
-    norm = math.sqrt(x * x + y * y + z * z + w * w)
-    if not math.isfinite(norm) or abs(norm - 1.0) > QUATERNION_NORM_TOL:
-        raise ValueError(f"not a unit quaternion: {list(q)}")
-    x, y, z, w = x / norm, y / norm, z / norm, w / norm
-    # Rotate v = (0, 0, -1): v' = v + 2w (u x v) + 2 u x (u x v), u = (x, y, z).
-    fx = -2.0 * (w * y + x * z)
-    fz = -1.0 + 2.0 * (x * x + y * y)
-    if math.hypot(fx, fz) < 1e-6:
-        raise ValueError(f"rotation {list(q)} points the agent straight up or down")
-    return wrap_angle(math.atan2(-fz, fx))
-
-
-def wrap_angle(theta: float) -> float:
-    """Wrap to (-pi, pi]."""
-    return math.pi - (math.pi - theta) % (2.0 * math.pi)
-
-
-def _r(v: float) -> float:
-    out = round(float(v), FLOAT_DIGITS)
-    return 0.0 if out == 0.0 else out  # no "-0.0" in files
 
 
 # --- writing ----------------------------------------------------------------------------
@@ -167,7 +85,7 @@ def _goal_json(goal: GoalObject) -> dict[str, Any]:
                     "position": to_habitat_position(v.position),
                     "rotation": heading_to_quaternion(v.heading),
                 },
-                "iou": _r(v.iou),
+                "iou": round_float(v.iou),
             }
             for v in goal.view_points
         ],
@@ -181,8 +99,8 @@ def _episode_json(ep: Episode) -> dict[str, Any]:
         "start_position": to_habitat_position(ep.start_position),
         "start_rotation": heading_to_quaternion(ep.start_heading),
         "info": {
-            "geodesic_distance": _r(ep.geodesic_distance),
-            "euclidean_distance": _r(ep.euclidean_distance),
+            "geodesic_distance": round_float(ep.geodesic_distance),
+            "euclidean_distance": round_float(ep.euclidean_distance),
             "closest_goal_object_id": ep.closest_goal_object_id,
         },
         "goals": [],
@@ -412,14 +330,6 @@ def _vector(value: Any, n: int, where: str, name: str) -> list[float]:
     if not isinstance(value, (list, tuple)) or len(value) != n:
         raise EpisodeFileError(f"{where}: field '{name}' must be a list of {n} numbers, got {value!r}")
     return [_number(v, where, name) for v in value]
-
-
-def episodes_by_scene(episodes: Iterable[Episode]) -> dict[str, list[Episode]]:
-    """Group episodes by scene_id, keeping their order."""
-    out: dict[str, list[Episode]] = {}
-    for ep in episodes:
-        out.setdefault(ep.scene_id, []).append(ep)
-    return out
 
 
 def __getattr__(name: str) -> Any:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy import ndimage
@@ -94,6 +95,7 @@ class GoalIndex:
     grid: NavGrid
     success_distance_m: float = SUCCESS_DISTANCE_M
     _regions: dict[str, GoalRegion | None] = field(default_factory=dict)
+    _embree: Any = None  # line-of-sight queries for view points, built on first use
 
     def region(self, category: str) -> GoalRegion | None:
         """The category's region, or None when the scene has no reachable instance of it."""
@@ -131,7 +133,9 @@ class GoalIndex:
         reg = self.region(category)
         if reg is None:
             return ()
-        embree = build_embree_scene(self.scene)
+        if self._embree is None:
+            self._embree = build_embree_scene(self.scene)
+        embree = self._embree
         out = []
         for k, obj in enumerate(reg.objects):
             views = self._view_points(obj, reg.instance_regions[k], camera_height_m, embree)
