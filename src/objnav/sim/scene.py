@@ -59,8 +59,8 @@ class Door:
 class Scene:
     """A labelled triangle mesh (Z up) and, when known, its layout.
 
-    ``parts`` maps instance id -> (category, node name) for every labelled node, structure
-    included; ``objects`` holds the non-structural instances with their bounds.
+    ``objects`` holds the non-structural instances with their bounds; structural parts
+    are known only through ``face_semantic`` / ``face_instance``.
     """
 
     name: str
