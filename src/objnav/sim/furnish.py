@@ -38,7 +38,7 @@ ROOM_PRIORS: dict[str, tuple[tuple[str, float], ...]] = {
     "bathroom": (("toilet", 1.0), ("vanity", 0.95), ("bathtub", 0.6), ("cabinet", 0.2), ("plant", 0.15), ("rug", 0.3)),
     "kitchen": (("kitchen run", 1.0), ("kitchen table", 0.45), ("chair", 0.2), ("cabinet", 0.2),
                 ("shelf", 0.15), ("plant", 0.3)),
-    "living room": (("couch", 1.0), ("tv", 0.9), ("armchair", 0.5), ("couch", 0.2), ("shelf", 0.45),
+    "living room": (("couch", 1.0), ("tv", 0.95), ("armchair", 0.5), ("couch", 0.2), ("shelf", 0.45),
                     ("cabinet", 0.35), ("plant", 0.65), ("plant", 0.3), ("rug", 0.55)),
     "dining room": (("dining set", 1.0), ("cabinet", 0.5), ("shelf", 0.3), ("plant", 0.5), ("rug", 0.2)),
     "office": (("desk set", 1.0), ("shelf", 0.7), ("cabinet", 0.4), ("couch", 0.2), ("armchair", 0.2),
@@ -49,6 +49,7 @@ ROOM_PRIORS: dict[str, tuple[tuple[str, float], ...]] = {
 KITCHENETTE: tuple[tuple[str, float], ...] = (("kitchen run", 1.0),)
 CLUTTER: dict[str, tuple[str, ...]] = {"bathroom": ("plant", "cabinet")}
 DEFAULT_CLUTTER = ("plant", "cabinet", "shelf", "chair")
+CLUTTER_AREA_M2 = 12.0  # one more clutter item per this much floor
 
 
 @dataclass
@@ -78,21 +79,24 @@ def _bed(ctx: RoomContext) -> bool:
 
 
 def _tv(ctx: RoomContext) -> bool:
+    """A tv facing the couch if there is one: on the wall, or on a stand on a low cabinet."""
     rng = ctx.rng
     tries: list[tuple[str, ...]] = [SIDES]
     if "couch" in ctx.state:
         tries.insert(0, (OPPOSITE[ctx.state["couch"]],))
+    on_wall = rng.random() < WALL_TV_PROBABILITY
     for sides in tries:
-        if rng.random() < WALL_TV_PROBABILITY:
-            group = Group.of(ob.tv_on_wall(rng))
-        else:
-            cab = fu.cabinet(rng, ctx.mats, "tv" if rng.random() < 0.7 else "low")
-            cbb = cab.aabb()
-            tv = ob.tv_on_stand(rng, max_width=cbb[3] - cbb[0] - 0.1)
-            depth = tv.aabb()[4]
-            group = Group([Member(cab), Member(tv, 0, (0.0, (cbb[4] - depth) / 2, float(cab.support_height)))])
-        if ctx.layout.place(rng, group, "wall", attempts=30, sides=sides):
-            return True
+        for wall in (on_wall, not on_wall):
+            if wall:
+                group = Group.of(ob.tv_on_wall(rng))
+            else:
+                cab = fu.cabinet(rng, ctx.mats, "tv" if rng.random() < 0.7 else "low")
+                cbb = cab.aabb()
+                tv = ob.tv_on_stand(rng, max_width=cbb[3] - cbb[0] - 0.1)
+                depth = tv.aabb()[4]
+                group = Group([Member(cab), Member(tv, 0, (0.0, (cbb[4] - depth) / 2, float(cab.support_height)))])
+            if ctx.layout.place(rng, group, "wall", attempts=25, sides=sides):
+                return True
     return False
 
 
@@ -277,6 +281,7 @@ def furnish(rng: np.random.Generator, plan: FloorPlan, mats: HouseMaterials, cfg
         if room_type == "living room" and not has_kitchen:
             priors[1:1] = KITCHENETTE
         n_clutter = int(rng.integers(cfg.clutter_per_room_range[0], cfg.clutter_per_room_range[1] + 1))
+        n_clutter += int(rect.area // CLUTTER_AREA_M2)
         clutter = CLUTTER.get(room_type, DEFAULT_CLUTTER)
         priors += [(clutter[int(rng.integers(len(clutter)))], 1.0) for _ in range(n_clutter)]
         for recipe, probability in priors:

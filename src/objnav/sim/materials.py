@@ -35,6 +35,7 @@ EXTERIOR_PAINTS: dict[str, RGB] = {
     "grey render": (160, 160, 156),
     "white render": (230, 230, 226),
 }
+CALM_PAINTS: tuple[str, ...] = ("white", "warm white", "light grey", "greige", "beige", "sage", "pale blue", "butter")
 CEILING_PAINTS: dict[str, RGB] = {"ceiling white": (244, 243, 240), "soft white": (232, 230, 224)}
 
 FLOORS: dict[str, RGB] = {
@@ -155,7 +156,7 @@ class HouseMaterials:
 def choose_materials(rng: np.random.Generator, room_types: list[str]) -> HouseMaterials:
     """Draw one house's materials; ``room_types[i]`` is the type of room id ``i``."""
     paints = sorted(WALL_PAINTS)
-    house_paint = _pick(rng, paints[:9])  # the house colour is a calm one
+    house_paint = _pick(rng, CALM_PAINTS)  # the house colour is a calm one; accents may be bold
     mats = HouseMaterials(exterior=_pick(rng, sorted(EXTERIOR_PAINTS)), ceiling=_pick(rng, sorted(CEILING_PAINTS)))
     for kind in sorted(FURNITURE):
         mats.style[kind] = _pick(rng, sorted(FURNITURE[kind]))

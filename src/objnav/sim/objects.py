@@ -8,7 +8,7 @@ the house's :class:`~objnav.sim.materials.HouseMaterials`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -31,9 +31,13 @@ class Item:
     parts: list[Part]
     # Height of a flat top something else may stand on (a tv on a cabinet), if any.
     support_height: float | None = None
+    _bounds: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
 
     def aabb(self) -> np.ndarray:
-        return aabb_of(self.parts)
+        """Bounds (xmin, ymin, zmin, xmax, ymax, zmax); parts are never changed after building."""
+        if self._bounds is None:
+            self._bounds = aabb_of(self.parts)
+        return self._bounds
 
 
 def normalized(category: str, parts: list[Part], support_height: float | None = None) -> Item:

@@ -52,8 +52,11 @@ class Group:
     def of(cls, item: Item, spacing: float = 0.05) -> "Group":
         return cls([Member(item)], spacing)
 
+    def member_aabbs(self) -> list[np.ndarray]:
+        return [m.local_aabb() for m in self.members]
+
     def aabb(self) -> np.ndarray:
-        boxes = np.stack([m.local_aabb() for m in self.members])
+        boxes = np.stack(self.member_aabbs())
         return np.concatenate([boxes[:, :3].min(axis=0), boxes[:, 3:].max(axis=0)])
 
 
@@ -143,11 +146,10 @@ class RoomLayout:
         return bool((labels == main).sum() >= MAIN_COMPONENT_FRACTION * clear.sum())
 
     def _pose(
-        self, rng: np.random.Generator, group: Group, mode: str, sides: tuple[str, ...], margin: float, window: tuple[float, float] | None
+        self, rng: np.random.Generator, gbb: np.ndarray, mode: str, sides: tuple[str, ...], margin: float, window: tuple[float, float] | None
     ) -> tuple[int, np.ndarray] | None:
-        """Draw a turn and offset: back to a wall, into a corner, or free-standing."""
+        """Draw a turn and offset for a group with bounds ``gbb``: to a wall, a corner, or free."""
         r = self.interior
-        gbb = group.aabb()
         if mode == "free":
             k = int(rng.integers(4))
             bb = turned_aabb(gbb, k, np.zeros(3))
@@ -192,12 +194,14 @@ class RoomLayout:
 
         ``window`` limits wall and corner poses to that stretch along the wall.
         """
+        local = group.member_aabbs()
+        gbb = np.concatenate([np.min(local, axis=0)[:3], np.max(local, axis=0)[3:]])
         for _ in range(attempts):
-            pose = self._pose(rng, group, mode, sides, margin, window)
+            pose = self._pose(rng, gbb, mode, sides, margin, window)
             if pose is None:
                 continue
             k, t = pose
-            boxes = [turned_aabb(m.local_aabb(), k, t) for m in group.members]
+            boxes = [turned_aabb(bb, k, t) for bb in local]
             if not self.fits(boxes, group.spacing) or not self.passable(boxes):
                 continue
             out = []

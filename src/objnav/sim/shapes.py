@@ -184,7 +184,14 @@ def aabb_of(parts: list[Part]) -> np.ndarray:
 
 def turned_aabb(aabb: np.ndarray, quarter_turns: int, offset: np.ndarray) -> np.ndarray:
     """Bounds of a box after :func:`moved` with the same turn and offset."""
-    corners = np.array([[aabb[0], aabb[1]], [aabb[3], aabb[1]], [aabb[0], aabb[4]], [aabb[3], aabb[4]]])
-    xy = rotate_xy(corners, quarter_turns) + np.asarray(offset, dtype=np.float64)[:2]
-    dz = float(np.asarray(offset, dtype=np.float64)[2]) if len(offset) > 2 else 0.0
-    return np.array([xy[:, 0].min(), xy[:, 1].min(), aabb[2] + dz, xy[:, 0].max(), xy[:, 1].max(), aabb[5] + dz])
+    x0, y0, z0, x1, y1, z1 = (float(v) for v in aabb)
+    k = quarter_turns % 4
+    if k == 1:
+        x0, y0, x1, y1 = -y1, x0, -y0, x1
+    elif k == 2:
+        x0, y0, x1, y1 = -x1, -y1, -x0, -y0
+    elif k == 3:
+        x0, y0, x1, y1 = y0, -x1, y1, -x0
+    tx, ty = float(offset[0]), float(offset[1])
+    tz = float(offset[2]) if len(offset) > 2 else 0.0
+    return np.array([x0 + tx, y0 + ty, z0 + tz, x1 + tx, y1 + ty, z1 + tz])
