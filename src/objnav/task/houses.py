@@ -117,7 +117,12 @@ class House:
 
 
 class HouseCache:
-    """Loads houses by ``scene_id`` (relative to ``scenes_dir``), keeping the last few."""
+    """Loads houses by ``scene_id`` (relative to ``scenes_dir``), keeping the last few.
+
+    It reads navgrid caches but by default never writes them: only the dataset builder
+    does, so envs with other body settings (or many workers at once) leave the dataset's
+    files alone and rebuild their grid in memory instead.
+    """
 
     def __init__(
         self,
@@ -125,7 +130,7 @@ class HouseCache:
         sim_cfg: SimConfig,
         success_distance_m: float = SUCCESS_DISTANCE_M,
         max_houses: int = 2,
-        write_navgrid_cache: bool = True,
+        write_navgrid_cache: bool = False,
     ) -> None:
         if max_houses < 1:
             raise ValueError(f"max_houses must be >= 1, got {max_houses}")

@@ -72,7 +72,7 @@ def make_vector_env(
 
     if isinstance(source, str) and source in SPLITS:
         root = Path(root) if root is not None else DEFAULT_ROOT
-        ensure_dataset(root, source, progress=progress, sim_cfg=sim_cfg)
+        ensure_dataset(root, source, progress=progress)  # built with the default body
         episodes = load_split(root, source)
         scenes_dir = Path(scenes_dir) if scenes_dir else root / "scenes"
     elif isinstance(source, (str, Path)):
