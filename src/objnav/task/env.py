@@ -93,7 +93,9 @@ class ObjectNavEnv(gymnasium.Env):
         self.episodes, scenes = _resolve_episodes(episodes, scenes_dir, split, root)
         if not self.episodes:
             raise ValueError("ObjectNavEnv needs at least one episode")
-        self._index_of_id = {ep.episode_id: i for i, ep in enumerate(self.episodes)}
+        self._index_of_id: dict[str, list[int]] = {}
+        for i, ep in enumerate(self.episodes):
+            self._index_of_id.setdefault(ep.episode_id, []).append(i)
         self.houses = HouseCache(scenes, self.sim_cfg, self.task_cfg.success_distance_m, max_cached_houses)
         self.shuffle = shuffle
         self.intrinsics = CameraIntrinsics.from_hfov(self.sim_cfg.width, self.sim_cfg.height, self.sim_cfg.hfov_deg)
@@ -138,9 +140,13 @@ class ObjectNavEnv(gymnasium.Env):
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}; use episode_index or episode_id")
         if "episode_id" in options:
             eid = str(options["episode_id"])
-            if eid not in self._index_of_id:
+            found = self._index_of_id.get(eid, [])
+            if not found:
                 raise KeyError(f"no episode with id '{eid}' among {len(self.episodes)} episodes")
-            return self._index_of_id[eid]
+            if len(found) > 1:
+                raise KeyError(f"episode id '{eid}' is used by {len(found)} episodes (several scenes); "
+                               "use episode_index")
+            return found[0]
         if "episode_index" in options:
             i = int(options["episode_index"])
             if not 0 <= i < len(self.episodes):

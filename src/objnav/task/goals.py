@@ -26,7 +26,7 @@ from objnav.sim.raster import Grid, band_cells
 from objnav.sim.render import build_embree_scene
 from objnav.sim.scene import Scene, SceneObject
 from objnav.task.config import SUCCESS_DISTANCE_M
-from objnav.task.episodes import GoalObject, ViewPoint
+from objnav.task.episode_types import GoalObject, ViewPoint
 
 # View points for episode files: success-region cells on a lattice of this spacing, at most
 # MAX_VIEW_POINTS per instance, each scored by the share of VISIBILITY_SAMPLES points of the
@@ -35,6 +35,7 @@ VIEW_POINT_SPACING_M = 0.25
 MAX_VIEW_POINTS = 100
 VISIBILITY_SAMPLES = 48
 VISIBILITY_EPS_M = 0.02
+REGION_EPS_M = 1e-9  # a cell centre exactly at the success distance is inside
 
 
 def instance_footprint(scene: Scene, instance_id: int, grid: NavGrid) -> np.ndarray:
@@ -52,7 +53,7 @@ def region_from_footprint(footprint: np.ndarray, grid: NavGrid, success_distance
     if not footprint.any():
         return np.zeros_like(footprint)
     dist = ndimage.distance_transform_edt(~footprint, sampling=grid.cell_m)
-    return grid.navigable & (dist <= success_distance_m + 1e-9)
+    return grid.navigable & (dist <= success_distance_m + REGION_EPS_M)
 
 
 @dataclass

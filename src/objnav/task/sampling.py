@@ -24,7 +24,7 @@ from objnav.sim.categories import goal_index
 from objnav.sim.config import CAMERA_HEIGHT_M
 from objnav.sim.navgrid import NavGrid
 from objnav.sim.scene import Scene
-from objnav.task.episodes import Episode, GoalObject
+from objnav.task.episode_types import Episode, GoalObject
 from objnav.task.goals import GoalIndex, GoalRegion
 
 MIN_GEODESIC_M = 1.5
