@@ -233,3 +233,13 @@ def test_config_auto_minibatches_and_strict_fields() -> None:
         from_dict(SemExpConfig, {"obs_dtype": "int4"}, source="mine.yaml", prefix="semexp")
     with pytest.raises(ConfigError, match="semexp.clip"):
         from_dict(SemExpConfig, {"clip": 0.1}, source="mine.yaml", prefix="semexp")
+
+
+def test_rollout_keeps_data_not_the_acting_graph() -> None:
+    policy, _ = small_policy()
+    storage = RolloutStorage(1, 2, (CHANNELS, SMALL, SMALL))
+    obs, ids = torch.rand(2, CHANNELS, SMALL, SMALL), torch.zeros(2, dtype=torch.long)
+    value, action, log_prob = policy.act(obs, ids, ids)  # with grad enabled on purpose
+    assert value.requires_grad
+    storage.insert(obs, ids, ids, action, log_prob, value, torch.zeros(2), torch.ones(2))
+    assert not any(t.requires_grad for t in (storage.actions, storage.log_probs, storage.values))

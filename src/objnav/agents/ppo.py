@@ -171,12 +171,13 @@ class RolloutStorage:
             raise RuntimeError(f"rollout is full ({self.num_steps} steps): call after_update() first")
         self._check_obs(next_obs)
         t = self.step
-        self.obs[t + 1].copy_(encode_obs(next_obs, self.obs_dtype))
+        # detach: a rollout is data, it must not hold on to the acting graph.
+        self.obs[t + 1].copy_(encode_obs(next_obs.detach(), self.obs_dtype))
         self.orientations[t + 1].copy_(next_orientation)
         self.goals[t + 1].copy_(next_goal)
-        self.actions[t].copy_(action)
-        self.log_probs[t].copy_(log_prob)
-        self.values[t].copy_(value)
+        self.actions[t].copy_(action.detach())
+        self.log_probs[t].copy_(log_prob.detach())
+        self.values[t].copy_(value.detach())
         self.rewards[t].copy_(reward)
         self.masks[t + 1].copy_(mask)
         self.step += 1

@@ -194,21 +194,39 @@ class SemExpPolicy(nn.Module):
 
 
 def measure_update_ms(
-    in_channels: int, map_size: int, cfg: SemExpConfig, num_envs: int, repeats: int = 2, seed: int = 0
-) -> float:
-    """Median wall time (ms) of one PPO update on a random full rollout (a benchmark, not a test)."""
+    in_channels: int,
+    map_size: int,
+    cfg: SemExpConfig,
+    num_envs: int,
+    store_downscaled: bool = False,
+    repeats: int = 3,
+    seed: int = 0,
+) -> tuple[float, float]:
+    """Fastest (wall ms, process-CPU ms) of ``repeats`` PPO updates on a random full rollout.
+
+    A benchmark, not a test. The minimum is the least disturbed by other processes on a
+    shared machine; the CPU time shows how much of the wall time was this process's.
+
+    ``store_downscaled`` keeps ``policy.downscale(map)`` in the rollout instead of the full
+    map, so the adaptive pooling runs once per decision rather than once per epoch.
+    """
     from objnav.agents.ppo import PPO, RolloutStorage
 
     gen = torch.Generator().manual_seed(seed)
     policy = SemExpPolicy(in_channels, cfg)
     ppo = PPO(policy, cfg, seed=seed)
-    storage = RolloutStorage(cfg.num_steps, num_envs, (in_channels, map_size, map_size), obs_dtype=cfg.obs_dtype)
+    side = cfg.input_size if store_downscaled else map_size
+    storage = RolloutStorage(cfg.num_steps, num_envs, (in_channels, side, side), obs_dtype=cfg.obs_dtype)
     shape = (num_envs, in_channels, map_size, map_size)
-    storage.set_initial((torch.rand(shape, generator=gen) > 0.8).float(),
-                        torch.zeros(num_envs, dtype=torch.long), torch.zeros(num_envs, dtype=torch.long))
+
+    def random_map() -> torch.Tensor:
+        full = (torch.rand(shape, generator=gen) > 0.8).float()
+        return policy.downscale(full) if store_downscaled else full
+
+    storage.set_initial(random_map(), torch.zeros(num_envs, dtype=torch.long), torch.zeros(num_envs, dtype=torch.long))
     with torch.no_grad():
         for _ in range(cfg.num_steps):
-            obs = (torch.rand(shape, generator=gen) > 0.8).float()
+            obs = random_map()
             orient = torch.randint(cfg.orientation_bins, (num_envs,), generator=gen)
             goal = torch.randint(cfg.num_goals, (num_envs,), generator=gen)
             value, action, log_prob = policy.act(obs, orient, goal, generator=gen)
@@ -216,12 +234,13 @@ def measure_update_ms(
                            torch.ones(num_envs))
         next_value = policy.get_value(obs, orient, goal)
     storage.compute_returns(next_value, cfg.gamma, cfg.gae_lambda, cfg.use_gae)
-    times = []
+    walls, cpus = [], []
     for _ in range(repeats):
-        start = time.perf_counter()
+        wall, cpu = time.perf_counter(), time.process_time()
         ppo.update(storage)
-        times.append((time.perf_counter() - start) * 1000.0)
-    return sorted(times)[len(times) // 2]
+        walls.append((time.perf_counter() - wall) * 1000.0)
+        cpus.append((time.process_time() - cpu) * 1000.0)
+    return min(walls), min(cpus)
 
 
 if __name__ == "__main__":
@@ -230,8 +249,9 @@ if __name__ == "__main__":
     BENCH_CHANNELS = 14  # 8 SemExp map channels + 6 goal categories
     BENCH_MAP = 240
     torch.set_num_threads(BENCH_THREADS)
-    for size in (96, 120, 240):
-        for envs in (2, 4):
-            config = SemExpConfig(input_size=size, num_minibatches=1)
-            ms = measure_update_ms(BENCH_CHANNELS, BENCH_MAP, config, envs)
-            print(f"input_size={size} map={BENCH_MAP} envs={envs} minibatches=1: {ms:.0f} ms/update")
+    CASES = ((96, True, 4), (120, True, 2), (120, True, 4), (120, False, 4), (240, False, 2), (240, False, 4))
+    for size, stored, envs in CASES:
+        config = SemExpConfig(input_size=size, num_minibatches=1)
+        wall_ms, cpu_ms = measure_update_ms(BENCH_CHANNELS, BENCH_MAP, config, envs, store_downscaled=stored)
+        print(f"input_size={size} map={BENCH_MAP} stored={'downscaled' if stored else 'full'} envs={envs} "
+              f"minibatches=1: {wall_ms:.0f} ms/update wall, {cpu_ms:.0f} ms CPU")
