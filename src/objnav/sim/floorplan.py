@@ -44,6 +44,7 @@ EXTRA_ROOMS: tuple[tuple[str, float, int], ...] = (
 ROOM_COUNT_MODE = 5.5  # room counts are drawn around this (ProcTHOR houses are small-ish)
 ROOM_COUNT_SPREAD = 2.2
 GRID_M = 0.05
+ALIGN_M = 0.3  # walls closer than this are merged into one
 LAYOUT_ATTEMPTS = 200
 ATTEMPTS_PER_ROOM_COUNT = 40  # after this many failures, drop one extra room
 # Spanning-tree preferences (lower = more likely a door): corridors and living rooms are hubs.
@@ -206,7 +207,7 @@ def _layout(rng: np.random.Generator, types: list[str], areas: list[float], cfg:
             raise _LayoutFailed
         _subdivide(rng, Rect(0.0, h, ww, h + wh), [(i, areas[i]) for i in wing], out)
     rects = [out[i] for i in range(n)]
-    return _symmetry(rng, rects), shape
+    return _symmetry(rng, _aligned(rects)), shape
 
 
 def _symmetry(rng: np.random.Generator, rects: list[Rect]) -> list[Rect]:
@@ -222,6 +223,33 @@ def _symmetry(rng: np.random.Generator, rects: list[Rect]) -> list[Rect]:
             x0, y0, x1, y1 = y0, x0, y1, x1
         res.append(Rect(round(x0, 6), round(y0, 6), round(x1, 6), round(y1, 6)))
     return res
+
+
+def _align(values: list[float]) -> dict[float, float]:
+    """Map nearly equal wall coordinates onto one (monotone, so rooms still tile the plan).
+
+    Independent splits in different branches of the treemap leave walls a few centimetres
+    apart, which would make ugly slivers of wall; the outline's extremes never move.
+    """
+    uniq = sorted(set(values))
+    clusters: list[list[float]] = [[uniq[0]]]
+    for v in uniq[1:]:
+        if v - clusters[-1][-1] < ALIGN_M and v - clusters[-1][0] < ALIGN_M:
+            clusters[-1].append(v)
+        else:
+            clusters.append([v])
+    lo, hi = uniq[0], uniq[-1]
+    out = {}
+    for c in clusters:
+        rep = lo if lo in c else (hi if hi in c else _snap(sum(c) / len(c)))
+        out.update({v: rep for v in c})
+    return out
+
+
+def _aligned(rects: list[Rect]) -> list[Rect]:
+    xs = _align([v for r in rects for v in (r.x0, r.x1)])
+    ys = _align([v for r in rects for v in (r.y0, r.y1)])
+    return [Rect(xs[r.x0], ys[r.y0], xs[r.x1], ys[r.y1]) for r in rects]
 
 
 def _rooms_ok(types: list[str], rects: list[Rect]) -> bool:

@@ -27,6 +27,7 @@ WALL_GAP_M = 0.01  # furniture stands this far off the wall face
 MAIN_COMPONENT_FRACTION = 0.9  # free floor outside the doorways' component must stay below 10 %
 MAX_BLOCKED_FRACTION = 0.55  # never fill more of a room's floor than this
 EPS = 1e-6
+WINDOW_ATTEMPTS = 6  # poses tried inside each wall's longest free stretch
 
 
 @dataclass
@@ -196,6 +197,30 @@ class RoomLayout:
         """
         local = group.member_aabbs()
         gbb = np.concatenate([np.min(local, axis=0)[:3], np.max(local, axis=0)[3:]])
+        tries: list[tuple[tuple[str, ...], tuple[float, float] | None, int]] = [(sides, window, attempts)]
+        if mode == "wall" and window is None:
+            # Then aim at the longest stretch of each wall that is free to the group's depth.
+            depth = gbb[4] - gbb[1] + group.spacing
+            spans = {s: self.free_wall_span(s, depth) for s in sides}
+            tries += [((s,), spans[s], WINDOW_ATTEMPTS) for s in sides if spans[s][1] - spans[s][0] >= gbb[3] - gbb[0]]
+        for try_sides, try_window, n in tries:
+            out = self._try(rng, group, local, gbb, mode, try_sides, margin, try_window, n)
+            if out is not None:
+                return out
+        return None
+
+    def _try(
+        self,
+        rng: np.random.Generator,
+        group: Group,
+        local: list[np.ndarray],
+        gbb: np.ndarray,
+        mode: str,
+        sides: tuple[str, ...],
+        margin: float,
+        window: tuple[float, float] | None,
+        attempts: int,
+    ) -> list[Placed] | None:
         for _ in range(attempts):
             pose = self._pose(rng, gbb, mode, sides, margin, window)
             if pose is None:
