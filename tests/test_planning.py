@@ -283,6 +283,50 @@ def test_agent_inside_dilated_obstacle_still_plans_away_from_wall() -> None:
     assert result.distance_to_goal_m == pytest.approx((28.5 - 5.5) * CELL, abs=0.05)
 
 
+def test_spurious_obstacle_where_the_agent_stands_does_not_end_the_episode() -> None:
+    obstacle = np.zeros((60, 60), dtype=bool)
+    obstacle[29:32, 19:22] = True  # mapped under the agent: its body is there, so it is noise
+    goal = np.zeros_like(obstacle)
+    goal[30, 50] = True
+    result = FMMPlanner(PlannerConfig()).plan(obstacle, goal, (30.5, 20.5), 0.0, False)
+    assert result.reachable and result.action == Action.MOVE_FORWARD
+
+
+def test_hopeless_fallbacks_are_ruled_out_without_marching_the_map() -> None:
+    obstacle = np.zeros((200, 200), dtype=bool)
+    obstacle[92:109, 92] = obstacle[92:109, 108] = obstacle[92, 92:109] = obstacle[108, 92:109] = True
+    goal = np.zeros_like(obstacle)
+    goal[150, 150] = True
+    explored = np.zeros_like(obstacle)
+    explored[70:131, 70:131] = True  # its frontier lies outside the walls too
+    planner = FMMPlanner(PlannerConfig())
+    result = planner.plan(obstacle, goal, (100.5, 100.5), 0.0, True, explored=explored)
+    assert result.reason == "nothing_left" and result.action == Action.STOP
+    assert result.attempts == (
+        "goal", "full_map", "dilation_3", "dilation_2", "dilation_1", "frontier", "frontier_dilation_1", "nothing_left"
+    )
+    # Only the first, windowed field was marched; every later stage was ruled out by labelling.
+    assert result.fmm_runs == 1 and planner.stats["prechecked_unreachable"] == 6
+
+
+def test_detour_found_on_the_whole_map_is_replanned_on_a_window_round_it() -> None:
+    obstacle = np.zeros((240, 240), dtype=bool)
+    obstacle[40:200, 120] = True  # a long wall between agent and goal; the way round is at row 200+
+    goal = np.zeros_like(obstacle)
+    goal[120, 140] = True
+    planner = FMMPlanner(PlannerConfig(window_margin_m=1.0))
+    first = planner.plan(obstacle, goal, (120.5, 100.5), 0.0, False)
+    assert first.attempts == ("goal", "full_map") and first.window == (0, 240, 0, 240)
+    blocked = obstacle.copy()
+    blocked[150:160, 100:110] = True  # on the detour's way: forces a recompute
+    later = planner.plan(blocked, goal, (120.5, 100.5), 0.0, False, last_action=Action.TURN_LEFT)
+    assert later.fmm_runs == 1 and later.reason == "goal"
+    r0, r1, c0, c1 = later.window
+    assert (r1 - r0) * (c1 - c0) < 240 * 240 and r1 >= 204  # round the wall's end, not the whole map
+    fresh = FMMPlanner(PlannerConfig(use_window=False)).plan(blocked, goal, (120.5, 100.5), 0.0, False)
+    assert later.distance_to_goal_m == pytest.approx(fresh.distance_to_goal_m, abs=0.05)
+
+
 # ----------------------------------------------------------------------------- stop rule
 def test_stop_is_geodesic_by_default_euclidean_on_request() -> None:
     obstacle = np.zeros((80, 80), dtype=bool)

@@ -184,8 +184,32 @@ class CachedField:
     collision: np.ndarray  # window-shaped bool: the collision cells included
     field: np.ndarray  # window-shaped float metres, +inf unreachable
     cell_m: float
+    # For a field computed on the whole map: the box of its path from the agent (plus a
+    # margin), the window later recomputes for the same goal use instead of the whole map.
+    path_window: Window | None = None
     age: int = 0  # plan() calls it served since it was computed
     stale: int = 0  # of those, calls after an obstacle change the proof could not clear
+
+
+def descent_box(fmm: np.ndarray, start: tuple[int, int], max_steps: int) -> Window:
+    """Box of the steepest-descent path from ``start`` down ``fmm`` to its minimum (a goal).
+
+    Follows the lowest of the 8 neighbours until none is lower: the route a detour takes,
+    so a window around it holds the detour without marching the whole map again.
+    """
+    height, width = fmm.shape
+    r, c = start
+    r0, r1, c0, c1 = r, r + 1, c, c + 1
+    for _ in range(max_steps):
+        lo_r, lo_c = max(0, r - 1), max(0, c - 1)
+        patch = fmm[lo_r : min(height, r + 2), lo_c : min(width, c + 2)]
+        k = int(np.argmin(patch))
+        nr, nc = lo_r + k // patch.shape[1], lo_c + k % patch.shape[1]
+        if not patch.flat[k] < fmm[r, c]:
+            break
+        r, c = nr, nc
+        r0, r1, c0, c1 = min(r0, r), max(r1, r + 1), min(c0, c), max(c1, c + 1)
+    return Window(r0, r1, c0, c1)
 
 
 def field_still_valid(
