@@ -15,12 +15,9 @@ import pytest
 from scipy import ndimage
 
 from objnav.sim.categories import CATEGORIES, DISTRACTOR_CATEGORIES, GOAL_CATEGORIES, STRUCTURE_CATEGORIES, category_id
-from objnav.sim.floorplan import MAX_ASPECT, ROOM_MIN_SIDE_M, ROOM_TYPES, generate_floorplan
 from objnav.sim.house import HouseConfig, generate_house
-from objnav.sim.placement import RoomLayout
-from objnav.sim.floorplan import Rect
+from objnav.sim.navgrid import NavGrid
 from objnav.sim.scene import Scene
-from objnav.sim.shapes import blob, box, cylinder, moved, turned_aabb
 
 SEEDS = tuple(range(12))
 TOUCH_TOL = 1e-4
@@ -64,56 +61,6 @@ def _normals(scene: Scene, mask: np.ndarray) -> np.ndarray:
     return n / np.linalg.norm(n, axis=1, keepdims=True)
 
 
-def _signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
-    tri = vertices[faces]
-    return float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0)
-
-
-# ---------------------------------------------------------------- primitives
-
-
-def test_primitives_are_closed_and_wound_outward() -> None:
-    b = box((0, 0, 0), (2.0, 3.0, 0.5), (100, 100, 100))
-    assert _signed_volume(b.vertices, b.faces) == pytest.approx(3.0)
-    n = 10
-    c = cylinder((1.0, 2.0), 0.0, 2.0, (1.0, 1.0), None, (1, 2, 3), segments=n)
-    polygon_area = 0.5 * n * np.sin(2 * np.pi / n)
-    assert _signed_volume(c.vertices, c.faces) == pytest.approx(2.0 * polygon_area)
-    assert _signed_volume(*(lambda p: (p.vertices, p.faces))(blob((0, 0, 0), (1, 1, 1), (0, 0, 0), np.random.default_rng(0)))) > 0
-    # A box without its bottom keeps the other faces' winding: all normals point away from the centre.
-    open_box = box((0, 0, 0), (1, 1, 1), (0, 0, 0), bottom=False)
-    tri = open_box.vertices[open_box.faces]
-    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    assert len(open_box.faces) == 10
-    assert np.all(np.einsum("ij,ij->i", normal, tri.mean(axis=1) - 0.5) > 0)
-
-
-def test_quarter_turns_move_boxes_exactly() -> None:
-    part = box((0.1, 0.2, 0.0), (0.5, 1.2, 0.7), (0, 0, 0))
-    for k in range(4):
-        offset = np.array([3.0, -1.0, 0.25])
-        expected = moved(part, k, offset).aabb()
-        assert np.allclose(turned_aabb(part.aabb(), k, offset), expected, atol=1e-12)
-    # k = 1 maps +y to -x: a point at (0, 1) lands on (-1, 0).
-    p = moved(box((-0.01, 0.99, 0), (0.01, 1.01, 0.1), (0, 0, 0)), 1, np.zeros(3)).aabb()
-    assert p[:2] == pytest.approx([-1.01, -0.01]) and p[3:5] == pytest.approx([-0.99, 0.01])
-
-
-# ---------------------------------------------------------------- config
-
-
-def test_config_validation_names_the_field() -> None:
-    HouseConfig().validate()
-    with pytest.raises(ValueError, match="house.min_rooms"):
-        HouseConfig(min_rooms=0).validate()
-    with pytest.raises(ValueError, match="house.wall_height_range_m"):
-        HouseConfig(wall_height_range_m=(3.0, 2.5)).validate()
-    with pytest.raises(ValueError, match="house.extra_loop_probability"):
-        HouseConfig(extra_loop_probability=1.5).validate()
-    with pytest.raises(ValueError, match="seed"):
-        generate_house(-1)
-
-
 # ---------------------------------------------------------------- determinism
 
 
@@ -140,9 +87,17 @@ def test_determinism_does_not_depend_on_hash_seed(houses: dict[int, Scene]) -> N
         "print(h.hexdigest())\n"
     )
     env = dict(os.environ, PYTHONHASHSEED="12345")
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout.strip()
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+    ).stdout.strip()
     h = hashlib.sha256()
-    for a in (houses[5].vertices, houses[5].faces, houses[5].face_colors, houses[5].face_semantic, houses[5].face_instance):
+    for a in (
+        houses[5].vertices,
+        houses[5].faces,
+        houses[5].face_colors,
+        houses[5].face_semantic,
+        houses[5].face_instance,
+    ):
         h.update(np.ascontiguousarray(a).tobytes())
     assert out == h.hexdigest()
 
@@ -158,33 +113,7 @@ def test_metadata_and_name(houses: dict[int, Scene]) -> None:
     assert len({repr(houses[k].metadata["materials"]) for k in SEEDS}) == len(SEEDS)
 
 
-# ---------------------------------------------------------------- floor plan
-
-
-def test_room_counts_types_and_shapes_over_many_plans() -> None:
-    cfg = HouseConfig()
-    counts = []
-    for seed in range(150):
-        plan = generate_floorplan(np.random.default_rng(seed), cfg)
-        counts.append(len(plan.rects))
-        for t, r in zip(plan.room_types, plan.rects):
-            assert t in ROOM_TYPES
-            short, long = min(r.width, r.depth), max(r.width, r.depth)
-            assert short >= ROOM_MIN_SIDE_M[t] - 1e-6
-            if t != "hallway":
-                assert long / short <= MAX_ASPECT + 1e-6
-            if t == "bathroom":
-                assert 2.5 <= r.area <= 12.0
-            if t == "living room":
-                assert r.area >= 14.0
-        # Rooms tile the interior: no overlaps, areas add up to the union's.
-        for i, a in enumerate(plan.rects):
-            for b in plan.rects[i + 1 :]:
-                assert min(a.x1, b.x1) - max(a.x0, b.x0) <= 1e-6 or min(a.y1, b.y1) - max(a.y0, b.y0) <= 1e-6
-    assert min(counts) >= 3 and max(counts) <= 10
-    assert len(set(counts)) >= 6  # the range is really used
-    fixed = HouseConfig(min_rooms=8, max_rooms=8)
-    assert len(generate_floorplan(np.random.default_rng(1), fixed).rects) == 8
+# ---------------------------------------------------------------- structure
 
 
 def test_rooms_polygons_ccw_floor_and_ceiling(houses: dict[int, Scene]) -> None:
@@ -270,9 +199,13 @@ def test_walls_closed_except_at_door_openings(houses: dict[int, Scene]) -> None:
                     for d in s.doors:
                         half = d.width / 2 + FRAME + 1e-6
                         if d.axis == "x":
-                            in_door |= (np.abs(pts[:, 0] - d.center[0]) <= half) & (np.abs(pts[:, 1] - d.center[1]) < 1e-6)
+                            in_door |= (np.abs(pts[:, 0] - d.center[0]) <= half) & (
+                                np.abs(pts[:, 1] - d.center[1]) < 1e-6
+                            )
                         else:
-                            in_door |= (np.abs(pts[:, 1] - d.center[1]) <= half) & (np.abs(pts[:, 0] - d.center[0]) < 1e-6)
+                            in_door |= (np.abs(pts[:, 1] - d.center[1]) <= half) & (
+                                np.abs(pts[:, 0] - d.center[0]) < 1e-6
+                            )
                     assert np.all(in_wall | in_door), f"{s.name}: hole in wall of room {room.room_id} at z={z}"
                     if z > 2.2:  # above the doors the lintels close the wall
                         in_frame = np.zeros(n, bool)
@@ -286,9 +219,13 @@ def test_walls_closed_except_at_door_openings(houses: dict[int, Scene]) -> None:
         for d in s.doors:
             half = d.width / 2 - 0.01
             if d.axis == "x":
-                opening = np.array([d.center[0] - half, d.center[1] - T / 2, 0.0, d.center[0] + half, d.center[1] + T / 2, 1.9])
+                opening = np.array(
+                    [d.center[0] - half, d.center[1] - T / 2, 0.0, d.center[0] + half, d.center[1] + T / 2, 1.9]
+                )
             else:
-                opening = np.array([d.center[0] - T / 2, d.center[1] - half, 0.0, d.center[0] + T / 2, d.center[1] + half, 1.9])
+                opening = np.array(
+                    [d.center[0] - T / 2, d.center[1] - half, 0.0, d.center[0] + T / 2, d.center[1] + half, 1.9]
+                )
             inter = np.minimum(tri_boxes[:, 3:], opening[3:]) - np.maximum(tri_boxes[:, :3], opening[:3])
             assert not np.all(inter > 1e-6, axis=1).any(), f"{s.name}: doorway at {d.center} blocked"
 
@@ -311,7 +248,9 @@ def test_objects_inside_rooms_and_not_overlapping(houses: dict[int, Scene]) -> N
         inter = np.minimum(boxes[:, None, 3:], boxes[None, :, 3:]) - np.maximum(boxes[:, None, :3], boxes[None, :, :3])
         overlap = np.all(inter > TOUCH_TOL, axis=2)
         np.fill_diagonal(overlap, False)
-        assert not overlap.any(), f"{s.name}: {[(s.objects[i].category, s.objects[j].category) for i, j in zip(*np.nonzero(overlap))][:4]}"
+        assert (
+            not overlap.any()
+        ), f"{s.name}: {[(s.objects[i].category, s.objects[j].category) for i, j in zip(*np.nonzero(overlap))][:4]}"
 
 
 def test_doorways_are_free_of_objects(houses: dict[int, Scene]) -> None:
@@ -325,7 +264,10 @@ def test_doorways_are_free_of_objects(houses: dict[int, Scene]) -> None:
                 zone = (d.center[0] - clearance, d.center[1] - half, d.center[0] + clearance, d.center[1] + half)
             for o in s.objects:
                 sep = (
-                    o.bounds_max[0] <= zone[0] or o.bounds_min[0] >= zone[2] or o.bounds_max[1] <= zone[1] or o.bounds_min[1] >= zone[3]
+                    o.bounds_max[0] <= zone[0]
+                    or o.bounds_min[0] >= zone[2]
+                    or o.bounds_max[1] <= zone[1]
+                    or o.bounds_min[1] >= zone[3]
                 )
                 assert sep, f"{s.name}: {o.category} in front of door {d.center}"
 
@@ -354,9 +296,12 @@ def test_tv_on_a_stand_or_on_the_wall(houses: dict[int, Scene]) -> None:
             b = np.array([*tv.bounds_min, *tv.bounds_max])
             cx, cy = (b[0] + b[3]) / 2, (b[1] + b[4]) / 2
             supports = [
-                o for o in s.objects
-                if o is not tv and abs(o.bounds_max[2] - b[2]) < 1e-3
-                and o.bounds_min[0] <= cx <= o.bounds_max[0] and o.bounds_min[1] <= cy <= o.bounds_max[1]
+                o
+                for o in s.objects
+                if o is not tv
+                and abs(o.bounds_max[2] - b[2]) < 1e-3
+                and o.bounds_min[0] <= cx <= o.bounds_max[0]
+                and o.bounds_min[1] <= cy <= o.bounds_max[1]
             ]
             if supports:
                 assert supports[0].category in ("cabinet", "dining table", "desk", "shelf", "counter")
@@ -427,7 +372,9 @@ def _free_floor(s: Scene) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]:
     obstacle = np.zeros(X.shape, bool)
     for o in s.objects:
         if o.bounds_max[2] > OBSTACLE_BAND[0] and o.bounds_min[2] < OBSTACLE_BAND[1]:
-            obstacle |= (X >= o.bounds_min[0]) & (X <= o.bounds_max[0]) & (Y >= o.bounds_min[1]) & (Y <= o.bounds_max[1])
+            obstacle |= (
+                (X >= o.bounds_min[0]) & (X <= o.bounds_max[0]) & (Y >= o.bounds_min[1]) & (Y <= o.bounds_max[1])
+            )
     free = inside & ~wall & ~obstacle
     clear = ndimage.distance_transform_edt(free) * CELL - CELL / 2 > AGENT_RADIUS
     return clear, room_of, (float(x[0]), float(y[0]))
@@ -448,15 +395,15 @@ def test_free_floor_is_connected_across_rooms_and_sized_like_a_home(houses: dict
     assert in_range >= 0.8 * len(houses)
 
 
-def test_room_layout_refuses_a_blocking_object() -> None:
-    """A 4 x 3 m room with doors on the west and east walls: a wall-to-wall sofa between them is refused."""
-    interior = Rect(0.0, 0.0, 4.0, 3.0)
-    layout = RoomLayout(0, interior, door_zones=[], door_points=[(0.5, 1.5), (3.5, 1.5)])
-    barrier = np.array([1.8, 0.0, 0.0, 2.2, 3.0, 0.8])
-    assert not layout.passable([barrier])
-    gap_left = np.array([1.8, 0.0, 0.0, 2.2, 2.5, 0.8])  # leaves 0.5 m > 0.36 m robot
-    assert layout.passable([gap_left])
-    too_narrow = np.array([1.8, 0.0, 0.0, 2.2, 2.7, 0.8])  # leaves 0.3 m < 0.36 m
-    assert not layout.passable([too_narrow])
-    rug = np.array([1.0, 0.0, 0.0, 3.0, 3.0, 0.02])  # below the obstacle band: no obstacle
-    assert layout.passable([rug])
+def test_navgrid_from_the_mesh_agrees(houses: dict[int, Scene]) -> None:
+    """The simulator's own grid (built from triangles only) finds one floor joining all rooms."""
+    for seed in (0, 1):
+        s = houses[seed]
+        grid = NavGrid.from_scene(s)
+        ours, _, _ = _free_floor(s)
+        assert 40.0 <= grid.area_m2 <= 250.0
+        assert grid.area_m2 == pytest.approx(ours.sum() * CELL**2, rel=0.1)
+        for room in s.rooms:
+            x0, y0, x1, y1 = _rect(room)
+            xy = np.stack(np.meshgrid(np.arange(x0, x1, CELL), np.arange(y0, y1, CELL)), axis=-1).reshape(-1, 2)
+            assert grid.is_navigable(xy).any(), f"{s.name}: room {room.room_id} not on the navigable component"

@@ -29,8 +29,13 @@ ROOM_AREA_RANGE_M2: dict[str, tuple[float, float]] = {
     "hallway": (5.0, 12.0),  # corridors take their area from the plan's width
 }
 ROOM_MIN_SIDE_M: dict[str, float] = {
-    "bedroom": 2.6, "bathroom": 1.7, "kitchen": 2.4, "living room": 3.0,
-    "dining room": 2.8, "office": 2.3, "hallway": 1.1,
+    "bedroom": 2.6,
+    "bathroom": 1.7,
+    "kitchen": 2.4,
+    "living room": 3.0,
+    "dining room": 2.8,
+    "office": 2.3,
+    "hallway": 1.1,
 }
 MAX_ASPECT = 2.6  # rooms longer than this look like corridors
 HALLWAY_WIDTH_RANGE_M = (1.1, 1.5)
@@ -104,8 +109,12 @@ class FloorPlan:
 
     @property
     def bounds(self) -> Rect:
-        return Rect(min(r.x0 for r in self.rects), min(r.y0 for r in self.rects),
-                    max(r.x1 for r in self.rects), max(r.y1 for r in self.rects))
+        return Rect(
+            min(r.x0 for r in self.rects),
+            min(r.y0 for r in self.rects),
+            max(r.x1 for r in self.rects),
+            max(r.y1 for r in self.rects),
+        )
 
 
 def _snap(v: float) -> float:
@@ -318,7 +327,13 @@ def _doors(rng: np.random.Generator, types: list[str], rects: list[Rect], cfg: H
     doors = []
     for k in sorted(chosen):
         i, j, axis, coord, lo, hi = edges[k]
-        width = np.floor(rng.uniform(cfg.door_width_range_m[0], min(cfg.door_width_range_m[1], hi - lo - 2 * margin)) / GRID_M + 1e-9) * GRID_M
+        width = (
+            np.floor(
+                rng.uniform(cfg.door_width_range_m[0], min(cfg.door_width_range_m[1], hi - lo - 2 * margin)) / GRID_M
+                + 1e-9
+            )
+            * GRID_M
+        )
         width = max(width, cfg.door_width_range_m[0])
         c_lo, c_hi = lo + margin + width / 2, hi - margin - width / 2
         c = float(np.clip(_snap(rng.uniform(c_lo, c_hi)), c_lo, c_hi))

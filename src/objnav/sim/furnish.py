@@ -33,16 +33,48 @@ RUN_DEPTH_M = 0.8  # a kitchen run's footprint depth (deepest fridge + handles)
 RUN_LENGTH_RANGE_M = (2.0, 4.2)
 MIN_RUN_M = 1.25  # sink + stove  # door zones reach this far past the frame along the wall
 ROOM_PRIORS: dict[str, tuple[tuple[str, float], ...]] = {
-    "bedroom": (("bed", 1.0), ("wardrobe", 0.55), ("desk set", 0.25), ("tv", 0.2), ("dresser", 0.35),
-                ("chair", 0.3), ("shelf", 0.25), ("plant", 0.35), ("rug", 0.4)),
+    "bedroom": (
+        ("bed", 1.0),
+        ("wardrobe", 0.55),
+        ("desk set", 0.25),
+        ("tv", 0.2),
+        ("dresser", 0.35),
+        ("chair", 0.3),
+        ("shelf", 0.25),
+        ("plant", 0.35),
+        ("rug", 0.4),
+    ),
     "bathroom": (("toilet", 1.0), ("vanity", 0.95), ("bathtub", 0.6), ("cabinet", 0.2), ("plant", 0.15), ("rug", 0.3)),
-    "kitchen": (("kitchen run", 1.0), ("kitchen table", 0.45), ("chair", 0.2), ("cabinet", 0.2),
-                ("shelf", 0.15), ("plant", 0.3)),
-    "living room": (("couch", 1.0), ("tv", 0.95), ("armchair", 0.5), ("couch", 0.2), ("shelf", 0.45),
-                    ("cabinet", 0.35), ("plant", 0.65), ("plant", 0.3), ("rug", 0.55)),
+    "kitchen": (
+        ("kitchen run", 1.0),
+        ("kitchen table", 0.45),
+        ("chair", 0.2),
+        ("cabinet", 0.2),
+        ("shelf", 0.15),
+        ("plant", 0.3),
+    ),
+    "living room": (
+        ("couch", 1.0),
+        ("tv", 0.95),
+        ("armchair", 0.5),
+        ("couch", 0.2),
+        ("shelf", 0.45),
+        ("cabinet", 0.35),
+        ("plant", 0.65),
+        ("plant", 0.3),
+        ("rug", 0.55),
+    ),
     "dining room": (("dining set", 1.0), ("cabinet", 0.5), ("shelf", 0.3), ("plant", 0.5), ("rug", 0.2)),
-    "office": (("desk set", 1.0), ("shelf", 0.7), ("cabinet", 0.4), ("couch", 0.2), ("armchair", 0.2),
-               ("tv", 0.15), ("plant", 0.45), ("rug", 0.3)),
+    "office": (
+        ("desk set", 1.0),
+        ("shelf", 0.7),
+        ("cabinet", 0.4),
+        ("couch", 0.2),
+        ("armchair", 0.2),
+        ("tv", 0.15),
+        ("plant", 0.45),
+        ("rug", 0.3),
+    ),
     "hallway": (("cabinet", 0.3), ("shelf", 0.2), ("plant", 0.45), ("rug", 0.4), ("chair", 0.1)),
 }
 # A living room in a house without a kitchen gets a kitchenette.
@@ -180,7 +212,14 @@ def _kitchen_run(ctx: RoomContext) -> bool:
         n_counters = 3 if rest > 1.2 else (2 if rest > 0.6 else (1 if rest > 0.3 else 0))
         widths = rng.dirichlet(np.ones(n_counters)) * rest if n_counters else []
         counters = [fu.counter(rng, mats, float(w), height, top, front) for w in widths if w >= 0.2]
-        seq = ([fridge] if fridge is not None else []) + counters[:1] + [core[0]] + counters[1:2] + [core[1]] + counters[2:]
+        seq = (
+            ([fridge] if fridge is not None else [])
+            + counters[:1]
+            + [core[0]]
+            + counters[1:2]
+            + [core[1]]
+            + counters[2:]
+        )
         if rng.random() < 0.5:
             seq = seq[::-1]
         members, x = [], 0.0
@@ -218,7 +257,9 @@ def _rug(ctx: RoomContext) -> bool:
     return bool(ctx.layout.place(ctx.rng, Group.of(item, spacing=0.1), "free", attempts=20, margin=0.3))
 
 
-def _wall_item(build: Callable[[RoomContext], ob.Item], spacing: float = 0.05, attempts: int = 30) -> Callable[[RoomContext], bool]:
+def _wall_item(
+    build: Callable[[RoomContext], ob.Item], spacing: float = 0.05, attempts: int = 30
+) -> Callable[[RoomContext], bool]:
     def recipe(ctx: RoomContext) -> bool:
         return bool(ctx.layout.place(ctx.rng, Group.of(build(ctx), spacing), "wall", attempts=attempts))
 

@@ -19,7 +19,16 @@ PANEL_T = 0.015
 RUG_MIN_SIDE_M = 0.6  # cabinet doors and drawer fronts stand this far proud
 
 
-def _doors(rng: np.random.Generator, w: float, d: float, z0: float, z1: float, color: np.ndarray, handle: np.ndarray, n: int | None = None) -> list[Part]:
+def _doors(
+    rng: np.random.Generator,
+    w: float,
+    d: float,
+    z0: float,
+    z1: float,
+    color: np.ndarray,
+    handle: np.ndarray,
+    n: int | None = None,
+) -> list[Part]:
     """Door panels with small handles on the front (y = d) of a carcass of width w."""
     n = max(1, round(w / 0.45)) if n is None else n
     dw = w / n
@@ -33,7 +42,9 @@ def _doors(rng: np.random.Generator, w: float, d: float, z0: float, z1: float, c
     return parts
 
 
-def dining_table(rng: np.random.Generator, mats: HouseMaterials, width: float | None = None, depth: float | None = None) -> Item:
+def dining_table(
+    rng: np.random.Generator, mats: HouseMaterials, width: float | None = None, depth: float | None = None
+) -> Item:
     """A table top on four legs, or (square-ish sizes, sometimes) a round top on a pedestal."""
     w = rng.uniform(1.2, 2.0) if width is None else width
     d = rng.uniform(0.8, 1.0) if depth is None else depth
@@ -63,10 +74,20 @@ def desk(rng: np.random.Generator, mats: HouseMaterials) -> Item:
     else:
         for sx in (-1, 1):
             x_out = sx * w / 2
-            parts.append(box((min(x_out, x_out - sx * 0.03), 0.0, 0.0), (max(x_out, x_out - sx * 0.03), d, h - t), wood, rng, bottom=False))
+            parts.append(
+                box(
+                    (min(x_out, x_out - sx * 0.03), 0.0, 0.0),
+                    (max(x_out, x_out - sx * 0.03), d, h - t),
+                    wood,
+                    rng,
+                    bottom=False,
+                )
+            )
         if rng.random() < 0.6:
             dw = rng.uniform(0.35, 0.45)
-            parts.append(box((w / 2 - 0.03 - dw, 0.05, 0.0), (w / 2 - 0.03, d - 0.04, h - t - 0.12), wood, rng, bottom=False))
+            parts.append(
+                box((w / 2 - 0.03 - dw, 0.05, 0.0), (w / 2 - 0.03, d - 0.04, h - t - 0.12), wood, rng, bottom=False)
+            )
     if rng.random() < 0.5:
         parts.append(box((-0.17, d * 0.35, h), (0.17, d * 0.35 + 0.24, h + 0.02), mats.color(rng, "metal"), rng))
     return normalized("desk", parts, support_height=h)
@@ -116,7 +137,9 @@ def shelf(rng: np.random.Generator, mats: HouseMaterials) -> Item:
                 break
             bh = min(gap - t - 0.02, rng.uniform(0.16, 0.28))
             book = rng.uniform(40, 220, size=3)
-            parts.append(box((x, 0.03, z + t), (x + bw, d - rng.uniform(0.02, 0.08), z + t + bh), book, rng, bottom=False))
+            parts.append(
+                box((x, 0.03, z + t), (x + bw, d - rng.uniform(0.02, 0.08), z + t + bh), book, rng, bottom=False)
+            )
             x += bw + rng.uniform(0.02, 0.15)
     return normalized("shelf", parts)
 
@@ -130,8 +153,23 @@ def nightstand(rng: np.random.Generator, mats: HouseMaterials) -> Item:
     if rng.random() < 0.7:
         cy = d / 2
         shade = mats.color(rng, "linen")
-        parts.append(cylinder((0.0, cy), h, h + 0.03, (0.07, 0.07), None, mats.color(rng, "metal"), 8, rng, bottom=False))
-        parts.append(cylinder((0.0, cy), h + 0.03, h + 0.25, (0.012, 0.012), None, mats.color(rng, "metal"), 8, rng, bottom=False, top=False))
+        parts.append(
+            cylinder((0.0, cy), h, h + 0.03, (0.07, 0.07), None, mats.color(rng, "metal"), 8, rng, bottom=False)
+        )
+        parts.append(
+            cylinder(
+                (0.0, cy),
+                h + 0.03,
+                h + 0.25,
+                (0.012, 0.012),
+                None,
+                mats.color(rng, "metal"),
+                8,
+                rng,
+                bottom=False,
+                top=False,
+            )
+        )
         parts.append(cylinder((0.0, cy), h + 0.2, h + 0.38, (0.14, 0.14), (0.09, 0.09), shade, SEGMENTS, rng))
     return normalized("nightstand", parts)
 
@@ -154,7 +192,9 @@ def refrigerator(rng: np.random.Generator, mats: HouseMaterials) -> Item:
     )
 
 
-def counter(rng: np.random.Generator, mats: HouseMaterials, width: float, height: float, top: np.ndarray, front: np.ndarray) -> Item:
+def counter(
+    rng: np.random.Generator, mats: HouseMaterials, width: float, height: float, top: np.ndarray, front: np.ndarray
+) -> Item:
     """A run of base cabinets with a worktop slab (kitchen counter)."""
     d = COUNTER_DEPTH_M
     parts = [
@@ -165,14 +205,21 @@ def counter(rng: np.random.Generator, mats: HouseMaterials, width: float, height
     return normalized("counter", parts, support_height=height)
 
 
-def kitchen_sink(rng: np.random.Generator, mats: HouseMaterials, width: float, height: float, top: np.ndarray, front: np.ndarray) -> Item:
+def kitchen_sink(
+    rng: np.random.Generator, mats: HouseMaterials, width: float, height: float, top: np.ndarray, front: np.ndarray
+) -> Item:
     """A sink cabinet of counter height: basin let into the worktop and a tap."""
     d = COUNTER_DEPTH_M
     steel = np.array(mats.color(rng, "metal"))
     parts = [
         box((-width / 2, 0.0, 0.0), (width / 2, d - 0.02, height - 0.04), front * 0.9, rng, bottom=False),
         box((-width / 2, 0.0, height - 0.04), (width / 2, d, height), top, rng),
-        box((-width / 2 + 0.08, 0.12, height), (width / 2 - 0.08, d - 0.08, height + 0.004), np.clip(steel * 0.6, 0, 255), rng),
+        box(
+            (-width / 2 + 0.08, 0.12, height),
+            (width / 2 - 0.08, d - 0.08, height + 0.004),
+            np.clip(steel * 0.6, 0, 255),
+            rng,
+        ),
         box((-0.02, 0.03, height), (0.02, 0.07, height + 0.3), steel, rng),
         box((-0.015, 0.07, height + 0.26), (0.015, 0.25, height + 0.3), steel, rng),
     ]
@@ -189,7 +236,18 @@ def bathroom_sink(rng: np.random.Generator, mats: HouseMaterials) -> Item:
     if rng.random() < 0.35:  # pedestal basin
         w = rng.uniform(0.5, 0.65)
         parts = [
-            cylinder((0.0, d * 0.45), 0.0, h - 0.16, (0.09, 0.07), (0.11, 0.09), ceramic, SEGMENTS, rng, bottom=False, top=False),
+            cylinder(
+                (0.0, d * 0.45),
+                0.0,
+                h - 0.16,
+                (0.09, 0.07),
+                (0.11, 0.09),
+                ceramic,
+                SEGMENTS,
+                rng,
+                bottom=False,
+                top=False,
+            ),
             box((-w / 2, 0.0, h - 0.16), (w / 2, d, h), ceramic, rng),
         ]
     else:
@@ -198,7 +256,9 @@ def bathroom_sink(rng: np.random.Generator, mats: HouseMaterials) -> Item:
         parts = [box((-w / 2, 0.0, 0.0), (w / 2, d, h - 0.03), wood, rng, bottom=False)]
         parts += _doors(rng, w, d, 0.08, h - 0.05, wood, steel)
         parts.append(box((-w / 2, 0.0, h - 0.03), (w / 2, d + 0.02, h), ceramic, rng))
-        parts.append(cylinder((0.0, d * 0.55), h, h + 0.12, (0.18, 0.14), (0.2, 0.16), ceramic, SEGMENTS, rng, bottom=False))
+        parts.append(
+            cylinder((0.0, d * 0.55), h, h + 0.12, (0.18, 0.14), (0.2, 0.16), ceramic, SEGMENTS, rng, bottom=False)
+        )
         h += 0.0
     parts.append(box((-0.02, 0.02, h), (0.02, 0.06, h + 0.22), steel, rng))
     parts.append(box((-0.012, 0.06, h + 0.18), (0.012, 0.16, h + 0.21), steel, rng))
@@ -214,12 +274,29 @@ def stove(rng: np.random.Generator, mats: HouseMaterials, height: float) -> Item
         box((-w / 2, 0.0, 0.0), (w / 2, d, height - 0.01), body, rng, bottom=False),
         box((-w / 2, 0.0, height - 0.01), (w / 2, d, height), hob, rng),
         box((-w / 2 + 0.05, d, 0.12), (w / 2 - 0.05, d + 0.01, height - 0.2), np.clip(body * 0.5, 0, 255), rng),
-        box((-w / 2 + 0.08, d + 0.01, height - 0.26), (w / 2 - 0.08, d + 0.035, height - 0.24), mats.color(rng, "metal"), rng),
+        box(
+            (-w / 2 + 0.08, d + 0.01, height - 0.26),
+            (w / 2 - 0.08, d + 0.035, height - 0.24),
+            mats.color(rng, "metal"),
+            rng,
+        ),
     ]
     for sx in (-1, 1):
         for sy in (-1, 1):
             r = rng.uniform(0.07, 0.1)
-            parts.append(cylinder((sx * w / 4, d / 2 + sy * d / 4), height, height + 0.012, (r, r), None, (70, 70, 74), 8, rng, bottom=False))
+            parts.append(
+                cylinder(
+                    (sx * w / 4, d / 2 + sy * d / 4),
+                    height,
+                    height + 0.012,
+                    (r, r),
+                    None,
+                    (70, 70, 74),
+                    8,
+                    rng,
+                    bottom=False,
+                )
+            )
     return normalized("stove", parts)
 
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from objnav.sim.floorplan import FloorPlan, PlanDoor, Rect, generate_floorplan
+from objnav.sim.floorplan import FloorPlan, PlanDoor, generate_floorplan
 from objnav.sim.furnish import furnish
 from objnav.sim.materials import HouseMaterials, choose_materials
 from objnav.sim.scene import Door, Room, Scene, SceneBuilder
@@ -60,7 +60,9 @@ class HouseConfig:
                 raise ValueError(f"house.{name} must lie within [{lo}, {hi}], got {value}")
 
         if not 1 <= self.min_rooms <= self.max_rooms:
-            raise ValueError(f"house.min_rooms and house.max_rooms need 1 <= min <= max, got {self.min_rooms}, {self.max_rooms}")
+            raise ValueError(
+                f"house.min_rooms and house.max_rooms need 1 <= min <= max, got {self.min_rooms}, {self.max_rooms}"
+            )
         if self.max_rooms > 16:
             raise ValueError(f"house.max_rooms must be at most 16, got {self.max_rooms}")
         if not 0.02 <= self.wall_thickness_m <= 0.5:
@@ -71,7 +73,9 @@ class HouseConfig:
         ordered("interior_area_range_m2", 10.0, 2000.0, 0.0)
         ordered("clutter_per_room_range", 0, 10, 0)
         if self.door_height_range_m[1] + HEAD_CASING_M >= self.wall_height_range_m[0]:
-            raise ValueError("house.door_height_range_m must stay below house.wall_height_range_m (room for the lintel)")
+            raise ValueError(
+                "house.door_height_range_m must stay below house.wall_height_range_m (room for the lintel)"
+            )
         for name in ("extra_loop_probability", "l_shape_probability", "hallway_probability"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"house.{name} must be a probability in [0, 1], got {getattr(self, name)}")
@@ -104,7 +108,11 @@ def _wall_runs(plan: FloorPlan) -> list[tuple[str, float, float, float]]:
         for coord in lines:
             cuts = set()
             for r in plan.rects:
-                on_line = (abs(r.y0 - coord) < 1e-6 or abs(r.y1 - coord) < 1e-6) if axis == "x" else (abs(r.x0 - coord) < 1e-6 or abs(r.x1 - coord) < 1e-6)
+                on_line = (
+                    (abs(r.y0 - coord) < 1e-6 or abs(r.y1 - coord) < 1e-6)
+                    if axis == "x"
+                    else (abs(r.x0 - coord) < 1e-6 or abs(r.x1 - coord) < 1e-6)
+                )
                 if on_line:
                     cuts.update((round(r.x0, 6), round(r.x1, 6)) if axis == "x" else (round(r.y0, 6), round(r.y1, 6)))
             cuts_sorted = sorted(cuts)
@@ -115,7 +123,9 @@ def _wall_runs(plan: FloorPlan) -> list[tuple[str, float, float, float]]:
     return runs
 
 
-def _side_colors(mats: HouseMaterials, axis: str, minus: int | None, plus: int | None, bottom_rgb: object = None) -> np.ndarray:
+def _side_colors(
+    mats: HouseMaterials, axis: str, minus: int | None, plus: int | None, bottom_rgb: object = None
+) -> np.ndarray:
     """Box side colours (bottom, top, -y, +y, -x, +x) for a wall between two rooms."""
     cm, cp = np.array(mats.wall_rgb(minus), float), np.array(mats.wall_rgb(plus), float)
     inner = cm if minus is not None else cp
@@ -131,7 +141,14 @@ def _along_box(axis: str, coord: float, a: float, b: float, half: float, z0: flo
     return (coord - half, a, z0), (coord + half, b, z1)
 
 
-def _build_structure(builder: SceneBuilder, rng: np.random.Generator, plan: FloorPlan, mats: HouseMaterials, cfg: HouseConfig, height: float) -> None:
+def _build_structure(
+    builder: SceneBuilder,
+    rng: np.random.Generator,
+    plan: FloorPlan,
+    mats: HouseMaterials,
+    cfg: HouseConfig,
+    height: float,
+) -> None:
     t = cfg.wall_thickness_m
     for i, r in enumerate(plan.rects):
         iid = builder.new_instance("floor", i)
@@ -152,7 +169,9 @@ def _build_structure(builder: SceneBuilder, rng: np.random.Generator, plan: Floo
             segs = [s for lo, hi in segs for s in ((lo, min(hi, g0)), (max(lo, g1), hi)) if s[1] - s[0] > 1e-6]
         mid = (a + b) / 2
         for lo, hi in segs:
-            pieces.append((axis, coord, lo, hi, _room_at(plan, axis, coord, mid, -1), _room_at(plan, axis, coord, mid, +1)))
+            pieces.append(
+                (axis, coord, lo, hi, _room_at(plan, axis, coord, mid, -1), _room_at(plan, axis, coord, mid, +1))
+            )
     door_ends = {(ax, c, round(e, 6)) for (ax, c), gl in gaps.items() for g in gl for e in g}
     for axis, coord, lo, hi, minus, plus in pieces:
         if axis == "x":  # x walls close the corners: extend ends that meet no other x wall or door
@@ -175,7 +194,16 @@ def _part_arrays(part: Part) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return part.vertices, part.faces, part.colors
 
 
-def _build_door(builder: SceneBuilder, rng: np.random.Generator, plan: FloorPlan, mats: HouseMaterials, cfg: HouseConfig, d: PlanDoor, height: float, frame_rgb: np.ndarray) -> None:
+def _build_door(
+    builder: SceneBuilder,
+    rng: np.random.Generator,
+    plan: FloorPlan,
+    mats: HouseMaterials,
+    cfg: HouseConfig,
+    d: PlanDoor,
+    height: float,
+    frame_rgb: np.ndarray,
+) -> None:
     """Two jambs, a head casing and a lintel up to the ceiling: the wall is closed above."""
     t, jw = cfg.wall_thickness_m, cfg.door_frame_width_m
     c_along, coord = (d.center[0], d.center[1]) if d.axis == "x" else (d.center[1], d.center[0])
@@ -186,10 +214,33 @@ def _build_door(builder: SceneBuilder, rng: np.random.Generator, plan: FloorPlan
     iid = builder.new_instance("door frame", None)
     frame_half = t / 2 + FRAME_PROTRUSION_M
     for a, b in ((g0, g0 + jw), (g1 - jw, g1)):
-        builder.add(*_part_arrays(box(*_along_box(d.axis, coord, a, b, frame_half, 0.0, door_h), frame_rgb, rng, STRUCTURE_JITTER, bottom=False)), iid)
-    builder.add(*_part_arrays(box(*_along_box(d.axis, coord, g0, g1, frame_half, door_h, door_h + HEAD_CASING_M), frame_rgb, rng, STRUCTURE_JITTER)), iid)
+        builder.add(
+            *_part_arrays(
+                box(
+                    *_along_box(d.axis, coord, a, b, frame_half, 0.0, door_h),
+                    frame_rgb,
+                    rng,
+                    STRUCTURE_JITTER,
+                    bottom=False,
+                )
+            ),
+            iid,
+        )
+    builder.add(
+        *_part_arrays(
+            box(
+                *_along_box(d.axis, coord, g0, g1, frame_half, door_h, door_h + HEAD_CASING_M),
+                frame_rgb,
+                rng,
+                STRUCTURE_JITTER,
+            )
+        ),
+        iid,
+    )
     lintel = _along_box(d.axis, coord, g0, g1, t / 2, door_h + HEAD_CASING_M, height)
-    builder.add(*_part_arrays(box(*lintel, _side_colors(mats, d.axis, minus, plus), rng, STRUCTURE_JITTER, bottom=False)), iid)
+    builder.add(
+        *_part_arrays(box(*lintel, _side_colors(mats, d.axis, minus, plus), rng, STRUCTURE_JITTER, bottom=False)), iid
+    )
 
 
 def generate_house(seed: int, name: str | None = None, config: HouseConfig | None = None) -> Scene:
@@ -208,7 +259,9 @@ def generate_house(seed: int, name: str | None = None, config: HouseConfig | Non
         iid = builder.new_instance(placed.item.category, placed.room_id)
         for part in placed.item.parts:
             builder.add(part.vertices, part.faces, part.colors, iid)
-    rooms = [Room(room_id=i, room_type=rt, polygon=r.polygon()) for i, (rt, r) in enumerate(zip(plan.room_types, plan.rects))]
+    rooms = [
+        Room(room_id=i, room_type=rt, polygon=r.polygon()) for i, (rt, r) in enumerate(zip(plan.room_types, plan.rects))
+    ]
     doors = [Door(center=d.center, width=d.width, axis=d.axis, rooms=d.rooms) for d in plan.doors]
     metadata = {
         "generator": GENERATOR_NAME,
@@ -222,7 +275,3 @@ def generate_house(seed: int, name: str | None = None, config: HouseConfig | Non
     }
     return builder.build(rooms=rooms, doors=doors, floor_height=0.0, metadata=metadata)
 
-
-def interior_bounds(plan: FloorPlan) -> Rect:
-    """Outer outline of the rooms (wall centre lines), e.g. for a map extent."""
-    return plan.bounds

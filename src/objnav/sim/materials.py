@@ -98,10 +98,28 @@ FURNITURE: dict[str, dict[str, RGB]] = {
     "metal": {"steel": (170, 172, 176), "black": (34, 34, 36), "brass": (182, 150, 86), "white": (226, 226, 226)},
     "appliance": {"white": (236, 236, 234), "stainless": (186, 188, 190), "black": (46, 46, 48)},
     "ceramic": {"white": (244, 244, 242), "bone": (232, 226, 212)},
-    "stone": {"white marble": (228, 226, 220), "black granite": (52, 52, 56), "butcher block": (178, 128, 80), "grey quartz": (150, 150, 150)},
-    "pot": {"terracotta": (178, 96, 62), "white": (232, 230, 224), "black": (44, 44, 46), "grey": (132, 132, 130), "blue glaze": (60, 92, 140)},
+    "stone": {
+        "white marble": (228, 226, 220),
+        "black granite": (52, 52, 56),
+        "butcher block": (178, 128, 80),
+        "grey quartz": (150, 150, 150),
+    },
+    "pot": {
+        "terracotta": (178, 96, 62),
+        "white": (232, 230, 224),
+        "black": (44, 44, 46),
+        "grey": (132, 132, 130),
+        "blue glaze": (60, 92, 140),
+    },
     "plant": {"leaf": (62, 122, 54), "dark leaf": (38, 88, 44), "olive": (104, 126, 58), "fresh": (90, 150, 64)},
-    "rug": {"red": (150, 50, 48), "blue": (56, 76, 120), "beige": (200, 180, 146), "grey": (120, 120, 122), "green": (82, 112, 80), "ochre": (186, 140, 60)},
+    "rug": {
+        "red": (150, 50, 48),
+        "blue": (56, 76, 120),
+        "beige": (200, 180, 146),
+        "grey": (120, 120, 122),
+        "green": (82, 112, 80),
+        "ochre": (186, 140, 60),
+    },
 }
 SCREEN_RGB: RGB = (18, 20, 26)
 TV_BEZEL_RGB: RGB = (30, 30, 32)

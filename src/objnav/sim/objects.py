@@ -48,7 +48,14 @@ def normalized(category: str, parts: list[Part], support_height: float | None = 
 
 
 def legs(
-    rng: np.random.Generator, w: float, d: float, height: float, size: float, color: np.ndarray, y0: float = 0.0, round_legs: bool = False
+    rng: np.random.Generator,
+    w: float,
+    d: float,
+    height: float,
+    size: float,
+    color: np.ndarray,
+    y0: float = 0.0,
+    round_legs: bool = False,
 ) -> list[Part]:
     """Four legs under a w x d top whose back edge is at ``y0``."""
     out = []
@@ -57,9 +64,19 @@ def legs(
             cx = sx * (w / 2.0 - size / 2.0 - 0.01)
             cy = y0 + size / 2.0 + 0.01 + sy * (d - size - 0.02)
             if round_legs:
-                out.append(cylinder((cx, cy), 0.0, height, (size / 2, size / 2), None, color, 8, rng, bottom=False, top=False))
+                out.append(
+                    cylinder((cx, cy), 0.0, height, (size / 2, size / 2), None, color, 8, rng, bottom=False, top=False)
+                )
             else:
-                out.append(box((cx - size / 2, cy - size / 2, 0.0), (cx + size / 2, cy + size / 2, height), color, rng, bottom=False))
+                out.append(
+                    box(
+                        (cx - size / 2, cy - size / 2, 0.0),
+                        (cx + size / 2, cy + size / 2, height),
+                        color,
+                        rng,
+                        bottom=False,
+                    )
+                )
     return out
 
 
@@ -73,7 +90,9 @@ def chair(rng: np.random.Generator, mats: HouseMaterials) -> Item:
     leg = rng.uniform(0.03, 0.05)
     parts = legs(rng, w, d, seat_h - seat_t, leg, frame, round_legs=rng.random() < 0.3)
     parts.append(box((-w / 2, 0.0, seat_h - seat_t), (w / 2, d, seat_h), cushion, rng))
-    parts.append(box((-w / 2, 0.0, seat_h), (w / 2, back_t, seat_h + back_h), cushion if rng.random() < 0.5 else frame, rng))
+    parts.append(
+        box((-w / 2, 0.0, seat_h), (w / 2, back_t, seat_h + back_h), cushion if rng.random() < 0.5 else frame, rng)
+    )
     return normalized("chair", parts)
 
 
@@ -85,7 +104,9 @@ def office_chair(rng: np.random.Generator, mats: HouseMaterials) -> Item:
     r_base = max(w, d) / 2.0
     cy = d / 2.0
     parts = [
-        cylinder((0.0, cy), 0.0, 0.06, (r_base, r_base), (r_base * 0.9, r_base * 0.9), metal, SEGMENTS, rng, bottom=False),
+        cylinder(
+            (0.0, cy), 0.0, 0.06, (r_base, r_base), (r_base * 0.9, r_base * 0.9), metal, SEGMENTS, rng, bottom=False
+        ),
         cylinder((0.0, cy), 0.06, seat_h - 0.07, (0.03, 0.03), None, metal, 8, rng, bottom=False, top=False),
         box((-w / 2, 0.0, seat_h - 0.07), (w / 2, d, seat_h), fabric, rng),
         box((-w / 2 + 0.03, 0.0, seat_h + 0.05), (w / 2 - 0.03, 0.06, seat_h + rng.uniform(0.4, 0.55)), fabric, rng),
@@ -142,14 +163,25 @@ def bed(rng: np.random.Generator, mats: HouseMaterials, double: bool | None = No
     if frame_z0 > 0:
         parts += legs(rng, w, length - hb_t, frame_z0, 0.06, wood, y0=hb_t)
     parts.append(box((-w / 2, hb_t, frame_z0), (w / 2, length, frame_top), wood, rng, bottom=frame_z0 > 0))
-    parts.append(box((-w / 2 + 0.03, hb_t + 0.02, frame_top), (w / 2 - 0.03, length - 0.03, mat_top), (240, 240, 236), rng))
+    parts.append(
+        box((-w / 2 + 0.03, hb_t + 0.02, frame_top), (w / 2 - 0.03, length - 0.03, mat_top), (240, 240, 236), rng)
+    )
     blanket_y0 = hb_t + (length - hb_t) * rng.uniform(0.3, 0.45)
-    parts.append(box((-w / 2 + 0.01, blanket_y0, mat_top - 0.1), (w / 2 - 0.01, length - 0.01, mat_top + 0.025), blanket, rng))
+    parts.append(
+        box((-w / 2 + 0.01, blanket_y0, mat_top - 0.1), (w / 2 - 0.01, length - 0.01, mat_top + 0.025), blanket, rng)
+    )
     n_pillows = 2 if double and rng.random() < 0.8 else 1
     pw = min(rng.uniform(0.5, 0.7), (w - 0.12) / n_pillows - 0.04)
     for i in range(n_pillows):
         cx = 0.0 if n_pillows == 1 else (-1 + 2 * i) * (w / 4)
-        parts.append(box((cx - pw / 2, hb_t + 0.05, mat_top), (cx + pw / 2, hb_t + 0.05 + rng.uniform(0.32, 0.4), mat_top + rng.uniform(0.1, 0.14)), linen, rng))
+        parts.append(
+            box(
+                (cx - pw / 2, hb_t + 0.05, mat_top),
+                (cx + pw / 2, hb_t + 0.05 + rng.uniform(0.32, 0.4), mat_top + rng.uniform(0.1, 0.14)),
+                linen,
+                rng,
+            )
+        )
     return normalized("bed", parts)
 
 
@@ -165,8 +197,30 @@ def toilet(rng: np.random.Generator, mats: HouseMaterials) -> Item:
     parts = [
         box((-tank_w / 2, 0.0, tank_z0), (tank_w / 2, tank_d, tank_top), ceramic, rng),
         box((-0.12, 0.0, 0.0), (0.12, tank_d + 0.06, tank_z0), ceramic, rng, bottom=False),
-        cylinder((0.0, cy), 0.0, bowl_top * 0.55, (rx * 0.6, ry * 0.6), (rx * 0.7, ry * 0.7), ceramic, SEGMENTS, rng, bottom=False, top=False),
-        cylinder((0.0, cy), bowl_top * 0.55, bowl_top, (rx * 0.75, ry * 0.75), (rx, ry), ceramic, SEGMENTS, rng, bottom=True, top=False),
+        cylinder(
+            (0.0, cy),
+            0.0,
+            bowl_top * 0.55,
+            (rx * 0.6, ry * 0.6),
+            (rx * 0.7, ry * 0.7),
+            ceramic,
+            SEGMENTS,
+            rng,
+            bottom=False,
+            top=False,
+        ),
+        cylinder(
+            (0.0, cy),
+            bowl_top * 0.55,
+            bowl_top,
+            (rx * 0.75, ry * 0.75),
+            (rx, ry),
+            ceramic,
+            SEGMENTS,
+            rng,
+            bottom=True,
+            top=False,
+        ),
         cylinder((0.0, cy), bowl_top, bowl_top + 0.03, (rx, ry), None, seat, SEGMENTS, rng, bottom=False),
         box((-0.04, tank_d * 0.3, tank_top), (0.04, tank_d * 0.7, tank_top + 0.015), mats.color(rng, "metal"), rng),
     ]
@@ -181,7 +235,13 @@ def _tv_panel(rng: np.random.Generator, y0: float, z_center: float, width: float
     bezel = 0.015
     return [
         box((-width / 2, y0, z0), (width / 2, y0 + t, z1), TV_BEZEL_RGB, rng),
-        box((-width / 2 + bezel, y0 + t, z0 + bezel), (width / 2 - bezel, y0 + t + 0.004, z1 - bezel), SCREEN_RGB, rng, jitter=1.5),
+        box(
+            (-width / 2 + bezel, y0 + t, z0 + bezel),
+            (width / 2 - bezel, y0 + t + 0.004, z1 - bezel),
+            SCREEN_RGB,
+            rng,
+            jitter=1.5,
+        ),
     ]
 
 
@@ -206,7 +266,14 @@ def tv_on_wall(rng: np.random.Generator, max_width: float = 10.0) -> Item:
     height = width * TV_ASPECT + 0.02
     lo, hi = TV_WALL_CENTER_RANGE_M
     z_center = rng.uniform(max(lo, height / 2 + 0.75), min(hi, TV_WALL_TYPICAL_TOP_M))
-    parts = [box((-width * 0.2, 0.0, z_center - height * 0.3), (width * 0.2, 0.03, z_center + height * 0.3), TV_BEZEL_RGB, rng)]
+    parts = [
+        box(
+            (-width * 0.2, 0.0, z_center - height * 0.3),
+            (width * 0.2, 0.03, z_center + height * 0.3),
+            TV_BEZEL_RGB,
+            rng,
+        )
+    ]
     parts += _tv_panel(rng, 0.03, z_center, width)
     return normalized("tv", parts)
 
@@ -220,7 +287,9 @@ def potted_plant(rng: np.random.Generator, mats: HouseMaterials, tall: bool | No
     pot = mats.color(rng, "pot")
     parts = [
         cylinder((0.0, 0.0), 0.0, pot_h, (r0, r0), (r1, r1), pot, SEGMENTS, rng, bottom=False, top=False),
-        cylinder((0.0, 0.0), pot_h - 0.04, pot_h - 0.03, (r1 * 0.95, r1 * 0.95), None, SOIL_RGB, SEGMENTS, rng, bottom=False),
+        cylinder(
+            (0.0, 0.0), pot_h - 0.04, pot_h - 0.03, (r1 * 0.95, r1 * 0.95), None, SOIL_RGB, SEGMENTS, rng, bottom=False
+        ),
     ]
     green = mats.color(rng, "plant")
     z = pot_h

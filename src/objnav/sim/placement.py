@@ -71,7 +71,9 @@ class Placed:
 
 
 def _overlap_2d(a: np.ndarray, b: np.ndarray, pad: float = 0.0) -> bool:
-    return bool(a[0] < b[3] + pad - EPS and b[0] < a[3] + pad - EPS and a[1] < b[4] + pad - EPS and b[1] < a[4] + pad - EPS)
+    return bool(
+        a[0] < b[3] + pad - EPS and b[0] < a[3] + pad - EPS and a[1] < b[4] + pad - EPS and b[1] < a[4] + pad - EPS
+    )
 
 
 def _overlap_3d(a: np.ndarray, b: np.ndarray, pad: float = 0.0) -> bool:
@@ -147,7 +149,13 @@ class RoomLayout:
         return bool((labels == main).sum() >= MAIN_COMPONENT_FRACTION * clear.sum())
 
     def _pose(
-        self, rng: np.random.Generator, gbb: np.ndarray, mode: str, sides: tuple[str, ...], margin: float, window: tuple[float, float] | None
+        self,
+        rng: np.random.Generator,
+        gbb: np.ndarray,
+        mode: str,
+        sides: tuple[str, ...],
+        margin: float,
+        window: tuple[float, float] | None,
     ) -> tuple[int, np.ndarray] | None:
         """Draw a turn and offset for a group with bounds ``gbb``: to a wall, a corner, or free."""
         r = self.interior
@@ -244,11 +252,19 @@ class RoomLayout:
         r = self.interior
         if side in "SN":
             lo, hi = r.x0, r.x1
-            strip = np.array([r.x0, r.y0, 0, r.x1, r.y0 + depth, 0]) if side == "S" else np.array([r.x0, r.y1 - depth, 0, r.x1, r.y1, 0])
+            strip = (
+                np.array([r.x0, r.y0, 0, r.x1, r.y0 + depth, 0])
+                if side == "S"
+                else np.array([r.x0, r.y1 - depth, 0, r.x1, r.y1, 0])
+            )
             ax = 0
         else:
             lo, hi = r.y0, r.y1
-            strip = np.array([r.x0, r.y0, 0, r.x0 + depth, r.y1, 0]) if side == "W" else np.array([r.x1 - depth, r.y0, 0, r.x1, r.y1, 0])
+            strip = (
+                np.array([r.x0, r.y0, 0, r.x0 + depth, r.y1, 0])
+                if side == "W"
+                else np.array([r.x1 - depth, r.y0, 0, r.x1, r.y1, 0])
+            )
             ax = 1
         blocked = sorted(
             (float(b[ax]), float(b[ax + 3]))

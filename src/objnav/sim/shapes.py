@@ -15,6 +15,7 @@ import numpy as np
 
 # Box sides in the order the per-side colours are given: bottom, top, -y, +y, -x, +x.
 BOX_SIDES = ("bottom", "top", "-y", "+y", "-x", "+x")
+# fmt: off
 _BOX_TRIS = np.array(
     [
         [0, 2, 1], [1, 2, 3],  # bottom (-z)
@@ -45,6 +46,7 @@ _ICO_TRIS = np.array(
     ],
     dtype=np.int64,
 )
+# fmt: on
 DEFAULT_JITTER = 4.0  # RGB units of per-face shade noise
 
 
