@@ -37,7 +37,8 @@ ROOM_MIN_SIDE_M: dict[str, float] = {
     "office": 2.3,
     "hallway": 1.1,
 }
-MAX_ASPECT = 2.6  # rooms longer than this look like corridors
+MAX_ASPECT = 2.6
+SPACIOUSNESS_RANGE = (1.0, 1.45)  # some homes have bigger rooms than others (bathrooms excepted)  # rooms longer than this look like corridors
 HALLWAY_WIDTH_RANGE_M = (1.1, 1.5)
 # Extra rooms beyond the core ones, with draw weights and a cap per house.
 EXTRA_ROOMS: tuple[tuple[str, float, int], ...] = (
@@ -54,6 +55,8 @@ LAYOUT_ATTEMPTS = 200
 ATTEMPTS_PER_ROOM_COUNT = 40  # after this many failures, drop one extra room
 # Spanning-tree preferences (lower = more likely a door): corridors and living rooms are hubs.
 _HUB_BONUS = {"hallway": -0.7, "living room": -0.35}
+# Private rooms are not corridors: a plan whose tree routes through one more than this is redrawn.
+MAX_DOORS = {"bedroom": 2, "bathroom": 2, "office": 2}
 _PAIR_PENALTY = {
     ("bathroom", "kitchen"): 1.2,
     ("bathroom", "dining room"): 1.0,
@@ -61,6 +64,8 @@ _PAIR_PENALTY = {
     ("bathroom", "office"): 0.6,
     ("bathroom", "living room"): 0.5,
     ("dining room", "kitchen"): -0.5,
+    ("bedroom", "bedroom"): 0.6,
+    ("bedroom", "office"): 0.6,
 }
 
 
@@ -320,10 +325,16 @@ def _doors(rng: np.random.Generator, types: list[str], rects: list[Rect], cfg: H
             rest.append(int(k))
     if len({find(i) for i in range(len(rects))}) != 1:
         return None
+    degree = np.bincount([v for k in chosen for v in edges[k][:2]], minlength=len(rects))
+    if any(degree[i] > MAX_DOORS.get(t, len(rects)) for i, t in enumerate(types)):
+        return None
     for k in sorted(rest):
         i, j = edges[k][:2]
-        if "bathroom" not in (types[i], types[j]) and rng.random() < cfg.extra_loop_probability:
+        room_full = any(degree[v] >= MAX_DOORS.get(types[v], len(rects)) for v in (i, j))
+        if "bathroom" not in (types[i], types[j]) and not room_full and rng.random() < cfg.extra_loop_probability:
             chosen.append(k)
+            degree[i] += 1
+            degree[j] += 1
     doors = []
     for k in sorted(chosen):
         i, j, axis, coord, lo, hi = edges[k]
@@ -343,10 +354,12 @@ def _doors(rng: np.random.Generator, types: list[str], rects: list[Rect], cfg: H
 
 
 def _sample_areas(rng: np.random.Generator, types: list[str], cfg: HouseConfig) -> list[float]:
+    """Room areas: per-type draws, a house-wide spaciousness, then clipped to the config's range."""
+    spacious = float(rng.uniform(*SPACIOUSNESS_RANGE))
     areas = [float(rng.uniform(*ROOM_AREA_RANGE_M2[t])) for t in types]
     lo, hi = cfg.interior_area_range_m2
     total = sum(areas)
-    scale = float(np.clip(total, lo, hi)) / total
+    scale = float(np.clip(total * spacious, lo, hi)) / total
     # Growing a small house: bathrooms stay small, the other rooms take the area.
     if scale > 1.0:
         fixed = sum(a for a, t in zip(areas, types) if t == "bathroom")
