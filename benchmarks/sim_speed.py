@@ -185,8 +185,9 @@ def time_resolution(renderer: "Renderer", poses: list[tuple[float, float, float]
     """Frames/s of full rendering and of the raw ray cast over the same poses and rays.
 
     Short rounds of POSES_PER_ROUND poses alternate raw and full, cycling through the
-    pose list. ``*_fps`` is the best round (least disturbed by other processes, as
-    ``timeit`` takes the minimum); medians are given beside it.
+    pose list. ``*_fps`` is the best round by wall clock (least disturbed by other
+    processes, as ``timeit`` takes the minimum), with medians beside it; ``*_fps_cpu``
+    divides all frames by this thread's CPU time.
     """
     from objnav.types import CameraIntrinsics
 
@@ -196,21 +197,26 @@ def time_resolution(renderer: "Renderer", poses: list[tuple[float, float, float]
     renderer.render(*poses[0], camera_height, intrinsics=intrinsics)  # warm caches
     embree.run(*rays[0], output=1)
     raw_rates, full_rates = [], []
+    raw_cpu = full_cpu = 0.0
+    frames = 0
     deadline = time.perf_counter() + seconds
     start_pose = 0
     while time.perf_counter() < deadline or start_pose < 2 * len(poses):
         chunk = [(start_pose + k) % len(poses) for k in range(POSES_PER_ROUND)]
         start_pose += POSES_PER_ROUND
-        t0 = time.perf_counter()
+        c0, t0 = time.thread_time(), time.perf_counter()
         for i in chunk:
             embree.run(*rays[i], output=1)
-        t1 = time.perf_counter()
+        c1, t1 = time.thread_time(), time.perf_counter()
         for i in chunk:
             x, y, yaw = poses[i]
             renderer.render(x, y, yaw, camera_height, intrinsics=intrinsics)
-        t2 = time.perf_counter()
+        c2, t2 = time.thread_time(), time.perf_counter()
         raw_rates.append(len(chunk) / (t1 - t0))
         full_rates.append(len(chunk) / (t2 - t1))
+        raw_cpu += c1 - c0
+        full_cpu += c2 - c1
+        frames += len(chunk)
     raw, full = max(raw_rates), max(full_rates)
     return {
         "render_fps": full,
@@ -218,6 +224,11 @@ def time_resolution(renderer: "Renderer", poses: list[tuple[float, float, float]
         "ratio": full / raw,
         "render_fps_median": statistics.median(full_rates),
         "raw_embree_fps_median": statistics.median(raw_rates),
+        # Frames per second of this thread's CPU time (user + system, so page faults count):
+        # insensitive to other processes taking the cores.
+        "render_fps_cpu": frames / full_cpu,
+        "raw_embree_fps_cpu": frames / raw_cpu,
+        "ratio_cpu": raw_cpu / full_cpu,
         "render_ms": 1e3 / full,
         "raw_embree_ms": 1e3 / raw,
         "raw_mrays_per_s": raw * width * height / 1e6,
@@ -325,13 +336,15 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         print(f"scene {result['scene']} ({source}): {result['triangles']} triangles, "
               f"{len(poses)} poses, 1 thread, commit {result['commit']}")
         print(f"{'resolution':>10} {'malloc':>7} {'render fps':>11} {'raw embree fps':>15} {'ratio':>6} "
-              f"{'render ms':>10} {'raw ms':>8} {'Mrays/s':>8} {'medians fps (render/raw)':>25}")
+              f"{'render ms':>10} {'raw ms':>8} {'Mrays/s':>8} {'median fps render/raw':>22} "
+              f"{'CPU-time fps render/raw (ratio)':>32}")
         for name, by_malloc in result["resolutions"].items():
             for malloc, f in by_malloc.items():
                 print(f"{name:>10} {malloc.split('_')[0]:>7} {f['render_fps']:11.1f} {f['raw_embree_fps']:15.1f} "
                       f"{f['ratio']:6.2f} {f['render_ms']:10.2f} {f['raw_embree_ms']:8.2f} "
                       f"{f['raw_mrays_per_s']:8.2f} "
-                      f"{f['render_fps_median']:12.1f} / {f['raw_embree_fps_median']:.1f}")
+                      f"{f['render_fps_median']:13.1f} / {f['raw_embree_fps_median']:<6.1f} "
+                      f"{f['render_fps_cpu']:15.1f} / {f['raw_embree_fps_cpu']:.1f} ({f['ratio_cpu']:.2f})")
         malloc_note = "tuned malloc" if tune_malloc_for_frames() else "default malloc"
         for name, e in result["env_steps_per_s"].items():
             print(f"env steps/s at {name} (ObjectNavEnv.step, random moves/turns, {malloc_note}): "
