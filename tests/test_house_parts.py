@@ -59,6 +59,8 @@ def test_config_validation_names_the_field() -> None:
     HouseConfig().validate()
     with pytest.raises(ValueError, match="house.min_rooms"):
         HouseConfig(min_rooms=0).validate()
+    with pytest.raises(ValueError, match="house.max_rooms"):
+        HouseConfig(max_rooms=13).validate()
     with pytest.raises(ValueError, match="house.wall_height_range_m"):
         HouseConfig(wall_height_range_m=(3.0, 2.5)).validate()
     with pytest.raises(ValueError, match="house.extra_loop_probability"):
@@ -89,8 +91,9 @@ def test_room_counts_types_and_shapes_over_many_plans() -> None:
                 assert min(a.x1, b.x1) - max(a.x0, b.x0) <= 1e-6 or min(a.y1, b.y1) - max(a.y0, b.y0) <= 1e-6
     assert min(counts) >= 3 and max(counts) <= 10
     assert len(set(counts)) >= 6  # the range is really used
-    fixed = HouseConfig(min_rooms=8, max_rooms=8)
-    assert len(generate_floorplan(np.random.default_rng(1), fixed).rects) == 8
+    for n in (1, 8, 12):  # a fixed count is kept, even the largest
+        fixed = HouseConfig(min_rooms=n, max_rooms=n)
+        assert len(generate_floorplan(np.random.default_rng(1), fixed).rects) == n
 
 
 def test_room_layout_refuses_a_blocking_object() -> None:

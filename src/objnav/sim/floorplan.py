@@ -301,8 +301,13 @@ def _door_weight(rng: np.random.Generator, ta: str, tb: str) -> float:
     return w + _PAIR_PENALTY.get((ta, tb), _PAIR_PENALTY.get((tb, ta), 0.0))
 
 
-def _doors(rng: np.random.Generator, types: list[str], rects: list[Rect], cfg: HouseConfig) -> list[PlanDoor] | None:
-    """Spanning tree plus extra loops over the shared walls; None if not all rooms connect."""
+def _doors(
+    rng: np.random.Generator, types: list[str], rects: list[Rect], cfg: HouseConfig, strict: bool = True
+) -> list[PlanDoor] | None:
+    """Spanning tree plus extra loops over the shared walls; None if not all rooms connect.
+
+    ``strict`` also refuses trees that route through private rooms (see :data:`MAX_DOORS`).
+    """
     margin = cfg.door_corner_margin_m + cfg.wall_thickness_m / 2 + cfg.door_frame_width_m
     edges = shared_walls(rects, cfg.door_width_range_m[0] + 2 * margin)
     weights = [_door_weight(rng, types[e[0]], types[e[1]]) for e in edges]
@@ -326,7 +331,7 @@ def _doors(rng: np.random.Generator, types: list[str], rects: list[Rect], cfg: H
     if len({find(i) for i in range(len(rects))}) != 1:
         return None
     degree = np.bincount([v for k in chosen for v in edges[k][:2]], minlength=len(rects))
-    if any(degree[i] > MAX_DOORS.get(t, len(rects)) for i, t in enumerate(types)):
+    if strict and any(degree[i] > MAX_DOORS.get(t, len(rects)) for i, t in enumerate(types)):
         return None
     for k in sorted(rest):
         i, j = edges[k][:2]
@@ -375,8 +380,11 @@ def generate_floorplan(rng: np.random.Generator, cfg: HouseConfig) -> FloorPlan:
     if n >= 6 and rng.random() < cfg.hallway_probability:
         types[-1] = "hallway"
     for attempt in range(LAYOUT_ATTEMPTS):
-        if attempt and attempt % ATTEMPTS_PER_ROOM_COUNT == 0 and len(types) > cfg.min_rooms:
-            types = types[:-1]
+        if attempt and attempt % ATTEMPTS_PER_ROOM_COUNT == 0:
+            if len(types) > cfg.min_rooms:
+                types = types[:-1]
+            elif len(types) >= 6 and "hallway" not in types:  # a fixed count: a corridor helps
+                types[-1] = "hallway"
         areas = _sample_areas(rng, types, cfg)
         try:
             rects, shape = _layout(rng, types, areas, cfg)
@@ -384,7 +392,7 @@ def generate_floorplan(rng: np.random.Generator, cfg: HouseConfig) -> FloorPlan:
             continue
         if not _rooms_ok(types, rects):
             continue
-        doors = _doors(rng, types, rects, cfg)
+        doors = _doors(rng, types, rects, cfg, strict=attempt < LAYOUT_ATTEMPTS // 2)
         if doors is not None:
             return FloorPlan(room_types=list(types), rects=rects, doors=doors, shape=shape)
     raise RuntimeError(f"no valid floor plan after {LAYOUT_ATTEMPTS} draws (room types {types})")

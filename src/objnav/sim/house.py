@@ -30,6 +30,7 @@ FRAME_PROTRUSION_M = 0.015  # door jambs stand this far proud of the wall faces
 HEAD_CASING_M = 0.05  # height of the frame head under the lintel
 FRAME_RGB_CHOICES = ((238, 236, 230), (120, 86, 60), (60, 60, 62), (182, 150, 110))
 STRUCTURE_JITTER = 2.0
+MAX_ROOMS = 12  # the room-type caps in objnav.sim.floorplan allow no more
 
 
 @dataclass
@@ -63,8 +64,8 @@ class HouseConfig:
             raise ValueError(
                 f"house.min_rooms and house.max_rooms need 1 <= min <= max, got {self.min_rooms}, {self.max_rooms}"
             )
-        if self.max_rooms > 16:
-            raise ValueError(f"house.max_rooms must be at most 16, got {self.max_rooms}")
+        if self.max_rooms > MAX_ROOMS:
+            raise ValueError(f"house.max_rooms must be at most {MAX_ROOMS}, got {self.max_rooms}")
         if not 0.02 <= self.wall_thickness_m <= 0.5:
             raise ValueError(f"house.wall_thickness_m must be in [0.02, 0.5], got {self.wall_thickness_m}")
         ordered("wall_height_range_m", 2.0, 5.0, 0.0)
