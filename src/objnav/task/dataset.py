@@ -93,10 +93,25 @@ def content_file(root: Path, split: str, house: str) -> Path:
     return Path(root) / "episodes" / split / CONTENT_DIR / f"{house}{EPISODE_SUFFIX}"
 
 
+FINGERPRINT_SEED = 0
+FINGERPRINT_HEX = 16
+
+
 def _generator_version() -> str:
+    """The generator's version plus a digest of one house it makes.
+
+    The digest catches a change of the generator's output that forgot to bump
+    ``GENERATOR_VERSION``, so a stale dataset is never silently reused (~0.1 s).
+    """
+    import hashlib
+
     from objnav.sim import house as house_mod
 
-    return str(getattr(house_mod, "GENERATOR_VERSION", "unversioned"))
+    scene = house_mod.generate_house(FINGERPRINT_SEED)
+    digest = hashlib.sha256()
+    for array in (scene.vertices, scene.faces, scene.face_colors, scene.face_semantic, scene.face_instance):
+        digest.update(array.tobytes())
+    return f"{house_mod.GENERATOR_VERSION}-{digest.hexdigest()[:FINGERPRINT_HEX]}"
 
 
 def _settings(sim_cfg: SimConfig) -> dict[str, Any]:
