@@ -236,6 +236,8 @@ def ensure_dataset(
 ) -> Path:
     """Make sure ``split`` exists under ``root`` (building what is missing); returns its split file."""
     root = Path(root)
+    # Checked even when complete: a dataset from another generator or settings is an error.
+    _check_compatible(root, read_manifest(root), _spec(split), _settings(sim_cfg or SimConfig()))
     if not split_complete(root, split):
         build_dataset(root, [split], progress=progress, sim_cfg=sim_cfg)
     return split_file(root, _spec(split).name)
