@@ -1,0 +1,76 @@
+"""``objnav eval`` and ``objnav compare``: thin layers over :mod:`objnav.eval`.
+
+Mounted in :mod:`objnav.cli` with ``register_eval_commands(app)``.
+"""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from objnav.cli_common import fail
+
+ROOT_HELP = "Dataset folder (built there when missing)."
+
+
+def eval_command(
+    agent: str = typer.Option(..., "--agent", help="Agent name: random, random-goal, frontier, oracle, ..."),
+    out: Path = typer.Option(..., "--out", help="Output folder (episodes.jsonl, summary.json/.md, videos/)."),
+    split: str = typer.Option("val", help="Split to evaluate on: train, val or test."),
+    profile: str = typer.Option("cpu", help="Config profile: cpu or paper."),
+    config_file: Optional[Path] = typer.Option(None, "--config", help="YAML file merged over the profile."),
+    overrides: Optional[list[str]] = typer.Argument(None, help="section.key=value config overrides."),
+    episodes_per_scene: Optional[int] = typer.Option(None, "--episodes-per-scene",
+                                                     help="First N episodes of each house (default: all)."),
+    workers: int = typer.Option(1, help="Worker processes (each loads only its share of the houses)."),
+    video: int = typer.Option(0, "--video", help="Record videos of the first K episodes."),
+    video_format: str = typer.Option("gif", "--video-format", help="gif, or mp4 (needs imageio-ffmpeg)."),
+    checkpoint: Optional[Path] = typer.Option(None, "--checkpoint", help="Checkpoint of a learned agent."),
+    seed: Optional[int] = typer.Option(None, help="Run seed (default: the config's seed)."),
+    root: Path = typer.Option(Path("data/objnav_v1"), help=ROOT_HELP),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Discard earlier results in --out and start over."),
+    quiet: bool = typer.Option(False, help="No progress bar."),
+) -> None:
+    """Evaluate an agent on paired episodes (resumable: rerun the same command to continue)."""
+    from objnav.config import ConfigError, load_config
+    from objnav.eval.harness import evaluate
+    from objnav.eval.plan import EvalError
+    from objnav.eval.results import format_stat
+    from objnav.task.dataset import DatasetError
+
+    try:
+        cfg = load_config(profile, config_file, overrides or [])
+        summary = evaluate(agent, cfg, split, episodes_per_scene, workers, out, root=root, seed=seed,
+                           checkpoint=checkpoint, video=video, video_format=video_format, overwrite=overwrite,
+                           progress=not quiet, command=shlex.join(["objnav", *sys.argv[1:]]))
+    except (ConfigError, EvalError, DatasetError) as err:
+        fail(str(err))
+    typer.echo(f"{agent} on {summary['split']}: {summary['episodes']} episodes, "
+               f"success {format_stat(summary['success'])}, SPL {format_stat(summary['spl'])}, "
+               f"DTS {format_stat(summary['dts'])} m")
+    typer.echo(f"wrote {out / 'summary.json'} and {out / 'summary.md'}")
+
+
+def compare_command(
+    summaries: list[Path] = typer.Argument(..., help="summary.json files or evaluation folders."),
+    label: Optional[list[str]] = typer.Option(None, "--label", help="Row names, one per summary (default: agent)."),
+    allow_unpaired: bool = typer.Option(False, "--allow-unpaired", help="Allow summaries of different episodes."),
+) -> None:
+    """Print the Markdown table Method | Success | SPL | DTS (means and 95% CIs)."""
+    from objnav.eval.plan import EvalError
+    from objnav.eval.results import compare_table
+
+    try:
+        typer.echo(compare_table(summaries, labels=label or None, require_paired=not allow_unpaired))
+    except EvalError as err:
+        fail(str(err))
+
+
+def register_eval_commands(app: typer.Typer) -> None:
+    """Add ``eval`` and ``compare`` to the main app."""
+    app.command("eval")(eval_command)
+    app.command("compare")(compare_command)

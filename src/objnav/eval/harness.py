@@ -1,0 +1,292 @@
+"""``evaluate``: paired episodes of one agent on a split, in worker processes, resumable.
+
+An evaluation folder holds ``run.json`` (what is being evaluated: agent, split, profile,
+seed, checkpoint, full config), ``episodes.jsonl`` (one line per finished episode, appended
+as episodes finish) and, at the end, ``summary.json`` / ``summary.md`` recomputed from the
+log in plan order. Running again into the same folder continues where it stopped; a
+folder holding another run is refused so results of different settings never mix.
+Workers are spawned (not forked: Embree scenes and torch threads do not survive a fork
+well); each builds its own env and agents and runs one contiguous share of the plan.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import multiprocessing as mp
+import queue as queue_mod
+import shlex
+import shutil
+import sys
+import time
+from pathlib import Path
+from typing import Any, Iterator, Sequence
+
+import torch
+
+from objnav.config import Config, to_dict
+from objnav.eval.plan import EvalError, episode_key, plan_digest, select_episodes, split_for_workers
+from objnav.eval.provenance import git_commit, machine_info
+from objnav.eval.results import EpisodeLog, record_key, summarize_records, write_atomic, write_summary
+from objnav.eval.rollout import AgentFactory, RegistryAgent, VideoSpec, WorkerJob, run_job, worker_main
+from objnav.task.dataset import DEFAULT_ROOT, SPLITS, SplitSpec, ensure_dataset, load_split
+from objnav.task.episodes import Episode
+
+LOG = logging.getLogger("objnav.eval")
+RUN_FILE = "run.json"
+EPISODES_FILE = "episodes.jsonl"
+OUTPUT_FILES = (RUN_FILE, EPISODES_FILE, "summary.json", "summary.md")
+VIDEO_DIR = "videos"
+POLL_SECONDS = 1.0  # how often the parent checks that its workers are alive
+START_METHOD = "spawn"
+RUN_IDENTITY = ("agent", "split", "profile", "seed", "checkpoint", "config")
+
+
+def evaluate(
+    agent_name: str,
+    cfg: Config,
+    split: str | SplitSpec = "val",
+    episodes_per_scene: int | None = None,
+    workers: int = 1,
+    out_dir: Path | str = "runs/eval",
+    *,
+    root: Path | str = DEFAULT_ROOT,
+    seed: int | None = None,
+    checkpoint: Path | str | None = None,
+    video: int = 0,
+    video_format: str = "gif",
+    overwrite: bool = False,
+    progress: bool = True,
+    agent_factory: AgentFactory | None = None,
+    command: str | None = None,
+) -> dict[str, Any]:
+    """Evaluate ``agent_name`` on the first ``episodes_per_scene`` episodes of each house.
+
+    Returns the summary (also written to ``out_dir/summary.json``). ``seed`` defaults to
+    ``cfg.seed``; ``agent_factory(cfg, seed) -> Agent`` replaces the registry lookup (for
+    agents built in code; it must be picklable when ``workers > 1``). ``video``: record the
+    first that many episodes of the plan into ``out_dir/videos``. ``command`` is recorded
+    in the summary (default: this process's command line). Bad input raises
+    :class:`EvalError` before any episode runs.
+    """
+    started = time.perf_counter()
+    seed = cfg.seed if seed is None else int(seed)
+    out = Path(out_dir)
+    _check_numbers(workers, video, episodes_per_scene)
+    if video:
+        from objnav.eval.video import check_video_format
+
+        check_video_format(video_format)
+    checkpoint = _check_checkpoint(checkpoint)
+    factory = agent_factory or _registry_factory(agent_name, checkpoint)
+    _probe_agent(agent_name, factory, cfg, seed)
+    spec_name = _check_split(split)
+    identity = {"agent": agent_name, "split": spec_name, "profile": cfg.profile, "seed": seed,
+                "checkpoint": checkpoint, "config": to_dict(cfg)}
+    if not overwrite:
+        _check_out_dir(out, identity)  # before building anything
+    root = Path(root)
+    ensure_dataset(root, split, progress=progress)
+    plan = select_episodes(load_split(root, split), episodes_per_scene)
+    log = _start_out_dir(out, identity, overwrite)
+    done = _finished(log, plan)
+    todo = [i for i, ep in enumerate(plan) if episode_key(ep) not in done]
+    video_spec = None
+    if video:
+        video_spec = VideoSpec(frozenset(episode_key(ep) for ep in plan[:video]), out / VIDEO_DIR, video_format)
+    jobs = [WorkerJob(cfg, root / "scenes", [plan[i] for i in share], seed, factory, video_spec, w)
+            for w, share in enumerate(split_for_workers(todo, workers))]
+    _run_jobs(jobs, log, done, len(plan), agent_name, progress)
+    records = _finished(log, plan)
+    missing = [ep for ep in plan if episode_key(ep) not in records]
+    if missing:
+        raise RuntimeError(f"{log.path}: {len(missing)} planned episodes have no record "
+                           f"(first: {missing[0].episode_id}); run again to finish them")
+    ordered = [records[episode_key(ep)] for ep in plan]
+    summary: dict[str, Any] = {
+        "agent": agent_name, "split": spec_name, "profile": cfg.profile,
+        **summarize_records(ordered),
+        "seed": seed, "episodes_per_scene": episodes_per_scene, "checkpoint": checkpoint,
+        "plan_digest": plan_digest(plan), "workers": workers,
+        "command": command if command is not None else shlex.join(sys.argv),
+        **git_commit(), "machine": machine_info(),
+        "seconds": round(time.perf_counter() - started, 3),
+    }
+    write_summary(out, summary)
+    return summary
+
+
+def _check_numbers(workers: int, video: int, episodes_per_scene: int | None) -> None:
+    if workers < 1:
+        raise EvalError(f"workers must be >= 1, got {workers}")
+    if video < 0:
+        raise EvalError(f"video must be >= 0 (number of episodes to record), got {video}")
+    if episodes_per_scene is not None and episodes_per_scene < 1:
+        raise EvalError(f"episodes_per_scene must be >= 1, got {episodes_per_scene}")
+
+
+def _check_checkpoint(checkpoint: Path | str | None) -> str | None:
+    if checkpoint is None:
+        return None
+    path = Path(checkpoint)
+    if not path.is_file():
+        raise EvalError(f"checkpoint not found: {path}")
+    return str(path.resolve())
+
+
+def _check_split(split: str | SplitSpec) -> str:
+    if isinstance(split, SplitSpec):
+        return split.name
+    if split not in SPLITS:
+        raise EvalError(f"unknown split '{split}' (choose one of {', '.join(SPLITS)})")
+    return split
+
+
+def _registry_factory(name: str, checkpoint: str | None) -> AgentFactory:
+    from objnav.agents.registry import known_agents
+
+    names = known_agents()
+    if name not in names:
+        raise EvalError(f"unknown agent '{name}' (known agents: {', '.join(names)})")
+    return RegistryAgent(name, checkpoint)
+
+
+def _probe_agent(name: str, factory: AgentFactory, cfg: Config, seed: int) -> None:
+    """Build one agent up front, so a bad name/argument fails before workers start."""
+    try:
+        factory(cfg, seed)
+    except (TypeError, ValueError, FileNotFoundError, KeyError) as err:
+        raise EvalError(f"agent '{name}': {err}") from err
+
+
+def _check_out_dir(out: Path, identity: dict[str, Any]) -> None:
+    """Refuse a non-empty folder that is not a run of exactly this evaluation."""
+    run_file = out / RUN_FILE
+    if not (out.is_dir() and any(out.iterdir())):
+        return
+    if not run_file.is_file():
+        raise EvalError(f"{out}: output folder is not empty and holds no {RUN_FILE}; "
+                        "pick an empty folder or pass --overwrite")
+    try:
+        old = json.loads(run_file.read_text())
+    except ValueError as err:
+        raise EvalError(f"{run_file}: not valid JSON ({err}); pass --overwrite to start over") from err
+    diff = _differences(old, identity)
+    if diff:
+        raise EvalError(f"{out} holds another evaluation ({'; '.join(diff[:5])}); "
+                        "use another --out or pass --overwrite")
+
+
+def _start_out_dir(out: Path, identity: dict[str, Any], overwrite: bool) -> EpisodeLog:
+    """Clear our files when ``overwrite``; record what this run is; the log to append to."""
+    if overwrite:
+        for name in OUTPUT_FILES:
+            (out / name).unlink(missing_ok=True)
+        shutil.rmtree(out / VIDEO_DIR, ignore_errors=True)
+    write_atomic(out / RUN_FILE, (json.dumps(identity, indent=1) + "\n").encode("utf-8"))
+    return EpisodeLog(out / EPISODES_FILE)
+
+
+def _differences(old: Any, new: dict[str, Any]) -> list[str]:
+    """Human-readable 'field: was X, now Y' entries for the run identity (config flattened)."""
+    if not isinstance(old, dict):
+        return [f"{RUN_FILE} is not an object"]
+    flat_old, flat_new = _flatten({k: old.get(k) for k in RUN_IDENTITY}), _flatten(new)
+    keys = sorted(set(flat_old) | set(flat_new), key=lambda k: (k.startswith("config."), k))
+    return [f"{k}: was {flat_old.get(k)!r}, now {flat_new.get(k)!r}" for k in keys
+            if flat_old.get(k) != flat_new.get(k)]
+
+
+def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = list(v) if isinstance(v, tuple) else v
+    return out
+
+
+def _finished(log: EpisodeLog, plan: Sequence[Episode]) -> dict[tuple[str, str], dict[str, Any]]:
+    """Records of planned episodes already in the log (first record of each episode wins)."""
+    wanted = {episode_key(ep) for ep in plan}
+    out: dict[tuple[str, str], dict[str, Any]] = {}
+    extra = 0
+    for record in log.read(repair=True):
+        key = record_key(record)
+        if key not in wanted:
+            extra += 1
+        elif key not in out:
+            out[key] = record
+    if extra:
+        LOG.warning("%s: %d records are not in this plan (other episodes_per_scene?) and are left out",
+                    log.path, extra)
+    return out
+
+
+def _run_jobs(jobs: list[WorkerJob], log: EpisodeLog, done: dict[tuple[str, str], dict[str, Any]],
+              total: int, agent_name: str, progress: bool) -> None:
+    """Run the jobs (inline for one, spawned processes for more), logging records as they come."""
+    from tqdm import tqdm
+
+    successes = sum(bool(r["success"]) for r in done.values())
+    count = len(done)
+    with tqdm(total=total, initial=count, desc=f"eval {agent_name}", unit="ep", disable=not progress,
+              dynamic_ncols=True) as bar:
+        if count:
+            bar.set_postfix(success=f"{successes / count:.3f}")
+        for record in _records(jobs):
+            log.append(record)
+            count += 1
+            successes += bool(record["success"])
+            bar.update(1)
+            bar.set_postfix(success=f"{successes / count:.3f}")
+
+
+def _records(jobs: list[WorkerJob]) -> Iterator[dict[str, Any]]:
+    if not jobs:
+        return
+    if len(jobs) == 1:
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            yield from run_job(jobs[0])
+        finally:
+            torch.set_num_threads(threads)
+        return
+    yield from _spawned(jobs)
+
+
+def _spawned(jobs: list[WorkerJob]) -> Iterator[dict[str, Any]]:
+    """Records from one spawned process per job; a worker's error stops the run with its text."""
+    ctx = mp.get_context(START_METHOD)
+    messages: Any = ctx.Queue()
+    procs = [ctx.Process(target=worker_main, args=(job, messages), daemon=True, name=f"objnav-eval-{job.worker_id}")
+             for job in jobs]
+    for p in procs:
+        p.start()
+    finished: set[int] = set()
+    try:
+        while len(finished) < len(procs):
+            try:
+                kind, wid, payload = messages.get(timeout=POLL_SECONDS)
+            except queue_mod.Empty:
+                dead = [i for i, p in enumerate(procs) if i not in finished and not p.is_alive()]
+                if dead:
+                    raise RuntimeError(f"eval worker {dead[0]} died (exit code {procs[dead[0]].exitcode}) "
+                                       "without reporting; finished episodes are kept, run again to resume")
+                continue
+            if kind == "episode":
+                yield payload
+            elif kind == "done":
+                finished.add(wid)
+            else:
+                raise RuntimeError(f"eval worker {wid} failed (finished episodes are kept):\n{payload}")
+    finally:
+        for p in procs:
+            if p.is_alive():
+                p.terminate()
+            p.join()
+        messages.close()
+

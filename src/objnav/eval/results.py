@@ -1,0 +1,268 @@
+"""Evaluation results: the append-only episode log, summaries with 95% CIs, Markdown tables.
+
+``episodes.jsonl`` holds one JSON object per finished episode, written with a single
+``write`` on an ``O_APPEND`` descriptor and flushed to disk, so a crash loses at most the
+line being written; a truncated last line is dropped (with a warning) when the log is read
+back, and cut off before anything is appended. Everything in ``summary.json`` is
+recomputed from the log, so a resumed run and a full run give the same summary.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+from objnav.eval.plan import EpisodeKey, EvalError
+from objnav.task.metrics import summarize
+
+LOG = logging.getLogger("objnav.eval")
+
+# One line of episodes.jsonl: these keys, in this order.
+RECORD_FIELDS = (
+    "episode_id", "scene_id", "category", "success", "spl", "softspl", "dts", "path_length",
+    "collisions", "steps", "start_distance", "stop_called", "seconds",
+)
+# Metrics summarised overall (mean and 95% CI), and those of the per-category/house tables.
+SUMMARY_METRICS = ("success", "spl", "softspl", "dts", "path_length", "collisions", "steps")
+TABLE_METRICS = ("success", "spl", "softspl", "dts")
+DIGITS = 3  # Markdown tables: metrics are fractions or metres; 1e-3 is far below any CI
+SECONDS_DIGITS = 3
+FILE_MODE = 0o644
+
+
+def make_record(info: Mapping[str, Any], seconds: float) -> dict[str, Any]:
+    """The log line of an episode from the env's final ``info`` (see ObjectNavEnv)."""
+    return {
+        "episode_id": str(info["episode_id"]),
+        "scene_id": str(info["scene_id"]),
+        "category": str(info["object_category"]),
+        "success": bool(info["success"]),
+        "spl": float(info["spl"]),
+        "softspl": float(info["softspl"]),
+        "dts": float(info["dts"]),
+        "path_length": float(info["path_length"]),
+        "collisions": int(info["collisions"]),
+        "steps": int(info["steps"]),
+        "start_distance": float(info["start_distance"]),
+        "stop_called": bool(info["called_stop"]),
+        "seconds": round(float(seconds), SECONDS_DIGITS),
+    }
+
+
+def record_key(record: Mapping[str, Any]) -> EpisodeKey:
+    return (str(record["scene_id"]), str(record["episode_id"]))
+
+
+class EpisodeLog:
+    """``episodes.jsonl``: read back what a previous run finished, append new episodes."""
+
+    def __init__(self, path: Path | str) -> None:
+        self.path = Path(path)
+
+    def read(self, repair: bool = False) -> list[dict[str, Any]]:
+        """Complete records in file order; a bad line in the middle is an error naming it.
+
+        A truncated last line (no newline, or not JSON) is the trace of an interrupted
+        write: it is ignored with a warning, and cut off the file when ``repair``.
+        """
+        if not self.path.is_file():
+            return []
+        data = self.path.read_bytes()
+        lines = data.split(b"\n")
+        complete, tail = lines[:-1], lines[-1]  # tail: bytes after the last newline
+        records: list[dict[str, Any]] = []
+        good_bytes = 0
+        for i, raw in enumerate(complete, start=1):
+            if not raw.strip():
+                good_bytes += len(raw) + 1
+                continue
+            record = self._parse(raw, i)
+            if record is None:
+                if i == len(complete) and not tail.strip():
+                    tail = raw  # the last line is broken: treat like a truncated tail
+                    break
+                raise EvalError(f"{self.path}: line {i} is not a complete episode record; "
+                                "fix or delete the line, or run with --overwrite")
+            records.append(record)
+            good_bytes += len(raw) + 1
+        if tail.strip():
+            LOG.warning("%s: ignoring a truncated last line (%d bytes) left by an interrupted run",
+                        self.path, len(tail))
+            if repair:
+                with open(self.path, "r+b") as fh:
+                    fh.truncate(good_bytes)
+        return records
+
+    def _parse(self, raw: bytes, line: int) -> dict[str, Any] | None:
+        try:
+            record = json.loads(raw.decode("utf-8"))
+        except (UnicodeDecodeError, ValueError):
+            return None
+        if not isinstance(record, dict):
+            return None
+        missing = [f for f in RECORD_FIELDS if f not in record]
+        if missing:
+            raise EvalError(f"{self.path}: line {line} lacks field '{missing[0]}'")
+        return record
+
+    def append(self, record: Mapping[str, Any]) -> None:
+        """Append one record as one line, durably (one write on an O_APPEND descriptor)."""
+        line = (json.dumps({k: record[k] for k in RECORD_FIELDS}, allow_nan=False) + "\n").encode("utf-8")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, FILE_MODE)
+        try:
+            written = os.write(fd, line)
+            if written != len(line):
+                raise OSError(f"{self.path}: short write ({written} of {len(line)} bytes)")
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def _finite_or_none(value: float) -> float | None:
+    return float(value) if math.isfinite(value) else None
+
+
+def metric_stat(values: Sequence[float]) -> dict[str, Any]:
+    """``{"mean", "ci95": [lo, hi]}`` (normal approximation; null bounds below 2 episodes)."""
+    s = summarize([float(v) for v in values])
+    return {"mean": s.mean, "ci95": [_finite_or_none(s.ci_low), _finite_or_none(s.ci_high)]}
+
+
+def _group_stats(records: Sequence[Mapping[str, Any]], metrics: Sequence[str]) -> dict[str, Any]:
+    out: dict[str, Any] = {"episodes": len(records)}
+    for key in metrics:
+        out[key] = metric_stat([float(r[key]) for r in records])
+    return out
+
+
+def _grouped(records: Sequence[Mapping[str, Any]], field: str) -> dict[str, Any]:
+    groups: dict[str, list[Mapping[str, Any]]] = {}
+    for r in records:
+        groups.setdefault(str(r[field]), []).append(r)
+    return {name: _group_stats(groups[name], TABLE_METRICS) for name in sorted(groups)}
+
+
+def summarize_records(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """The numbers of summary.json: overall, per category and per house, with 95% CIs."""
+    if not records:
+        raise EvalError("no finished episodes to summarise")
+    out: dict[str, Any] = {"episodes": len(records)}
+    for key in SUMMARY_METRICS:
+        out[key] = metric_stat([float(r[key]) for r in records])
+    out["per_category"] = _grouped(records, "category")
+    out["per_house"] = _grouped(records, "scene_id")
+    out["episode_seconds"] = round(sum(float(r["seconds"]) for r in records), SECONDS_DIGITS)
+    return out
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write through a temporary file in the same folder and rename; readable by all (0644)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.chmod(tmp, FILE_MODE)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_summary(out_dir: Path, summary: Mapping[str, Any]) -> None:
+    """Write summary.json and summary.md atomically."""
+    write_atomic(out_dir / "summary.json", (json.dumps(summary, indent=1, allow_nan=False) + "\n").encode())
+    write_atomic(out_dir / "summary.md", (summary_markdown(summary) + "\n").encode("utf-8"))
+
+
+def format_stat(stat: Mapping[str, Any], digits: int = DIGITS) -> str:
+    """``0.412 [0.381, 0.443]``: the mean and its 95% CI (``n/a`` bounds below 2 episodes)."""
+    lo, hi = stat["ci95"]
+    if lo is None or hi is None:
+        return f"{stat['mean']:.{digits}f} [n/a]"
+    return f"{stat['mean']:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+def _group_table(title: str, groups: Mapping[str, Any]) -> list[str]:
+    rows = [f"### {title}", "", "| | Episodes | Success | SPL | SoftSPL | DTS (m) |", "|---|---|---|---|---|---|"]
+    for name, g in groups.items():
+        rows.append(f"| {name} | {g['episodes']} | " + " | ".join(format_stat(g[k]) for k in TABLE_METRICS) + " |")
+    return rows + [""]
+
+
+def summary_markdown(summary: Mapping[str, Any]) -> str:
+    """A readable page with the same numbers as summary.json (means and 95% CIs)."""
+    lines = [
+        f"# Evaluation: {summary['agent']} on {summary['split']}",
+        "",
+        f"- profile: {summary.get('profile')}, seed: {summary.get('seed')}, episodes: {summary['episodes']}"
+        f" (first {summary.get('episodes_per_scene')} per house)",
+        f"- paired-episode digest: `{summary.get('plan_digest')}`",
+        f"- git commit: `{summary.get('git_commit')}`; wall time {summary.get('seconds')} s",
+        "- intervals: 95% normal-approximation confidence intervals of the mean",
+        "",
+        "| Metric | Mean [95% CI] |",
+        "|---|---|",
+    ]
+    names = {"success": "Success", "spl": "SPL", "softspl": "SoftSPL", "dts": "DTS (m, geodesic)",
+             "path_length": "Path length (m)", "collisions": "Collisions", "steps": "Steps"}
+    for key in SUMMARY_METRICS:
+        lines.append(f"| {names[key]} | {format_stat(summary[key])} |")
+    lines.append("")
+    lines += _group_table("Per category", summary["per_category"])
+    lines += _group_table("Per house", summary["per_house"])
+    return "\n".join(lines).rstrip()
+
+
+SUMMARY_REQUIRED = ("agent", "split", "episodes", "success", "spl", "dts")
+
+
+def load_summary(path: Path | str) -> dict[str, Any]:
+    """Read a summary.json, with errors naming the file and the missing field."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "summary.json"
+    try:
+        doc = json.loads(path.read_text())
+    except FileNotFoundError as err:
+        raise EvalError(f"{path}: summary not found") from err
+    except ValueError as err:
+        raise EvalError(f"{path}: not valid JSON: {err}") from err
+    if not isinstance(doc, dict):
+        raise EvalError(f"{path}: not a summary (top level must be an object)")
+    for key in SUMMARY_REQUIRED:
+        if key not in doc:
+            raise EvalError(f"{path}: not an objnav summary (field '{key}' missing)")
+    return doc
+
+
+def compare_table(summary_paths: Iterable[Path | str], labels: Sequence[str] | None = None,
+                  require_paired: bool = True) -> str:
+    """The README's baseline table: Method | Success | SPL | DTS, each mean [95% CI].
+
+    With ``require_paired`` the summaries must come from the same episode plan (same
+    split and digest): rows from different episodes are not comparable.
+    """
+    paths = [Path(p) for p in summary_paths]
+    if not paths:
+        raise EvalError("compare_table needs at least one summary")
+    docs = [load_summary(p) for p in paths]
+    if labels is not None and len(labels) != len(docs):
+        raise EvalError(f"got {len(labels)} labels for {len(docs)} summaries")
+    if require_paired:
+        first = (docs[0]["split"], docs[0].get("plan_digest"))
+        for p, d in zip(paths[1:], docs[1:]):
+            if (d["split"], d.get("plan_digest")) != first:
+                raise EvalError(f"{p}: not paired with {paths[0]} (split or episode list differ)")
+    rows = ["| Method | Success | SPL | DTS (m) |", "|---|---|---|---|"]
+    for i, d in enumerate(docs):
+        name = labels[i] if labels is not None else d["agent"]
+        rows.append(f"| {name} | {format_stat(d['success'])} | {format_stat(d['spl'])} | {format_stat(d['dts'])} |")
+    return "\n".join(rows)

@@ -1,0 +1,134 @@
+"""Running planned episodes in one process: env, agent, seeds, optional video, records.
+
+A worker gets its share of the plan (a few houses), builds its own ``ObjectNavEnv`` (an
+Embree scene cannot be pickled) and, for every episode, a fresh agent seeded from the
+episode's identity (:func:`objnav.eval.plan.episode_seed`): no state or random stream
+crosses episodes, so results do not depend on how the plan was cut into workers or on
+resuming. Video recording is a separate object that the loop touches only when asked.
+"""
+
+from __future__ import annotations
+
+import random
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+import numpy as np
+import torch
+
+from objnav.agents.adapters import ObservationAdapter, episode_info
+from objnav.agents.base import Agent
+from objnav.config import Config
+from objnav.eval.plan import episode_key, episode_seed
+from objnav.eval.results import make_record
+from objnav.task.episodes import Episode
+from objnav.types import Action
+
+AgentFactory = Callable[[Config, int], Agent]
+# A worker keeps this many houses loaded; its share of the plan is grouped by house.
+WORKER_CACHED_HOUSES = 2
+WORKER_THREADS = 1  # two cores: one torch/BLAS thread per worker (SPEC section 7)
+
+
+@dataclass(frozen=True)
+class RegistryAgent:
+    """Builds a registry agent by name; a plain picklable value for spawned workers."""
+
+    name: str
+    checkpoint: str | None = None
+
+    def __call__(self, cfg: Config, seed: int) -> Agent:
+        from objnav.agents.registry import make_agent
+
+        kwargs: dict[str, Any] = {"checkpoint": self.checkpoint} if self.checkpoint else {}
+        return make_agent(self.name, cfg, seed, **kwargs)
+
+
+@dataclass(frozen=True)
+class VideoSpec:
+    """Which episodes get a video, where, and in which container."""
+
+    keys: frozenset[tuple[str, str]]
+    out_dir: Path
+    fmt: str = "gif"
+
+
+@dataclass
+class WorkerJob:
+    """Everything one worker needs; picklable (configs and episodes are plain dataclasses)."""
+
+    cfg: Config
+    scenes_dir: Path
+    episodes: list[Episode]
+    seed: int
+    agent_factory: AgentFactory
+    video: VideoSpec | None = None
+    worker_id: int = 0
+
+
+def seed_everything(seed: int) -> None:
+    """Seed the global generators too, for agents that draw from them."""
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+def run_episode(env: Any, index: int, cfg: Config, seed: int, agent_factory: AgentFactory,
+                video: VideoSpec | None = None) -> dict[str, Any]:
+    """Run episode ``index`` of ``env`` to its end; returns its log record."""
+    start = time.perf_counter()
+    ep = env.episodes[index]
+    s = episode_seed(seed, ep)
+    seed_everything(s)
+    agent = agent_factory(cfg, s)
+    obs, info = env.reset(seed=s, options={"episode_index": index})
+    adapt = ObservationAdapter.from_env(env)
+    # Ground truth only for agents that declare they need it (the oracle).
+    agent.reset(episode_info(env, cfg.mapping, privileged=bool(getattr(agent, "needs_privileged", False))))
+    recorder = None
+    if video is not None and episode_key(ep) in video.keys:
+        from objnav.eval.video import EpisodeRecorder
+
+        recorder = EpisodeRecorder(env, video.out_dir, video.fmt)
+        recorder.add(obs, info, agent, None)
+    done = False
+    while not done:
+        action = Action(int(agent.act(adapt(obs))))
+        obs, _, terminated, truncated, info = env.step(int(action))
+        done = terminated or truncated
+        if recorder is not None:
+            recorder.add(obs, info, agent, action)
+    if recorder is not None:
+        recorder.close()
+    return make_record(info, time.perf_counter() - start)
+
+
+def run_job(job: WorkerJob) -> Iterator[dict[str, Any]]:
+    """Records of the job's episodes, in its plan order."""
+    from objnav.task.env import ObjectNavEnv
+
+    env = ObjectNavEnv(job.episodes, job.scenes_dir, sim_cfg=job.cfg.sim, task_cfg=job.cfg.task,
+                       max_cached_houses=WORKER_CACHED_HOUSES)
+    try:
+        for i in range(len(job.episodes)):
+            yield run_episode(env, i, job.cfg, job.seed, job.agent_factory, job.video)
+    finally:
+        env.close()
+
+
+def worker_main(job: WorkerJob, queue: Any) -> None:
+    """Entry point of a spawned worker: stream ("episode", record) messages, then "done".
+
+    Any exception is sent back as text (a traceback object cannot be pickled) so the
+    parent can stop the run with the worker's own error message.
+    """
+    try:
+        torch.set_num_threads(WORKER_THREADS)
+        for record in run_job(job):
+            queue.put(("episode", job.worker_id, record))
+        queue.put(("done", job.worker_id, None))
+    except BaseException:  # noqa: BLE001 - reported to the parent, which raises
+        queue.put(("error", job.worker_id, traceback.format_exc()))
