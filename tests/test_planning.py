@@ -197,10 +197,11 @@ def test_planner_records_collision_only_after_a_blocked_forward() -> None:
 
 
 # ----------------------------------------------------------------------------- driving
-def test_point_robot_reaches_target_behind_wall_and_stops_within_1m() -> None:
+@pytest.mark.parametrize("steering", ["angle", "lookahead"])
+def test_point_robot_reaches_target_behind_wall_and_stops_within_1m(steering: str) -> None:
     occ, target = wall_world()
     robot = PointRobot(occ, (30.5, 20.5), 0.0)
-    planner = FMMPlanner(PlannerConfig())
+    planner = FMMPlanner(PlannerConfig(steering=steering))
     known = np.zeros_like(occ)
     results = drive(planner, robot, known, target, 300, reveal=occ)
     assert results[-1].action == Action.STOP and results[-1].reason == "target_reached"
@@ -212,7 +213,8 @@ def test_point_robot_reaches_target_behind_wall_and_stops_within_1m() -> None:
     assert planner.stats["reused"] > 0  # turning in place re-used fields
 
 
-def test_point_robot_bumps_into_unmapped_obstacle_and_goes_round() -> None:
+@pytest.mark.parametrize("steering", ["angle", "lookahead"])
+def test_point_robot_bumps_into_unmapped_obstacle_and_goes_round(steering: str) -> None:
     occ = np.zeros((100, 100), dtype=bool)
     occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
     hidden = np.zeros_like(occ)
@@ -220,11 +222,41 @@ def test_point_robot_bumps_into_unmapped_obstacle_and_goes_round() -> None:
     target = np.zeros_like(occ)
     target[50, 90] = True
     robot = PointRobot(occ | hidden, (50.5, 10.5), 0.0)
-    planner = FMMPlanner(PlannerConfig())
+    planner = FMMPlanner(PlannerConfig(steering=steering))
     results = drive(planner, robot, occ | target, target, 200)
     assert robot.collisions >= 1 and any(r.collision for r in results)
     assert results[-1].action == Action.STOP
     assert math.hypot(*(robot.rc - [50.5, 90.5])) * CELL <= 1.0
+
+
+def forward_line_is_clear(planner: FMMPlanner, obstacle: np.ndarray, rc: np.ndarray, heading: float) -> bool:
+    dilated = dilate(obstacle, planner.radius)
+    ends = rc + STEP / CELL * np.linspace(0, 1, 12)[:, None] * np.array([math.sin(heading), math.cos(heading)])
+    cells = np.floor(ends).astype(int)
+    return not dilated[cells[:, 0], cells[:, 1]].any()
+
+
+def test_lookahead_moves_only_along_clear_lines_where_the_angle_rule_does_not() -> None:
+    clipped = {"angle": 0, "lookahead": 0}
+    forwards = {"angle": 0, "lookahead": 0}
+    for seed in range(4):
+        obstacle = cluttered_map(seed, size=160)
+        rng = np.random.default_rng(seed)
+        goal = np.zeros_like(obstacle)
+        goal[tuple(rng.integers(30, 130, 2))] = True
+        clearance = ndimage.distance_transform_edt(~obstacle)
+        near_walls = np.argwhere((clearance > 5) & (clearance < 7))  # just outside the dilation
+        planners = {s: FMMPlanner(PlannerConfig(steering=s, use_window=False)) for s in clipped}  # one field each
+        for index in rng.choice(len(near_walls), 60, replace=False):
+            rc = near_walls[index] + rng.uniform(0.2, 0.8, 2)
+            heading = float(rng.integers(0, 12)) * TURN
+            for steering, planner in planners.items():
+                result = planner.plan(obstacle, goal, rc, heading, False, last_action=Action.TURN_LEFT)
+                if result.action == Action.MOVE_FORWARD:
+                    forwards[steering] += 1
+                    clipped[steering] += not forward_line_is_clear(planner, obstacle, rc, heading)
+    assert clipped["lookahead"] == 0 and forwards["lookahead"] > 20, (clipped, forwards)
+    assert clipped["angle"] > 0, (clipped, forwards)  # the check can fail: SemExp's rule cuts corners
 
 
 # ----------------------------------------------------------------------------- fallbacks
@@ -246,13 +278,27 @@ def test_unreachable_goal_runs_fallbacks_in_order_then_frontier_then_stop() -> N
     result = planner.plan(obstacle, goal, (20.5, 20.5), 0.0, True, explored=explored, last_action=Action.TURN_LEFT)
     assert result.attempts == ("goal", "clear_collisions", "dilation_3", "dilation_2", "dilation_1", "frontier")
     assert result.reason == "frontier" and not result.reachable and math.isinf(result.distance_to_goal_m)
-    assert result.action != Action.STOP and not planner.collisions.mask.any()
+    assert result.action != Action.STOP
+    assert planner.collisions.mask.any()  # clearing did not open the way: the evidence is kept
     stg_r, stg_c = result.short_term_goal_rc
     assert max(stg_r, stg_c) > 20  # towards the frontier at row/col 39
     everything = np.ones_like(obstacle)
     result = planner.plan(obstacle, goal, (20.5, 20.5), 0.0, True, explored=everything, last_action=Action.TURN_LEFT)
     assert result.attempts[-3:] == ("frontier", "frontier_dilation_1", "nothing_left")
     assert result.action == Action.STOP and result.reason == "nothing_left"
+
+
+def test_collisions_all_round_are_cleared_when_that_opens_the_way() -> None:
+    obstacle = np.zeros((80, 80), dtype=bool)
+    goal = np.zeros_like(obstacle)
+    goal[40, 75] = True
+    planner = FMMPlanner(PlannerConfig())
+    planner.plan(obstacle, goal, (40.5, 40.5), 0.0, False)
+    for k in range(8):  # bumped in every direction: walled in by its own collision cells
+        planner.collisions.mark_ahead(np.array([40.5, 40.5]), k * math.pi / 4)
+    result = planner.plan(obstacle, goal, (40.5, 40.5), 0.0, False, last_action=Action.TURN_LEFT)
+    assert result.attempts == ("goal", "clear_collisions") and result.reason == "clear_collisions"
+    assert result.reachable and result.action == Action.MOVE_FORWARD and not planner.collisions.mask.any()
 
 
 def test_window_planner_retries_full_map_before_fallbacks() -> None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 STOP_METRICS = ("geodesic", "euclidean")
+STEERING_MODES = ("angle", "lookahead")
 TARGET_CLUSTER_MODES = ("all", "best")
 
 
@@ -28,6 +29,13 @@ class PlannerConfig:
     stop_metric: str = "geodesic"
     # A goal that is not a target (a long-term goal, a frontier) counts as reached within this.
     goal_reached_m: float = 0.25
+
+    # How the short-term goal becomes an action. "angle" (SemExp): turn while the short-term
+    # goal is more than half a turn off the heading, else MOVE_FORWARD. "lookahead": score
+    # the headings the turns can reach by the field at the end of one forward step (plus
+    # turn_cost_m per turn) and turn towards the best, moving only along a clear line.
+    steering: str = "angle"
+    turn_cost_m: float = 0.01
 
     # --- obstacle dilation and fallbacks ---------------------------------------------
     # Dilation radius in cells = ceil(agent_radius_m / cell_m - 1e-6) (0.18 m at 5 cm -> 4).
@@ -84,6 +92,10 @@ class PlannerConfig:
             raise ValueError("planner.stop_margin_m must be in [0, success_distance_m)")
         if self.stop_metric not in STOP_METRICS:
             raise ValueError(f"planner.stop_metric must be one of {STOP_METRICS}, got '{self.stop_metric}'")
+        if self.steering not in STEERING_MODES:
+            raise ValueError(f"planner.steering must be one of {STEERING_MODES}, got '{self.steering}'")
+        if self.turn_cost_m < 0:
+            raise ValueError("planner.turn_cost_m must be >= 0")
         if self.goal_reached_m < 0:
             raise ValueError("planner.goal_reached_m must be >= 0")
         if self.min_dilation_cells < 0:

@@ -39,6 +39,8 @@ class StageOutcome:
     distance_m: float
     stg_rc: tuple[int, int] | None
     window: Window
+    field: np.ndarray | None = None  # the window's distance field (metres)
+    los: np.ndarray | None = None  # the window cells a straight move may cross
 
     @property
     def reachable(self) -> bool:
@@ -220,7 +222,7 @@ class FieldPlanner:
         distance = float(np.min(values + gap_m))
         best = int(np.lexsort((gap_m, values))[0])  # lowest value, then nearest
         stg = (int(cand[best, 0]) + window.r0, int(cand[best, 1]) + window.c0)
-        return StageOutcome(distance, stg, window)
+        return StageOutcome(distance, stg, window, field=fmm, los=los)
 
     def _disk_cells(self, local: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
         """(N, 2) window cells whose centres are within one forward step of the agent."""
@@ -246,3 +248,42 @@ class FieldPlanner:
         c0, c1 = max(0, box.c0 - radius), min(goal_w.shape[1], box.c1 + radius)
         out[r0:r1, c0:c1] = dilate(goal_w[r0:r1, c0:c1], radius)
         return out
+
+
+def lookahead_turns(
+    outcome: StageOutcome,
+    agent: np.ndarray,
+    heading: float,
+    turn_rad: float,
+    reach_cells: float,
+    turn_cost_m: float,
+) -> int | None:
+    """Turns (+ left, - right, 0 = go) towards the best heading the action set can take.
+
+    Each heading heading + k * turn is scored by the field at the end of one straight
+    forward step from here, plus ``turn_cost_m`` per turn needed; a step whose line crosses a
+    blocked cell or leaves the window does not count, nor one that gets no nearer than the
+    agent is now. Turning one step towards the best heading keeps it the best (its cost
+    drops by one turn, no other's drops more), so the choice does not oscillate. None when
+    no heading qualifies.
+    """
+    if outcome.field is None or outcome.los is None:
+        return None
+    count = max(1, int(round(2.0 * math.pi / turn_rad)))
+    ks = np.arange(-((count - 1) // 2), count // 2 + 1)
+    angles = heading + ks * turn_rad
+    local = agent - np.array([outcome.window.r0, outcome.window.c0], dtype=float)
+    direction = np.stack([np.sin(angles), np.cos(angles)], axis=1)  # (row, col) = (+y, +x)
+    t = np.linspace(0.0, 1.0, int(math.ceil(reach_cells * LOS_SAMPLES_PER_CELL)) + 2)
+    points = np.floor(local[None, None, :] + reach_cells * t[None, :, None] * direction[:, None, :]).astype(int)
+    height, width = outcome.field.shape
+    inside = ((points >= 0) & (points < np.array([height, width]))).all(axis=(1, 2))
+    clipped = np.clip(points, 0, np.array([height - 1, width - 1]))
+    clear = inside & outcome.los[clipped[..., 0], clipped[..., 1]].all(axis=1)
+    ends = clipped[:, -1]
+    value = outcome.field[ends[:, 0], ends[:, 1]]
+    ok = clear & np.isfinite(value) & (value < outcome.distance_m)
+    if not ok.any():
+        return None
+    score = np.where(ok, value + np.abs(ks) * turn_cost_m, np.inf)
+    return int(ks[int(np.argmin(score))])

@@ -27,7 +27,7 @@ import numpy as np
 from objnav.mapping.config import MAP_CELL_M
 from objnav.planning.collision import CollisionMap
 from objnav.planning.config import PlannerConfig
-from objnav.planning.fields import FieldPlanner, StageOutcome
+from objnav.planning.fields import FieldPlanner, StageOutcome, lookahead_turns
 from objnav.planning.fmm import dilation_radius_cells, full_window
 from objnav.planning.frontier import frontier_mask
 from objnav.task.config import FORWARD_STEP_M, TURN_ANGLE_DEG
@@ -76,7 +76,8 @@ class FMMPlanner:
         self.cfg = cfg
         self.cell_m = cell_m
         self.forward_step_m = forward_step_m
-        self.half_turn = math.radians(turn_angle_deg) / 2.0
+        self.turn_rad = math.radians(turn_angle_deg)
+        self.half_turn = self.turn_rad / 2.0
         self.radius = dilation_radius_cells(cfg.agent_radius_m, cell_m)
         self.fields = FieldPlanner(cfg, cell_m, reach_cells=forward_step_m / cell_m)
         self.collisions: CollisionMap | None = None
@@ -148,7 +149,7 @@ class FMMPlanner:
                 if frontier.distance_m <= cfg.goal_reached_m:
                     action = Action.TURN_LEFT  # at the frontier: look into the unknown
                 else:
-                    action = self._steer(frontier.stg_rc, agent, heading)
+                    action = self._steer(frontier, agent, heading)
                 return PlanResult(
                     action, frontier.stg_rc, False, attempts[-1], math.inf,
                     attempts=tuple(attempts), window=_box(frontier),
@@ -170,7 +171,7 @@ class FMMPlanner:
             return PlanResult(
                 Action.TURN_LEFT, outcome.stg_rc, True, "goal_reached", outcome.distance_m, goal_reached=True, **common
             )
-        action = self._steer(outcome.stg_rc, agent, heading)
+        action = self._steer(outcome, agent, heading)
         return PlanResult(action, outcome.stg_rc, True, attempts[-1], outcome.distance_m, **common)
 
     def _goal_stages(
@@ -180,10 +181,10 @@ class FMMPlanner:
         assert self.collisions is not None
         cfg = self.cfg
 
-        def stage(radius: int, full: bool = False, precheck: bool = True) -> StageOutcome:
+        def stage(radius: int, full: bool = False, precheck: bool = True, collision=None) -> StageOutcome:
             return self.fields.stage(
-                "goal", obstacle, self.collisions.mask, goal, agent, radius, goal_band=True,
-                force_full=full, precheck=precheck,
+                "goal", obstacle, self.collisions.mask if collision is None else collision, goal, agent, radius,
+                goal_band=True, force_full=full, precheck=precheck,
             )
 
         attempts.append("goal")
@@ -197,10 +198,14 @@ class FMMPlanner:
             if outcome.reachable:
                 return outcome
         if self.collisions.mask.any():
+            # Cleared only if that opens the way: collisions are evidence, and the smaller
+            # dilations below keep them, or the agent would bump into the same too-narrow gap
+            # again and again (measured: most collisions of the benchmark, without this).
             attempts.append("clear_collisions")
-            self.collisions.clear()
-            outcome = stage(self.radius, full=cfg.full_map_before_fallback)
+            no_collisions = np.zeros_like(self.collisions.mask)
+            outcome = stage(self.radius, full=cfg.full_map_before_fallback, collision=no_collisions)
             if outcome.reachable:
+                self.collisions.clear()
                 return outcome
         for radius in range(self.radius - 1, cfg.min_dilation_cells - 1, -1):
             attempts.append(f"dilation_{radius}")
@@ -231,7 +236,17 @@ class FMMPlanner:
         return outcome
 
     # ------------------------------------------------------------------ helpers
-    def _steer(self, stg_rc: tuple[int, int] | None, agent: np.ndarray, heading: float) -> Action:
+    def _steer(self, outcome: StageOutcome, agent: np.ndarray, heading: float) -> Action:
+        """The action towards the short-term goal (see ``PlannerConfig.steering``)."""
+        if self.cfg.steering == "lookahead":
+            turns = lookahead_turns(
+                outcome, agent, heading, self.turn_rad, self.fields.reach_cells, self.cfg.turn_cost_m
+            )
+            if turns is not None:
+                return Action.MOVE_FORWARD if turns == 0 else (Action.TURN_LEFT if turns > 0 else Action.TURN_RIGHT)
+        return self._steer_angle(outcome.stg_rc, agent, heading)
+
+    def _steer_angle(self, stg_rc: tuple[int, int] | None, agent: np.ndarray, heading: float) -> Action:
         """Turn towards the short-term goal if it is more than half a turn off, else go."""
         if stg_rc is None:
             return Action.TURN_LEFT
