@@ -20,7 +20,7 @@ from objnav.config import ConfigError, from_dict
 C = 3
 SMALL = DrqConfig(input_size=24, crop_size=20, shift_pad=2, hidden_dim=32, feature_dim=8, first_stride=2)
 # The `cpu` profile's drq block (the paper's values elsewhere); see BENCHMARKS.md.
-CPU_PROFILE = dict(input_size=60, crop_size=52, first_stride=2)
+CPU_PROFILE = dict(input_size=60, crop_size=52, first_stride=2, shift_pad=1)
 
 
 @pytest.fixture(autouse=True)
@@ -106,6 +106,7 @@ def test_actor_gradients_never_reach_the_conv_weights() -> None:
     for p, before in zip(agent.encoder.parameters(), conv_before):
         assert p.grad is None or not p.grad.any()
         assert torch.equal(p, before)
+    assert all(p.grad is None for p in agent.critic.parameters())  # dQ/da only
     assert any(not torch.equal(p, b) for p, b in zip(agent.actor.parameters(), actor_before))
     agent.update(_batch())  # while the critic's step does move them
     assert any(not torch.equal(p, b) for p, b in zip(agent.encoder.parameters(), conv_before))

@@ -79,6 +79,19 @@ def eval_mode(*modules: nn.Module) -> Iterator[None]:
             m.train(mode)
 
 
+@contextmanager
+def frozen(module: nn.Module) -> Iterator[None]:
+    """No parameter gradients for ``module`` in the block (inputs still get theirs)."""
+    flags = [p.requires_grad for p in module.parameters()]
+    for p in module.parameters():
+        p.requires_grad_(False)
+    try:
+        yield
+    finally:
+        for p, flag in zip(module.parameters(), flags):
+            p.requires_grad_(flag)
+
+
 def orthogonal_init(module: nn.Module) -> None:
     """Orthogonal weights (ReLU gain on convs), zero biases (paper Sec. III-C)."""
     if isinstance(module, nn.Conv2d):
@@ -322,12 +335,12 @@ class DrqAgent:
         onehot = self._onehot(goal)
         mu, log_std = self.actor(conv, onehot)
         action, log_prob = squashed_sample(mu, log_std, self._noise(obs.shape[0]))
-        q1, q2 = self.critic(conv, onehot, action)
+        with frozen(self.critic):  # dQ/da only; the critic is not trained by this loss
+            q1, q2 = self.critic(conv, onehot, action)
         actor_loss = (self.alpha.detach() * log_prob - torch.min(q1, q2)).mean()
         self.actor_opt.zero_grad(set_to_none=True)
         actor_loss.backward()
         self.actor_opt.step()
-        self.critic_opt.zero_grad(set_to_none=True)  # the critic heads' grads from this loss are unused
 
         alpha_loss = (self.alpha * (-log_prob - self.target_entropy).detach()).mean()
         self.alpha_opt.zero_grad(set_to_none=True)
