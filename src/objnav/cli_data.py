@@ -58,7 +58,9 @@ def dataset_table(stats: dict) -> str:
     """The README's dataset table (Markdown) from :func:`objnav.task.dataset.dataset_stats`."""
     from objnav.sim.categories import GOAL_CATEGORIES
 
-    splits = list(stats)
+    from objnav.task.dataset import SPLITS
+
+    splits = [s for s in SPLITS if s in stats] + [s for s in stats if s not in SPLITS]
     rows = [
         "| | " + " | ".join(splits) + " |",
         "|---|" + "---|" * len(splits),

@@ -148,7 +148,7 @@ def save_scene_picture(scene: Scene, out: Path, navgrid=None, frame=None,
         draw_plan(ax, scene, navgrid, start)
     else:
         fig = plt.figure(figsize=(12, 8.0))
-        grid = fig.add_gridspec(2, 3, height_ratios=[2.0, 1.3], hspace=0.15, wspace=0.08)
+        grid = fig.add_gridspec(2, 3, height_ratios=[2.0, 1.3], hspace=0.22, wspace=0.08)
         draw_plan(fig.add_subplot(grid[0, :]), scene, navgrid, start)
         draw_first_person([fig.add_subplot(grid[1, i]) for i in range(3)], frame, depth_range)
     tmp = out.with_name(out.name + ".tmp.png")
