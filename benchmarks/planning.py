@@ -105,8 +105,8 @@ def random_goal(rc: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return goal
 
 
-def run_episode(cfg: PlannerConfig, seed: int, steps: int) -> tuple[list[float], int, dict]:
-    """CPU times of every plan() call (ms), collisions, planner stats for one seeded episode.
+def run_episode(cfg: PlannerConfig, seed: int, steps: int) -> tuple[list[float], int, int, dict]:
+    """CPU times of every plan() call (ms), collisions, goals reached, planner stats (one episode).
 
     CPU time (this process's), not wall time: the machine is shared, and a call that waits
     for a core is not slower code. The planner is single-threaded, so the two agree when idle.
@@ -118,7 +118,7 @@ def run_episode(cfg: PlannerConfig, seed: int, steps: int) -> tuple[list[float],
     obstacle = np.zeros_like(occ)
     explored = np.zeros_like(occ)
     planner = FMMPlanner(cfg)
-    times, collisions, goal = [], 0, None
+    times, collisions, reached, goal = [], 0, 0, None
     for step in range(steps):
         sense(occ, obstacle, explored, rc, heading)
         if goal is None or step % GOAL_EVERY == 0:
@@ -127,7 +127,7 @@ def run_episode(cfg: PlannerConfig, seed: int, steps: int) -> tuple[list[float],
         result = planner.plan(obstacle, goal, rc, heading, False, explored=explored)
         times.append((time.process_time() - start) * 1e3)
         if result.goal_reached:
-            goal = None
+            goal, reached = None, reached + 1
         if result.action == Action.TURN_LEFT:
             heading += TURN_RAD
         elif result.action == Action.TURN_RIGHT:
@@ -139,7 +139,7 @@ def run_episode(cfg: PlannerConfig, seed: int, steps: int) -> tuple[list[float],
                 rc = rc + delta
             else:
                 collisions += 1
-    return times, collisions, dict(planner.stats)
+    return times, collisions, reached, dict(planner.stats)
 
 
 def summarise(times: list[float]) -> dict[str, float]:
@@ -231,30 +231,32 @@ def main() -> None:
     args = parser.parse_args()
     variants = {
         "window+reuse (default)": PlannerConfig(),
+        "  + lookahead steering": PlannerConfig(steering="lookahead"),
         "window, no reuse": PlannerConfig(reuse_field=False),
         "full map every step": PlannerConfig(use_window=False, reuse_field=False),
     }
     report: dict = {"setup": machine(), "typical": {}, "worst": {}}
     for name, cfg in variants.items():
-        times, collisions, runs = [], 0, {"fmm_runs": 0, "reused": 0, "stale_reused": 0}
+        times, collisions, reached, fmm_runs = [], 0, 0, 0
         for episode in range(args.episodes):
-            t, col, stats = run_episode(cfg, seed=episode, steps=args.steps)
+            t, col, got, stats = run_episode(cfg, seed=episode, steps=args.steps)
             times += t
             collisions += col
-            for key in runs:
-                runs[key] += stats[key]
+            reached += got
+            fmm_runs += stats["fmm_runs"]
         summary = summarise(times)
-        summary.update(fmm_runs_per_call=runs["fmm_runs"] / len(times), collisions=collisions)
+        summary.update(fmm_runs_per_call=fmm_runs / len(times), collisions=collisions, goals_reached=reached)
         report["typical"][name] = summary
     report["worst"] = worst_cases()
     if args.json:
         print(json.dumps(report, indent=2))
         return
     print(f"commit {report['setup']['commit']}  {report['setup']['machine']}  cpus {report['setup']['cpus']}")
-    print(f"{'variant':26s} {'mean':>7s} {'median':>7s} {'p90':>7s} {'p99':>7s} {'max':>7s} {'fmm/call':>8s}")
+    print(f"{'variant (ms per plan)':26s} {'mean':>7s} {'median':>7s} {'p90':>7s} {'p99':>7s} {'max':>7s} "
+          f"{'fmm/call':>8s} {'bumps':>6s} {'goals':>6s}")
     for name, s in report["typical"].items():
         print(f"{name:26s} {s['mean_ms']:7.2f} {s['median_ms']:7.2f} {s['p90_ms']:7.2f} {s['p99_ms']:7.2f} "
-              f"{s['max_ms']:7.2f} {s['fmm_runs_per_call']:8.2f}")
+              f"{s['max_ms']:7.2f} {s['fmm_runs_per_call']:8.2f} {s['collisions']:6d} {s['goals_reached']:6d}")
     for key, value in report["worst"].items():
         print(f"{key:40s} {value if isinstance(value, str) else f'{value:.1f}'}")
 
