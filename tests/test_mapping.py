@@ -251,3 +251,46 @@ def test_goal_channel_puts_the_target_first() -> None:
     assert x.shape[1] == policy_channels(extra) == 15
     assert rows(x, 0) == [5, 0, 1, 2, 3, 4, 5] and rows(x, 1) == [1, 0, 1, 2, 3, 4, 5]
     assert rows(policy_input(state, 3, base), 0) == [0, 1, 2, 3, 4, 5]
+
+
+def test_map_of_rendered_room_matches_the_plan_at_known_cells() -> None:
+    from objnav.sim.render import Renderer
+    from scenes_helpers import make_room_scene
+
+    couch = ((2.6, 4.2, 0.0), (3.6, 5.2, 0.45))
+    tv = ((3.7, 2.5, 1.1), (3.8, 3.5, 1.6))  # on an arm, in front of the east wall (x = 4)
+    scene = make_room_scene(4.0, 6.0, objects=[("couch", *couch), ("tv", *tv)])
+    renderer = Renderer(scene, WIDE, depth_range=RANGE, rgb_noise=0.0)
+    start = np.array([1.025, 1.025])  # map cell edges then lie at world x = 1.025 + 0.05 k
+    mapper, seg = SemanticMapper(), GroundTruthSegmenter()
+    state = mapper.new_state(1)
+    for spot in (start, np.array([2.025, 3.025])):
+        for k in range(12):
+            yaw = k * math.radians(30)
+            f = renderer.render(spot[0], spot[1], yaw, 0.88)
+            obs = Observations(rgb=f.rgb, depth=f.depth, pose=np.array([*(spot - start), yaw]), goal=0,
+                               intrinsics=WIDE, semantic=f.semantic, depth_range=RANGE)
+            mapper.update_from_observations(state, [obs], seg)
+
+    def cell(v: float, s: float) -> int:  # world coordinate -> map index
+        return math.floor((v - s) / 0.05 + 240)
+
+    maps = state.maps[0]
+    rows = lambda lo, hi: slice(cell(lo, start[1]), cell(hi, start[1]) + 1)  # noqa: E731
+    cols = lambda lo, hi: slice(cell(lo, start[0]), cell(hi, start[0]) + 1)  # noqa: E731
+    couch_fp = (rows(couch[0][1], couch[1][1]), cols(couch[0][0], couch[1][0]))
+    tv_fp = (rows(tv[0][1], tv[1][1]), cols(tv[0][0], tv[1][0]))
+    couch_ch, tv_ch = FIRST_CATEGORY + 1, FIRST_CATEGORY + 5
+    # every category cell lies in its object's footprint; the couch top is covered
+    assert float(maps[couch_ch].sum()) == float(maps[couch_ch][couch_fp].sum()) > 0
+    assert float((maps[couch_ch][couch_fp] * maps[OBSTACLE][couch_fp]).mean()) >= 0.9
+    assert float(maps[tv_ch].sum()) == float(maps[tv_ch][tv_fp].sum())
+    assert int(maps[tv_ch][tv_fp].amax(1).sum()) >= 15  # of its 21 rows
+    assert float(maps[OBSTACLE][tv_fp].sum()) == 0.0  # 1.1 m up: the floor below is free
+    # east wall face (x = 4.0, column 299) beside the tv; open floor in front of it
+    wall_rows = rows(1.5, 2.4)
+    assert bool(maps[OBSTACLE][wall_rows, cell(4.0, start[0])].all())
+    assert float(maps[OBSTACLE][wall_rows, cols(1.5, 3.9)].sum()) == 0.0
+    floor_cell = (cell(2.0, start[1]), cell(3.0, start[0]))
+    assert maps[EXPLORED][floor_cell] == 1 and maps[OBSTACLE][floor_cell] == 0
+    assert float(maps[EXPLORED][:, cell(4.15, start[0]) :].sum()) == 0.0  # nothing beyond the wall

@@ -97,7 +97,7 @@ class SemanticMapper:
                              f"must have batch {b} (poses (B, 3))")
         if (h, w) != (intrinsics.height, intrinsics.width):
             raise ValueError(f"depth is {h}x{w} (HxW) but the intrinsics are {intrinsics.height}x{intrinsics.width}")
-        scores = self._scores(masks, b, h, w, dev)
+        cats, scores = self._scores(masks, b, h, w, dev)
         cameras = [camera] * b if isinstance(camera, CameraPose) else list(camera)
         if len(cameras) != b:
             raise ValueError(f"{len(cameras)} camera poses for a batch of {b}")
@@ -110,12 +110,6 @@ class SemanticMapper:
         dirs, heights = self._dirs.get(intrinsics, cameras, dev)
         x, y, z = points_in_start_frame(depth_t, dirs, heights, poses_t)
         band = self._band(z)
-        cats: list[int] = []
-        if scores is not None:
-            scores = torch.where(scores >= cfg.category_min_score, scores, torch.zeros((), device=dev))
-            scores = scores * valid[:, None]
-            cats = (scores.flatten(2).amax(2) > 0).any(0).nonzero().flatten().tolist()  # categories in view
-            scores = scores[:, cats] if cats else None
         batch = torch.arange(b, device=dev)[:, None, None].expand(b, h, w)
         per_cat = [] if scores is None else [(c, scores[:, j]) for j, c in enumerate(cats)]
         self._splat(state, batch, x, y, band, valid, per_cat)
@@ -157,15 +151,33 @@ class SemanticMapper:
 
     # -- pieces ---------------------------------------------------------------------------
 
-    def _scores(self, masks: Array | None, b: int, h: int, w: int, dev: torch.device) -> torch.Tensor | None:
+    def _scores(self, masks: Array | None, b: int, h: int, w: int, dev: torch.device) -> tuple[list[int], torch.Tensor | None]:
+        """The goal categories present in this batch and their float scores (B, C', H, W).
+
+        Most frames show none or one or two goal categories, so only those channels are
+        converted and splatted. Works on uint8 views of boolean masks: torch's boolean
+        kernels are several times slower on CPU.
+        """
         if masks is None:
-            return None
+            return [], None
         m = _as_batch(masks, "masks", 4, dev, None)
         if tuple(m.shape) != (b, self.cfg.num_categories, h, w):
             raise ValueError(f"masks must be (B, C, H, W) = {(b, self.cfg.num_categories, h, w)}, got {tuple(m.shape)}")
-        if not torch.is_floating_point(m):
-            return (m != 0).float()
-        return m.float()
+        if m.dtype == torch.bool:
+            m = m.view(torch.uint8)
+        elif not torch.is_floating_point(m):
+            m = (m != 0).to(torch.uint8)
+        if torch.is_floating_point(m):
+            present = m.flatten(2).amax(2) >= self.cfg.category_min_score
+        else:
+            present = m.flatten(2).amax(2) > 0
+        cats = present.any(0).nonzero().flatten().tolist()
+        if not cats:
+            return [], None
+        sub = m.index_select(1, torch.tensor(cats, device=dev)).float()
+        if torch.is_floating_point(m):
+            sub = sub * (sub >= self.cfg.category_min_score)
+        return cats, sub
 
     def _valid_pixels(self, depth: torch.Tensor, depth_range: tuple[float, float]) -> torch.Tensor:
         nan = torch.isnan(depth)
