@@ -11,6 +11,7 @@ import yaml
 from objnav import __version__
 from objnav.cli_common import fail
 from objnav.cli_data import data_app, scenes_app
+from objnav.cli_eval import register_eval_commands
 from objnav.config import ConfigError, load_config, to_dict
 
 app = typer.Typer(help="Object Goal Navigation on a built-in 3-D simulator.", no_args_is_help=True)
@@ -18,6 +19,7 @@ config_app = typer.Typer(help="Inspect configuration profiles.", no_args_is_help
 app.add_typer(config_app, name="config")
 app.add_typer(data_app, name="data")
 app.add_typer(scenes_app, name="scenes")
+register_eval_commands(app)
 
 
 @app.callback()
