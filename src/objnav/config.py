@@ -17,6 +17,7 @@ from typing import Any, TypeVar
 
 import yaml
 
+from objnav.agents.config import AgentConfig
 from objnav.mapping.config import MappingConfig
 from objnav.planning.config import PlannerConfig
 from objnav.sim.config import SimConfig
@@ -42,6 +43,7 @@ class Config:
     task: TaskConfig = field(default_factory=TaskConfig)
     mapping: MappingConfig = field(default_factory=MappingConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
+    agent: AgentConfig = field(default_factory=AgentConfig)
 
 
 def _convert(value: Any, annotation: Any, where: str, source: str) -> Any:
