@@ -126,6 +126,8 @@ def measure(profile: str, channels: int | None, reps: int, warmup: int) -> dict:
         "replay_gb_at_capacity": replay_bytes / 1e9,
         "replay_kb_per_transition": replay_bytes / drq.replay_capacity / 1e3,
         "learner_bound_frames_per_s": FRAMES_PER_DECISION / (drq.updates_per_decision * update_s),
+        "learner_bound_frames_per_s_1thread_cpu": FRAMES_PER_DECISION
+        / (drq.updates_per_decision * statistics.median(cpu_times)),
     }
 
 
@@ -164,7 +166,8 @@ def main() -> None:
             f"{r['ms_per_update']:.1f} ms/update (median of {r['reps']}, min {r['ms_per_update_min']:.1f}; 1-thread CPU {r['cpu_ms_per_update_1thread']:.1f}; replay sample {r['ms_replay_sample']:.1f} ms), "
             f"act {r['ms_per_act']:.1f} ms | replay {r['replay_gb_at_capacity']:.3f} GB at {r['replay_capacity']} "
             f"({r['replay_kb_per_transition']:.1f} kB/transition) | learner bound "
-            f"{r['learner_bound_frames_per_s']:.0f} frames/s"
+            f"{r['learner_bound_frames_per_s']:.1f} frames/s (2 threads, median), "
+            f"{r['learner_bound_frames_per_s_1thread_cpu']:.1f} (1-thread CPU time)"
         )
 
 

@@ -11,8 +11,16 @@ weights". The actor reads the conv output without gradient (computed under ``no_
 DrQ's ``detach``), so only the critic's optimiser moves the conv weights. The goal
 category enters both heads as a one-hot vector concatenated to the 50-d features.
 
-The action is the long-term goal, a point of the local map in [-1, 1]^2; see
-:func:`action_to_cell` and :func:`cell_to_action`.
+Targets: a target conv trunk and a target critic (FC + LayerNorm head, Q heads). After
+each critic step (every ``critic_target_update_freq``) trunk and head move by tau_enc,
+the Q heads by tau_Q. The action is the long-term goal, a point of the local map in
+[-1, 1]^2 (:func:`action_to_cell`, :func:`cell_to_action`). Use::
+
+    agent = DrqAgent(cfg.drq, in_channels=C_in, seed=cfg.seed)
+    obs = agent.preprocess(maps)                       # (B, C_in, input_size^2): store this
+    action = agent.act(maps, goal, sample=True)        # (B, 2); maps at any size >= input_size
+    row, col = action_to_cell(action, local_cells)     # the goal cell of the local map
+    metrics = agent.update(replay.sample(cfg.drq.batch_size))
 """
 
 from __future__ import annotations
@@ -203,7 +211,7 @@ class DrqAgent:
             self.actor = Actor(self.encoder.out_dim, num_goals, cfg)
             for net in (self.encoder, self.critic, self.actor):
                 net.apply(orthogonal_init)
-        self.encoder.to(self.device), self.critic.to(self.device), self.actor.to(self.device)
+                net.to(self.device)
         self.encoder_target = copy.deepcopy(self.encoder)
         self.critic_target = copy.deepcopy(self.critic)
         self.log_alpha = torch.tensor(math.log(cfg.init_temperature), device=self.device, requires_grad=True)

@@ -1,7 +1,8 @@
 """Replay buffer of DrQ transitions (s, a, r, s', g, g', done), compact enough for 40000.
 
-Storage choices (why it fits: 10-11 channels of 240 x 240 at 40000 transitions would be
-25 GB as float32, it is about 3.2 GB here):
+Storage choices (why it fits: 10 channels of 240 x 240 as float32, with s and s' stored
+apart, would take 184 GB at 40000 transitions; here they take 3.0 GB, 11 channels 3.3 GB;
+at 240 x 240 up to 13 channels stay under 4 GB):
 
 - Each observation is stored once. A transition lives in the slot of its observation s
   and points at the slot of s' (``next_slot``); within an episode s' is the next
