@@ -11,6 +11,7 @@ import yaml
 from objnav import __version__
 from objnav.cli_common import fail
 from objnav.cli_data import data_app, scenes_app
+from objnav.cli_demo import register_demo_command
 from objnav.cli_eval import register_eval_commands
 from objnav.config import ConfigError, load_config, to_dict
 
@@ -20,6 +21,7 @@ app.add_typer(config_app, name="config")
 app.add_typer(data_app, name="data")
 app.add_typer(scenes_app, name="scenes")
 register_eval_commands(app)
+register_demo_command(app)
 
 
 @app.callback()

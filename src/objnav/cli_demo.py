@@ -1,0 +1,74 @@
+"""``objnav demo`` (what ``make demo`` runs): agents finding objects in a few minutes.
+
+With the committed DrQ checkpoint it runs a handful of val episodes with the learned agent
+and, on the very same episodes, the baselines beside it; without one it says how to train
+one and shows the classical agents. It prints a Success / SPL / DTS table and writes an
+episode video and a top-down trajectory picture.
+"""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from objnav.cli_common import fail
+from objnav.config import ConfigError, load_config
+
+DEMO_CHECKPOINT = Path("models/drq_cpu.pt")
+DEMO_OUT = Path("runs/demo")
+DEMO_EPISODES_PER_SCENE = 1  # 5 val houses -> 5 episodes
+DEMO_BASELINES = ("random", "frontier")
+DEMO_WORKERS = 2
+TRAIN_HINT = "objnav train --agent drq --profile cpu --out runs/drq"
+
+
+def run_demo(out: Path, episodes_per_scene: int, checkpoint: Optional[Path], workers: int, root: Path,
+             progress: bool = True) -> str:
+    """Evaluate the demo's agents on the same val episodes; returns the comparison table."""
+    from objnav.eval.harness import evaluate
+    from objnav.eval.results import compare_table
+
+    cfg = load_config("cpu")
+    learned = checkpoint is not None and checkpoint.is_file()
+    if not learned:
+        where = checkpoint or DEMO_CHECKPOINT
+        typer.secho(f"No trained DrQ checkpoint at {where}. Train one with\n    {TRAIN_HINT}\n"
+                    f"(about 2 hours on 2 CPU cores) and run `objnav demo --checkpoint runs/drq/best.pt`.\n"
+                    f"Showing the classical agents on the same episodes meanwhile.", fg=typer.colors.YELLOW)
+    agents = (["drq"] if learned else []) + list(DEMO_BASELINES)
+    main = agents[0] if learned else "frontier"
+    command = shlex.join(sys.argv)
+    paths = []
+    for name in agents:
+        typer.echo(f"-- {name}")
+        evaluate(name, cfg, "val", episodes_per_scene, workers, out / name, root=root,
+                 checkpoint=checkpoint if name == "drq" else None, video=1 if name == main else 0,
+                 overwrite=True, progress=progress, command=command)
+        paths.append(out / name / "summary.json")
+    table = compare_table(paths)
+    videos = sorted((out / main / "videos").glob("*"))
+    typer.echo("\n" + table + "\n")
+    for v in videos:
+        typer.echo(f"wrote {v}")
+    return table
+
+
+def register_demo_command(app: typer.Typer) -> None:
+    @app.command("demo")
+    def demo(
+        out: Path = typer.Option(DEMO_OUT, help="Output folder (one evaluation folder per agent)."),
+        episodes_per_scene: int = typer.Option(DEMO_EPISODES_PER_SCENE, "--episodes-per-scene",
+                                               help="Episodes per val house."),
+        checkpoint: Optional[Path] = typer.Option(DEMO_CHECKPOINT, help="DrQ checkpoint to show."),
+        workers: int = typer.Option(DEMO_WORKERS, help="Worker processes."),
+        root: Path = typer.Option(Path("data/objnav_v1"), help="Dataset folder (built when missing)."),
+    ) -> None:
+        """Run a handful of val episodes and print Success / SPL / DTS beside the baselines."""
+        try:
+            run_demo(out, episodes_per_scene, checkpoint, workers, root)
+        except (ConfigError, ValueError, FileNotFoundError) as err:
+            fail(str(err))
