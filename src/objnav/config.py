@@ -18,6 +18,7 @@ from typing import Any, TypeVar
 import yaml
 
 from objnav.agents.config import AgentConfig
+from objnav.agents.semexp_config import SemExpConfig
 from objnav.mapping.config import MappingConfig
 from objnav.planning.config import PlannerConfig
 from objnav.sim.config import SimConfig
@@ -44,6 +45,7 @@ class Config:
     mapping: MappingConfig = field(default_factory=MappingConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     agent: AgentConfig = field(default_factory=AgentConfig)
+    semexp: SemExpConfig = field(default_factory=SemExpConfig)
 
 
 def _convert(value: Any, annotation: Any, where: str, source: str) -> Any:

@@ -6,3 +6,6 @@ sim:
   height: 120
 task:
   max_episode_steps: 500
+semexp:
+  input_size: 120           # the 240 window max-pooled 2x (exact for binary maps)
+  num_minibatches: 1

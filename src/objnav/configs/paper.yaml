@@ -5,3 +5,6 @@ sim:
   height: 480
 task:
   max_episode_steps: 500
+semexp:
+  input_size: 240
+  num_minibatches: 0        # SemExp's rule: max(num_envs // 2, 1)
