@@ -1,6 +1,6 @@
 """Semantic mapper: map quality against a generated house's plan, and speed per frame.
 
-    .venv/bin/python benchmarks/mapping.py [--seed 0] [--threads 2] [--json]
+    .venv/bin/python benchmarks/mapping.py [--seed 0] [--threads 2,1] [--json]
 
 A tour of the house (every room centre, a 360 degree spin in each, 0.25 m moves and 30
 degree turns between them, as the agent moves) is rendered with ground-truth semantics
@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import platform
 import statistics
 import subprocess
@@ -53,6 +54,8 @@ from objnav.types import CameraIntrinsics, CameraPose, Observations
 STEP_M = 0.25
 TURN_RAD = math.radians(30.0)
 SPIN_TURNS = 12
+WARMUP_FRAMES = 5
+POLICY_REPEATS = 20
 REFERENCE_SCALE = 4  # the explored reference renders this many times more rows and columns
 GOALS = {"obstacle_iou": 0.8, "category_iou": 0.7, "ms_per_frame": 10.0}
 FAR_TOLERANCE_M = 1e-3
@@ -189,17 +192,38 @@ def iou(pred: np.ndarray, truth: np.ndarray, region: np.ndarray | None = None) -
 
 
 def build_map(cfg: MappingConfig, observations: list[Observations], masks: list[np.ndarray]):
-    """Map every frame at batch 1; returns the state and the per-frame update times (ms)."""
+    """Map every frame at batch 1; returns the state and per-frame (wall ms, process CPU ms)."""
     mapper = SemanticMapper(cfg)
     state = mapper.new_state(1)
-    times = []
+    wall, cpu = [], []
     for obs, m in zip(observations, masks):
         depth, mk = obs.depth[None], m[None]
         pose = np.asarray(obs.pose, np.float32)[None]
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         mapper.update(state, depth, mk, pose, obs.intrinsics, obs.camera, obs.depth_range)
-        times.append((time.perf_counter() - t0) * 1000)
-    return state, times
+        wall.append((time.perf_counter() - t0) * 1000)
+        cpu.append((time.process_time() - c0) * 1000)
+    return state, wall, cpu
+
+
+def timing(cfg: MappingConfig, observations, masks, threads: int, repeats: int) -> dict[str, float]:
+    """Best-of-``repeats`` median and mean ms per frame (the first frames warm caches up)."""
+    torch.set_num_threads(threads)
+    runs = []
+    for _ in range(repeats):
+        state, wall, cpu = build_map(cfg, observations, masks)
+        skip = min(WARMUP_FRAMES, len(wall) - 1)
+        runs.append((statistics.median(wall[skip:]), statistics.fmean(wall[skip:]), statistics.fmean(cpu[skip:])))
+    t0 = time.perf_counter()
+    for _ in range(POLICY_REPEATS):
+        policy_input(state, 0, cfg)
+    return {
+        "threads": threads,
+        "ms_per_frame_median": round(min(r[0] for r in runs), 3),
+        "ms_per_frame_mean": round(min(r[1] for r in runs), 3),
+        "cpu_ms_per_frame_mean": round(min(r[2] for r in runs), 3),
+        "policy_input_ms": round((time.perf_counter() - t0) * 1000 / POLICY_REPEATS, 3),
+    }
 
 
 def scores(state, plan: dict[str, np.ndarray], ref: dict[str, np.ndarray]) -> dict[str, float]:
@@ -240,13 +264,15 @@ def _log(quiet: bool, msg: str, since: float) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seed", type=int, default=0, help="house seed")
-    ap.add_argument("--threads", type=int, default=2, help="torch threads while mapping")
+    ap.add_argument("--threads", default="2,1", help="torch thread counts to time, comma-separated")
+    ap.add_argument("--repeats", type=int, default=3, help="timing runs per thread count (best kept)")
     ap.add_argument("--width", type=int, default=160)
     ap.add_argument("--height", type=int, default=120)
     ap.add_argument("--max-frames", type=int, default=0, help="cut the tour (0 = all)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args()
-    torch.set_num_threads(args.threads)
+    thread_counts = [int(v) for v in args.threads.split(",")]
+    torch.set_num_threads(thread_counts[0])
 
     t = time.perf_counter()
     scene = generate_house(args.seed)
@@ -276,28 +302,22 @@ def main() -> None:
     dense = CameraIntrinsics.from_hfov(args.width * REFERENCE_SCALE, args.height * REFERENCE_SCALE, HFOV_DEG)
     reference = dense_reference(renderer, poses, start, dense, cfg)
     t = _log(args.json, "dense reference", t)
-    state, times = build_map(cfg, observations, masks)
+    state, _, _ = build_map(cfg, observations, masks)
     result = scores(state, plan, reference)
-    no_fill_state, _ = build_map(replace(cfg, fill_max_gap_m=0.0), observations, masks)
-    t0 = time.perf_counter()
-    reps = 20
-    for _ in range(reps):
-        policy_input(state, 0, cfg)
-    policy_ms = (time.perf_counter() - t0) * 1000 / reps
-
-    warm = times[min(5, len(times) - 1):]
+    no_fill_state, _, _ = build_map(replace(cfg, fill_max_gap_m=0.0), observations, masks)
+    t = _log(args.json, "mapped", t)
+    speed = [timing(cfg, observations, masks, n, args.repeats) for n in thread_counts]
+    t = _log(args.json, "timed", t)
     report = {
         "command": "benchmarks/mapping.py " + " ".join(f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items()
                                                        if k != "json"),
         "commit": _commit(),
-        "machine": f"{platform.machine()} {torch.get_num_threads()} torch threads",
+        "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}",
         "house_seed": args.seed,
         "frames": len(observations),
         "resolution": f"{args.width}x{args.height}",
-        "ms_per_frame_mean": round(statistics.fmean(warm), 3),
-        "ms_per_frame_median": round(statistics.median(warm), 3),
+        "speed": speed,
         "segmenter_ms_per_frame": round(statistics.median(seg_ms), 3),
-        "policy_input_ms": round(policy_ms, 3),
         **{k: round(v, 4) for k, v in result.items()},
         "without_gap_fill": {k: round(v, 4) for k, v in scores(no_fill_state, plan, reference).items()},
         "goals": GOALS,
@@ -306,7 +326,7 @@ def main() -> None:
         print(json.dumps(report))
         return
     for key, value in report.items():
-        print(f"{key:>24}: {value}")
+        print(f"{key:>25}: {value}")
 
 
 if __name__ == "__main__":

@@ -2,8 +2,11 @@
 
 Per frame: depth -> camera-frame points (``pixel_rays * depth``) -> agent frame (camera
 height and tilt) -> start frame (pose) -> global cells, splatted straight into the global
-map with vectorised ``index_fill_`` / ``scatter_reduce_``. There is no egocentric map and no
-``grid_sample`` rotation, so nothing is resampled twice. Height bands (floor z = 0):
+map with one vectorised ``scatter_reduce_(amax)`` per channel over all pixels (a pixel that
+must mark nothing scatters a 0, so no boolean indexing is needed). There is no egocentric
+map and no ``grid_sample`` rotation, so nothing is resampled twice, and no voxel grid is
+built or rounded: points are enough, since neighbouring pixels are joined where they see
+one surface. Height bands (floor z = 0):
 
 * obstacle: points with ``obstacle_min_height_m <= z <= obstacle_max_height_m``;
 * explored: every valid point (floor included);
@@ -14,7 +17,13 @@ Depth is metric z-depth already (no denormalisation). Invalid pixels: depth <= 0
 beyond the far limit (no return), +-inf, NaN (a ValueError naming the batch element unless
 ``drop_nan_depth``), beyond ``map_range_m``. Where neighbouring pixels see one surface their
 points are joined by interpolated points (:func:`~objnav.mapping.projection.fill_gaps`), so
-far floor and grazing walls leave no holes. Maps only ever grow within an episode.
+far floor and grazing walls leave no holes (at 160x120 the floor 5 m ahead is sampled every
+~25 cm). Maps only ever grow within an episode; the visited channel of the state gets the
+segment between the previous and the new pose of each agent.
+
+Speed: at batch 1 every tensor of an update stays below torch's parallel grain size, so
+with 2 torch threads no OpenMP worker is woken (a woken one spins after each parallel
+region, which on a loaded 2-core machine made an update 15x slower).
 """
 
 from __future__ import annotations
@@ -104,21 +113,19 @@ class SemanticMapper:
 
         if reset is not None:
             state.reset(reset)
-        act = state._mask(active)
+        act = state.batch_mask(active)
         valid = self._valid_pixels(depth_t, depth_range) & act[:, None, None]
         depth_t = torch.where(valid, depth_t, torch.zeros((), device=dev))
         dirs, heights = self._dirs.get(intrinsics, cameras, dev)
         x, y, z = points_in_start_frame(depth_t, dirs, heights, poses_t)
         band = self._band(z)
         batch = torch.arange(b, device=dev)[:, None, None].expand(b, h, w)
-        per_cat = [] if scores is None else [(c, scores[:, j]) for j, c in enumerate(cats)]
-        self._splat(state, batch, x, y, band, valid, per_cat)
+        self._splat(state, batch, x, y, band, valid, list(zip(cats, scores)))
         if cfg.fill_max_gap_m > 0:
             fill = fill_gaps(x, y, z, valid, band, scores, cfg.fill_max_gap_m, FILL_SPACING_CELLS * cfg.cell_m)
             if fill is not None:
                 ones = torch.ones(fill.batch.shape, dtype=torch.bool, device=dev)
-                per_cat = [] if fill.scores is None else [(c, fill.scores[:, j]) for j, c in enumerate(cats)]
-                self._splat(state, fill.batch, fill.xyz[:, 0], fill.xyz[:, 1], fill.band, ones, per_cat,
+                self._splat(state, fill.batch, fill.x, fill.y, fill.band, ones, list(zip(cats, fill.scores)),
                             count_points=False)
         self._move_agents(state, poses_t, act, reset)
         return state
@@ -151,15 +158,16 @@ class SemanticMapper:
 
     # -- pieces ---------------------------------------------------------------------------
 
-    def _scores(self, masks: Array | None, b: int, h: int, w: int, dev: torch.device) -> tuple[list[int], torch.Tensor | None]:
-        """The goal categories present in this batch and their float scores (B, C', H, W).
+    def _scores(self, masks: Array | None, b: int, h: int, w: int, dev: torch.device) -> tuple[list[int], list[torch.Tensor]]:
+        """The goal categories present in this batch and their float scores, (B, H, W) each.
 
         Most frames show none or one or two goal categories, so only those channels are
-        converted and splatted. Works on uint8 views of boolean masks: torch's boolean
-        kernels are several times slower on CPU.
+        converted and splatted, one at a time (at batch 1 each tensor stays under torch's
+        parallel grain size). Boolean masks are read as uint8: torch's boolean kernels are
+        several times slower on CPU.
         """
         if masks is None:
-            return [], None
+            return [], []
         m = _as_batch(masks, "masks", 4, dev, None)
         if tuple(m.shape) != (b, self.cfg.num_categories, h, w):
             raise ValueError(f"masks must be (B, C, H, W) = {(b, self.cfg.num_categories, h, w)}, got {tuple(m.shape)}")
@@ -167,17 +175,19 @@ class SemanticMapper:
             m = m.view(torch.uint8)
         elif not torch.is_floating_point(m):
             m = (m != 0).to(torch.uint8)
-        if torch.is_floating_point(m):
-            present = m.flatten(2).amax(2) >= self.cfg.category_min_score
-        else:
-            present = m.flatten(2).amax(2) > 0
-        cats = present.any(0).nonzero().flatten().tolist()
-        if not cats:
-            return [], None
-        sub = m.index_select(1, torch.tensor(cats, device=dev)).float()
-        if torch.is_floating_point(m):
-            sub = sub * (sub >= self.cfg.category_min_score)
-        return cats, sub
+        floating = torch.is_floating_point(m)
+        cats, out = [], []
+        for c in range(m.shape[1]):
+            channel = m[:, c]
+            peak = float(channel.amax())
+            if (peak < self.cfg.category_min_score) if floating else (peak <= 0):
+                continue
+            values = channel.float()
+            if floating:
+                values = values * (values >= self.cfg.category_min_score)
+            cats.append(c)
+            out.append(values)
+        return cats, out
 
     def _valid_pixels(self, depth: torch.Tensor, depth_range: tuple[float, float]) -> torch.Tensor:
         nan = torch.isnan(depth)
@@ -250,7 +260,7 @@ class SemanticMapper:
         state.pose = torch.where(act[:, None], poses, state.pose)
         new = state.agent_cells_float()
         if reset is not None:
-            prev = torch.where(state._mask(reset)[:, None], new, prev)
+            prev = torch.where(state.batch_mask(reset)[:, None], new, prev)
         g = state.global_cells
         length = (new - prev).norm(dim=1)  # cells
         steps = min(int(math.ceil(float(length.max()) / PATH_SPACING_CELLS)) + 1, 4 * g)

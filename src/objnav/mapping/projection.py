@@ -13,6 +13,7 @@ The floor is z = 0 (camera height below the camera).
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -32,11 +33,15 @@ def agent_frame_directions(intrinsics: CameraIntrinsics, camera: CameraPose) -> 
     return torch.stack([fwd, left, up], dim=-1).float()
 
 
+DIRECTION_CACHE_SIZE = 8  # camera set-ups kept (a robot whose tilt changes would grow it)
+
+
 class DirectionCache:
     """Agent-frame pixel directions per (intrinsics, camera poses, device), built once."""
 
-    def __init__(self) -> None:
-        self._cache: dict[tuple, tuple[torch.Tensor, torch.Tensor]] = {}
+    def __init__(self, size: int = DIRECTION_CACHE_SIZE) -> None:
+        self._cache: OrderedDict[tuple, tuple[torch.Tensor, torch.Tensor]] = OrderedDict()
+        self._size = size
 
     def get(
         self, intrinsics: CameraIntrinsics, cameras: Sequence[CameraPose], device: torch.device
@@ -50,6 +55,9 @@ class DirectionCache:
             heights = torch.tensor([c.height_m for c in cameras], dtype=torch.float32, device=device)
             hit = (dirs, heights[:, None, None])
             self._cache[key] = hit
+            if len(self._cache) > self._size:
+                self._cache.popitem(last=False)
+        self._cache.move_to_end(key)
         return hit
 
 
@@ -71,17 +79,19 @@ def points_in_start_frame(
 class FillPoints:
     """Points interpolated between neighbouring pixels that see one surface.
 
-    ``xyz`` (N, 3) start frame, ``batch`` (N,) int64, ``band`` (N,) height band shared by
-    both end points, ``scores`` (N, C) the smaller of the two end points' scores (or None).
+    ``x``, ``y`` (N,) start frame, ``batch`` (N,) int64, ``band`` (N,) height band shared by
+    both end points, ``scores`` one (N,) tensor per category channel: the smaller of the two
+    end points' scores.
     """
 
-    xyz: torch.Tensor
+    x: torch.Tensor
+    y: torch.Tensor
     batch: torch.Tensor
     band: torch.Tensor
-    scores: torch.Tensor | None
+    scores: list[torch.Tensor]
 
 
-def _pairs(valid: torch.Tensor, band: torch.Tensor, xyz: torch.Tensor, dim: int, max_gap_sq: float,
+def _pairs(valid: torch.Tensor, band: torch.Tensor, xyz: tuple[torch.Tensor, ...], dim: int, max_gap_sq: float,
            spacing_sq: float) -> torch.Tensor:
     """Flat pixel indices i whose next pixel along ``dim`` (1 rows, 2 columns) is a like neighbour."""
     n = valid.shape[dim]
@@ -106,7 +116,7 @@ def fill_gaps(
     z: torch.Tensor,
     valid: torch.Tensor,
     band: torch.Tensor,
-    scores: torch.Tensor | None,
+    scores: list[torch.Tensor],
     max_gap_m: float,
     spacing_m: float,
 ) -> FillPoints | None:
@@ -115,35 +125,39 @@ def fill_gaps(
     A pixel is paired with its right and its lower neighbour when both are valid, in the
     same height band and at most ``max_gap_m`` apart in 3-D; farther apart is a depth
     discontinuity, and nothing is known between the two. ``x``, ``y``, ``z``, ``valid``,
-    ``band`` are (B, H, W); ``scores`` (B, C, H, W) or None.
+    ``band`` and each of ``scores`` are (B, H, W). Works on 1-D gathers of the pairs only:
+    at batch 1 no tensor reaches torch's parallel grain size, so no OpenMP worker wakes
+    (and spins) for a frame.
     """
-    bsz, h, w = x.shape
-    batch = torch.arange(bsz, device=x.device, dtype=x.dtype)[:, None, None].expand(bsz, h, w)
-    packed = torch.stack([x, y, z, band.to(x.dtype), batch], dim=-1).view(-1, 5)
-    if scores is not None:
-        packed = torch.cat([packed, scores.permute(0, 2, 3, 1).reshape(-1, scores.shape[1])], dim=1)
+    h, w = x.shape[1:]
     starts, ends = [], []
     for dim, step in ((1, w), (2, 1)):
         idx = _pairs(valid, band, (x, y, z), dim, max_gap_m**2, spacing_m**2)
         starts.append(idx)
         ends.append(idx + step)
-    start = torch.cat(starts)
+    start, end = torch.cat(starts), torch.cat(ends)
     if start.numel() == 0:
         return None
-    a = packed.index_select(0, start)
-    b = packed.index_select(0, torch.cat(ends))
-    delta = b[:, :3] - a[:, :3]
-    counts = torch.floor(torch.hypot(delta[:, 0], delta[:, 1]) / spacing_m).clamp_min(1)
+    fx, fy = x.reshape(-1), y.reshape(-1)
+    ax, ay = fx.index_select(0, start), fy.index_select(0, start)
+    dx, dy = fx.index_select(0, end) - ax, fy.index_select(0, end) - ay
+    counts = torch.floor(torch.hypot(dx, dy) / spacing_m).clamp_min(1)
     first = torch.cumsum(counts, 0) - counts
-    # one row per pair: start point, delta, first output row, count, smaller scores
-    rows = [a[:, :5], delta, first[:, None], counts[:, None]]
-    if scores is not None:
-        rows.append(torch.minimum(a[:, 5:], b[:, 5:]))
-    table = torch.cat(rows, dim=1)
-    pair_of = torch.repeat_interleave(counts.long())
-    rep = table.index_select(0, pair_of)
-    k = torch.arange(len(pair_of), device=x.device, dtype=x.dtype) - rep[:, 8] + 1.0
-    t = (k / (rep[:, 9] + 1.0))[:, None]
-    xyz = rep[:, :3] + t * rep[:, 5:8]
-    sc = rep[:, 10:] if scores is not None else None
-    return FillPoints(xyz=xyz, batch=rep[:, 4].long(), band=rep[:, 3].to(band.dtype), scores=sc)
+    pair_of = torch.repeat_interleave(counts.long())  # output point -> its pair
+    k = torch.arange(len(pair_of), device=x.device, dtype=x.dtype) - first.index_select(0, pair_of) + 1.0
+    t = k / (counts.index_select(0, pair_of) + 1.0)
+    out_x = ax.index_select(0, pair_of) + t * dx.index_select(0, pair_of)
+    out_y = ay.index_select(0, pair_of) + t * dy.index_select(0, pair_of)
+    start_of = start.index_select(0, pair_of)
+    sc = []
+    for s in scores:
+        flat = s.reshape(-1)
+        pair_min = torch.minimum(flat.index_select(0, start), flat.index_select(0, end))
+        sc.append(pair_min.index_select(0, pair_of))
+    return FillPoints(
+        x=out_x,
+        y=out_y,
+        batch=torch.div(start_of, h * w, rounding_mode="floor"),
+        band=band.reshape(-1).index_select(0, start_of),
+        scores=sc,
+    )

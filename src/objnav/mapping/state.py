@@ -95,7 +95,8 @@ class MapState:
     def device(self) -> torch.device:
         return self.maps.device
 
-    def _mask(self, mask: torch.Tensor | np.ndarray | None) -> torch.Tensor:
+    def batch_mask(self, mask: torch.Tensor | np.ndarray | None) -> torch.Tensor:
+        """(B,) bool from a mask (None = all elements), checked against the batch size."""
         if mask is None:
             return torch.ones(self.batch_size, dtype=torch.bool, device=self.device)
         m = torch.as_tensor(mask, device=self.device).reshape(-1).bool()
@@ -117,7 +118,7 @@ class MapState:
 
     def reset(self, mask: torch.Tensor | np.ndarray | None = None) -> None:
         """Start new episodes for the masked elements: blank maps, start pose, centred window."""
-        m = self._mask(mask)
+        m = self.batch_mask(mask)
         if not bool(m.any()):
             return
         self.maps[m] = 0.0
@@ -132,7 +133,7 @@ class MapState:
         so the agent is then off-centre. The agent calls this when it picks a new long-term
         goal or when :meth:`near_window_edge` says so.
         """
-        m = self._mask(mask)
+        m = self.batch_mask(mask)
         half = self.local_cells // 2
         origin = (self.agent_cells() - half).clamp(0, self.global_cells - self.local_cells)
         self.local_origin = torch.where(m[:, None], origin, self.local_origin)
