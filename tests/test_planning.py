@@ -353,6 +353,9 @@ def test_hopeless_fallbacks_are_ruled_out_without_marching_the_map() -> None:
     )
     # Only the first, windowed field was marched; every later stage was ruled out by labelling.
     assert result.fmm_runs == 1 and planner.stats["prechecked_unreachable"] == 6
+    # The verdicts are kept like fields: the next step (map unchanged) re-does none of it.
+    again = planner.plan(obstacle, goal, (100.5, 100.5), 0.0, True, explored=explored, last_action=Action.TURN_LEFT)
+    assert again.reason == "nothing_left" and again.fmm_runs == 0 and planner.stats["prechecked_unreachable"] == 6
 
 
 def test_detour_found_on_the_whole_map_is_replanned_on_a_window_round_it() -> None:

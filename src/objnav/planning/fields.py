@@ -30,6 +30,10 @@ from objnav.planning.fmm import (
 
 # Samples per cell along a short-term goal's line of sight.
 LOS_SAMPLES_PER_CELL = 2
+# Where a stage may march: a window round agent and goal; the whole map; or the whole map
+# unless an earlier whole-map field of the stage left a detour window (retried whole if that
+# window no longer holds a way).
+WINDOW, WHOLE_MAP, WHOLE_OR_DETOUR = "window", "whole", "whole_or_detour"
 
 
 @dataclass
@@ -81,19 +85,38 @@ class FieldPlanner:
         agent: np.ndarray,
         radius: int,
         goal_band: bool,
-        force_full: bool = False,
+        where: str = WINDOW,
         precheck: bool = False,
     ) -> StageOutcome:
         """Field to ``goal`` at dilation ``radius`` (re-used when safe), then the best next cell.
 
         ``goal_band`` lets the field into the dilation around the goal cells (a target is an
-        obstacle itself). ``precheck`` first asks a connected-component labelling whether the
-        agent can reach the goal at all, so a hopeless fallback does not march the whole map.
+        obstacle itself). ``where``: WINDOW, WHOLE_MAP or WHOLE_OR_DETOUR. ``precheck`` first
+        asks a connected-component labelling whether the agent can reach the goal at all, so
+        a hopeless fallback does not march the whole map.
         """
+        args = (kind, obstacle, collision, goal, agent, radius, goal_band, precheck)
+        outcome = self._stage_once(*args, where=where)
+        if where == WHOLE_OR_DETOUR and not outcome.reachable and outcome.window != full_window(self.shape):
+            outcome = self._stage_once(*args, where=WHOLE_MAP)
+        return outcome
+
+    def _stage_once(
+        self,
+        kind: str,
+        obstacle: np.ndarray,
+        collision: np.ndarray,
+        goal: np.ndarray,
+        agent: np.ndarray,
+        radius: int,
+        goal_band: bool,
+        precheck: bool,
+        where: str,
+    ) -> StageOutcome:
         key = (kind, radius)
         cached = self._fields.get(key)
         same_goal = cached is not None and np.array_equal(cached.goal, goal)
-        window = self._choose_window(cached if same_goal else None, goal, agent, force_full)
+        window, on_detour = self._choose_window(cached if same_goal else None, goal, agent, where)
         sl = window.slices
         collision_w = collision[sl]
         blocked = self.dilated(obstacle, radius)[sl] | collision_w
@@ -108,16 +131,16 @@ class FieldPlanner:
             cached.age += 1
             fmm = cached.field
         else:
-            if precheck and not self._connected(traversable | goal_w, goal_w, cand):
-                # Not cached: the verdict holds for the agent's component only, not elsewhere
-                # (an earlier field under this key stays: it is still exact for its own map).
+            verdict = self._unreachable_field(traversable | goal_w, goal_w, cand) if precheck else None
+            if verdict is not None:
+                fmm = verdict
                 self.stats["prechecked_unreachable"] += 1
-                return StageOutcome(math.inf, None, window)
-            fmm = distance_field(traversable, goal_w, self.cell_m, self.cfg.fmm_order)
-            self.stats["fmm_runs"] += 1
+            else:
+                fmm = distance_field(traversable, goal_w, self.cell_m, self.cfg.fmm_order)
+                self.stats["fmm_runs"] += 1
             self._fields[key] = CachedField(
                 window=window, goal=goal.copy(), traversable=traversable, collision=collision_w.copy(),
-                field=fmm, cell_m=self.cell_m,
+                field=fmm, cell_m=self.cell_m, on_detour=on_detour,
             )
         los = traversable
         ar, ac = int(local[0]), int(local[1])
@@ -138,6 +161,8 @@ class FieldPlanner:
         cfg = self.cfg
         if not cfg.reuse_field:
             return False
+        if len(cand) and np.isnan(cached.field[cand[:, 0], cand[:, 1]]).any():
+            return False  # the agent reached a part that field never computed
         if field_still_valid(cached, traversable, cand, local, self.reach_cells, cfg.reuse_tolerance_cells):
             self.stats["reused"] += 1
             return True
@@ -150,25 +175,41 @@ class FieldPlanner:
         return False
 
     @staticmethod
-    def _connected(free: np.ndarray, goal_w: np.ndarray, cand: np.ndarray) -> bool:
-        """Whether a candidate cell shares a 4-connected component (fast marching's) with a goal."""
+    def _unreachable_field(free: np.ndarray, goal_w: np.ndarray, cand: np.ndarray) -> np.ndarray | None:
+        """A field proving the goal unreachable from every candidate cell, or None if it may not be.
+
+        Labels fast marching's (4-connected) components: when no candidate shares one with a
+        goal cell, the goal is unreachable, and the result marks the components without a goal
+        +inf and the others NaN ("not computed": a candidate there forces a real field).
+        Costs a labelling (~1 ms on 480x480) instead of marching the whole open map.
+        """
         labels, _ = ndimage.label(free)
+        goal_labels = np.unique(labels[goal_w])
+        goal_labels = goal_labels[goal_labels > 0]
         near = labels[cand[:, 0], cand[:, 1]] if len(cand) else np.empty(0, dtype=labels.dtype)
-        near = near[near > 0]
-        return bool(near.size) and bool(np.isin(labels[goal_w], near).any())
+        if np.isin(near[near > 0], goal_labels).any():
+            return None
+        return np.where(np.isin(labels, goal_labels), np.nan, np.inf)
 
     # ------------------------------------------------------------------ windows
-    def _choose_window(self, cached: CachedField | None, goal: np.ndarray, agent: np.ndarray, force_full: bool) -> Window:
-        if force_full or not self.cfg.use_window:
-            return full_window(self.shape)
+    def _choose_window(
+        self, cached: CachedField | None, goal: np.ndarray, agent: np.ndarray, where: str
+    ) -> tuple[Window, bool]:
+        """The window to march on, and whether it is a detour window."""
+        full = full_window(self.shape)
+        if where == WHOLE_MAP or not self.cfg.use_window:
+            return full, False
         box = bounding_box(goal)
         keep = self.cfg.window_keep_inside_m / self.cell_m
         if cached is not None and (box is None or cached.window.contains_box(box)):
             if cached.path_window is not None and self._well_inside(cached.path_window, agent, keep):
-                return cached.path_window  # a detour found on the whole map: plan around it
-            if self._well_inside(cached.window, agent, keep):
-                return cached.window
-        return window_around(self.shape, box, agent, self._margin_cells)
+                return cached.path_window, True  # a detour found on the whole map: plan around it
+            usable = where == WINDOW or cached.window == full or cached.on_detour
+            if usable and self._well_inside(cached.window, agent, keep):
+                return cached.window, cached.on_detour
+        if where == WHOLE_OR_DETOUR:
+            return full, False
+        return window_around(self.shape, box, agent, self._margin_cells), False
 
     def _remember_detour(self, entry: CachedField, fmm: np.ndarray, outcome: StageOutcome, agent: np.ndarray) -> None:
         """After a whole-map field, keep the box of its path as the window for recomputes."""

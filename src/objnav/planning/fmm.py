@@ -187,6 +187,7 @@ class CachedField:
     # For a field computed on the whole map: the box of its path from the agent (plus a
     # margin), the window later recomputes for the same goal use instead of the whole map.
     path_window: Window | None = None
+    on_detour: bool = False  # computed on such a detour window
     age: int = 0  # plan() calls it served since it was computed
     stale: int = 0  # of those, calls after an obstacle change the proof could not clear
 

@@ -27,7 +27,7 @@ import numpy as np
 from objnav.mapping.config import MAP_CELL_M
 from objnav.planning.collision import CollisionMap
 from objnav.planning.config import PlannerConfig
-from objnav.planning.fields import FieldPlanner, StageOutcome, lookahead_turns
+from objnav.planning.fields import WHOLE_MAP, WHOLE_OR_DETOUR, WINDOW, FieldPlanner, StageOutcome, lookahead_turns
 from objnav.planning.fmm import dilation_radius_cells, full_window
 from objnav.planning.frontier import frontier_mask
 from objnav.task.config import FORWARD_STEP_M, TURN_ANGLE_DEG
@@ -181,20 +181,24 @@ class FMMPlanner:
         assert self.collisions is not None
         cfg = self.cfg
 
-        def stage(radius: int, full: bool = False, precheck: bool = True, collision=None) -> StageOutcome:
+        fallback_where = WHOLE_OR_DETOUR if cfg.full_map_before_fallback else WINDOW
+
+        def stage(
+            radius: int, where: str = fallback_where, precheck: bool = True, collision: np.ndarray | None = None
+        ) -> StageOutcome:
             return self.fields.stage(
                 "goal", obstacle, self.collisions.mask if collision is None else collision, goal, agent, radius,
-                goal_band=True, force_full=full, precheck=precheck,
+                goal_band=True, where=where, precheck=precheck,
             )
 
         attempts.append("goal")
-        outcome = stage(self.radius, precheck=False)
+        outcome = stage(self.radius, where=WINDOW, precheck=False)
         if outcome.reachable:
             return outcome
         full_map = full_window(self._shape)
         if cfg.full_map_before_fallback and outcome.window != full_map:
             attempts.append("full_map")
-            outcome = stage(self.radius, full=True)
+            outcome = stage(self.radius, where=WHOLE_MAP)
             if outcome.reachable:
                 return outcome
         if self.collisions.mask.any():
@@ -203,13 +207,13 @@ class FMMPlanner:
             # again and again (measured: most collisions of the benchmark, without this).
             attempts.append("clear_collisions")
             no_collisions = np.zeros_like(self.collisions.mask)
-            outcome = stage(self.radius, full=cfg.full_map_before_fallback, collision=no_collisions)
+            outcome = stage(self.radius, collision=no_collisions)
             if outcome.reachable:
                 self.collisions.clear()
                 return outcome
         for radius in range(self.radius - 1, cfg.min_dilation_cells - 1, -1):
             attempts.append(f"dilation_{radius}")
-            outcome = stage(radius, full=cfg.full_map_before_fallback)
+            outcome = stage(radius)
             if outcome.reachable:
                 return outcome
         return outcome
