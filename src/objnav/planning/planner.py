@@ -4,16 +4,24 @@ Each call: record a collision if the last MOVE_FORWARD was blocked; compute (or 
 distance field to the goal over the dilated obstacle map on a window; pick the short-term
 goal, the cell within one forward step with the lowest distance that the agent can see in
 a straight line; turn towards it if it is more than half a turn off the heading, else move
-forward; STOP within the success distance of a target. When the goal is unreachable the
-fallbacks run in a fixed order, each named in ``PlanResult.attempts``:
+forward (or, with ``steering="lookahead"``, pick among the headings the turns can reach);
+STOP within the success distance of a target. When the goal is unreachable the fallbacks
+run in a fixed order, each named in ``PlanResult.attempts``:
 
-    "goal" -> "full_map" -> "clear_collisions" -> "dilation_<k>" (k = r-1 ... min)
-    -> "frontier" -> "frontier_dilation_<min>" -> "nothing_left" (STOP)
+    "goal"              the window round agent and goal
+    "full_map"          the same on the whole map (when the window was smaller)
+    "clear_collisions"  without the collision map; the map is cleared only if that opens
+                        the way (else it stays: the smaller dilations keep its evidence)
+    "dilation_<k>"      obstacle dilation shrunk one cell at a time, k = r-1 ... min
+    "frontier"          the nearest frontier cell (needs ``explored``), then at the
+    "frontier_dilation_<min>"  smallest dilation
+    "nothing_left"      STOP
 
 Coordinates are the map's cells ([row, col], col along +x, row along +y, continuous
-positions in cell units with cell (i, j) spanning [i, i+1) x [j, j+1)); heading is CCW
-from +x. They must stay in one fixed map frame for the episode (the global map); call
-:meth:`FMMPlanner.reset` when it moves.
+positions in cell units with cell (i, j) spanning [i, i+1) x [j, j+1), as
+:mod:`objnav.mapping.state` defines them); heading is CCW from +x. They must stay in one
+fixed map frame for the episode (the global map); call :meth:`FMMPlanner.reset` when it
+moves and at every new episode.
 """
 
 from __future__ import annotations
