@@ -124,6 +124,9 @@ def test_dilation_radius_and_disk_by_hand() -> None:
     for radius in (1, 2, 3, 4, 6):
         mask = rng.random((50, 70)) < 0.03
         assert np.array_equal(dilate(mask, radius), ndimage.binary_dilation(mask, structure=disk(radius)))
+    for shape in ((1, 1), (2, 5), (3, 1), (7, 2)):  # arrays thinner than the disk
+        mask = rng.random(shape) < 0.5
+        assert np.array_equal(dilate(mask, 4), ndimage.binary_dilation(mask, structure=disk(4)))
 
 
 # ----------------------------------------------------------------------------- fields

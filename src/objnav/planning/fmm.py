@@ -52,6 +52,8 @@ def dilate(mask: np.ndarray, radius: int) -> np.ndarray:
     out = np.zeros_like(mask)
     by_width: dict[int, np.ndarray] = {}
     for dy in range(-radius, radius + 1):
+        if abs(dy) >= height:
+            continue  # that row of the disk falls outside the array
         half = int(np.floor(np.sqrt(radius * radius - dy * dy) + 1e-9))
         if half not in by_width:
             if half == 0:
@@ -104,9 +106,9 @@ class Window:
         return self.r1 - self.r0, self.c1 - self.c0
 
     def contains(self, rc: np.ndarray | tuple[float, float], margin: float = 0.0) -> bool:
-        """Whether the continuous point lies at least ``margin`` cells inside (or at a map edge)."""
+        """Whether the continuous point lies at least ``margin`` cells inside (half-open box)."""
         r, c = float(rc[0]), float(rc[1])
-        return self.r0 + margin <= r <= self.r1 - margin and self.c0 + margin <= c <= self.c1 - margin
+        return self.r0 + margin <= r < self.r1 - margin and self.c0 + margin <= c < self.c1 - margin
 
     def contains_box(self, box: "Window") -> bool:
         return self.r0 <= box.r0 and box.r1 <= self.r1 and self.c0 <= box.c0 and box.c1 <= self.c1
