@@ -94,8 +94,10 @@ def evaluate(
     video_spec = None
     if video:
         video_spec = VideoSpec(frozenset(episode_key(ep) for ep in plan[:video]), out / VIDEO_DIR, video_format)
-    jobs = [WorkerJob(cfg, root / "scenes", [plan[i] for i in share], seed, factory, video_spec, w)
-            for w, share in enumerate(split_for_workers(todo, workers))]
+    shares = split_for_workers(todo, workers)
+    jobs = [WorkerJob(cfg, root, split, [episode_key(plan[i]) for i in share], seed, factory, video_spec, w,
+                      episodes=[plan[i] for i in share] if len(shares) == 1 else None)
+            for w, share in enumerate(shares)]
     _run_jobs(jobs, log, done, len(plan), agent_name, progress)
     records = _finished(log, plan)
     missing = [ep for ep in plan if episode_key(ep) not in records]
@@ -264,10 +266,12 @@ def _spawned(jobs: list[WorkerJob]) -> Iterator[dict[str, Any]]:
     messages: Any = ctx.Queue()
     procs = [ctx.Process(target=worker_main, args=(job, messages), daemon=True, name=f"objnav-eval-{job.worker_id}")
              for job in jobs]
-    for p in procs:
-        p.start()
+    started: list[Any] = []
     finished: set[int] = set()
     try:
+        for p in procs:
+            p.start()
+            started.append(p)
         while len(finished) < len(procs):
             try:
                 kind, wid, payload = messages.get(timeout=POLL_SECONDS)
@@ -275,7 +279,8 @@ def _spawned(jobs: list[WorkerJob]) -> Iterator[dict[str, Any]]:
                 dead = [i for i, p in enumerate(procs) if i not in finished and not p.is_alive()]
                 if dead:
                     raise RuntimeError(f"eval worker {dead[0]} died (exit code {procs[dead[0]].exitcode}) "
-                                       "without reporting; finished episodes are kept, run again to resume")
+                                       "without reporting; finished episodes are kept, run again to resume (a script that calls "
+                                       "evaluate with workers > 1 needs an `if __name__ == \"__main__\":` guard)")
                 continue
             if kind == "episode":
                 yield payload
@@ -284,7 +289,7 @@ def _spawned(jobs: list[WorkerJob]) -> Iterator[dict[str, Any]]:
             else:
                 raise RuntimeError(f"eval worker {wid} failed (finished episodes are kept):\n{payload}")
     finally:
-        for p in procs:
+        for p in started:
             if p.is_alive():
                 p.terminate()
             p.join()

@@ -1,9 +1,10 @@
 """Evaluation results: the append-only episode log, summaries with 95% CIs, Markdown tables.
 
 ``episodes.jsonl`` holds one JSON object per finished episode, written with a single
-``write`` on an ``O_APPEND`` descriptor and flushed to disk, so a crash loses at most the
-line being written; a truncated last line is dropped (with a warning) when the log is read
-back, and cut off before anything is appended. Everything in ``summary.json`` is
+``write`` on an ``O_APPEND`` descriptor, so a killed run loses at most the line being
+written (no fsync: that survives the process, not a power cut, and costs ~5 ms a line).
+A truncated last line is dropped (with a warning) when the log is read back, and cut off
+before anything is appended. Everything in ``summary.json`` is
 recomputed from the log, so a resumed run and a full run give the same summary.
 """
 
@@ -111,7 +112,7 @@ class EpisodeLog:
         return record
 
     def append(self, record: Mapping[str, Any]) -> None:
-        """Append one record as one line, durably (one write on an O_APPEND descriptor)."""
+        """Append one record as one line (one write on an O_APPEND descriptor)."""
         line = (json.dumps({k: record[k] for k in RECORD_FIELDS}, allow_nan=False) + "\n").encode("utf-8")
         self.path.parent.mkdir(parents=True, exist_ok=True)
         fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, FILE_MODE)
@@ -119,7 +120,6 @@ class EpisodeLog:
             written = os.write(fd, line)
             if written != len(line):
                 raise OSError(f"{self.path}: short write ({written} of {len(line)} bytes)")
-            os.fsync(fd)
         finally:
             os.close(fd)
 

@@ -22,14 +22,16 @@ import torch
 from objnav.agents.adapters import ObservationAdapter, episode_info
 from objnav.agents.base import Agent
 from objnav.config import Config
-from objnav.eval.plan import episode_key, episode_seed
+from objnav.eval.plan import EpisodeKey, episode_key, episode_seed
 from objnav.eval.results import make_record
+from objnav.task.dataset import SplitSpec
 from objnav.task.episodes import Episode
 from objnav.types import Action
 
 AgentFactory = Callable[[Config, int], Agent]
 # A worker keeps this many houses loaded; its share of the plan is grouped by house.
 WORKER_CACHED_HOUSES = 2
+SCENES_DIR = "scenes"  # episode scene_ids are relative to root/scenes (objnav.task.dataset)
 WORKER_THREADS = 1  # two cores: one torch/BLAS thread per worker (SPEC section 7)
 
 
@@ -58,15 +60,34 @@ class VideoSpec:
 
 @dataclass
 class WorkerJob:
-    """Everything one worker needs; picklable (configs and episodes are plain dataclasses)."""
+    """One worker's share of the plan; a small picklable value.
+
+    Spawned workers get the episode keys and read the split's episode files themselves
+    (a few hundred episodes with their goals are a large pickle, and a pipe write blocks
+    until the child reads it); the inline job of a one-worker run passes ``episodes``.
+    """
 
     cfg: Config
-    scenes_dir: Path
-    episodes: list[Episode]
+    root: Path
+    split: str | SplitSpec
+    keys: list[EpisodeKey]
     seed: int
     agent_factory: AgentFactory
     video: VideoSpec | None = None
     worker_id: int = 0
+    episodes: list[Episode] | None = None
+
+    def resolve_episodes(self) -> list[Episode]:
+        """The job's episodes in plan order."""
+        if self.episodes is not None:
+            return self.episodes
+        from objnav.task.dataset import load_split
+
+        by_key = {episode_key(ep): ep for ep in load_split(self.root, self.split)}
+        missing = [k for k in self.keys if k not in by_key]
+        if missing:
+            raise RuntimeError(f"{self.root}: episode '{missing[0][1]}' of '{missing[0][0]}' is no longer in the split")
+        return [by_key[k] for k in self.keys]
 
 
 def seed_everything(seed: int) -> None:
@@ -110,10 +131,11 @@ def run_job(job: WorkerJob) -> Iterator[dict[str, Any]]:
     """Records of the job's episodes, in its plan order."""
     from objnav.task.env import ObjectNavEnv
 
-    env = ObjectNavEnv(job.episodes, job.scenes_dir, sim_cfg=job.cfg.sim, task_cfg=job.cfg.task,
+    episodes = job.resolve_episodes()
+    env = ObjectNavEnv(episodes, job.root / SCENES_DIR, sim_cfg=job.cfg.sim, task_cfg=job.cfg.task,
                        max_cached_houses=WORKER_CACHED_HOUSES)
     try:
-        for i in range(len(job.episodes)):
+        for i in range(len(episodes)):
             yield run_episode(env, i, job.cfg, job.seed, job.agent_factory, job.video)
     finally:
         env.close()

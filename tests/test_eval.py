@@ -1,0 +1,257 @@
+"""Evaluation harness on a tiny generated split: summaries, pairing, resume, workers, videos, errors."""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+from typer.testing import CliRunner
+
+from objnav.agents.base import Agent, EpisodeInfo
+from objnav.config import Config, load_config
+from objnav.eval.harness import EPISODES_FILE, RUN_FILE, evaluate
+from objnav.eval.plan import EvalError, select_episodes, split_for_workers
+from objnav.eval.results import RECORD_FIELDS, EpisodeLog, compare_table
+from objnav.task.dataset import SplitSpec, build_dataset, content_file
+from objnav.task.episodes import episodes_by_scene, load_episodes
+from objnav.types import Action, Observations
+
+TINY = SplitSpec("evaltiny", (900_101, 900_102), 4)
+PER_SCENE = 2
+MAX_STEPS = 12
+Z95 = 1.959963984540054
+VOLATILE = ("seconds",)  # per-episode wall time differs between runs; everything else must not
+
+
+class TurnLeftAgent(Agent):
+    """Always turns left: never moves, runs to the step limit."""
+
+    name = "turn-left"
+
+    def reset(self, info: EpisodeInfo) -> None:
+        pass
+
+    def act(self, obs: Observations) -> Action:
+        return Action.TURN_LEFT
+
+
+class SeededWalker(Agent):
+    """Random forward/left/right from its seed, STOP after a seed-dependent number of steps."""
+
+    name = "walker"
+
+    def __init__(self, seed: int) -> None:
+        self.rng = np.random.default_rng(seed)
+        self.stop_at = int(self.rng.integers(3, MAX_STEPS + 3))  # some episodes hit the limit
+        self.steps = 0
+
+    def reset(self, info: EpisodeInfo) -> None:
+        self.steps = 0
+
+    def act(self, obs: Observations) -> Action:
+        self.steps += 1
+        if self.steps >= self.stop_at:
+            return Action.STOP
+        return (Action.MOVE_FORWARD, Action.MOVE_FORWARD, Action.TURN_LEFT, Action.TURN_RIGHT)[int(self.rng.integers(4))]
+
+
+def walker(cfg: Config, seed: int) -> Agent:
+    return SeededWalker(seed)
+
+
+def turn_left(cfg: Config, seed: int) -> Agent:
+    return TurnLeftAgent()
+
+
+@pytest.fixture(scope="module")
+def root(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("evalds") / "objnav_v1"
+    build_dataset(path, [TINY], progress=False)
+    return path
+
+
+@pytest.fixture(scope="module")
+def cfg() -> Config:
+    return load_config("cpu", None, [f"task.max_episode_steps={MAX_STEPS}", "sim.width=160", "sim.height=120"])
+
+
+def run(root: Path, cfg: Config, out: Path, factory=walker, name: str = "walker", **kw) -> dict:
+    kw.setdefault("episodes_per_scene", PER_SCENE)
+    return evaluate(name, cfg, TINY, out_dir=out, root=root, progress=False, agent_factory=factory, **kw)
+
+
+@pytest.fixture(scope="module")
+def walker_run(root: Path, cfg: Config, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("walker")
+    run(root, cfg, out)
+    return out
+
+
+def lines(out: Path) -> list[dict]:
+    return [json.loads(line) for line in (out / EPISODES_FILE).read_text().splitlines()]
+
+
+def stable(records: list[dict]) -> dict:
+    return {(r["scene_id"], r["episode_id"]): {k: v for k, v in r.items() if k not in VOLATILE} for r in records}
+
+
+def test_summary_is_the_mean_of_the_log(walker_run: Path) -> None:
+    summary = json.loads((walker_run / "summary.json").read_text())
+    rows = lines(walker_run)
+    assert len(rows) == summary["episodes"] == 2 * PER_SCENE
+    assert all(list(r) == list(RECORD_FIELDS) for r in rows)
+    for key in ("success", "spl", "softspl", "dts", "path_length", "collisions", "steps"):
+        values = np.array([float(r[key]) for r in rows])
+        half = Z95 * values.std(ddof=1) / math.sqrt(len(values))
+        assert summary[key]["mean"] == pytest.approx(values.mean(), abs=1e-12)
+        assert summary[key]["ci95"] == pytest.approx([values.mean() - half, values.mean() + half], abs=1e-12)
+    for house in {r["scene_id"] for r in rows}:
+        dts = [r["dts"] for r in rows if r["scene_id"] == house]
+        assert summary["per_house"][house]["episodes"] == len(dts)
+        assert summary["per_house"][house]["dts"]["mean"] == pytest.approx(np.mean(dts), abs=1e-12)
+    for cat, group in summary["per_category"].items():
+        succ = [r["success"] for r in rows if r["category"] == cat]
+        assert group["success"]["mean"] == pytest.approx(np.mean(succ), abs=1e-12)
+    # A path never exceeds 0.25 m per step; turning-only episodes travel nothing.
+    assert all(r["path_length"] <= 0.25 * r["steps"] + 1e-9 for r in rows)
+    assert all(r["steps"] <= MAX_STEPS for r in rows)
+    md = (walker_run / "summary.md").read_text()
+    assert f"| DTS (m, geodesic) | {summary['dts']['mean']:.3f} [" in md
+    assert summary["agent"] == "walker" and summary["split"] == TINY.name and summary["profile"] == "cpu"
+    assert summary["machine"]["cpus"] >= 1 and "command" in summary and "git_commit" in summary
+
+
+def test_paired_episodes_for_every_agent(root: Path, cfg: Config, walker_run: Path, tmp_path: Path) -> None:
+    left = run(root, cfg, tmp_path / "left", factory=turn_left, name="turn-left")
+    a = [(r["scene_id"], r["episode_id"]) for r in lines(walker_run)]
+    b = [(r["scene_id"], r["episode_id"]) for r in lines(tmp_path / "left")]
+    # Independently: the first PER_SCENE episodes of each house file, houses by name.
+    expected = []
+    for seed in sorted(TINY.house_seeds):
+        eps = load_episodes(content_file(root, TINY.name, TINY.house_name(seed)))
+        expected += [(e.scene_id, e.episode_id) for e in eps[:PER_SCENE]]
+    assert a == b == expected
+    walker_summary = json.loads((walker_run / "summary.json").read_text())
+    assert left["plan_digest"] == walker_summary["plan_digest"]
+    assert all(r["path_length"] == 0.0 and r["steps"] == MAX_STEPS and not r["stop_called"]
+               for r in lines(tmp_path / "left"))
+    table = compare_table([walker_run, tmp_path / "left"], labels=["Walker", "Left"])
+    assert table.splitlines()[0] == "| Method | Success | SPL | DTS (m) |"
+    assert f"| Left | {left['success']['mean']:.3f} [" in table
+
+
+def test_resume_after_losing_half_the_log(root: Path, cfg: Config, walker_run: Path, tmp_path: Path,
+                                         caplog: pytest.LogCaptureFixture) -> None:
+    out = tmp_path / "resumed"
+    out.mkdir()
+    shutil.copy(walker_run / RUN_FILE, out / RUN_FILE)
+    full = (walker_run / EPISODES_FILE).read_text().splitlines(keepends=True)
+    half = len(full) // 2
+    # Half the lines, then the first bytes of the next one (an interrupted write).
+    (out / EPISODES_FILE).write_text("".join(full[:half]) + full[half][:25])
+    with caplog.at_level(logging.WARNING, logger="objnav.eval"):
+        resumed = run(root, cfg, out)
+    assert any("truncated last line" in m for m in caplog.messages)
+    assert len(lines(out)) == len(full)  # nothing counted twice, the fragment is gone
+    assert stable(lines(out)) == stable(lines(walker_run))
+    original = json.loads((walker_run / "summary.json").read_text())
+    for key in ("episodes", "success", "spl", "softspl", "dts", "per_category", "per_house", "plan_digest"):
+        assert resumed[key] == original[key]
+
+
+def test_two_workers_match_one(root: Path, cfg: Config, walker_run: Path, tmp_path: Path) -> None:
+    two = run(root, cfg, tmp_path / "two", workers=2)
+    assert stable(lines(tmp_path / "two")) == stable(lines(walker_run))
+    assert two["success"] == json.loads((walker_run / "summary.json").read_text())["success"]
+
+
+def test_video_frames_and_still(root: Path, cfg: Config, tmp_path: Path) -> None:
+    out = tmp_path / "video"
+    run(root, cfg, out, episodes_per_scene=1, video=1)
+    first = lines(out)[0]
+    gif, png = out / "videos" / f"{first['episode_id']}.gif", out / "videos" / f"{first['episode_id']}.png"
+    assert gif.stat().st_size > 0 and png.stat().st_size > 0
+    with Image.open(gif) as im:
+        assert im.n_frames == first["steps"] + 1  # the start frame, then one per step
+        width, height = im.size
+    with Image.open(png) as still:
+        assert still.size == (width, height)
+    assert len(list((out / "videos").iterdir())) == 2  # only the first episode is recorded
+
+
+def test_video_of_a_mapping_agent(root: Path, cfg: Config, tmp_path: Path) -> None:
+    out = tmp_path / "frontier"
+    evaluate("frontier", cfg, TINY, episodes_per_scene=1, out_dir=out, root=root, progress=False, video=1)
+    first = lines(out)[0]
+    with Image.open(out / "videos" / f"{first['episode_id']}.gif") as im:
+        assert im.n_frames == first["steps"] + 1
+
+
+def test_clear_errors(root: Path, cfg: Config, walker_run: Path, tmp_path: Path) -> None:
+    with pytest.raises(EvalError, match="unknown agent 'nope'.*frontier"):
+        evaluate("nope", cfg, TINY, out_dir=tmp_path / "a", root=root, progress=False)
+    with pytest.raises(EvalError, match="unknown split 'vall'"):
+        evaluate("random", cfg, "vall", out_dir=tmp_path / "a", root=root, progress=False)
+    with pytest.raises(EvalError, match="checkpoint not found: .*missing.pt"):
+        evaluate("random", cfg, TINY, out_dir=tmp_path / "a", root=root, checkpoint=tmp_path / "missing.pt")
+    with pytest.raises(EvalError, match="another evaluation.*agent: was 'walker', now 'turn-left'"):
+        run(root, cfg, walker_run, factory=turn_left, name="turn-left")
+    (tmp_path / "foreign").mkdir()
+    (tmp_path / "foreign" / "notes.txt").write_text("mine")
+    with pytest.raises(EvalError, match="not empty and holds no run.json"):
+        run(root, cfg, tmp_path / "foreign")
+    with pytest.raises(EvalError, match="workers must be >= 1"):
+        run(root, cfg, tmp_path / "b", workers=0)
+
+
+def test_cli_errors_name_the_problem(tmp_path: Path) -> None:
+    import typer
+
+    from objnav.cli_eval import register_eval_commands
+
+    app = typer.Typer()
+    app.callback()(lambda: None)
+    register_eval_commands(app)
+    res = CliRunner().invoke(app, ["eval", "--agent", "nope", "--out", str(tmp_path / "x")])
+    assert res.exit_code == 2 and "unknown agent 'nope'" in res.output
+    res = CliRunner().invoke(app, ["eval", "--agent", "random", "--split", "bad", "--out", str(tmp_path / "x")])
+    assert res.exit_code == 2 and "unknown split 'bad'" in res.output
+
+
+def test_log_reading_rules(tmp_path: Path) -> None:
+    log = EpisodeLog(tmp_path / EPISODES_FILE)
+    rec = {k: 0 for k in RECORD_FIELDS} | {"episode_id": "e0", "scene_id": "s"}
+    log.append(rec)
+    log.append(rec | {"episode_id": "e1"})
+    with open(log.path, "ab") as fh:
+        fh.write(b'{"episode_id": "e2", "sce')
+    assert [r["episode_id"] for r in log.read(repair=True)] == ["e0", "e1"]
+    log.append(rec | {"episode_id": "e3"})  # after repair the new line starts on its own line
+    assert [r["episode_id"] for r in log.read()] == ["e0", "e1", "e3"]
+    text = log.path.read_text().splitlines()
+    log.path.write_text("\n".join([text[0], "garbage", text[2]]) + "\n")
+    with pytest.raises(EvalError, match="line 2 is not a complete episode record"):
+        log.read()
+
+
+def test_plan_order_and_worker_shares(root: Path) -> None:
+    from objnav.task.dataset import load_split
+
+    eps = load_split(root, TINY)
+    plan = select_episodes(eps, 3)
+    houses = episodes_by_scene(eps)
+    shuffled = [e for sid in reversed(list(houses)) for e in houses[sid]]  # houses listed the other way
+    assert select_episodes(shuffled, 3) == plan
+    assert plan == houses[sorted(houses)[0]][:3] + houses[sorted(houses)[1]][:3]
+    assert [e.scene_id for e in plan] == sorted(e.scene_id for e in plan)
+    shares = split_for_workers(list(range(10)), 3)
+    assert shares == [[0, 1, 2], [3, 4, 5], [6, 7, 8, 9]]
+    assert split_for_workers([0, 1], 4) == [[0], [1]]
+    with pytest.raises(EvalError, match="episodes_per_scene must be >= 1"):
+        select_episodes(eps, 0)
