@@ -269,6 +269,7 @@ def main() -> None:
     ap.add_argument("--width", type=int, default=160)
     ap.add_argument("--height", type=int, default=120)
     ap.add_argument("--max-frames", type=int, default=0, help="cut the tour (0 = all)")
+    ap.add_argument("--speed-only", action="store_true", help="skip the quality scores (no dense reference)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args()
     thread_counts = [int(v) for v in args.threads.split(",")]
@@ -297,20 +298,23 @@ def main() -> None:
 
     t = _log(args.json, "rendered", t)
     cfg = MappingConfig()
-    plan = plan_maps(scene, start, cfg)
-    t = _log(args.json, "plan rasterised", t)
-    dense = CameraIntrinsics.from_hfov(args.width * REFERENCE_SCALE, args.height * REFERENCE_SCALE, HFOV_DEG)
-    reference = dense_reference(renderer, poses, start, dense, cfg)
-    t = _log(args.json, "dense reference", t)
-    state, _, _ = build_map(cfg, observations, masks)
-    result = scores(state, plan, reference)
-    no_fill_state, _, _ = build_map(replace(cfg, fill_max_gap_m=0.0), observations, masks)
-    t = _log(args.json, "mapped", t)
+    quality: dict[str, object] = {}
+    if not args.speed_only:
+        plan = plan_maps(scene, start, cfg)
+        dense = CameraIntrinsics.from_hfov(args.width * REFERENCE_SCALE, args.height * REFERENCE_SCALE, HFOV_DEG)
+        reference = dense_reference(renderer, poses, start, dense, cfg)
+        t = _log(args.json, "plan and dense reference", t)
+        state, _, _ = build_map(cfg, observations, masks)
+        no_fill_state, _, _ = build_map(replace(cfg, fill_max_gap_m=0.0), observations, masks)
+        quality = {k: round(v, 4) for k, v in scores(state, plan, reference).items()}
+        quality["without_gap_fill"] = {k: round(v, 4) for k, v in scores(no_fill_state, plan, reference).items()}
+        t = _log(args.json, "mapped", t)
     speed = [timing(cfg, observations, masks, n, args.repeats) for n in thread_counts]
     t = _log(args.json, "timed", t)
     report = {
         "command": "benchmarks/mapping.py " + " ".join(f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items()
-                                                       if k != "json"),
+                                                       if k not in ("json", "speed_only"))
+                   + (" --speed-only" if args.speed_only else ""),
         "commit": _commit(),
         "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}",
         "house_seed": args.seed,
@@ -318,8 +322,7 @@ def main() -> None:
         "resolution": f"{args.width}x{args.height}",
         "speed": speed,
         "segmenter_ms_per_frame": round(statistics.median(seg_ms), 3),
-        **{k: round(v, 4) for k, v in result.items()},
-        "without_gap_fill": {k: round(v, 4) for k, v in scores(no_fill_state, plan, reference).items()},
+        **quality,
         "goals": GOALS,
     }
     if args.json:

@@ -21,9 +21,10 @@ far floor and grazing walls leave no holes (at 160x120 the floor 5 m ahead is sa
 ~25 cm). Maps only ever grow within an episode; the visited channel of the state gets the
 segment between the previous and the new pose of each agent.
 
-Speed: at batch 1 every tensor of an update stays below torch's parallel grain size, so
-with 2 torch threads no OpenMP worker is woken (a woken one spins after each parallel
-region, which on a loaded 2-core machine made an update 15x slower).
+Speed: at batch 1 every tensor of an update stays below torch's parallel grain size (and
+``torch.floor``, whose kernel goes parallel from 2048 elements, is not used), so with 2
+torch threads no OpenMP worker is woken: a woken one spins after each parallel region,
+which on a loaded 2-core machine made an update 5-15x slower.
 """
 
 from __future__ import annotations
@@ -227,10 +228,13 @@ class SemanticMapper:
         g = state.global_cells
         gg = g * g
         half = g / 2.0
-        col = torch.floor(x / self.cfg.cell_m + half).long()
-        row = torch.floor(y / self.cfg.cell_m + half).long()
-        ok = (valid & (col >= 0) & (col < g) & (row >= 0) & (row < g)).reshape(-1)
-        cell = (batch * gg + row * g + col).reshape(-1)  # b * G^2 + row * G + col
+        col_f = x / self.cfg.cell_m + half
+        row_f = y / self.cfg.cell_m + half
+        ok = (valid & (col_f >= 0) & (col_f < g) & (row_f >= 0) & (row_f < g)).reshape(-1)
+        # truncation is floor for the non-negative coordinates kept; torch.floor runs
+        # through a vectorised-math kernel that goes parallel from 2048 elements (slow, see
+        # the module docstring)
+        cell = (batch * gg + row_f.long() * g + col_f.long()).reshape(-1)  # b * G^2 + row * G + col
         cell = torch.where(ok, cell, torch.zeros((), dtype=torch.long, device=x.device))
         ok_f = ok.float()
         obstacle = ok_f * (band.reshape(-1) == BAND_OBSTACLE)

@@ -110,6 +110,17 @@ def _pairs(valid: torch.Tensor, band: torch.Tensor, xyz: tuple[torch.Tensor, ...
     return full.view(-1).nonzero().squeeze(1)
 
 
+def _segment_ids(first: torch.Tensor, total: int) -> torch.Tensor:
+    """(total,) index of the segment each position falls in, segments starting at ``first``.
+
+    The same as ``repeat_interleave(counts)`` for positive counts, but that kernel always
+    goes parallel (grain 1), which wakes an OpenMP worker every frame.
+    """
+    marks = torch.zeros(total, dtype=torch.long, device=first.device)
+    marks.index_add_(0, first[1:], torch.ones_like(first[1:]))
+    return torch.cumsum(marks, 0)
+
+
 def fill_gaps(
     x: torch.Tensor,
     y: torch.Tensor,
@@ -141,9 +152,9 @@ def fill_gaps(
     fx, fy = x.reshape(-1), y.reshape(-1)
     ax, ay = fx.index_select(0, start), fy.index_select(0, start)
     dx, dy = fx.index_select(0, end) - ax, fy.index_select(0, end) - ay
-    counts = torch.floor(torch.hypot(dx, dy) / spacing_m).clamp_min(1)
+    counts = (torch.hypot(dx, dy) / spacing_m).long().clamp_min(1).to(x.dtype)  # floor of a positive
     first = torch.cumsum(counts, 0) - counts
-    pair_of = torch.repeat_interleave(counts.long())  # output point -> its pair
+    pair_of = _segment_ids(first.long(), int(first[-1] + counts[-1]))  # output point -> its pair
     k = torch.arange(len(pair_of), device=x.device, dtype=x.dtype) - first.index_select(0, pair_of) + 1.0
     t = k / (counts.index_select(0, pair_of) + 1.0)
     out_x = ax.index_select(0, pair_of) + t * dx.index_select(0, pair_of)
