@@ -15,7 +15,7 @@ Measures, per profile:
 with 25 frames per decision (one long-term goal every 25 steps). It excludes simulation,
 mapping and planning time, so it is a ceiling, not a training speed.
 
-    python benchmarks/drq_update.py [--json] [--channels N] [--paper-reps N]
+    python benchmarks/drq_update.py [--json] [--channels N] [--cpu-reps N] [--paper-reps N] [--only cpu]
 
 The profiles' ``drq`` blocks come from ``load_config`` once the top-level Config has a
 ``drq`` section; until then from :data:`PROFILE_DRQ` (the same blocks as the YAML).
@@ -146,11 +146,14 @@ def main() -> None:
     parser.add_argument("--channels", type=int, default=None, help="policy-input channels (default: from config)")
     parser.add_argument("--cpu-reps", type=int, default=20)
     parser.add_argument("--paper-reps", type=int, default=2, help="the paper's encoder costs seconds per update")
+    parser.add_argument("--only", choices=tuple(PROFILE_DRQ), default=None, help="measure one profile")
     args = parser.parse_args()
     torch.set_num_threads(THREADS)
+    runs = {"cpu": (args.cpu_reps, 3), "paper": (args.paper_reps, 1)}
     results = [
-        measure("cpu", args.channels, args.cpu_reps, warmup=3),
-        measure("paper", args.channels, args.paper_reps, warmup=1),
+        measure(name, args.channels, reps, warmup)
+        for name, (reps, warmup) in runs.items()
+        if args.only in (None, name)
     ]
     meta = {"load_average_1min": os.getloadavg()[0], "commit": _commit(), "torch": torch.__version__, "threads": THREADS, "machine": platform.processor()
             or platform.machine(), "frames_per_decision": FRAMES_PER_DECISION}
