@@ -112,6 +112,22 @@ def test_pixels_without_return_add_nothing() -> None:
     assert float(state.maps.sum()) == 0.0
 
 
+def test_category_scores_keep_the_maximum_above_the_threshold() -> None:
+    mapper = SemanticMapper(MappingConfig(category_min_score=0.5))
+    state = mapper.new_state(1)
+    for score in (0.7, 0.6, 0.4):  # the same pixel seen three times
+        masks = np.zeros((1, 6, 3, 3), np.float32)
+        masks[0, 2, 1, 2] = score
+        _update(mapper, state, _one_pixel(2.0), (0.01, 0.01, 0), masks=masks)
+    assert state.maps[0, FIRST_CATEGORY + 2, 213, 280] == pytest.approx(0.7)
+    masks = np.zeros((1, 6, 3, 3), np.float32)
+    masks[0, 3, 1, 2] = 0.4  # below the threshold: not mapped
+    _update(mapper, state, _one_pixel(2.0), (0.01, 0.01, 0), masks=masks)
+    assert float(state.maps[0, FIRST_CATEGORY + 3].sum()) == 0.0
+    with pytest.raises(ValueError, match="masks must be"):
+        _update(mapper, state, _one_pixel(2.0), (0.01, 0.01, 0), masks=np.zeros((1, 5, 3, 3), bool))
+
+
 def test_nan_depth_is_an_error_naming_the_element_unless_dropped() -> None:
     depth = np.concatenate([_one_pixel(2.0), _one_pixel(2.0)])
     depth[1, 0, 0] = np.nan

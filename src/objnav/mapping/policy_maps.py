@@ -44,13 +44,22 @@ def policy_channels(cfg: MappingConfig) -> int:
     return POLICY_FIRST_CATEGORY + cfg.num_categories + extra
 
 
-def _square(size: int, centres: torch.Tensor, radius: int) -> torch.Tensor:
-    """(B, size, size) with a (2r+1)^2 square of ones at each (row, col) centre, clipped."""
-    b = centres.shape[0]
-    steps = torch.arange(size, device=centres.device)
-    rows = (steps[None] - centres[:, 0:1]).abs() <= radius  # (B, size)
-    cols = (steps[None] - centres[:, 1:2]).abs() <= radius
-    return (rows[:, :, None] & cols[:, None, :]).float().reshape(b, size, size)
+def _mark_square(plane: torch.Tensor, row: int, col: int, radius: int) -> None:
+    """Set a (2r+1)^2 square of ``plane`` (H, W) around (row, col) to 1, clipped at the edges."""
+    h, w = plane.shape
+    r0, r1 = max(row - radius, 0), min(row + radius + 1, h)
+    c0, c1 = max(col - radius, 0), min(col + radius + 1, w)
+    if r0 < r1 and c0 < c1:
+        plane[r0:r1, c0:c1] = 1.0
+
+
+def _pool(grid: torch.Tensor, size: int) -> torch.Tensor:
+    """Max-pool (B, C, G, G) to (B, C, size, size); a plain 2x2 pool when G = 2 * size."""
+    g = grid.shape[-1]
+    if g % size == 0:
+        k = g // size
+        return F.max_pool2d(grid, k) if k > 1 else grid
+    return F.adaptive_max_pool2d(grid, size)
 
 
 def _category_order(goal: torch.Tensor, num_categories: int, mode: str) -> torch.Tensor:
@@ -78,27 +87,28 @@ def policy_input(
     if bool(((goal_t < 0) | (goal_t >= cfg.num_categories)).any()):
         raise ValueError(f"goal indices {goal_t.tolist()} out of range 0..{cfg.num_categories - 1}")
 
-    local = state.local_maps()
-    radius = cfg.location_radius_cells
-    local_loc = _square(l, state.agent_local_cells(), radius)
-    whole = torch.stack([state.maps[:, OBSTACLE], state.maps[:, EXPLORED], state.visited], dim=1)
-    pooled = F.adaptive_max_pool2d(whole, l)  # (B, 3, L, L): obstacle, explored, visited
-    scale = torch.tensor([l / state.global_cells] * 2, device=state.device)
-    global_loc = _square(l, (state.agent_cells_float() * scale).floor().long(), radius)
-    cats = local[:, FIRST_CATEGORY:]
-    order = _category_order(goal_t, cfg.num_categories, cfg.goal_channel)
-    cats = torch.gather(cats, 1, order[:, :, None, None].expand(-1, -1, l, l))
-    out = torch.cat(
-        [
-            local[:, OBSTACLE : OBSTACLE + 1],
-            local[:, EXPLORED : EXPLORED + 1],
-            local_loc[:, None],
-            state.local_visited()[:, None],
-            pooled[:, 0:2],
-            global_loc[:, None],
-            pooled[:, 2:3],
-            cats,
-        ],
-        dim=1,
-    )
+    c, radius = cfg.num_categories, cfg.location_radius_cells
+    out = torch.zeros(b, policy_channels(cfg), l, l, device=state.device)
+    order = _category_order(goal_t, c, cfg.goal_channel).tolist()
+    origin = state.local_origin.tolist()
+    local_agent = state.agent_local_cells().tolist()
+    scale = l / state.global_cells
+    global_agent = (state.agent_cells_float() * scale).floor().long().tolist()
+    # written straight into the output: one copy per block, no intermediate crops
+    for i in range(b):
+        r0, c0 = origin[i]
+        rows, cols = slice(r0, r0 + l), slice(c0, c0 + l)
+        maps = state.maps[i, :, rows, cols]
+        out[i, LOCAL_OBSTACLE] = maps[OBSTACLE]
+        out[i, LOCAL_EXPLORED] = maps[EXPLORED]
+        out[i, LOCAL_VISITED] = state.visited[i, rows, cols]
+        if cfg.goal_channel == "none":
+            out[i, POLICY_FIRST_CATEGORY:] = maps[FIRST_CATEGORY:]
+        else:
+            index = torch.tensor(order[i], device=state.device) + FIRST_CATEGORY
+            out[i, POLICY_FIRST_CATEGORY:] = maps.index_select(0, index)
+        _mark_square(out[i, LOCAL_LOCATION], *local_agent[i], radius)
+        _mark_square(out[i, GLOBAL_LOCATION], *global_agent[i], radius)
+    out[:, GLOBAL_OBSTACLE : GLOBAL_EXPLORED + 1] = _pool(state.maps[:, OBSTACLE : EXPLORED + 1], l)
+    out[:, GLOBAL_VISITED] = _pool(state.visited[:, None], l)[:, 0]
     return out
