@@ -1,0 +1,72 @@
+"""Settings of the modular agent and of the classical long-term-goal baselines.
+
+Kept free of torch so :mod:`objnav.config` can compose it into the top-level ``Config``
+(section ``agent``) without importing the agent itself.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+# Paper and SemExp: a new long-term goal every 25 steps (objnav.agents.base repeats it).
+DECISION_INTERVAL_STEPS = 25
+# The ObjectNav step limit (objnav.task.config.MAX_EPISODE_STEPS).
+MAX_AGENT_STEPS = 500
+SEGMENTERS = ("ground-truth",)
+FRONTIER_METRICS = ("geodesic", "euclidean")
+# A frontier closer than this is reached after a step or two and shows little that is new;
+# the nearest one beyond it is taken (any frontier when none is that far).
+FRONTIER_MIN_DISTANCE_M = 1.0
+# Frontier pieces smaller than this (holes in the explored channel) are ignored.
+FRONTIER_MIN_CELLS = 3
+# Frontier cells this close to the trajectory are dropped: the floor within ~1.4 m of the
+# camera is out of view, so standing there never explores them.
+FRONTIER_VISITED_RADIUS_M = 1.0
+
+
+@dataclass
+class AgentConfig:
+    """The modular agent's loop (SPEC section 3) and its baseline policies.
+
+    ``decision_interval``: steps between long-term-goal decisions (a policy may ask for
+    fewer with ``GoalDecision.next_decision_in``; the smaller of the two applies).
+    ``segmenter``: which perception turns frames into category channels.
+    ``max_steps``: the agent's own safety limit; its ``max_steps``-th action is STOP, so an
+    agent never runs past the task's limit and ends inside the region under either
+    success protocol when it is there. ``stop_only_at_target``: a planner STOP that is not
+    "target reached" (nothing reachable is left) becomes a turn plus a new decision,
+    since stopping early can only fail. ``remember_bumps``: cells a blocked move found stay
+    obstacles for the episode (the planner's own collision map is cleared by its
+    fallbacks, which let an agent bump into an unseen obstacle every step). ``frontier_metric``: how the nearest-frontier
+    baseline measures "nearest" (geodesic over the dilated obstacle map, or straight line).
+    ``device``: torch device of the map state.
+    """
+
+    decision_interval: int = DECISION_INTERVAL_STEPS
+    segmenter: str = "ground-truth"
+    max_steps: int = MAX_AGENT_STEPS
+    stop_only_at_target: bool = True
+    remember_bumps: bool = True
+    frontier_metric: str = "geodesic"
+    frontier_min_distance_m: float = FRONTIER_MIN_DISTANCE_M
+    frontier_min_cells: int = FRONTIER_MIN_CELLS
+    frontier_visited_radius_m: float = FRONTIER_VISITED_RADIUS_M
+    device: str = "cpu"
+
+    def validate(self) -> None:
+        if self.decision_interval < 1:
+            raise ValueError("agent.decision_interval must be >= 1")
+        if self.segmenter not in SEGMENTERS:
+            raise ValueError(f"agent.segmenter must be one of {', '.join(SEGMENTERS)}, got '{self.segmenter}'")
+        if self.max_steps < 1:
+            raise ValueError("agent.max_steps must be >= 1")
+        if self.frontier_metric not in FRONTIER_METRICS:
+            raise ValueError(
+                f"agent.frontier_metric must be one of {', '.join(FRONTIER_METRICS)}, got '{self.frontier_metric}'"
+            )
+        if self.frontier_min_distance_m < 0:
+            raise ValueError("agent.frontier_min_distance_m must be >= 0")
+        if self.frontier_visited_radius_m < 0:
+            raise ValueError("agent.frontier_visited_radius_m must be >= 0")
+        if self.frontier_min_cells < 1:
+            raise ValueError("agent.frontier_min_cells must be >= 1")

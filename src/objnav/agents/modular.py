@@ -1,0 +1,376 @@
+"""The modular agent (paper Fig. 1): perception -> semantic map -> long-term goal -> FMM -> action.
+
+Per step: the segmenter's category channels and the depth frame go into the
+:class:`SemanticMapper` (a batch of one; the map state is batched); the frame's own target
+detections go into the :class:`TargetTracker` (goal denoising). Every
+``decision_interval`` steps -- sooner when the policy's ``next_decision_in`` elapses, or
+when the last plan reached its (non-target) goal or found it unreachable -- the local
+window is re-centred on the agent and the :class:`LongTermGoalPolicy` picks a goal in it.
+The :class:`FMMPlanner` then plans in the one fixed frame of the episode, the global
+map: a decision's local goal mask is pasted into global cells at the window origin it
+was decided in. Once the tracker accepts the target, the goal becomes the target's cells
+and the planner may STOP within the success distance.
+
+Cost per step: the planner needs the global obstacle (and explored) channel as numpy
+bools, two thresholded views of the map tensor; the local window and the policy input
+are built only at decisions; fast marching runs on windows with field re-use
+(:mod:`objnav.planning`).
+
+Extension keys a policy may set in ``GoalDecision.extras`` (used by the oracle):
+:data:`EXTRA_GLOBAL_GOAL` a (G, G) goal mask in global cells (targets beyond the local
+window), :data:`EXTRA_PLANNER_OBSTACLE` a (G, G) obstacle map the planner uses instead of
+the mapped one. A policy given privileged info also finds the window origin in
+``ctx.privileged[CTX_LOCAL_ORIGIN]`` (PolicyContext has no field for it).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import torch
+from scipy import ndimage
+
+from objnav.agents.base import Agent, EpisodeInfo, GoalDecision, LongTermGoalPolicy, PolicyContext
+from objnav.agents.config import AgentConfig
+from objnav.mapping.channels import EXPLORED, OBSTACLE, category_channel
+from objnav.mapping.config import MappingConfig
+from objnav.mapping.mapper import FAR_TOLERANCE_M, SemanticMapper
+from objnav.mapping.policy_maps import policy_input
+from objnav.mapping.projection import agent_frame_directions
+from objnav.mapping.state import metres_to_cells
+from objnav.perception.segmenter import GroundTruthSegmenter, Segmenter
+from objnav.planning.config import PlannerConfig
+from objnav.planning.planner import FMMPlanner, PlanResult
+from objnav.planning.targets import TargetTracker, choose_goal
+from objnav.task.config import FORWARD_STEP_M, TURN_ANGLE_DEG
+from objnav.types import Action, CameraIntrinsics, CameraPose, Observations
+
+EXTRA_GLOBAL_GOAL = "global_goal_mask"
+EXTRA_PLANNER_OBSTACLE = "planner_obstacle"
+CTX_LOCAL_ORIGIN = "local_origin_rc"
+# Map channels are 0/1 (categories may hold scores); a cell counts from this value up.
+MAP_THRESHOLD = 0.5
+# Keeps the planner's agent position strictly inside the map when the agent walks off it.
+EDGE_EPS_CELLS = 1e-3
+# A bump is remembered as one obstacle cell this far beyond the body's front (cells).
+BUMP_AHEAD_CELLS = 0.5
+# Steps until a new decision after the long-term goal turned out unreachable.
+UNREACHABLE_RETRY_STEPS = 3
+TIMING_KEYS = ("perception", "mapping", "policy", "planning")
+
+
+def make_segmenter(name: str) -> Segmenter:
+    """The perception named by ``AgentConfig.segmenter``."""
+    if name == "ground-truth":
+        return GroundTruthSegmenter()
+    raise ValueError(f"unknown segmenter '{name}' (known: ground-truth)")
+
+
+class TargetPixels:
+    """Global-map cells that one frame's target pixels project to (the tracker's input).
+
+    The mapper folds every frame into accumulated maps; the tracker needs each frame's
+    own detections, so the few target pixels are projected here with the same geometry
+    (agent-frame pixel directions, pose, cell convention) and validity rules.
+    """
+
+    def __init__(self, cfg: MappingConfig) -> None:
+        self.cfg = cfg
+        self._dirs: dict[tuple[CameraIntrinsics, CameraPose], np.ndarray] = {}
+        self._empty = np.zeros((cfg.global_cells, cfg.global_cells), dtype=bool)
+        self._empty.flags.writeable = False  # returned on every frame without a detection
+
+    def cells(self, obs: Observations, target: np.ndarray) -> np.ndarray:
+        """(G, G) bool detections of this frame; ``target`` (H, W) mask or scores of the goal."""
+        cfg = self.cfg
+        depth = np.asarray(obs.depth, dtype=np.float32)
+        hit = target >= cfg.category_min_score if np.issubdtype(target.dtype, np.floating) else target.astype(bool)
+        far = float(obs.depth_range[1]) - FAR_TOLERANCE_M
+        hit = hit & np.isfinite(depth) & (depth > 0) & (depth < far)
+        if cfg.map_range_m is not None:
+            hit &= depth <= cfg.map_range_m
+        if not hit.any():
+            return self._empty
+        key = (obs.intrinsics, obs.camera)
+        if key not in self._dirs:
+            self._dirs[key] = agent_frame_directions(obs.intrinsics, obs.camera).numpy().astype(np.float64)
+        d = depth[hit].astype(np.float64)[:, None] * self._dirs[key][hit]
+        x0, y0, theta = (float(v) for v in obs.pose)
+        c, s = math.cos(theta), math.sin(theta)
+        xy = np.stack([x0 + c * d[:, 0] - s * d[:, 1], y0 + s * d[:, 0] + c * d[:, 1]], axis=-1)
+        rc = np.floor(metres_to_cells(xy, cfg.cell_m, cfg.global_cells)).astype(np.int64)
+        g = cfg.global_cells
+        ok = ((rc >= 0) & (rc < g)).all(axis=1)
+        out = np.zeros((g, g), dtype=bool)
+        out[rc[ok, 0], rc[ok, 1]] = True
+        return out
+
+
+class ApproachGoal:
+    """Free cells within reach of a target the planner cannot reach (goal-band too narrow).
+
+    The planner lets its field into a band of the dilation radius around target cells; a
+    tv on a deep cabinet or a plant behind a table stays walled off. Then the goal becomes
+    the unblocked cells within ``reach_m`` (straight line) of the target, and arriving
+    there within the planner's ``goal_reached_m`` keeps the agent inside the success
+    distance: ``reach_m = success - margin - goal_reached``.
+    """
+
+    def __init__(self, reach_m: float, cell_m: float) -> None:
+        self.reach_cells = max(0.0, reach_m / cell_m)
+        self.target: np.ndarray | None = None
+        self.mask = np.zeros((0, 0), dtype=bool)
+
+    def clear(self) -> None:
+        self.target = None
+
+    def holds(self, target: np.ndarray) -> bool:
+        """Whether an approach goal was built for exactly this target mask."""
+        return self.target is not None and self.target.shape == target.shape and np.array_equal(self.target, target)
+
+    def build(self, target: np.ndarray, obstacle: np.ndarray) -> None:
+        """Approach cells of ``target`` (computed on its bounding box grown by the reach)."""
+        self.target = target.copy()
+        self.mask = np.zeros(target.shape, dtype=bool)
+        rows, cols = np.nonzero(target)
+        if rows.size == 0:
+            return
+        pad = int(math.ceil(self.reach_cells)) + 1
+        r0, c0 = max(0, rows.min() - pad), max(0, cols.min() - pad)
+        r1, c1 = min(target.shape[0], rows.max() + pad + 1), min(target.shape[1], cols.max() + pad + 1)
+        dist = ndimage.distance_transform_edt(~target[r0:r1, c0:c1])
+        self.mask[r0:r1, c0:c1] = (dist <= self.reach_cells) & ~target[r0:r1, c0:c1] & ~obstacle[r0:r1, c0:c1]
+
+
+class ModularAgent(Agent):
+    """Segmenter + semantic map + long-term-goal policy + FMM local policy (one episode at a time)."""
+
+    def __init__(
+        self,
+        policy: LongTermGoalPolicy,
+        mapping_cfg: MappingConfig | None = None,
+        planner_cfg: PlannerConfig | None = None,
+        agent_cfg: AgentConfig | None = None,
+        segmenter: Segmenter | None = None,
+        forward_step_m: float = FORWARD_STEP_M,
+        turn_angle_deg: float = TURN_ANGLE_DEG,
+    ) -> None:
+        self.cfg = agent_cfg or AgentConfig()
+        self.cfg.validate()
+        self.mapping_cfg = mapping_cfg or MappingConfig()
+        self.policy = policy
+        self.name = f"modular-{policy.name}"
+        self.segmenter = segmenter or make_segmenter(self.cfg.segmenter)
+        self.mapper = SemanticMapper(self.mapping_cfg)
+        self.state = self.mapper.new_state(1, torch.device(self.cfg.device))
+        self.planner = FMMPlanner(planner_cfg or PlannerConfig(), self.mapping_cfg.cell_m, forward_step_m, turn_angle_deg)
+        g = self.mapping_cfg.global_cells
+        self.tracker = TargetTracker.from_config(self.planner.cfg, (g, g))
+        self._pixels = TargetPixels(self.mapping_cfg)
+        pcfg = self.planner.cfg
+        self._approach = ApproachGoal(pcfg.success_distance_m - pcfg.stop_margin_m - pcfg.goal_reached_m,
+                                      self.mapping_cfg.cell_m)
+        self.timings = {k: 0.0 for k in TIMING_KEYS}
+        # Seconds per stage accumulate in ``timings``; a benchmark on a shared machine may
+        # swap in ``time.process_time`` to count CPU time instead of wall time.
+        self.clock: Callable[[], float] = time.perf_counter
+        self.reset(EpisodeInfo())
+
+    @property
+    def needs_privileged(self) -> bool:
+        """Whether ``reset`` must be given ground truth (``adapters.episode_info(..., privileged=True)``)."""
+        return bool(getattr(self.policy, "needs_privileged", False))
+
+    def reset(self, info: EpisodeInfo) -> None:
+        self.info = info
+        self.state.reset()
+        self.planner.reset()
+        self.tracker.reset()
+        self.policy.reset()
+        self.steps = 0
+        self.decisions = 0
+        self.trajectory: list[tuple[float, float]] = []
+        self._decision: GoalDecision | None = None
+        self._goal_global = np.zeros((self.mapping_cfg.global_cells,) * 2, dtype=bool)
+        self._goal_origin = np.zeros(2, dtype=np.int64)
+        self._until_decision = 0
+        self._last_action: Action | None = None
+        self._last_plan: PlanResult | None = None
+        self._stop_goal = False
+        self._approach.clear()
+        self._blocked = np.zeros((self.mapping_cfg.global_cells,) * 2, dtype=bool)
+        self._bumped = False
+        self._last_heading = 0.0
+
+    # ------------------------------------------------------------------ the step
+    def act(self, obs: Observations) -> Action:
+        if self.steps >= self.cfg.max_steps - 1:
+            return self._finish(Action.STOP)
+        t0 = self.clock()
+        masks = torch.as_tensor(self.segmenter.predict(obs))[None]  # (1, C, H, W)
+        t1 = self.clock()
+        self.mapper.update(self.state, np.asarray(obs.depth, dtype=np.float32)[None], masks,
+                           np.asarray(obs.pose, dtype=np.float32)[None], obs.intrinsics, obs.camera,
+                           tuple(obs.depth_range))
+        self.tracker.update(self._pixels.cells(obs, masks[0, obs.goal].numpy()))
+        t2 = self.clock()
+        if self._until_decision <= 0:
+            self._decide(obs)
+        t3 = self.clock()
+        action = self._plan(obs)
+        t4 = self.clock()
+        for key, dt in zip(TIMING_KEYS, (t1 - t0, t2 - t1, t3 - t2, t4 - t3)):
+            self.timings[key] += dt
+        return self._finish(action)
+
+    def _finish(self, action: Action) -> Action:
+        self.trajectory.append(tuple(float(v) for v in self._agent_rc()))
+        self.steps += 1
+        self._until_decision -= 1
+        self._last_action = action
+        return action
+
+    # ------------------------------------------------------------------ decisions
+    def _decide(self, obs: Observations) -> None:
+        """Re-centre the window, ask the policy, and paste its goal into global cells."""
+        state, cfg = self.state, self.mapping_cfg
+        state.recenter()
+        origin = state.local_origin[0].cpu().numpy()
+        privileged = dict(self.info.privileged)
+        if privileged:
+            privileged[CTX_LOCAL_ORIGIN] = origin.copy()
+        local_maps = state.local_maps()[0].cpu().numpy()
+        if self._bumped:
+            l = cfg.local_cells
+            window = self._blocked[origin[0] : origin[0] + l, origin[1] : origin[1] + l]
+            local_maps[OBSTACLE] = np.maximum(local_maps[OBSTACLE], window)
+        ctx = PolicyContext(
+            policy_input=policy_input(state, obs.goal, cfg),
+            local_maps=local_maps,
+            agent_local_rc=state.agent_local_cells()[0].cpu().numpy(),
+            heading=float(obs.pose[2]),
+            goal=int(obs.goal),
+            step=self.steps,
+            privileged=privileged,
+        )
+        decision = self.policy.decide(ctx)
+        l = cfg.local_cells
+        if np.shape(decision.goal_mask) != (l, l):
+            raise ValueError(f"policy '{self.policy.name}' returned a goal_mask of shape "
+                             f"{np.shape(decision.goal_mask)}, the local window is ({l}, {l})")
+        glob = decision.extras.get(EXTRA_GLOBAL_GOAL)
+        if glob is None:
+            glob = np.zeros((cfg.global_cells,) * 2, dtype=bool)
+            glob[origin[0] : origin[0] + l, origin[1] : origin[1] + l] = decision.goal_mask
+        self._goal_global = np.asarray(glob, dtype=bool)
+        self._goal_origin = origin
+        self._decision = decision
+        self._until_decision = max(1, min(self.cfg.decision_interval, int(decision.next_decision_in)))
+        self.decisions += 1
+
+    # ------------------------------------------------------------------ planning
+    def _plan(self, obs: Observations) -> Action:
+        decision = self._decision
+        assert decision is not None
+        maps = self.state.maps[0]
+        obstacle = decision.extras.get(EXTRA_PLANNER_OBSTACLE)
+        if obstacle is None:
+            obstacle = maps[OBSTACLE].cpu().numpy() >= MAP_THRESHOLD
+        if self._bumped:
+            obstacle = obstacle | self._blocked
+        explored = maps[EXPLORED].cpu().numpy() >= MAP_THRESHOLD
+        if decision.target_found:
+            goal, stop = self._goal_global, True
+        else:
+            goal, stop = choose_goal(self._goal_global, self.tracker.accepted_mask())
+        self._stop_goal = stop
+        agent_rc, heading = self._agent_rc(), float(obs.pose[2])
+        if stop and self._approach.holds(goal):
+            # The target is walled off by what it stands on or beside: walk to the free
+            # cells within reach of it instead and STOP on arriving there.
+            result = self.planner.plan(obstacle, self._approach.mask, agent_rc, heading, False, explored=explored,
+                                       last_action=self._last_action)
+            if result.goal_reached:
+                result = replace(result, action=Action.STOP, reason="target_reached")
+        else:
+            result = self.planner.plan(obstacle, goal, agent_rc, heading, stop, explored=explored,
+                                       last_action=self._last_action)
+            if stop and not result.reachable:
+                # One plan() per step (a second would see a blocked move): approach from the next.
+                self._approach.build(goal, obstacle)
+        if result.collision and self.cfg.remember_bumps:
+            self._remember_bump(agent_rc)
+        self._last_plan = result
+        self._last_heading = heading
+        action = result.action
+        at_target = stop and result.reason == "target_reached"
+        if action == Action.STOP and not at_target and self.cfg.stop_only_at_target:
+            action = Action.TURN_LEFT
+            self._until_decision = 0
+        if not stop and result.goal_reached:
+            self._until_decision = 0  # reached: a new long-term goal next step
+        elif not stop and not result.reachable:
+            # Unreachable: the planner's own fallbacks (frontier) move the agent meanwhile;
+            # a new goal soon, not every step (a decision costs a dozen milliseconds).
+            self._until_decision = min(self._until_decision, UNREACHABLE_RETRY_STEPS)
+        return action
+
+    def _remember_bump(self, agent_rc: np.ndarray) -> None:
+        """Keep the cells a blocked move found as obstacles for the rest of the episode.
+
+        The planner's own collision map is cleared by its "clear_collisions" fallback
+        whenever that reopens the way -- the very way the last move found blocked -- so an
+        obstacle the camera cannot see (below its view, a thin leg) was bumped into every
+        step until the episode ended. Kept here, the bump is an obstacle the planner
+        dilates like any other and only its smaller-dilation fallbacks see past.
+        """
+        ahead = (self.planner.cfg.agent_radius_m / self.mapping_cfg.cell_m) + BUMP_AHEAD_CELLS
+        r = int(math.floor(agent_rc[0] + ahead * math.sin(self._last_heading)))
+        c = int(math.floor(agent_rc[1] + ahead * math.cos(self._last_heading)))
+        g = self.mapping_cfg.global_cells
+        if 0 <= r < g and 0 <= c < g:
+            self._blocked[r, c] = True
+            self._bumped = True
+
+    def _agent_rc(self) -> np.ndarray:
+        """Continuous (row, col) of the agent in the global map, clamped inside it."""
+        rc = self.state.agent_cells_float()[0].cpu().numpy().astype(np.float64)
+        return np.clip(rc, 0.0, self.mapping_cfg.global_cells - EDGE_EPS_CELLS)
+
+    # ------------------------------------------------------------------ pictures
+    def debug_state(self) -> dict[str, Any]:
+        """Copies of what a video frame shows: maps, trajectory, goals, the plan and why."""
+        state = self.state
+        plan = self._last_plan
+        decision = self._decision
+        return {
+            "step": self.steps,
+            "decisions": self.decisions,
+            "global_maps": state.maps[0].cpu().numpy().copy(),
+            "visited": state.visited[0].cpu().numpy().copy(),
+            "local_maps": state.local_maps()[0].cpu().numpy(),
+            "local_origin": state.local_origin[0].cpu().numpy().copy(),
+            "agent_rc": self._agent_rc(),
+            "heading": float(state.pose[0, 2]),
+            "trajectory": np.asarray(self.trajectory, dtype=np.float64).reshape(-1, 2),
+            "long_term_goal": self._goal_global.copy(),
+            "long_term_goal_local": None if decision is None else np.asarray(decision.goal_mask).copy(),
+            "goal_origin": self._goal_origin.copy(),
+            "target_cells": self.tracker.accepted_mask().copy(),
+            "target_found": bool(self._stop_goal),
+            "short_term_goal": None if plan is None else plan.short_term_goal_rc,
+            "reason": "" if plan is None else plan.reason,
+            "attempts": () if plan is None else plan.attempts,
+            "collision_map": None if self.planner.collisions is None else self.planner.collisions.mask.copy(),
+            "bumped_cells": self._blocked.copy(),
+            "timings": dict(self.timings),
+        }
+
+    def target_channel(self) -> np.ndarray:
+        """(G, G) the accumulated map channel of the current goal category (for pictures)."""
+        return self.state.maps[0, category_channel(self.info.goal, self.mapping_cfg)].cpu().numpy()
