@@ -9,9 +9,9 @@ Frames, each converted in exactly one place here:
   G/2`` of the start frame (:mod:`objnav.mapping.state`).
 
 The oracle's ground truth (true obstacles, target footprints, success region) is the
-scene's NavGrid resampled into map cells: every map cell takes the value of the NavGrid
-cell under its centre (nearest neighbour; both grids are 5 cm, the map is rotated by the
-start heading). Honest agents never see it; it travels in ``EpisodeInfo.privileged``.
+scene's NavGrid resampled into map cells (both 5 cm, the map rotated by the start
+heading): a map cell is an obstacle or a target when the NavGrid is one anywhere in it,
+navigable or in the success region when the NavGrid is so everywhere in it. Honest agents never see it; it travels in ``EpisodeInfo.privileged``.
 """
 
 from __future__ import annotations
@@ -34,6 +34,8 @@ PRIV_OBSTACLE = "obstacle"  # true obstacles (NavGrid obstacle band) and everyth
 PRIV_TARGET = "target"  # footprints of every instance of the goal category
 PRIV_REGION = "success_region"  # navigable cells within the success distance of a target
 PRIV_NAVIGABLE = "navigable"  # the NavGrid's navigable cells (eroded by the agent radius)
+# Where a map cell looks the NavGrid up: a quarter cell from its centre, in map-cell units.
+SUBSAMPLES = ((-0.25, -0.25), (-0.25, 0.25), (0.25, -0.25), (0.25, 0.25))
 
 
 def world_to_start(xy: np.ndarray, start_xy: tuple[float, float], start_heading: float) -> np.ndarray:
@@ -68,19 +70,41 @@ def map_cell_centres_world(start_xy: tuple[float, float], start_heading: float, 
 
 
 class NavGridResampler:
-    """Looks NavGrid rasters up at the centres of the global-map cells (one episode's frame)."""
+    """Looks NavGrid rasters up inside every global-map cell (one episode's frame).
+
+    Both grids are 5 cm, but a start on a NavGrid cell centre puts every map cell centre
+    on a NavGrid cell boundary, where a single lookup would pick a side by rounding noise.
+    So each map cell looks at :data:`SUBSAMPLES` points a quarter cell from its centre:
+    :meth:`any` (obstacles, targets: never lost) or :meth:`all` (navigable: never invented).
+    """
 
     def __init__(self, grid: NavGrid, start_xy: tuple[float, float], start_heading: float, cfg: MappingConfig) -> None:
-        rc = grid.world_to_cell(map_cell_centres_world(start_xy, start_heading, cfg))
-        self.inside = grid.in_bounds(rc)
-        self._rows = np.where(self.inside, rc[..., 0], 0)
-        self._cols = np.where(self.inside, rc[..., 1], 0)
+        c, s = math.cos(start_heading), math.sin(start_heading)
+        centres = map_cell_centres_world(start_xy, start_heading, cfg)
+        self._lookups = []
+        for dx, dy in SUBSAMPLES:
+            # Offsets are in map cells (start frame); rotate them into the world.
+            off = np.array([c * dx - s * dy, s * dx + c * dy]) * cfg.cell_m
+            rc = grid.world_to_cell(centres + off)
+            inside = grid.in_bounds(rc)
+            self._lookups.append((inside, np.where(inside, rc[..., 0], 0), np.where(inside, rc[..., 1], 0)))
 
-    def sample(self, raster: np.ndarray, outside: bool = False) -> np.ndarray:
-        """(G, G) bool: ``raster`` (NavGrid-shaped) under each map cell, ``outside`` off the grid."""
-        out = np.asarray(raster, dtype=bool)[self._rows, self._cols]
-        out[~self.inside] = outside
+    def _samples(self, raster: np.ndarray, outside: bool) -> list[np.ndarray]:
+        raster = np.asarray(raster, dtype=bool)
+        out = []
+        for inside, rows, cols in self._lookups:
+            values = raster[rows, cols]
+            values[~inside] = outside
+            out.append(values)
         return out
+
+    def any(self, raster: np.ndarray, outside: bool = False) -> np.ndarray:
+        """(G, G) bool: ``raster`` true at any sample of the cell (``outside`` off the grid)."""
+        return np.logical_or.reduce(self._samples(raster, outside))
+
+    def all(self, raster: np.ndarray, outside: bool = False) -> np.ndarray:
+        """(G, G) bool: ``raster`` true at every sample of the cell."""
+        return np.logical_and.reduce(self._samples(raster, outside))
 
 
 def privileged_maps(env: Any, cfg: MappingConfig) -> dict[str, np.ndarray]:
@@ -104,10 +128,10 @@ def privileged_maps(env: Any, cfg: MappingConfig) -> dict[str, np.ndarray]:
     for obj in region.objects:
         footprints |= instance_footprint(house.scene, obj.instance_id, grid)
     return {
-        PRIV_OBSTACLE: resample.sample(grid.obstacle, outside=True) | ~resample.sample(grid.floor),
-        PRIV_TARGET: resample.sample(footprints),
-        PRIV_REGION: resample.sample(region.region),
-        PRIV_NAVIGABLE: resample.sample(grid.navigable),
+        PRIV_OBSTACLE: resample.any(grid.obstacle, outside=True) | ~resample.all(grid.floor),
+        PRIV_TARGET: resample.any(footprints),
+        PRIV_REGION: resample.all(region.region),
+        PRIV_NAVIGABLE: resample.all(grid.navigable),
     }
 
 
