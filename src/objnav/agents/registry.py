@@ -23,16 +23,17 @@ from objnav.config import Config
 
 AgentFactory = Callable[..., Agent]
 
-# Learned agents, imported on demand: name -> "module:function" (a factory as above).
-# "drq" and "semexp" go here once their modular-agent factories exist.
-LAZY_FACTORIES: dict[str, str] = {}
+# Learned agents, imported on demand (torch networks, checkpoints): name -> "module:function".
+LAZY_FACTORIES: dict[str, str] = {
+    "drq": "objnav.agents.learned:drq_agent",
+    "semexp": "objnav.agents.learned:semexp_agent",
+}
 
 
 def agent_config(cfg: Config) -> AgentConfig:
-    """The ``agent`` section of ``cfg``; defaults until the top-level Config declares it."""
-    section = cfg.agent if hasattr(cfg, "agent") else AgentConfig()  # transitional: see the report
-    section.validate()
-    return section
+    """The ``agent`` section of ``cfg``, validated."""
+    cfg.agent.validate()
+    return cfg.agent
 
 
 def modular_agent(cfg: Config, policy: LongTermGoalPolicy, agent_cfg: AgentConfig | None = None) -> ModularAgent:

@@ -1,0 +1,95 @@
+"""Two pieces of the modular agent's goal handling, kept apart to keep the loop readable.
+
+:class:`TargetPixels` projects one frame's target pixels into global-map cells (the
+tracker's per-frame evidence); :class:`ApproachGoal` turns a target the planner cannot
+reach into the free cells within reach of it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import ndimage
+
+from objnav.mapping.config import MappingConfig
+from objnav.mapping.mapper import FAR_TOLERANCE_M
+from objnav.mapping.projection import agent_frame_directions
+from objnav.mapping.state import metres_to_cells
+from objnav.types import CameraIntrinsics, CameraPose, Observations
+
+
+class TargetPixels:
+    """Global-map cells that one frame's target pixels project to (the tracker's input).
+
+    The mapper folds every frame into accumulated maps; the tracker needs each frame's
+    own detections, so the few target pixels are projected here with the same geometry
+    (agent-frame pixel directions, pose, cell convention) and validity rules.
+    """
+
+    def __init__(self, cfg: MappingConfig) -> None:
+        self.cfg = cfg
+        self._dirs: dict[tuple[CameraIntrinsics, CameraPose], np.ndarray] = {}
+        self._empty = np.zeros((cfg.global_cells, cfg.global_cells), dtype=bool)
+        self._empty.flags.writeable = False  # returned on every frame without a detection
+
+    def cells(self, obs: Observations, target: np.ndarray) -> np.ndarray:
+        """(G, G) bool detections of this frame; ``target`` (H, W) mask or scores of the goal."""
+        cfg = self.cfg
+        depth = np.asarray(obs.depth, dtype=np.float32)
+        hit = target >= cfg.category_min_score if np.issubdtype(target.dtype, np.floating) else target.astype(bool)
+        far = float(obs.depth_range[1]) - FAR_TOLERANCE_M
+        hit = hit & np.isfinite(depth) & (depth > 0) & (depth < far)
+        if cfg.map_range_m is not None:
+            hit &= depth <= cfg.map_range_m
+        if not hit.any():
+            return self._empty
+        key = (obs.intrinsics, obs.camera)
+        if key not in self._dirs:
+            self._dirs[key] = agent_frame_directions(obs.intrinsics, obs.camera).numpy().astype(np.float64)
+        d = depth[hit].astype(np.float64)[:, None] * self._dirs[key][hit]
+        x0, y0, theta = (float(v) for v in obs.pose)
+        c, s = math.cos(theta), math.sin(theta)
+        xy = np.stack([x0 + c * d[:, 0] - s * d[:, 1], y0 + s * d[:, 0] + c * d[:, 1]], axis=-1)
+        rc = np.floor(metres_to_cells(xy, cfg.cell_m, cfg.global_cells)).astype(np.int64)
+        g = cfg.global_cells
+        ok = ((rc >= 0) & (rc < g)).all(axis=1)
+        out = np.zeros((g, g), dtype=bool)
+        out[rc[ok, 0], rc[ok, 1]] = True
+        return out
+
+
+class ApproachGoal:
+    """Free cells within reach of a target the planner cannot reach (goal-band too narrow).
+
+    The planner lets its field into a band of the dilation radius around target cells; a
+    tv on a deep cabinet or a plant behind a table stays walled off. Then the goal becomes
+    the unblocked cells within ``reach_m`` (straight line) of the target, and arriving
+    there within the planner's ``goal_reached_m`` keeps the agent inside the success
+    distance: ``reach_m = success - margin - goal_reached``.
+    """
+
+    def __init__(self, reach_m: float, cell_m: float) -> None:
+        self.reach_cells = max(0.0, reach_m / cell_m)
+        self.target: np.ndarray | None = None
+        self.mask = np.zeros((0, 0), dtype=bool)
+
+    def clear(self) -> None:
+        self.target = None
+
+    def holds(self, target: np.ndarray) -> bool:
+        """Whether an approach goal was built for exactly this target mask."""
+        return self.target is not None and self.target.shape == target.shape and np.array_equal(self.target, target)
+
+    def build(self, target: np.ndarray, obstacle: np.ndarray) -> None:
+        """Approach cells of ``target`` (computed on its bounding box grown by the reach)."""
+        self.target = target.copy()
+        self.mask = np.zeros(target.shape, dtype=bool)
+        rows, cols = np.nonzero(target)
+        if rows.size == 0:
+            return
+        pad = int(math.ceil(self.reach_cells)) + 1
+        r0, c0 = max(0, rows.min() - pad), max(0, cols.min() - pad)
+        r1, c1 = min(target.shape[0], rows.max() + pad + 1), min(target.shape[1], cols.max() + pad + 1)
+        dist = ndimage.distance_transform_edt(~target[r0:r1, c0:c1])
+        self.mask[r0:r1, c0:c1] = (dist <= self.reach_cells) & ~target[r0:r1, c0:c1] & ~obstacle[r0:r1, c0:c1]
