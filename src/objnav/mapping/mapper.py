@@ -159,7 +159,9 @@ class SemanticMapper:
 
     # -- pieces ---------------------------------------------------------------------------
 
-    def _scores(self, masks: Array | None, b: int, h: int, w: int, dev: torch.device) -> tuple[list[int], list[torch.Tensor]]:
+    def _scores(
+        self, masks: Array | None, b: int, h: int, w: int, dev: torch.device
+    ) -> tuple[list[int], list[torch.Tensor]]:
         """The goal categories present in this batch and their float scores, (B, H, W) each.
 
         Most frames show none or one or two goal categories, so only those channels are
