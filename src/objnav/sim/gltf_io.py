@@ -27,14 +27,13 @@ vertices, as :class:`~objnav.sim.scene.SceneBuilder` makes them.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from objnav.fileio import atomic_write_bytes
 from objnav.sim.categories import CATEGORIES, VOID, category_id
 from objnav.sim.glb import Glb, SceneFileError, linear_to_srgb, read_glb, srgb_to_linear, walk_nodes, write_glb
 from objnav.sim.gltf_write import FACE_COLORS_KEY, MAX_COLOR_RUNS, MODE_TRIANGLES, node_name, scene_to_gltf
@@ -46,21 +45,8 @@ __all__ = ["SceneFileError", "save_scene", "load_scene", "srgb_to_linear", "line
 DEFAULT_GREY = (128, 128, 128)
 UP_AXES = ("y", "z")
 MODE_STRIP, MODE_FAN = 5, 6
-FILE_MODE = 0o644  # mkstemp makes 0600 files; scene files are meant to be shared
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    """Write to a temporary file in the same folder, then rename over ``path``."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.chmod(tmp, FILE_MODE)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def save_scene(scene: Scene, path: Path) -> None:
@@ -75,8 +61,8 @@ def save_scene(scene: Scene, path: Path) -> None:
     except (TypeError, ValueError) as e:
         raise ValueError(f"scene '{scene.name}': metadata or layout is not JSON-serialisable: {e}") from None
     path.parent.mkdir(parents=True, exist_ok=True)
-    _atomic_write(path, write_glb(doc, blob))
-    _atomic_write(path.with_suffix(".json"), side_bytes)
+    atomic_write_bytes(path, write_glb(doc, blob))
+    atomic_write_bytes(path.with_suffix(".json"), side_bytes)
 
 
 # ----------------------------------------------------------------------------- reading

@@ -28,7 +28,7 @@ from objnav.sim.config import SimConfig
 from objnav.sim.gltf_io import load_scene, save_scene
 from objnav.task.config import SUCCESS_DISTANCE_M
 from objnav.task.episodes import CONTENT_DIR, EPISODE_SUFFIX, Episode, category_maps, load_episodes, save_episodes
-from objnav.task.fileio import atomic_write_bytes, write_json
+from objnav.fileio import atomic_write_bytes, write_json
 from objnav.task.goals import GoalIndex
 from objnav.task.houses import load_cached_navgrid, navgrid_for, navgrid_path
 from objnav.task import sampling

@@ -38,7 +38,7 @@ from objnav.task.episode_types import (  # re-exported: the public names live he
     to_habitat_position,
     wrap_angle,
 )
-from objnav.task.fileio import read_json, write_json
+from objnav.fileio import read_json, write_json
 
 __all__ = [
     "CONTENT_DIR", "EPISODE_SUFFIX", "Episode", "EpisodeFileError", "GoalObject", "ViewPoint",

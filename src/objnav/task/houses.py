@@ -23,7 +23,7 @@ from objnav.sim.navgrid import NavGrid
 from objnav.sim.render import Renderer
 from objnav.sim.scene import Scene
 from objnav.task.config import SUCCESS_DISTANCE_M
-from objnav.task.fileio import write_npz
+from objnav.fileio import write_npz
 from objnav.task.goals import GoalIndex
 
 NAVGRID_SUFFIX = ".navgrid.npz"

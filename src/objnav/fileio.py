@@ -1,6 +1,8 @@
-"""Atomic, byte-deterministic file writing for dataset files.
+"""Atomic, byte-deterministic file writing, shared by every stage.
 
-Same inputs must give byte-identical files (a dataset built twice is the same dataset), so
+Nothing already written may be lost to a crash or a full disk: every file is written to a
+temporary file in the same folder and renamed over its target. Dataset files must also
+be reproducible: same inputs give byte-identical files (a dataset built twice is the same dataset), so
 gzip headers carry mtime 0 and no file name, JSON has a fixed key order, and ``.npz``
 archives get a fixed timestamp instead of numpy's current time.
 """
@@ -13,6 +15,8 @@ import json
 import os
 import tempfile
 import zipfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -21,21 +25,39 @@ import numpy as np
 GZIP_LEVEL = 6
 # zip timestamps cannot be earlier than 1980; any fixed value makes archives reproducible.
 ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
+FILE_MODE = 0o644  # mkstemp makes 0600 files; results and scenes are meant to be shared
 
 
-def atomic_write_bytes(path: Path | str, data: bytes) -> None:
-    """Write ``data`` to a temporary file in the same folder, then rename it over ``path``."""
+@contextmanager
+def atomic_path(path: Path | str) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; on success it is renamed over ``path``.
+
+    For writers that want a file name (``torch.save``, ``imageio``, ``savefig``). The
+    temporary name keeps the target's suffix so format detection by extension works.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
+    os.close(fd)
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
+        yield Path(tmp)
+        os.chmod(tmp, FILE_MODE)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def atomic_write_bytes(path: Path | str, data: bytes) -> None:
+    """Write ``data`` to a temporary file in the same folder, then rename it over ``path``."""
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
+
+
+def atomic_write_text(path: Path | str, text: str) -> None:
+    """UTF-8 text, atomically."""
+    atomic_write_bytes(path, text.encode("utf-8"))
 
 
 def json_bytes(obj: Any, gz: bool) -> bytes:
