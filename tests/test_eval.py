@@ -180,8 +180,9 @@ def test_video_frames_and_still(root: Path, cfg: Config, tmp_path: Path) -> None
     with Image.open(gif) as im:
         assert im.n_frames == first["steps"] + 1  # the start frame, then one per step
         width, height = im.size
+    assert height == 14 + 120 and width == 160 + 160 + 120  # caption over RGB | depth | map at 160x120
     with Image.open(png) as still:
-        assert still.size == (width, height)
+        assert still.size == (2 * width, 2 * height)  # enlarged for docs
     assert len(list((out / "videos").iterdir())) == 2  # only the first episode is recorded
 
 

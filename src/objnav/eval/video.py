@@ -1,15 +1,20 @@
 """Episode videos: per step RGB | depth | map, written as GIF (or MP4 with imageio-ffmpeg).
 
 The map panel shows what the agent believes when it says so (``agent.debug_state()``
-with ``global_maps``: obstacles, explored area, categories, its trajectory, long-term goal and
-target cells); an agent without maps gets the ground-truth top-down plan with its true
-trajectory and the target objects ringed at the success distance, so any agent's video
-can be read. Frames are kept as 256-colour images (about 1 byte per pixel) until the
-episode ends; then the video and a still of the middle frame are written atomically.
+with ``global_maps``: obstacles, explored area, categories, its trajectory, long-term goal
+and target cells); an agent without maps gets the ground-truth top-down plan with its true
+trajectory, the target's success region tinted and its objects ringed, so any agent's
+video can be read. Frames are composed at the sensor's resolution (reduced to at most
+:data:`MAX_PANEL_HEIGHT`; a 500-step GIF at 160x120 is a few MB) and kept as 256-colour
+images (1 byte per pixel, fast octree palette) until the episode ends. Every
+:data:`STILL_STRIDE` steps an exact-colour copy is kept as well, so the still for docs (the
+kept frame nearest the middle, enlarged to about :data:`STILL_MIN_HEIGHT` pixels) has no
+palette banding.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 from pathlib import Path
@@ -26,8 +31,10 @@ from objnav.types import Action
 
 VIDEO_FORMATS = ("gif", "mp4")
 VIDEO_FPS = 10
-PANEL_HEIGHT = 240  # every panel is scaled to this height (cpu 160x120 x2, paper 640x480 /2)
-CAPTION_HEIGHT = 16
+MAX_PANEL_HEIGHT = 240  # larger sensors are reduced by an integer factor (paper 640x480 -> 320x240)
+STILL_MIN_HEIGHT = 240  # the still is enlarged by an integer factor to at least this panel height
+STILL_STRIDE = 10  # keep an exact-colour frame every this many steps for the still
+CAPTION_HEIGHT = 14
 CAPTION_COLOR = (255, 255, 255)
 CAPTION_BACKGROUND = (30, 30, 30)
 PALETTE_COLORS = 256
@@ -60,37 +67,46 @@ class EpisodeRecorder:
         self.stem = video_file_stem(ep.episode_id)
         sim = env.sim_cfg
         self.depth_range = (sim.depth_min_m, sim.depth_max_m)
-        self.panel_w = int(round(sim.width * PANEL_HEIGHT / sim.height))
-        self.map_size = PANEL_HEIGHT
+        factor = max(1, math.ceil(sim.height / MAX_PANEL_HEIGHT))
+        self.panel_h, self.panel_w = sim.height // factor, sim.width // factor
         self.lut = depth_lut()
         self.frames: list[Image.Image] = []
+        self.exact: dict[int, np.ndarray] = {}  # frame index -> RGB, every STILL_STRIDE frames
         self.trajectory: list[tuple[float, float]] = []
         self._plan: PlanPanel | None = None
-        self._agent_map = AgentMapPanel(self.map_size)
+        self._agent_map = AgentMapPanel(self.panel_h)
 
     def add(self, obs: dict[str, Any], info: dict[str, Any], agent: Any, action: Action | None) -> None:
         """Record the frame of one observation (after reset: ``action`` None)."""
         pose = np.asarray(info["agent_position"], dtype=np.float64)
         self.trajectory.append((float(pose[0]), float(pose[1])))
-        rgb = resize_nearest(np.asarray(obs["rgb"]), PANEL_HEIGHT, self.panel_w)
-        depth = colorize_depth(obs["depth"][..., 0], *self.depth_range, self.lut)
-        depth = resize_nearest(depth, PANEL_HEIGHT, self.panel_w)
+        rgb = resize_nearest(np.asarray(obs["rgb"]), self.panel_h, self.panel_w)
+        depth = colorize_depth(resize_nearest(obs["depth"][..., 0], self.panel_h, self.panel_w),
+                               *self.depth_range, self.lut)
         state = agent.debug_state() or {}
-        panel = self._agent_map.render(state) if AgentMapPanel.MAPS_KEY in state else None
-        if panel is None:
+        if AgentMapPanel.MAPS_KEY in state:
+            panel = self._agent_map.render(state)
+        else:
             panel = self._plan_panel().render(np.array(self.trajectory), pose)
         body = np.concatenate([rgb, depth, panel], axis=1)
         frame = np.empty((CAPTION_HEIGHT + body.shape[0], body.shape[1], 3), dtype=np.uint8)
         frame[:CAPTION_HEIGHT] = CAPTION_BACKGROUND
         frame[CAPTION_HEIGHT:] = body
         image = Image.fromarray(frame)
-        ImageDraw.Draw(image).text((4, 2), self._caption(info, action), fill=CAPTION_COLOR)
-        self.frames.append(image.quantize(PALETTE_COLORS))
+        ImageDraw.Draw(image).text((3, 1), self._caption(info, action), fill=CAPTION_COLOR)
+        index = len(self.frames)
+        self.frames.append(image.quantize(PALETTE_COLORS, method=Image.Quantize.FASTOCTREE,
+                                          dither=Image.Dither.NONE))
+        if index % STILL_STRIDE == 0:
+            self.exact[index] = np.asarray(image)
+            # A kept frame far before the middle can no longer be the one nearest to it.
+            for old in [i for i in self.exact if i < (index + 1) // 2 - STILL_STRIDE]:
+                del self.exact[old]
 
     def _caption(self, info: dict[str, Any], action: Action | None) -> str:
         what = ACTION_NAMES[action] if action is not None else "start"
-        return (f"{self.episode.episode_id}  goal: {self.episode.object_category}  step {int(info['steps'])}"
-                f"  {what}  distance {float(info['distance_to_goal']):.2f} m"
+        return (f"{self.episode.episode_id} {self.episode.object_category} step {int(info['steps'])}"
+                f" {what} d={float(info['distance_to_goal']):.2f}m"
                 + ("  SUCCESS" if info.get("success") and action is not None and self._over(info) else ""))
 
     def _over(self, info: dict[str, Any]) -> bool:
@@ -99,7 +115,7 @@ class EpisodeRecorder:
     def _plan_panel(self) -> PlanPanel:
         if self._plan is None:
             house = self.env.houses.get(self.episode.scene_id)
-            self._plan = PlanPanel(house, self.episode, self.map_size)
+            self._plan = PlanPanel(house, self.episode, self.panel_h)
         return self._plan
 
     def close(self) -> tuple[Path, Path]:
@@ -110,9 +126,13 @@ class EpisodeRecorder:
         video = self.out_dir / f"{self.stem}.{self.fmt}"
         still = self.out_dir / f"{self.stem}{STILL_SUFFIX}"
         _atomic(video, self._write_gif if self.fmt == "gif" else self._write_mp4)
-        mid = self.frames[len(self.frames) // 2].convert("RGB")
-        _atomic(still, lambda p: mid.save(p, format="PNG"))
-        self.frames = []
+        mid = len(self.frames) // 2
+        nearest = min(self.exact, key=lambda i: (abs(i - mid), i))
+        scale = max(1, math.ceil(STILL_MIN_HEIGHT / self.panel_h))
+        image = Image.fromarray(self.exact[nearest])
+        image = image.resize((image.width * scale, image.height * scale), Image.Resampling.NEAREST)
+        _atomic(still, lambda p: image.save(p, format="PNG"))
+        self.frames, self.exact = [], {}
         return video, still
 
     def _write_gif(self, path: Path) -> None:

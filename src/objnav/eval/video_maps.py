@@ -28,16 +28,17 @@ EXPLORED_RGB = (222, 222, 222)
 OBSTACLE_RGB = (80, 80, 80)
 TRAJECTORY_RGB = (30, 90, 220)
 AGENT_RGB = (20, 20, 20)
-GOAL_RGB = (230, 30, 30)
+GOAL_RGB = (255, 220, 0)  # no category uses yellow (chair is red, bed orange)
 TARGET_RGB = (255, 0, 255)
 MIN_VIEW_CELLS = 120  # show at least 6 m at 5 cm cells
 VIEW_MARGIN_CELLS = 12
-AGENT_RADIUS_PX = 3.0
-HEADING_LENGTH_PX = 9.0
-GOAL_RADIUS_PX = 4.0
+AGENT_RADIUS_PX = 2.0
+HEADING_LENGTH_PX = 6.0
+GOAL_RADIUS_PX = 3.0
 GOAL_DISC_MAX_CELLS = 4
 PLAN_DPI = 100
-TARGET_RING_PX = 6.0
+LABEL_MIN_PANEL_PX = 200
+TARGET_RING_PX = 4.0
 REGION_ALPHA = 0.35  # success region tint over the plan
 MAP_THRESHOLD = 0.5
 
@@ -68,23 +69,27 @@ class AgentMapPanel:
             raise ValueError(f"debug_state()['{self.MAPS_KEY}'] must be (K, G, G) with K >= {FIRST_CATEGORY}, "
                              f"got {maps.shape}")
         g = maps.shape[-1]
-        img = np.empty((g, g, 3), dtype=np.uint8)
-        img[:] = UNKNOWN_RGB
-        img[maps[EXPLORED] > MAP_THRESHOLD] = EXPLORED_RGB
-        img[maps[OBSTACLE] > MAP_THRESHOLD] = OBSTACLE_RGB
-        for c in range(min(len(GOAL_CATEGORIES), maps.shape[0] - FIRST_CATEGORY)):
-            img[maps[FIRST_CATEGORY + c] > MAP_THRESHOLD] = self._colors[c]
-        goal = _mask(state.get("long_term_goal"), g)
-        img[goal] = GOAL_RGB
-        img[_mask(state.get("target_cells"), g)] = TARGET_RGB
         traj = _numpy(state.get("trajectory", np.zeros((0, 2)))).astype(np.float64).reshape(-1, 2)
         agent = state.get("agent_rc")
         if agent is not None:
             traj = np.concatenate([traj, _numpy(agent).astype(np.float64).reshape(1, 2)])
-        seen = np.argwhere(maps[EXPLORED] > MAP_THRESHOLD)
-        r0, r1, c0, c1 = self._grow(np.concatenate([seen, np.floor(traj).astype(int)]), g)
-        crop = img[r0:r1, c0:c1][::-1]  # row grows with +y: flip so +y is up
-        panel = np.ascontiguousarray(resize_nearest(crop, self.size, self.size))
+        explored = maps[EXPLORED] > MAP_THRESHOLD
+        rows, cols = np.flatnonzero(explored.any(axis=1)), np.flatnonzero(explored.any(axis=0))
+        corners = np.floor(traj).astype(int)
+        if len(rows):
+            corners = np.concatenate([corners, [[rows[0], cols[0]], [rows[-1], cols[-1]]]])
+        r0, r1, c0, c1 = self._grow(corners, g)
+        window = (slice(r0, r1), slice(c0, c1))  # colour only the visible part of the map
+        img = np.empty((r1 - r0, c1 - c0, 3), dtype=np.uint8)
+        img[:] = UNKNOWN_RGB
+        img[explored[window]] = EXPLORED_RGB
+        img[maps[(OBSTACLE, *window)] > MAP_THRESHOLD] = OBSTACLE_RGB
+        for c in range(min(len(GOAL_CATEGORIES), maps.shape[0] - FIRST_CATEGORY)):
+            img[maps[(FIRST_CATEGORY + c, *window)] > MAP_THRESHOLD] = self._colors[c]
+        goal = _mask(state.get("long_term_goal"), g)
+        img[goal[window]] = GOAL_RGB
+        img[_mask(state.get("target_cells"), g)[window]] = TARGET_RGB
+        panel = np.ascontiguousarray(resize_nearest(img[::-1], self.size, self.size))  # +y up
         scale = self.size / (r1 - r0)
 
         def to_px(rc: np.ndarray) -> np.ndarray:
@@ -143,10 +148,14 @@ class PlanPanel:
         fig = plt.figure(figsize=(size / PLAN_DPI, size / PLAN_DPI), dpi=PLAN_DPI)
         try:
             ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
-            draw_plan(ax, house.scene, house.navgrid, title="")
+            draw_plan(ax, house.scene, house.navgrid)
+            ax.set_title("")  # draw_plan falls back to the scene name for an empty title
             legend = ax.get_legend()
             if legend is not None:
                 legend.remove()
+            if size < LABEL_MIN_PANEL_PX:  # room names would be unreadable blots
+                for text in list(ax.texts):
+                    text.remove()
             ax.set_axis_off()
             fig.canvas.draw()
             width, height = fig.canvas.get_width_height()
