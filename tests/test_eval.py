@@ -194,6 +194,21 @@ def test_video_of_a_mapping_agent(root: Path, cfg: Config, tmp_path: Path) -> No
         assert im.n_frames == first["steps"] + 1
 
 
+def test_mp4_video(root: Path, cfg: Config, tmp_path: Path) -> None:
+    pytest.importorskip("imageio_ffmpeg")
+    import imageio.v2 as imageio
+
+    out = tmp_path / "mp4"
+    run(root, cfg, out, episodes_per_scene=1, video=1, video_format="mp4")
+    first = lines(out)[0]
+    reader = imageio.get_reader(out / "videos" / f"{first['episode_id']}.mp4", format="FFMPEG")
+    try:
+        assert reader.count_frames() == first["steps"] + 1
+    finally:
+        reader.close()
+    assert not [p for p in (out / "videos").iterdir() if p.name.startswith(".")]  # no temporary left
+
+
 def test_clear_errors(root: Path, cfg: Config, walker_run: Path, tmp_path: Path) -> None:
     with pytest.raises(EvalError, match="unknown agent 'nope'.*frontier"):
         evaluate("nope", cfg, TINY, out_dir=tmp_path / "a", root=root, progress=False)
@@ -209,6 +224,8 @@ def test_clear_errors(root: Path, cfg: Config, walker_run: Path, tmp_path: Path)
         run(root, cfg, tmp_path / "foreign")
     with pytest.raises(EvalError, match="workers must be >= 1"):
         run(root, cfg, tmp_path / "b", workers=0)
+    with pytest.raises(EvalError, match="unknown video format 'avi'"):
+        run(root, cfg, tmp_path / "b", video=1, video_format="avi")
 
 
 def test_cli_errors_name_the_problem(tmp_path: Path) -> None:

@@ -110,18 +110,23 @@ def run_episode(env: Any, index: int, cfg: Config, seed: int, agent_factory: Age
     # Ground truth only for agents that declare they need it (the oracle).
     agent.reset(episode_info(env, cfg.mapping, privileged=bool(getattr(agent, "needs_privileged", False))))
     recorder = None
-    if video is not None and episode_key(ep) in video.keys:
-        from objnav.eval.video import EpisodeRecorder
-
-        recorder = EpisodeRecorder(env, video.out_dir, video.fmt)
-        recorder.add(obs, info, agent, None)
     done = False
-    while not done:
-        action = Action(int(agent.act(adapt(obs))))
-        obs, _, terminated, truncated, info = env.step(int(action))
-        done = terminated or truncated
+    try:
+        if video is not None and episode_key(ep) in video.keys:
+            from objnav.eval.video import EpisodeRecorder
+
+            recorder = EpisodeRecorder(env, video.out_dir, video.fmt)
+            recorder.add(obs, info, agent, None)
+        while not done:
+            action = Action(int(agent.act(adapt(obs))))
+            obs, _, terminated, truncated, info = env.step(int(action))
+            done = terminated or truncated
+            if recorder is not None:
+                recorder.add(obs, info, agent, action)
+    except BaseException:
         if recorder is not None:
-            recorder.add(obs, info, agent, action)
+            recorder.abort()
+        raise
     if recorder is not None:
         recorder.close()
     return make_record(info, time.perf_counter() - start)

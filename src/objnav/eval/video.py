@@ -6,7 +6,8 @@ and target cells); an agent without maps gets the ground-truth top-down plan wit
 trajectory, the target's success region tinted and its objects ringed, so any agent's
 video can be read. Frames are composed at the sensor's resolution (reduced to at most
 :data:`MAX_PANEL_HEIGHT`; a 500-step GIF at 160x120 is a few MB) and kept as 256-colour
-images (1 byte per pixel, fast octree palette) until the episode ends. Every
+images (1 byte per pixel, fast octree palette) until the episode ends; MP4 frames are
+streamed to ffmpeg as they come. Every
 :data:`STILL_STRIDE` steps an exact-colour copy is kept as well, so the still for docs (the
 kept frame nearest the middle, enlarged to about :data:`STILL_MIN_HEIGHT` pixels) has no
 palette banding.
@@ -70,7 +71,10 @@ class EpisodeRecorder:
         factor = max(1, math.ceil(sim.height / MAX_PANEL_HEIGHT))
         self.panel_h, self.panel_w = sim.height // factor, sim.width // factor
         self.lut = depth_lut()
-        self.frames: list[Image.Image] = []
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self.video_path = self.out_dir / f"{self.stem}.{fmt}"
+        self.sink: GifSink | Mp4Sink = GifSink() if fmt == "gif" else Mp4Sink(self.video_path)
+        self.count = 0
         self.exact: dict[int, np.ndarray] = {}  # frame index -> RGB, every STILL_STRIDE frames
         self.trajectory: list[tuple[float, float]] = []
         self._plan: PlanPanel | None = None
@@ -94,9 +98,9 @@ class EpisodeRecorder:
         frame[CAPTION_HEIGHT:] = body
         image = Image.fromarray(frame)
         ImageDraw.Draw(image).text((3, 1), self._caption(info, action), fill=CAPTION_COLOR)
-        index = len(self.frames)
-        self.frames.append(image.quantize(PALETTE_COLORS, method=Image.Quantize.FASTOCTREE,
-                                          dither=Image.Dither.NONE))
+        index = self.count
+        self.count += 1
+        self.sink.add(image)
         if index % STILL_STRIDE == 0:
             self.exact[index] = np.asarray(image)
             # A kept frame far before the middle can no longer be the one nearest to it.
@@ -119,34 +123,67 @@ class EpisodeRecorder:
         return self._plan
 
     def close(self) -> tuple[Path, Path]:
-        """Write the video and the still (middle frame); returns their paths."""
-        if not self.frames:
+        """Write the video and the still (the kept frame nearest the middle); returns their paths."""
+        if not self.count:
             raise RuntimeError("no frames recorded")
-        self.out_dir.mkdir(parents=True, exist_ok=True)
-        video = self.out_dir / f"{self.stem}.{self.fmt}"
+        self.sink.finish(self.video_path)
         still = self.out_dir / f"{self.stem}{STILL_SUFFIX}"
-        _atomic(video, self._write_gif if self.fmt == "gif" else self._write_mp4)
-        mid = len(self.frames) // 2
+        mid = self.count // 2
         nearest = min(self.exact, key=lambda i: (abs(i - mid), i))
         scale = max(1, math.ceil(STILL_MIN_HEIGHT / self.panel_h))
         image = Image.fromarray(self.exact[nearest])
         image = image.resize((image.width * scale, image.height * scale), Image.Resampling.NEAREST)
         _atomic(still, lambda p: image.save(p, format="PNG"))
-        self.frames, self.exact = [], {}
-        return video, still
+        self.exact = {}
+        return self.video_path, still
 
-    def _write_gif(self, path: Path) -> None:
+    def abort(self) -> None:
+        """Drop a video whose episode failed (no partial file is left behind)."""
+        self.sink.abort()
+
+
+class GifSink:
+    """Frames as 256-colour images (fast octree, no dithering), written as one GIF at the end."""
+
+    def __init__(self) -> None:
+        self.frames: list[Image.Image] = []
+
+    def add(self, image: Image.Image) -> None:
+        self.frames.append(image.quantize(PALETTE_COLORS, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE))
+
+    def finish(self, path: Path) -> None:
         first, *rest = self.frames
         # Consecutive frames differ at least in the caption's step number, so none is merged.
-        first.save(path, format="GIF", save_all=True, append_images=rest,
-                   duration=int(round(1000 / VIDEO_FPS)), loop=0)
+        _atomic(path, lambda p: first.save(p, format="GIF", save_all=True, append_images=rest,
+                                           duration=int(round(1000 / VIDEO_FPS)), loop=0))
+        self.frames = []
 
-    def _write_mp4(self, path: Path) -> None:
+    def abort(self) -> None:
+        self.frames = []
+
+
+class Mp4Sink:
+    """Exact frames streamed to ffmpeg (imageio-ffmpeg) into a temporary file, renamed at the end."""
+
+    def __init__(self, path: Path) -> None:
         import imageio.v2 as imageio
 
-        with imageio.get_writer(path, format="FFMPEG", fps=VIDEO_FPS, macro_block_size=1) as writer:
-            for frame in self.frames:
-                writer.append_data(_even(np.asarray(frame.convert("RGB"))))
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+        os.close(fd)
+        self.tmp = Path(tmp)
+        self.writer = imageio.get_writer(self.tmp, format="FFMPEG", fps=VIDEO_FPS, macro_block_size=1)
+
+    def add(self, image: Image.Image) -> None:
+        self.writer.append_data(_even(np.asarray(image)))
+
+    def finish(self, path: Path) -> None:
+        self.writer.close()
+        os.chmod(self.tmp, FILE_MODE)
+        os.replace(self.tmp, path)
+
+    def abort(self) -> None:
+        self.writer.close()
+        self.tmp.unlink(missing_ok=True)
 
 
 def _even(frame: np.ndarray) -> np.ndarray:
