@@ -58,7 +58,8 @@ class SeededWalker(Agent):
         self.steps += 1
         if self.steps >= self.stop_at:
             return Action.STOP
-        return (Action.MOVE_FORWARD, Action.MOVE_FORWARD, Action.TURN_LEFT, Action.TURN_RIGHT)[int(self.rng.integers(4))]
+        moves = (Action.MOVE_FORWARD, Action.MOVE_FORWARD, Action.TURN_LEFT, Action.TURN_RIGHT)
+        return moves[int(self.rng.integers(len(moves)))]
 
 
 def walker(cfg: Config, seed: int) -> Agent:
@@ -128,7 +129,11 @@ def test_summary_is_the_mean_of_the_log(walker_run: Path) -> None:
 
 
 def test_paired_episodes_for_every_agent(root: Path, cfg: Config, walker_run: Path, tmp_path: Path) -> None:
+    np.random.seed(123)
+    expected_draw = np.random.random()
+    np.random.seed(123)
     left = run(root, cfg, tmp_path / "left", factory=turn_left, name="turn-left")
+    assert np.random.random() == expected_draw  # an inline run leaves the caller's random stream alone
     a = [(r["scene_id"], r["episode_id"]) for r in lines(walker_run)]
     b = [(r["scene_id"], r["episode_id"]) for r in lines(tmp_path / "left")]
     # Independently: the first PER_SCENE episodes of each house file, houses by name.

@@ -28,7 +28,17 @@ from objnav.config import Config, to_dict
 from objnav.eval.plan import EvalError, episode_key, plan_digest, select_episodes, split_for_workers
 from objnav.eval.provenance import git_commit, machine_info
 from objnav.eval.results import EpisodeLog, record_key, summarize_records, write_atomic, write_summary
-from objnav.eval.rollout import AgentFactory, RegistryAgent, VideoSpec, WorkerJob, run_job, worker_main
+from objnav.eval.rollout import (
+    WORKER_THREADS,
+    AgentFactory,
+    RegistryAgent,
+    VideoSpec,
+    WorkerJob,
+    global_rng_state,
+    run_job,
+    set_global_rng_state,
+    worker_main,
+)
 from objnav.task.dataset import DEFAULT_ROOT, SPLITS, SplitSpec, ensure_dataset, load_split
 from objnav.task.episodes import Episode
 
@@ -66,8 +76,11 @@ def evaluate(
     ``cfg.seed``; ``agent_factory(cfg, seed) -> Agent`` replaces the registry lookup (for
     agents built in code; it must be picklable when ``workers > 1``). ``video``: record the
     first that many episodes of the plan into ``out_dir/videos``. ``command`` is recorded
-    in the summary (default: this process's command line). Bad input raises
-    :class:`EvalError` before any episode runs.
+    in the summary (default: this process's command line); the summary's ``seconds`` is
+    this call's wall time, ``episode_seconds`` the sum over all logged episodes. Changing
+    ``episodes_per_scene`` keeps a folder's finished episodes (the plan of N is a prefix
+    of the plan of N + 1 per house); anything else that differs is refused. Bad input
+    raises :class:`EvalError` before any episode runs.
     """
     started = time.perf_counter()
     seed = cfg.seed if seed is None else int(seed)
@@ -249,13 +262,14 @@ def _run_jobs(jobs: list[WorkerJob], log: EpisodeLog, done: dict[tuple[str, str]
 def _records(jobs: list[WorkerJob]) -> Iterator[dict[str, Any]]:
     if not jobs:
         return
-    if len(jobs) == 1:
-        threads = torch.get_num_threads()
-        torch.set_num_threads(1)
+    if len(jobs) == 1:  # in this process: leave its thread count and random streams as they were
+        threads, rng = torch.get_num_threads(), global_rng_state()
+        torch.set_num_threads(WORKER_THREADS)
         try:
             yield from run_job(jobs[0])
         finally:
             torch.set_num_threads(threads)
+            set_global_rng_state(rng)
         return
     yield from _spawned(jobs)
 
@@ -278,9 +292,10 @@ def _spawned(jobs: list[WorkerJob]) -> Iterator[dict[str, Any]]:
             except queue_mod.Empty:
                 dead = [i for i, p in enumerate(procs) if i not in finished and not p.is_alive()]
                 if dead:
-                    raise RuntimeError(f"eval worker {dead[0]} died (exit code {procs[dead[0]].exitcode}) "
-                                       "without reporting; finished episodes are kept, run again to resume (a script that calls "
-                                       "evaluate with workers > 1 needs an `if __name__ == \"__main__\":` guard)")
+                    raise RuntimeError(
+                        f"eval worker {dead[0]} died (exit code {procs[dead[0]].exitcode}) without reporting; "
+                        "finished episodes are kept, run again to resume (a script that calls evaluate with "
+                        "workers > 1 needs an `if __name__ == \"__main__\":` guard)")
                 continue
             if kind == "episode":
                 yield payload

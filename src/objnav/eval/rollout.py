@@ -53,7 +53,7 @@ class RegistryAgent:
 class VideoSpec:
     """Which episodes get a video, where, and in which container."""
 
-    keys: frozenset[tuple[str, str]]
+    keys: frozenset[EpisodeKey]
     out_dir: Path
     fmt: str = "gif"
 
@@ -88,6 +88,17 @@ class WorkerJob:
         if missing:
             raise RuntimeError(f"{self.root}: episode '{missing[0][1]}' of '{missing[0][0]}' is no longer in the split")
         return [by_key[k] for k in self.keys]
+
+
+def global_rng_state() -> tuple[Any, Any, Any]:
+    """The global generators' states, so an inline evaluation can leave them as it found them."""
+    return random.getstate(), np.random.get_state(), torch.get_rng_state()
+
+
+def set_global_rng_state(state: tuple[Any, Any, Any]) -> None:
+    random.setstate(state[0])
+    np.random.set_state(state[1])
+    torch.set_rng_state(state[2])
 
 
 def seed_everything(seed: int) -> None:
