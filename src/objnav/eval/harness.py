@@ -27,7 +27,8 @@ import torch
 from objnav.config import Config, to_dict
 from objnav.eval.plan import EvalError, episode_key, plan_digest, select_episodes, split_for_workers
 from objnav.eval.provenance import git_commit, machine_info
-from objnav.eval.results import EpisodeLog, record_key, summarize_records, write_atomic, write_summary
+from objnav.eval.results import EpisodeLog, record_key, summarize_records, write_summary
+from objnav.fileio import atomic_write_bytes
 from objnav.eval.rollout import (
     WORKER_THREADS,
     AgentFactory,
@@ -198,7 +199,7 @@ def _start_out_dir(out: Path, identity: dict[str, Any], overwrite: bool) -> Epis
         for name in OUTPUT_FILES:
             (out / name).unlink(missing_ok=True)
         shutil.rmtree(out / VIDEO_DIR, ignore_errors=True)
-    write_atomic(out / RUN_FILE, (json.dumps(identity, indent=1) + "\n").encode("utf-8"))
+    atomic_write_bytes(out / RUN_FILE, (json.dumps(identity, indent=1) + "\n").encode("utf-8"))
     return EpisodeLog(out / EPISODES_FILE)
 
 

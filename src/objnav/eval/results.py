@@ -14,11 +14,11 @@ import json
 import logging
 import math
 import os
-import tempfile
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 from objnav.eval.plan import EpisodeKey, EvalError
+from objnav.fileio import FILE_MODE, atomic_write_bytes
 from objnav.task.metrics import summarize
 
 LOG = logging.getLogger("objnav.eval")
@@ -33,7 +33,6 @@ SUMMARY_METRICS = ("success", "spl", "softspl", "dts", "path_length", "collision
 TABLE_METRICS = ("success", "spl", "softspl", "dts")
 DIGITS = 3  # Markdown tables: metrics are fractions or metres; 1e-3 is far below any CI
 SECONDS_DIGITS = 3
-FILE_MODE = 0o644
 
 
 def make_record(info: Mapping[str, Any], seconds: float) -> dict[str, Any]:
@@ -161,25 +160,10 @@ def summarize_records(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def write_atomic(path: Path, data: bytes) -> None:
-    """Write through a temporary file in the same folder and rename; readable by all (0644)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.chmod(tmp, FILE_MODE)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def write_summary(out_dir: Path, summary: Mapping[str, Any]) -> None:
     """Write summary.json and summary.md atomically."""
-    write_atomic(out_dir / "summary.json", (json.dumps(summary, indent=1, allow_nan=False) + "\n").encode())
-    write_atomic(out_dir / "summary.md", (summary_markdown(summary) + "\n").encode("utf-8"))
+    atomic_write_bytes(out_dir / "summary.json", (json.dumps(summary, indent=1, allow_nan=False) + "\n").encode())
+    atomic_write_bytes(out_dir / "summary.md", (summary_markdown(summary) + "\n").encode("utf-8"))
 
 
 def format_stat(stat: Mapping[str, Any], digits: int = DIGITS) -> str:

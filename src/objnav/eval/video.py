@@ -15,6 +15,7 @@ palette banding.
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import os
 import tempfile
@@ -26,7 +27,7 @@ from PIL import Image, ImageDraw
 
 from objnav.eval.drawing import colorize_depth, depth_lut, resize_nearest
 from objnav.eval.plan import EvalError, video_file_stem
-from objnav.eval.results import FILE_MODE
+from objnav.fileio import FILE_MODE, atomic_path
 from objnav.eval.video_maps import AgentMapPanel, PlanPanel
 from objnav.types import Action
 
@@ -48,12 +49,9 @@ def check_video_format(fmt: str) -> None:
     """Refuse an unknown format, or MP4 when its encoder is not installed (before any work)."""
     if fmt not in VIDEO_FORMATS:
         raise EvalError(f"unknown video format '{fmt}' (choose one of {', '.join(VIDEO_FORMATS)})")
-    if fmt == "mp4":
-        try:
-            import imageio_ffmpeg  # noqa: F401
-        except ImportError as err:
-            raise EvalError("video format 'mp4' needs the imageio-ffmpeg package "
-                            "(pip install imageio-ffmpeg), or use --video-format gif") from err
+    if fmt == "mp4" and importlib.util.find_spec("imageio_ffmpeg") is None:
+        raise EvalError("video format 'mp4' needs the imageio-ffmpeg package "
+                        "(pip install imageio-ffmpeg), or use --video-format gif")
 
 
 class EpisodeRecorder:
@@ -133,7 +131,8 @@ class EpisodeRecorder:
         scale = max(1, math.ceil(STILL_MIN_HEIGHT / self.panel_h))
         image = Image.fromarray(self.exact[nearest])
         image = image.resize((image.width * scale, image.height * scale), Image.Resampling.NEAREST)
-        _atomic(still, lambda p: image.save(p, format="PNG"))
+        with atomic_path(still) as tmp:
+            image.save(tmp, format="PNG")
         self.exact = {}
         return self.video_path, still
 
@@ -154,8 +153,9 @@ class GifSink:
     def finish(self, path: Path) -> None:
         first, *rest = self.frames
         # Consecutive frames differ at least in the caption's step number, so none is merged.
-        _atomic(path, lambda p: first.save(p, format="GIF", save_all=True, append_images=rest,
-                                           duration=int(round(1000 / VIDEO_FPS)), loop=0))
+        with atomic_path(path) as tmp:
+            first.save(tmp, format="GIF", save_all=True, append_images=rest,
+                       duration=int(round(1000 / VIDEO_FPS)), loop=0)
         self.frames = []
 
     def abort(self) -> None:
@@ -168,7 +168,7 @@ class Mp4Sink:
     def __init__(self, path: Path) -> None:
         import imageio.v2 as imageio
 
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
         os.close(fd)
         self.tmp = Path(tmp)
         self.writer = imageio.get_writer(self.tmp, format="FFMPEG", fps=VIDEO_FPS, macro_block_size=1)
@@ -190,18 +190,3 @@ def _even(frame: np.ndarray) -> np.ndarray:
     """H.264 with yuv420p needs even sides: drop a last row/column if odd."""
     h, w = frame.shape[:2]
     return frame[: h - h % 2, : w - w % 2]
-
-
-def _atomic(path: Path, write: Any) -> None:
-    """Call ``write(tmp)`` on a temporary file beside ``path`` (same suffix), then rename."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.chmod(tmp, FILE_MODE)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
