@@ -18,11 +18,13 @@ from typing import Any, TypeVar
 import yaml
 
 from objnav.agents.config import AgentConfig
+from objnav.agents.drq_config import DrqConfig
 from objnav.agents.semexp_config import SemExpConfig
 from objnav.mapping.config import MappingConfig
 from objnav.planning.config import PlannerConfig
 from objnav.sim.config import SimConfig
 from objnav.task.config import TaskConfig
+from objnav.train.config import TrainConfig
 
 PROFILE_DIR = Path(__file__).parent / "configs"
 PROFILES = ("cpu", "paper")
@@ -46,6 +48,8 @@ class Config:
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     agent: AgentConfig = field(default_factory=AgentConfig)
     semexp: SemExpConfig = field(default_factory=SemExpConfig)
+    drq: DrqConfig = field(default_factory=DrqConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
 
 
 def _convert(value: Any, annotation: Any, where: str, source: str) -> Any:
@@ -59,8 +63,18 @@ def _convert(value: Any, annotation: Any, where: str, source: str) -> Any:
     if origin in (typing.Union, types.UnionType):
         if value is None and type(None) in args:
             return None
+        # The first member the value converts to wins (``str | int | tuple[str, ...]``).
         inner = [a for a in args if a is not type(None)]
-        return _convert(value, inner[0], where, source)
+        errors = []
+        for member in inner:
+            try:
+                return _convert(value, member, where, source)
+            except ConfigError as err:
+                errors.append(str(err))
+        if len(errors) == 1:
+            raise ConfigError(errors[0])
+        names = " or ".join(getattr(a, "__name__", str(a)) for a in inner)
+        raise ConfigError(f"{source}: '{where}' must be {names}, got {value!r}")
     if origin in (tuple, list):
         if not isinstance(value, (list, tuple)):
             raise ConfigError(f"{source}: '{where}' must be a list, got {value!r}")

@@ -8,3 +8,12 @@ task:
 semexp:
   input_size: 240
   num_minibatches: 0        # SemExp's rule: max(num_envs // 2, 1)
+drq: {}                     # Table I and Sec. III-C: 240 -> 208, stride 1, hidden 1024
+train:
+  total_frames: 1000000     # the paper's 1M frames per run
+  workers: 2
+  houses: 10                # 10 train houses drawn at random (Table II: five draws)
+  eval_every_frames: 100000
+  eval_episodes_per_scene: 10
+  checkpoint_every_frames: 50000
+  save_replay: false        # 40000 transitions of 240 x 240 maps: about 4 GB per save

@@ -1,0 +1,298 @@
+"""Learned long-term-goal policies for the modular agent, and their registry factories.
+
+:class:`DrqGoalPolicy` and :class:`SemExpGoalPolicy` wrap the DrQ actor and SemExp's
+actor-critic as :class:`LongTermGoalPolicy`: at each decision they read the policy input
+(:func:`objnav.mapping.policy_input`), choose a goal cell of the local window and, while
+training, keep a :class:`DecisionRecord` (the compact map the learner stores, the raw
+action, SemExp's value and log-prob) that :mod:`objnav.train.rollout` turns into
+transitions. Evaluation uses the policy's mode (DrQ: tanh(mu); SemExp: the mean).
+
+``make_agent("drq", cfg, seed, checkpoint="runs/NAME/last.pt")`` (and "semexp") rebuild
+the networks from the config stored in the checkpoint, so the evaluation config only
+decides the environment and the modular agent around them; the policy-input layout
+(``mapping.goal_channel``) follows the checkpoint, and a map geometry that would change
+the channel count or window size is refused with the checkpoint's path in the message.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from objnav.agents.base import Agent, GoalDecision, LongTermGoalPolicy, PolicyContext, goal_mask_from_cell
+from objnav.agents.drq import DrqAgent
+from objnav.agents.drq import action_to_cell as drq_action_to_cell
+from objnav.agents.semexp import SemExpPolicy, orientation_bin
+from objnav.agents.semexp import action_to_cell as semexp_action_to_cell
+from objnav.config import Config, from_dict
+from objnav.mapping.config import MappingConfig
+from objnav.mapping.policy_maps import policy_channels
+
+KINDS = ("drq", "semexp")
+UINT8_MAX = 255
+TRAIN_HINT = "train one with `objnav train --agent {kind} --profile cpu --out runs/{kind}`"
+# Map geometry that must match between training and evaluation (channel count, window).
+LAYOUT_FIELDS = ("local_cells", "global_cells", "num_categories", "cell_m")
+CACHED_CHECKPOINTS = 2  # checkpoints a process keeps loaded (keyed by path, mtime, size)
+
+
+# ---------------------------------------------------------------- compact maps
+def encode_map(maps: torch.Tensor) -> np.ndarray:
+    """(1, C, S, S) float map in [0, 1] -> (C, S, S) uint8, round(255 x): exact for binary."""
+    return torch.round(maps[0].clamp(0.0, 1.0) * UINT8_MAX).to(torch.uint8).cpu().numpy()
+
+
+def decode_map(stored: np.ndarray) -> torch.Tensor:
+    """Inverse of :func:`encode_map` (without the batch axis): float32 (C, S, S)."""
+    return torch.from_numpy(np.asarray(stored)).float() / UINT8_MAX
+
+
+@dataclass
+class DecisionRecord:
+    """What the learner needs of one decision (``value``/``log_prob``: SemExp only)."""
+
+    obs: np.ndarray  # (C, S, S) uint8, the learner's input size
+    action: np.ndarray  # (2,) float32, the raw policy output
+    orientation: int = 0
+    value: float = 0.0
+    log_prob: float = 0.0
+    random: bool = False
+
+
+def effective_mapping(train_cfg: Config, kind: str) -> MappingConfig:
+    """The mapping a learned policy of ``kind`` is trained and evaluated with.
+
+    ``drq.goal_map_channel`` (SPEC section 3's "target's own channel first") is the
+    policy input's ``goal_channel = "first"`` unless the mapping already asks for one.
+    """
+    mapping = train_cfg.mapping
+    if kind == "drq" and train_cfg.drq.goal_map_channel and mapping.goal_channel == "none":
+        return dataclasses.replace(mapping, goal_channel="first")
+    return mapping
+
+
+class TrainablePolicy(LongTermGoalPolicy):
+    """Shared parts: the acting mode per episode and the records of its decisions."""
+
+    def __init__(self, local_cells: int) -> None:
+        self.local_cells = local_cells
+        self.sample = False
+        self.random_left = 0
+        self.recording = False
+        self.records: list[DecisionRecord] = []
+
+    def reset(self) -> None:
+        self.records = []
+
+    def begin_episode(self, seed: int, sample: bool, random_decisions: int = 0, record: bool = True) -> None:
+        """Training mode for the coming episode: sample or act greedily, the first
+        ``random_decisions`` decisions uniformly random; seeds this policy's generator."""
+        self.sample, self.random_left, self.recording = sample, int(random_decisions), record
+        self.records = []
+        self._seed(seed)
+
+    def _seed(self, seed: int) -> None:
+        raise NotImplementedError
+
+    def _decision(self, cell: tuple[int, int], record: DecisionRecord) -> GoalDecision:
+        if self.recording:
+            self.records.append(record)
+        size = self.local_cells
+        return GoalDecision(goal_mask=goal_mask_from_cell(cell, (size, size)), action=record.action.copy())
+
+    def final_record(self, maps: torch.Tensor, heading: float, goal: int) -> DecisionRecord:
+        """The record of the episode's last state s' (no action is taken there)."""
+        raise NotImplementedError
+
+    def load_policy_state(self, state: dict[str, Any]) -> None:
+        raise NotImplementedError
+
+
+class DrqGoalPolicy(TrainablePolicy):
+    """The DrQ actor as a long-term-goal policy: a point of [-1, 1]^2 -> a local cell."""
+
+    name = "drq"
+
+    def __init__(self, agent: DrqAgent, local_cells: int) -> None:
+        super().__init__(local_cells)
+        self.agent = agent
+
+    def _seed(self, seed: int) -> None:
+        self.agent.generator.manual_seed(int(seed))
+
+    def decide(self, ctx: PolicyContext) -> GoalDecision:
+        goal = torch.tensor([ctx.goal], dtype=torch.long)
+        random = self.random_left > 0
+        if random:
+            self.random_left -= 1
+            action = self.agent.random_action(1)
+        else:
+            action = self.agent.act(ctx.policy_input, goal, sample=self.sample)
+        row, col = drq_action_to_cell(action, self.local_cells)
+        obs = encode_map(self.agent.preprocess(ctx.policy_input)) if self.recording else np.zeros(0, np.uint8)
+        record = DecisionRecord(obs=obs, action=action[0].cpu().numpy().astype(np.float32), random=random)
+        return self._decision((int(row[0]), int(col[0])), record)
+
+    def final_record(self, maps: torch.Tensor, heading: float, goal: int) -> DecisionRecord:
+        return DecisionRecord(obs=encode_map(self.agent.preprocess(maps)), action=np.zeros(2, np.float32))
+
+    def load_policy_state(self, state: dict[str, Any]) -> None:
+        self.agent.encoder.load_state_dict(state["encoder"])
+        self.agent.actor.load_state_dict(state["actor"])
+
+
+class SemExpGoalPolicy(TrainablePolicy):
+    """SemExp's actor-critic as a long-term-goal policy: sigmoid(u) -> a local cell."""
+
+    name = "semexp"
+
+    def __init__(self, policy: SemExpPolicy, local_cells: int) -> None:
+        super().__init__(local_cells)
+        self.policy = policy
+        self.generator = torch.Generator()
+
+    def _seed(self, seed: int) -> None:
+        self.generator.manual_seed(int(seed))
+
+    def _inputs(self, maps: torch.Tensor, heading: float, goal: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        orient = orientation_bin(torch.tensor([heading]), self.policy.orientation_bins)
+        return self.policy.downscale(maps.float()), orient, torch.tensor([goal], dtype=torch.long)
+
+    @torch.no_grad()
+    def decide(self, ctx: PolicyContext) -> GoalDecision:
+        obs, orient, goal = self._inputs(ctx.policy_input, ctx.heading, ctx.goal)
+        value, action, log_prob = self.policy.act(obs, orient, goal, deterministic=not self.sample,
+                                                  generator=self.generator)
+        cell = semexp_action_to_cell(action, self.local_cells)[0]
+        record = DecisionRecord(obs=encode_map(obs) if self.recording else np.zeros(0, np.uint8),
+                                action=action[0].numpy().astype(np.float32), orientation=int(orient[0]),
+                                value=float(value[0]), log_prob=float(log_prob[0]))
+        return self._decision((int(cell[0]), int(cell[1])), record)
+
+    @torch.no_grad()
+    def final_record(self, maps: torch.Tensor, heading: float, goal: int) -> DecisionRecord:
+        obs, orient, goal_t = self._inputs(maps, heading, goal)
+        value = self.policy.get_value(obs, orient, goal_t)
+        return DecisionRecord(obs=encode_map(obs), action=np.zeros(2, np.float32), orientation=int(orient[0]),
+                              value=float(value[0]))
+
+    def load_policy_state(self, state: dict[str, Any]) -> None:
+        self.policy.load_state_dict(state["policy"])
+
+
+def build_policy(kind: str, cfg: Config, in_channels: int, seed: int = 0) -> TrainablePolicy:
+    """A freshly initialised policy of ``kind`` for ``cfg`` (load weights afterwards)."""
+    local = cfg.mapping.local_cells
+    if kind == "drq":
+        return DrqGoalPolicy(DrqAgent(cfg.drq, in_channels, seed=seed), local)
+    if kind == "semexp":
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            net = SemExpPolicy(in_channels, cfg.semexp)
+        return SemExpGoalPolicy(net, local)
+    raise ValueError(f"unknown learned agent kind '{kind}' (known: {', '.join(KINDS)})")
+
+
+def policy_state_of(kind: str, learner_state: dict[str, Any]) -> dict[str, Any]:
+    """The acting weights inside a learner's state (DrqAgent's or PPO's state_dict)."""
+    if kind == "drq":
+        return {"encoder": learner_state["encoder"], "actor": learner_state["actor"]}
+    return {"policy": learner_state["policy"]}
+
+
+# ---------------------------------------------------------------- agents for evaluation
+@dataclass
+class LearnedAgentFactory:
+    """``factory(cfg, seed) -> Agent`` for given weights; picklable for eval workers.
+
+    ``train_config`` is the config the policy was trained with (it defines the networks
+    and the policy-input layout); ``cfg`` of the call defines everything else. The
+    network is built once per process and reused by every agent this factory makes.
+    """
+
+    kind: str
+    train_config: dict[str, Any]
+    in_channels: int
+    policy_state: dict[str, Any]
+    source: str = "<weights in memory>"
+    _policy: TrainablePolicy | None = field(default=None, init=False, repr=False, compare=False)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state["_policy"] = None  # rebuilt in the receiving process
+        return state
+
+    def training_config(self) -> Config:
+        return from_dict(Config, self.train_config, source=self.source)
+
+    def mapping_for(self, cfg: Config) -> MappingConfig:
+        """``cfg.mapping`` with the checkpoint's policy-input layout; refuses other geometry."""
+        trained = effective_mapping(self.training_config(), self.kind)
+        for name in LAYOUT_FIELDS:
+            if getattr(cfg.mapping, name) != getattr(trained, name):
+                raise ValueError(f"{self.source}: trained with mapping.{name}={getattr(trained, name)}, "
+                                 f"the evaluation config has {getattr(cfg.mapping, name)}")
+        mapping = dataclasses.replace(cfg.mapping, goal_channel=trained.goal_channel)
+        if policy_channels(mapping) != self.in_channels:
+            raise ValueError(f"{self.source}: the policy takes {self.in_channels} input channels, "
+                             f"this mapping config gives {policy_channels(mapping)}")
+        return mapping
+
+    def policy(self) -> TrainablePolicy:
+        if self._policy is None:
+            policy = build_policy(self.kind, self.training_config(), self.in_channels)
+            try:
+                policy.load_policy_state(self.policy_state)
+            except (KeyError, RuntimeError) as err:
+                raise ValueError(f"{self.source}: weights do not fit the stored config: {err}") from err
+            self._policy = policy
+        return self._policy
+
+    def __call__(self, cfg: Config, seed: int, agent_cfg: Any = None) -> Agent:
+        from objnav.agents.registry import modular_agent
+
+        mapping = self.mapping_for(cfg)
+        policy = self.policy()
+        policy.begin_episode(seed, sample=False, record=False)
+        return modular_agent(dataclasses.replace(cfg, mapping=mapping), policy, agent_cfg)
+
+
+def factory_from_checkpoint(kind: str, checkpoint: str | Path | None) -> LearnedAgentFactory:
+    """The factory of a training checkpoint of ``kind``; errors name the file.
+
+    The evaluation harness asks for a new agent every episode; the file is read (and the
+    network built) once per process and version of the file, then reused.
+    """
+    if checkpoint is None:
+        raise ValueError(f"agent '{kind}' needs checkpoint=PATH ({TRAIN_HINT.format(kind=kind)})")
+    path = Path(checkpoint)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint not found: {path} ({TRAIN_HINT.format(kind=kind)})")
+    stat = path.stat()
+    return _cached_factory(kind, str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+
+
+@functools.lru_cache(maxsize=CACHED_CHECKPOINTS)
+def _cached_factory(kind: str, path: str, mtime_ns: int, size: int) -> LearnedAgentFactory:
+    from objnav.train.checkpoint import CheckpointError, read_policy
+
+    ckpt = read_policy(Path(path))
+    if ckpt["kind"] != kind:
+        raise CheckpointError(f"{path}: a '{ckpt['kind']}' checkpoint, not '{kind}'")
+    return LearnedAgentFactory(kind, ckpt["config"], int(ckpt["in_channels"]), ckpt["policy_state"], path)
+
+
+def drq_agent(cfg: Config, seed: int, checkpoint: str | Path | None = None, agent_cfg: Any = None) -> Agent:
+    """Registry factory "drq": the modular agent with a trained DrQ policy (greedy)."""
+    return factory_from_checkpoint("drq", checkpoint)(cfg, seed, agent_cfg)
+
+
+def semexp_agent(cfg: Config, seed: int, checkpoint: str | Path | None = None, agent_cfg: Any = None) -> Agent:
+    """Registry factory "semexp": the modular agent with a PPO-trained SemExp policy (mean)."""
+    return factory_from_checkpoint("semexp", checkpoint)(cfg, seed, agent_cfg)

@@ -1,0 +1,214 @@
+"""``train(agent, cfg, out_dir)``: set up and run one training run (DrQ or SemExp's PPO).
+
+A run folder holds ``config.yaml`` (the resolved config), ``metrics.csv`` (+ ``tb/`` with
+TensorBoard), ``last.pt`` (+ ``replay_<frames>.pt``), ``eval/frames_<N>/`` (each periodic
+val evaluation, the harness's own files) and ``learning_curve.png``. A folder that holds
+a run is refused unless ``resume`` (continue it) or ``overwrite`` (start it again).
+
+Resuming takes everything from ``last.pt``; the config given must equal the stored one
+except for :data:`RESUMABLE_FIELDS` (e.g. a larger ``train.total_frames`` extends a run).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+from pathlib import Path
+from typing import Any, Callable
+
+import torch
+import yaml
+
+from objnav.agents.learned import KINDS, LearnedAgentFactory, effective_mapping
+from objnav.config import Config, to_dict
+from objnav.fileio import atomic_write_text
+from objnav.mapping.policy_maps import policy_channels
+from objnav.task.dataset import DEFAULT_ROOT, DEFAULT_SPLITS, SplitSpec, ensure_dataset, load_split
+from objnav.train.checkpoint import (
+    LAST_CHECKPOINT,
+    REPLAY_PREFIX,
+    CheckpointError,
+    read_checkpoint,
+)
+from objnav.train.curve import plot_learning_curve
+from objnav.train.episodes import StreamState, select_houses, stream_episodes, stream_houses
+from objnav.train.loop import EVAL_DIR, TrainingLoop
+from objnav.train.metrics_log import METRICS_FILE, TENSORBOARD_DIR, MetricsLog
+from objnav.train.workers import WorkerSpec, make_pool
+
+RUN_CONFIG = "config.yaml"
+CURVE_FILE = "learning_curve.png"
+RUN_FILES = (LAST_CHECKPOINT, METRICS_FILE, RUN_CONFIG, CURVE_FILE)
+RUN_DIRS = (TENSORBOARD_DIR, EVAL_DIR)
+# Settings a resumed run may change: none of them alters what the run computes.
+RESUMABLE_FIELDS = ("train.total_frames", "train.pool", "train.eval_workers", "train.checkpoint_every_frames",
+                    "train.learner_threads")
+MAX_LISTED_DIFFERENCES = 5
+
+
+class TrainError(ValueError):
+    """Bad training input (agent, run folder, resume); the message says what and where."""
+
+
+def resolve_config(cfg: Config, kind: str) -> Config:
+    """The config a run of ``kind`` really uses (``drq.goal_map_channel`` -> the mapping)."""
+    return dataclasses.replace(cfg, mapping=effective_mapping(cfg, kind))
+
+
+def make_learner(kind: str, cfg: Config, in_channels: int) -> Any:
+    if kind == "drq":
+        from objnav.train.drq_trainer import DrqLearner
+
+        return DrqLearner(cfg, in_channels)
+    from objnav.train.ppo_trainer import PpoLearner
+
+    return PpoLearner(cfg, in_channels)
+
+
+def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = list(v) if isinstance(v, tuple) else v
+    return out
+
+
+def config_differences(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
+    """'key: was X, now Y' for every setting that differs, the resumable ones left out."""
+    a, b = _flatten(old), _flatten(new)
+    keys = sorted(set(a) | set(b))
+    return [f"{k}: was {a.get(k)!r}, now {b.get(k)!r}" for k in keys if a.get(k) != b.get(k) and k not in RESUMABLE_FIELDS]
+
+
+def _split(split: str | SplitSpec) -> SplitSpec:
+    if isinstance(split, SplitSpec):
+        return split
+    if split not in DEFAULT_SPLITS:
+        raise TrainError(f"unknown split '{split}' (choose one of {', '.join(DEFAULT_SPLITS)})")
+    return DEFAULT_SPLITS[split]
+
+
+def _prepare_dir(run_dir: Path, resume: bool, overwrite: bool) -> dict[str, Any] | None:
+    """The checkpoint to resume from, or None for a fresh run in an emptied folder."""
+    last = run_dir / LAST_CHECKPOINT
+    if resume:
+        if not last.is_file():
+            raise TrainError(f"nothing to resume: {last} not found")
+        return read_checkpoint(last)
+    held = [name for name in RUN_FILES if (run_dir / name).exists()]
+    if held and not overwrite:
+        raise TrainError(f"{run_dir} holds a training run ({', '.join(held)}); pass --resume to continue it, "
+                         "--overwrite to start it again, or choose another --out")
+    for name in RUN_FILES:
+        (run_dir / name).unlink(missing_ok=True)
+    for name in RUN_DIRS:
+        shutil.rmtree(run_dir / name, ignore_errors=True)
+    for path in run_dir.glob(f"{REPLAY_PREFIX}*"):
+        path.unlink()
+    return None
+
+
+@dataclasses.dataclass
+class PeriodicEval:
+    """Evaluates the learner's current weights (greedy) on val; the numbers go into the curve."""
+
+    kind: str
+    cfg: Config
+    learner: Any
+    in_channels: int
+    run_dir: Path
+    root: Path
+    split: SplitSpec
+
+    def __call__(self, frames: int) -> dict[str, float]:
+        from objnav.eval.harness import evaluate
+
+        weights = {net: {k: v.detach().clone() for k, v in sd.items()} for net, sd in self.learner.policy_state().items()}
+        factory = LearnedAgentFactory(self.kind, to_dict(self.cfg), self.in_channels, weights,
+                                      source=f"{self.run_dir} at {frames} frames")
+        tc = self.cfg.train
+        summary = evaluate(self.kind, self.cfg, self.split, tc.eval_episodes_per_scene, tc.eval_worker_count(),
+                           self.run_dir / EVAL_DIR / f"frames_{frames:012d}", root=self.root, seed=self.cfg.seed,
+                           overwrite=True, progress=False, agent_factory=factory,
+                           command=f"objnav train (periodic evaluation at {frames} frames)")
+        return {"eval_success": summary["success"]["mean"], "eval_spl": summary["spl"]["mean"],
+                "eval_dts": summary["dts"]["mean"], "eval_episodes": summary["episodes"]}
+
+
+def train(
+    agent: str,
+    cfg: Config,
+    out_dir: Path | str,
+    *,
+    root: Path | str = DEFAULT_ROOT,
+    resume: bool = False,
+    overwrite: bool = False,
+    train_split: str | SplitSpec | None = None,
+    eval_split: str | SplitSpec | None = None,
+    progress: bool = True,
+    tensorboard: bool = True,
+    plot: bool = True,
+    notice: Callable[[str], None] = print,
+) -> dict[str, Any]:
+    """Train ``agent`` ("drq" or "semexp") under ``cfg`` into ``out_dir``; returns a summary.
+
+    ``train_split`` / ``eval_split`` (default: ``cfg.train``'s split names) may be a
+    :class:`SplitSpec` of one's own (tests). The returned dict holds the counters, the
+    training frames/s (rounds only), and the paths of ``last.pt`` and the curve.
+    """
+    if agent not in KINDS:
+        raise TrainError(f"unknown agent '{agent}' for training (choose one of {', '.join(KINDS)})")
+    cfg = resolve_config(cfg, agent)
+    run_dir, root = Path(out_dir), Path(root)
+    try:
+        ckpt = _prepare_dir(run_dir, resume, overwrite)
+    except CheckpointError as err:
+        raise TrainError(str(err)) from err
+    if ckpt is not None:
+        if ckpt["kind"] != agent:
+            raise TrainError(f"{run_dir / LAST_CHECKPOINT} is a '{ckpt['kind']}' run, not '{agent}'")
+        diff = config_differences(ckpt["config"], to_dict(cfg))
+        if diff:
+            raise TrainError(f"{run_dir / LAST_CHECKPOINT} was trained with another config "
+                             f"({'; '.join(diff[:MAX_LISTED_DIFFERENCES])}); only "
+                             f"{', '.join(RESUMABLE_FIELDS)} may change on --resume")
+    train_spec = _split(train_split or cfg.train.train_split)
+    eval_spec = _split(eval_split or cfg.train.eval_split)
+    ensure_dataset(root, train_spec, progress=progress, sim_cfg=cfg.sim)
+    houses = select_houses(train_spec, cfg.train)
+    if ckpt is not None and list(ckpt["houses"]) != houses:
+        raise TrainError(f"{run_dir / LAST_CHECKPOINT} trained on houses {ckpt['houses']}, this split gives {houses}")
+    per_stream = stream_episodes(load_split(root, train_spec), stream_houses(houses, cfg.train.workers))
+    in_channels = policy_channels(cfg.mapping)
+    learner = make_learner(agent, cfg, in_channels)
+    streams = [StreamState.start(s, len(eps), cfg.seed) for s, eps in enumerate(per_stream)]
+    evaluator = None
+    if cfg.train.eval_every_frames > 0:
+        evaluator = PeriodicEval(agent, cfg, learner, in_channels, run_dir, root, eval_spec)
+    loop = TrainingLoop(cfg, learner, None, streams, run_dir, in_channels, houses, evaluator, progress)  # type: ignore[arg-type]
+    if ckpt is not None:
+        loop.restore(ckpt, notice)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(run_dir / RUN_CONFIG, yaml.safe_dump(to_dict(cfg), sort_keys=False))
+    log = MetricsLog(run_dir, resume_frames=None if ckpt is None else loop.counters.frames,
+                     tensorboard=tensorboard, notice=notice)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(cfg.train.learner_threads)
+    loop.pool = make_pool(WorkerSpec(cfg, agent, in_channels, root / "scenes", per_stream), cfg.train.use_processes())
+    try:
+        loop.run(log)
+    finally:
+        loop.pool.close()
+        log.close()
+        torch.set_num_threads(threads)
+    curve = plot_learning_curve(run_dir, run_dir / CURVE_FILE) if plot else None
+    c = loop.counters
+    return {
+        "agent": agent, "run_dir": str(run_dir), "frames": c.frames, "decisions": c.decisions,
+        "episodes": c.episodes, "updates": learner.updates, "rounds": c.rounds, "wall_s": c.wall_s,
+        "train_frames_per_s": c.frames / c.train_s if c.train_s > 0 else None,
+        "update_seconds": learner.update_seconds, "checkpoint": str(run_dir / LAST_CHECKPOINT),
+        "learning_curve": None if curve is None else str(curve), "last_eval_frames": loop.last_eval_frames,
+    }

@@ -1,0 +1,95 @@
+"""Settings of the training pipeline shared by DrQ and SemExp's PPO (section ``train``).
+
+Kept free of torch so :mod:`objnav.config` can compose it without importing the trainers.
+Both learners read the same map input, the same reward and the same frame budget from
+here; their own hyperparameters live in the ``drq`` and ``semexp`` sections.
+
+Reward (SPEC section 3, SemExp's): for the decision that chose a long-term goal,
+
+    r = reward_distance_coef * sum over its steps of the env's per-step decrease of the
+        geodesic distance to the success region (metres)
+      + reward_explored_coef * newly explored square metres of the map's explored channel
+      + reward_success_bonus on the episode's last decision when the episode succeeds.
+
+SemExp: 0.1, 0.02 and no success bonus (0). DrQ applies ``drq.reward_scale`` and
+``drq.reward_clip`` to this reward inside its update; the replay stores it unscaled.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+PAPER_FRAMES = 1_000_000  # the paper's budget per run
+DEFAULT_WORKERS = 2
+POOLS = ("auto", "inline", "process")
+ALL_HOUSES = "all"
+SEMEXP_DISTANCE_COEF = 0.1  # SemExp's reward_coeff
+SEMEXP_EXPLORED_COEF = 0.02  # SemExp's intrinsic_rew_coeff (per square metre)
+DEFAULT_EVAL_EVERY_FRAMES = 100_000
+DEFAULT_EVAL_EPISODES_PER_SCENE = 10
+DEFAULT_CHECKPOINT_EVERY_FRAMES = 50_000
+TRAIN_STATS_WINDOW = 20
+LEARNER_THREADS = 1  # training success/SPL in metrics.csv: mean over the last N episodes
+
+
+@dataclass
+class TrainConfig:
+    """One training run: budget, episodes, reward, evaluation, checkpoints.
+
+    ``workers``: env streams, each with its own share of the training houses and its own
+    episode sequence; with ``pool`` "process" (or "auto" and workers > 1) each stream runs
+    in its own spawned process, with "inline" all run in this process one after the other
+    (same results, bit for bit). ``houses``: "all" houses of ``train_split``, a number of
+    them drawn with ``houses_seed`` (the paper: 10, Table II repeats with five seeds), or
+    an explicit list of house names (``house_100003``). ``eval_every_frames`` 0 disables
+    the periodic evaluation; its numbers only draw the learning curve, the run's result is
+    its last checkpoint (``last.pt``), never one picked on val. ``save_replay``: also save
+    the DrQ replay buffer (``replay_<frames>.pt`` beside ``last.pt``) so ``--resume``
+    continues exactly; without it a resumed run starts from an empty buffer.
+    """
+
+    total_frames: int = PAPER_FRAMES
+    workers: int = DEFAULT_WORKERS
+    pool: str = "auto"
+    train_split: str = "train"
+    houses: str | int | tuple[str, ...] = ALL_HOUSES
+    houses_seed: int = 0
+    reward_distance_coef: float = SEMEXP_DISTANCE_COEF
+    reward_explored_coef: float = SEMEXP_EXPLORED_COEF
+    reward_success_bonus: float = 0.0
+    eval_split: str = "val"
+    eval_every_frames: int = DEFAULT_EVAL_EVERY_FRAMES
+    eval_episodes_per_scene: int = DEFAULT_EVAL_EPISODES_PER_SCENE
+    eval_workers: int = 0  # 0: as many as ``workers``
+    checkpoint_every_frames: int = DEFAULT_CHECKPOINT_EVERY_FRAMES
+    save_replay: bool = True
+    stats_window: int = TRAIN_STATS_WINDOW
+    # torch threads of the learner (DrQ updates, PPO epochs) in the main process. One: on a
+    # shared 2-core VM two OpenMP threads made a small DrQ update 8-15x slower (spinning
+    # against the env workers and other jobs), see BENCHMARKS.md "Training speed".
+    learner_threads: int = LEARNER_THREADS
+
+    def validate(self) -> None:
+        for name in ("total_frames", "workers", "eval_episodes_per_scene", "stats_window", "learner_threads"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"train.{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("eval_every_frames", "checkpoint_every_frames", "eval_workers"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"train.{name} must be >= 0, got {getattr(self, name)}")
+        if self.pool not in POOLS:
+            raise ValueError(f"train.pool must be one of {', '.join(POOLS)}, got '{self.pool}'")
+        if isinstance(self.houses, str) and self.houses != ALL_HOUSES:
+            raise ValueError(f"train.houses must be '{ALL_HOUSES}', a number or a list of names, got '{self.houses}'")
+        if isinstance(self.houses, int) and self.houses < 1:
+            raise ValueError(f"train.houses must be >= 1, got {self.houses}")
+        if isinstance(self.houses, tuple) and (not self.houses or len(set(self.houses)) != len(self.houses)):
+            raise ValueError("train.houses: a list of house names must be non-empty and without repeats")
+        if self.reward_distance_coef < 0 or self.reward_explored_coef < 0:
+            raise ValueError("train.reward_distance_coef and train.reward_explored_coef must be >= 0")
+
+    def use_processes(self) -> bool:
+        """Whether the streams run in spawned worker processes."""
+        return self.pool == "process" or (self.pool == "auto" and self.workers > 1)
+
+    def eval_worker_count(self) -> int:
+        return self.eval_workers or self.workers

@@ -1,0 +1,108 @@
+"""The DrQ learner of the training loop (paper Algorithm 1, on a CPU budget).
+
+Per round every stream runs one whole episode with the current actor (sampling; the
+first ``drq.seed_decisions`` decisions of the run take uniformly random goals, shared out
+over the streams), its decisions go into the :class:`ReplayBuffer`, and then
+``drq.updates_per_decision`` :meth:`DrqAgent.update` calls run for every new decision
+from the ``max(seed_decisions, learning_starts, batch_size)``-th on. The workers get the
+new actor weights for the next round. Algorithm 1 updates after every environment step of
+a single env; here the actor lags by at most one episode per stream, which lets the
+episodes of several streams run in parallel.
+
+The replay stores the reward unscaled (``train`` section); ``drq.reward_scale`` and
+``drq.reward_clip`` apply inside the update.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import defaultdict
+from typing import Any
+
+from objnav.agents.drq import DrqAgent
+from objnav.agents.learned import decode_map
+from objnav.agents.replay import ReplayBuffer
+from objnav.config import Config
+from objnav.train.rollout import EpisodeRollout
+
+EPISODES_PER_ROUND = 1  # min_decisions 1: exactly one episode per stream and round
+METRIC_NAMES = {  # DrqAgent.update's metric -> metrics.csv column
+    "critic_loss": "critic_loss",
+    "actor_loss": "actor_loss",
+    "alpha": "alpha",
+    "actor_entropy": "actor_entropy",
+    "critic_q1": "critic_q",
+}
+
+
+class DrqLearner:
+    """DrqAgent + ReplayBuffer, fed whole episodes of decisions."""
+
+    kind = "drq"
+
+    def __init__(self, cfg: Config, in_channels: int) -> None:
+        d = cfg.drq
+        self.cfg = cfg
+        self.agent = DrqAgent(d, in_channels, seed=cfg.seed)
+        self.replay = ReplayBuffer(d.replay_capacity, (in_channels, d.input_size, d.input_size),
+                                   fractional_channels=d.replay_fractional_channels,
+                                   extra_frames=d.replay_extra_frames, seed=cfg.seed, verbose=False)
+        self.learn_start = max(d.seed_decisions, d.learning_starts, d.batch_size)
+        self.version = 0  # bumped whenever the actor's weights change
+        self.updates = 0
+        self.update_seconds = 0.0
+
+    # ------------------------------------------------------------ what the workers run
+    def round_settings(self, decisions_done: int, streams: int) -> list[dict[str, Any]]:
+        """Per stream: one episode, sampling, its share of the remaining random decisions."""
+        left = max(0, self.cfg.drq.seed_decisions - decisions_done)
+        share = math.ceil(left / streams) if left else 0
+        return [{"min_decisions": EPISODES_PER_ROUND, "random_decisions": share, "sample": True}
+                for _ in range(streams)]
+
+    def policy_state(self) -> dict[str, Any]:
+        return {"encoder": self.agent.encoder.state_dict(), "actor": self.agent.actor.state_dict()}
+
+    # ------------------------------------------------------------ learning
+    def push(self, episode: EpisodeRollout) -> None:
+        """The episode's transitions, s' of one decision being s of the next."""
+        self.replay.start_episode(decode_map(episode.obs[0]), episode.goal)
+        for transition in episode.transitions():
+            self.replay.add(transition.action, transition.reward, decode_map(transition.next_obs),
+                            transition.next_goal, terminal=transition.done)
+
+    def learn(self, episodes: list[EpisodeRollout], decisions_before: int) -> dict[str, float]:
+        """Store the round's episodes, then run the updates their decisions are due."""
+        for episode in episodes:
+            self.push(episode)
+        new = sum(ep.num_decisions for ep in episodes)
+        due = max(0, decisions_before + new - max(self.learn_start, decisions_before))
+        count = due * self.cfg.drq.updates_per_decision
+        if count == 0 or len(self.replay) < self.cfg.drq.batch_size:
+            return {}
+        sums: dict[str, float] = defaultdict(float)
+        seen: dict[str, int] = defaultdict(int)
+        start = time.perf_counter()
+        for _ in range(count):
+            metrics = self.agent.update(self.replay.sample(self.cfg.drq.batch_size))
+            for key, column in METRIC_NAMES.items():
+                if key in metrics:
+                    sums[column] += metrics[key]
+                    seen[column] += 1
+        self.update_seconds += time.perf_counter() - start
+        self.updates += count
+        self.version += 1
+        return {column: sums[column] / seen[column] for column in sums}
+
+    # ------------------------------------------------------------ checkpoints
+    def state_dict(self) -> dict[str, Any]:
+        return self.agent.state_dict()
+
+    def extra_state(self) -> dict[str, Any]:
+        return {"version": self.version, "updates": self.updates, "update_seconds": self.update_seconds}
+
+    def load_state_dict(self, state: dict[str, Any], extra: dict[str, Any]) -> None:
+        self.agent.load_state_dict(state)
+        self.version, self.updates = int(extra["version"]), int(extra["updates"])
+        self.update_seconds = float(extra["update_seconds"])

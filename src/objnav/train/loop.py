@@ -1,0 +1,204 @@
+"""The training loop shared by DrQ and PPO: rounds, budget, logs, evaluation, checkpoints.
+
+A *round*: every stream gets a work unit with the current weights (see the learner's
+``round_settings``), the pool runs them, the learner learns from the episodes (in stream
+order), one ``metrics.csv`` row is written; then, when due, the val evaluation (its
+numbers go into that row) and the checkpoint. The run stops after the round that
+reaches ``train.total_frames``, with a last evaluation and checkpoint.
+
+Exact resume: all state lives here between rounds (the workers keep none that changes
+results), ``last.pt`` captures it (see :mod:`objnav.train.checkpoint`), and a resumed run
+repeats what the uninterrupted one does round for round, bit for bit with the same
+number of streams, whether they ran inline or in processes. Evaluations never touch the
+training state. ``Ctrl-C`` between rounds saves a checkpoint of the last finished round.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+from objnav.config import Config, to_dict
+from objnav.train.checkpoint import (
+    CHECKPOINT_FORMAT,
+    CHECKPOINT_VERSION,
+    LAST_CHECKPOINT,
+    atomic_save,
+    load_replay,
+    remove_stale_replays,
+    restore_rng_states,
+    rng_states,
+    save_replay,
+)
+from objnav.train.episodes import StreamState
+from objnav.train.metrics_log import MetricsLog
+from objnav.train.rollout import EpisodeStats
+from objnav.train.workers import WorkerPool, WorkUnit
+
+EVAL_DIR = "eval"
+
+
+@dataclass
+class Counters:
+    """Run progress; ``next_eval`` / ``next_checkpoint`` are frame thresholds (0: never)."""
+
+    frames: int = 0
+    decisions: int = 0
+    episodes: int = 0
+    rounds: int = 0
+    wall_s: float = 0.0
+    train_s: float = 0.0  # wall time of the rounds alone (frames/s), without evaluations
+    next_eval: int = 0
+    next_checkpoint: int = 0
+
+
+def _next_threshold(current: int, every: int) -> int:
+    """The first multiple of ``every`` above ``current`` (0 when ``every`` is 0)."""
+    return 0 if every <= 0 else (current // every + 1) * every
+
+
+class TrainingLoop:
+    """Drives one run; built by :func:`objnav.train.api.train` (which owns the set-up)."""
+
+    def __init__(self, cfg: Config, learner: Any, pool: WorkerPool, streams: list[StreamState], run_dir: Path,
+                 in_channels: int, houses: list[str], evaluate: Callable[[int], dict[str, float]] | None,
+                 progress: bool = True) -> None:
+        self.cfg, self.learner, self.pool, self.streams = cfg, learner, pool, streams
+        self.run_dir, self.in_channels, self.houses = Path(run_dir), in_channels, houses
+        self.evaluate = evaluate
+        self.progress = progress
+        self.counters = Counters(next_eval=_next_threshold(0, cfg.train.eval_every_frames),
+                                 next_checkpoint=_next_threshold(0, cfg.train.checkpoint_every_frames))
+        self.recent: deque[EpisodeStats] = deque(maxlen=cfg.train.stats_window)
+        self.last_eval_frames = -1
+        self.learning = False  # True while the learner and counters are between two states
+        self.logged_frames = 0  # frames of the last row written to metrics.csv
+
+    # ------------------------------------------------------------ checkpoints
+    def checkpoint(self) -> Path:
+        tc = self.cfg.train
+        replay_file = None
+        if tc.save_replay and hasattr(self.learner, "replay"):
+            replay_file = save_replay(self.learner.replay, self.run_dir, self.counters.frames)
+        payload = {
+            "format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "kind": self.learner.kind,
+            "config": to_dict(self.cfg), "in_channels": self.in_channels, "houses": list(self.houses),
+            "learner": self.learner.state_dict(), "learner_extra": self.learner.extra_state(),
+            "counters": dataclasses.asdict(self.counters), "streams": [s.as_dict() for s in self.streams],
+            "recent": [dataclasses.asdict(s) for s in self.recent], "last_eval_frames": self.last_eval_frames,
+            "rng": rng_states(), "replay_file": None if replay_file is None else replay_file.name,
+        }
+        path = self.run_dir / LAST_CHECKPOINT
+        atomic_save(payload, path)
+        remove_stale_replays(self.run_dir, replay_file)
+        return path
+
+    def restore(self, ckpt: dict[str, Any], notice: Callable[[str], None]) -> None:
+        """Continue from a checkpoint read by :func:`objnav.train.checkpoint.read_checkpoint`."""
+        self.learner.load_state_dict(ckpt["learner"], ckpt["learner_extra"])
+        self.counters = Counters(**ckpt["counters"])
+        self.streams = [StreamState.from_dict(s) for s in ckpt["streams"]]
+        self.recent.extend(EpisodeStats(**s) for s in ckpt["recent"])
+        self.last_eval_frames = int(ckpt["last_eval_frames"])
+        self.logged_frames = self.counters.frames
+        if hasattr(self.learner, "replay"):
+            if ckpt["replay_file"] is not None:
+                load_replay(self.learner.replay, self.run_dir / ckpt["replay_file"], self.counters.frames)
+            else:
+                notice("note: the checkpoint holds no replay buffer (train.save_replay was off): "
+                       "resuming with an empty one, so the run will not repeat the uninterrupted one")
+        restore_rng_states(ckpt["rng"])
+
+    # ------------------------------------------------------------ one round
+    def run_round(self) -> tuple[list[EpisodeStats], dict[str, float], int, float]:
+        """Collect and learn once; returns (episode stats, learner metrics, frames, seconds)."""
+        start = time.perf_counter()
+        settings = self.learner.round_settings(self.counters.decisions, len(self.streams))
+        state = self.learner.policy_state()
+        for stream, extra in zip(self.streams, settings):
+            self.pool.submit(WorkUnit(stream=stream.stream, stream_state=stream, policy_version=self.learner.version,
+                                      policy_state=state, **extra))
+        results = self.pool.gather()
+        episodes = [ep for res in results for ep in res.episodes]
+        before = self.counters.decisions
+        self.learning = True
+        metrics = self.learner.learn(episodes, before)
+        # Only now, with the round learnt, does the state move on (Ctrl-C safe).
+        self.streams = [res.stream_state for res in results]
+        frames = sum(res.frames for res in results)
+        c = self.counters
+        c.frames += frames
+        c.decisions += sum(ep.num_decisions for ep in episodes)
+        c.episodes += len(episodes)
+        c.rounds += 1
+        seconds = time.perf_counter() - start
+        c.wall_s += seconds
+        c.train_s += seconds
+        stats = [ep.stats for ep in episodes]
+        self.recent.extend(stats)
+        self.learning = False
+        return stats, metrics, frames, seconds
+
+    def row(self, metrics: dict[str, float], frames: int, seconds: float) -> dict[str, Any]:
+        c, recent = self.counters, list(self.recent)
+
+        def mean(values: list[float]) -> float | None:
+            return sum(values) / len(values) if values else None
+
+        return {
+            "frames": c.frames, "decisions": c.decisions, "episodes": c.episodes, "updates": self.learner.updates,
+            "rounds": c.rounds, "wall_s": c.wall_s, "frames_per_s": frames / seconds if seconds > 0 else None,
+            "train_success": mean([float(s.success) for s in recent]), "train_spl": mean([s.spl for s in recent]),
+            "train_dts": mean([s.dts for s in recent]), "train_return": mean([s.episode_return for s in recent]),
+            **metrics,
+        }
+
+    # ------------------------------------------------------------ the run
+    def run(self, log: MetricsLog) -> None:
+        from tqdm import tqdm
+
+        tc, c = self.cfg.train, self.counters
+        session_frames, session_s = 0, 0.0
+        bar = tqdm(total=tc.total_frames, initial=min(c.frames, tc.total_frames), unit="frame", unit_scale=True,
+                   desc=f"train {self.learner.kind}", disable=not self.progress, dynamic_ncols=True)
+        saved_frames = c.frames
+        try:
+            while c.frames < tc.total_frames:
+                _, metrics, frames, seconds = self.run_round()
+                session_frames, session_s = session_frames + frames, session_s + seconds
+                final = c.frames >= tc.total_frames
+                row = self.row(metrics, frames, seconds)
+                if self.evaluate is not None and (final or (c.next_eval and c.frames >= c.next_eval)):
+                    start = time.perf_counter()
+                    row.update(self.evaluate(c.frames))
+                    self.last_eval_frames = c.frames
+                    c.wall_s += time.perf_counter() - start
+                    c.next_eval = _next_threshold(c.frames, tc.eval_every_frames)
+                    row["wall_s"] = c.wall_s
+                log.append(row)
+                self.logged_frames = c.frames
+                if final or (c.next_checkpoint and c.frames >= c.next_checkpoint):
+                    c.next_checkpoint = _next_threshold(c.frames, tc.checkpoint_every_frames)
+                    self.checkpoint()
+                    saved_frames = c.frames
+                bar.update(min(c.frames, tc.total_frames) - bar.n)
+                bar.set_postfix(fps=f"{session_frames / max(session_s, 1e-9):.1f}",
+                                success=_fmt(row.get("train_success")), val=_fmt(row.get("eval_success")))
+        except KeyboardInterrupt:
+            # Consistent only between rounds whose row is written; otherwise keep the last checkpoint.
+            if c.frames > saved_frames and not self.learning and self.logged_frames == c.frames:
+                self.checkpoint()
+                bar.write(f"interrupted: saved {self.run_dir / LAST_CHECKPOINT} at {c.frames} frames "
+                          "(continue with --resume)")
+            raise
+        finally:
+            bar.close()
+
+
+def _fmt(value: float | None) -> str:
+    return "-" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.2f}"

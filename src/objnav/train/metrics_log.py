@@ -1,0 +1,115 @@
+"""A run's logs: ``metrics.csv`` (always) and TensorBoard (when the package is installed).
+
+One CSV row per training round, with the fixed :data:`COLUMNS` (blank where a value does
+not apply: DrQ's losses for PPO and the other way round, eval columns between
+evaluations). ``frames`` is the x axis everywhere (TensorBoard's global step too).
+Resuming from a checkpoint at F frames first drops the rows logged after it (rows with
+frames > F, written before a crash overtook the next checkpoint), rewriting the file
+atomically, and tells TensorBoard to purge its events past F: the resumed run then logs
+those rounds again, once.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+from objnav.fileio import atomic_write_text
+
+METRICS_FILE = "metrics.csv"
+TENSORBOARD_DIR = "tb"
+COLUMNS = (
+    "frames", "decisions", "episodes", "updates", "rounds", "wall_s", "frames_per_s",
+    "train_success", "train_spl", "train_dts", "train_return",
+    "critic_loss", "actor_loss", "alpha", "actor_entropy", "critic_q",
+    "value_loss", "action_loss", "entropy", "approx_kl",
+    "eval_success", "eval_spl", "eval_dts", "eval_episodes",
+)
+COUNTER_COLUMNS = ("frames", "decisions", "episodes", "updates", "rounds", "eval_episodes")
+FLOAT_DIGITS = 6
+TB_NOTICE = "note: tensorboard is not installed (pip install tensorboard); logging to metrics.csv only"
+
+
+def _format(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return str(int(value))
+    if isinstance(value, int):
+        return str(value)
+    value = float(value)
+    return "" if math.isnan(value) else f"{value:.{FLOAT_DIGITS}g}"
+
+
+def read_metrics(path: Path) -> list[dict[str, float | None]]:
+    """Rows of a metrics.csv as numbers (None where blank); counters as ints."""
+    path = Path(path)
+    if not path.is_file():
+        return []
+    with path.open(newline="") as fh:
+        reader = csv.DictReader(fh)
+        if reader.fieldnames is None or tuple(reader.fieldnames) != COLUMNS:
+            raise ValueError(f"{path}: header is not the expected columns {', '.join(COLUMNS)}")
+        rows = []
+        for line, raw in enumerate(reader, start=2):
+            try:
+                rows.append({k: (None if v in ("", None) else (int(v) if k in COUNTER_COLUMNS else float(v)))
+                             for k, v in raw.items()})
+            except ValueError as err:
+                raise ValueError(f"{path}: line {line} is not a metrics row ({err})") from err
+        return rows
+
+
+def _rows_text(rows: list[Mapping[str, Any]]) -> str:
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(COLUMNS)
+    for row in rows:
+        writer.writerow([_format(row.get(k)) for k in COLUMNS])
+    return buf.getvalue()
+
+
+class MetricsLog:
+    """Appends rows to ``run_dir/metrics.csv`` and, when available, TensorBoard scalars."""
+
+    def __init__(self, run_dir: Path, resume_frames: int | None = None, tensorboard: bool = True,
+                 notice: Callable[[str], None] = print) -> None:
+        self.path = Path(run_dir) / METRICS_FILE
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        if resume_frames is None:
+            atomic_write_text(self.path, _rows_text([]))
+        else:
+            kept = [r for r in read_metrics(self.path) if int(r["frames"] or 0) <= resume_frames]
+            atomic_write_text(self.path, _rows_text(kept))
+        self.writer = None
+        if tensorboard:
+            try:
+                from torch.utils.tensorboard import SummaryWriter
+            except ImportError:
+                notice(TB_NOTICE)
+            else:
+                purge = None if resume_frames is None else resume_frames + 1
+                self.writer = SummaryWriter(str(Path(run_dir) / TENSORBOARD_DIR), purge_step=purge)
+
+    def append(self, row: Mapping[str, Any]) -> None:
+        unknown = sorted(set(row) - set(COLUMNS))
+        if unknown:
+            raise KeyError(f"metrics row has unknown column(s) {unknown}")
+        with self.path.open("a", newline="") as fh:
+            fh.write(_rows_text([row]).split("\n", 1)[1])
+            fh.flush()
+        if self.writer is not None:
+            step = int(row["frames"])
+            for key, value in row.items():
+                if key != "frames" and value is not None and not (isinstance(value, float) and math.isnan(value)):
+                    group = key.split("_", 1)[0] if key.startswith(("train_", "eval_")) else "learner"
+                    self.writer.add_scalar(f"{group}/{key}", float(value), global_step=step)
+            self.writer.flush()
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+            self.writer = None

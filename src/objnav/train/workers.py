@@ -1,0 +1,266 @@
+"""Where training episodes run: a small worker-pool interface and two local backends.
+
+A *work unit* says "run these policy weights on stream s, whole episodes until at least
+N decisions, the first k of them with random goals, sampling (training) or not", and
+carries the stream's episode position (:class:`~objnav.train.episodes.StreamState`). Its
+*result* is the episodes' transitions and stats, the advanced stream state, the frames
+simulated and the time taken. Units hold only picklable values, and a worker holds no
+state that changes results (each episode is seeded from its stream draw), so
+
+- :class:`InlinePool` runs units in this process one after the other (tests, one core);
+- :class:`LocalProcessPool` runs them in spawned processes, one per stream (stream s on
+  process s mod W, so a process keeps only its streams' houses loaded), each with one
+  torch thread (SPEC section 7);
+
+and both give the same results, bit for bit. Another backend only has to implement
+:class:`WorkerPool`'s three methods. With Ray, for example::
+
+    class RayPool:
+        def __init__(self, spec: WorkerSpec, workers: int) -> None:
+            actor = ray.remote(num_cpus=1)(RolloutWorker)
+            self.actors = [actor.remote(spec) for _ in range(workers)]
+            self.futures = []
+        def submit(self, work: WorkUnit) -> None:
+            self.futures.append(self.actors[work.stream % len(self.actors)].run.remote(work))
+        def gather(self) -> list[WorkResult]:
+            results, self.futures = ray.get(self.futures), []
+            return results
+        def close(self) -> None:
+            for a in self.actors:
+                ray.kill(a)
+
+(``ray.put`` the weights once per round to avoid sending them to every actor.)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import multiprocessing as mp
+import queue as queue_mod
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import torch
+
+from objnav.agents.learned import build_policy
+from objnav.config import Config
+from objnav.task.episodes import Episode
+from objnav.train.episodes import StreamState
+from objnav.train.rollout import EpisodeRollout, run_training_episode
+
+START_METHOD = "spawn"  # Embree scenes and torch threads do not survive a fork well
+WORKER_THREADS = 1
+POLL_SECONDS = 1.0  # how often gather() checks that the workers are alive
+JOIN_SECONDS = 10.0
+CACHED_HOUSES_MIN = 1
+
+
+@dataclass
+class WorkerSpec:
+    """What every worker is built from (picklable): the run's config and the streams' episodes."""
+
+    cfg: Config
+    kind: str
+    in_channels: int
+    scenes_dir: Path
+    stream_episodes: list[list[Episode]]
+
+
+@dataclass
+class WorkUnit:
+    """Run ``policy_state`` (version ``policy_version``; None: the weights of that version,
+    already loaded) on ``stream`` for whole episodes until ``min_decisions`` decisions."""
+
+    stream: int
+    stream_state: StreamState
+    policy_version: int
+    policy_state: dict[str, Any] | None
+    min_decisions: int = 1
+    random_decisions: int = 0
+    sample: bool = True
+
+
+@dataclass
+class WorkResult:
+    stream: int
+    episodes: list[EpisodeRollout]
+    stream_state: StreamState
+    frames: int
+    seconds: float
+    cpu_seconds: float
+    decisions: int = field(default=0)
+
+
+class WorkerPool(Protocol):
+    """Runs work units somewhere; ``gather`` returns the results in submission order."""
+
+    def submit(self, work: WorkUnit) -> None: ...
+
+    def gather(self) -> list[WorkResult]: ...
+
+    def close(self) -> None: ...
+
+
+class RolloutWorker:
+    """Runs work units: one env per stream it has seen, one policy network, fresh agents."""
+
+    def __init__(self, spec: WorkerSpec) -> None:
+        self.spec = spec
+        self.policy = build_policy(spec.kind, spec.cfg, spec.in_channels)
+        self.version = -1
+        self.envs: dict[int, Any] = {}
+
+    def _env(self, stream: int) -> Any:
+        if stream not in self.envs:
+            from objnav.task.env import ObjectNavEnv
+
+            episodes = self.spec.stream_episodes[stream]
+            houses = max(CACHED_HOUSES_MIN, len({ep.scene_id for ep in episodes}))
+            self.envs[stream] = ObjectNavEnv(episodes, self.spec.scenes_dir, sim_cfg=self.spec.cfg.sim,
+                                             task_cfg=self.spec.cfg.task, max_cached_houses=houses)
+        return self.envs[stream]
+
+    def run(self, work: WorkUnit) -> WorkResult:
+        from objnav.agents.registry import modular_agent
+
+        wall, cpu = time.perf_counter(), time.process_time()
+        if work.policy_state is not None and work.policy_version != self.version:
+            self.policy.load_policy_state(work.policy_state)
+            self.version = work.policy_version
+        elif work.policy_version != self.version:
+            raise RuntimeError(f"worker holds policy version {self.version}, unit {work.policy_version} sent no weights")
+        env = self._env(work.stream)
+        state = dataclasses.replace(work.stream_state, order=list(work.stream_state.order),
+                                    rng=dict(work.stream_state.rng))
+        episodes: list[EpisodeRollout] = []
+        decisions, random_left = 0, work.random_decisions
+        while decisions < work.min_decisions:
+            index, seed = state.next_episode()
+            agent = modular_agent(self.spec.cfg, self.policy)
+            episode = run_training_episode(env, index, seed, agent, self.policy, self.spec.cfg.train,
+                                           work.sample, random_left)
+            random_left = max(0, random_left - episode.num_decisions)
+            decisions += episode.num_decisions
+            episodes.append(episode)
+        frames = sum(ep.stats.steps for ep in episodes)
+        return WorkResult(work.stream, episodes, state, frames, time.perf_counter() - wall,
+                          time.process_time() - cpu, decisions)
+
+    def close(self) -> None:
+        for env in self.envs.values():
+            env.close()
+        self.envs.clear()
+
+
+class InlinePool:
+    """Runs units in this process at ``gather`` (one torch thread while doing so)."""
+
+    def __init__(self, spec: WorkerSpec) -> None:
+        self.worker = RolloutWorker(spec)
+        self.pending: list[WorkUnit] = []
+
+    def submit(self, work: WorkUnit) -> None:
+        self.pending.append(work)
+
+    def gather(self) -> list[WorkResult]:
+        threads = torch.get_num_threads()
+        torch.set_num_threads(WORKER_THREADS)
+        try:
+            return [self.worker.run(work) for work in self.pending]
+        finally:
+            self.pending = []
+            torch.set_num_threads(threads)
+
+    def close(self) -> None:
+        self.worker.close()
+
+
+def _worker_main(spec: WorkerSpec, tasks: Any, results: Any) -> None:
+    """Spawned process: run units from ``tasks`` until None; errors go back as text."""
+    torch.set_num_threads(WORKER_THREADS)
+    worker = None
+    index = -1
+    try:
+        worker = RolloutWorker(spec)
+        while True:
+            message = tasks.get()
+            if message is None:
+                break
+            index, work = message
+            results.put(("ok", index, worker.run(work)))
+    except BaseException:  # noqa: BLE001 - reported to the parent, which raises
+        results.put(("error", index, traceback.format_exc()))
+    finally:
+        if worker is not None:
+            worker.close()
+
+
+class LocalProcessPool:
+    """One spawned process per worker; weights are sent to a process only when they changed."""
+
+    def __init__(self, spec: WorkerSpec, workers: int) -> None:
+        if workers < 1:
+            raise ValueError(f"workers must be >= 1, got {workers}")
+        ctx = mp.get_context(START_METHOD)
+        self.results: Any = ctx.Queue()
+        self.tasks: list[Any] = [ctx.Queue() for _ in range(workers)]
+        self.procs = [ctx.Process(target=_worker_main, args=(spec, self.tasks[w], self.results), daemon=True,
+                                  name=f"objnav-train-{w}") for w in range(workers)]
+        for proc in self.procs:
+            proc.start()
+        self.sent_version = [-1] * workers
+        self.pending: dict[int, int] = {}  # unit index -> process
+        self.count = 0
+
+    def submit(self, work: WorkUnit) -> None:
+        w = work.stream % len(self.procs)
+        if work.policy_version == self.sent_version[w]:
+            work = dataclasses.replace(work, policy_state=None)
+        else:
+            self.sent_version[w] = work.policy_version
+        self.tasks[w].put((self.count, work))
+        self.pending[self.count] = w
+        self.count += 1
+
+    def gather(self) -> list[WorkResult]:
+        done: dict[int, WorkResult] = {}
+        try:
+            while len(done) < len(self.pending):
+                try:
+                    kind, index, payload = self.results.get(timeout=POLL_SECONDS)
+                except queue_mod.Empty:
+                    dead = [w for w in set(self.pending.values()) if not self.procs[w].is_alive()]
+                    if dead:
+                        raise RuntimeError(f"training worker {dead[0]} died (exit code "
+                                           f"{self.procs[dead[0]].exitcode}) without reporting")
+                    continue
+                if kind == "error":
+                    raise RuntimeError(f"training worker failed on unit {index}:\n{payload}")
+                done[index] = payload
+        finally:
+            self.pending = {}  # after an error the pool is not used again
+        return [done[i] for i in sorted(done)]
+
+    def close(self) -> None:
+        for q in self.tasks:
+            try:
+                q.put(None)
+            except (OSError, ValueError):
+                pass
+        for proc in self.procs:
+            proc.join(JOIN_SECONDS)
+            if proc.is_alive():
+                proc.terminate()
+                proc.join()
+        for q in (*self.tasks, self.results):
+            q.close()
+
+
+def make_pool(spec: WorkerSpec, use_processes: bool) -> WorkerPool:
+    """The pool ``train.pool`` asks for: one process per stream, or inline."""
+    if use_processes:
+        return LocalProcessPool(spec, len(spec.stream_episodes))
+    return InlinePool(spec)
