@@ -189,7 +189,8 @@ def summary_markdown(summary: Mapping[str, Any]) -> str:
         f"- profile: {summary.get('profile')}, seed: {summary.get('seed')}, episodes: {summary['episodes']}"
         f" (first {summary.get('episodes_per_scene')} per house)",
         f"- paired-episode digest: `{summary.get('plan_digest')}`",
-        f"- git commit: `{summary.get('git_commit')}`; wall time {summary.get('seconds')} s",
+        f"- git commit: `{summary.get('git_commit')}`{' (with uncommitted changes)' if summary.get('git_dirty') else ''}"
+        f"; wall time {summary.get('seconds')} s",
         "- intervals: 95% normal-approximation confidence intervals of the mean",
         "",
         "| Metric | Mean [95% CI] |",
