@@ -1,6 +1,7 @@
 """Whole-agent speed in one process: env (sim) + perception + mapping + policy + planning.
 
     python benchmarks/agent_speed.py [--json] [--agent NAME] [--episodes N] [--profile cpu]
+                                     [--set section.key=value ...]
 
 Runs ``NAME`` (default: frontier; any name of ``objnav.agents.registry``) on N episodes of
 the default dataset's val split (built by ``ensure_dataset`` if missing), spread evenly
@@ -52,7 +53,7 @@ def episode_indices(count: int) -> list[int]:
     return [(i * VAL_EPISODES) // count + (i * 7) % (VAL_EPISODES // count) for i in range(count)]
 
 
-def run(agent_name: str, episodes: int, profile: str) -> dict[str, Any]:
+def run(agent_name: str, episodes: int, profile: str, overrides: list[str] | None = None) -> dict[str, Any]:
     import torch
 
     torch.set_num_threads(1)
@@ -61,7 +62,7 @@ def run(agent_name: str, episodes: int, profile: str) -> dict[str, Any]:
     from objnav.config import load_config
     from objnav.task.env import ObjectNavEnv
 
-    cfg = load_config(profile)
+    cfg = load_config(profile, overrides=overrides)
     env = ObjectNavEnv(split="val", sim_cfg=cfg.sim, task_cfg=cfg.task)
     agent = make_agent(agent_name, cfg, cfg.seed)
     adapt = ObservationAdapter.from_env(env)
@@ -98,6 +99,7 @@ def run(agent_name: str, episodes: int, profile: str) -> dict[str, Any]:
     return {
         "agent": agent_name,
         "profile": profile,
+        "overrides": list(overrides or []),
         "resolution": f"{cfg.sim.width}x{cfg.sim.height}",
         "episodes": n,
         "steps": steps,
@@ -113,7 +115,8 @@ def run(agent_name: str, episodes: int, profile: str) -> dict[str, Any]:
 
 
 def print_table(r: dict[str, Any]) -> None:
-    print(f"agent {r['agent']} ({r['profile']}, {r['resolution']}), {r['episodes']} val episodes, "
+    sets = f" {' '.join(r['overrides'])}" if r["overrides"] else ""
+    print(f"agent {r['agent']} ({r['profile']}{sets}, {r['resolution']}), {r['episodes']} val episodes, "
           f"{r['steps']} steps, commit {r['commit']}, {r['machine']}")
     print(f"  steps/s: {r['steps_per_s_wall']:.1f} (wall)  {r['steps_per_s_cpu']:.1f} (CPU time)")
     split = "  ".join(f"{k} {v:.2f}" for k, v in r["ms_per_step"].items())
@@ -127,9 +130,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--agent", default=DEFAULT_AGENT, help="agent name (objnav.agents.registry)")
     parser.add_argument("--episodes", type=int, default=DEFAULT_EPISODES, help="val episodes to run")
     parser.add_argument("--profile", default="cpu", help="config profile (cpu: 160x120)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="config override, e.g. planner.fmm_order=1 (repeatable)")
     args = parser.parse_args(argv)
     single_thread()
-    result = run(args.agent, args.episodes, args.profile)
+    result = run(args.agent, args.episodes, args.profile, args.set)
     if args.json:
         print(json.dumps(result, indent=2))
     else:

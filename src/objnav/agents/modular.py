@@ -121,6 +121,7 @@ class ModularAgent(Agent):
         self._goal_global = np.zeros((self.mapping_cfg.global_cells,) * 2, dtype=bool)
         self._goal_origin = np.zeros(2, dtype=np.int64)
         self._until_decision = 0
+        self._goal_was_away = False
         self._last_action: Action | None = None
         self._last_plan: PlanResult | None = None
         self._stop_goal = False
@@ -194,6 +195,7 @@ class ModularAgent(Agent):
         self._decision = decision
         self._until_decision = max(1, min(self.cfg.decision_interval, int(decision.next_decision_in)))
         self.decisions += 1
+        self._goal_was_away = False
 
     # ------------------------------------------------------------------ planning
     def _plan(self, obs: Observations) -> Action:
@@ -232,9 +234,13 @@ class ModularAgent(Agent):
         action = result.action
         at_target = stop and result.reason == "target_reached"
         if action == Action.STOP and not at_target and self.cfg.stop_only_at_target:
-            action = Action.TURN_LEFT
-            self._until_decision = 0
-        if not stop and result.goal_reached:
+            action = Action.TURN_LEFT  # nothing reachable is left: look round, decide again soon
+            self._until_decision = min(self._until_decision, UNREACHABLE_RETRY_STEPS)
+        # A goal the agent stood at from the moment it was chosen (a policy insisting on
+        # where the agent is) waits for the regular interval: no decision every step.
+        was_away = self._goal_was_away
+        self._goal_was_away |= not result.goal_reached
+        if not stop and result.goal_reached and was_away:
             self._until_decision = 0  # reached: a new long-term goal next step
         elif not stop and not result.reachable:
             # Unreachable: the planner's own fallbacks (frontier) move the agent meanwhile;
@@ -243,13 +249,15 @@ class ModularAgent(Agent):
         return action
 
     def _remember_bump(self, agent_rc: np.ndarray) -> None:
-        """Keep the cells a blocked move found as obstacles for the rest of the episode.
+        """Keep a blocked move's evidence as an obstacle for the rest of the episode.
 
         The planner's own collision map is cleared by its "clear_collisions" fallback
         whenever that reopens the way -- the very way the last move found blocked -- so an
         obstacle the camera cannot see (below its view, a thin leg) was bumped into every
-        step until the episode ended. Kept here, the bump is an obstacle the planner
-        dilates like any other and only its smaller-dilation fallbacks see past.
+        step until the episode ended. One cell just beyond the body's front, in the move's
+        direction, becomes an obstacle the planner dilates like any other (a whole
+        collision rectangle, dilated, boxed agents in: 84% vs 92% success of the frontier
+        agent on 25 val episodes).
         """
         ahead = (self.planner.cfg.agent_radius_m / self.mapping_cfg.cell_m) + BUMP_AHEAD_CELLS
         r = int(math.floor(agent_rc[0] + ahead * math.sin(self._last_heading)))
