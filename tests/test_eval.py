@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import shutil
 from pathlib import Path
 
 import numpy as np
+
+from objnav.task.metrics import summarize
 import pytest
 from PIL import Image
 from typer.testing import CliRunner
@@ -25,7 +26,6 @@ from objnav.types import Action, Observations
 TINY = SplitSpec("evaltiny", (900_101, 900_102), 4)
 PER_SCENE = 2
 MAX_STEPS = 12
-Z95 = 1.959963984540054
 VOLATILE = ("seconds",)  # per-episode wall time differs between runs; everything else must not
 
 
@@ -109,9 +109,10 @@ def test_summary_is_the_mean_of_the_log(walker_run: Path) -> None:
     assert all(list(r) == list(RECORD_FIELDS) for r in rows)
     for key in ("success", "spl", "softspl", "dts", "path_length", "collisions", "steps"):
         values = np.array([float(r[key]) for r in rows])
-        half = Z95 * values.std(ddof=1) / math.sqrt(len(values))
+        ref = summarize(values)  # the interval itself is tested in test_metrics
         assert summary[key]["mean"] == pytest.approx(values.mean(), abs=1e-12)
-        assert summary[key]["ci95"] == pytest.approx([values.mean() - half, values.mean() + half], abs=1e-12)
+        assert summary[key]["ci95"] == pytest.approx([ref.ci_low, ref.ci_high], abs=1e-12)
+        assert values.min() <= summary[key]["ci95"][0] <= summary[key]["ci95"][1] <= values.max()
     for house in {r["scene_id"] for r in rows}:
         dts = [r["dts"] for r in rows if r["scene_id"] == house]
         assert summary["per_house"][house]["episodes"] == len(dts)

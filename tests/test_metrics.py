@@ -96,11 +96,20 @@ def test_pure_functions_and_errors() -> None:
 
 def test_summary_normal_ci_by_hand() -> None:
     # values 0, 1, 1, 0: mean 0.5, s = sqrt(1/3), half width 1.96 s / 2.
-    s = summarize([0.0, 1.0, 1.0, 0.0])
+    s = summarize([0.0, 1.0, 1.0, 0.0], method="normal")
     half = 1.959963984540054 * math.sqrt(1.0 / 3.0) / 2.0
     assert s.mean == 0.5 and s.n == 4
     assert (s.ci_low, s.ci_high) == pytest.approx((0.5 - half, 0.5 + half))
     assert math.isnan(summarize([1.0]).ci_low)
+
+
+def test_default_interval_stays_in_the_possible_range() -> None:
+    # 4 successes of 5: the normal interval pokes above 1, the bootstrap one cannot.
+    values = [1.0, 1.0, 1.0, 1.0, 0.0]
+    assert summarize(values, method="normal").ci_high > 1.0
+    s = summarize(values)
+    assert 0.0 <= s.ci_low <= s.mean <= s.ci_high <= 1.0
+    assert summarize([2.0, 2.0, 2.0]).ci_low == 2.0  # no spread, no interval width
 
 
 def test_bootstrap_ci_brackets_mean_and_is_deterministic() -> None:
@@ -109,7 +118,7 @@ def test_bootstrap_ci_brackets_mean_and_is_deterministic() -> None:
     b = summarize(values, method="bootstrap")
     assert a == b and a.ci_low < 0.7 < a.ci_high
     # Close to the normal interval for a sample this size.
-    assert a.half_width == pytest.approx(summarize(values).half_width, rel=0.15)
+    assert a.half_width == pytest.approx(summarize(values, method="normal").half_width, rel=0.15)
 
 
 def test_aggregate_over_episode_dicts() -> None:

@@ -128,7 +128,7 @@ def _finite_or_none(value: float) -> float | None:
 
 
 def metric_stat(values: Sequence[float]) -> dict[str, Any]:
-    """``{"mean", "ci95": [lo, hi]}`` (normal approximation; null bounds below 2 episodes)."""
+    """``{"mean", "ci95": [lo, hi]}`` (percentile bootstrap; null bounds below 2 episodes)."""
     s = summarize([float(v) for v in values])
     return {"mean": s.mean, "ci95": [_finite_or_none(s.ci_low), _finite_or_none(s.ci_high)]}
 
@@ -191,7 +191,7 @@ def summary_markdown(summary: Mapping[str, Any]) -> str:
         f"- paired-episode digest: `{summary.get('plan_digest')}`",
         f"- git commit: `{summary.get('git_commit')}`{' (with uncommitted changes)' if summary.get('git_dirty') else ''}"
         f"; wall time {summary.get('seconds')} s",
-        "- intervals: 95% normal-approximation confidence intervals of the mean",
+        "- intervals: 95% percentile-bootstrap confidence intervals of the mean (10000 resamples)",
         "",
         "| Metric | Mean [95% CI] |",
         "|---|---|",

@@ -16,10 +16,11 @@ Definitions, for one episode:
   region, 0 inside it. The paper writes it with an L2 norm; SemExp's code, which produced its
   numbers, uses the geodesic distance, and so do we.
 
-Aggregates report the mean and a 95% confidence interval. The default is the normal
-approximation (mean +- 1.96 s / sqrt(n), s the sample standard deviation), which is what
-1000-episode evaluations need; ``method="bootstrap"`` gives a percentile bootstrap
-(10000 resamples, fixed seed) for small or skewed samples. With n < 2 the interval is NaN.
+Aggregates report the mean and a 95% confidence interval. The default is a percentile
+bootstrap (10000 resamples, fixed seed): unlike the normal approximation it never leaves
+the metric's possible range (a success rate above 1, a negative DTS) on small or skewed
+samples such as a 5-episode demo; at 1000 episodes the two agree. ``method="normal"``
+gives mean +- 1.96 s / sqrt(n). With n < 2 the interval is NaN.
 """
 
 from __future__ import annotations
@@ -176,7 +177,7 @@ class MetricSummary:
         return f"{self.mean:.3f} +- {self.half_width:.3f}"
 
 
-def summarize(values: Sequence[float], method: str = "normal") -> MetricSummary:
+def summarize(values: Sequence[float], method: str = "bootstrap") -> MetricSummary:
     """Mean and 95% CI of per-episode values (normal approximation or percentile bootstrap)."""
     if method not in CI_METHODS:
         raise ValueError(f"unknown CI method '{method}' (choose one of {CI_METHODS})")
@@ -202,7 +203,7 @@ def summarize(values: Sequence[float], method: str = "normal") -> MetricSummary:
 def aggregate(
     episodes: Iterable[Mapping[str, float]],
     keys: Sequence[str] = METRIC_KEYS,
-    method: str = "normal",
+    method: str = "bootstrap",
 ) -> dict[str, MetricSummary]:
     """Summarise per-episode metric dicts (e.g. :meth:`EpisodeMetrics.as_dict`) key by key."""
     rows = list(episodes)
