@@ -11,7 +11,8 @@ Frames, each converted in exactly one place here:
 The oracle's ground truth (true obstacles, target footprints, success region) is the
 scene's NavGrid resampled into map cells (both 5 cm, the map rotated by the start
 heading): a map cell is an obstacle or a target when the NavGrid is one anywhere in it,
-navigable or in the success region when the NavGrid is so everywhere in it. Honest agents never see it; it travels in ``EpisodeInfo.privileged``.
+navigable or in the success region when the NavGrid is so everywhere in it. Honest
+agents never see it; it travels in ``EpisodeInfo.privileged``.
 """
 
 from __future__ import annotations

@@ -35,10 +35,14 @@ class AgentConfig:
     agent never runs past the task's limit and ends inside the region under either
     success protocol when it is there. ``stop_only_at_target``: a planner STOP that is not
     "target reached" (nothing reachable is left) becomes a turn plus a new decision,
-    since stopping early can only fail. ``remember_bumps``: cells a blocked move found stay
-    obstacles for the episode (the planner's own collision map is cleared by its
-    fallbacks, which let an agent bump into an unseen obstacle every step). ``frontier_metric``: how the nearest-frontier
-    baseline measures "nearest" (geodesic over the dilated obstacle map, or straight line).
+    since stopping early can only fail. ``remember_bumps``: a blocked move leaves an
+    obstacle cell for the rest of the episode (the planner's own collision map is cleared
+    by its fallbacks, which let an agent bump into an unseen obstacle every step).
+    Frontier baseline: ``frontier_metric`` says how "nearest" is measured (geodesic over
+    the dilated obstacle map, or straight line); frontiers nearer than
+    ``frontier_min_distance_m`` wait while farther ones exist, pieces under
+    ``frontier_min_cells`` are ignored, and frontiers within ``frontier_visited_radius_m``
+    of the trajectory are dropped (the camera's blind floor zone keeps them unexplored).
     ``device``: torch device of the map state.
     """
 

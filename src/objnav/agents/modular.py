@@ -90,7 +90,9 @@ class ModularAgent(Agent):
         self.segmenter = segmenter or make_segmenter(self.cfg.segmenter)
         self.mapper = SemanticMapper(self.mapping_cfg)
         self.state = self.mapper.new_state(1, torch.device(self.cfg.device))
-        self.planner = FMMPlanner(planner_cfg or PlannerConfig(), self.mapping_cfg.cell_m, forward_step_m, turn_angle_deg)
+        self.planner = FMMPlanner(
+            planner_cfg or PlannerConfig(), self.mapping_cfg.cell_m, forward_step_m, turn_angle_deg
+        )
         g = self.mapping_cfg.global_cells
         self.tracker = TargetTracker.from_config(self.planner.cfg, (g, g))
         self._pixels = TargetPixels(self.mapping_cfg)

@@ -71,7 +71,8 @@ def _frontier(cfg: Config, seed: int, agent_cfg: AgentConfig | None = None, **kw
     acfg = agent_cfg or agent_config(cfg)
     policy = FrontierPolicy(
         seed, metric=acfg.frontier_metric, min_distance_m=acfg.frontier_min_distance_m,
-        min_cells=acfg.frontier_min_cells, visited_radius_m=acfg.frontier_visited_radius_m, cell_m=cfg.mapping.cell_m, agent_radius_m=cfg.planner.agent_radius_m,
+        min_cells=acfg.frontier_min_cells, visited_radius_m=acfg.frontier_visited_radius_m,
+        cell_m=cfg.mapping.cell_m, agent_radius_m=cfg.planner.agent_radius_m,
     )
     return modular_agent(cfg, policy, acfg)
 
