@@ -182,6 +182,20 @@ def train(
         raise TrainError(f"{run_dir / LAST_CHECKPOINT} trained on houses {ckpt['houses']}, this split gives {houses}")
     per_stream = stream_episodes(load_split(root, train_spec), stream_houses(houses, cfg.train.workers))
     in_channels = policy_channels(cfg.mapping)
+    threads = torch.get_num_threads()
+    # From here on the learner's thread count: even the initial weights (orthogonal init
+    # by QR) differ in their last bits with the number of threads.
+    torch.set_num_threads(cfg.train.learner_threads)
+    try:
+        return _run(agent, cfg, run_dir, root, ckpt, houses, per_stream, in_channels, eval_spec, progress,
+                    tensorboard, plot, notice)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _run(agent: str, cfg: Config, run_dir: Path, root: Path, ckpt: dict[str, Any] | None, houses: list[str],
+         per_stream: list, in_channels: int, eval_spec: SplitSpec, progress: bool, tensorboard: bool, plot: bool,
+         notice: Callable[[str], None]) -> dict[str, Any]:
     learner = make_learner(agent, cfg, in_channels)
     streams = [StreamState.start(s, len(eps), cfg.seed) for s, eps in enumerate(per_stream)]
     evaluator = None
@@ -194,15 +208,12 @@ def train(
     atomic_write_text(run_dir / RUN_CONFIG, yaml.safe_dump(to_dict(cfg), sort_keys=False))
     log = MetricsLog(run_dir, resume_frames=None if ckpt is None else loop.counters.frames,
                      tensorboard=tensorboard, notice=notice)
-    threads = torch.get_num_threads()
-    torch.set_num_threads(cfg.train.learner_threads)
     loop.pool = make_pool(WorkerSpec(cfg, agent, in_channels, root / "scenes", per_stream), cfg.train.use_processes())
     try:
         loop.run(log)
     finally:
         loop.pool.close()
         log.close()
-        torch.set_num_threads(threads)
     curve = plot_learning_curve(run_dir, run_dir / CURVE_FILE) if plot else None
     c = loop.counters
     return {

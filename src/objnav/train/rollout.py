@@ -86,7 +86,7 @@ class EpisodeRollout:
     log_probs: np.ndarray  # (T,) SemExp's log pi(a | s)
     terminal: bool
     stats: EpisodeStats
-    info: dict[str, Any] = field(default_factory=dict)
+    info: dict[str, Any] = field(default_factory=dict)  # the env's final info (scalars)
 
     @property
     def num_decisions(self) -> int:
@@ -191,4 +191,5 @@ def run_training_episode(
         log_probs=np.asarray([r.log_prob for r in records], np.float32),
         terminal=terminal,
         stats=stats,
+        info={k: v for k, v in info.items() if isinstance(v, (bool, int, float, str))},
     )

@@ -1,0 +1,81 @@
+"""``objnav train``: a thin layer over :func:`objnav.train.api.train`.
+
+Mounted in :mod:`objnav.cli` with ``register_train_commands(app)``. ``--resume`` without
+``--config`` or overrides continues with the config stored in the run's ``last.pt``
+(``--frames`` may extend the budget); with them, they must give the stored config.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from objnav.cli_common import fail
+
+DEFAULT_PROFILE = "cpu"
+
+
+def _stored_config(out: Path):  # -> Config
+    from objnav.config import Config, from_dict
+    from objnav.train.api import TrainError
+    from objnav.train.checkpoint import LAST_CHECKPOINT, read_checkpoint
+
+    path = out / LAST_CHECKPOINT
+    if not path.is_file():
+        raise TrainError(f"nothing to resume: {path} not found")
+    return from_dict(Config, read_checkpoint(path)["config"], source=str(path))
+
+
+def train_command(
+    agent: str = typer.Option(..., "--agent", help="What to train: drq or semexp."),
+    out: Path = typer.Option(..., "--out", help="Run folder, e.g. runs/NAME (metrics.csv, last.pt, eval/, curve)."),
+    profile: Optional[str] = typer.Option(None, help=f"Config profile: cpu or paper (default {DEFAULT_PROFILE})."),
+    config_file: Optional[Path] = typer.Option(None, "--config", help="YAML file merged over the profile."),
+    overrides: Optional[list[str]] = typer.Argument(None, help="section.key=value config overrides."),
+    resume: bool = typer.Option(False, "--resume", help="Continue the run in --out from its last.pt."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Discard a run already in --out and start again."),
+    workers: Optional[int] = typer.Option(None, "--workers", help="Env worker processes (train.workers)."),
+    frames: Optional[int] = typer.Option(None, "--frames", help="Frame budget (train.total_frames)."),
+    root: Path = typer.Option(Path("data/objnav_v1"), help="Dataset folder (built there when missing)."),
+    no_tensorboard: bool = typer.Option(False, "--no-tensorboard", help="Log to metrics.csv only."),
+    quiet: bool = typer.Option(False, help="No progress bar."),
+) -> None:
+    """Train the DrQ or SemExp long-term-goal policy (resumable; the result is --out/last.pt)."""
+    from objnav.config import ConfigError, load_config
+    from objnav.task.dataset import DatasetError
+    from objnav.train.api import TrainError, train
+    from objnav.train.checkpoint import CheckpointError
+    from objnav.train.episodes import TrainDataError
+
+    try:
+        if resume and config_file is None and not overrides and profile is None:
+            cfg = _stored_config(out)
+        else:
+            cfg = load_config(profile or DEFAULT_PROFILE, config_file, overrides or [])
+        changes = {}
+        if workers is not None:
+            changes["workers"] = workers
+        if frames is not None:
+            changes["total_frames"] = frames
+        if changes:
+            section = dataclasses.replace(cfg.train, **changes)
+            section.validate()
+            cfg = dataclasses.replace(cfg, train=section)
+        summary = train(agent, cfg, out, root=root, resume=resume, overwrite=overwrite, progress=not quiet,
+                        tensorboard=not no_tensorboard, notice=typer.echo)
+    except (ConfigError, TrainError, CheckpointError, DatasetError, TrainDataError, FileNotFoundError) as err:
+        fail(str(err))
+    rate = summary["train_frames_per_s"]
+    typer.echo(f"{agent}: {summary['frames']} frames, {summary['episodes']} episodes, {summary['decisions']} "
+               f"decisions, {summary['updates']} updates in {summary['wall_s'] / 60:.1f} min"
+               + (f" ({rate:.1f} frames/s while training)" if rate else ""))
+    typer.echo(f"wrote {summary['checkpoint']} (the run's result), {out / 'metrics.csv'}"
+               + (f", {summary['learning_curve']}" if summary["learning_curve"] else ""))
+
+
+def register_train_commands(app: typer.Typer) -> None:
+    """Add ``train`` to the main app."""
+    app.command("train")(train_command)

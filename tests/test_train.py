@@ -1,0 +1,375 @@
+"""Training pipeline on a tiny split: runs, logs, checkpoints, exact resume, rewards, PPO, pools."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from objnav.agents.drq import DrqAgent
+from objnav.agents.learned import build_policy
+from objnav.agents.modular import ModularAgent
+from objnav.config import from_dict, to_dict
+from objnav.mapping.channels import EXPLORED
+from objnav.mapping.policy_maps import policy_channels
+from objnav.task.dataset import build_dataset, load_split
+from objnav.task.env import ObjectNavEnv
+from objnav.train.api import TrainError, resolve_config, train
+from objnav.train.checkpoint import LAST_CHECKPOINT, load_replay, read_checkpoint
+from objnav.train.drq_trainer import DrqLearner
+from objnav.train.episodes import StreamState, stream_episodes, stream_houses
+from objnav.train.metrics_log import COLUMNS, read_metrics
+from objnav.train.rollout import run_training_episode
+from objnav.train.workers import InlinePool, LocalProcessPool, WorkerSpec, WorkUnit
+from train_helpers import MAX_STEPS, TRAIN_SPLIT, VAL_SPLIT, synthetic_episode, tiny_config, train_kwargs
+
+FRAMES = 160  # two rounds of two 40-step episodes (more when an episode STOPs early)
+HALF = 80
+SEED_DECISIONS = 4
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+VOLATILE = ("update_seconds", "seconds", "wall_s", "train_s")  # timings differ between runs
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture(scope="module")
+def root(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("trainds") / "objnav_v1"
+    build_dataset(path, [TRAIN_SPLIT, VAL_SPLIT], progress=False)
+    return path
+
+
+def drq_config(frames: int, *extra: str):
+    return tiny_config(f"train.total_frames={frames}", f"drq.seed_decisions={SEED_DECISIONS}", *extra)
+
+
+@pytest.fixture(scope="module")
+def drq_run(root: Path, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("drq_run")
+    cfg = drq_config(FRAMES, f"train.eval_every_frames={HALF}", f"train.checkpoint_every_frames={HALF}")
+    train("drq", cfg, out, **train_kwargs(root))
+    return out
+
+
+def assert_same(a, b, path: str = "") -> None:
+    """Equal nested checkpoint values, tensors bit for bit; timings skipped."""
+    if isinstance(a, dict):
+        assert set(a) == set(b), path
+        for key in a:
+            if key not in VOLATILE:
+                assert_same(a[key], b[key], f"{path}.{key}")
+    elif isinstance(a, (list, tuple)):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b)):
+            assert_same(x, y, f"{path}[{i}]")
+    elif isinstance(a, torch.Tensor):
+        assert a.dtype == b.dtype and torch.equal(a, b), path
+    else:
+        assert a == b, (path, a, b)
+
+
+def test_training_run_writes_metrics_checkpoint_and_curve(drq_run: Path) -> None:
+    rows = read_metrics(drq_run / "metrics.csv")
+    frames = [r["frames"] for r in rows]
+    assert frames == sorted(set(frames)) and frames[-1] >= FRAMES and frames[-2] < FRAMES
+    for key in ("decisions", "episodes", "updates", "rounds"):
+        values = [r[key] for r in rows]
+        assert values == sorted(values), key
+    assert [r["rounds"] for r in rows] == list(range(1, len(rows) + 1))
+    assert all(r["episodes"] == 2 * r["rounds"] for r in rows)  # one episode per stream and round
+    # Updates: one per decision from the max(seed_decisions, batch_size)-th on.
+    learn_start = max(SEED_DECISIONS, 4)
+    assert all(r["updates"] == max(0, r["decisions"] - learn_start) for r in rows)
+    assert all(0.0 <= r["train_success"] <= 1.0 for r in rows)
+    evaluated = [r for r in rows if r["eval_success"] is not None]
+    assert evaluated[-1] is rows[-1] and all(r["eval_episodes"] == 1 for r in evaluated)
+    expected, next_eval = [], HALF  # every HALF frames (at the round that reaches it) and at the end
+    for r in rows:
+        if r["frames"] >= next_eval or r is rows[-1]:
+            expected.append(r["frames"])
+            next_eval = max(next_eval, (r["frames"] // HALF + 1) * HALF)
+    assert [r["frames"] for r in evaluated] == expected
+    ckpt = read_checkpoint(drq_run / LAST_CHECKPOINT)
+    assert ckpt["kind"] == "drq" and ckpt["counters"]["frames"] == frames[-1]
+    assert ckpt["counters"]["decisions"] == rows[-1]["decisions"]
+    assert ckpt["config"]["train"]["total_frames"] == FRAMES
+    replays = sorted(drq_run.glob("replay_*.pt"))
+    assert [p.name for p in replays] == [ckpt["replay_file"]] and f"{frames[-1]:012d}" in replays[0].name
+    assert (drq_run / "learning_curve.png").read_bytes()[:8] == PNG_MAGIC
+    assert list(csv.reader((drq_run / "metrics.csv").open()))[0] == list(COLUMNS)
+    assert len(list((drq_run / "eval").glob("frames_*/summary.json"))) == len(evaluated)
+
+
+def test_resume_repeats_the_uninterrupted_run_bit_for_bit(root: Path, drq_run: Path, tmp_path: Path) -> None:
+    """drq_run went straight to FRAMES (with evaluations); here: HALF, a crash, resume to FRAMES."""
+    kw = train_kwargs(root)
+    train("drq", drq_config(HALF, "train.eval_every_frames=0"), tmp_path, plot=False, **kw)
+    first = read_metrics(tmp_path / "metrics.csv")
+    # A row written after the checkpoint by a run that then crashed: resume must drop it.
+    with (tmp_path / "metrics.csv").open("a") as fh:
+        fh.write(",".join([str(first[-1]["frames"] + 7)] + [""] * (len(COLUMNS) - 1)) + "\n")
+    with pytest.raises(TrainError, match="pass --resume"):
+        train("drq", drq_config(FRAMES, "train.eval_every_frames=0"), tmp_path, **kw)
+    with pytest.raises(TrainError, match="drq.hidden_dim"):
+        train("drq", drq_config(FRAMES, "train.eval_every_frames=0", "drq.hidden_dim=16"), tmp_path, resume=True, **kw)
+    train("drq", drq_config(FRAMES, "train.eval_every_frames=0"), tmp_path, resume=True, **kw)
+    rows = read_metrics(tmp_path / "metrics.csv")
+    full = read_metrics(drq_run / "metrics.csv")
+    assert [r["frames"] for r in rows] == [r["frames"] for r in full]  # no duplicated or lost rows
+    for key in ("decisions", "episodes", "updates", "train_success", "train_return", "critic_loss", "alpha"):
+        assert [r[key] for r in rows] == [r[key] for r in full], key
+    a, b = read_checkpoint(drq_run / LAST_CHECKPOINT), read_checkpoint(tmp_path / LAST_CHECKPOINT)
+    for key in ("learner", "learner_extra", "streams", "recent", "rng"):
+        assert_same(a[key], b[key], key)
+    schedule = VOLATILE + ("next_eval", "next_checkpoint")  # the two runs evaluate and save at other times
+    assert {k: v for k, v in a["counters"].items() if k not in schedule} == \
+        {k: v for k, v in b["counters"].items() if k not in schedule}
+    # The next action and the next replay batch are the same too.
+    cfg = from_dict(type(drq_config(1)), a["config"])
+    agents, batches = [], []
+    for run, ckpt in ((drq_run, a), (tmp_path, b)):
+        learner = DrqLearner(cfg, ckpt["in_channels"])
+        learner.load_state_dict(ckpt["learner"], ckpt["learner_extra"])
+        load_replay(learner.replay, run / ckpt["replay_file"], ckpt["counters"]["frames"])
+        agents.append(learner.agent)
+        batches.append(learner.replay.sample(4))
+    maps = (torch.rand(1, ckpt["in_channels"], 120, 120, generator=torch.Generator().manual_seed(3)) > 0.8).float()
+    goal = torch.tensor([2])
+    assert torch.equal(agents[0].act(maps, goal, sample=True), agents[1].act(maps, goal, sample=True))
+    assert torch.equal(batches[0].obs, batches[1].obs) and torch.equal(batches[0].reward, batches[1].reward)
+
+
+class ExploredLog(ModularAgent):
+    """The modular agent, noting after every step its explored area and decision count."""
+
+    def act(self, obs):
+        action = super().act(obs)
+        cells = int((self.state.maps[0, EXPLORED] >= 0.5).sum())
+        self.log.append((cells * self.mapping_cfg.cell_m ** 2, self.decisions))
+        return action
+
+
+class RewardLog:
+    """The real env, keeping the reward of every step."""
+
+    def __init__(self, env: ObjectNavEnv) -> None:
+        self.env, self.rewards = env, []
+
+    def step(self, action):
+        out = self.env.step(action)
+        self.rewards.append(out[1])
+        return out
+
+    def __getattr__(self, name):
+        return getattr(self.env, name)
+
+
+def one_episode(root: Path, cfg, random_decisions: int = 0, sample: bool = True, seed: int = 11):
+    cfg = resolve_config(cfg, "drq")
+    policy = build_policy("drq", cfg, policy_channels(cfg.mapping))
+    eps = load_split(root, TRAIN_SPLIT)
+    env = RewardLog(ObjectNavEnv(eps, root / "scenes", sim_cfg=cfg.sim, task_cfg=cfg.task))
+    agent = ExploredLog(policy, mapping_cfg=cfg.mapping, planner_cfg=cfg.planner, agent_cfg=cfg.agent)
+    agent.log = []
+    episode = run_training_episode(env, 1, seed, agent, policy, cfg.train, sample, random_decisions)
+    return episode, env.rewards, agent.log
+
+
+def test_transition_rewards_equal_a_hand_computation(root: Path) -> None:
+    cfg = tiny_config("train.reward_success_bonus=0.5")
+    episode, rewards, log = one_episode(root, cfg)
+    steps = len(rewards)
+    decided = [t for t in range(steps) if log[t][1] > (log[t - 1][1] if t else 0)]
+    assert decided[0] == 0 and list(episode.decision_steps) == decided
+    bounds = decided + [steps]
+    explored = [log[t][0] for t in decided] + [log[steps - 1][0]]
+    hand = []
+    for k in range(len(decided)):
+        geodesic = sum(rewards[bounds[k]:bounds[k + 1]])
+        hand.append(0.1 * geodesic + 0.02 * (explored[k + 1] - explored[k]))
+    if episode.info["success"]:
+        hand[-1] += 0.5
+    np.testing.assert_allclose(episode.rewards, hand, rtol=1e-5, atol=1e-6)
+    # Independently of the steps: the geodesic terms add up to start minus final distance.
+    assert episode.geodesic_m.sum() == pytest.approx(episode.info["start_distance"] - episode.info["dts"], abs=1e-4)
+    assert episode.stats.steps == steps <= MAX_STEPS
+    assert episode.terminal == (steps < MAX_STEPS)  # only a STOP before the limit is terminal
+    transitions = list(episode.transitions())
+    assert len(transitions) == len(decided) and [t.done for t in transitions][:-1] == [False] * (len(decided) - 1)
+    assert all(np.array_equal(t.next_obs, n.obs) for t, n in zip(transitions, transitions[1:]))
+
+
+def test_seed_decisions_take_uniform_random_goals(root: Path) -> None:
+    cfg = tiny_config()
+    episode, _, _ = one_episode(root, cfg, random_decisions=2, seed=5)
+    assert episode.random.tolist() == [True, True] + [False] * (episode.num_decisions - 2)
+    g = torch.Generator().manual_seed(5)  # the policy's generator is seeded with the episode seed
+    expected = [(torch.rand((1, 2), generator=g) * 2 - 1)[0].numpy() for _ in range(2)]
+    np.testing.assert_array_equal(episode.actions[:2], np.stack(expected))
+    learner = DrqLearner(resolve_config(tiny_config("drq.seed_decisions=5"), "drq"), 14)
+    assert [s["random_decisions"] for s in learner.round_settings(0, 2)] == [3, 3]
+    assert [s["random_decisions"] for s in learner.round_settings(4, 2)] == [1, 1]
+    assert [s["random_decisions"] for s in learner.round_settings(9, 2)] == [0, 0]
+
+
+def test_ppo_trains_end_to_end(root: Path, tmp_path: Path) -> None:
+    cfg = tiny_config("train.total_frames=80", "train.eval_every_frames=0")
+    summary = train("semexp", cfg, tmp_path, **train_kwargs(root))
+    rows = read_metrics(tmp_path / "metrics.csv")
+    assert summary["updates"] == rows[-1]["updates"] == len(rows) >= 1
+    assert all(r["value_loss"] is not None and r["critic_loss"] is None for r in rows)
+    ckpt = read_checkpoint(tmp_path / LAST_CHECKPOINT)
+    assert ckpt["kind"] == "semexp" and ckpt["replay_file"] is None and "policy" in ckpt["learner"]
+    assert ckpt["learner"]["num_updates"] == len(rows)
+    assert (tmp_path / "learning_curve.png").read_bytes()[:8] == PNG_MAGIC
+
+
+def test_process_pool_gives_the_inline_results(root: Path) -> None:
+    cfg = resolve_config(tiny_config("task.max_episode_steps=15", "train.workers=1"), "drq")
+    channels = policy_channels(cfg.mapping)
+    houses = stream_houses([TRAIN_SPLIT.house_name(s) for s in TRAIN_SPLIT.house_seeds], 1)
+    spec = WorkerSpec(cfg, "drq", channels, root / "scenes", stream_episodes(load_split(root, TRAIN_SPLIT), houses))
+    weights = DrqAgent(cfg.drq, channels, seed=1)
+    state = {"encoder": weights.encoder.state_dict(), "actor": weights.actor.state_dict()}
+    unit = WorkUnit(0, StreamState.start(0, len(spec.stream_episodes[0]), 0), 1, state, random_decisions=1)
+    results = []
+    for pool in (InlinePool(spec), LocalProcessPool(spec, 1)):
+        try:
+            pool.submit(unit)
+            results.append(pool.gather())
+        finally:
+            pool.close()
+    (a,), (b,) = results
+    assert a.frames == b.frames and a.stream_state == b.stream_state and a.stream_state.draws == 1
+    for x, y in zip(a.episodes, b.episodes):
+        for name in ("obs", "actions", "rewards", "random", "decision_steps"):
+            np.testing.assert_array_equal(getattr(x, name), getattr(y, name))
+
+
+def test_cli_train_errors(tmp_path: Path) -> None:
+    from objnav.cli import app
+
+    runner = CliRunner()
+    result = runner.invoke(app, ["train", "--agent", "drq", "--out", str(tmp_path / "none"), "--resume"])
+    assert result.exit_code == 2 and "nothing to resume" in result.output and "last.pt" in result.output
+    result = runner.invoke(app, ["train", "--agent", "ppo", "--out", str(tmp_path / "x")])
+    assert result.exit_code == 2 and "unknown agent 'ppo'" in result.output
+
+
+def test_resume_config_and_stored_config_agree(drq_run: Path) -> None:
+    ckpt = read_checkpoint(drq_run / LAST_CHECKPOINT)
+    cfg = resolve_config(drq_config(FRAMES, f"train.eval_every_frames={HALF}", f"train.checkpoint_every_frames={HALF}"),
+                         "drq")
+    assert ckpt["config"] == to_dict(cfg)
+    assert dataclasses.asdict(from_dict(type(cfg), ckpt["config"])) == to_dict(cfg)
+
+
+# ---------------------------------------------------------------- pieces, without an env
+def small_learner(*extra: str) -> DrqLearner:
+    return DrqLearner(resolve_config(tiny_config("drq.seed_decisions=0", *extra), "drq"), 3)
+
+
+def test_checkpoint_round_trip_gives_identical_next_actions_and_updates(tmp_path: Path) -> None:
+    from objnav.train.loop import TrainingLoop
+
+    learner = small_learner()
+    learner.learn([synthetic_episode(3, 30, 6, seed=s) for s in range(2)], 0)
+    assert learner.updates == 12 - 4 and len(learner.replay) == 12
+    streams = [StreamState.start(0, 5, 0)]
+    loop = TrainingLoop(learner.cfg, learner, None, streams, tmp_path, 3, ["h"], None, progress=False)
+    loop.checkpoint()
+    again = small_learner()
+    fresh = TrainingLoop(learner.cfg, again, None, [StreamState.start(0, 5, 0)], tmp_path, 3, ["h"], None, False)
+    fresh.restore(read_checkpoint(tmp_path / LAST_CHECKPOINT), notice=lambda s: None)
+    maps = (torch.rand(2, 3, 120, 120, generator=torch.Generator().manual_seed(0)) > 0.7).float()
+    goal = torch.tensor([1, 4])
+    assert torch.equal(learner.agent.act(maps, goal, sample=True), again.agent.act(maps, goal, sample=True))
+    assert torch.equal(learner.agent.act(maps, goal, sample=False), again.agent.act(maps, goal, sample=False))
+    more = [synthetic_episode(3, 30, 3, seed=9, terminal=True)]
+    assert learner.learn(more, 12) == again.learn(more, 12)
+    for x, y in zip(learner.agent.critic.parameters(), again.agent.critic.parameters()):
+        assert torch.equal(x, y)
+    assert again.version == learner.version and again.updates == learner.updates == 11
+
+
+def test_replay_file_holds_only_the_written_slots(tmp_path: Path) -> None:
+    from objnav.train.checkpoint import save_replay
+
+    learner = small_learner()
+    learner.learn([synthetic_episode(3, 30, 5, seed=1)], 0)
+    path = save_replay(learner.replay, tmp_path, 50)
+    state = torch.load(path, weights_only=True)["replay"]
+    assert state["used_slots"] == 6 and state["bits"].shape[0] == 6 < learner.replay.num_slots
+    again = small_learner()
+    load_replay(again.replay, path, 50)
+    for key, value in learner.replay.state_dict().items():
+        if isinstance(value, np.ndarray):
+            np.testing.assert_array_equal(value, again.replay.state_dict()[key], err_msg=key)
+    with pytest.raises(ValueError, match="saved at 50 frames"):
+        load_replay(small_learner().replay, path, 60)
+
+
+def test_stream_sequence_is_seeded_reshuffled_and_resumable() -> None:
+    state = StreamState.start(1, 4, run_seed=3)
+    draws = [state.next_episode() for _ in range(8)]
+    first, second = [i for i, _ in draws[:4]], [i for i, _ in draws[4:]]
+    assert sorted(first) == sorted(second) == [0, 1, 2, 3]  # every pass is a permutation
+    assert len({s for _, s in draws}) == 8  # a new seed for every draw
+    copy = StreamState.from_dict(StreamState.start(1, 4, run_seed=3).as_dict())
+    assert [copy.next_episode() for _ in range(8)] == draws
+    resumed = StreamState.from_dict(state.as_dict())
+    assert [resumed.next_episode() for _ in range(4)] == [state.next_episode() for _ in range(4)]
+    other = StreamState.start(0, 4, run_seed=3)
+    assert [other.next_episode()[1] for _ in range(8)] != [s for _, s in draws]
+
+
+def test_house_selection() -> None:
+    from objnav.task.dataset import DEFAULT_SPLITS
+    from objnav.train.episodes import TrainDataError, select_houses
+
+    spec = DEFAULT_SPLITS["train"]
+    names = sorted(spec.house_name(s) for s in spec.house_seeds)
+    base = tiny_config().train
+    assert select_houses(spec, base) == names and len(names) == 25
+    ten = select_houses(spec, dataclasses.replace(base, houses=10, houses_seed=0))
+    assert len(ten) == len(set(ten)) == 10 and set(ten) <= set(names)
+    assert ten == select_houses(spec, dataclasses.replace(base, houses=10, houses_seed=0))
+    assert ten != select_houses(spec, dataclasses.replace(base, houses=10, houses_seed=1))
+    assert select_houses(spec, dataclasses.replace(base, houses=("house_100004", "house_100001"))) == \
+        ["house_100001", "house_100004"]
+    with pytest.raises(TrainDataError, match="house_999999"):
+        select_houses(spec, dataclasses.replace(base, houses=("house_999999",)))
+    with pytest.raises(TrainDataError, match="26"):
+        select_houses(spec, dataclasses.replace(base, houses=26))
+    with pytest.raises(TrainDataError, match="train.workers=3"):
+        stream_houses(["a", "b"], 3)
+    assert stream_houses(["a", "b", "c"], 2) == [["a", "c"], ["b"]]
+
+
+def test_ppo_storage_masks_and_bootstraps_only_cut_episodes() -> None:
+    from objnav.train.ppo_trainer import fill_storage
+
+    gamma = 0.9
+    cut, stopped = synthetic_episode(2, 16, 3, seed=0), synthetic_episode(2, 16, 2, seed=1, terminal=True)
+    storage = fill_storage([cut, stopped], "uint8", gamma)
+    assert storage.num_steps == 5 and storage.masks[1:, 0].tolist() == [1, 1, 0, 1, 0]
+    expected = list(cut.rewards) + list(stopped.rewards)
+    expected[2] += gamma * cut.values[3]  # cut by the step limit: bootstrap from V(s_T)
+    np.testing.assert_allclose(storage.rewards[:, 0].numpy(), expected, rtol=1e-6)
+    assert torch.equal(storage.obs[3, 0], torch.from_numpy(stopped.obs[0]))  # the next episode's first map
+    assert storage.orientations[3, 0] == stopped.orientations[0] and storage.goals[3, 0] == stopped.goal
+    storage.compute_returns(torch.zeros(1), gamma, 0.95, False)
+    ret = storage.returns[:5, 0].numpy()
+    assert ret[4] == pytest.approx(expected[4]) and ret[3] == pytest.approx(expected[3] + gamma * expected[4])
+    assert ret[2] == pytest.approx(expected[2])
