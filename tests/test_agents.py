@@ -56,13 +56,18 @@ def scenes(tmp_path_factory) -> Path:
     # An open 4 x 6 room; a 0.3 m box the camera cannot see from close by (below its view).
     low = make_room_scene(4.0, 6.0, objects=[("cabinet", (2.0, 2.5, 0.0), (2.5, 3.5, 0.3)),
                                              ("chair", (3.4, 5.4, 0.0), (3.8, 5.8, CHAIR_H))], name="low")
-    for scene in (walled, rooms, low):
+    # A tv panel at the back of a 0.6 m deep cabinet against the y = 4 wall: the planner's
+    # goal band (its dilation radius, 0.2 m) round the tv never meets the free floor.
+    tv = make_room_scene(4.0, 4.0, objects=[("cabinet", (1.5, 3.4, 0.0), (2.5, 4.0, 0.6)),
+                                            ("tv", (1.6, 3.92, 0.6), (2.4, 3.98, 1.2))], name="tvcab")
+    for scene in (walled, rooms, low, tv):
         save_scene(scene, root / f"{scene.name}.glb")
     return root
 
 
-def make_env(scenes: Path, scene: str, start: tuple[float, float], heading: float, steps: int = 150) -> ObjectNavEnv:
-    episode = Episode(f"{scene}-0", f"{scene}.glb", (start[0], start[1], 0.0), heading, "chair", 1.0, 1.0, None)
+def make_env(scenes: Path, scene: str, start: tuple[float, float], heading: float, steps: int = 150,
+             category: str = "chair") -> ObjectNavEnv:
+    episode = Episode(f"{scene}-0", f"{scene}.glb", (start[0], start[1], 0.0), heading, category, 1.0, 1.0, None)
     task = CFG.task.__class__(max_episode_steps=steps)
     return ObjectNavEnv([episode], scenes, sim_cfg=CFG.sim, task_cfg=task)
 
@@ -164,10 +169,14 @@ def test_blocked_move_is_recorded_in_the_collision_map(scenes: Path) -> None:
     obs, _, _, _, info = env.step(int(Action.MOVE_FORWARD))
     assert info["collided"]
     agent.act(adapt(obs))
-    assert agent.debug_state()["reason"] and agent._last_plan.collision
-    # Rectangle ahead of the body (0.18 .. 0.33 m): start-frame x ~ 0.25 m -> column 245, row 240.
-    assert agent.planner.collisions.mask[240, 245] or agent.debug_state()["bumped_cells"][240, 244:248].any()
-    assert agent.debug_state()["bumped_cells"].any()
+    assert agent._last_plan.collision
+    # The agent moved 1.25 cm (start-frame x = 0.0125, col 240.25). Blocked rectangle: 0.18 to
+    # 0.33 m ahead of it (cols 243.85 .. 246.85: cells 244-246), 0.36 m wide (rows 236-243).
+    mask = agent.planner.collisions.mask
+    assert mask[240, 244:247].all() and mask[236:244, 245].all() and not mask[240, 238:244].any()
+    assert not mask[235, 245] and not mask[244, 245] and not mask[240, 247]
+    # The agent's own memory of it: one cell just beyond the body's front (col 240.25 + 4.1).
+    assert np.argwhere(agent.debug_state()["bumped_cells"]).tolist() == [[240, 244]]
 
 
 def test_decisions_every_interval_and_local_goal_pasted_at_window_origin(scenes: Path) -> None:
@@ -208,6 +217,16 @@ def test_oracle_succeeds_around_walls_and_through_doors(scenes: Path, scene: str
     info = run_episode(env, agent, CFG.mapping)
     assert info["called_stop"] and info["success"] == 1.0 and info["spl"] > 0.6
     assert agent.debug_state()["reason"] == "target_reached"
+
+
+def test_oracle_approaches_a_target_walled_off_by_its_cabinet(scenes: Path) -> None:
+    env = make_env(scenes, "tvcab", (2.025, 1.025), 0.0, category="tv")
+    agent = make_agent("oracle", CFG, 0)
+    info = run_episode(env, agent, CFG.mapping)
+    assert agent._approach.target is not None  # the tv itself was unreachable
+    assert info["called_stop"] and info["success"] == 1.0
+    # Stopped within reach of the tv (y = 3.92) but in front of the cabinet (y < 3.4 - 0.18).
+    assert 3.92 - 0.9 - 0.05 <= env.agent_pose.y <= 3.4 - 0.18 + 1e-6
 
 
 def test_frontier_agent_finds_the_chair_behind_the_wall(scenes: Path) -> None:
