@@ -236,27 +236,14 @@ class NavGrid:
         Distance is measured over navigable cells only; target cells that are not
         navigable are ignored (pass navigable target regions). np.inf where unreachable.
         """
-        targets = np.asarray(targets, dtype=bool)
-        if targets.shape != self.shape:
-            raise ValueError(f"targets must have the grid's shape {self.shape}, got {targets.shape}")
-        tgt = targets & self.navigable
-        out = np.full(self.shape, np.inf)
-        if not tgt.any():
-            return out
-        labels = self.components()
-        reach = np.isin(labels, np.unique(labels[tgt]))
-        rows, cols = np.flatnonzero(reach.any(axis=1)), np.flatnonzero(reach.any(axis=0))
-        win = (slice(max(rows[0] - 1, 0), rows[-1] + 2), slice(max(cols[0] - 1, 0), cols[-1] + 2))
-        sub_reach, sub_tgt = reach[win], tgt[win]
-        sub = np.zeros(sub_reach.shape)
-        if (sub_reach & ~sub_tgt).any():
-            phi = ndimage.distance_transform_edt(~sub_tgt) * self.cell_m - self.cell_m
-            d = skfmm.distance(np.ma.MaskedArray(phi, mask=~sub_reach), dx=self.cell_m)
-            sub = np.array(np.ma.filled(d, np.inf), dtype=np.float64) + self.cell_m
-        sub[sub_tgt] = 0.0
-        sub[~sub_reach] = np.inf
-        out[win] = sub
-        return out
+        targets = self._check_mask(targets, "targets")
+        return fmm_field(self.navigable, targets & self.navigable, self.cell_m, self.components())
+
+    def _check_mask(self, mask: np.ndarray, name: str) -> np.ndarray:
+        mask = np.asarray(mask, dtype=bool)
+        if mask.shape != self.shape:
+            raise ValueError(f"{name} must have the grid's shape {self.shape}, got {mask.shape}")
+        return mask
 
     def geodesic_distance(self, a_xy: np.ndarray, b_xy: np.ndarray) -> float:
         """Metres from a to b over navigable cells (cell centres); inf if either is off it."""
@@ -273,3 +260,32 @@ class NavGrid:
                 fields.popitem(last=False)
         fields.move_to_end(key)
         return float(fields[key][a_rc[0], a_rc[1]])
+
+
+def fmm_field(traversable: np.ndarray, targets: np.ndarray, cell_m: float,
+              labels: np.ndarray | None = None) -> np.ndarray:
+    """Fast-marching metres from every traversable cell centre to the nearest target cell.
+
+    Only the 4-connected components of ``traversable`` that hold a target are marched
+    (the rest is np.inf, never a large finite number); ``labels`` may pass those
+    components when the caller has them cached.
+    """
+    tgt = targets & traversable
+    out = np.full(traversable.shape, np.inf)
+    if not tgt.any():
+        return out
+    if labels is None:
+        labels = ndimage.label(traversable, structure=FOUR_CONNECTED)[0]
+    reach = np.isin(labels, np.unique(labels[tgt])) & traversable
+    rows, cols = np.flatnonzero(reach.any(axis=1)), np.flatnonzero(reach.any(axis=0))
+    win = (slice(max(rows[0] - 1, 0), rows[-1] + 2), slice(max(cols[0] - 1, 0), cols[-1] + 2))
+    sub_reach, sub_tgt = reach[win], tgt[win]
+    sub = np.zeros(sub_reach.shape)
+    if (sub_reach & ~sub_tgt).any():
+        phi = ndimage.distance_transform_edt(~sub_tgt) * cell_m - cell_m
+        d = skfmm.distance(np.ma.MaskedArray(phi, mask=~sub_reach), dx=cell_m)
+        sub = np.array(np.ma.filled(d, np.inf), dtype=np.float64) + cell_m
+    sub[sub_tgt] = 0.0
+    sub[~sub_reach] = np.inf
+    out[win] = sub
+    return out

@@ -29,7 +29,7 @@ from objnav.sim.gltf_io import load_scene, save_scene
 from objnav.task.config import SUCCESS_DISTANCE_M
 from objnav.task.episodes import CONTENT_DIR, EPISODE_SUFFIX, Episode, category_maps, load_episodes, save_episodes
 from objnav.fileio import atomic_write_bytes, write_json
-from objnav.task.goals import GoalIndex
+from objnav.task.goals import GOAL_REGION_VERSION, GoalIndex
 from objnav.task.houses import load_cached_navgrid, navgrid_for, navgrid_path
 from objnav.task import sampling
 
@@ -118,6 +118,7 @@ def _settings(sim_cfg: SimConfig) -> dict[str, Any]:
     """Everything besides the seeds that the files depend on (checked against the manifest)."""
     return {
         "generator_version": _generator_version(),
+        "goal_region_version": GOAL_REGION_VERSION,
         "agent_radius_m": sim_cfg.agent_radius_m,
         "agent_height_m": sim_cfg.agent_height_m,
         "nav_cell_m": sim_cfg.nav_cell_m,

@@ -2,9 +2,12 @@
 
 For a (scene, category): each target instance's *footprint* is the set of grid cells its
 triangles cover when projected on the floor plane -- all heights, so a tv on the wall
-counts as much as a bed. Its *success region* is every navigable cell whose centre lies
-within the success distance (1.0 m, Euclidean in the plane) of a footprint cell centre; the
-category's region is the union over instances. The geodesic field to the region gives the
+counts as much as a bed. Its *success region* is every navigable cell whose geodesic
+distance to a footprint cell is within the success distance (1.0 m): the SPEC's "geodesic
+distance to the nearest target instance <= 1.0 m". That distance is measured over the
+floor with the walls and door frames (in the obstacle height band) as the only barriers:
+a chair behind a wall is not within reach, but a tv standing on a cabinet is, from in
+front of the cabinet. The category's region is the union over instances. The geodesic field to the region gives the
 start distance (SPL's l), the per-step distance (reward, DTS) and success (distance 0).
 
 The category field is the minimum of the per-instance fields, which also tells which
@@ -21,7 +24,9 @@ import numpy as np
 from scipy import ndimage
 
 from objnav.sim.categories import GOAL_CATEGORIES
-from objnav.sim.navgrid import NavGrid
+from objnav.sim.categories import category_id
+from objnav.sim.config import AGENT_HEIGHT_M, OBSTACLE_MIN_HEIGHT_M
+from objnav.sim.navgrid import NavGrid, fmm_field
 from objnav.sim.raster import Grid, band_cells
 from objnav.sim.render import build_embree_scene
 from objnav.sim.scene import Scene, SceneObject
@@ -36,6 +41,10 @@ MAX_VIEW_POINTS = 100
 VISIBILITY_SAMPLES = 48
 VISIBILITY_EPS_M = 0.02
 REGION_EPS_M = 1e-9  # a cell centre exactly at the success distance is inside
+# What "within 1 m of the object" may not reach through; furniture may be leaned over.
+BARRIER_CATEGORIES = ("wall", "door frame")
+# Bumped when the success-region definition changes (the dataset's episodes depend on it).
+GOAL_REGION_VERSION = 2
 
 
 def instance_footprint(scene: Scene, instance_id: int, grid: NavGrid) -> np.ndarray:
@@ -48,11 +57,24 @@ def instance_footprint(scene: Scene, instance_id: int, grid: NavGrid) -> np.ndar
     return band_cells(raster, tri, float(z.min()) - 1.0, float(z.max()) + 1.0)
 
 
-def region_from_footprint(footprint: np.ndarray, grid: NavGrid, success_distance_m: float) -> np.ndarray:
-    """Navigable cells within ``success_distance_m`` (cell centre to cell centre) of the footprint."""
+def wall_cells(scene: Scene, grid: NavGrid, band_lo_m: float = OBSTACLE_MIN_HEIGHT_M,
+               band_hi_m: float = AGENT_HEIGHT_M) -> np.ndarray:
+    """(H, W) bool: cells crossed by walls and door frames in the obstacle height band."""
+    structure = np.isin(scene.face_semantic, [category_id(c) for c in BARRIER_CATEGORIES])
+    tri = scene.vertices[scene.faces[structure]].astype(np.float64)
+    raster = Grid(grid.origin, grid.cell_m, grid.shape)
+    floor = scene.floor_height
+    return band_cells(raster, tri, floor + band_lo_m, floor + band_hi_m)
+
+
+def region_from_footprint(footprint: np.ndarray, grid: NavGrid, success_distance_m: float,
+                          walls: np.ndarray | None = None) -> np.ndarray:
+    """Navigable cells within ``success_distance_m`` of the footprint, measured round ``walls``."""
     if not footprint.any():
         return np.zeros_like(footprint)
-    dist = ndimage.distance_transform_edt(~footprint, sampling=grid.cell_m)
+    barrier = np.zeros_like(footprint) if walls is None else walls & ~footprint
+    floor = grid.floor if grid.floor is not None else grid.navigable
+    dist = fmm_field((floor | footprint) & ~barrier, footprint, grid.cell_m)
     return grid.navigable & (dist <= success_distance_m + REGION_EPS_M)
 
 
@@ -97,6 +119,7 @@ class GoalIndex:
     success_distance_m: float = SUCCESS_DISTANCE_M
     _regions: dict[str, GoalRegion | None] = field(default_factory=dict)
     _embree: Any = None  # line-of-sight queries for view points, built on first use
+    _walls: np.ndarray | None = None  # barrier cells for the success regions, on first use
 
     def region(self, category: str) -> GoalRegion | None:
         """The category's region, or None when the scene has no reachable instance of it."""
@@ -108,9 +131,11 @@ class GoalIndex:
 
     def _build(self, category: str) -> GoalRegion | None:
         kept, regions, fields = [], [], []
+        if self._walls is None:
+            self._walls = wall_cells(self.scene, self.grid)
         for obj in self.scene.objects_of(category):
             reg = region_from_footprint(instance_footprint(self.scene, obj.instance_id, self.grid),
-                                        self.grid, self.success_distance_m)
+                                        self.grid, self.success_distance_m, self._walls)
             if not reg.any():
                 continue
             fld = np.asarray(self.grid.geodesic_field(reg), dtype=np.float32)
