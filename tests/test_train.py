@@ -32,7 +32,7 @@ FRAMES = 160  # two rounds of two 40-step episodes (more when an episode STOPs e
 HALF = 80
 SEED_DECISIONS = 4
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-VOLATILE = ("update_seconds", "seconds", "wall_s", "train_s")  # timings differ between runs
+VOLATILE = ("update_seconds", "seconds", "wall_s", "train_s", "collect_s")  # timings differ between runs
 
 
 @pytest.fixture(autouse=True)

@@ -79,7 +79,8 @@ def config_differences(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
     """'key: was X, now Y' for every setting that differs, the resumable ones left out."""
     a, b = _flatten(old), _flatten(new)
     keys = sorted(set(a) | set(b))
-    return [f"{k}: was {a.get(k)!r}, now {b.get(k)!r}" for k in keys if a.get(k) != b.get(k) and k not in RESUMABLE_FIELDS]
+    return [f"{k}: was {a.get(k)!r}, now {b.get(k)!r}" for k in keys
+            if a.get(k) != b.get(k) and k not in RESUMABLE_FIELDS]
 
 
 def _split(split: str | SplitSpec) -> SplitSpec:
@@ -125,7 +126,8 @@ class PeriodicEval:
     def __call__(self, frames: int) -> dict[str, float]:
         from objnav.eval.harness import evaluate
 
-        weights = {net: {k: v.detach().clone() for k, v in sd.items()} for net, sd in self.learner.policy_state().items()}
+        weights = {net: {k: v.detach().clone() for k, v in sd.items()}
+                   for net, sd in self.learner.policy_state().items()}
         factory = LearnedAgentFactory(self.kind, to_dict(self.cfg), self.in_channels, weights,
                                       source=f"{self.run_dir} at {frames} frames")
         tc = self.cfg.train
@@ -201,7 +203,7 @@ def _run(agent: str, cfg: Config, run_dir: Path, root: Path, ckpt: dict[str, Any
     evaluator = None
     if cfg.train.eval_every_frames > 0:
         evaluator = PeriodicEval(agent, cfg, learner, in_channels, run_dir, root, eval_spec)
-    loop = TrainingLoop(cfg, learner, None, streams, run_dir, in_channels, houses, evaluator, progress)  # type: ignore[arg-type]
+    loop = TrainingLoop(cfg, learner, None, streams, run_dir, in_channels, houses, evaluator, progress)
     if ckpt is not None:
         loop.restore(ckpt, notice)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -220,6 +222,7 @@ def _run(agent: str, cfg: Config, run_dir: Path, root: Path, ckpt: dict[str, Any
         "agent": agent, "run_dir": str(run_dir), "frames": c.frames, "decisions": c.decisions,
         "episodes": c.episodes, "updates": learner.updates, "rounds": c.rounds, "wall_s": c.wall_s,
         "train_frames_per_s": c.frames / c.train_s if c.train_s > 0 else None,
-        "update_seconds": learner.update_seconds, "checkpoint": str(run_dir / LAST_CHECKPOINT),
+        "collect_seconds": c.collect_s, "update_seconds": learner.update_seconds,
+        "checkpoint": str(run_dir / LAST_CHECKPOINT),
         "learning_curve": None if curve is None else str(curve), "last_eval_frames": loop.last_eval_frames,
     }

@@ -67,7 +67,8 @@ def read_checkpoint(path: Path) -> dict[str, Any]:
     if data.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{path}: not an objnav training checkpoint (field 'format')")
     if data.get("version") != CHECKPOINT_VERSION:
-        raise CheckpointError(f"{path}: checkpoint version {data.get('version')}, this objnav reads {CHECKPOINT_VERSION}")
+        raise CheckpointError(f"{path}: checkpoint version {data.get('version')}, "
+                              f"this objnav reads {CHECKPOINT_VERSION}")
     missing = [k for k in REQUIRED_KEYS if k not in data]
     if missing:
         raise CheckpointError(f"{path}: checkpoint lacks field '{missing[0]}'")

@@ -68,12 +68,17 @@ class TrainConfig:
     # shared 2-core VM two OpenMP threads made a small DrQ update 8-15x slower (spinning
     # against the env workers and other jobs), see BENCHMARKS.md "Training speed".
     learner_threads: int = LEARNER_THREADS
+    # Each stream's share of a round runs whole episodes until it has at least this many
+    # frames (and the learner's decisions: one episode for DrQ, semexp.num_steps for PPO).
+    # Above one episode it evens out the streams (a round waits for the slowest) at the
+    # cost of a staler actor; 0: no frame minimum.
+    round_frames: int = 0
 
     def validate(self) -> None:
         for name in ("total_frames", "workers", "eval_episodes_per_scene", "stats_window", "learner_threads"):
             if getattr(self, name) < 1:
                 raise ValueError(f"train.{name} must be >= 1, got {getattr(self, name)}")
-        for name in ("eval_every_frames", "checkpoint_every_frames", "eval_workers"):
+        for name in ("eval_every_frames", "checkpoint_every_frames", "eval_workers", "round_frames"):
             if getattr(self, name) < 0:
                 raise ValueError(f"train.{name} must be >= 0, got {getattr(self, name)}")
         if self.pool not in POOLS:

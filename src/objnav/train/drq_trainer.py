@@ -58,8 +58,8 @@ class DrqLearner:
         """Per stream: one episode, sampling, its share of the remaining random decisions."""
         left = max(0, self.cfg.drq.seed_decisions - decisions_done)
         share = math.ceil(left / streams) if left else 0
-        return [{"min_decisions": EPISODES_PER_ROUND, "random_decisions": share, "sample": True}
-                for _ in range(streams)]
+        return [{"min_decisions": EPISODES_PER_ROUND, "min_frames": self.cfg.train.round_frames,
+                 "random_decisions": share, "sample": True} for _ in range(streams)]
 
     def policy_state(self) -> dict[str, Any]:
         return {"encoder": self.agent.encoder.state_dict(), "actor": self.agent.actor.state_dict()}

@@ -53,6 +53,7 @@ class Counters:
     rounds: int = 0
     wall_s: float = 0.0
     train_s: float = 0.0  # wall time of the rounds alone (frames/s), without evaluations
+    collect_s: float = 0.0  # ... of which waiting for the workers' episodes
     next_eval: int = 0
     next_checkpoint: int = 0
 
@@ -63,9 +64,13 @@ def _next_threshold(current: int, every: int) -> int:
 
 
 class TrainingLoop:
-    """Drives one run; built by :func:`objnav.train.api.train` (which owns the set-up)."""
+    """Drives one run; built by :func:`objnav.train.api.train` (which owns the set-up).
 
-    def __init__(self, cfg: Config, learner: Any, pool: WorkerPool, streams: list[StreamState], run_dir: Path,
+    ``pool`` may be given later (the pool is started last, after a resume succeeded);
+    ``evaluate(frames) -> {eval column: value}`` runs the periodic evaluation.
+    """
+
+    def __init__(self, cfg: Config, learner: Any, pool: WorkerPool | None, streams: list[StreamState], run_dir: Path,
                  in_channels: int, houses: list[str], evaluate: Callable[[int], dict[str, float]] | None,
                  progress: bool = True) -> None:
         self.cfg, self.learner, self.pool, self.streams = cfg, learner, pool, streams
@@ -117,6 +122,8 @@ class TrainingLoop:
     # ------------------------------------------------------------ one round
     def run_round(self) -> tuple[list[EpisodeStats], dict[str, float], int, float]:
         """Collect and learn once; returns (episode stats, learner metrics, frames, seconds)."""
+        if self.pool is None:
+            raise RuntimeError("TrainingLoop.run_round needs a worker pool (set loop.pool)")
         start = time.perf_counter()
         settings = self.learner.round_settings(self.counters.decisions, len(self.streams))
         state = self.learner.policy_state()
@@ -124,6 +131,7 @@ class TrainingLoop:
             self.pool.submit(WorkUnit(stream=stream.stream, stream_state=stream, policy_version=self.learner.version,
                                       policy_state=state, **extra))
         results = self.pool.gather()
+        collected = time.perf_counter()
         episodes = [ep for res in results for ep in res.episodes]
         before = self.counters.decisions
         self.learning = True
@@ -139,6 +147,7 @@ class TrainingLoop:
         seconds = time.perf_counter() - start
         c.wall_s += seconds
         c.train_s += seconds
+        c.collect_s += collected - start
         stats = [ep.stats for ep in episodes]
         self.recent.extend(stats)
         self.learning = False

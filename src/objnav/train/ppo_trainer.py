@@ -84,8 +84,8 @@ class PpoLearner:
         self.update_seconds = 0.0
 
     def round_settings(self, decisions_done: int, streams: int) -> list[dict[str, Any]]:
-        return [{"min_decisions": self.cfg.semexp.num_steps, "random_decisions": 0, "sample": True}
-                for _ in range(streams)]
+        return [{"min_decisions": self.cfg.semexp.num_steps, "min_frames": self.cfg.train.round_frames,
+                 "random_decisions": 0, "sample": True} for _ in range(streams)]
 
     def policy_state(self) -> dict[str, Any]:
         return {"policy": self.policy.state_dict()}

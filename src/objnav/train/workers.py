@@ -72,13 +72,15 @@ class WorkerSpec:
 @dataclass
 class WorkUnit:
     """Run ``policy_state`` (version ``policy_version``; None: the weights of that version,
-    already loaded) on ``stream`` for whole episodes until ``min_decisions`` decisions."""
+    already loaded) on ``stream`` for whole episodes until ``min_decisions`` decisions and
+    ``min_frames`` frames."""
 
     stream: int
     stream_state: StreamState
     policy_version: int
     policy_state: dict[str, Any] | None
     min_decisions: int = 1
+    min_frames: int = 0
     random_decisions: int = 0
     sample: bool = True
 
@@ -131,21 +133,22 @@ class RolloutWorker:
             self.policy.load_policy_state(work.policy_state)
             self.version = work.policy_version
         elif work.policy_version != self.version:
-            raise RuntimeError(f"worker holds policy version {self.version}, unit {work.policy_version} sent no weights")
+            raise RuntimeError(f"worker holds policy version {self.version}, "
+                               f"unit {work.policy_version} sent no weights")
         env = self._env(work.stream)
         state = dataclasses.replace(work.stream_state, order=list(work.stream_state.order),
                                     rng=dict(work.stream_state.rng))
         episodes: list[EpisodeRollout] = []
-        decisions, random_left = 0, work.random_decisions
-        while decisions < work.min_decisions:
+        decisions, frames, random_left = 0, 0, work.random_decisions
+        while decisions < work.min_decisions or frames < work.min_frames:
             index, seed = state.next_episode()
             agent = modular_agent(self.spec.cfg, self.policy)
             episode = run_training_episode(env, index, seed, agent, self.policy, self.spec.cfg.train,
                                            work.sample, random_left)
             random_left = max(0, random_left - episode.num_decisions)
             decisions += episode.num_decisions
+            frames += episode.stats.steps
             episodes.append(episode)
-        frames = sum(ep.stats.steps for ep in episodes)
         return WorkResult(work.stream, episodes, state, frames, time.perf_counter() - wall,
                           time.process_time() - cpu, decisions)
 
