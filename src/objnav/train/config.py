@@ -17,6 +17,7 @@ SemExp: 0.1, 0.02 and no success bonus (0). DrQ applies ``drq.reward_scale`` and
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 PAPER_FRAMES = 1_000_000  # the paper's budget per run
@@ -29,7 +30,8 @@ DEFAULT_EVAL_EVERY_FRAMES = 100_000
 DEFAULT_EVAL_EPISODES_PER_SCENE = 10
 DEFAULT_CHECKPOINT_EVERY_FRAMES = 50_000
 TRAIN_STATS_WINDOW = 20
-LEARNER_THREADS = 1  # training success/SPL in metrics.csv: mean over the last N episodes
+LEARNER_THREADS = 1
+DEVICE_PATTERN = re.compile(r"cpu|cuda(:\d+)?|mps")  # training success/SPL in metrics.csv: mean over the last N episodes
 
 
 @dataclass
@@ -73,6 +75,9 @@ class TrainConfig:
     # Above one episode it evens out the streams (a round waits for the slowest) at the
     # cost of a staler actor; 0: no frame minimum.
     round_frames: int = 0
+    # torch device of the learner (networks, updates): "cpu", or "cuda" for the paper
+    # profile on a GPU. The env workers always act on the CPU with a copy of the weights.
+    device: str = "cpu"
 
     def validate(self) -> None:
         for name in ("total_frames", "workers", "eval_episodes_per_scene", "stats_window", "learner_threads"):
@@ -89,6 +94,8 @@ class TrainConfig:
             raise ValueError(f"train.houses must be >= 1, got {self.houses}")
         if isinstance(self.houses, tuple) and (not self.houses or len(set(self.houses)) != len(self.houses)):
             raise ValueError("train.houses: a list of house names must be non-empty and without repeats")
+        if not DEVICE_PATTERN.fullmatch(self.device):
+            raise ValueError(f"train.device must be cpu, cuda, cuda:N or mps, got '{self.device}'")
         if self.reward_distance_coef < 0 or self.reward_explored_coef < 0:
             raise ValueError("train.reward_distance_coef and train.reward_explored_coef must be >= 0")
 

@@ -36,6 +36,11 @@ METRIC_NAMES = {  # DrqAgent.update's metric -> metrics.csv column
 }
 
 
+def cpu_state(state: dict[str, Any]) -> dict[str, Any]:
+    """A state dict on the CPU (the same tensors when already there: no copy)."""
+    return {k: v.cpu() if hasattr(v, "cpu") else v for k, v in state.items()}
+
+
 class DrqLearner:
     """DrqAgent + ReplayBuffer, fed whole episodes of decisions."""
 
@@ -44,7 +49,7 @@ class DrqLearner:
     def __init__(self, cfg: Config, in_channels: int) -> None:
         d = cfg.drq
         self.cfg = cfg
-        self.agent = DrqAgent(d, in_channels, seed=cfg.seed)
+        self.agent = DrqAgent(d, in_channels, device=cfg.train.device, seed=cfg.seed)
         self.replay = ReplayBuffer(d.replay_capacity, (in_channels, d.input_size, d.input_size),
                                    fractional_channels=d.replay_fractional_channels,
                                    extra_frames=d.replay_extra_frames, seed=cfg.seed, verbose=False)
@@ -62,7 +67,8 @@ class DrqLearner:
                  "random_decisions": share, "sample": True} for _ in range(streams)]
 
     def policy_state(self) -> dict[str, Any]:
-        return {"encoder": self.agent.encoder.state_dict(), "actor": self.agent.actor.state_dict()}
+        """The actor's weights on the CPU, where the workers act."""
+        return {"encoder": cpu_state(self.agent.encoder.state_dict()), "actor": cpu_state(self.agent.actor.state_dict())}
 
     # ------------------------------------------------------------ learning
     def push(self, episode: EpisodeRollout) -> None:

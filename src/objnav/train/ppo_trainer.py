@@ -27,6 +27,7 @@ from objnav.agents.learned import decode_map
 from objnav.agents.ppo import PPO, RolloutStorage
 from objnav.agents.semexp import SemExpPolicy
 from objnav.config import Config
+from objnav.train.drq_trainer import cpu_state
 from objnav.train.rollout import EpisodeRollout
 
 ROLLOUT_ENVS = 1  # the round's episodes form one sequence in the storage
@@ -34,11 +35,12 @@ METRIC_NAMES = {"value_loss": "value_loss", "action_loss": "action_loss", "entro
                 "approx_kl": "approx_kl"}
 
 
-def fill_storage(episodes: list[EpisodeRollout], obs_dtype: str, gamma: float) -> RolloutStorage:
+def fill_storage(episodes: list[EpisodeRollout], obs_dtype: str, gamma: float,
+                 device: str | torch.device = "cpu") -> RolloutStorage:
     """One storage row per decision of ``episodes`` (see the module docstring)."""
     total = sum(ep.num_decisions for ep in episodes)
     first = episodes[0]
-    storage = RolloutStorage(total, ROLLOUT_ENVS, tuple(first.obs.shape[1:]), obs_dtype=obs_dtype)
+    storage = RolloutStorage(total, ROLLOUT_ENVS, tuple(first.obs.shape[1:]), obs_dtype=obs_dtype, device=device)
 
     def one(x: Any, dtype: torch.dtype) -> torch.Tensor:
         return torch.tensor([x], dtype=dtype)
@@ -76,7 +78,7 @@ class PpoLearner:
         self.cfg = cfg
         with torch.random.fork_rng(devices=[]):  # seeded init without touching the global RNG
             torch.manual_seed(cfg.seed)
-            self.policy = SemExpPolicy(in_channels, cfg.semexp)
+            self.policy = SemExpPolicy(in_channels, cfg.semexp).to(cfg.train.device)
         minibatches = cfg.semexp.minibatches_for(cfg.train.workers)
         self.ppo = PPO(self.policy, dataclasses.replace(cfg.semexp, num_minibatches=minibatches), seed=cfg.seed)
         self.version = 0
@@ -88,16 +90,18 @@ class PpoLearner:
                  "random_decisions": 0, "sample": True} for _ in range(streams)]
 
     def policy_state(self) -> dict[str, Any]:
-        return {"policy": self.policy.state_dict()}
+        """The policy's weights on the CPU, where the workers act."""
+        return {"policy": cpu_state(self.policy.state_dict())}
 
     def learn(self, episodes: list[EpisodeRollout], decisions_before: int) -> dict[str, float]:
         if not episodes:
             return {}
         s = self.cfg.semexp
         start = time.perf_counter()
-        storage = fill_storage(episodes, s.obs_dtype, s.gamma)
+        device = self.cfg.train.device
+        storage = fill_storage(episodes, s.obs_dtype, s.gamma, device)
         # Every sequence ends with mask 0, so the bootstrap value is never used.
-        storage.compute_returns(torch.zeros(ROLLOUT_ENVS), s.gamma, s.gae_lambda, s.use_gae)
+        storage.compute_returns(torch.zeros(ROLLOUT_ENVS, device=device), s.gamma, s.gae_lambda, s.use_gae)
         metrics = self.ppo.update(storage)
         self.update_seconds += time.perf_counter() - start
         self.updates += 1
