@@ -29,6 +29,7 @@ COLUMNS = (
     "eval_success", "eval_spl", "eval_dts", "eval_episodes",
 )
 COUNTER_COLUMNS = ("frames", "decisions", "episodes", "updates", "rounds", "eval_episodes")
+PROGRESS_COLUMNS = ("decisions", "episodes", "updates", "rounds", "wall_s", "frames_per_s")
 FLOAT_DIGITS = 6
 TB_NOTICE = "note: tensorboard is not installed (pip install tensorboard); logging to metrics.csv only"
 
@@ -42,6 +43,15 @@ def _format(value: Any) -> str:
         return str(value)
     value = float(value)
     return "" if math.isnan(value) else f"{value:.{FLOAT_DIGITS}g}"
+
+
+def _tb_group(column: str) -> str:
+    """TensorBoard section of a column: progress, train, eval or learner."""
+    if column in PROGRESS_COLUMNS:
+        return "progress"
+    if column.startswith(("train_", "eval_")):
+        return column.split("_", 1)[0]
+    return "learner"
 
 
 def read_metrics(path: Path) -> list[dict[str, float | None]]:
@@ -105,7 +115,7 @@ class MetricsLog:
             step = int(row["frames"])
             for key, value in row.items():
                 if key != "frames" and value is not None and not (isinstance(value, float) and math.isnan(value)):
-                    group = key.split("_", 1)[0] if key.startswith(("train_", "eval_")) else "learner"
+                    group = _tb_group(key)
                     self.writer.add_scalar(f"{group}/{key}", float(value), global_step=step)
             self.writer.flush()
 
