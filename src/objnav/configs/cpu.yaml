@@ -18,9 +18,12 @@ drq:
   first_stride: 2
   shift_pad: 1
 train:
-  total_frames: 200000      # about 2 hours on 2 cores (BENCHMARKS.md, "Training speed")
+  # About 2 hours on the 2-core VM: DrQ trained at 60-65 frames/s there (BENCHMARKS.md,
+  # "Training speed"), 300k frames = 80 min of rounds + 10 evaluations + a 25% margin
+  # for policies that take more decisions (one DrQ update each).
+  total_frames: 300000
   workers: 2
   houses: 10                # the paper trains on 10 train houses drawn at random
-  eval_every_frames: 20000
+  eval_every_frames: 30000
   eval_episodes_per_scene: 4
-  checkpoint_every_frames: 10000
+  checkpoint_every_frames: 20000
