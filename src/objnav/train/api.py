@@ -179,6 +179,8 @@ def train(
     train_spec = _split(train_split or cfg.train.train_split)
     eval_spec = _split(eval_split or cfg.train.eval_split)
     ensure_dataset(root, train_spec, progress=progress, sim_cfg=cfg.sim)
+    if cfg.train.eval_every_frames > 0:  # built now, with a progress bar, not at the first evaluation
+        ensure_dataset(root, eval_spec, progress=progress, sim_cfg=cfg.sim)
     houses = select_houses(train_spec, cfg.train)
     if ckpt is not None and list(ckpt["houses"]) != houses:
         raise TrainError(f"{run_dir / LAST_CHECKPOINT} trained on houses {ckpt['houses']}, this split gives {houses}")

@@ -1,8 +1,9 @@
 """The DrQ learner of the training loop (paper Algorithm 1, on a CPU budget).
 
-Per round every stream runs one whole episode with the current actor (sampling; the
-first ``drq.seed_decisions`` decisions of the run take uniformly random goals, shared out
-over the streams), its decisions go into the :class:`ReplayBuffer`, and then
+Per round every stream runs one whole episode (or whole episodes up to at least
+``train.round_frames`` frames) with the current actor (sampling; the first
+``drq.seed_decisions`` decisions of the run take uniformly random goals, shared out over
+the streams), their decisions go into the :class:`ReplayBuffer`, and then
 ``drq.updates_per_decision`` :meth:`DrqAgent.update` calls run for every new decision
 from the ``max(seed_decisions, learning_starts, batch_size)``-th on. The workers get the
 new actor weights for the next round. Algorithm 1 updates after every environment step of
@@ -26,7 +27,7 @@ from objnav.agents.replay import ReplayBuffer
 from objnav.config import Config
 from objnav.train.rollout import EpisodeRollout
 
-EPISODES_PER_ROUND = 1  # min_decisions 1: exactly one episode per stream and round
+MIN_DECISIONS = 1  # one decision, i.e. one whole episode per stream and round
 METRIC_NAMES = {  # DrqAgent.update's metric -> metrics.csv column
     "critic_loss": "critic_loss",
     "actor_loss": "actor_loss",
@@ -63,7 +64,7 @@ class DrqLearner:
         """Per stream: one episode, sampling, its share of the remaining random decisions."""
         left = max(0, self.cfg.drq.seed_decisions - decisions_done)
         share = math.ceil(left / streams) if left else 0
-        return [{"min_decisions": EPISODES_PER_ROUND, "min_frames": self.cfg.train.round_frames,
+        return [{"min_decisions": MIN_DECISIONS, "min_frames": self.cfg.train.round_frames,
                  "random_decisions": share, "sample": True} for _ in range(streams)]
 
     def policy_state(self) -> dict[str, Any]:
