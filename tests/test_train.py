@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 from objnav.agents.drq import DrqAgent
 from objnav.agents.learned import build_policy
 from objnav.agents.modular import ModularAgent
-from objnav.config import from_dict, to_dict
+from objnav.config import from_dict, load_config, to_dict
 from objnav.mapping.channels import EXPLORED
 from objnav.mapping.policy_maps import policy_channels
 from objnav.task.dataset import build_dataset, load_split
@@ -373,3 +373,35 @@ def test_ppo_storage_masks_and_bootstraps_only_cut_episodes() -> None:
     ret = storage.returns[:5, 0].numpy()
     assert ret[4] == pytest.approx(expected[4]) and ret[3] == pytest.approx(expected[3] + gamma * expected[4])
     assert ret[2] == pytest.approx(expected[2])
+
+
+def test_train_section_is_strict_and_typed() -> None:
+    from objnav.config import ConfigError
+
+    assert tiny_config("train.houses=10").train.houses == 10
+    assert tiny_config("train.houses=[house_900301]").train.houses == ("house_900301",)
+    assert tiny_config().train.houses == "all"
+    for bad, key in (("train.houses=true", "train.houses"), ("train.houses=some", "train.houses"),
+                     ("train.pool=threads", "train.pool"), ("train.total_frames=0", "train.total_frames"),
+                     ("train.device=tpu", "train.device"), ("train.frames=5", "train.frames")):
+        with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+            tiny_config(bad)
+    paper = load_config("paper")
+    assert paper.train.total_frames == 1_000_000 and paper.drq.input_size == 240 and paper.drq.first_stride == 1
+    cpu = load_config("cpu")
+    assert (cpu.drq.input_size, cpu.drq.crop_size, cpu.drq.first_stride) == (60, 52, 2)
+    assert cpu.train.houses == paper.train.houses == 10
+
+
+def test_metrics_log_falls_back_to_csv_with_one_notice(tmp_path: Path) -> None:
+    from objnav.train.metrics_log import MetricsLog
+
+    notices: list[str] = []
+    log = MetricsLog(tmp_path, notice=notices.append)
+    log.append({"frames": 10, "decisions": 1, "critic_loss": 0.5})
+    with pytest.raises(KeyError, match="critic_lost"):
+        log.append({"frames": 20, "critic_lost": 0.5})
+    assert (log.writer is None) == (len(notices) == 1)  # a notice exactly when tensorboard is missing
+    log.close()
+    rows = read_metrics(tmp_path / "metrics.csv")
+    assert rows == [{**{k: None for k in COLUMNS}, "frames": 10, "decisions": 1, "critic_loss": 0.5}]
