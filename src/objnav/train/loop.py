@@ -3,7 +3,8 @@
 A *round*: every stream gets a work unit with the current weights (see the learner's
 ``round_settings``), the pool runs them, the learner learns from the episodes (in stream
 order), one ``metrics.csv`` row is written; then, when due, the val evaluation (its
-numbers go into that row) and the checkpoint. The run stops after the round that
+numbers go into that row; a failed evaluation is reported and skipped: the curve loses a
+point, the run goes on) and the checkpoint. The run stops after the round that
 reaches ``train.total_frames``, with a last evaluation and checkpoint.
 
 Exact resume: all state lives here between rounds (the workers keep none that changes
@@ -184,8 +185,12 @@ class TrainingLoop:
                 row = self.row(metrics, frames, seconds)
                 if self.evaluate is not None and (final or (c.next_eval and c.frames >= c.next_eval)):
                     start = time.perf_counter()
-                    row.update(self.evaluate(c.frames))
-                    self.last_eval_frames = c.frames
+                    try:
+                        row.update(self.evaluate(c.frames))
+                        self.last_eval_frames = c.frames
+                    except Exception as err:  # noqa: BLE001 - a curve point is not worth the run
+                        bar.write(f"warning: evaluation at {c.frames} frames failed, training goes on: "
+                                  f"{type(err).__name__}: {err}")
                     c.wall_s += time.perf_counter() - start
                     c.next_eval = _next_threshold(c.frames, tc.eval_every_frames)
                     row["wall_s"] = c.wall_s
