@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from abc import abstractmethod
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -97,8 +98,9 @@ class TrainablePolicy(LongTermGoalPolicy):
         self.records = []
         self._seed(seed)
 
+    @abstractmethod
     def _seed(self, seed: int) -> None:
-        raise NotImplementedError
+        """Seed the generator this policy samples (and draws random goals) from."""
 
     def _decision(self, cell: tuple[int, int], record: DecisionRecord) -> GoalDecision:
         if self.recording:
@@ -106,12 +108,13 @@ class TrainablePolicy(LongTermGoalPolicy):
         size = self.local_cells
         return GoalDecision(goal_mask=goal_mask_from_cell(cell, (size, size)), action=record.action.copy())
 
+    @abstractmethod
     def final_record(self, maps: torch.Tensor, heading: float, goal: int) -> DecisionRecord:
         """The record of the episode's last state s' (no action is taken there)."""
-        raise NotImplementedError
 
+    @abstractmethod
     def load_policy_state(self, state: dict[str, Any]) -> None:
-        raise NotImplementedError
+        """Load acting weights (:func:`policy_state_of`'s layout)."""
 
 
 class DrqGoalPolicy(TrainablePolicy):
