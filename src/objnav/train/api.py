@@ -21,6 +21,7 @@ import yaml
 
 from objnav.agents.learned import KINDS, LearnedAgentFactory, effective_mapping
 from objnav.config import Config, to_dict
+from objnav.eval.plan import plan_digest
 from objnav.fileio import atomic_write_text
 from objnav.mapping.policy_maps import policy_channels
 from objnav.task.dataset import DEFAULT_ROOT, DEFAULT_SPLITS, SplitSpec, ensure_dataset, load_split
@@ -185,27 +186,32 @@ def train(
     if ckpt is not None and list(ckpt["houses"]) != houses:
         raise TrainError(f"{run_dir / LAST_CHECKPOINT} trained on houses {ckpt['houses']}, this split gives {houses}")
     per_stream = stream_episodes(load_split(root, train_spec), stream_houses(houses, cfg.train.workers))
+    digests = [plan_digest(eps) for eps in per_stream]
+    if ckpt is not None and list(ckpt.get("episode_digests", [])) != digests:
+        raise TrainError(f"{run_dir / LAST_CHECKPOINT}: the training episodes of {root} changed since the "
+                         "checkpoint (dataset rebuilt?); the run cannot continue its episode sequence")
     in_channels = policy_channels(cfg.mapping)
     threads = torch.get_num_threads()
     # From here on the learner's thread count: even the initial weights (orthogonal init
     # by QR) differ in their last bits with the number of threads.
     torch.set_num_threads(cfg.train.learner_threads)
     try:
-        return _run(agent, cfg, run_dir, root, ckpt, houses, per_stream, in_channels, eval_spec, progress,
-                    tensorboard, plot, notice)
+        return _run(agent, cfg, run_dir, root, ckpt, houses, per_stream, digests, in_channels, eval_spec,
+                    progress, tensorboard, plot, notice)
     finally:
         torch.set_num_threads(threads)
 
 
 def _run(agent: str, cfg: Config, run_dir: Path, root: Path, ckpt: dict[str, Any] | None, houses: list[str],
-         per_stream: list, in_channels: int, eval_spec: SplitSpec, progress: bool, tensorboard: bool, plot: bool,
-         notice: Callable[[str], None]) -> dict[str, Any]:
+         per_stream: list, digests: list[str], in_channels: int, eval_spec: SplitSpec, progress: bool,
+         tensorboard: bool, plot: bool, notice: Callable[[str], None]) -> dict[str, Any]:
     learner = make_learner(agent, cfg, in_channels)
     streams = [StreamState.start(s, len(eps), cfg.seed) for s, eps in enumerate(per_stream)]
     evaluator = None
     if cfg.train.eval_every_frames > 0:
         evaluator = PeriodicEval(agent, cfg, learner, in_channels, run_dir, root, eval_spec)
     loop = TrainingLoop(cfg, learner, None, streams, run_dir, in_channels, houses, evaluator, progress)
+    loop.episode_digests = digests
     if ckpt is not None:
         loop.restore(ckpt, notice)
     run_dir.mkdir(parents=True, exist_ok=True)

@@ -76,6 +76,7 @@ class TrainingLoop:
                  progress: bool = True) -> None:
         self.cfg, self.learner, self.pool, self.streams = cfg, learner, pool, streams
         self.run_dir, self.in_channels, self.houses = Path(run_dir), in_channels, houses
+        self.episode_digests: list[str] = []  # per stream, of its episode list (checked on resume)
         self.evaluate = evaluate
         self.progress = progress
         self.counters = Counters(next_eval=_next_threshold(0, cfg.train.eval_every_frames),
@@ -94,6 +95,7 @@ class TrainingLoop:
         payload = {
             "format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "kind": self.learner.kind,
             "config": to_dict(self.cfg), "in_channels": self.in_channels, "houses": list(self.houses),
+            "episode_digests": list(self.episode_digests),
             "learner": self.learner.state_dict(), "learner_extra": self.learner.extra_state(),
             "counters": dataclasses.asdict(self.counters), "streams": [s.as_dict() for s in self.streams],
             "recent": [dataclasses.asdict(s) for s in self.recent], "last_eval_frames": self.last_eval_frames,
