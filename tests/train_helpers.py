@@ -15,6 +15,7 @@ DECISION_INTERVAL = 10
 TINY = [
     "sim.width=160", "sim.height=120",
     f"task.max_episode_steps={MAX_STEPS}", f"agent.decision_interval={DECISION_INTERVAL}",
+    f"drq.decision_interval_steps={DECISION_INTERVAL}",
     "mapping.global_cells=240", "mapping.local_cells=120", "mapping.recenter_margin_cells=20",
     "drq.crop_size=26", "drq.input_size=30", "drq.shift_pad=2", "drq.hidden_dim=32", "drq.feature_dim=8",
     "drq.batch_size=4", "drq.replay_capacity=200",

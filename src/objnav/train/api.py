@@ -164,6 +164,9 @@ def train(
     if agent not in KINDS:
         raise TrainError(f"unknown agent '{agent}' for training (choose one of {', '.join(KINDS)})")
     cfg = resolve_config(cfg, agent)
+    if agent == "drq" and cfg.drq.decision_interval_steps != cfg.agent.decision_interval:
+        raise TrainError(f"drq.decision_interval_steps={cfg.drq.decision_interval_steps} but the modular agent "
+                         f"decides every agent.decision_interval={cfg.agent.decision_interval} steps; set both")
     run_dir, root = Path(out_dir), Path(root)
     try:
         ckpt = _prepare_dir(run_dir, resume, overwrite)
