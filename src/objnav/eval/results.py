@@ -183,11 +183,13 @@ def _group_table(title: str, groups: Mapping[str, Any]) -> list[str]:
 
 def summary_markdown(summary: Mapping[str, Any]) -> str:
     """A readable page with the same numbers as summary.json (means and 95% CIs)."""
+    per = summary.get("episodes_per_scene")
+    which = "every episode of each house" if per is None else f"first {per} per house"
     lines = [
         f"# Evaluation: {summary['agent']} on {summary['split']}",
         "",
         f"- profile: {summary.get('profile')}, seed: {summary.get('seed')}, episodes: {summary['episodes']}"
-        f" (first {summary.get('episodes_per_scene')} per house)",
+        f" ({which})",
         f"- paired-episode digest: `{summary.get('plan_digest')}`",
         f"- git commit: `{summary.get('git_commit')}`{' (with uncommitted changes)' if summary.get('git_dirty') else ''}"
         f"; wall time {summary.get('seconds')} s",
