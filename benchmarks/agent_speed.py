@@ -18,11 +18,11 @@ import argparse
 import json
 import os
 import platform
-import subprocess
 import sys
 import time
-from pathlib import Path
 from typing import Any
+
+from objnav.eval.provenance import short_commit
 
 THREAD_ENV_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")
 VAL_EPISODES = 1000  # objnav.task.dataset: 5 val houses x 200
@@ -36,15 +36,6 @@ def single_thread() -> None:
     """One BLAS/OpenMP/torch thread (SPEC: env workers run single-threaded); before numpy loads."""
     for name in THREAD_ENV_VARS:
         os.environ[name] = "1"
-
-
-def git_commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                             cwd=Path(__file__).resolve().parent, check=True)
-        return out.stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def episode_indices(count: int) -> list[int]:
@@ -109,7 +100,7 @@ def run(agent_name: str, episodes: int, profile: str, overrides: list[str] | Non
         "success": successes / n,
         "spl": spl / n,
         "threads": 1,
-        "commit": git_commit(),
+        "commit": short_commit(),
         "machine": f"{platform.machine()} {os.cpu_count()} cores, {platform.python_version()}",
     }
 

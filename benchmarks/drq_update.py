@@ -28,12 +28,11 @@ import json
 import os
 import platform
 import statistics
-import subprocess
 import time
-from pathlib import Path
 
 import torch
 
+from objnav.eval.provenance import short_commit
 from objnav.agents.drq import DrqAgent
 from objnav.agents.drq_config import DrqConfig
 from objnav.agents.replay import ReplayBuffer
@@ -131,15 +130,6 @@ def measure(profile: str, channels: int | None, reps: int, warmup: int) -> dict:
     }
 
 
-def _commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                             cwd=Path(__file__).parent, check=True)
-        return out.stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
@@ -155,7 +145,7 @@ def main() -> None:
         for name, (reps, warmup) in runs.items()
         if args.only in (None, name)
     ]
-    meta = {"load_average_1min": os.getloadavg()[0], "commit": _commit(), "torch": torch.__version__, "threads": THREADS, "machine": platform.processor()
+    meta = {"load_average_1min": os.getloadavg()[0], "commit": short_commit(), "torch": torch.__version__, "threads": THREADS, "machine": platform.processor()
             or platform.machine(), "frames_per_decision": FRAMES_PER_DECISION}
     if args.json:
         print(json.dumps({"meta": meta, "results": results}, indent=2))

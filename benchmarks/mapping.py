@@ -31,15 +31,14 @@ import math
 import os
 import platform
 import statistics
-import subprocess
 import sys
 import time
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import torch
 
+from objnav.eval.provenance import short_commit
 from objnav.mapping import EXPLORED, FIRST_CATEGORY, OBSTACLE, MappingConfig, SemanticMapper, policy_input
 from objnav.perception import GroundTruthSegmenter
 from objnav.sim.categories import GOAL_CATEGORIES, goal_semantic_id
@@ -247,14 +246,6 @@ def scores(state, plan: dict[str, np.ndarray], ref: dict[str, np.ndarray]) -> di
     return out
 
 
-def _commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                              cwd=Path(__file__).parent, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
 def _log(quiet: bool, msg: str, since: float) -> float:
     if not quiet:
         print(f"[{time.perf_counter() - since:6.1f} s] {msg}", file=sys.stderr)
@@ -315,7 +306,7 @@ def main() -> None:
         "command": "benchmarks/mapping.py " + " ".join(f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items()
                                                        if k not in ("json", "speed_only"))
                    + (" --speed-only" if args.speed_only else ""),
-        "commit": _commit(),
+        "commit": short_commit(),
         "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}",
         "house_seed": args.seed,
         "frames": len(observations),

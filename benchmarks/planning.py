@@ -19,10 +19,8 @@ import math
 import os
 import platform
 import statistics
-import subprocess
 import sys
 import time
-from pathlib import Path
 
 THREAD_ENV_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 for _name in THREAD_ENV_VARS:  # before numpy loads (script entry only, not a library)
@@ -33,6 +31,7 @@ from scipy import ndimage  # noqa: E402
 
 from objnav.planning import FMMPlanner, PlannerConfig  # noqa: E402
 from objnav.types import Action  # noqa: E402
+from objnav.eval.provenance import short_commit
 
 CELL_M = 0.05
 MAP_CELLS = 480
@@ -214,12 +213,7 @@ def worst_cases() -> dict[str, float]:
 
 
 def machine() -> dict[str, str]:
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                                cwd=Path(__file__).parent, check=False).stdout.strip()
-    except OSError:
-        commit = "unknown"
-    return {"commit": commit, "python": sys.version.split()[0], "machine": platform.platform(),
+    return {"commit": short_commit(), "python": sys.version.split()[0], "machine": platform.platform(),
             "cpus": str(os.cpu_count())}
 
 

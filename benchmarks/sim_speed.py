@@ -17,11 +17,12 @@ import math
 import os
 import platform
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
+
+from objnav.eval.provenance import short_commit
 
 if TYPE_CHECKING:
     import numpy as np
@@ -281,16 +282,6 @@ def env_steps_per_second(scene: "Scene", width: int, height: int, seconds: float
     return {"steps_per_s": steps / elapsed, "steps": steps, "episodes_ended": episodes_done}
 
 
-
-def git_commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                             cwd=Path(__file__).resolve().parent, check=True)
-        return out.stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
@@ -315,7 +306,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "triangles": scene.num_triangles,
         "poses": len(poses),
         "threads": 1,
-        "commit": git_commit(),
+        "commit": short_commit(),
         "machine": f"{platform.machine()} {os.cpu_count()} cpus, python {platform.python_version()}",
         "resolutions": {},
     }

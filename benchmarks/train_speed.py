@@ -18,26 +18,17 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import tempfile
 import time
 from pathlib import Path
 
+from objnav.eval.provenance import short_commit
 from objnav.config import load_config
 from objnav.train.api import train
 
 DEFAULT_CASES = "drq:2,drq:1,semexp:2,semexp:1"
 DEFAULT_FRAMES = 8000
 SECONDS_PER_HOUR = 3600.0
-
-
-def commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                             cwd=Path(__file__).parent, check=True)
-        return out.stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def measure(kind: str, workers: int, frames: int, profile: str, root: Path) -> dict:
@@ -81,9 +72,9 @@ def main() -> None:
                   f"{r['frames']} frames; 2 h = {r['frames_in_2h'] / 1e3:.0f}k frames; load "
                   f"{r['load_before']:.1f} -> {r['load_after']:.1f}", flush=True)
     if args.json:
-        print(json.dumps({"commit": commit(), "profile": args.profile, "results": results}, indent=1))
+        print(json.dumps({"commit": short_commit(), "profile": args.profile, "results": results}, indent=1))
     else:
-        print(f"commit {commit()}, profile {args.profile}")
+        print(f"commit {short_commit()}, profile {args.profile}")
 
 
 if __name__ == "__main__":

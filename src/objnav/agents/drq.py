@@ -1,6 +1,6 @@
 """DrQ long-term-goal agent (paper Sec. III-C, equations (1)-(2), Algorithm 1).
 
-Read top to bottom: helpers, networks, then :class:`DrqAgent` with ``act``,
+Read top to bottom: the action <-> cell mapping, networks, then :class:`DrqAgent` with ``act``,
 ``update_critic`` (equations (1) and (2)), ``update_actor`` (SAC actor and temperature
 losses) and ``update`` (one step of Algorithm 1 on a replay batch).
 
@@ -27,8 +27,6 @@ from __future__ import annotations
 
 import copy
 import math
-from collections.abc import Iterator
-from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -37,6 +35,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from objnav.agents.augment import centre_crop, make_augmentation
+from objnav.agents.nn_utils import eval_mode, frozen, mlp, orthogonal_init, soft_update
 from objnav.agents.drq_config import ACTION_DIM, DrqConfig
 from objnav.agents.replay import ReplayBatch
 from objnav.sim.categories import NUM_GOALS
@@ -64,57 +63,6 @@ def cell_to_action(row: Any, col: Any, size: int) -> Tensor | np.ndarray:
     if isinstance(row, Tensor):
         return torch.stack([row, col], -1).float().add(0.5).mul(2.0 / size).sub(1.0)
     return (np.stack([np.asarray(row), np.asarray(col)], -1) + 0.5) * (2.0 / size) - 1.0
-
-
-# ---------------------------------------------------------------- tiny helpers
-def soft_update(target: nn.Module, online: nn.Module, tau: float) -> None:
-    """target <- (1 - tau) target + tau online, parameter by parameter."""
-    with torch.no_grad():
-        for t, o in zip(target.parameters(), online.parameters(), strict=True):
-            t.lerp_(o, tau)
-
-
-@contextmanager
-def eval_mode(*modules: nn.Module) -> Iterator[None]:
-    """Put modules in eval mode for the block, then restore each one's previous mode."""
-    was = [m.training for m in modules]
-    for m in modules:
-        m.train(False)
-    try:
-        yield
-    finally:
-        for m, mode in zip(modules, was):
-            m.train(mode)
-
-
-@contextmanager
-def frozen(module: nn.Module) -> Iterator[None]:
-    """No parameter gradients for ``module`` in the block (inputs still get theirs)."""
-    flags = [p.requires_grad for p in module.parameters()]
-    for p in module.parameters():
-        p.requires_grad_(False)
-    try:
-        yield
-    finally:
-        for p, flag in zip(module.parameters(), flags):
-            p.requires_grad_(flag)
-
-
-def orthogonal_init(module: nn.Module) -> None:
-    """Orthogonal weights (ReLU gain on convs), zero biases (paper Sec. III-C)."""
-    if isinstance(module, nn.Conv2d):
-        nn.init.orthogonal_(module.weight, gain=nn.init.calculate_gain("relu"))
-        nn.init.zeros_(module.bias)
-    elif isinstance(module, nn.Linear):
-        nn.init.orthogonal_(module.weight)
-        nn.init.zeros_(module.bias)
-
-
-def mlp(in_dim: int, hidden: int, out_dim: int) -> nn.Sequential:
-    """Three linear layers with ReLU after all but the last."""
-    return nn.Sequential(
-        nn.Linear(in_dim, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, out_dim)
-    )
 
 
 # ---------------------------------------------------------------- networks

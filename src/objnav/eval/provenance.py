@@ -34,6 +34,11 @@ def git_commit() -> dict[str, Any]:
     return {"git_commit": sha, "git_dirty": None if status is None else bool(status)}
 
 
+def short_commit() -> str:
+    """The short SHA of HEAD for benchmark printouts, or "unknown" outside a checkout."""
+    return _git("rev-parse", "--short", "HEAD") or "unknown"
+
+
 def machine_info() -> dict[str, Any]:
     """Host, OS, CPU, core count and library versions of this process."""
     import numpy
