@@ -33,17 +33,10 @@ from objnav.train.api import make_learner, resolve_config
 from objnav.train.checkpoint import CheckpointError
 from objnav.train.episodes import StreamState
 from objnav.train.loop import TrainingLoop
+from train_helpers import one_thread  # noqa: F401  (autouse fixture)
 from train_helpers import MAX_STEPS, VAL_SPLIT, tiny_config
 
 LOCAL = 120  # tiny_config's local window
-
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
 
 
 @pytest.fixture(scope="module")

@@ -26,6 +26,7 @@ from objnav.train.episodes import StreamState, stream_episodes, stream_houses
 from objnav.train.metrics_log import COLUMNS, read_metrics
 from objnav.train.rollout import run_training_episode
 from objnav.train.workers import InlinePool, LocalProcessPool, WorkerSpec, WorkUnit
+from train_helpers import one_thread  # noqa: F401  (autouse fixture)
 from train_helpers import MAX_STEPS, TRAIN_SPLIT, VAL_SPLIT, synthetic_episode, tiny_config, train_kwargs
 
 FRAMES = 160  # two rounds of two 40-step episodes (more when an episode STOPs early)
@@ -33,14 +34,6 @@ HALF = 80
 SEED_DECISIONS = 4
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 VOLATILE = ("update_seconds", "seconds", "wall_s", "train_s", "collect_s")  # timings differ between runs
-
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
 
 
 @pytest.fixture(scope="module")
