@@ -13,6 +13,7 @@ from objnav.cli_common import fail
 from objnav.cli_data import data_app, scenes_app
 from objnav.cli_demo import register_demo_command
 from objnav.cli_eval import register_eval_commands
+from objnav.cli_experiment import register_experiment_command
 from objnav.cli_train import register_train_commands
 from objnav.config import ConfigError, load_config, to_dict
 
@@ -24,6 +25,7 @@ app.add_typer(scenes_app, name="scenes")
 register_eval_commands(app)
 register_train_commands(app)
 register_demo_command(app)
+register_experiment_command(app)
 
 
 @app.callback()

@@ -17,10 +17,15 @@ drq:
   crop_size: 52
   first_stride: 2
   shift_pad: 1
+  # Cheap inductive biases of SPEC section 3, fixed before any run (never tuned on val):
+  # the target's own channel first, so one filter serves every goal; the first 500
+  # decisions (about 5k frames) take random goals to fill the replay.
+  goal_map_channel: true
+  seed_decisions: 500
 train:
-  # About 2 hours on the 2-core VM: DrQ trained at 60-65 frames/s there (BENCHMARKS.md,
-  # "Training speed"), 300k frames = 80 min of rounds + 10 evaluations + a 25% margin
-  # for policies that take more decisions (one DrQ update each).
+  # About 2 hours on the 2-core VM with DrQ and SemExp training side by side (Table I):
+  # side by side they ran at about 70 and 85 frames/s (results/paper/table1.md), alone
+  # at 60-65 and 69-74 (BENCHMARKS.md, "Training speed").
   total_frames: 300000
   workers: 2
   houses: 10                # the paper trains on 10 train houses drawn at random

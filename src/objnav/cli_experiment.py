@@ -1,0 +1,58 @@
+"""``objnav experiment table1|table2|table3``: a thin layer over :func:`objnav.experiments.run_table`.
+
+Mounted in :mod:`objnav.cli` with ``register_experiment_command(app)``.
+"""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from objnav.cli_common import fail
+
+
+def experiment_command(
+    table: str = typer.Argument(..., help="table1 (Random, SemExp, ours), table2 (five splits) or table3 "
+                                          "(augmentations)."),
+    profile: str = typer.Option("cpu", help="Config profile: cpu or paper."),
+    out: Path = typer.Option(Path("results/paper"), help="Folder of the tables, charts and evaluations."),
+    runs: Path = typer.Option(Path("runs/experiments"), help="Folder of the training runs (<runs>/<profile>/<part>)."),
+    part: Optional[list[str]] = typer.Option(None, "--part", help="Run only these rows (repeat; e.g. to run parts "
+                                                                   "in parallel processes); the table is written "
+                                                                   "by a run without --part."),
+    frames: Optional[int] = typer.Option(None, "--frames", help="Frame budget per run (default: the profile's)."),
+    episodes_per_scene: Optional[int] = typer.Option(None, "--episodes-per-scene",
+                                                     help="Val episodes per house (default: cpu 40, paper 200)."),
+    workers: int = typer.Option(2, help="Evaluation worker processes."),
+    overrides: Optional[list[str]] = typer.Argument(None, help="section.key=value overrides for every run."),
+    root: Path = typer.Option(Path("data/objnav_v1"), help="Dataset folder (built there when missing)."),
+    quiet: bool = typer.Option(False, help="No progress bars."),
+) -> None:
+    """Train what a table needs, evaluate every row on paired val episodes, write the table (resumable)."""
+    from objnav.config import ConfigError
+    from objnav.eval.plan import EvalError
+    from objnav.experiments.runner import ExperimentError, run_table
+    from objnav.task.dataset import DatasetError
+    from objnav.train.api import TrainError
+    from objnav.train.checkpoint import CheckpointError
+
+    try:
+        md = run_table(table, profile, out, runs_dir=runs, parts=part or None, frames=frames,
+                       episodes_per_scene=episodes_per_scene, workers=workers, overrides=overrides or [],
+                       root=root, progress=not quiet, command=shlex.join(["objnav", *sys.argv[1:]]),
+                       notice=typer.echo)
+    except (ConfigError, EvalError, ExperimentError, DatasetError, TrainError, CheckpointError) as err:
+        fail(str(err))
+    if md is not None:
+        text = md.read_text()
+        typer.echo("\n" + text[:text.index("\n## How this was made")] if "\n## How" in text else text)
+        typer.echo(f"wrote {md}, {md.with_suffix('.json')}, {md.parent / (md.stem + '_bars.png')}")
+
+
+def register_experiment_command(app: typer.Typer) -> None:
+    """Add ``experiment`` to the main app."""
+    app.command("experiment")(experiment_command)

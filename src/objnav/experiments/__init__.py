@@ -1,0 +1,11 @@
+"""The paper's tables as one command: ``objnav experiment table1|table2|table3``.
+
+:mod:`.specs` says what each table trains and evaluates, :mod:`.runner` trains the runs
+that are missing (resuming stopped ones) and evaluates every row on the same val episodes,
+:mod:`.report` writes the table, the bar chart and the learning curves.
+"""
+
+from objnav.experiments.runner import ExperimentError, run_table
+from objnav.experiments.specs import TABLES, Part, TableSpec
+
+__all__ = ["ExperimentError", "Part", "TABLES", "TableSpec", "run_table"]

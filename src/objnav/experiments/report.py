@@ -1,0 +1,197 @@
+"""Write a table of the paper: Markdown (and JSON) in its layout, a bar chart, learning curves.
+
+Every row is a summary of the same val episodes (checked by the plan digest). Beside the
+means and their 95% bootstrap intervals the page gives, for each other row, the paired
+difference from ours (per-episode differences, bootstrapped), and the paper's own numbers.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from objnav.eval.plan import EvalError
+from objnav.eval.provenance import git_commit, machine_info
+from objnav.eval.results import EpisodeLog, format_stat, load_summary, metric_stat, record_key
+from objnav.experiments.specs import PAPER_NUMBERS, TableSpec
+from objnav.fileio import atomic_path, atomic_write_text
+
+METRICS = (("success", "Success ↑"), ("spl", "SPL ↑"), ("dts", "DTS (m) ↓"))
+BAR_FIGURE_SIZE = (11.0, 3.6)
+CURVE_FIGURE_SIZE = (11.0, 3.6)
+DPI = 110
+
+
+def _records(summary_path: Path) -> dict[tuple[str, str], dict[str, Any]]:
+    log = EpisodeLog(summary_path.parent / "episodes.jsonl")
+    return {record_key(r): r for r in log.read()}
+
+
+def _rows(spec: TableSpec, results: Sequence[Any]) -> list[dict[str, Any]]:
+    rows = []
+    for res in results:
+        summary = load_summary(res.summary_path)
+        rows.append({"part": res.part, "summary": summary, "records": _records(res.summary_path), "result": res})
+    first = rows[0]["summary"]
+    for row in rows[1:]:
+        s = row["summary"]
+        if (s["split"], s.get("plan_digest")) != (first["split"], first.get("plan_digest")):
+            raise EvalError(f"{row['result'].summary_path}: not the same episodes as "
+                            f"{rows[0]['result'].summary_path}; the table needs paired trials")
+    return rows
+
+
+def _average(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per-episode mean over the rows, then the bootstrap: the Average row of Table II."""
+    keys = list(rows[0]["records"])
+    return {m: metric_stat([sum(float(r["records"][k][m]) for r in rows) / len(rows) for k in keys])
+            for m, _ in METRICS}
+
+
+def _difference(a: dict[str, Any], b: dict[str, Any], metric: str) -> dict[str, Any]:
+    keys = list(a["records"])
+    return metric_stat([float(a["records"][k][metric]) - float(b["records"][k][metric]) for k in keys])
+
+
+def _table_lines(spec: TableSpec, rows: list[dict[str, Any]], average: dict[str, Any] | None) -> list[str]:
+    head = f"| {spec.first_column} | " + " | ".join(name for _, name in METRICS) + " |"
+    lines = [head, "|---|" + "---|" * len(METRICS)]
+    main = [r for r in rows if not r["part"].reference]
+    refs = [r for r in rows if r["part"].reference]
+    for r in main:
+        bold = r["part"].name == spec.ours and not spec.average_row
+        label = f"**{r['part'].label}**" if bold else r["part"].label
+        lines.append(f"| {label} | " + " | ".join(format_stat(r["summary"][m]) for m, _ in METRICS) + " |")
+    if average is not None:
+        lines.append("| **Average** | " + " | ".join(format_stat(average[m]) for m, _ in METRICS) + " |")
+    for r in refs:
+        lines.append(f"| *{r['part'].label}* (not in the paper) | "
+                     + " | ".join(format_stat(r["summary"][m]) for m, _ in METRICS) + " |")
+    return lines
+
+
+def _difference_lines(spec: TableSpec, rows: list[dict[str, Any]]) -> list[str]:
+    ours = next((r for r in rows if r["part"].name == spec.ours), None)
+    others = [r for r in rows if r["part"].name != spec.ours]
+    if ours is None or not others or spec.average_row:
+        return []
+    lines = ["", f"Paired differences, ours minus each row, per episode (mean [95% CI]; "
+             "an interval that excludes 0 is a difference these episodes resolve):", "",
+             "| Ours minus | " + " | ".join(name for _, name in METRICS) + " |",
+             "|---|" + "---|" * len(METRICS)]
+    for r in others:
+        lines.append(f"| {r['part'].label} | "
+                     + " | ".join(format_stat(_difference(ours, r, m)) for m, _ in METRICS) + " |")
+    return lines
+
+
+def _paper_lines(spec: TableSpec) -> list[str]:
+    lines = ["", "The paper's numbers (Gibson val, 1000 episodes; another simulator, so an ordering to "
+             "compare, not a target):", "", f"| {spec.first_column} | Success | SPL | DTS (m) |", "|---|---|---|---|"]
+    lines += [f"| {n} | {s:.3f} | {p:.3f} | {d:.3f} |" for n, s, p, d in PAPER_NUMBERS[spec.name]]
+    return lines
+
+
+def _provenance_lines(rows: list[dict[str, Any]], profile: str, command: str, episodes_per_scene: int | None) -> list[str]:
+    commit = git_commit()
+    machine = machine_info()
+    s0 = rows[0]["summary"]
+    lines = ["", "## How this was made", "",
+             f"- command: `{command}`",
+             f"- git commit: `{commit['git_commit']}`" + (" (with uncommitted changes)" if commit["git_dirty"] else ""),
+             f"- machine: {machine.get('cpu', '?')}, {machine.get('cores', '?')} cores, {machine.get('host', '?')}",
+             f"- profile `{profile}`; {s0['episodes']} paired {s0['split']} episodes "
+             f"({'all' if episodes_per_scene is None else f'the first {episodes_per_scene}'} of each house), "
+             f"digest `{s0.get('plan_digest')}`",
+             "- intervals: 95% percentile bootstrap of the mean over episodes (10000 resamples)", ""]
+    for r in rows:
+        res = r["result"]
+        where = f"`{res.summary_path.parent}`"
+        if res.run_dir is not None:
+            wall = f", {res.train_wall_s / 3600:.2f} h of training" if res.train_wall_s else ""
+            where += f", trained {res.frames} frames in `{res.run_dir}`{wall} (result: its last.pt, never picked on val)"
+        lines.append(f"- {r['part'].label}: {where}")
+    return lines
+
+
+def _bar_chart(spec: TableSpec, rows: list[dict[str, Any]], path: Path) -> None:
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=BAR_FIGURE_SIZE, dpi=DPI)
+    axes = fig.subplots(1, len(METRICS))
+    labels = [r["part"].label for r in rows]
+    for ax, (metric, name) in zip(axes, METRICS):
+        means = [r["summary"][metric]["mean"] for r in rows]
+        lo = [m - (r["summary"][metric]["ci95"][0] if r["summary"][metric]["ci95"][0] is not None else m)
+              for m, r in zip(means, rows)]
+        hi = [(r["summary"][metric]["ci95"][1] if r["summary"][metric]["ci95"][1] is not None else m) - m
+              for m, r in zip(means, rows)]
+        colors = ["tab:orange" if r["part"].name == spec.ours else
+                  ("tab:gray" if r["part"].reference else "tab:blue") for r in rows]
+        ax.bar(range(len(rows)), means, yerr=[lo, hi], capsize=4, color=colors)
+        ax.set_xticks(range(len(rows)))
+        ax.set_xticklabels(labels, rotation=30, ha="right", fontsize="small")
+        ax.set_title(name)
+        ax.grid(axis="y", alpha=0.3)
+    fig.suptitle(f"{spec.title} (95% CI)")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+
+
+def _curves(spec: TableSpec, rows: list[dict[str, Any]], path: Path) -> bool:
+    """Val success / SPL (periodic evaluations) and training success of each learned row."""
+    from matplotlib.figure import Figure
+
+    from objnav.train.metrics_log import METRICS_FILE, read_metrics
+
+    learned = [r for r in rows if r["result"].run_dir is not None]
+    if not learned:
+        return False
+    fig = Figure(figsize=CURVE_FIGURE_SIZE, dpi=DPI)
+    axes = fig.subplots(1, 3)
+    for r in learned:
+        metrics = read_metrics(r["result"].run_dir / METRICS_FILE)
+        for ax, key, style in ((axes[0], "eval_success", "o-"), (axes[1], "eval_spl", "o-"),
+                               (axes[2], "train_success", "-")):
+            pts = [(m["frames"], m[key]) for m in metrics if m.get(key) is not None]
+            if pts:
+                ax.plot([p[0] for p in pts], [p[1] for p in pts], style, markersize=3, label=r["part"].label)
+    for ax, title in zip(axes, ("val success (periodic)", "val SPL (periodic)", "training success (window)")):
+        ax.set_title(title)
+        ax.set_xlabel("frames")
+        ax.grid(alpha=0.3)
+        if ax.lines:
+            ax.legend(fontsize="small")
+    fig.suptitle(f"{spec.title}: learning curves")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    return True
+
+
+def write_report(spec: TableSpec, results: Sequence[Any], out: Path, *, profile: str, command: str,
+                 episodes_per_scene: int | None) -> Path:
+    """Write ``<out>/<table>.md``, ``.json``, ``_bars.png`` and ``_curves.png``; returns the .md path."""
+    rows = _rows(spec, results)
+    average = _average([r for r in rows if not r["part"].reference]) if spec.average_row else None
+    bars, curves = out / f"{spec.name}_bars.png", out / f"{spec.name}_curves.png"
+    _bar_chart(spec, rows, bars)
+    has_curves = _curves(spec, rows, curves)
+    lines = [f"# {spec.title}", "", f"Profile `{profile}`. Regenerate with `{command}`.", ""]
+    lines += _table_lines(spec, rows, average)
+    lines += _difference_lines(spec, rows)
+    lines += _paper_lines(spec)
+    lines += ["", f"![bars]({bars.name})"] + ([f"![curves]({curves.name})"] if has_curves else [])
+    lines += _provenance_lines(rows, profile, command, episodes_per_scene)
+    md = out / f"{spec.name}.md"
+    atomic_write_text(md, "\n".join(lines) + "\n")
+    doc = {"table": spec.name, "profile": profile, "command": command, **git_commit(),
+           "rows": [{"part": r["part"].name, "label": r["part"].label, "reference": r["part"].reference,
+                     "summary": str(r["result"].summary_path), "frames": r["result"].frames,
+                     **{m: r["summary"][m] for m, _ in METRICS}} for r in rows],
+           "average": average}
+    atomic_write_text(out / f"{spec.name}.json", json.dumps(doc, indent=1) + "\n")
+    return md

@@ -1,0 +1,245 @@
+"""Run one of the paper's tables: train what is missing, evaluate every row, write the table.
+
+Folders: each learned part trains in ``<runs>/<profile>/<name>`` (checkpoints, replay, the
+run's own periodic evaluations); every row is evaluated into
+``<out>/evals/<name>[-<frames>f]`` on the same val episodes (paired trials), and the table
+files go to ``<out>``. Everything resumes: a finished run is not trained again, a stopped
+one continues from its ``last.pt``, an evaluation continues its ``episodes.jsonl``. Parts
+can run in parallel, one process each (``parts=["semexp"]``); a lock file keeps two
+processes from training the same run, and the table is written once every part is done.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shlex
+import sys
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from objnav.config import Config, load_config
+from objnav.experiments.specs import TABLES, Part, TableSpec
+from objnav.fileio import atomic_write_text
+from objnav.task.dataset import DEFAULT_ROOT, SplitSpec
+
+DEFAULT_RUNS = Path("runs/experiments")
+EVALS_DIR = "evals"
+RUNS_COPY_DIR = "runs"  # small files of each training run, copied beside the table
+COPIED_RUN_FILES = ("config.yaml", "metrics.csv", "learning_curve.png")
+LOCK_FILE = ".experiment.lock"
+EXPERIMENT_FILE = "experiment.json"
+# Val episodes per house for the table (5 val houses): 40 -> 200 paired episodes on the
+# 2-core VM; the paper's 200 -> its 1000 episodes.
+DEFAULT_EPISODES_PER_SCENE = {"cpu": 40, "paper": 200}
+
+
+class ExperimentError(ValueError):
+    """Bad experiment input, or a run/evaluation folder that another process holds."""
+
+
+@dataclasses.dataclass
+class PartResult:
+    """Where one row's numbers come from."""
+
+    part: Part
+    summary_path: Path
+    run_dir: Path | None = None  # the training run (learned parts)
+    frames: int | None = None
+    train_wall_s: float | None = None
+
+
+def part_config(profile: str, part: Part, overrides: Sequence[str], frames: int | None) -> Config:
+    """The profile with the part's overrides, then the caller's, then the frame budget."""
+    cfg = load_config(profile, None, [*part.overrides, *overrides])
+    if frames is not None:
+        section = dataclasses.replace(cfg.train, total_frames=frames)
+        section.validate()
+        cfg = dataclasses.replace(cfg, train=section)
+    return cfg
+
+
+@contextmanager
+def run_lock(run_dir: Path) -> Iterator[None]:
+    """Hold ``run_dir/.experiment.lock`` (pid inside); a lock of a dead process is taken over."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    lock = run_dir / LOCK_FILE
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            try:
+                pid = int(lock.read_text().strip() or "0")
+            except (OSError, ValueError):
+                pid = 0
+            if pid and _alive(pid):
+                raise ExperimentError(f"{run_dir} is being trained by process {pid} ({lock}); "
+                                      "wait for it or run another part") from None
+            lock.unlink(missing_ok=True)  # stale: its process is gone
+            continue
+        with os.fdopen(fd, "w") as fh:
+            fh.write(str(os.getpid()))
+        break
+    try:
+        yield
+    finally:
+        lock.unlink(missing_ok=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def trained_frames(run_dir: Path) -> int | None:
+    """Frames of the run's ``last.pt`` (None when it has none)."""
+    from objnav.train.checkpoint import LAST_CHECKPOINT, read_checkpoint
+
+    path = run_dir / LAST_CHECKPOINT
+    if not path.is_file():
+        return None
+    return int(read_checkpoint(path)["counters"]["frames"])
+
+
+def ensure_trained(part: Part, cfg: Config, run_dir: Path, *, root: Path, train_split: str | SplitSpec | None,
+                   eval_split: str | SplitSpec | None, progress: bool, notice: Callable[[str], None]) -> int:
+    """Train ``part`` into ``run_dir`` unless its budget is already spent; returns its frames."""
+    from objnav.train.api import train
+
+    from objnav.config import to_dict
+    from objnav.train.api import config_differences, resolve_config
+    from objnav.train.checkpoint import LAST_CHECKPOINT, read_checkpoint
+
+    done = trained_frames(run_dir)
+    if done is not None and done >= cfg.train.total_frames:
+        stored = read_checkpoint(run_dir / LAST_CHECKPOINT)["config"]
+        diff = config_differences(stored, to_dict(resolve_config(cfg, part.agent)))
+        if diff:
+            raise ExperimentError(f"{run_dir / LAST_CHECKPOINT} was trained with another config than "
+                                  f"part '{part.name}' asks for ({'; '.join(diff[:5])})")
+        notice(f"{part.name}: trained ({done} frames in {run_dir})")
+        return done
+    with run_lock(run_dir):
+        notice(f"{part.name}: {'resuming' if done is not None else 'training'} {part.agent} in {run_dir} "
+               f"to {cfg.train.total_frames} frames")
+        summary = train(part.agent, cfg, run_dir, root=root, resume=done is not None, train_split=train_split,
+                        eval_split=eval_split, progress=progress, notice=notice)
+    return int(summary["frames"])
+
+
+def _copy_run_files(run_dir: Path, dest: Path) -> None:
+    dest.mkdir(parents=True, exist_ok=True)
+    for name in COPIED_RUN_FILES:
+        src = run_dir / name
+        if src.is_file():
+            (dest / name).write_bytes(src.read_bytes())
+
+
+def _train_wall_s(run_dir: Path) -> float | None:
+    from objnav.train.metrics_log import METRICS_FILE, read_metrics
+
+    rows = read_metrics(run_dir / METRICS_FILE)
+    return float(rows[-1]["wall_s"]) if rows and rows[-1].get("wall_s") is not None else None
+
+
+def _check_experiment(out: Path, identity: dict[str, Any]) -> None:
+    """Refuse an ``--out`` that holds an experiment of another profile or setting."""
+    path = out / EXPERIMENT_FILE
+    if path.is_file():
+        held = json.loads(path.read_text())
+        diff = [k for k in identity if held.get(k) != identity[k]]
+        if diff:
+            raise ExperimentError(f"{path}: {out} holds results of another setting "
+                                  f"({', '.join(f'{k}: {held.get(k)!r} vs {identity[k]!r}' for k in diff)}); "
+                                  "choose another --out")
+    else:
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(path, json.dumps(identity, indent=1) + "\n")
+
+
+def run_part(part: Part, profile: str, out: Path, *, runs_dir: Path, frames: int | None,
+             episodes_per_scene: int | None, workers: int, overrides: Sequence[str], root: Path,
+             train_split: str | SplitSpec | None, eval_split: str | SplitSpec | None, progress: bool,
+             command: str, notice: Callable[[str], None]) -> PartResult:
+    """Train (if learned) and evaluate one part; returns where its summary lies."""
+    from objnav.eval.harness import evaluate
+    from objnav.train.checkpoint import LAST_CHECKPOINT
+
+    cfg = part_config(profile, part, overrides, frames)
+    split = eval_split or cfg.train.eval_split
+    if not part.trained:
+        eval_dir = out / EVALS_DIR / part.name
+        notice(f"{part.name}: evaluating on {getattr(split, 'name', split)}")
+        evaluate(part.agent, cfg, split, episodes_per_scene, workers, eval_dir, root=root, progress=progress,
+                 command=command)
+        return PartResult(part, eval_dir / "summary.json")
+    run_dir = runs_dir / profile / part.name
+    done = ensure_trained(part, cfg, run_dir, root=root, train_split=train_split, eval_split=eval_split,
+                          progress=progress, notice=notice)
+    _copy_run_files(run_dir, out / RUNS_COPY_DIR / part.name)
+    eval_dir = out / EVALS_DIR / f"{part.name}-{done}f"
+    notice(f"{part.name}: evaluating {run_dir / LAST_CHECKPOINT} on {getattr(split, 'name', split)}")
+    evaluate(part.agent, cfg, split, episodes_per_scene, workers, eval_dir, root=root,
+             checkpoint=run_dir / LAST_CHECKPOINT, progress=progress, command=command)
+    return PartResult(part, eval_dir / "summary.json", run_dir, done, _train_wall_s(run_dir))
+
+
+def run_table(
+    table: str,
+    profile: str = "cpu",
+    out: Path | str = "results/paper",
+    *,
+    runs_dir: Path | str = DEFAULT_RUNS,
+    parts: Sequence[str] | None = None,
+    frames: int | None = None,
+    episodes_per_scene: int | None = None,
+    workers: int = 2,
+    overrides: Sequence[str] = (),
+    root: Path | str = DEFAULT_ROOT,
+    train_split: str | SplitSpec | None = None,
+    eval_split: str | SplitSpec | None = None,
+    progress: bool = True,
+    command: str | None = None,
+    notice: Callable[[str], None] = print,
+) -> Path | None:
+    """Run ``table`` ("table1", "table2", "table3"); returns the written table (``.md``),
+    or None when ``parts`` named only some rows (run without it to write the table)."""
+    from objnav.experiments.report import write_report
+
+    if table not in TABLES:
+        raise ExperimentError(f"unknown table '{table}' (choose one of {', '.join(TABLES)})")
+    spec: TableSpec = TABLES[table]
+    names = [p.name for p in spec.parts]
+    if parts:
+        unknown = [p for p in parts if p not in names]
+        if unknown:
+            raise ExperimentError(f"{table} has no part {', '.join(unknown)} (its parts: {', '.join(names)})")
+    if episodes_per_scene is None:
+        episodes_per_scene = DEFAULT_EPISODES_PER_SCENE.get(profile)
+    if workers < 1:
+        raise ExperimentError(f"workers must be >= 1, got {workers}")
+    out, runs_dir, root = Path(out), Path(runs_dir), Path(root)
+    command = command if command is not None else shlex.join(["objnav", *sys.argv[1:]])
+    _check_experiment(out, {"profile": profile, "frames": frames, "episodes_per_scene": episodes_per_scene,
+                            "overrides": list(overrides),
+                            "eval_split": getattr(eval_split, "name", eval_split) or "val"})
+    results = []
+    for part in spec.parts:
+        if parts and part.name not in parts:
+            continue
+        results.append(run_part(part, profile, out, runs_dir=runs_dir, frames=frames,
+                                episodes_per_scene=episodes_per_scene, workers=workers, overrides=overrides,
+                                root=root, train_split=train_split, eval_split=eval_split, progress=progress,
+                                command=command, notice=notice))
+    if parts and len(set(parts)) < len(set(names)):
+        notice(f"{table}: ran {', '.join(parts)}; run `objnav experiment {table}` without --part to write the table")
+        return None
+    return write_report(spec, results, out, profile=profile, command=command, episodes_per_scene=episodes_per_scene)

@@ -1,0 +1,82 @@
+"""What each of the paper's tables trains and evaluates, as data.
+
+A :class:`Part` is one row: a fixed agent (evaluated only) or a learned one (trained by the
+experiment, then evaluated from its ``last.pt``), with the config overrides that make it
+differ from the profile. Parts with the same name are the same run: Table I's DrQ is also
+Table II's first split and Table III's random-shift row, trained and evaluated once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+LEARNED = ("drq", "semexp")
+TABLE2_SPLITS = 5  # the paper: five repetitions, each on 10 train houses drawn at random
+TABLE3_AUGMENTATIONS = (("flip", "Flip"), ("grayscale", "Grayscale"), ("rotate", "Rotate"))
+
+
+@dataclass(frozen=True)
+class Part:
+    """One row of a table."""
+
+    name: str  # run and evaluation folder name, shared between tables
+    label: str  # the row's name in the table
+    agent: str  # registry name of the agent that is evaluated
+    overrides: tuple[str, ...] = ()  # "section.key=value" over the profile
+    reference: bool = False  # a row the paper's table does not have (shown below a rule)
+
+    @property
+    def trained(self) -> bool:
+        return self.agent in LEARNED
+
+
+@dataclass(frozen=True)
+class TableSpec:
+    """One table: its parts in the paper's order, what the first column is called, which
+    row is ours (differences are given against it) and whether an average row follows."""
+
+    name: str
+    title: str
+    first_column: str
+    parts: tuple[Part, ...]
+    ours: str
+    average_row: bool = False
+
+
+OURS = Part("drq", "Our framework (DrQ)", "drq")
+
+
+def _split_part(index: int) -> Part:
+    """Split ``index`` (1-based) of Table II: its own seed and its own draw of train houses."""
+    if index == 1:
+        return Part(OURS.name, "Split 1", "drq")
+    seed = index - 1
+    return Part(f"drq_split{index}", f"Split {index}", "drq", (f"seed={seed}", f"train.houses_seed={seed}"))
+
+
+TABLES: dict[str, TableSpec] = {
+    "table1": TableSpec(
+        "table1", "Table I: our framework against the baselines (val split)", "Method",
+        (Part("random", "Random", "random"), Part("semexp", "SemExp (PPO)", "semexp"), OURS,
+         Part("random-goal", "Random long-term goal", "random-goal", reference=True),
+         Part("frontier", "Nearest frontier", "frontier", reference=True)),
+        ours=OURS.name),
+    "table2": TableSpec(
+        "table2", f"Table II: our framework on {TABLE2_SPLITS} draws of the train houses", "Split",
+        tuple(_split_part(i) for i in range(1, TABLE2_SPLITS + 1)), ours=OURS.name, average_row=True),
+    "table3": TableSpec(
+        "table3", "Table III: image augmentations", "Augmentation",
+        tuple(Part(f"drq_{aug}", label, "drq", (f"drq.augmentation={aug}",)) for aug, label in TABLE3_AUGMENTATIONS)
+        + (Part(OURS.name, "Random shift", "drq"),),
+        ours=OURS.name),
+}
+
+# SPEC section 5: the paper's numbers (Gibson val), shown beside ours; not targets.
+PAPER_NUMBERS: dict[str, list[tuple[str, float, float, float]]] = {
+    "table1": [("Random", 0.004, 0.004, 3.893), ("SemExp", 0.579, 0.280, 2.050),
+               ("Our framework", 0.637, 0.313, 1.568)],
+    "table2": [("Split 1", 0.637, 0.313, 1.568), ("Split 2", 0.638, 0.307, 1.607), ("Split 3", 0.616, 0.301, 1.777),
+               ("Split 4", 0.624, 0.300, 1.655), ("Split 5", 0.631, 0.308, 1.665), ("Average", 0.629, 0.305, 1.654)],
+    "table3": [("Flip", 0.597, 0.272, 1.845), ("Grayscale", 0.596, 0.284, 1.839), ("Rotate", 0.604, 0.284, 1.706),
+               ("Random shift", 0.637, 0.313, 1.568)],
+}
