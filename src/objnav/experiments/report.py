@@ -77,7 +77,7 @@ def _difference_lines(spec: TableSpec, rows: list[dict[str, Any]]) -> list[str]:
     others = [r for r in rows if r["part"].name != spec.ours]
     if ours is None or not others or spec.average_row:
         return []
-    lines = ["", f"Paired differences, ours minus each row, per episode (mean [95% CI]; "
+    lines = ["", "Paired differences, ours minus each row, per episode (mean [95% CI]; "
              "an interval that excludes 0 is a difference these episodes resolve):", "",
              "| Ours minus | " + " | ".join(name for _, name in METRICS) + " |",
              "|---|" + "---|" * len(METRICS)]
