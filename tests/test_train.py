@@ -20,7 +20,7 @@ from objnav.mapping.policy_maps import policy_channels
 from objnav.task.dataset import build_dataset, load_split
 from objnav.task.env import ObjectNavEnv
 from objnav.train.api import TrainError, resolve_config, train
-from objnav.train.checkpoint import LAST_CHECKPOINT, load_replay, read_checkpoint
+from objnav.train.checkpoint import LAST_CHECKPOINT, CheckpointError, load_replay, read_checkpoint
 from objnav.train.drq_trainer import DrqLearner
 from objnav.train.episodes import StreamState, stream_episodes, stream_houses
 from objnav.train.metrics_log import COLUMNS, read_metrics
@@ -398,3 +398,22 @@ def test_metrics_log_falls_back_to_csv_with_one_notice(tmp_path: Path) -> None:
     log.close()
     rows = read_metrics(tmp_path / "metrics.csv")
     assert rows == [{**{k: None for k in COLUMNS}, "frames": 10, "decisions": 1, "critic_loss": 0.5}]
+
+
+def test_exported_policy_is_small_and_acts_like_its_checkpoint(drq_run: Path, tmp_path: Path) -> None:
+    from objnav.agents.learned import factory_from_checkpoint
+    from objnav.train.checkpoint import export_policy
+
+    out = tmp_path / "policy.pt"
+    doc = export_policy(drq_run / LAST_CHECKPOINT, out)
+    assert doc["source"]["frames"] >= FRAMES
+    assert out.stat().st_size < (drq_run / LAST_CHECKPOINT).stat().st_size / 2  # no critics, targets, optimisers
+    full = factory_from_checkpoint("drq", drq_run / LAST_CHECKPOINT)
+    small = factory_from_checkpoint("drq", out)
+    assert small.in_channels == full.in_channels and small.train_config == full.train_config
+    cells = full.training_config().mapping.local_cells
+    maps = (torch.rand(3, full.in_channels, cells, cells, generator=torch.Generator().manual_seed(1)) > 0.7).float()
+    goal = torch.tensor([0, 2, 5])
+    assert torch.equal(full.policy().agent.act(maps, goal, sample=False), small.policy().agent.act(maps, goal, sample=False))
+    with pytest.raises(CheckpointError, match="not an objnav training checkpoint"):
+        export_policy(out, tmp_path / "again.pt")  # a policy file is not a training checkpoint

@@ -76,6 +76,22 @@ def train_command(
                + (f", {summary['learning_curve']}" if summary["learning_curve"] else ""))
 
 
+def export_command(
+    checkpoint: Path = typer.Option(..., "--checkpoint", help="Training checkpoint, e.g. runs/NAME/last.pt."),
+    out: Path = typer.Option(..., "--out", help="Policy file to write, e.g. models/drq_cpu.pt."),
+) -> None:
+    """Keep only the acting weights of a checkpoint (for shipping; eval and demo read it)."""
+    from objnav.train.checkpoint import CheckpointError, export_policy
+
+    try:
+        doc = export_policy(checkpoint, out)
+    except (CheckpointError, FileNotFoundError) as err:
+        fail(str(err))
+    typer.echo(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB): the {doc['kind']} policy of {checkpoint} "
+               f"at {doc['source']['frames']} frames")
+
+
 def register_train_commands(app: typer.Typer) -> None:
-    """Add ``train`` to the main app."""
+    """Add ``train`` and ``export`` to the main app."""
     app.command("train")(train_command)
+    app.command("export")(export_command)

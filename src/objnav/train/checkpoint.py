@@ -75,10 +75,37 @@ def read_checkpoint(path: Path) -> dict[str, Any]:
     return data
 
 
+POLICY_FORMAT = "objnav-policy"  # acting weights only (``export_policy``): what a demo ships
+POLICY_KEYS = ("kind", "config", "in_channels", "policy_state")
+
+
+def export_policy(checkpoint: Path, out: Path) -> dict[str, Any]:
+    """Write the acting weights of a training checkpoint to ``out`` (atomically).
+
+    A DrQ ``last.pt`` also holds both critics, their targets and three Adam states (65 MB
+    at the cpu profile); the exported file holds the encoder and actor only, and records
+    where it came from (checkpoint, frames, config). Evaluation reads either file.
+    """
+    data = read_checkpoint(Path(checkpoint))
+    policy = read_policy(Path(checkpoint))
+    doc = {"format": POLICY_FORMAT, "version": CHECKPOINT_VERSION, **policy,
+           "source": {"checkpoint": str(checkpoint), "frames": int(data["counters"]["frames"])}}
+    atomic_save(doc, Path(out))
+    return doc
+
+
 def read_policy(path: Path) -> dict[str, Any]:
     """What evaluation needs of a checkpoint: kind, config, input channels, acting weights."""
     from objnav.agents.learned import KINDS, policy_state_of
 
+    raw = load_file(path)
+    if raw.get("format") == POLICY_FORMAT:
+        missing = [k for k in POLICY_KEYS if k not in raw]
+        if missing:
+            raise CheckpointError(f"{path}: policy file lacks field '{missing[0]}'")
+        if raw["kind"] not in KINDS:
+            raise CheckpointError(f"{path}: unknown agent kind '{raw['kind']}'")
+        return {k: raw[k] for k in POLICY_KEYS}
     data = read_checkpoint(path)
     if data["kind"] not in KINDS:
         raise CheckpointError(f"{path}: unknown agent kind '{data['kind']}'")
