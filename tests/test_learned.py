@@ -150,6 +150,21 @@ def test_factory_travels_to_workers_and_rebuilds_the_same_policy(tmp_path: Path)
         factory(fewer, 0)
 
 
+def test_evaluation_acts_greedily_for_drq_and_samples_for_semexp_like_semexp() -> None:
+    for kind, samples in (("drq", False), ("semexp", True)):
+        cfg = resolve_config(tiny_config(), kind)
+        channels = policy_channels(cfg.mapping)
+        factory = LearnedAgentFactory(kind, to_dict(cfg), channels, make_learner(kind, cfg, channels).policy_state())
+        ctx = context(channels)
+        actions = []
+        for seed in (0, 0, 1):
+            factory(cfg, seed)  # what the harness does for an episode of that seed
+            actions.append(factory.policy().decide(ctx).action)
+        assert factory.policy().sample is samples
+        assert np.array_equal(actions[0], actions[1])  # the same episode seed acts the same
+        assert np.array_equal(actions[0], actions[2]) is not samples  # another seed: another draw
+
+
 def test_registry_agents_from_checkpoints_run_episodes(root: Path, tmp_path: Path) -> None:
     cfg = tiny_config()
     drq = checkpoint_of("drq", tmp_path / "drq")

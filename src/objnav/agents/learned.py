@@ -81,6 +81,10 @@ def effective_mapping(train_cfg: Config, kind: str) -> MappingConfig:
 class TrainablePolicy(LongTermGoalPolicy):
     """Shared parts: the acting mode per episode and the records of its decisions."""
 
+    # How the policy acts in evaluation: greedily (DrQ, as DrQ-v2 evaluates: the actor's
+    # mean) or sampling its own distribution, seeded per episode.
+    eval_samples = False
+
     def __init__(self, local_cells: int) -> None:
         self.local_cells = local_cells
         self.sample = False
@@ -154,6 +158,10 @@ class SemExpGoalPolicy(TrainablePolicy):
     """SemExp's actor-critic as a long-term-goal policy: sigmoid(u) -> a local cell."""
 
     name = "semexp"
+    # SemExp's main.py calls g_policy.act(..., deterministic=False) in evaluation too. Its
+    # Gaussian's mean is a poor goal early in training: at 30k-60k frames of the cpu run,
+    # greedy SemExp stood still in 12 of 20 val episodes (goal on its own cell).
+    eval_samples = True
 
     def __init__(self, policy: SemExpPolicy, local_cells: int) -> None:
         super().__init__(local_cells)
@@ -262,7 +270,7 @@ class LearnedAgentFactory:
 
         mapping = self.mapping_for(cfg)
         policy = self.policy()
-        policy.begin_episode(seed, sample=False, record=False)
+        policy.begin_episode(seed, sample=policy.eval_samples, record=False)
         return modular_agent(dataclasses.replace(cfg, mapping=mapping), policy, agent_cfg)
 
 
@@ -297,5 +305,5 @@ def drq_agent(cfg: Config, seed: int, checkpoint: str | Path | None = None, agen
 
 
 def semexp_agent(cfg: Config, seed: int, checkpoint: str | Path | None = None, agent_cfg: Any = None) -> Agent:
-    """Registry factory "semexp": the modular agent with a PPO-trained SemExp policy (mean)."""
+    """Registry factory "semexp": the modular agent with a PPO-trained SemExp policy (sampling its Gaussian, as SemExp evaluates)."""
     return factory_from_checkpoint("semexp", checkpoint)(cfg, seed, agent_cfg)
