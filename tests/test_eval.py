@@ -19,6 +19,7 @@ from objnav.config import Config, load_config
 from objnav.eval.harness import EPISODES_FILE, RUN_FILE, evaluate
 from objnav.eval.plan import EvalError, select_episodes, split_for_workers
 from objnav.eval.results import RECORD_FIELDS, EpisodeLog, compare_table
+from objnav.eval.video_maps import AGENT_RGB
 from objnav.task.dataset import SplitSpec, build_dataset, content_file
 from objnav.task.episodes import episodes_by_scene, load_episodes
 from objnav.types import Action, Observations
@@ -189,7 +190,12 @@ def test_video_frames_and_still(root: Path, cfg: Config, tmp_path: Path) -> None
     assert height == 14 + 120 and width == 160 + 160 + 120  # caption over RGB | depth | map at 160x120
     with Image.open(png) as still:
         assert still.size == (2 * width, 2 * height)  # enlarged for docs
-    assert len(list((out / "videos").iterdir())) == 2  # only the first episode is recorded
+    topdown = out / "videos" / f"{first['episode_id']}_topdown.png"
+    with Image.open(topdown) as plan:
+        assert plan.size == (480, 480)
+        pixels = np.asarray(plan.convert("RGB")).reshape(-1, 3)
+    assert (pixels == np.array(AGENT_RGB)).all(axis=1).any()  # the agent drawn where it ended
+    assert len(list((out / "videos").iterdir())) == 3  # only the first episode is recorded
 
 
 def test_video_of_a_mapping_agent(root: Path, cfg: Config, tmp_path: Path) -> None:

@@ -41,6 +41,8 @@ CAPTION_COLOR = (255, 255, 255)
 CAPTION_BACKGROUND = (30, 30, 30)
 PALETTE_COLORS = 256
 STILL_SUFFIX = ".png"
+TOPDOWN_SUFFIX = "_topdown.png"  # the whole trajectory on the house's ground-truth plan
+TOPDOWN_PX = 480
 ACTION_NAMES = {Action.STOP: "STOP", Action.MOVE_FORWARD: "FORWARD", Action.TURN_LEFT: "LEFT",
                 Action.TURN_RIGHT: "RIGHT"}
 
@@ -75,6 +77,7 @@ class EpisodeRecorder:
         self.count = 0
         self.exact: dict[int, np.ndarray] = {}  # frame index -> RGB, every STILL_STRIDE frames
         self.trajectory: list[tuple[float, float]] = []
+        self.last_pose = np.zeros(3)
         self._plan: PlanPanel | None = None
         self._agent_map = AgentMapPanel(self.panel_h)
 
@@ -82,6 +85,7 @@ class EpisodeRecorder:
         """Record the frame of one observation (after reset: ``action`` None)."""
         pose = np.asarray(info["agent_position"], dtype=np.float64)
         self.trajectory.append((float(pose[0]), float(pose[1])))
+        self.last_pose = pose
         rgb = resize_nearest(np.asarray(obs["rgb"]), self.panel_h, self.panel_w)
         depth = colorize_depth(resize_nearest(obs["depth"][..., 0], self.panel_h, self.panel_w),
                                *self.depth_range, self.lut)
@@ -120,8 +124,9 @@ class EpisodeRecorder:
             self._plan = PlanPanel(house, self.episode, self.panel_h)
         return self._plan
 
-    def close(self) -> tuple[Path, Path]:
-        """Write the video and the still (the kept frame nearest the middle); returns their paths."""
+    def close(self) -> tuple[Path, Path, Path]:
+        """Write the video, the still (the kept frame nearest the middle) and the top-down
+        trajectory picture; returns their paths."""
         if not self.count:
             raise RuntimeError("no frames recorded")
         self.sink.finish(self.video_path)
@@ -134,7 +139,11 @@ class EpisodeRecorder:
         with atomic_path(still) as tmp:
             image.save(tmp, format="PNG")
         self.exact = {}
-        return self.video_path, still
+        topdown = self.out_dir / f"{self.stem}{TOPDOWN_SUFFIX}"
+        plan = PlanPanel(self.env.houses.get(self.episode.scene_id), self.episode, TOPDOWN_PX)
+        with atomic_path(topdown) as tmp:
+            Image.fromarray(plan.render(np.array(self.trajectory), self.last_pose)).save(tmp, format="PNG")
+        return self.video_path, still, topdown
 
     def abort(self) -> None:
         """Drop a video whose episode failed (no partial file is left behind)."""
