@@ -145,6 +145,7 @@ def _curves(spec: TableSpec, rows: list[dict[str, Any]], path: Path) -> bool:
     """Val success / SPL (periodic evaluations) and training success of each learned row."""
     from matplotlib.figure import Figure
 
+    from objnav.train.curve import frames_axis
     from objnav.train.metrics_log import METRICS_FILE, read_metrics
 
     learned = [r for r in rows if r["result"].run_dir is not None]
@@ -161,7 +162,7 @@ def _curves(spec: TableSpec, rows: list[dict[str, Any]], path: Path) -> bool:
                 ax.plot([p[0] for p in pts], [p[1] for p in pts], style, markersize=3, label=r["part"].label)
     for ax, title in zip(axes, ("val success (periodic)", "val SPL (periodic)", "training success (window)")):
         ax.set_title(title)
-        ax.set_xlabel("frames")
+        frames_axis(ax)
         ax.grid(alpha=0.3)
         if ax.lines:
             ax.legend(fontsize="small")

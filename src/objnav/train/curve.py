@@ -18,6 +18,14 @@ DPI = 110
 LOSS_COLUMNS = ("critic_loss", "actor_loss", "alpha", "value_loss", "action_loss")
 
 
+def frames_axis(ax) -> None:
+    """Frames as '120k' on the x axis (six-digit tick labels run into each other)."""
+    from matplotlib.ticker import FuncFormatter
+
+    ax.set_xlabel("frames")
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _pos: f"{x / 1000:.0f}k" if x else "0"))
+
+
 def _series(rows: list[dict], key: str) -> tuple[list[float], list[float]]:
     pts = [(r["frames"], r[key]) for r in rows if r.get(key) is not None]
     return [p[0] for p in pts], [p[1] for p in pts]
@@ -59,7 +67,7 @@ def plot_learning_curve(run_dir: Path | str, out_png: Path | str | None = None) 
     if ax.lines:
         ax.legend(fontsize="small")
     for ax in axes:
-        ax.set_xlabel("frames")
+        frames_axis(ax)
         ax.grid(alpha=0.3)
     fig.suptitle(run_dir.name)
     fig.tight_layout()
