@@ -101,7 +101,9 @@ def _provenance_lines(rows: list[dict[str, Any]], profile: str, command: str, ep
     lines = ["", "## How this was made", "",
              f"- command: `{command}`",
              f"- git commit: `{commit['git_commit']}`" + (" (with uncommitted changes)" if commit["git_dirty"] else ""),
-             f"- machine: {machine.get('cpu', '?')}, {machine.get('cores', '?')} cores, {machine.get('host', '?')}",
+             f"- machine: {machine['processor']}, {machine['cpus']} CPUs, {machine['platform']}, "
+             f"Python {machine['python']}, torch {machine['torch']} (where the table was written; each "
+             "summary.json records its own)",
              f"- profile `{profile}`; {s0['episodes']} paired {s0['split']} episodes "
              f"({'all' if episodes_per_scene is None else f'the first {episodes_per_scene}'} of each house), "
              f"digest `{s0.get('plan_digest')}`",
