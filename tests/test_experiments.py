@@ -108,3 +108,14 @@ def test_a_live_lock_refuses_and_a_stale_one_is_taken_over(tmp_path: Path) -> No
     with run_lock(run_dir):
         assert (run_dir / LOCK_FILE).read_text() == str(os.getpid())
     assert not (run_dir / LOCK_FILE).exists()
+
+
+def test_cli_names_a_bad_table_and_part() -> None:
+    from typer.testing import CliRunner
+
+    from objnav.cli import app
+
+    result = CliRunner().invoke(app, ["experiment", "table9"])
+    assert result.exit_code != 0 and "unknown table 'table9'" in result.output
+    result = CliRunner().invoke(app, ["experiment", "table1", "--part", "nope"])
+    assert result.exit_code != 0 and "table1 has no part nope" in result.output
