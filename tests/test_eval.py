@@ -240,6 +240,22 @@ def test_clear_errors(root: Path, cfg: Config, walker_run: Path, tmp_path: Path)
         run(root, cfg, tmp_path / "b", video=1, video_format="avi")
 
 
+def test_training_settings_do_not_make_another_evaluation(root: Path, cfg: Config, walker_run: Path,
+                                                          tmp_path: Path) -> None:
+    import dataclasses
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(walker_run, copy)
+    longer = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, total_frames=cfg.train.total_frames + 1))
+    before = lines(copy)
+    assert run(root, longer, copy)["success"] == json.loads((walker_run / "summary.json").read_text())["success"]
+    assert lines(copy) == before  # nothing ran again
+    shorter = dataclasses.replace(cfg, task=dataclasses.replace(cfg.task, max_episode_steps=7))
+    with pytest.raises(EvalError, match="config.task.max_episode_steps: was"):
+        run(root, shorter, copy)
+
+
 def test_cli_errors_name_the_problem(tmp_path: Path) -> None:
     import typer
 

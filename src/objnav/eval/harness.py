@@ -4,7 +4,8 @@ An evaluation folder holds ``run.json`` (what is being evaluated: agent, split, 
 seed, checkpoint, full config), ``episodes.jsonl`` (one line per finished episode, appended
 as episodes finish) and, at the end, ``summary.json`` / ``summary.md`` recomputed from the
 log in plan order. Running again into the same folder continues where it stopped; a
-folder holding another run is refused so results of different settings never mix.
+folder holding another run is refused so results of different settings never mix
+(the ``train`` section aside: no evaluation reads it).
 Workers are spawned (not forked: Embree scenes and torch threads do not survive a fork
 well); each builds its own env and agents and runs one contiguous share of the plan.
 """
@@ -51,6 +52,9 @@ VIDEO_DIR = "videos"
 POLL_SECONDS = 1.0  # how often the parent checks that its workers are alive
 START_METHOD = "spawn"
 RUN_IDENTITY = ("agent", "split", "profile", "seed", "checkpoint", "config")
+# Config sections no evaluation reads (a learned agent's networks come from its checkpoint's
+# stored config): changing them, e.g. a longer train.total_frames, keeps a folder resumable.
+IGNORED_CONFIG_SECTIONS = ("config.train.",)
 
 
 def evaluate(
@@ -210,7 +214,7 @@ def _differences(old: Any, new: dict[str, Any]) -> list[str]:
     flat_old, flat_new = _flatten({k: old.get(k) for k in RUN_IDENTITY}), _flatten(new)
     keys = sorted(set(flat_old) | set(flat_new), key=lambda k: (k.startswith("config."), k))
     return [f"{k}: was {flat_old.get(k)!r}, now {flat_new.get(k)!r}" for k in keys
-            if flat_old.get(k) != flat_new.get(k)]
+            if flat_old.get(k) != flat_new.get(k) and not k.startswith(IGNORED_CONFIG_SECTIONS)]
 
 
 def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
