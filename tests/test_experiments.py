@@ -94,7 +94,7 @@ def test_bad_input_is_refused_with_a_clear_error(root: Path, tmp_path: Path) -> 
         run_table("table1", "cpu", tmp_path / "o", parts=["nope"], **kwargs(root, tmp_path))
     run_table("table1", "cpu", tmp_path / "o", parts=["random"], **kwargs(root, tmp_path))
     with pytest.raises(ExperimentError, match="holds results of another setting"):
-        run_table("table1", "cpu", tmp_path / "o", parts=["random"], **kwargs(root, tmp_path, episodes_per_scene=2))
+        run_table("table1", "cpu", tmp_path / "o", parts=["random"], **kwargs(root, tmp_path, frames=FRAMES + 1))
 
 
 def test_a_live_lock_refuses_and_a_stale_one_is_taken_over(tmp_path: Path) -> None:

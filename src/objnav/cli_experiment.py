@@ -26,7 +26,7 @@ def experiment_command(
                                                                    "by a run without --part."),
     frames: Optional[int] = typer.Option(None, "--frames", help="Frame budget per run (default: the profile's)."),
     episodes_per_scene: Optional[int] = typer.Option(None, "--episodes-per-scene",
-                                                     help="Val episodes per house (default: cpu 40, paper 200)."),
+                                                     help="Val episodes per house (default 200: the paper's 1000 episodes)."),
     workers: int = typer.Option(2, help="Evaluation worker processes."),
     overrides: Optional[list[str]] = typer.Argument(None, help="section.key=value overrides for every run."),
     root: Path = typer.Option(Path("data/objnav_v1"), help="Dataset folder (built there when missing)."),

@@ -32,9 +32,9 @@ RUNS_COPY_DIR = "runs"  # small files of each training run, copied beside the ta
 COPIED_RUN_FILES = ("config.yaml", "metrics.csv", "learning_curve.png")
 LOCK_FILE = ".experiment.lock"
 EXPERIMENT_FILE = "experiment.json"
-# Val episodes per house for the table (5 val houses): 40 -> 200 paired episodes on the
-# 2-core VM; the paper's 200 -> its 1000 episodes.
-DEFAULT_EPISODES_PER_SCENE = {"cpu": 40, "paper": 200}
+# Val episodes per house for the tables: the paper's 200 per house, its 1000 episodes
+# (SPEC section 4), at both profiles (about 12 min per row with 2 workers on 2 cores).
+DEFAULT_EPISODES_PER_SCENE = 200
 
 
 class ExperimentError(ValueError):
@@ -223,13 +223,14 @@ def run_table(
         if unknown:
             raise ExperimentError(f"{table} has no part {', '.join(unknown)} (its parts: {', '.join(names)})")
     if episodes_per_scene is None:
-        episodes_per_scene = DEFAULT_EPISODES_PER_SCENE.get(profile)
+        episodes_per_scene = DEFAULT_EPISODES_PER_SCENE
     if workers < 1:
         raise ExperimentError(f"workers must be >= 1, got {workers}")
     out, runs_dir, root = Path(out), Path(runs_dir), Path(root)
     command = command if command is not None else shlex.join(["objnav", *sys.argv[1:]])
-    _check_experiment(out, {"profile": profile, "frames": frames, "episodes_per_scene": episodes_per_scene,
-                            "overrides": list(overrides),
+    # The number of episodes may change: the plan of N episodes per house is a prefix of
+    # the plan of N + 1, and each evaluation folder keeps what it has.
+    _check_experiment(out, {"profile": profile, "frames": frames, "overrides": list(overrides),
                             "eval_split": getattr(eval_split, "name", eval_split) or "val"})
     results = []
     for part in spec.parts:
