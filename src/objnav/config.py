@@ -13,7 +13,7 @@ import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Callable, TypeVar
 
 import yaml
 
@@ -183,3 +183,22 @@ def load_config(
 def to_dict(cfg: Any) -> dict[str, Any]:
     """Plain-dict view of a config (for YAML dumps, checkpoints, results)."""
     return dataclasses.asdict(cfg)
+
+
+def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested settings as ``{"section.key": value}`` (tuples as lists, as JSON/YAML give them back)."""
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = list(v) if isinstance(v, tuple) else v
+    return out
+
+
+def differences(old: dict[str, Any], new: dict[str, Any], ignore: Callable[[str], bool] = lambda key: False,
+                order: Callable[[str], Any] = lambda key: key) -> list[str]:
+    """'key: was X, now Y' for every flattened setting that differs and ``ignore`` keeps."""
+    a, b = flatten(old), flatten(new)
+    return [f"{k}: was {a.get(k)!r}, now {b.get(k)!r}" for k in sorted(set(a) | set(b), key=order)
+            if a.get(k) != b.get(k) and not ignore(k)]

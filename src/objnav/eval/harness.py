@@ -25,7 +25,7 @@ from typing import Any, Iterator, Sequence
 
 import torch
 
-from objnav.config import Config, to_dict
+from objnav.config import Config, differences, to_dict
 from objnav.eval.plan import EvalError, episode_key, plan_digest, select_episodes, split_for_workers
 from objnav.eval.provenance import git_commit, machine_info
 from objnav.eval.results import EpisodeLog, record_key, summarize_records, write_summary
@@ -41,7 +41,7 @@ from objnav.eval.rollout import (
     set_global_rng_state,
     worker_main,
 )
-from objnav.task.dataset import DEFAULT_ROOT, SPLITS, SplitSpec, ensure_dataset, load_split
+from objnav.task.dataset import DEFAULT_ROOT, SplitSpec, ensure_dataset, load_split, split_spec
 from objnav.task.episodes import Episode
 
 LOG = logging.getLogger("objnav.eval")
@@ -155,11 +155,10 @@ def _check_checkpoint(checkpoint: Path | str | None) -> str | None:
 
 
 def _check_split(split: str | SplitSpec) -> str:
-    if isinstance(split, SplitSpec):
-        return split.name
-    if split not in SPLITS:
-        raise EvalError(f"unknown split '{split}' (choose one of {', '.join(SPLITS)})")
-    return split
+    try:
+        return split_spec(split).name
+    except ValueError as err:
+        raise EvalError(str(err)) from err
 
 
 def _registry_factory(name: str, checkpoint: str | None) -> AgentFactory:
@@ -211,21 +210,9 @@ def _differences(old: Any, new: dict[str, Any]) -> list[str]:
     """Human-readable 'field: was X, now Y' entries for the run identity (config flattened)."""
     if not isinstance(old, dict):
         return [f"{RUN_FILE} is not an object"]
-    flat_old, flat_new = _flatten({k: old.get(k) for k in RUN_IDENTITY}), _flatten(new)
-    keys = sorted(set(flat_old) | set(flat_new), key=lambda k: (k.startswith("config."), k))
-    return [f"{k}: was {flat_old.get(k)!r}, now {flat_new.get(k)!r}" for k in keys
-            if flat_old.get(k) != flat_new.get(k) and not k.startswith(IGNORED_CONFIG_SECTIONS)]
-
-
-def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, dict):
-            out.update(_flatten(v, key + "."))
-        else:
-            out[key] = list(v) if isinstance(v, tuple) else v
-    return out
+    return differences({k: old.get(k) for k in RUN_IDENTITY}, new,
+                       ignore=lambda key: key.startswith(IGNORED_CONFIG_SECTIONS),
+                       order=lambda key: (key.startswith("config."), key))
 
 
 def _finished(log: EpisodeLog, plan: Sequence[Episode]) -> dict[tuple[str, str], dict[str, Any]]:

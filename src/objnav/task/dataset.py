@@ -73,7 +73,8 @@ DEFAULT_SPLITS: dict[str, SplitSpec] = {
 }
 
 
-def _spec(split: str | SplitSpec) -> SplitSpec:
+def split_spec(split: str | SplitSpec) -> SplitSpec:
+    """The :class:`SplitSpec` of a default split's name (a SplitSpec passes through)."""
     if isinstance(split, SplitSpec):
         return split
     if split not in DEFAULT_SPLITS:
@@ -187,7 +188,7 @@ def _house_complete(root: Path, spec: SplitSpec, seed: int) -> bool:
 
 
 def split_complete(root: Path, split: str | SplitSpec) -> bool:
-    spec = _spec(split)
+    spec = split_spec(split)
     manifest = read_manifest(root)
     done = manifest is not None and spec.name in manifest.get("splits", {})
     return done and split_file(root, spec.name).is_file() and all(_house_complete(root, spec, s) for s in spec.house_seeds)
@@ -208,7 +209,7 @@ def build_dataset(
     root = Path(root)
     sim_cfg = sim_cfg or SimConfig()
     settings = _settings(sim_cfg)
-    specs = [_spec(s) for s in splits]
+    specs = [split_spec(s) for s in splits]
     for spec in specs:
         manifest = read_manifest(root)
         _check_compatible(root, manifest, spec, settings)
@@ -238,17 +239,17 @@ def ensure_dataset(
     """Make sure ``split`` exists under ``root`` (building what is missing); returns its split file."""
     root = Path(root)
     # Checked even when complete: a dataset from another generator or settings is an error.
-    _check_compatible(root, read_manifest(root), _spec(split), _settings(sim_cfg or SimConfig()))
+    _check_compatible(root, read_manifest(root), split_spec(split), _settings(sim_cfg or SimConfig()))
     if not split_complete(root, split):
         build_dataset(root, [split], progress=progress, sim_cfg=sim_cfg)
-    return split_file(root, _spec(split).name)
+    return split_file(root, split_spec(split).name)
 
 
 def load_split(root: Path | str, split: str | SplitSpec, check_navigable: bool = False,
                sim_cfg: SimConfig | None = None) -> list[Episode]:
     """All episodes of a built split (house by house); optionally check starts on the grids."""
     root = Path(root)
-    spec = _spec(split)
+    spec = split_spec(split)
     path = split_file(root, spec.name)
     navgrids = None
     if check_navigable:

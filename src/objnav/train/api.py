@@ -20,11 +20,11 @@ import torch
 import yaml
 
 from objnav.agents.learned import KINDS, LearnedAgentFactory, effective_mapping
-from objnav.config import Config, to_dict
+from objnav.config import Config, differences, to_dict
 from objnav.eval.plan import plan_digest
 from objnav.fileio import atomic_write_text
 from objnav.mapping.policy_maps import policy_channels
-from objnav.task.dataset import DEFAULT_ROOT, DEFAULT_SPLITS, SplitSpec, ensure_dataset, load_split
+from objnav.task.dataset import DEFAULT_ROOT, SplitSpec, ensure_dataset, load_split, split_spec
 from objnav.train.checkpoint import (
     LAST_CHECKPOINT,
     REPLAY_PREFIX,
@@ -66,30 +66,16 @@ def make_learner(kind: str, cfg: Config, in_channels: int) -> Any:
     return PpoLearner(cfg, in_channels)
 
 
-def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out.update(_flatten(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = list(v) if isinstance(v, tuple) else v
-    return out
-
-
 def config_differences(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
     """'key: was X, now Y' for every setting that differs, the resumable ones left out."""
-    a, b = _flatten(old), _flatten(new)
-    keys = sorted(set(a) | set(b))
-    return [f"{k}: was {a.get(k)!r}, now {b.get(k)!r}" for k in keys
-            if a.get(k) != b.get(k) and k not in RESUMABLE_FIELDS]
+    return differences(old, new, ignore=lambda key: key in RESUMABLE_FIELDS)
 
 
 def _split(split: str | SplitSpec) -> SplitSpec:
-    if isinstance(split, SplitSpec):
-        return split
-    if split not in DEFAULT_SPLITS:
-        raise TrainError(f"unknown split '{split}' (choose one of {', '.join(DEFAULT_SPLITS)})")
-    return DEFAULT_SPLITS[split]
+    try:
+        return split_spec(split)
+    except ValueError as err:
+        raise TrainError(str(err)) from err
 
 
 def _prepare_dir(run_dir: Path, resume: bool, overwrite: bool) -> dict[str, Any] | None:
