@@ -35,6 +35,7 @@ def experiment_command(
     """Train what a table needs, evaluate every row on paired val episodes, write the table (resumable)."""
     from objnav.config import ConfigError
     from objnav.eval.plan import EvalError
+    from objnav.experiments.report import PROVENANCE_HEADING
     from objnav.experiments.runner import ExperimentError, run_table
     from objnav.task.dataset import DatasetError
     from objnav.train.api import TrainError
@@ -48,8 +49,7 @@ def experiment_command(
     except (ConfigError, EvalError, ExperimentError, DatasetError, TrainError, CheckpointError) as err:
         fail(str(err))
     if md is not None:
-        text = md.read_text()
-        typer.echo("\n" + text[:text.index("\n## How this was made")] if "\n## How" in text else text)
+        typer.echo("\n" + md.read_text().split(PROVENANCE_HEADING)[0].rstrip())
         typer.echo(f"wrote {md}, {md.with_suffix('.json')}, {md.parent / (md.stem + '_bars.png')}")
 
 

@@ -24,9 +24,9 @@ drq:
   seed_decisions: 500
 train:
   # About 2 hours on the 2-core VM with DrQ and SemExp training side by side (Table I)
-  # and Table I's evaluations beside them: side by side DrQ ran at 31-72 frames/s and
-  # SemExp at 40-105 (results/paper/table1.md); alone 60-65 and 69-74 (BENCHMARKS.md,
-  # "Training speed").
+  # and Table I's evaluations beside them: side by side DrQ ran at 31-78 frames/s and
+  # SemExp at 40-105; alone 60-65 and 69-74 (BENCHMARKS.md, "Training speed" and
+  # "Table I's runs, side by side").
   total_frames: 240000
   workers: 2
   houses: 10                # the paper trains on 10 train houses drawn at random

@@ -22,6 +22,7 @@ METRICS = (("success", "Success ↑"), ("spl", "SPL ↑"), ("dts", "DTS (m) ↓"
 BAR_FIGURE_SIZE = (11.0, 3.6)
 CURVE_FIGURE_SIZE = (11.0, 3.6)
 DPI = 110
+PROVENANCE_HEADING = "## How this was made"
 
 
 def _records(summary_path: Path) -> dict[tuple[str, str], dict[str, Any]]:
@@ -98,7 +99,7 @@ def _provenance_lines(rows: list[dict[str, Any]], profile: str, command: str, ep
     commit = git_commit()
     machine = machine_info()
     s0 = rows[0]["summary"]
-    lines = ["", "## How this was made", "",
+    lines = ["", PROVENANCE_HEADING, "",
              f"- command: `{command}`",
              f"- git commit: `{commit['git_commit']}`" + (" (with uncommitted changes)" if commit["git_dirty"] else ""),
              f"- machine: {machine['processor']}, {machine['cpus']} CPUs, {machine['platform']}, "
@@ -125,11 +126,11 @@ def _bar_chart(spec: TableSpec, rows: list[dict[str, Any]], path: Path) -> None:
     axes = fig.subplots(1, len(METRICS))
     labels = [r["part"].label for r in rows]
     for ax, (metric, name) in zip(axes, METRICS):
-        means = [r["summary"][metric]["mean"] for r in rows]
-        lo = [m - (r["summary"][metric]["ci95"][0] if r["summary"][metric]["ci95"][0] is not None else m)
-              for m, r in zip(means, rows)]
-        hi = [(r["summary"][metric]["ci95"][1] if r["summary"][metric]["ci95"][1] is not None else m) - m
-              for m, r in zip(means, rows)]
+        stats = [r["summary"][metric] for r in rows]
+        means = [st["mean"] for st in stats]
+        # Error bars from the CI bounds; a missing bound (under 2 episodes) draws none.
+        lo = [st["mean"] - (st["ci95"][0] if st["ci95"][0] is not None else st["mean"]) for st in stats]
+        hi = [(st["ci95"][1] if st["ci95"][1] is not None else st["mean"]) - st["mean"] for st in stats]
         colors = ["tab:orange" if r["part"].name == spec.ours else
                   ("tab:gray" if r["part"].reference else "tab:blue") for r in rows]
         ax.bar(range(len(rows)), means, yerr=[lo, hi], capsize=4, color=colors)

@@ -23,7 +23,7 @@ from typing import Any
 
 from objnav.config import Config, load_config
 from objnav.experiments.specs import TABLES, Part, TableSpec
-from objnav.fileio import atomic_write_text
+from objnav.fileio import atomic_write_bytes, atomic_write_text
 from objnav.task.dataset import DEFAULT_ROOT, SplitSpec
 
 DEFAULT_RUNS = Path("runs/experiments")
@@ -67,22 +67,23 @@ def run_lock(run_dir: Path) -> Iterator[None]:
     """Hold ``run_dir/.experiment.lock`` (pid inside); a lock of a dead process is taken over."""
     run_dir.mkdir(parents=True, exist_ok=True)
     lock = run_dir / LOCK_FILE
-    for _ in range(2):
+    try:
+        fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        try:
+            pid = int(lock.read_text().strip() or "0")
+        except (OSError, ValueError):
+            pid = 0
+        if pid and _alive(pid):
+            raise ExperimentError(f"{run_dir} is being trained by process {pid} ({lock}); "
+                                  "wait for it or run another part") from None
+        lock.unlink(missing_ok=True)  # stale: its process is gone
         try:
             fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
         except FileExistsError:
-            try:
-                pid = int(lock.read_text().strip() or "0")
-            except (OSError, ValueError):
-                pid = 0
-            if pid and _alive(pid):
-                raise ExperimentError(f"{run_dir} is being trained by process {pid} ({lock}); "
-                                      "wait for it or run another part") from None
-            lock.unlink(missing_ok=True)  # stale: its process is gone
-            continue
-        with os.fdopen(fd, "w") as fh:
-            fh.write(str(os.getpid()))
-        break
+            raise ExperimentError(f"{run_dir}: another process took {lock} just now; run again") from None
+    with os.fdopen(fd, "w") as fh:
+        fh.write(str(os.getpid()))
     try:
         yield
     finally:
@@ -99,34 +100,36 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def trained_frames(run_dir: Path) -> int | None:
-    """Frames of the run's ``last.pt`` (None when it has none)."""
+def _last_checkpoint(run_dir: Path) -> dict[str, Any] | None:
     from objnav.train.checkpoint import LAST_CHECKPOINT, read_checkpoint
 
     path = run_dir / LAST_CHECKPOINT
-    if not path.is_file():
-        return None
-    return int(read_checkpoint(path)["counters"]["frames"])
+    return read_checkpoint(path) if path.is_file() else None
+
+
+def trained_frames(run_dir: Path) -> int | None:
+    """Frames of the run's ``last.pt`` (None when it has none)."""
+    ckpt = _last_checkpoint(run_dir)
+    return None if ckpt is None else int(ckpt["counters"]["frames"])
 
 
 def ensure_trained(part: Part, cfg: Config, run_dir: Path, *, root: Path, train_split: str | SplitSpec | None,
                    eval_split: str | SplitSpec | None, progress: bool, notice: Callable[[str], None]) -> int:
     """Train ``part`` into ``run_dir`` unless its budget is already spent; returns its frames."""
-    from objnav.train.api import train
-
     from objnav.config import to_dict
-    from objnav.train.api import config_differences, resolve_config
-    from objnav.train.checkpoint import LAST_CHECKPOINT, read_checkpoint
+    from objnav.train.api import config_differences, resolve_config, train
+    from objnav.train.checkpoint import LAST_CHECKPOINT
 
-    done = trained_frames(run_dir)
+    ckpt = _last_checkpoint(run_dir)
+    done = None if ckpt is None else int(ckpt["counters"]["frames"])
     if done is not None and done >= cfg.train.total_frames:
-        stored = read_checkpoint(run_dir / LAST_CHECKPOINT)["config"]
-        diff = config_differences(stored, to_dict(resolve_config(cfg, part.agent)))
+        diff = config_differences(ckpt["config"], to_dict(resolve_config(cfg, part.agent)))
         if diff:
             raise ExperimentError(f"{run_dir / LAST_CHECKPOINT} was trained with another config than "
                                   f"part '{part.name}' asks for ({'; '.join(diff[:5])})")
         notice(f"{part.name}: trained ({done} frames in {run_dir})")
         return done
+    del ckpt  # train() reads it again to resume; do not hold two copies
     with run_lock(run_dir):
         notice(f"{part.name}: {'resuming' if done is not None else 'training'} {part.agent} in {run_dir} "
                f"to {cfg.train.total_frames} frames")
@@ -136,11 +139,10 @@ def ensure_trained(part: Part, cfg: Config, run_dir: Path, *, root: Path, train_
 
 
 def _copy_run_files(run_dir: Path, dest: Path) -> None:
-    dest.mkdir(parents=True, exist_ok=True)
     for name in COPIED_RUN_FILES:
         src = run_dir / name
         if src.is_file():
-            (dest / name).write_bytes(src.read_bytes())
+            atomic_write_bytes(dest / name, src.read_bytes())
 
 
 def _train_wall_s(run_dir: Path) -> float | None:

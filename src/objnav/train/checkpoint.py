@@ -63,7 +63,10 @@ def load_file(path: Path) -> dict[str, Any]:
 
 def read_checkpoint(path: Path) -> dict[str, Any]:
     """A training checkpoint, checked for its format, version and fields."""
-    data = load_file(path)
+    return _checked(load_file(path), path)
+
+
+def _checked(data: dict[str, Any], path: Path) -> dict[str, Any]:
     if data.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{path}: not an objnav training checkpoint (field 'format')")
     if data.get("version") != CHECKPOINT_VERSION:
@@ -87,8 +90,7 @@ def export_policy(checkpoint: Path, out: Path) -> dict[str, Any]:
     where it came from (checkpoint, frames, config). Evaluation reads either file.
     """
     data = read_checkpoint(Path(checkpoint))
-    policy = read_policy(Path(checkpoint))
-    doc = {"format": POLICY_FORMAT, "version": CHECKPOINT_VERSION, **policy,
+    doc = {"format": POLICY_FORMAT, "version": CHECKPOINT_VERSION, **_policy_of(data, Path(checkpoint)),
            "source": {"checkpoint": str(checkpoint), "frames": int(data["counters"]["frames"])}}
     atomic_save(doc, Path(out))
     return doc
@@ -96,7 +98,7 @@ def export_policy(checkpoint: Path, out: Path) -> dict[str, Any]:
 
 def read_policy(path: Path) -> dict[str, Any]:
     """What evaluation needs of a checkpoint: kind, config, input channels, acting weights."""
-    from objnav.agents.learned import KINDS, policy_state_of
+    from objnav.agents.learned import KINDS
 
     raw = load_file(path)
     if raw.get("format") == POLICY_FORMAT:
@@ -106,7 +108,13 @@ def read_policy(path: Path) -> dict[str, Any]:
         if raw["kind"] not in KINDS:
             raise CheckpointError(f"{path}: unknown agent kind '{raw['kind']}'")
         return {k: raw[k] for k in POLICY_KEYS}
-    data = read_checkpoint(path)
+    return _policy_of(_checked(raw, path), path)
+
+
+def _policy_of(data: dict[str, Any], path: Path) -> dict[str, Any]:
+    """The acting part of a loaded training checkpoint (``path`` names it in errors)."""
+    from objnav.agents.learned import KINDS, policy_state_of
+
     if data["kind"] not in KINDS:
         raise CheckpointError(f"{path}: unknown agent kind '{data['kind']}'")
     try:

@@ -25,6 +25,7 @@ from objnav.agents.drq import DrqAgent
 from objnav.agents.learned import decode_map
 from objnav.agents.replay import ReplayBuffer
 from objnav.config import Config
+from objnav.train.learner import LearnerCounters, cpu_state
 from objnav.train.rollout import EpisodeRollout
 
 MIN_DECISIONS = 1  # one decision, i.e. one whole episode per stream and round
@@ -37,17 +38,13 @@ METRIC_NAMES = {  # DrqAgent.update's metric -> metrics.csv column
 }
 
 
-def cpu_state(state: dict[str, Any]) -> dict[str, Any]:
-    """A state dict on the CPU (the same tensors when already there: no copy)."""
-    return {k: v.cpu() if hasattr(v, "cpu") else v for k, v in state.items()}
-
-
-class DrqLearner:
+class DrqLearner(LearnerCounters):
     """DrqAgent + ReplayBuffer, fed whole episodes of decisions."""
 
     kind = "drq"
 
     def __init__(self, cfg: Config, in_channels: int) -> None:
+        super().__init__()
         d = cfg.drq
         self.cfg = cfg
         self.agent = DrqAgent(d, in_channels, device=cfg.train.device, seed=cfg.seed)
@@ -55,9 +52,6 @@ class DrqLearner:
                                    fractional_channels=d.replay_fractional_channels,
                                    extra_frames=d.replay_extra_frames, seed=cfg.seed, verbose=False)
         self.learn_start = max(d.seed_decisions, d.learning_starts, d.batch_size)
-        self.version = 0  # bumped whenever the actor's weights change
-        self.updates = 0
-        self.update_seconds = 0.0
 
     # ------------------------------------------------------------ what the workers run
     def round_settings(self, decisions_done: int, streams: int) -> list[dict[str, Any]]:
@@ -97,19 +91,13 @@ class DrqLearner:
                 if key in metrics:
                     sums[column] += metrics[key]
                     seen[column] += 1
-        self.update_seconds += time.perf_counter() - start
-        self.updates += count
-        self.version += 1
+        self.count_update(count, time.perf_counter() - start)
         return {column: sums[column] / seen[column] for column in sums}
 
     # ------------------------------------------------------------ checkpoints
     def state_dict(self) -> dict[str, Any]:
         return self.agent.state_dict()
 
-    def extra_state(self) -> dict[str, Any]:
-        return {"version": self.version, "updates": self.updates, "update_seconds": self.update_seconds}
-
     def load_state_dict(self, state: dict[str, Any], extra: dict[str, Any]) -> None:
         self.agent.load_state_dict(state)
-        self.version, self.updates = int(extra["version"]), int(extra["updates"])
-        self.update_seconds = float(extra["update_seconds"])
+        self.load_counters(extra)

@@ -27,7 +27,7 @@ from objnav.agents.learned import decode_map
 from objnav.agents.ppo import PPO, RolloutStorage
 from objnav.agents.semexp import SemExpPolicy
 from objnav.config import Config
-from objnav.train.drq_trainer import cpu_state
+from objnav.train.learner import LearnerCounters, cpu_state
 from objnav.train.rollout import EpisodeRollout
 
 ROLLOUT_ENVS = 1  # the round's episodes form one sequence in the storage
@@ -69,21 +69,19 @@ def fill_storage(episodes: list[EpisodeRollout], obs_dtype: str, gamma: float,
     return storage
 
 
-class PpoLearner:
+class PpoLearner(LearnerCounters):
     """SemExpPolicy + PPO, one update per round."""
 
     kind = "semexp"
 
     def __init__(self, cfg: Config, in_channels: int) -> None:
+        super().__init__()
         self.cfg = cfg
         with torch.random.fork_rng(devices=[]):  # seeded init without touching the global RNG
             torch.manual_seed(cfg.seed)
             self.policy = SemExpPolicy(in_channels, cfg.semexp).to(cfg.train.device)
         minibatches = cfg.semexp.minibatches_for(cfg.train.workers)
         self.ppo = PPO(self.policy, dataclasses.replace(cfg.semexp, num_minibatches=minibatches), seed=cfg.seed)
-        self.version = 0
-        self.updates = 0
-        self.update_seconds = 0.0
 
     def round_settings(self, decisions_done: int, streams: int) -> list[dict[str, Any]]:
         return [{"min_decisions": self.cfg.semexp.num_steps, "min_frames": self.cfg.train.round_frames,
@@ -103,18 +101,12 @@ class PpoLearner:
         # Every sequence ends with mask 0, so the bootstrap value is never used.
         storage.compute_returns(torch.zeros(ROLLOUT_ENVS, device=device), s.gamma, s.gae_lambda, s.use_gae)
         metrics = self.ppo.update(storage)
-        self.update_seconds += time.perf_counter() - start
-        self.updates += 1
-        self.version += 1
+        self.count_update(1, time.perf_counter() - start)
         return {column: float(metrics[key]) for key, column in METRIC_NAMES.items() if key in metrics}
 
     def state_dict(self) -> dict[str, Any]:
         return self.ppo.state_dict()
 
-    def extra_state(self) -> dict[str, Any]:
-        return {"version": self.version, "updates": self.updates, "update_seconds": self.update_seconds}
-
     def load_state_dict(self, state: dict[str, Any], extra: dict[str, Any]) -> None:
         self.ppo.load_state_dict(state)
-        self.version, self.updates = int(extra["version"]), int(extra["updates"])
-        self.update_seconds = float(extra["update_seconds"])
+        self.load_counters(extra)
