@@ -21,6 +21,7 @@ from objnav.agents.config import AgentConfig
 from objnav.agents.drq_config import DrqConfig
 from objnav.agents.semexp_config import SemExpConfig
 from objnav.mapping.config import MappingConfig
+from objnav.perception.config import PerceptionConfig
 from objnav.planning.config import PlannerConfig
 from objnav.sim.config import SimConfig
 from objnav.task.config import TaskConfig
@@ -44,6 +45,7 @@ class Config:
     seed: int = 0
     sim: SimConfig = field(default_factory=SimConfig)
     task: TaskConfig = field(default_factory=TaskConfig)
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     mapping: MappingConfig = field(default_factory=MappingConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     agent: AgentConfig = field(default_factory=AgentConfig)

@@ -12,7 +12,6 @@ from dataclasses import dataclass
 DECISION_INTERVAL_STEPS = 25
 # The ObjectNav step limit (objnav.task.config.MAX_EPISODE_STEPS).
 MAX_AGENT_STEPS = 500
-SEGMENTERS = ("ground-truth",)
 FRONTIER_METRICS = ("geodesic", "euclidean")
 # A frontier closer than this is reached after a step or two and shows little that is new;
 # the nearest one beyond it is taken (any frontier when none is that far).
@@ -30,7 +29,6 @@ class AgentConfig:
 
     ``decision_interval``: steps between long-term-goal decisions (a policy may ask for
     fewer with ``GoalDecision.next_decision_in``; the smaller of the two applies).
-    ``segmenter``: which perception turns frames into category channels.
     ``max_steps``: the agent's own safety limit; its ``max_steps``-th action is STOP, so an
     agent never runs past the task's limit and ends inside the region under either
     success protocol when it is there. ``stop_only_at_target``: a planner STOP that is not
@@ -47,7 +45,6 @@ class AgentConfig:
     """
 
     decision_interval: int = DECISION_INTERVAL_STEPS
-    segmenter: str = "ground-truth"
     max_steps: int = MAX_AGENT_STEPS
     stop_only_at_target: bool = True
     remember_bumps: bool = True
@@ -60,8 +57,6 @@ class AgentConfig:
     def validate(self) -> None:
         if self.decision_interval < 1:
             raise ValueError("agent.decision_interval must be >= 1")
-        if self.segmenter not in SEGMENTERS:
-            raise ValueError(f"agent.segmenter must be one of {', '.join(SEGMENTERS)}, got '{self.segmenter}'")
         if self.max_steps < 1:
             raise ValueError("agent.max_steps must be >= 1")
         if self.frontier_metric not in FRONTIER_METRICS:

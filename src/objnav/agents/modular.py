@@ -2,7 +2,9 @@
 
 Per step: the segmenter's category channels and the depth frame go into the
 :class:`SemanticMapper` (a batch of one; the map state is batched); the frame's own target
-detections go into the :class:`TargetTracker` (goal denoising). Every
+detections go into the target tracker (goal denoising: :class:`TargetTracker` for ground
+truth, the log-odds :class:`EvidenceTracker` for a learned segmenter, which also gets the
+cells the frame saw without a detection). Every
 ``decision_interval`` steps -- sooner when the policy's ``next_decision_in`` elapses, or
 when the last plan reached its (non-target) goal or found it unreachable -- the local
 window is re-centred on the agent and the :class:`LongTermGoalPolicy` picks a goal in it.
@@ -44,7 +46,7 @@ from objnav.mapping.policy_maps import policy_input
 from objnav.perception.segmenter import GroundTruthSegmenter, Segmenter
 from objnav.planning.config import PlannerConfig
 from objnav.planning.planner import FMMPlanner, PlanResult
-from objnav.planning.targets import TargetTracker, choose_goal
+from objnav.planning.targets import choose_goal, make_tracker
 from objnav.task.config import FORWARD_STEP_M, TURN_ANGLE_DEG
 from objnav.types import Action, Observations
 
@@ -60,13 +62,6 @@ BUMP_AHEAD_CELLS = 0.5
 # Steps until a new decision after the long-term goal turned out unreachable.
 UNREACHABLE_RETRY_STEPS = 3
 TIMING_KEYS = ("perception", "mapping", "policy", "planning")
-
-
-def make_segmenter(name: str) -> Segmenter:
-    """The perception named by ``AgentConfig.segmenter``."""
-    if name == "ground-truth":
-        return GroundTruthSegmenter()
-    raise ValueError(f"unknown segmenter '{name}' (known: ground-truth)")
 
 
 class ModularAgent(Agent):
@@ -87,14 +82,15 @@ class ModularAgent(Agent):
         self.mapping_cfg = mapping_cfg or MappingConfig()
         self.policy = policy
         self.name = f"modular-{policy.name}"
-        self.segmenter = segmenter or make_segmenter(self.cfg.segmenter)
+        self.segmenter = segmenter or GroundTruthSegmenter()
         self.mapper = SemanticMapper(self.mapping_cfg)
         self.state = self.mapper.new_state(1, torch.device(self.cfg.device))
         self.planner = FMMPlanner(
             planner_cfg or PlannerConfig(), self.mapping_cfg.cell_m, forward_step_m, turn_angle_deg
         )
         g = self.mapping_cfg.global_cells
-        self.tracker = TargetTracker.from_config(self.planner.cfg, (g, g))
+        self.tracker = make_tracker(self.planner.cfg, (g, g), self.mapping_cfg.cell_m,
+                                    ground_truth=self.segmenter.ground_truth)
         self._pixels = TargetPixels(self.mapping_cfg)
         pcfg = self.planner.cfg
         self._approach = ApproachGoal(pcfg.success_distance_m - pcfg.stop_margin_m - pcfg.goal_reached_m,
@@ -142,7 +138,12 @@ class ModularAgent(Agent):
         self.mapper.update(self.state, np.asarray(obs.depth, dtype=np.float32)[None], masks,
                            np.asarray(obs.pose, dtype=np.float32)[None], obs.intrinsics, obs.camera,
                            tuple(obs.depth_range))
-        self.tracker.update(self._pixels.cells(obs, masks[0, obs.goal].cpu().numpy()))
+        detections = self._pixels.cells(obs, masks[0, obs.goal].cpu().numpy())
+        if self.tracker.wants_seen:
+            seen = self._pixels.seen_cells(obs, self.planner.cfg.target_miss_range_m)
+            self.tracker.update(detections, seen, self._agent_rc())
+        else:
+            self.tracker.update(detections)
         t2 = self.clock()
         if self._until_decision <= 0:
             self._decide(obs)

@@ -18,6 +18,8 @@ from objnav.mapping.projection import agent_frame_directions
 from objnav.mapping.state import metres_to_cells
 from objnav.types import CameraIntrinsics, CameraPose, Observations
 
+SEEN_STRIDE = 2  # pixel stride of the cells a frame sees (at 3 m a pixel spans ~3 cm, a cell 5 cm)
+
 
 class TargetPixels:
     """Global-map cells that one frame's target pixels project to (the tracker's input).
@@ -42,6 +44,19 @@ class TargetPixels:
         hit = hit & np.isfinite(depth) & (depth > 0) & (depth < far)
         if cfg.map_range_m is not None:
             hit &= depth <= cfg.map_range_m
+        return self._project(obs, depth, hit)
+
+    def seen_cells(self, obs: Observations, max_range_m: float) -> np.ndarray:
+        """(G, G) bool cells that this frame's pixels within ``max_range_m`` see (every
+        :data:`SEEN_STRIDE`-th row and column: the tracker's misses need no more)."""
+        depth = np.asarray(obs.depth, dtype=np.float32)
+        seen = np.zeros(depth.shape, dtype=bool)
+        sub = depth[::SEEN_STRIDE, ::SEEN_STRIDE]
+        seen[::SEEN_STRIDE, ::SEEN_STRIDE] = np.isfinite(sub) & (sub > 0) & (sub <= max_range_m)
+        return self._project(obs, depth, seen)
+
+    def _project(self, obs: Observations, depth: np.ndarray, hit: np.ndarray) -> np.ndarray:
+        cfg = self.cfg
         if not hit.any():
             return self._empty
         key = (obs.intrinsics, obs.camera)

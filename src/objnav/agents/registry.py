@@ -18,8 +18,10 @@ from typing import Any
 from objnav.agents.base import Agent, LongTermGoalPolicy
 from objnav.agents.baselines import FrontierPolicy, OraclePolicy, RandomAgent, RandomGoalPolicy
 from objnav.agents.config import AgentConfig
-from objnav.agents.modular import ModularAgent, make_segmenter
+from objnav.agents.modular import ModularAgent
 from objnav.config import Config
+from objnav.perception.factory import make_segmenter
+from objnav.perception.segmenter import GroundTruthSegmenter, Segmenter
 
 AgentFactory = Callable[..., Agent]
 
@@ -36,8 +38,13 @@ def agent_config(cfg: Config) -> AgentConfig:
     return cfg.agent
 
 
-def modular_agent(cfg: Config, policy: LongTermGoalPolicy, agent_cfg: AgentConfig | None = None) -> ModularAgent:
-    """A :class:`ModularAgent` with ``policy``, built from the config's sections."""
+def modular_agent(cfg: Config, policy: LongTermGoalPolicy, agent_cfg: AgentConfig | None = None,
+                  segmenter: Segmenter | None = None) -> ModularAgent:
+    """A :class:`ModularAgent` with ``policy``, built from the config's sections.
+
+    Perception is the ``perception`` section's (training and evaluation alike) unless
+    ``segmenter`` is given (the oracle keeps ground truth).
+    """
     acfg = agent_cfg or agent_config(cfg)
     planner_cfg = cfg.planner
     if planner_cfg.success_distance_m > cfg.task.success_distance_m:
@@ -50,7 +57,7 @@ def modular_agent(cfg: Config, policy: LongTermGoalPolicy, agent_cfg: AgentConfi
         mapping_cfg=cfg.mapping,
         planner_cfg=planner_cfg,
         agent_cfg=acfg,
-        segmenter=make_segmenter(acfg.segmenter),
+        segmenter=segmenter or make_segmenter(cfg.perception),
         forward_step_m=cfg.task.forward_step_m,
         turn_angle_deg=cfg.task.turn_angle_deg,
     )
@@ -79,7 +86,8 @@ def _frontier(cfg: Config, seed: int, agent_cfg: AgentConfig | None = None, **kw
 
 def _oracle(cfg: Config, seed: int, agent_cfg: AgentConfig | None = None, **kw: Any) -> Agent:
     _no_extra("oracle", kw)
-    return modular_agent(cfg, OraclePolicy(cfg.planner.goal_reached_m, cfg.mapping.cell_m), agent_cfg)
+    return modular_agent(cfg, OraclePolicy(cfg.planner.goal_reached_m, cfg.mapping.cell_m), agent_cfg,
+                         segmenter=GroundTruthSegmenter())
 
 
 def _no_extra(name: str, kw: dict[str, Any]) -> None:

@@ -60,6 +60,8 @@ class Segmenter(ABC):
     """Per-goal-category masks or scores from one observation."""
 
     category_map: CategoryMap
+    # True only for the simulator's own labels: goal denoising tuned for exact masks applies.
+    ground_truth: bool = False
 
     @property
     def num_channels(self) -> int:
@@ -76,6 +78,8 @@ class Segmenter(ABC):
 
 class GroundTruthSegmenter(Segmenter):
     """The oracle: the simulator's semantic image, one boolean channel per goal category."""
+
+    ground_truth = True
 
     def __init__(self, category_map: CategoryMap | None = None) -> None:
         self.category_map = category_map or semantic_category_map()

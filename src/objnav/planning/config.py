@@ -12,6 +12,7 @@ from dataclasses import dataclass
 STOP_METRICS = ("geodesic", "euclidean")
 STEERING_MODES = ("angle", "lookahead")
 TARGET_CLUSTER_MODES = ("all", "best")
+TARGET_EVIDENCE_MODES = ("auto", "count", "log-odds")
 
 
 @dataclass
@@ -82,6 +83,23 @@ class PlannerConfig:
     # "all": every accepted cluster is a goal (the planner goes to the nearest);
     # "best": only the accepted cluster with the most evidence.
     target_cluster: str = "all"
+    # Which rule accepts a target. "count": the rule above (set with ground truth);
+    # "log-odds": per-cell evidence over frames and viewpoints (objnav.planning.evidence),
+    # for a learned segmenter's scores; "auto": count with ground-truth perception,
+    # log-odds with any other. The log-odds rule: +target_hit_log_odds per frame a cell is
+    # detected, -target_miss_log_odds per frame it is seen within target_miss_range_m but
+    # not detected, clamped to +-target_log_odds_clamp; a cluster is accepted once a cell
+    # reaches target_accept_log_odds and some cell was detected from
+    # target_min_viewpoints viewpoints target_viewpoint_spacing_m apart (and it has
+    # min_target_cells cells). Tuned on train houses only (README, "Goal denoising").
+    target_evidence: str = "auto"
+    target_hit_log_odds: float = 1.0
+    target_miss_log_odds: float = 0.5
+    target_log_odds_clamp: float = 6.0
+    target_accept_log_odds: float = 2.5
+    target_min_viewpoints: int = 2
+    target_viewpoint_spacing_m: float = 0.5
+    target_miss_range_m: float = 3.0
 
     def validate(self) -> None:
         if self.agent_radius_m <= 0:
@@ -114,6 +132,16 @@ class PlannerConfig:
             raise ValueError("planner.min_target_cells and planner.min_target_frames must be >= 1")
         if self.target_erosion_cells < 0:
             raise ValueError("planner.target_erosion_cells must be >= 0")
+        if self.target_evidence not in TARGET_EVIDENCE_MODES:
+            raise ValueError(f"planner.target_evidence must be one of {TARGET_EVIDENCE_MODES}, "
+                             f"got '{self.target_evidence}'")
+        if self.target_hit_log_odds <= 0 or self.target_miss_log_odds < 0:
+            raise ValueError("planner.target_hit_log_odds must be positive and target_miss_log_odds >= 0")
+        if not 0 < self.target_accept_log_odds <= self.target_log_odds_clamp:
+            raise ValueError("planner.target_accept_log_odds must be in (0, target_log_odds_clamp]")
+        if self.target_min_viewpoints < 1 or self.target_viewpoint_spacing_m < 0 or self.target_miss_range_m <= 0:
+            raise ValueError("planner.target_min_viewpoints must be >= 1, target_viewpoint_spacing_m >= 0 "
+                             "and target_miss_range_m positive")
         if self.target_cluster not in TARGET_CLUSTER_MODES:
             raise ValueError(
                 f"planner.target_cluster must be one of {TARGET_CLUSTER_MODES}, got '{self.target_cluster}'"

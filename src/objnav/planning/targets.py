@@ -5,6 +5,9 @@ spurious detection made permanent (SemExp's bug) ends an episode in failure. The
 keeps, per map cell, in how many updates it was detected, groups detected cells into
 8-connected clusters, and accepts a cluster only when it is large and persistent enough.
 
+:func:`make_tracker` picks this rule (set with ground truth) or the log-odds rule of
+:class:`~objnav.planning.evidence.EvidenceTracker` (for a learned segmenter's scores).
+
 Feed it each frame's own detections (the cells the current frame's target pixels project
 to), not the accumulated semantic map: an accumulated map repeats an old detection every
 step and would look persistent.
@@ -16,9 +19,9 @@ import numpy as np
 from scipy import ndimage
 
 from objnav.planning.config import TARGET_CLUSTER_MODES, PlannerConfig
+from objnav.planning.evidence import EIGHT_CONNECTED, EvidenceTracker
 from objnav.planning.fmm import bounding_box, disk
 
-EIGHT_CONNECTED = np.ones((3, 3), dtype=bool)
 
 
 class TargetTracker:
@@ -54,6 +57,8 @@ class TargetTracker:
         self.updates = 0
         self._accepted = np.zeros(shape, dtype=bool)
 
+    wants_seen = False  # update() ignores the cells seen without a detection
+
     @classmethod
     def from_config(cls, cfg: PlannerConfig, shape: tuple[int, int]) -> "TargetTracker":
         return cls(
@@ -71,8 +76,12 @@ class TargetTracker:
         self.updates = 0
         self._accepted[:] = False
 
-    def update(self, detections: np.ndarray) -> np.ndarray:
-        """Add one frame's detected target cells; return the accepted target mask."""
+    def update(self, detections: np.ndarray, seen: np.ndarray | None = None,
+               position_rc: np.ndarray | None = None) -> np.ndarray:
+        """Add one frame's detected target cells; return the accepted target mask.
+
+        ``seen`` and ``position_rc`` (used by :class:`EvidenceTracker`) are ignored.
+        """
         detections = np.asarray(detections, dtype=bool)
         if detections.shape != self.shape:
             raise ValueError(f"TargetTracker.update: detections {detections.shape} != map {self.shape}")
@@ -124,6 +133,27 @@ class TargetTracker:
             keep = keep[[int(np.argmax(np.asarray(evidence)[ok]))]]
         out[r0:r1, c0:c1] = np.isin(labels, keep)
         return out
+
+
+def make_tracker(cfg: PlannerConfig, shape: tuple[int, int], cell_m: float,
+                 ground_truth: bool) -> "TargetTracker | EvidenceTracker":
+    """The tracker ``cfg.target_evidence`` names ("auto": count for ground truth, else log-odds)."""
+    mode = cfg.target_evidence
+    if mode == "auto":
+        mode = "count" if ground_truth else "log-odds"
+    if mode == "count":
+        return TargetTracker.from_config(cfg, shape)
+    return EvidenceTracker(
+        shape,
+        hit_log_odds=cfg.target_hit_log_odds,
+        miss_log_odds=cfg.target_miss_log_odds,
+        clamp=cfg.target_log_odds_clamp,
+        accept_log_odds=cfg.target_accept_log_odds,
+        min_viewpoints=cfg.target_min_viewpoints,
+        viewpoint_spacing_cells=cfg.target_viewpoint_spacing_m / cell_m,
+        min_cells=cfg.min_target_cells,
+        cluster=cfg.target_cluster,
+    )
 
 
 def choose_goal(long_term_goal: np.ndarray, accepted_target: np.ndarray) -> tuple[np.ndarray, bool]:

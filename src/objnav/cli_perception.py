@@ -1,0 +1,78 @@
+"""``objnav perception train`` and ``objnav perception report``: thin layers over
+:mod:`objnav.perception.api`."""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from objnav.cli_common import fail
+
+perception_app = typer.Typer(help="Train and assess the learned segmenter.", no_args_is_help=True)
+DATA_HELP = "Dataset folder (built there when missing)."
+DEFAULT_DATA = Path("data/objnav_v1")
+
+
+def _config(profile: str, config_file: Optional[Path], overrides: Optional[list[str]]):
+    from objnav.config import ConfigError, load_config
+
+    try:
+        return load_config(profile, config_file, overrides or [])
+    except ConfigError as err:
+        fail(str(err))
+
+
+@perception_app.command("train")
+def perception_train(
+    out: Path = typer.Option(..., "--out", help="Weights file to write, e.g. models/segmenter_cpu.pt."),
+    profile: str = typer.Option("cpu", help="Config profile: cpu or paper (sets the resolution)."),
+    seed: int = typer.Option(0, help="Seed of the renders, the initialisation and the batch order."),
+    data: Path = typer.Option(DEFAULT_DATA, "--data", help=DATA_HELP),
+    config_file: Optional[Path] = typer.Option(None, "--config", help="YAML file merged over the profile."),
+    overrides: Optional[list[str]] = typer.Argument(None, help="section.key=value overrides (perception.train.*)."),
+    quiet: bool = typer.Option(False, help="No progress bars."),
+) -> None:
+    """Train the segmenter on renders of the train houses (resumes an unfinished run of the same settings)."""
+    from objnav.perception import api
+    from objnav.task.dataset import DatasetError
+
+    cfg = _config(profile, config_file, overrides)
+    try:
+        record = api.train(cfg, out, data, seed, progress=not quiet)
+    except (DatasetError, ValueError) as err:
+        fail(str(err))
+    last = record["history"][-1]
+    typer.echo(f"{out}: {last['epoch']} epochs, val loss {last['val_loss']:.4f}, "
+               f"val goal mIoU {last['val_goal_miou']:.3f}")
+
+
+@perception_app.command("report")
+def perception_report(
+    weights: Path = typer.Option(..., "--weights", help="Weights file of 'objnav perception train'."),
+    out: Path = typer.Option(Path("results/perception"), "--out", help="Report folder."),
+    profile: str = typer.Option("cpu", help="Config profile: cpu or paper (sets the resolution)."),
+    seed: int = typer.Option(0, help="Seed of the val renders."),
+    data: Path = typer.Option(DEFAULT_DATA, "--data", help=DATA_HELP),
+    config_file: Optional[Path] = typer.Option(None, "--config", help="YAML file merged over the profile."),
+    overrides: Optional[list[str]] = typer.Argument(None, help="section.key=value overrides."),
+    quiet: bool = typer.Option(False, help="No progress bars."),
+) -> None:
+    """Per-category IoU/precision/recall, recall by distance, false positives, speed, pictures."""
+    from objnav.perception import api
+    from objnav.perception.learned import WeightsError
+    from objnav.task.dataset import DatasetError
+
+    cfg = _config(profile, config_file, overrides)
+    command = "objnav " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    try:
+        metrics = api.report(cfg, weights, out, data, seed, command, progress=not quiet)
+    except (DatasetError, WeightsError) as err:
+        fail(str(err))
+    for name, c in metrics["categories"].items():
+        typer.echo(f"{name:13s} IoU {c['iou']:.3f}  recall<=3m {c['near_recall']:.3f}  "
+                   f"FP frames {c['fp_frame_share']:.3f}  {'pass' if c['passes'] else 'FAIL'}")
+    typer.echo(f"report in {out}/report.md ({metrics['ms_per_frame']:.2f} ms per frame)")

@@ -1,0 +1,80 @@
+"""Library calls behind ``objnav perception train`` and ``objnav perception report``."""
+
+from __future__ import annotations
+
+import subprocess
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from objnav.config import Config
+from objnav.perception.renders import FrameSet, render_split
+from objnav.task.dataset import read_manifest
+from objnav.types import CameraIntrinsics
+
+TRAIN_SPLIT, VAL_SPLIT = "train", "val"
+
+
+def _git_commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def dataset_tag(root: Path) -> str:
+    """Which dataset the frames came from: folder name, format version and generator."""
+    manifest = read_manifest(root) or {}
+    return f"{root.name} (version {manifest.get('version', '?')})"
+
+
+def val_frames(cfg: Config, root: Path, seed: int, progress: bool) -> FrameSet:
+    tcfg = cfg.perception.train
+    return render_split(root, VAL_SPLIT, cfg.sim, tcfg, tcfg.val_frames_per_house, seed, with_instance=True,
+                        progress=progress)
+
+
+def train(cfg: Config, out: Path, root: Path, seed: int, progress: bool = True) -> dict[str, Any]:
+    """Render the train (and val) houses and train the segmenter into ``out``."""
+    from objnav.perception.training import train_segmenter
+
+    tcfg = cfg.perception.train
+    torch.set_num_threads(tcfg.threads)
+    train_set = render_split(root, TRAIN_SPLIT, cfg.sim, tcfg, tcfg.frames_per_house, seed, progress=progress)
+    val_set = val_frames(cfg, root, seed, progress)
+    record = {"profile": cfg.profile, "dataset": dataset_tag(root), "resolution": f"{cfg.sim.width}x{cfg.sim.height}",
+              "sim": asdict(cfg.sim), "commit": _git_commit(),
+              "command": f"objnav perception train --out {out} --profile {cfg.profile} --seed {seed}"}
+    return train_segmenter(train_set, val_set, tcfg, out, seed, record, progress=progress)
+
+
+def report(cfg: Config, weights: Path, out: Path, root: Path, seed: int, command: str,
+           progress: bool = True) -> dict[str, Any]:
+    """Evaluate ``weights`` on val renders and write the report files into ``out``."""
+    from objnav.perception.evaluation import evaluate, ms_per_frame
+    from objnav.perception.learned import LearnedSegmenter
+    from objnav.perception.report import frames_picture, write_report
+    from objnav.perception.training import plot_curve
+
+    segmenter = LearnedSegmenter.from_file(weights)
+    rec = segmenter.record
+    frames = val_frames(cfg, root, seed, progress)
+    intrinsics = CameraIntrinsics.from_hfov(cfg.sim.width, cfg.sim.height, cfg.sim.hfov_deg)
+    torch.set_num_threads(1)
+    metrics = evaluate(segmenter, frames, intrinsics, cfg.mapping.category_min_score)
+    metrics.update({
+        "weights": str(weights), "dataset": dataset_tag(root), "val_houses": len(frames.houses),
+        "train_houses": len(rec.get("houses", [])), "train_frames": rec.get("frames"),
+        "epochs": len(rec.get("history", [])), "resolution": f"{cfg.sim.width}x{cfg.sim.height}",
+        "ms_per_frame": ms_per_frame(segmenter, frames, intrinsics), "trained_on": rec.get("dataset"),
+        "seed": seed, "in_depth": segmenter.arch.in_depth,
+    })
+    out.mkdir(parents=True, exist_ok=True)
+    frames_picture(segmenter, frames, intrinsics, cfg.mapping.category_min_score, out / "frames.png")
+    if rec.get("history"):
+        plot_curve(rec["history"], out / "val_loss.png")
+    write_report(out, metrics, command)
+    return metrics

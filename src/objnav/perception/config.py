@@ -1,0 +1,99 @@
+"""Settings of perception (section ``perception``): which segmenter, its weights, its training.
+
+Kept free of torch so :mod:`objnav.config` can compose it without importing networks.
+``kind``: "gt" reads the simulator's semantic image (the oracle, and the fast default for
+experiments on ground truth), "learned" runs the segmenter trained on train-house renders
+(:mod:`objnav.perception.learned`, weights from ``weights``), "maskrcnn" runs torchvision's
+Mask R-CNN from a local weights file (optional extra ``objnav[maskrcnn]``). Training and
+evaluation both build agents from this section; the oracle agent always uses "gt".
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+PERCEPTION_KINDS = ("gt", "learned", "maskrcnn")
+DEFAULT_LEARNED_WEIGHTS = "models/segmenter_cpu.pt"
+# Mask R-CNN: detections below this score are dropped (SemExp's sem_pred_prob_thr is 0.9).
+MASKRCNN_MIN_SCORE = 0.9
+
+
+@dataclass
+class SegmenterTrainConfig:
+    """``objnav perception train``: renders of the train houses, the network, the optimiser.
+
+    Frames: ``frames_per_house`` poses per train house (``val_frames_per_house`` per val
+    house for the val loss and the report), a share ``object_view_share`` of them aimed at
+    a goal object ``object_view_min_m``..``object_view_max_m`` away (the rest uniform
+    over the navigable area, with a uniform heading) so the small categories are seen
+    often enough. Network: width multiplier ``width``, ``in_depth`` adds depth as a fourth
+    input channel. Loss: cross-entropy with class weights (inverse frequency to the power
+    ``class_weight_power``, capped at ``max_class_weight``) plus ``dice_weight`` times the
+    soft Dice loss of the goal classes (both for small tvs and toilets). Augmentation:
+    random ``crop_height`` x ``crop_width`` crops (training cost), horizontal ``flip``,
+    brightness/contrast ``color_jitter``. ``threads``: torch threads while training.
+    """
+
+    frames_per_house: int = 160
+    val_frames_per_house: int = 120
+    object_view_share: float = 0.6
+    object_view_min_m: float = 0.5
+    object_view_max_m: float = 5.0
+    width: float = 0.75
+    in_depth: bool = False
+    epochs: int = 10
+    batch_size: int = 16
+    lr: float = 2e-3
+    weight_decay: float = 1e-4
+    class_weight_power: float = 0.5
+    max_class_weight: float = 20.0
+    dice_weight: float = 1.0
+    crop_height: int = 64
+    crop_width: int = 96
+    flip: bool = True
+    color_jitter: float = 0.2
+    threads: int = 2
+
+    def validate(self) -> None:
+        if self.frames_per_house < 1 or self.val_frames_per_house < 1:
+            raise ValueError("perception.train.frames_per_house and val_frames_per_house must be >= 1")
+        if not 0.0 <= self.object_view_share <= 1.0:
+            raise ValueError("perception.train.object_view_share must be in [0, 1]")
+        if not 0.0 < self.object_view_min_m < self.object_view_max_m:
+            raise ValueError("perception.train.object_view_min_m must be positive and below object_view_max_m")
+        if self.width <= 0:
+            raise ValueError("perception.train.width must be positive")
+        if self.crop_height < 16 or self.crop_width < 16:
+            raise ValueError("perception.train.crop_height and crop_width must be >= 16")
+        if self.epochs < 1 or self.batch_size < 1 or self.threads < 1:
+            raise ValueError("perception.train.epochs, batch_size and threads must be >= 1")
+        if self.lr <= 0 or self.weight_decay < 0:
+            raise ValueError("perception.train.lr must be positive and weight_decay >= 0")
+        if self.class_weight_power < 0 or self.max_class_weight < 1 or self.dice_weight < 0:
+            raise ValueError("perception.train: class_weight_power and dice_weight must be >= 0, max_class_weight >= 1")
+        if not 0.0 <= self.color_jitter < 1.0:
+            raise ValueError("perception.train.color_jitter must be in [0, 1)")
+
+
+@dataclass
+class PerceptionConfig:
+    """Which segmenter the agents use (``kind``) and where its weights are (``weights``).
+
+    ``weights``: a weights file of ``objnav perception train`` for "learned" (None: the
+    committed :data:`DEFAULT_LEARNED_WEIGHTS`), a torchvision Mask R-CNN state dict for
+    "maskrcnn" (required). ``maskrcnn_min_score``: detections below it are dropped.
+    """
+
+    kind: str = "gt"
+    weights: str | None = None
+    maskrcnn_min_score: float = MASKRCNN_MIN_SCORE
+    train: SegmenterTrainConfig = field(default_factory=SegmenterTrainConfig)
+
+    def validate(self) -> None:
+        if self.kind not in PERCEPTION_KINDS:
+            raise ValueError(f"perception.kind must be one of {', '.join(PERCEPTION_KINDS)}, got '{self.kind}'")
+        if self.kind == "maskrcnn" and not self.weights:
+            raise ValueError("perception.weights must name a local Mask R-CNN weights file when kind is 'maskrcnn'")
+        if not 0.0 <= self.maskrcnn_min_score <= 1.0:
+            raise ValueError("perception.maskrcnn_min_score must be in [0, 1]")
+        self.train.validate()

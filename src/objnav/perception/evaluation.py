@@ -1,0 +1,167 @@
+"""Quality of a segmenter on rendered frames: pixel IoU, object recall by distance, false positives.
+
+A pixel counts as category c when its score is at least ``min_score`` (the mapper's
+``category_min_score``: exactly what an agent maps). Per category:
+
+* pixel IoU, precision and recall over all frames;
+* object recall: every goal instance with at least :data:`MIN_VISIBLE_PIXELS` visible
+  pixels in a frame is one object view; it is detected when at least
+  :data:`DETECTED_SHARE` of its pixels are predicted as its category. Its distance is
+  the median depth of its pixels, binned by :data:`DISTANCE_BINS_M`;
+* false-positive frames: a frame has a confident false positive of c when a connected
+  blob of at least :data:`MIN_BLOB_PIXELS` pixels predicted c has less than
+  :data:`BLOB_OVERLAP_SHARE` of its pixels on (or within :data:`BLOB_TOLERANCE_PX` of)
+  true c pixels.
+
+The quality floor (issue 10) for every goal category: recall of object views within
+:data:`NEAR_M` of at least :data:`FLOOR_RECALL`, and at most :data:`FLOOR_FP_FRAMES` of
+the frames with a confident false positive.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from scipy import ndimage
+
+from objnav.perception.renders import FrameSet
+from objnav.perception.segmenter import Segmenter
+from objnav.sim.categories import GOAL_CATEGORIES
+from objnav.types import CameraIntrinsics, Observations
+
+MIN_VISIBLE_PIXELS = 20
+DETECTED_SHARE = 0.3
+DISTANCE_BINS_M = (0.0, 1.0, 2.0, 3.0, 4.0, 5.0)  # the last bin is "5 m and beyond" (depth at its limit)
+NEAR_M = 3.0
+MIN_BLOB_PIXELS = 16
+BLOB_OVERLAP_SHARE = 0.1
+BLOB_TOLERANCE_PX = 2
+FLOOR_RECALL = 0.7
+FLOOR_FP_FRAMES = 0.10
+EVAL_BATCH = 16
+TIMING_FRAMES = 200
+TIMING_WARMUP = 10
+EIGHT = np.ones((3, 3), dtype=bool)
+
+
+@dataclass
+class CategoryStats:
+    """Counts of one goal category, accumulated frame by frame."""
+
+    tp: int = 0
+    fp: int = 0
+    fn: int = 0
+    views: np.ndarray = field(default_factory=lambda: np.zeros(len(DISTANCE_BINS_M), np.int64))
+    detected: np.ndarray = field(default_factory=lambda: np.zeros(len(DISTANCE_BINS_M), np.int64))
+    near_views: int = 0
+    near_detected: int = 0
+    fp_frames: int = 0
+
+    def summary(self, frames: int) -> dict[str, object]:
+        iou = self.tp / max(1, self.tp + self.fp + self.fn)
+        precision = self.tp / max(1, self.tp + self.fp)
+        recall = self.tp / max(1, self.tp + self.fn)
+        near = self.near_detected / self.near_views if self.near_views else float("nan")
+        fp_share = self.fp_frames / max(1, frames)
+        return {
+            "iou": iou, "precision": precision, "recall": recall,
+            "recall_by_distance": [float(d / v) if v else None for d, v in zip(self.detected, self.views)],
+            "views_by_distance": self.views.tolist(),
+            "near_recall": near, "near_views": self.near_views,
+            "fp_frame_share": fp_share,
+            "passes": bool(self.near_views and near >= FLOOR_RECALL and fp_share <= FLOOR_FP_FRAMES),
+        }
+
+
+def distance_bin(distance_m: float) -> int:
+    return int(np.searchsorted(DISTANCE_BINS_M, distance_m, side="right") - 1)
+
+
+def frame_stats(stats: list[CategoryStats], pred: np.ndarray, labels: np.ndarray, instance: np.ndarray,
+                depth: np.ndarray, far_m: float) -> None:
+    """Add one frame: ``pred`` (C, H, W) bool, ``labels`` (H, W) classes, ``instance`` ids, ``depth``."""
+    for g, st in enumerate(stats):
+        truth = labels == g + 1
+        p = pred[g]
+        st.tp += int((p & truth).sum())
+        st.fp += int((p & ~truth).sum())
+        st.fn += int((~p & truth).sum())
+        if truth.any():
+            ids, counts = np.unique(instance[truth], return_counts=True)
+            for iid, n in zip(ids, counts):
+                if n < MIN_VISIBLE_PIXELS:
+                    continue
+                mask = truth & (instance == iid)
+                dist = float(np.median(depth[mask]))
+                b = len(DISTANCE_BINS_M) - 1 if dist >= far_m else distance_bin(dist)
+                hit = p[mask].mean() >= DETECTED_SHARE
+                st.views[b] += 1
+                st.detected[b] += int(hit)
+                if dist <= NEAR_M:
+                    st.near_views += 1
+                    st.near_detected += int(hit)
+        if p.any() and has_false_blob(p, truth):
+            st.fp_frames += 1
+
+
+def has_false_blob(pred: np.ndarray, truth: np.ndarray) -> bool:
+    """Whether a predicted blob of at least MIN_BLOB_PIXELS lies (almost) off the true pixels."""
+    blobs, n = ndimage.label(pred, structure=EIGHT)
+    if n == 0:
+        return False
+    near = ndimage.binary_dilation(truth, iterations=BLOB_TOLERANCE_PX) if truth.any() else truth
+    index = np.arange(1, n + 1)
+    sizes = ndimage.sum_labels(np.ones_like(pred), blobs, index)
+    on_truth = ndimage.sum_labels(near, blobs, index)
+    false = (sizes >= MIN_BLOB_PIXELS) & (on_truth < BLOB_OVERLAP_SHARE * sizes)
+    return bool(false.any())
+
+
+def frame_observation(frames: FrameSet, i: int, intrinsics: CameraIntrinsics) -> Observations:
+    return Observations(rgb=frames.rgb[i], depth=frames.depth[i].astype(np.float32), pose=np.zeros(3), goal=0,
+                        intrinsics=intrinsics, depth_range=(0.0, frames.depth_max_m))
+
+
+def predict_scores(segmenter: Segmenter, frames: FrameSet, index: np.ndarray,
+                   intrinsics: CameraIntrinsics) -> np.ndarray:
+    """(B, C, H, W) float scores of frames ``index``."""
+    obs = [frame_observation(frames, int(i), intrinsics) for i in index]
+    return torch.as_tensor(segmenter.predict_batch(obs)).float().numpy()
+
+
+def evaluate(segmenter: Segmenter, frames: FrameSet, intrinsics: CameraIntrinsics,
+             min_score: float) -> dict[str, object]:
+    """Per-category metrics of ``segmenter`` on ``frames`` (which need instance ids)."""
+    if frames.instance is None:
+        raise ValueError("evaluate: frames were rendered without instance ids (with_instance=True)")
+    stats = [CategoryStats() for _ in GOAL_CATEGORIES]
+    far = frames.depth_max_m - 1e-3
+    for start in range(0, len(frames), EVAL_BATCH):
+        index = np.arange(start, min(len(frames), start + EVAL_BATCH))
+        pred = predict_scores(segmenter, frames, index, intrinsics) >= min_score
+        for j, i in enumerate(index):
+            frame_stats(stats, pred[j], frames.labels[i], frames.instance[i], frames.depth[i].astype(np.float32), far)
+    per = {name: st.summary(len(frames)) for name, st in zip(GOAL_CATEGORIES, stats)}
+    return {
+        "frames": len(frames),
+        "min_score": min_score,
+        "categories": per,
+        "mean_iou": float(np.mean([v["iou"] for v in per.values()])),
+        "all_pass": all(v["passes"] for v in per.values()),
+    }
+
+
+def ms_per_frame(segmenter: Segmenter, frames: FrameSet, intrinsics: CameraIntrinsics,
+                 clock=time.perf_counter, n: int = TIMING_FRAMES) -> float:
+    """Median milliseconds of ``segmenter.predict`` on single frames (call it on one torch thread)."""
+    obs = [frame_observation(frames, i % len(frames), intrinsics) for i in range(n + TIMING_WARMUP)]
+    times = []
+    for k, o in enumerate(obs):
+        t0 = clock()
+        segmenter.predict(o)
+        if k >= TIMING_WARMUP:
+            times.append(clock() - t0)
+    return float(np.median(times) * 1000.0)
