@@ -75,4 +75,4 @@ def perception_report(
     for name, c in metrics["categories"].items():
         typer.echo(f"{name:13s} IoU {c['iou']:.3f}  recall<=3m {c['near_recall']:.3f}  "
                    f"FP frames {c['fp_frame_share']:.3f}  {'pass' if c['passes'] else 'FAIL'}")
-    typer.echo(f"report in {out}/report.md ({metrics['ms_per_frame']:.2f} ms per frame)")
+    typer.echo(f"report in {out}/report.md ({metrics['ms_per_frame']['cpu_ms']:.2f} ms CPU per frame)")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import platform
 import subprocess
 from dataclasses import asdict
 from pathlib import Path
@@ -70,6 +71,7 @@ def report(cfg: Config, weights: Path, out: Path, root: Path, seed: int, command
         "train_houses": len(rec.get("houses", [])), "train_frames": rec.get("frames"),
         "epochs": len(rec.get("history", [])), "resolution": f"{cfg.sim.width}x{cfg.sim.height}",
         "ms_per_frame": ms_per_frame(segmenter, frames, intrinsics), "trained_on": rec.get("dataset"),
+        "host": platform.node(), "commit": _git_commit(),
         "seed": seed, "in_depth": segmenter.arch.in_depth,
     })
     out.mkdir(parents=True, exist_ok=True)

@@ -27,20 +27,22 @@ class SegmenterTrainConfig:
     a goal object ``object_view_min_m``..``object_view_max_m`` away (the rest uniform
     over the navigable area, with a uniform heading) so the small categories are seen
     often enough. Network: width multiplier ``width``, ``in_depth`` adds depth as a fourth
-    input channel. Loss: cross-entropy with class weights (inverse frequency to the power
+    input channel, ``input_downsample`` 2 runs the encoder on the frame pooled to half size
+    (output still at full size; a third of the cost). Loss: cross-entropy with class weights (inverse frequency to the power
     ``class_weight_power``, capped at ``max_class_weight``) plus ``dice_weight`` times the
     soft Dice loss of the goal classes (both for small tvs and toilets). Augmentation:
     random ``crop_height`` x ``crop_width`` crops (training cost), horizontal ``flip``,
     brightness/contrast ``color_jitter``. ``threads``: torch threads while training.
     """
 
-    frames_per_house: int = 160
+    frames_per_house: int = 140
     val_frames_per_house: int = 120
     object_view_share: float = 0.6
     object_view_min_m: float = 0.5
     object_view_max_m: float = 5.0
     width: float = 0.75
     in_depth: bool = False
+    input_downsample: int = 2
     epochs: int = 10
     batch_size: int = 16
     lr: float = 2e-3
@@ -48,8 +50,8 @@ class SegmenterTrainConfig:
     class_weight_power: float = 0.5
     max_class_weight: float = 20.0
     dice_weight: float = 1.0
-    crop_height: int = 64
-    crop_width: int = 96
+    crop_height: int = 96
+    crop_width: int = 128
     flip: bool = True
     color_jitter: float = 0.2
     threads: int = 2
@@ -61,6 +63,8 @@ class SegmenterTrainConfig:
             raise ValueError("perception.train.object_view_share must be in [0, 1]")
         if not 0.0 < self.object_view_min_m < self.object_view_max_m:
             raise ValueError("perception.train.object_view_min_m must be positive and below object_view_max_m")
+        if self.input_downsample not in (1, 2, 4):
+            raise ValueError("perception.train.input_downsample must be 1, 2 or 4")
         if self.width <= 0:
             raise ValueError("perception.train.width must be positive")
         if self.crop_height < 16 or self.crop_width < 16:

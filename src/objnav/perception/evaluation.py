@@ -3,7 +3,8 @@
 A pixel counts as category c when its score is at least ``min_score`` (the mapper's
 ``category_min_score``: exactly what an agent maps). Per category:
 
-* pixel IoU, precision and recall over all frames;
+* pixel IoU, precision and recall over all frames (and the IoU pooled over the goal
+  categories: all their pixels counted together, steadier on few frames);
 * object recall: every goal instance with at least :data:`MIN_VISIBLE_PIXELS` visible
   pixels in a frame is one object view; it is detected when at least
   :data:`DETECTED_SHARE` of its pixels are predicted as its category. Its distance is
@@ -145,7 +146,9 @@ def evaluate(segmenter: Segmenter, frames: FrameSet, intrinsics: CameraIntrinsic
         for j, i in enumerate(index):
             frame_stats(stats, pred[j], frames.labels[i], frames.instance[i], frames.depth[i].astype(np.float32), far)
     per = {name: st.summary(len(frames)) for name, st in zip(GOAL_CATEGORIES, stats)}
+    tp = sum(st.tp for st in stats)
     return {
+        "pooled_iou": tp / max(1, tp + sum(st.fp + st.fn for st in stats)),
         "frames": len(frames),
         "min_score": min_score,
         "categories": per,
@@ -155,13 +158,16 @@ def evaluate(segmenter: Segmenter, frames: FrameSet, intrinsics: CameraIntrinsic
 
 
 def ms_per_frame(segmenter: Segmenter, frames: FrameSet, intrinsics: CameraIntrinsics,
-                 clock=time.perf_counter, n: int = TIMING_FRAMES) -> float:
-    """Median milliseconds of ``segmenter.predict`` on single frames (call it on one torch thread)."""
+                 n: int = TIMING_FRAMES) -> dict[str, float]:
+    """Median milliseconds of ``segmenter.predict`` on single frames: wall clock and this
+    thread's CPU time (the figure that a shared machine disturbs least). Call it on one
+    torch thread."""
     obs = [frame_observation(frames, i % len(frames), intrinsics) for i in range(n + TIMING_WARMUP)]
-    times = []
+    wall, cpu = [], []
     for k, o in enumerate(obs):
-        t0 = clock()
+        t0, c0 = time.perf_counter(), time.thread_time()
         segmenter.predict(o)
         if k >= TIMING_WARMUP:
-            times.append(clock() - t0)
-    return float(np.median(times) * 1000.0)
+            wall.append(time.perf_counter() - t0)
+            cpu.append(time.thread_time() - c0)
+    return {"wall_ms": float(np.median(wall) * 1000.0), "cpu_ms": float(np.median(cpu) * 1000.0)}

@@ -7,7 +7,8 @@ Pooling" head, which gates 1x1 features of the deepest stage by a globally poole
 sigmoid branch and adds a classifier on shallower features. The blocks follow the paper's
 MobileNetV3-Small table (its segmentation variant: the last stage keeps output stride 16
 with a dilated depthwise conv instead of a fifth downsampling), scaled by a width
-multiplier. At our 160x120 frames a goal object 3 m away spans 15-30 pixels, so the head
+multiplier; ``input_downsample`` 2 runs it on the frame average-pooled to half size, as
+the paper's Cityscapes results at half resolution do. At our 160x120 frames a goal object 3 m away spans 15-30 pixels, so the head
 fuses strides 16 and 8 as the paper does, with an extra skip at stride 4 (``low_stride``)
 that keeps small, far objects from vanishing in the coarse logits.
 
@@ -59,6 +60,7 @@ class SegmenterArch:
     in_depth: bool = False
     width: float = 1.0
     low_stride: int = 4  # 0: the paper's head (strides 16 and 8 only)
+    input_downsample: int = 1  # average-pool the input by this factor first (the paper's half-resolution runs)
 
     def as_dict(self) -> dict[str, object]:
         return asdict(self)
@@ -153,6 +155,8 @@ class MobileNetV3LRASPP(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         size = x.shape[-2:]
         feats: dict[int, torch.Tensor] = {}
+        if self.arch.input_downsample > 1:
+            x = F.avg_pool2d(x, self.arch.input_downsample, ceil_mode=True)
         y = self.stem(x)
         for i, block in enumerate(self.blocks):
             if i in self._tap_at:

@@ -22,7 +22,7 @@ from tqdm import tqdm
 from objnav.perception.config import SegmenterTrainConfig
 from objnav.sim.categories import GOAL_CATEGORIES, semantic_to_goal_lut
 from objnav.sim.config import SimConfig
-from objnav.task.dataset import ensure_dataset, split_spec
+from objnav.task.dataset import SplitSpec, ensure_dataset, split_spec
 from objnav.task.houses import House, HouseCache
 
 # Heading jitter around the object direction, as a share of half the horizontal FOV.
@@ -85,7 +85,7 @@ def sample_poses(house: House, n: int, rng: np.random.Generator, tcfg: Segmenter
 
 def render_split(
     root: Path | str,
-    split: str,
+    split: str | SplitSpec,
     sim_cfg: SimConfig,
     tcfg: SegmenterTrainConfig,
     frames_per_house: int,
@@ -108,7 +108,7 @@ def render_split(
     house_index = np.repeat(np.arange(len(seeds), dtype=np.int32), frames_per_house)
     names = tuple(spec.house_name(s) for s in seeds)
     k = 0
-    for hs, name in tqdm(list(zip(seeds, names)), desc=f"render {split}", unit="house", disable=not progress):
+    for hs, name in tqdm(list(zip(seeds, names)), desc=f"render {spec.name}", unit="house", disable=not progress):
         house = cache.get(f"{spec.name}/{name}.glb")
         rng = np.random.default_rng([seed, hs])
         for x, y, yaw in sample_poses(house, frames_per_house, rng, tcfg, sim_cfg.hfov_deg):

@@ -121,8 +121,9 @@ def report_markdown(metrics: dict[str, Any], command: str) -> str:
         f"Val: {metrics['frames']} renders of the {metrics['val_houses']} val houses. A pixel counts as a "
         f"category at score >= {metrics['min_score']} (the mapper's `category_min_score`).",
         "",
-        f"Speed: {metrics['ms_per_frame']:.2f} ms per {metrics['resolution']} frame on one thread "
-        "(median of single-frame calls; `benchmarks/perception.py --json`).",
+        f"Speed: {metrics['ms_per_frame']['cpu_ms']:.2f} ms of CPU time ({metrics['ms_per_frame']['wall_ms']:.2f} ms "
+        f"wall clock) per {metrics['resolution']} frame on one thread, median of single-frame calls on "
+        f"`{metrics['host']}` at commit {metrics['commit']} (goal: at most 8 ms; `benchmarks/perception.py --json`).",
         "",
         "| category | IoU | precision | recall | recall <= "
         f"{NEAR_M:.0f} m (views) | frames with a confident FP | floor |",

@@ -178,7 +178,8 @@ def train_segmenter(
     partial = out.with_name(out.name + PARTIAL_SUFFIX)
     settings = {"train": asdict(tcfg), "seed": seed, "houses": list(train.houses), "frames": len(train)}
     torch.manual_seed(seed)
-    net = MobileNetV3LRASPP(SegmenterArch(num_classes=NUM_CLASSES, in_depth=tcfg.in_depth, width=tcfg.width))
+    net = MobileNetV3LRASPP(SegmenterArch(num_classes=NUM_CLASSES, in_depth=tcfg.in_depth, width=tcfg.width,
+                                           input_downsample=tcfg.input_downsample))
     opt = torch.optim.AdamW(net.parameters(), lr=tcfg.lr, weight_decay=tcfg.weight_decay)
     weights = class_weights(train.labels, tcfg.class_weight_power, tcfg.max_class_weight)
     history: list[dict[str, float]] = []

@@ -1,0 +1,206 @@
+"""The learned segmenter: output contract, weights files, training determinism, metrics."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from objnav.perception.config import PerceptionConfig, SegmenterTrainConfig
+from objnav.perception.evaluation import frame_stats, has_false_blob, CategoryStats, MIN_BLOB_PIXELS
+from objnav.perception.factory import make_segmenter
+from objnav.perception.learned import LearnedSegmenter, WeightsError, load_weights, save_weights
+from objnav.perception.network import MobileNetV3LRASPP, SegmenterArch
+from objnav.perception.renders import FrameSet, goal_labels
+from objnav.perception.segmenter import GroundTruthSegmenter
+from objnav.perception.training import class_weights, segmentation_loss, train_segmenter
+from objnav.sim.categories import GOAL_CATEGORIES, NUM_GOALS, category_id
+from objnav.types import CameraIntrinsics, Observations
+
+H, W = 48, 64
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def _obs(rng: np.random.Generator) -> Observations:
+    return Observations(rgb=rng.integers(0, 256, (H, W, 3), dtype=np.uint8),
+                        depth=rng.uniform(0.5, 5.0, (H, W)).astype(np.float32), pose=np.zeros(3), goal=0,
+                        intrinsics=CameraIntrinsics.from_hfov(W, H, 79.0))
+
+
+def _segmenter(seed: int = 0, in_depth: bool = False) -> LearnedSegmenter:
+    torch.manual_seed(seed)
+    return LearnedSegmenter(MobileNetV3LRASPP(SegmenterArch(in_depth=in_depth, width=0.5)), 5.0)
+
+
+def test_output_contract_shape_range_and_channel_order() -> None:
+    rng = np.random.default_rng(0)
+    seg = _segmenter(in_depth=True)
+    scores = seg.predict(_obs(rng))
+    assert tuple(scores.shape) == (NUM_GOALS, H, W) and scores.dtype == torch.float32
+    assert float(scores.min()) >= 0.0 and float(scores.max()) <= 1.0
+    assert float(scores.sum(0).max()) <= 1.0 + 1e-5  # goal scores are a softmax share with background
+    batch = seg.predict_batch([_obs(rng), _obs(rng)])
+    assert tuple(batch.shape) == (2, NUM_GOALS, H, W)
+    # Network class g + 1 is output channel g (goal g of GOAL_CATEGORIES): make class "toilet" win.
+    toilet = GOAL_CATEGORIES.index("toilet")
+    net = MobileNetV3LRASPP(SegmenterArch(width=0.5))
+    with torch.no_grad():
+        for head in (net.high_classifier, net.low_classifier, net.skip_classifier):
+            head.weight.zero_()
+            head.bias.zero_()
+        net.high_classifier.bias[toilet + 1] = 20.0
+    out = LearnedSegmenter(net, 5.0).predict(_obs(rng))
+    assert torch.all(out[toilet] > 0.99) and float(out[[g for g in range(NUM_GOALS) if g != toilet]].max()) < 0.01
+    assert seg.category_map.channel_of(category_id("toilet")) == toilet
+
+
+def test_weights_round_trip_and_batchnorm_folding(tmp_path: Path) -> None:
+    torch.manual_seed(1)
+    net = MobileNetV3LRASPP(SegmenterArch(width=0.5))
+    net.train()
+    net(torch.rand(4, 3, H, W))  # move BatchNorm statistics off their initial values
+    net.eval()
+    path = tmp_path / "seg.pt"
+    save_weights(path, net, 5.0, {"note": "test"})
+    loaded = LearnedSegmenter.from_file(path)
+    assert loaded.record == {"note": "test"} and load_weights(path)["arch"]["width"] == 0.5
+    x = torch.rand(2, 3, H, W)
+    with torch.inference_mode():
+        expected = torch.softmax(net(x), 1)[:, 1:]
+        got = torch.softmax(loaded.net(x), 1)[:, 1:]
+    assert torch.allclose(expected, got, atol=1e-5)
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in loaded.net.modules())
+
+
+def test_missing_or_corrupt_weights_are_one_line_errors(tmp_path: Path) -> None:
+    with pytest.raises(WeightsError, match="not found") as missing:
+        LearnedSegmenter.from_file(tmp_path / "none.pt")
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes(b"\x00garbage" * 50)
+    with pytest.raises(WeightsError, match="not a readable segmenter weights file") as bad:
+        LearnedSegmenter.from_file(corrupt)
+    foreign = tmp_path / "foreign.pt"
+    torch.save({"state_dict": {}}, foreign)
+    with pytest.raises(WeightsError, match="not an objnav segmenter"):
+        LearnedSegmenter.from_file(foreign)
+    for err in (missing.value, bad.value):
+        assert "\n" not in str(err) and "weights_only=False" not in str(err)
+    with pytest.raises(WeightsError, match="not found"):
+        make_segmenter(PerceptionConfig(kind="learned", weights=str(tmp_path / "none.pt")))
+    assert isinstance(make_segmenter(PerceptionConfig()), GroundTruthSegmenter)
+
+
+def test_perception_settings_are_checked() -> None:
+    with pytest.raises(ValueError, match="perception.kind"):
+        PerceptionConfig(kind="oracle").validate()
+    with pytest.raises(ValueError, match="Mask R-CNN weights"):
+        PerceptionConfig(kind="maskrcnn").validate()
+    from objnav.config import ConfigError, load_config
+
+    assert load_config("cpu", overrides=["perception.kind=learned"]).perception.kind == "learned"
+    with pytest.raises(ConfigError, match="perception.train.nope"):
+        load_config("cpu", overrides=["perception.train.nope=1"])
+
+
+def _frames(n: int, seed: int) -> FrameSet:
+    """Synthetic frames: a bright square of class (i % 6) + 1 on a dark background."""
+    rng = np.random.default_rng(seed)
+    rgb = rng.integers(0, 60, (n, H, W, 3), dtype=np.uint8)
+    labels = np.zeros((n, H, W), np.uint8)
+    for i in range(n):
+        r, c = rng.integers(0, H - 16), rng.integers(0, W - 16)
+        labels[i, r:r + 16, c:c + 16] = i % NUM_GOALS + 1
+        rgb[i, r:r + 16, c:c + 16] = 40 * (i % NUM_GOALS) + 30
+    depth = np.full((n, H, W), 2.0, np.float16)
+    return FrameSet(rgb, depth, labels, None, np.zeros(n, np.int32), ("synthetic",), 5.0)
+
+
+def test_training_is_deterministic_and_resumes_exactly(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import objnav.perception.training as training
+
+    tcfg = replace(SegmenterTrainConfig(), width=0.5, epochs=2, batch_size=4, crop_height=32, crop_width=48)
+    train, val = _frames(8, 0), _frames(4, 1)
+    full = train_segmenter(train, val, tcfg, tmp_path / "full.pt", seed=5, record={}, progress=False)
+    assert not (tmp_path / "full.pt.partial.pt").exists()  # a finished run removes its partial state
+    assert (tmp_path / "full.curve.csv").read_text().count("\n") == 3 and (tmp_path / "full.curve.png").is_file()
+    real = training.write_curve
+
+    def crash_after_first_epoch(*args, **kw):
+        real(*args, **kw)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(training, "write_curve", crash_after_first_epoch)
+    with pytest.raises(KeyboardInterrupt):
+        train_segmenter(train, val, tcfg, tmp_path / "cut.pt", seed=5, record={}, progress=False)
+    monkeypatch.setattr(training, "write_curve", real)
+    assert (tmp_path / "cut.pt.partial.pt").is_file() and not (tmp_path / "cut.pt").exists()
+    with pytest.raises(ValueError, match="other settings"):
+        train_segmenter(train, val, replace(tcfg, lr=1e-3), tmp_path / "cut.pt", seed=5, record={}, progress=False)
+    resumed = train_segmenter(train, val, tcfg, tmp_path / "cut.pt", seed=5, record={}, progress=False)
+    # Same seed, interrupted and resumed: the same curve and bit-identical weights.
+    assert [r["val_loss"] for r in resumed["history"]] == [r["val_loss"] for r in full["history"]]
+    sa = load_weights(tmp_path / "full.pt")["state_dict"]
+    sb = load_weights(tmp_path / "cut.pt")["state_dict"]
+    assert all(torch.equal(sa[k], sb[k]) for k in sa)
+
+
+def test_class_weights_and_loss() -> None:
+    labels = np.zeros((1, 10, 10), np.uint8)
+    labels[0, :1, :4] = 1  # 4% chair
+    labels[0, 1, :1] = 5  # 1% toilet
+    w = class_weights(labels, power=0.5, cap=8.0).numpy()
+    freq = np.maximum(np.bincount(labels.ravel(), minlength=7) / 100.0, 1e-6)
+    assert w[0] == pytest.approx(1.0)
+    assert w[1] == pytest.approx((freq[0] / 0.04) ** 0.5)
+    assert w[5] == pytest.approx(min(8.0, (freq[0] / 0.01) ** 0.5))
+    assert w[2] == pytest.approx(8.0)  # absent classes are capped
+    y = torch.as_tensor(labels.astype(np.int64))
+    perfect = torch.nn.functional.one_hot(y, 7).permute(0, 3, 1, 2).float() * 40.0
+    assert float(segmentation_loss(perfect, y, torch.as_tensor(w), 1.0)) < 0.3  # only absent-class dice
+    wrong = torch.roll(perfect, 1, dims=1)
+    assert float(segmentation_loss(wrong, y, torch.as_tensor(w), 1.0)) > 10.0
+
+
+def test_goal_labels_follow_goal_order() -> None:
+    sem = np.array([[category_id("chair"), category_id("tv"), category_id("wall"), category_id("sink")]], np.uint8)
+    assert goal_labels(sem).tolist() == [[1, 6, 0, 0]]
+
+
+def test_metrics_on_hand_made_frames() -> None:
+    labels = np.zeros((30, 40), np.uint8)
+    instance = np.zeros((30, 40), np.int32)
+    labels[5:15, 5:15] = 1  # chair instance 7 at 2.5 m: 100 pixels
+    instance[5:15, 5:15] = 7
+    labels[20:25, 30:35] = 1  # chair instance 8 at 4.5 m: 25 pixels
+    instance[20:25, 30:35] = 8
+    depth = np.full((30, 40), 2.5, np.float32)
+    depth[20:25, 30:35] = 4.5
+    pred = np.zeros((NUM_GOALS, 30, 40), bool)
+    pred[0, 5:10, 5:15] = True  # half of instance 7: detected (>= 30%)
+    pred[0, 20:21, 30:32] = True  # 2 of 25 pixels of instance 8: missed
+    pred[5, 0:4, 30:36] = True  # a 24-pixel tv blob on nothing: a confident false positive
+    stats = [CategoryStats() for _ in GOAL_CATEGORIES]
+    frame_stats(stats, pred, labels, instance, depth, far_m=4.999)
+    chair, tv = stats[0].summary(1), stats[5].summary(1)
+    assert stats[0].tp == 52 and stats[0].fn == 73 and stats[0].fp == 0
+    assert chair["near_views"] == 1 and chair["near_recall"] == 1.0
+    assert chair["views_by_distance"] == [0, 0, 1, 0, 1, 0] and chair["recall_by_distance"][4] == 0.0
+    assert tv["fp_frame_share"] == 1.0 and not tv["passes"] and chair["fp_frame_share"] == 0.0
+    small = np.zeros((MIN_BLOB_PIXELS, MIN_BLOB_PIXELS), bool)
+    small[0, : MIN_BLOB_PIXELS - 1] = True  # one pixel short of a blob
+    assert not has_false_blob(small, np.zeros_like(small))
+    blob = np.zeros((10, 10), bool)
+    blob[2:7, 2:7] = True
+    truth = np.zeros((10, 10), bool)
+    truth[7, 2:7] = True  # touching the blob: within the tolerance, not false
+    assert not has_false_blob(blob, truth) and has_false_blob(blob, np.zeros((10, 10), bool))
