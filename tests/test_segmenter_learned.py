@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from objnav.perception.config import PerceptionConfig, SegmenterTrainConfig
-from objnav.perception.evaluation import frame_stats, has_false_blob, CategoryStats, MIN_BLOB_PIXELS
+from objnav.perception.evaluation import MIN_BLOB_PIXELS, CategoryStats, frame_stats, has_false_blob
 from objnav.perception.factory import make_segmenter
 from objnav.perception.learned import LearnedSegmenter, WeightsError, load_weights, save_weights
 from objnav.perception.network import MobileNetV3LRASPP, SegmenterArch
@@ -23,12 +23,7 @@ from objnav.types import CameraIntrinsics, Observations
 H, W = 48, 64
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+from train_helpers import one_thread  # noqa: F401,E402  (autouse fixture)
 
 
 def _obs(rng: np.random.Generator) -> Observations:
@@ -204,3 +199,47 @@ def test_metrics_on_hand_made_frames() -> None:
     truth = np.zeros((10, 10), bool)
     truth[7, 2:7] = True  # touching the blob: within the tolerance, not false
     assert not has_false_blob(blob, truth) and has_false_blob(blob, np.zeros((10, 10), bool))
+
+
+def test_agents_use_the_perception_setting_and_the_oracle_keeps_ground_truth(tmp_path: Path) -> None:
+    from objnav.agents.base import EpisodeInfo
+    from objnav.agents.registry import make_agent
+    from objnav.config import load_config
+    from objnav.planning.evidence import EvidenceTracker
+    from objnav.planning.targets import TargetTracker
+    from objnav.types import Action
+
+    weights = tmp_path / "seg.pt"
+    torch.manual_seed(0)
+    save_weights(weights, MobileNetV3LRASPP(SegmenterArch(width=0.5)).eval(), 5.0, {})
+    cfg = load_config("cpu", overrides=["perception.kind=learned", f"perception.weights={weights}"])
+    frontier = make_agent("frontier", cfg, 0)
+    oracle = make_agent("oracle", cfg, 0)
+    assert isinstance(frontier.segmenter, LearnedSegmenter) and isinstance(frontier.tracker, EvidenceTracker)
+    assert isinstance(oracle.segmenter, GroundTruthSegmenter) and isinstance(oracle.tracker, TargetTracker)
+    gt = make_agent("frontier", load_config("cpu"), 0)
+    assert isinstance(gt.segmenter, GroundTruthSegmenter) and isinstance(gt.tracker, TargetTracker)
+    rng = np.random.default_rng(0)
+    frontier.reset(EpisodeInfo())
+    for step in range(3):  # scores flow through mapping, the tracker's misses and planning
+        obs = _obs(rng)
+        obs.pose[:] = (0.25 * step, 0.0, 0.0)
+        assert isinstance(frontier.act(obs), Action)
+    bad = load_config("cpu", overrides=["perception.kind=learned", f"perception.weights={tmp_path / 'x.pt'}"])
+    with pytest.raises(WeightsError, match="x.pt: segmenter weights file not found"):
+        make_agent("frontier", bad, 0)
+
+
+def test_cli_reports_bad_weights_in_one_line(tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from objnav.cli import app
+
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes(b"not torch")
+    for path in (tmp_path / "none.pt", corrupt):
+        result = CliRunner().invoke(app, ["perception", "report", "--weights", str(path), "--out", str(tmp_path / "r")])
+        assert result.exit_code == 2
+        message = result.output.strip()
+        assert message.startswith("error:") and str(path) in message and "\n" not in message
+    assert not (tmp_path / "r").exists()  # nothing written

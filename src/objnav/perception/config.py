@@ -32,7 +32,8 @@ class SegmenterTrainConfig:
     ``class_weight_power``, capped at ``max_class_weight``) plus ``dice_weight`` times the
     soft Dice loss of the goal classes (both for small tvs and toilets). Augmentation:
     random ``crop_height`` x ``crop_width`` crops (training cost), horizontal ``flip``,
-    brightness/contrast ``color_jitter``. ``threads``: torch threads while training.
+    brightness/contrast ``color_jitter``. ``threads``: torch threads while training (1: on a loaded 2-core machine a second
+    OpenMP thread spin-waits, and a training step cost 5 s of CPU instead of 0.3 s).
     """
 
     frames_per_house: int = 140
@@ -54,7 +55,7 @@ class SegmenterTrainConfig:
     crop_width: int = 128
     flip: bool = True
     color_jitter: float = 0.2
-    threads: int = 2
+    threads: int = 1
 
     def validate(self) -> None:
         if self.frames_per_house < 1 or self.val_frames_per_house < 1:

@@ -31,7 +31,21 @@ from objnav.planning.fmm import bounding_box
 EIGHT_CONNECTED = np.ones((3, 3), dtype=bool)
 
 
-class EvidenceTracker:
+class AcceptedTargets:
+    """What every tracker answers: the accepted target cells (kept in ``_accepted``)."""
+
+    _accepted: np.ndarray
+
+    def accepted_mask(self) -> np.ndarray:
+        """(H, W) bool: the cells of the accepted target cluster(s); empty when none yet."""
+        return self._accepted
+
+    @property
+    def found(self) -> bool:
+        return bool(self._accepted.any())
+
+
+class EvidenceTracker(AcceptedTargets):
     """Log-odds and viewpoint counts per cell; the accepted target clusters."""
 
     wants_seen = True
@@ -106,14 +120,6 @@ class EvidenceTracker:
         if self._anchor is None or math.dist(pos, self._anchor) >= self.spacing:
             self._anchor = pos.copy()
             self._view_id += 1
-
-    def accepted_mask(self) -> np.ndarray:
-        """(H, W) bool: the cells of the accepted target cluster(s); empty when none."""
-        return self._accepted
-
-    @property
-    def found(self) -> bool:
-        return bool(self._accepted.any())
 
     def _recompute(self) -> np.ndarray:
         positive = self.log_odds > 0

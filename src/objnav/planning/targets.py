@@ -19,12 +19,12 @@ import numpy as np
 from scipy import ndimage
 
 from objnav.planning.config import TARGET_CLUSTER_MODES, PlannerConfig
-from objnav.planning.evidence import EIGHT_CONNECTED, EvidenceTracker
+from objnav.planning.evidence import EIGHT_CONNECTED, AcceptedTargets, EvidenceTracker
 from objnav.planning.fmm import bounding_box, disk
 
 
 
-class TargetTracker:
+class TargetTracker(AcceptedTargets):
     """Per-cell detection counts for the goal category and the accepted target clusters.
 
     A cluster's size is its cell count (after eroding the detections by ``erosion_cells``,
@@ -90,14 +90,6 @@ class TargetTracker:
             self.counts[detections] += 1
             self._accepted = self._recompute()
         return self._accepted
-
-    def accepted_mask(self) -> np.ndarray:
-        """(H, W) bool: the cells of the accepted target cluster(s); empty when none yet."""
-        return self._accepted
-
-    @property
-    def found(self) -> bool:
-        return bool(self._accepted.any())
 
     def _recompute(self) -> np.ndarray:
         seen = self.counts > 0
