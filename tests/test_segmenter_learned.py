@@ -243,3 +243,34 @@ def test_cli_reports_bad_weights_in_one_line(tmp_path: Path) -> None:
         message = result.output.strip()
         assert message.startswith("error:") and str(path) in message and "\n" not in message
     assert not (tmp_path / "r").exists()  # nothing written
+
+
+REPO = Path(__file__).resolve().parents[1]
+COMMITTED_WEIGHTS = REPO / "models" / "segmenter_cpu.pt"
+REPORT_METRICS = REPO / "results" / "perception" / "metrics.json"
+# A 24-frame sample of one val house against the report's 600 frames of all five: the
+# pooled IoU may fall this much below the report's figure by sampling alone.
+IOU_TOLERANCE = 0.1
+SAMPLE_FRAMES = 24
+
+
+def test_committed_weights_reach_the_reports_val_iou(tmp_path_factory) -> None:
+    import json
+
+    from objnav.config import load_config
+    from objnav.perception.evaluation import evaluate
+    from objnav.perception.renders import render_split
+    from objnav.task.dataset import VAL_SEED_BASE, SplitSpec, build_dataset
+
+    report = json.loads(REPORT_METRICS.read_text())
+    root = tmp_path_factory.mktemp("perceptionds") / "objnav_v1"
+    one_house = SplitSpec("val", (VAL_SEED_BASE,), 2)
+    build_dataset(root, [one_house], progress=False)
+    cfg = load_config("cpu")
+    frames = render_split(root, one_house, cfg.sim, cfg.perception.train, SAMPLE_FRAMES, seed=0, with_instance=True,
+                          progress=False)
+    seg = LearnedSegmenter.from_file(COMMITTED_WEIGHTS)
+    intrinsics = CameraIntrinsics.from_hfov(cfg.sim.width, cfg.sim.height, cfg.sim.hfov_deg)
+    metrics = evaluate(seg, frames, intrinsics, cfg.mapping.category_min_score)
+    # Channels in the wrong order (or weights that do not load right) would give an IoU near 0.
+    assert metrics["pooled_iou"] >= report["pooled_iou"] - IOU_TOLERANCE, (metrics["pooled_iou"], report["pooled_iou"])

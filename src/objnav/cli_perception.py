@@ -11,10 +11,10 @@ from typing import Optional
 import typer
 
 from objnav.cli_common import fail
+from objnav.task.dataset import DEFAULT_ROOT as DEFAULT_DATA
 
 perception_app = typer.Typer(help="Train and assess the learned segmenter.", no_args_is_help=True)
 DATA_HELP = "Dataset folder (built there when missing)."
-DEFAULT_DATA = Path("data/objnav_v1")
 
 
 def _config(profile: str, config_file: Optional[Path], overrides: Optional[list[str]]):
