@@ -173,25 +173,6 @@ def test_observations_match_spaces_and_sensors(scenes: Path) -> None:
     assert "semantic" not in no_sem.observation_space.spaces
 
 
-def test_noise_is_seeded_and_odometry_drifts(scenes: Path) -> None:
-    def poses(seed: int):
-        env = make_env(scenes, [ep("r0", "room.glb", (2.525, 2.525, 0.0), 0.0)],
-                       actuation_noise=True, odometry_noise=True)
-        env.reset(seed=seed)
-        obs = None
-        for a in [F, F, L, F, R, F]:
-            obs, *_ = env.step(a)
-        true = np.array([env.agent_pose.x - 2.525, env.agent_pose.y - 2.525, env.agent_pose.theta])
-        return obs["pose"], true
-
-    a, ta = poses(1)
-    b, tb = poses(1)
-    c, tc = poses(2)
-    np.testing.assert_array_equal(a, b)
-    assert not np.allclose(a, c)
-    assert not np.allclose(a, ta, atol=1e-6) and np.allclose(a, ta, atol=0.3)
-
-
 def test_episode_selection_and_gymnasium_checks(scenes: Path) -> None:
     eps = [ep("c0"), ep("r0", "room.glb", (0.525, 0.525, 0.0)), ep("c1", heading=1.0)]
     env = make_env(scenes, eps)

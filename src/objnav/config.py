@@ -24,6 +24,7 @@ from objnav.mapping.config import MappingConfig
 from objnav.planning.config import PlannerConfig
 from objnav.sim.config import SimConfig
 from objnav.task.config import TaskConfig
+from objnav.task.robot_config import RobotConfig
 from objnav.train.config import TrainConfig
 
 PROFILE_DIR = Path(__file__).parent / "configs"
@@ -44,6 +45,7 @@ class Config:
     seed: int = 0
     sim: SimConfig = field(default_factory=SimConfig)
     task: TaskConfig = field(default_factory=TaskConfig)
+    robot: RobotConfig = field(default_factory=RobotConfig)
     mapping: MappingConfig = field(default_factory=MappingConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     agent: AgentConfig = field(default_factory=AgentConfig)

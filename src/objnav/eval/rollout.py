@@ -149,7 +149,7 @@ def run_job(job: WorkerJob) -> Iterator[dict[str, Any]]:
 
     episodes = job.resolve_episodes()
     env = ObjectNavEnv(episodes, job.root / SCENES_DIR, sim_cfg=job.cfg.sim, task_cfg=job.cfg.task,
-                       max_cached_houses=WORKER_CACHED_HOUSES)
+                       robot_cfg=job.cfg.robot, max_cached_houses=WORKER_CACHED_HOUSES)
     try:
         for i in range(len(episodes)):
             yield run_episode(env, i, job.cfg, job.seed, job.agent_factory, job.video)

@@ -23,8 +23,6 @@ class TaskConfig:
     success_distance_m: float = SUCCESS_DISTANCE_M
     success_protocol: str = "end"
     allow_sliding: bool = False
-    actuation_noise: bool = False
-    odometry_noise: bool = False
 
     def validate(self) -> None:
         if self.success_protocol not in SUCCESS_PROTOCOLS:

@@ -3,12 +3,13 @@
 Observation (a ``Dict`` space):
 
 - ``rgb``: (H, W, 3) uint8; ``depth``: (H, W, 1) float32 metric z-depth clipped to
-  [depth_min, depth_max] (the far limit also means "no return"); ``semantic``: (H, W) uint8
+  [depth_min, depth_max] (the far limit also means "no return"; with ``robot.depth`` noise
+  it is the noisy reading); ``semantic``: (H, W) uint8
   ground-truth category ids (:mod:`objnav.sim.categories`), only when
   ``sim_cfg.semantic_sensor``;
 - ``pose``: (3,) float32 (x, y, theta) relative to the episode start: the start is the
   origin facing +x, y to the agent's left at the start, theta counter-clockwise in radians,
-  wrapped to (-pi, pi]. With odometry noise it is the noisy integrated estimate;
+  wrapped to (-pi, pi]. With ``robot.pose`` noise it is the odometry estimate, which drifts;
 - ``objectgoal``: Discrete(6), the index into ``GOAL_CATEGORIES``.
 
 The camera intrinsics are :attr:`ObjectNavEnv.intrinsics`, the camera mount
@@ -19,6 +20,11 @@ metres (positive when approaching, 0 for turns); training code scales or aggrega
 An episode *terminates* on STOP and is *truncated* after ``max_episode_steps``. ``info``
 carries the metrics of :class:`objnav.task.metrics.EpisodeMetrics` at every step ("if the
 episode ended now"), final at the end, plus the episode's identity and ``collided``.
+
+The robot (``robot_cfg``, :mod:`objnav.task.noise`): actuation noise changes where the agent
+really goes (still clipped by the navigable area), depth noise what it sees, pose noise
+what it believes; collisions, rewards and metrics always use the true pose. Each episode's
+noise comes from its own generators, seeded from the episode and the reset seed.
 """
 
 from __future__ import annotations
@@ -37,19 +43,10 @@ from objnav.task.config import TaskConfig
 from objnav.task.episodes import Episode, load_episodes
 from objnav.task.houses import House, HouseCache
 from objnav.task.metrics import EpisodeMetrics
-from objnav.task.motion import (
-    ACTUATION_FORWARD_SIGMA,
-    ACTUATION_TURN_SIGMA,
-    ODOMETRY_SIGMA,
-    SEGMENT_SAMPLE_FRACTION,
-    Pose2D,
-    body_delta,
-    compose,
-    move,
-    noisy,
-    wrap_angle,
-)
+from objnav.task.motion import SEGMENT_SAMPLE_FRACTION, Pose2D, body_delta, move, wrap_angle
+from objnav.task.noise import ActuationNoise, DepthNoise, NoiseStreams, PoseSensor, episode_streams
 from objnav.task.registration import ENV_ID  # noqa: F401  (re-exported)
+from objnav.task.robot_config import RobotConfig
 from objnav.types import Action, CameraIntrinsics, CameraPose
 
 RENDER_FPS = 10
@@ -65,7 +62,8 @@ class ObjectNavEnv(gymnasium.Env):
     default dataset under ``root`` is used (built first if missing). ``reset(options=
     {"episode_index": i})`` or ``{"episode_id": ...}`` picks an episode (paired evaluation);
     otherwise episodes run in order, or reshuffled every pass when ``shuffle``; a ``seed``
-    restarts that sequence (so ``reset(seed=s)`` is reproducible).
+    restarts that sequence (so ``reset(seed=s)`` is reproducible); ``robot_cfg`` the robot's
+    noise (default: none).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": RENDER_FPS}
@@ -79,14 +77,17 @@ class ObjectNavEnv(gymnasium.Env):
         root: str | Path | None = None,
         sim_cfg: SimConfig | None = None,
         task_cfg: TaskConfig | None = None,
+        robot_cfg: RobotConfig | None = None,
         shuffle: bool = False,
         render_mode: str | None = None,
         max_cached_houses: int = 8,
     ) -> None:
         self.sim_cfg = sim_cfg or SimConfig()
         self.task_cfg = task_cfg or TaskConfig()
+        self.robot_cfg = robot_cfg or RobotConfig()
         self.sim_cfg.validate()
         self.task_cfg.validate()
+        self.robot_cfg.validate()
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.render_mode = render_mode
@@ -108,6 +109,13 @@ class ObjectNavEnv(gymnasium.Env):
         self._house: House | None = None
         self._region = None
         self._last_rgb: np.ndarray | None = None
+        robot = self.robot_cfg
+        self._actuation = ActuationNoise(robot.actuation) if robot.actuation.enabled else None
+        depth_range = (self.sim_cfg.depth_min_m, self.sim_cfg.depth_max_m)
+        self._depth_noise = DepthNoise(robot.depth, depth_range) if robot.depth.enabled else None
+        self._pose_sensor = PoseSensor(robot.pose)
+        self._noise_seed, self._unseeded_resets = 0, 0
+        self._streams: NoiseStreams | None = None
 
     def _make_observation_space(self) -> spaces.Dict:
         h, w = self.sim_cfg.height, self.sim_cfg.width
@@ -160,6 +168,9 @@ class ObjectNavEnv(gymnasium.Env):
         super().reset(seed=seed)
         if seed is not None:
             self._cursor = len(self._order)  # seeding restarts the episode sequence
+            self._noise_seed, self._unseeded_resets = int(seed), 0
+        else:
+            self._unseeded_resets += 1
         ep = self.episodes[self._pick(options)]
         house = self.houses.get(ep.scene_id)
         region = house.goals.region(ep.object_category)
@@ -171,7 +182,9 @@ class ObjectNavEnv(gymnasium.Env):
         self._episode, self._house, self._region = ep, house, region
         self._start = Pose2D(x, y, ep.start_heading)
         self._pose = Pose2D(x, y, ep.start_heading)
-        self._odom = np.zeros(3)
+        self._streams = episode_streams(self.robot_cfg.seed, ep.scene_id, ep.episode_id,
+                                        self._noise_seed, self._unseeded_resets)
+        self._pose_sensor.reset()
         distance = region.distance(x, y)
         if not math.isfinite(distance):
             raise ValueError(f"episode '{ep.episode_id}': start is not connected to any {ep.object_category}")
@@ -189,8 +202,7 @@ class ObjectNavEnv(gymnasium.Env):
         before = Pose2D(self._pose.x, self._pose.y, self._pose.theta)
         collided = self._act(action)
         after = self._pose
-        if self.task_cfg.odometry_noise and action != Action.STOP:
-            self._odom = compose(self._odom, noisy(body_delta(before, after), ODOMETRY_SIGMA, self.np_random))
+        self._pose_sensor.update(action, body_delta(before, after), self._streams.pose)
         moved = math.hypot(after.x - before.x, after.y - before.y)
         prev = self._metrics.distance_to_goal_m
         dist = self._region.distance(after.x, after.y)
@@ -208,9 +220,10 @@ class ObjectNavEnv(gymnasium.Env):
         forward = action == Action.MOVE_FORWARD
         turn = 0.0 if forward else math.radians(self.task_cfg.turn_angle_deg)
         turn = -turn if action == Action.TURN_RIGHT else turn
-        delta = (self.task_cfg.forward_step_m if forward else 0.0, 0.0, turn)
-        if self.task_cfg.actuation_noise:
-            delta = noisy(delta, ACTUATION_FORWARD_SIGMA if forward else ACTUATION_TURN_SIGMA, self.np_random)
+        step = self.task_cfg.forward_step_m if forward else 0.0
+        delta = (step, 0.0, turn)
+        if self._actuation is not None:
+            delta = self._actuation.executed(step, turn, self._streams.actuation)
         p = self._pose
         c, s = math.cos(p.theta), math.sin(p.theta)
         dx, dy = c * delta[0] - s * delta[1], s * delta[0] + c * delta[1]
@@ -223,10 +236,13 @@ class ObjectNavEnv(gymnasium.Env):
     def _observe(self) -> dict[str, Any]:
         p = self._pose
         frame = self._house.renderer.render(p.x, p.y, p.theta, self.camera.height_m, self.camera.tilt_deg)
-        pose = self._odom if self.task_cfg.odometry_noise else p.to_frame(self._start)
+        pose = self._pose_sensor.estimate if self._pose_sensor.active else p.to_frame(self._start)
+        depth = frame.depth
+        if self._depth_noise is not None:
+            depth = self._depth_noise.apply(depth, self._streams.depth)
         obs = {
             "rgb": frame.rgb,
-            "depth": frame.depth[..., None],
+            "depth": depth[..., None],
             "pose": np.asarray(pose, dtype=np.float32),
             "objectgoal": self._episode.goal_index,
         }

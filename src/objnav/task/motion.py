@@ -1,17 +1,12 @@
-"""Agent motion on the navigable grid: clipped forward moves, sliding, actuation/odometry noise.
+"""Agent motion on the navigable grid: clipped moves, sliding, body-frame motion algebra.
 
 A move is clipped by the navigable area: the agent travels along the commanded segment to
 its last navigable point (sampled every quarter cell). Without sliding (the default, as in
 the Habitat challenge) that is where it stops; with sliding it then tries to spend the
 rest of the move along either world axis (the walls of generated houses are axis-aligned)
 and keeps whichever gets further. A step is a collision when the agent moved less than
-commanded.
-
-Noise, in the spirit of Active Neural SLAM's LoCoBot models but Gaussian, with the sigmas
-below: *actuation* noise perturbs the executed motion in the agent's body frame (forward:
-along, lateral, yaw; turns: a small translation and yaw error); *odometry* noise perturbs
-the pose sensor's per-step motion estimate, so the reported pose drifts like integrated
-odometry while the true pose stays exact.
+commanded. A noisy robot (:mod:`objnav.task.noise`) executes a perturbed body-frame motion
+through the same clipping, so it collides with the navigable area like the exact one.
 """
 
 from __future__ import annotations
@@ -24,11 +19,6 @@ import numpy as np
 
 from objnav.task.episodes import wrap_angle
 
-# Actuation noise sigmas (body frame): along-track m, lateral m, yaw rad.
-ACTUATION_FORWARD_SIGMA = (0.02, 0.01, math.radians(1.0))
-ACTUATION_TURN_SIGMA = (0.005, 0.005, math.radians(2.0))
-# Odometry noise sigmas on each step's measured motion: along m, lateral m, yaw rad.
-ODOMETRY_SIGMA = (0.01, 0.01, math.radians(0.5))
 # Segment sampling for collision checks, as a fraction of a grid cell.
 SEGMENT_SAMPLE_FRACTION = 0.25
 COLLISION_TOL_M = 1e-6
@@ -94,7 +84,3 @@ def compose(pose: np.ndarray, delta: tuple[float, float, float]) -> np.ndarray:
     c, s = math.cos(th), math.sin(th)
     return np.array([x + c * a - s * b, y + s * a + c * b, wrap_angle(th + d)])
 
-
-def noisy(delta: tuple[float, float, float], sigma: tuple[float, float, float], rng: np.random.Generator) -> tuple[float, float, float]:
-    e = rng.normal(0.0, 1.0, 3) * np.asarray(sigma)
-    return (delta[0] + float(e[0]), delta[1] + float(e[1]), delta[2] + float(e[2]))

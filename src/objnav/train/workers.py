@@ -122,7 +122,8 @@ class RolloutWorker:
             episodes = self.spec.stream_episodes[stream]
             houses = max(CACHED_HOUSES_MIN, len({ep.scene_id for ep in episodes}))
             self.envs[stream] = ObjectNavEnv(episodes, self.spec.scenes_dir, sim_cfg=self.spec.cfg.sim,
-                                             task_cfg=self.spec.cfg.task, max_cached_houses=houses)
+                                             task_cfg=self.spec.cfg.task, robot_cfg=self.spec.cfg.robot,
+                                             max_cached_houses=houses)
         return self.envs[stream]
 
     def run(self, work: WorkUnit) -> WorkResult:

@@ -1,0 +1,292 @@
+"""The realistic robot: noise models against their settings, and the env with them on/off.
+
+Expected moments are computed independently of :mod:`objnav.task.noise`: truncated normals
+with scipy.stats.truncnorm, quantised disparities from the normal CDF, odometry drift of
+a straight drive as a sum of independent errors (std grows as sqrt(steps)).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from objnav.agents.adapters import ObservationAdapter, episode_info
+from objnav.agents.registry import make_agent
+from objnav.config import PROFILES, ConfigError, load_config
+from objnav.sim.gltf_io import save_scene
+from objnav.task.env import ObjectNavEnv
+from objnav.task.episodes import Episode
+from objnav.task.motion import Pose2D
+from objnav.task.noise import ActuationNoise, DepthNoise, PoseSensor, truncated_normal
+from objnav.task.robot_config import (
+    ActuationNoiseConfig,
+    DepthNoiseConfig,
+    PoseNoiseConfig,
+    RobotConfig,
+)
+from objnav.types import Action
+from scenes_helpers import make_room_scene
+
+CFG = load_config("cpu")
+LOCOBOT = load_config("cpu", Path(__file__).parents[1] / "src/objnav/configs/robot_locobot.yaml").robot
+DRAWS = 20000
+SE_TOLERANCE = 4.5  # standard errors allowed between an empirical moment and its expectation
+STEP_M, TURN_RAD = 0.25, math.radians(30.0)
+NEAR, FAR = 0.5, 5.0
+
+
+def truncnorm_moments(mean: float, var: float, low: float | None = None) -> tuple[float, float]:
+    """Mean and std of N(mean, var) truncated to [max(mean - 3 std, low), mean + 3 std]."""
+    std = math.sqrt(var)
+    a = -3.0 if low is None else max(-3.0, (low - mean) / std)
+    dist = stats.truncnorm(a, 3.0, loc=mean, scale=std)
+    return float(dist.mean()), float(dist.std())
+
+
+def assert_moments(samples: np.ndarray, mean: float, std: float) -> None:
+    """Mean and std within SE_TOLERANCE standard errors (a Gaussian's std has SE std / sqrt(2n))."""
+    n = len(samples)
+    assert abs(samples.mean() - mean) < SE_TOLERANCE * std / math.sqrt(n) + 1e-12
+    assert samples.std() == pytest.approx(std, rel=SE_TOLERANCE / math.sqrt(2 * n))
+
+
+# ------------------------------------------------------------------ actuation
+def test_truncated_normal_respects_bounds_and_zero_std() -> None:
+    rng = np.random.default_rng(0)
+    x = np.array([truncated_normal(rng, 1.0, 2.0, low=0.5) for _ in range(DRAWS)])
+    assert x.min() >= 0.5 and x.max() <= 7.0
+    assert_moments(x, *truncnorm_moments(1.0, 4.0, low=0.5))
+    assert truncated_normal(rng, 0.3, 0.0) == 0.3
+
+
+@pytest.mark.parametrize("command", ["forward", "left", "right"])
+def test_actuation_noise_moments_match_the_locobot_table(command: str) -> None:
+    cfg = LOCOBOT.actuation
+    model, rng, m = ActuationNoise(cfg), np.random.default_rng(1), cfg.multiplier
+    forward, turn = (STEP_M, 0.0) if command == "forward" else (0.0, TURN_RAD if command == "left" else -TURN_RAD)
+    motion = np.array([model.executed(forward, turn, rng) for _ in range(DRAWS)])
+    if command == "forward":
+        along = truncnorm_moments(cfg.forward_translation_mean_m[0], cfg.forward_translation_var_m2[0], -0.95 * STEP_M)
+        right = truncnorm_moments(cfg.forward_translation_mean_m[1], cfg.forward_translation_var_m2[1])
+        yaw = truncnorm_moments(cfg.forward_rotation_mean_rad, cfg.forward_rotation_var_rad2)
+        assert_moments(motion[:, 0] - STEP_M, m * along[0], m * along[1])
+        assert_moments(motion[:, 2], m * yaw[0], m * yaw[1])  # Habitat: forward steps drift CCW
+    else:
+        along = truncnorm_moments(cfg.turn_translation_mean_m[0], cfg.turn_translation_var_m2[0])
+        right = truncnorm_moments(cfg.turn_translation_mean_m[1], cfg.turn_translation_var_m2[1])
+        yaw = truncnorm_moments(cfg.turn_rotation_mean_rad, cfg.turn_rotation_var_rad2, -0.95 * TURN_RAD)
+        overshoot = (motion[:, 2] - turn) * np.sign(turn)  # turns overshoot either way
+        assert_moments(overshoot, m * yaw[0], m * yaw[1])
+        assert_moments(motion[:, 0], m * along[0], m * along[1])
+    assert_moments(-motion[:, 1], m * right[0], m * right[1])  # the table's lateral axis points right
+
+
+def test_actuation_always_progresses_and_zero_multiplier_is_exact() -> None:
+    wild = ActuationNoiseConfig(enabled=True, multiplier=1.0, forward_translation_var_m2=(1.0, 0.0),
+                                turn_rotation_var_rad2=4.0)
+    model, rng = ActuationNoise(wild), np.random.default_rng(2)
+    along = np.array([model.executed(STEP_M, 0.0, rng)[0] for _ in range(2000)])
+    yaw = np.array([model.executed(0.0, -TURN_RAD, rng)[2] for _ in range(2000)])
+    assert along.min() >= 0.05 * STEP_M - 1e-12 and yaw.max() <= -0.05 * TURN_RAD + 1e-12
+    exact = ActuationNoise(dataclasses.replace(LOCOBOT.actuation, multiplier=0.0))
+    assert exact.executed(STEP_M, 0.0, rng) == (STEP_M, 0.0, 0.0)
+    assert exact.executed(0.0, TURN_RAD, rng) == (0.0, 0.0, TURN_RAD)
+
+
+# ------------------------------------------------------------------ depth
+def quantised_depth_moments(z: float, cfg: DepthNoiseConfig) -> tuple[float, float]:
+    """Exact mean and std of k / (step * round((k / z + N(0, s)) / step))."""
+    k, s, q = cfg.disparity_constant, cfg.disparity_std * cfg.multiplier, cfg.disparity_step
+    centre = round(k / z / q)
+    n = np.arange(centre - 20, centre + 21)
+    p = stats.norm.cdf(((n + 0.5) * q - k / z) / s) - stats.norm.cdf(((n - 0.5) * q - k / z) / s)
+    values = np.clip(k / (n * q), NEAR, FAR)
+    mean = float((p * values).sum())
+    return mean, float(math.sqrt((p * (values - mean) ** 2).sum()))
+
+
+def flat(z: float, shape=(120, 160)) -> np.ndarray:
+    return np.full(shape, z, dtype=np.float32)
+
+
+@pytest.mark.parametrize("z", [0.9, 2.5, 4.2])
+def test_depth_disparity_noise_grows_with_depth_as_set(z: float) -> None:
+    plain = DepthNoiseConfig(enabled=True, disparity_step=0.0, pixel_jitter_std_px=0.0, dropout_border=(0, 0, 0, 0))
+    rng = np.random.default_rng(3)
+    out = DepthNoise(plain, (NEAR, FAR)).apply(flat(z), rng).astype(np.float64)
+    k = plain.disparity_constant
+    assert_moments((k / out - k / z).ravel(), 0.0, plain.disparity_std)  # Gaussian in disparity space
+    quantised = dataclasses.replace(plain, disparity_step=DepthNoiseConfig().disparity_step)
+    out = DepthNoise(quantised, (NEAR, FAR)).apply(flat(z), rng).astype(np.float64).ravel()
+    mean, std = quantised_depth_moments(z, quantised)
+    assert abs(out.mean() - mean) < SE_TOLERANCE * std / math.sqrt(out.size) + 1e-6
+    assert out.std() == pytest.approx(std, rel=0.05, abs=1e-6)
+    steps = np.unique(k / out)  # every reading is a whole number of disparity steps
+    assert np.allclose(steps / quantised.disparity_step, np.rint(steps / quantised.disparity_step), atol=1e-4)
+
+
+def test_depth_noise_keeps_the_range_no_return_and_drops_the_border() -> None:
+    rng = np.random.default_rng(4)
+    depth = np.linspace(1.0, 4.5, 120, dtype=np.float32)[:, None].repeat(160, axis=1)  # a floor
+    depth[:, 60:70] = FAR  # no return (open doorway)
+    depth[50:60] = NEAR  # too close
+    model = DepthNoise(LOCOBOT.depth, (NEAR, FAR))
+    out = model.apply(depth, rng)
+    assert out.dtype == np.float32 and out.shape == depth.shape
+    assert out.min() >= NEAR and out.max() <= FAR
+    border = model.border(depth.shape)
+    # 3 rows at the top and bottom, 2 columns left and 8 right of 120 x 160.
+    assert border.sum() == 120 * 160 - (120 - 3 - 3) * (160 - 2 - 8)
+    assert (out[border] == FAR).all()
+    inner = ~border
+    # A no-return pixel stays so unless the jitter made it read a neighbour (a 1 px shift).
+    far_block = np.zeros_like(border)
+    far_block[:, 61:69] = True
+    far_block[49:61] = False
+    assert (out[far_block & inner] == FAR).all()
+    smooth = inner & ~far_block & (depth < 2.0)
+    smooth[48:62] = False
+    smooth[:, 58:72] = False
+    assert np.abs(out - depth)[smooth].max() < 0.1
+
+
+def test_pixel_jitter_reads_across_an_edge_as_often_as_set() -> None:
+    plain = DepthNoiseConfig(enabled=True, disparity_std=0.0, disparity_step=0.0, dropout_border=(0, 0, 0, 0))
+    depth = np.where(np.arange(400)[None, :] < 200, 1.0, 2.0).astype(np.float32).repeat(400, axis=0)
+    out = DepthNoise(plain, (NEAR, FAR)).apply(depth, np.random.default_rng(5))
+    expected = stats.norm.sf(0.5 / plain.pixel_jitter_std_px)  # the shift rounds to +1 column
+    crossed = (out[1:-1, 199] == 2.0).mean()
+    assert crossed == pytest.approx(expected, abs=SE_TOLERANCE * math.sqrt(expected / 398))
+    assert set(np.unique(out)) == {1.0, 2.0}
+
+
+# ------------------------------------------------------------------ pose sensor
+def test_odometry_drift_is_a_random_walk_of_the_set_errors() -> None:
+    cfg = PoseNoiseConfig(enabled=True, multiplier=2.0, forward_std=(0.003, 0.002, 0.0))
+    runs, steps = 1000, 64
+    errors = np.empty((runs, steps, 3))
+    for r in range(runs):
+        sensor, rng = PoseSensor(cfg), np.random.default_rng(100 + r)
+        for t in range(steps):
+            sensor.update(Action.MOVE_FORWARD, (STEP_M, 0.0, 0.0), rng)
+            errors[r, t] = sensor.estimate - (STEP_M * (t + 1), 0.0, 0.0)
+    for n in (4, 16, 64):
+        for axis, std in ((0, 0.003), (1, 0.002)):
+            assert_moments(errors[:, n - 1, axis], 0.0, 2.0 * std * math.sqrt(n))
+    assert (errors[:, :, 2] == 0).all()
+    stopped = PoseSensor(cfg)
+    stopped.update(Action.STOP, (0.0, 0.0, 0.0), np.random.default_rng(0))
+    assert (stopped.estimate == 0).all()
+    assert not PoseSensor(dataclasses.replace(cfg, multiplier=0.0)).active
+
+
+# ------------------------------------------------------------------ the env
+@pytest.fixture(scope="module")
+def scenes(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("noise_scenes")
+    rooms = make_room_scene(8.0, 4.0, inner_walls=[((4.0, 0.0), (4.1, 1.5)), ((4.0, 2.5), (4.1, 4.0))],
+                            objects=[("chair", (6.5, 3.0, 0.0), (6.9, 3.4, 0.9))], name="rooms")
+    save_scene(rooms, root / "rooms.glb")
+    return root
+
+
+def episode(eid: str = "r0", start=(1.025, 1.025), heading: float = 0.3) -> Episode:
+    return Episode(eid, "rooms.glb", (start[0], start[1], 0.0), heading, "chair", 6.0, 6.0, None)
+
+
+def make_env(scenes: Path, robot: RobotConfig, episodes=None, sim=CFG.sim) -> ObjectNavEnv:
+    return ObjectNavEnv(episodes or [episode()], scenes, sim_cfg=sim, task_cfg=CFG.task, robot_cfg=robot)
+
+
+def frontier_trace(env: ObjectNavEnv, steps: int, seed: int = 7, index: int = 0) -> list[tuple]:
+    """(true pose, pose obs, depth, rgb, semantic, action) of the frontier agent's first steps."""
+    agent = make_agent("frontier", CFG, 0)
+    obs, _ = env.reset(seed=seed, options={"episode_index": index})
+    adapt = ObservationAdapter.from_env(env)
+    agent.reset(episode_info(env, CFG.mapping))
+    trace = []
+    for _ in range(steps):
+        action = int(agent.act(adapt(obs)))
+        p = env.agent_pose
+        trace.append(((p.x, p.y, p.theta), obs["pose"].copy(), obs["depth"].copy(), obs["rgb"].copy(),
+                      obs["semantic"].copy(), action))
+        obs, _, term, trunc, _ = env.step(action)
+        if term or trunc:
+            break
+    return trace
+
+
+def zero_robot() -> RobotConfig:
+    return RobotConfig(
+        actuation=ActuationNoiseConfig(enabled=True, multiplier=0.0),
+        depth=DepthNoiseConfig(enabled=True, multiplier=0.0, disparity_step=0.0, dropout_border=(0, 0, 0, 0)),
+        pose=PoseNoiseConfig(enabled=True, multiplier=0.0),
+    )
+
+
+def test_zero_noise_settings_are_bit_identical_to_noise_off(scenes: Path) -> None:
+    off = frontier_trace(make_env(scenes, RobotConfig()), 40)
+    zero = frontier_trace(make_env(scenes, zero_robot()), 40)
+    assert len(off) == len(zero) > 20 and off[-1][5] == Action.STOP  # the whole episode
+    for a, b in zip(off, zero):
+        assert a[0] == b[0] and a[5] == b[5]
+        for x, y in zip(a[1:5], b[1:5]):
+            np.testing.assert_array_equal(x, y)
+    noisy = frontier_trace(make_env(scenes, LOCOBOT), 40)
+    assert any(a[0] != b[0] for a, b in zip(off, noisy))  # the same test sees real noise
+
+
+def test_noise_is_per_episode_and_leaves_semantics_alone(scenes: Path) -> None:
+    eps = [episode("a"), episode("b", start=(2.025, 3.025), heading=-1.0)]
+    both = make_env(scenes, LOCOBOT, eps)
+    frontier_trace(both, 15, seed=1, index=0)
+    after_a = frontier_trace(both, 15, seed=2, index=1)
+    alone = frontier_trace(make_env(scenes, LOCOBOT, eps), 15, seed=2, index=1)  # another worker's share
+    for a, b in zip(after_a, alone):
+        assert a[0] == b[0]
+        np.testing.assert_array_equal(a[2], b[2])
+    other_seed = frontier_trace(make_env(scenes, LOCOBOT, eps), 15, seed=3, index=1)
+    assert any(a[0] != b[0] for a, b in zip(alone, other_seed))
+    exact = frontier_trace(make_env(scenes, RobotConfig(), eps), 1, seed=2, index=1)[0]
+    first = alone[0]  # same true pose at reset: same RGB and semantics, other depth
+    assert first[0] == exact[0]
+    np.testing.assert_array_equal(first[3], exact[3])
+    np.testing.assert_array_equal(first[4], exact[4])
+    assert (first[2] != exact[2]).mean() > 0.3
+
+
+def test_noisy_motion_still_collides_and_pose_drift_grows(scenes: Path) -> None:
+    robot = dataclasses.replace(LOCOBOT, pose=dataclasses.replace(LOCOBOT.pose, multiplier=5.0))
+    env = make_env(scenes, robot, sim=dataclasses.replace(CFG.sim, width=32, height=24))
+    ep = env.episodes[0]
+    grid = env.houses.get(ep.scene_id).navgrid
+    start = Pose2D(ep.start_position[0], ep.start_position[1], ep.start_heading)
+    drift = np.zeros((8, 2))
+    collisions = 0
+    for seed in range(len(drift)):
+        env.reset(seed=seed, options={"episode_index": 0})
+        for t in range(60):  # along the room's bottom wall, then into it
+            obs, _, _, _, info = env.step(Action.MOVE_FORWARD if t % 6 else Action.TURN_RIGHT)
+            p = env.agent_pose
+            assert grid.is_navigable(np.array([p.x, p.y]))
+            collisions += info["collided"]
+            if t + 1 in (10, 60):
+                err = np.hypot(*(obs["pose"][:2] - p.to_frame(start)[:2]))
+                drift[seed, 0 if t + 1 == 10 else 1] = err
+    assert collisions > 0
+    assert drift[:, 1].mean() > 1.5 * drift[:, 0].mean() > 0
+
+
+def test_profiles_keep_the_robot_exact_and_the_overlay_turns_it_on() -> None:
+    for profile in PROFILES:
+        robot = load_config(profile).robot
+        assert not (robot.actuation.enabled or robot.depth.enabled or robot.pose.enabled)
+    assert LOCOBOT.actuation.enabled and LOCOBOT.depth.enabled and LOCOBOT.pose.enabled
+    assert LOCOBOT.actuation.multiplier == 0.5  # the Habitat Challenge 2020 robot
+    with pytest.raises(ConfigError, match="robot.depth: multiplier"):
+        load_config("cpu", overrides=["robot.depth.multiplier=-1"])
