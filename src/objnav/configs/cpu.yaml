@@ -6,6 +6,7 @@ sim:
   height: 120
 task:
   max_episode_steps: 500
+robot: {}                   # an exact robot, as in `paper` (README, "A realistic robot")
 semexp:
   input_size: 120           # the 240 window max-pooled 2x (exact for binary maps)
   num_minibatches: 1

@@ -5,6 +5,7 @@ sim:
   height: 480
 task:
   max_episode_steps: 500
+robot: {}                   # an exact robot, as in the paper (README, "A realistic robot")
 semexp:
   input_size: 240
   num_minibatches: 0        # SemExp's rule: max(num_envs // 2, 1)

@@ -148,15 +148,16 @@ class DepthNoise:
             out = out[rows, cols]
         sigma = c.disparity_std * c.multiplier
         if sigma > 0.0 or c.disparity_step > 0.0:
-            no_return = out >= self.far
-            disparity = c.disparity_constant / out.astype(np.float64)
+            k = np.float32(c.disparity_constant)
+            disparity = k / out  # float32 holds a disparity step of 1/8 exactly
             if sigma > 0.0:
-                disparity += sigma * rng.standard_normal((h, w))
+                disparity += rng.standard_normal((h, w), dtype=np.float32) * np.float32(sigma)
             if c.disparity_step > 0.0:
-                disparity = np.rint(disparity / c.disparity_step) * c.disparity_step
+                step = np.float32(c.disparity_step)
+                disparity = np.rint(disparity / step) * step
             with np.errstate(divide="ignore"):
-                noisy = np.where(disparity > 0.0, c.disparity_constant / disparity, self.far)
-            out = np.where(no_return, self.far, noisy).astype(np.float32)
+                noisy = np.where(disparity > 0.0, k / disparity, np.float32(self.far))
+            out = np.where(out >= self.far, np.float32(self.far), noisy)
         if any(f > 0.0 for f in c.dropout_border):
             out = np.where(self.border((h, w)), np.float32(self.far), out)
         if out is depth:
