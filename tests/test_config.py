@@ -34,3 +34,17 @@ def test_wrong_type_and_invalid_value_are_errors() -> None:
 def test_unknown_profile() -> None:
     with pytest.raises(ConfigError, match="unknown profile"):
         load_config("gpu")
+
+
+def test_stored_configs_of_earlier_versions_upgrade() -> None:
+    from objnav.config import to_dict, upgrade_stored
+
+    stored = to_dict(load_config("cpu", overrides=["sim.width=96"]))
+    del stored["robot"]  # written before the robot section existed ...
+    stored["task"]["actuation_noise"] = False  # ... with the noise switches it replaced
+    stored["task"]["odometry_noise"] = False
+    upgraded = upgrade_stored(stored, "old.pt")
+    assert upgraded == to_dict(load_config("cpu", overrides=["sim.width=96"]))
+    stored["task"]["odometry_noise"] = True
+    with pytest.raises(ConfigError, match=r"old\.pt.*task\.odometry_noise"):
+        upgrade_stored(stored, "old.pt")

@@ -8,6 +8,7 @@ names the file and the dotted key: a mistyped setting must never be silently ign
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import types
 import typing
@@ -29,6 +30,12 @@ from objnav.train.config import TrainConfig
 
 PROFILE_DIR = Path(__file__).parent / "configs"
 PROFILES = ("cpu", "paper")
+# Keys that earlier versions wrote into stored configs (checkpoints, run files), each with
+# the value that means what the current defaults mean: dropped when they hold it.
+RETIRED_KEYS: dict[str, Any] = {
+    "task.actuation_noise": False,  # now robot.actuation (README, "A realistic robot")
+    "task.odometry_noise": False,  # now robot.pose
+}
 
 T = TypeVar("T")
 
@@ -180,6 +187,25 @@ def load_config(
         data = merge(data, layer)
         cfg = from_dict(Config, data, source=source)
     return cfg
+
+
+def upgrade_stored(data: dict[str, Any], source: str = "<stored config>") -> dict[str, Any]:
+    """A stored config as this version writes it: retired keys dropped, new keys at their defaults.
+
+    A retired key holding anything but its retired value cannot be honoured: an error.
+    """
+    out = copy.deepcopy(data)
+    for dotted, value in RETIRED_KEYS.items():
+        *parents, leaf = dotted.split(".")
+        node: Any = out
+        for part in parents:
+            node = node.get(part) if isinstance(node, dict) else None
+        if isinstance(node, dict) and leaf in node:
+            if node[leaf] != value:
+                raise ConfigError(f"{source}: '{dotted}: {node[leaf]!r}' is no longer supported "
+                                  f"(only {value!r}; see RETIRED_KEYS in objnav.config)")
+            del node[leaf]
+    return to_dict(from_dict(Config, out, source=source))
 
 
 def to_dict(cfg: Any) -> dict[str, Any]:

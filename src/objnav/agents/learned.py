@@ -31,7 +31,7 @@ from objnav.agents.drq import DrqAgent
 from objnav.agents.drq import action_to_cell as drq_action_to_cell
 from objnav.agents.semexp import SemExpPolicy, orientation_bin
 from objnav.agents.semexp import action_to_cell as semexp_action_to_cell
-from objnav.config import Config, from_dict
+from objnav.config import Config, from_dict, upgrade_stored
 from objnav.mapping.config import MappingConfig
 from objnav.mapping.policy_maps import policy_channels
 
@@ -240,7 +240,7 @@ class LearnedAgentFactory:
         return state
 
     def training_config(self) -> Config:
-        return from_dict(Config, self.train_config, source=self.source)
+        return from_dict(Config, upgrade_stored(self.train_config, self.source), source=self.source)
 
     def mapping_for(self, cfg: Config) -> MappingConfig:
         """``cfg.mapping`` with the checkpoint's policy-input layout; refuses other geometry."""

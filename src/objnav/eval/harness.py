@@ -25,7 +25,7 @@ from typing import Any, Iterator, Sequence
 
 import torch
 
-from objnav.config import Config, differences, to_dict
+from objnav.config import Config, ConfigError, differences, to_dict, upgrade_stored
 from objnav.eval.plan import EvalError, episode_key, plan_digest, select_episodes, split_for_workers
 from objnav.eval.provenance import git_commit, machine_info
 from objnav.eval.results import EpisodeLog, record_key, summarize_records, write_summary
@@ -210,7 +210,13 @@ def _differences(old: Any, new: dict[str, Any]) -> list[str]:
     """Human-readable 'field: was X, now Y' entries for the run identity (config flattened)."""
     if not isinstance(old, dict):
         return [f"{RUN_FILE} is not an object"]
-    return differences({k: old.get(k) for k in RUN_IDENTITY}, new,
+    stored = {k: old.get(k) for k in RUN_IDENTITY}
+    if isinstance(stored["config"], dict):
+        try:
+            stored["config"] = upgrade_stored(stored["config"], RUN_FILE)
+        except ConfigError as err:
+            return [str(err)]
+    return differences(stored, new,
                        ignore=lambda key: key.startswith(IGNORED_CONFIG_SECTIONS),
                        order=lambda key: (key.startswith("config."), key))
 

@@ -20,7 +20,7 @@ import torch
 import yaml
 
 from objnav.agents.learned import KINDS, LearnedAgentFactory, effective_mapping
-from objnav.config import Config, differences, to_dict
+from objnav.config import Config, differences, to_dict, upgrade_stored
 from objnav.eval.plan import plan_digest
 from objnav.fileio import atomic_write_text
 from objnav.mapping.policy_maps import policy_channels
@@ -68,7 +68,7 @@ def make_learner(kind: str, cfg: Config, in_channels: int) -> Any:
 
 def config_differences(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
     """'key: was X, now Y' for every setting that differs, the resumable ones left out."""
-    return differences(old, new, ignore=lambda key: key in RESUMABLE_FIELDS)
+    return differences(upgrade_stored(old, "the checkpoint's config"), new, ignore=lambda key: key in RESUMABLE_FIELDS)
 
 
 def _split(split: str | SplitSpec) -> SplitSpec:
