@@ -94,10 +94,10 @@ class PlannerConfig:
     # min_target_cells cells). Tuned on train houses only (README, "Goal denoising").
     target_evidence: str = "auto"
     target_hit_log_odds: float = 1.0
-    target_miss_log_odds: float = 0.5
+    target_miss_log_odds: float = 1.0
     target_log_odds_clamp: float = 6.0
-    target_accept_log_odds: float = 2.5
-    target_min_viewpoints: int = 2
+    target_accept_log_odds: float = 4.0
+    target_min_viewpoints: int = 3
     target_viewpoint_spacing_m: float = 0.5
     target_miss_range_m: float = 3.0
 
