@@ -26,6 +26,7 @@ from typing import Any, Iterator, Sequence
 import torch
 
 from objnav.config import Config, differences, to_dict
+from objnav.eval.backend import LOCAL, Backend
 from objnav.eval.plan import EvalError, episode_key, plan_digest, select_episodes, split_for_workers
 from objnav.eval.provenance import git_commit, machine_info
 from objnav.eval.results import EpisodeLog, record_key, summarize_records, write_summary
@@ -74,6 +75,7 @@ def evaluate(
     progress: bool = True,
     agent_factory: AgentFactory | None = None,
     command: str | None = None,
+    backend: Backend = LOCAL,
 ) -> dict[str, Any]:
     """Evaluate ``agent_name`` on the first ``episodes_per_scene`` episodes of each house.
 
@@ -85,7 +87,9 @@ def evaluate(
     this call's wall time, ``episode_seconds`` the sum over all logged episodes. Changing
     ``episodes_per_scene`` keeps a folder's finished episodes (the plan of N is a prefix
     of the plan of N + 1 per house); anything else that differs is refused. Bad input
-    raises :class:`EvalError` before any episode runs.
+    raises :class:`EvalError` before any episode runs. ``backend``: where the workers run
+    (this machine's processes, or Ray actors: :mod:`objnav.eval.ray_backend`); the
+    per-episode results do not depend on it.
     """
     started = time.perf_counter()
     seed = cfg.seed if seed is None else int(seed)
@@ -114,9 +118,9 @@ def evaluate(
         video_spec = VideoSpec(frozenset(episode_key(ep) for ep in plan[:video]), out / VIDEO_DIR, video_format)
     shares = split_for_workers(todo, workers)
     jobs = [WorkerJob(cfg, root, split, [episode_key(plan[i]) for i in share], seed, factory, video_spec, w,
-                      episodes=[plan[i] for i in share] if len(shares) == 1 else None)
+                      episodes=[plan[i] for i in share] if len(shares) == 1 or backend.is_ray else None)
             for w, share in enumerate(shares)]
-    _run_jobs(jobs, log, done, len(plan), agent_name, progress)
+    _run_jobs(jobs, log, done, len(plan), agent_name, progress, backend)
     records = _finished(log, plan)
     missing = [ep for ep in plan if episode_key(ep) not in records]
     if missing:
@@ -127,7 +131,7 @@ def evaluate(
         "agent": agent_name, "split": spec_name, "profile": cfg.profile,
         **summarize_records(ordered),
         "seed": seed, "episodes_per_scene": episodes_per_scene, "checkpoint": checkpoint,
-        "plan_digest": plan_digest(plan), "workers": workers,
+        "plan_digest": plan_digest(plan), "workers": workers, "backend": backend.kind.value,
         "command": command if command is not None else shlex.join(sys.argv),
         **git_commit(), "machine": machine_info(),
         "seconds": round(time.perf_counter() - started, 3),
@@ -233,7 +237,7 @@ def _finished(log: EpisodeLog, plan: Sequence[Episode]) -> dict[tuple[str, str],
 
 
 def _run_jobs(jobs: list[WorkerJob], log: EpisodeLog, done: dict[tuple[str, str], dict[str, Any]],
-              total: int, agent_name: str, progress: bool) -> None:
+              total: int, agent_name: str, progress: bool, backend: Backend = LOCAL) -> None:
     """Run the jobs (inline for one, spawned processes for more), logging records as they come."""
     from tqdm import tqdm
 
@@ -243,7 +247,7 @@ def _run_jobs(jobs: list[WorkerJob], log: EpisodeLog, done: dict[tuple[str, str]
               dynamic_ncols=True) as bar:
         if count:
             bar.set_postfix(success=f"{successes / count:.3f}")
-        for record in _records(jobs):
+        for record in _records(jobs, backend):
             log.append(record)
             count += 1
             successes += bool(record["success"])
@@ -251,8 +255,13 @@ def _run_jobs(jobs: list[WorkerJob], log: EpisodeLog, done: dict[tuple[str, str]
             bar.set_postfix(success=f"{successes / count:.3f}")
 
 
-def _records(jobs: list[WorkerJob]) -> Iterator[dict[str, Any]]:
+def _records(jobs: list[WorkerJob], backend: Backend = LOCAL) -> Iterator[dict[str, Any]]:
     if not jobs:
+        return
+    if backend.is_ray:
+        from objnav.eval.ray_backend import ray_records
+
+        yield from ray_records(jobs, backend)
         return
     if len(jobs) == 1:  # in this process: leave its thread count and random streams as they were
         threads, rng = torch.get_num_threads(), global_rng_state()

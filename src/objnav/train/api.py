@@ -21,6 +21,7 @@ import yaml
 
 from objnav.agents.learned import KINDS, LearnedAgentFactory, effective_mapping
 from objnav.config import Config, differences, to_dict
+from objnav.eval.backend import LOCAL, Backend
 from objnav.eval.plan import plan_digest
 from objnav.fileio import atomic_write_text
 from objnav.mapping.policy_maps import policy_channels
@@ -109,6 +110,7 @@ class PeriodicEval:
     run_dir: Path
     root: Path
     split: SplitSpec
+    backend: Backend = LOCAL
 
     def __call__(self, frames: int) -> dict[str, float]:
         from objnav.eval.harness import evaluate
@@ -121,7 +123,7 @@ class PeriodicEval:
         summary = evaluate(self.kind, self.cfg, self.split, tc.eval_episodes_per_scene, tc.eval_worker_count(),
                            self.run_dir / EVAL_DIR / f"frames_{frames:012d}", root=self.root, seed=self.cfg.seed,
                            overwrite=True, progress=False, agent_factory=factory,
-                           command=f"objnav train (periodic evaluation at {frames} frames)")
+                           command=f"objnav train (periodic evaluation at {frames} frames)", backend=self.backend)
         return {"eval_success": summary["success"]["mean"], "eval_spl": summary["spl"]["mean"],
                 "eval_dts": summary["dts"]["mean"], "eval_episodes": summary["episodes"]}
 
@@ -140,12 +142,15 @@ def train(
     tensorboard: bool = True,
     plot: bool = True,
     notice: Callable[[str], None] = print,
+    backend: Backend = LOCAL,
 ) -> dict[str, Any]:
     """Train ``agent`` ("drq" or "semexp") under ``cfg`` into ``out_dir``; returns a summary.
 
     ``train_split`` / ``eval_split`` (default: ``cfg.train``'s split names) may be a
     :class:`SplitSpec` of one's own (tests). The returned dict holds the counters, the
     training frames/s (rounds only), and the paths of ``last.pt`` and the curve.
+    ``backend``: where the rollouts and periodic evaluations run (local processes or Ray
+    actors); the run's results do not depend on it.
     """
     if agent not in KINDS:
         raise TrainError(f"unknown agent '{agent}' for training (choose one of {', '.join(KINDS)})")
@@ -186,19 +191,19 @@ def train(
     torch.set_num_threads(cfg.train.learner_threads)
     try:
         return _run(agent, cfg, run_dir, root, ckpt, houses, per_stream, digests, in_channels, eval_spec,
-                    progress, tensorboard, plot, notice)
+                    progress, tensorboard, plot, notice, backend)
     finally:
         torch.set_num_threads(threads)
 
 
 def _run(agent: str, cfg: Config, run_dir: Path, root: Path, ckpt: dict[str, Any] | None, houses: list[str],
          per_stream: list, digests: list[str], in_channels: int, eval_spec: SplitSpec, progress: bool,
-         tensorboard: bool, plot: bool, notice: Callable[[str], None]) -> dict[str, Any]:
+         tensorboard: bool, plot: bool, notice: Callable[[str], None], backend: Backend) -> dict[str, Any]:
     learner = make_learner(agent, cfg, in_channels)
     streams = [StreamState.start(s, len(eps), cfg.seed) for s, eps in enumerate(per_stream)]
     evaluator = None
     if cfg.train.eval_every_frames > 0:
-        evaluator = PeriodicEval(agent, cfg, learner, in_channels, run_dir, root, eval_spec)
+        evaluator = PeriodicEval(agent, cfg, learner, in_channels, run_dir, root, eval_spec, backend)
     loop = TrainingLoop(cfg, learner, None, streams, run_dir, in_channels, houses, evaluator, progress)
     loop.episode_digests = digests
     if ckpt is not None:
@@ -207,7 +212,8 @@ def _run(agent: str, cfg: Config, run_dir: Path, root: Path, ckpt: dict[str, Any
     atomic_write_text(run_dir / RUN_CONFIG, yaml.safe_dump(to_dict(cfg), sort_keys=False))
     log = MetricsLog(run_dir, resume_frames=None if ckpt is None else loop.counters.frames,
                      tensorboard=tensorboard, notice=notice)
-    loop.pool = make_pool(WorkerSpec(cfg, agent, in_channels, root / "scenes", per_stream), cfg.train.use_processes())
+    loop.pool = make_pool(WorkerSpec(cfg, agent, in_channels, root / "scenes", per_stream), cfg.train.use_processes(),
+                          backend)
     try:
         loop.run(log)
     finally:

@@ -13,23 +13,8 @@ state that changes results (each episode is seeded from its stream draw), so
   torch thread (SPEC section 7);
 
 and both give the same results, bit for bit. Another backend only has to implement
-:class:`WorkerPool`'s three methods. With Ray, for example::
-
-    class RayPool:
-        def __init__(self, spec: WorkerSpec, workers: int) -> None:
-            actor = ray.remote(num_cpus=1)(RolloutWorker)
-            self.actors = [actor.remote(spec) for _ in range(workers)]
-            self.futures = []
-        def submit(self, work: WorkUnit) -> None:
-            self.futures.append(self.actors[work.stream % len(self.actors)].run.remote(work))
-        def gather(self) -> list[WorkResult]:
-            results, self.futures = ray.get(self.futures), []
-            return results
-        def close(self) -> None:
-            for a in self.actors:
-                ray.kill(a)
-
-(``ray.put`` the weights once per round to avoid sending them to every actor.)
+:class:`WorkerPool`'s three methods: :class:`objnav.train.ray_pool.RayPool` runs the units
+on Ray actors (``--backend ray``), with the same results too.
 """
 
 from __future__ import annotations
@@ -47,6 +32,7 @@ import torch
 
 from objnav.agents.learned import build_policy
 from objnav.config import Config
+from objnav.eval.backend import LOCAL, Backend
 from objnav.task.episodes import Episode
 from objnav.train.episodes import StreamState
 from objnav.train.rollout import EpisodeRollout, run_training_episode
@@ -262,8 +248,13 @@ class LocalProcessPool:
             q.close()
 
 
-def make_pool(spec: WorkerSpec, use_processes: bool) -> WorkerPool:
-    """The pool ``train.pool`` asks for: one process per stream, or inline."""
+def make_pool(spec: WorkerSpec, use_processes: bool, backend: Backend = LOCAL) -> WorkerPool:
+    """The pool ``train.pool`` asks for: one process per stream, or inline; with the Ray
+    backend one Ray actor per stream."""
+    if backend.is_ray:
+        from objnav.train.ray_pool import RayPool
+
+        return RayPool(spec, len(spec.stream_episodes), backend)
     if use_processes:
         return LocalProcessPool(spec, len(spec.stream_episodes))
     return InlinePool(spec)

@@ -1,0 +1,210 @@
+"""Evaluation on Ray: one actor per worker job, one episode per call, restarts on loss.
+
+Each actor owns its job's env (only that share's houses), builds a fresh agent per
+episode exactly as a local worker does (:func:`objnav.eval.rollout.run_episode`, seeded
+from the episode's identity), and returns the episode's log record. The driver keeps
+:data:`IN_FLIGHT` episodes queued per actor so an actor never waits for the network, and
+yields records as they arrive; the harness appends them to ``episodes.jsonl``.
+
+A lost actor (killed, its node gone) is replaced by a new one (a new incarnation, seeded
+by :func:`objnav.eval.backend.worker_seed`); the episodes it had not returned go to the
+new actor in plan order. A record is yielded only from a call of the live incarnation, so
+every planned episode is logged once: none lost, none twice. An episode that raises stops
+the run with the worker's error, as locally; ``backend.max_restarts`` bounds the restarts
+of each worker. Videos are recorded in the actor's own folder and come back as bytes, so
+they work when the output folder is not shared.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+import tempfile
+from collections import deque
+from pathlib import Path
+from typing import Any, Iterator
+
+import torch
+
+from objnav.eval.backend import (
+    Backend,
+    DataFile,
+    Shipper,
+    WorkerData,
+    describe,
+    house_files,
+    ray_session,
+    worker_seed,
+)
+from objnav.eval.plan import episode_key
+from objnav.eval.rollout import SCENES_DIR, WORKER_CACHED_HOUSES, WORKER_THREADS, RegistryAgent, VideoSpec, \
+    WorkerJob, run_episode, seed_everything
+from objnav.fileio import atomic_write_bytes
+
+IN_FLIGHT = 2  # episodes queued on each actor: the next starts while a record travels back
+VIDEO_PREFIX = "objnav-ray-video-"
+
+
+def lost_worker_errors(ray: Any) -> tuple[type[BaseException], ...]:
+    """Ray's errors that mean "the worker is gone", as opposed to "the work raised"."""
+    e = ray.exceptions
+    return (e.RayActorError, e.WorkerCrashedError, e.ObjectLostError)
+
+
+class EvalActor:
+    """A Ray actor running one job's episodes by plan position."""
+
+    def __init__(self, job: WorkerJob, files: tuple[DataFile, ...], backend: Backend, restarts: int) -> None:
+        torch.set_num_threads(WORKER_THREADS)
+        seed_everything(worker_seed(job.seed, job.worker_id, restarts))
+        self.job, self.data = job, WorkerData(files, backend.data)
+        self.env: Any = None
+        self.factory = job.agent_factory
+        self.video_dir: Path | None = None
+
+    def needs(self) -> list[str]:
+        return self.data.needs()
+
+    def receive(self, path: str, data: bytes) -> None:
+        self.data.receive(path, data)
+
+    def _setup(self) -> None:
+        from objnav.task.env import ObjectNavEnv
+
+        job = self.job
+        if isinstance(self.factory, RegistryAgent) and self.factory.checkpoint:
+            self.factory = dataclasses.replace(self.factory, checkpoint=str(self.data.local(Path(self.factory.checkpoint))))
+        self.env = ObjectNavEnv(job.resolve_episodes(), self.data.local(job.root / SCENES_DIR), sim_cfg=job.cfg.sim,
+                                task_cfg=job.cfg.task, max_cached_houses=WORKER_CACHED_HOUSES)
+
+    def run(self, index: int) -> tuple[dict[str, Any], dict[str, bytes]]:
+        """Episode ``index`` of the job: its record, and its video files (name -> bytes)."""
+        if self.env is None:
+            self._setup()
+        video = self.job.video
+        if video is not None:
+            self.video_dir = self.video_dir or Path(tempfile.mkdtemp(prefix=VIDEO_PREFIX))
+            video = dataclasses.replace(video, out_dir=self.video_dir)
+        record = run_episode(self.env, index, self.job.cfg, self.job.seed, self.factory, video)
+        files: dict[str, bytes] = {}
+        if self.video_dir is not None:
+            for path in sorted(self.video_dir.iterdir()):
+                files[path.name] = path.read_bytes()
+                path.unlink()
+        return record, files
+
+    def close(self) -> None:
+        if self.env is not None:
+            self.env.close()
+        self.data.close()
+        if self.video_dir is not None:
+            shutil.rmtree(self.video_dir, ignore_errors=True)
+
+
+def job_files(job: WorkerJob) -> list[Path]:
+    """What a job's actor reads: its houses and, for a registry agent, its checkpoint."""
+    root = Path(job.root).resolve()
+    paths = house_files(root / SCENES_DIR, [ep.scene_id for ep in job.resolve_episodes()])
+    factory = job.agent_factory
+    if isinstance(factory, RegistryAgent) and factory.checkpoint:
+        paths.append(Path(factory.checkpoint).resolve())
+    return paths
+
+
+class RayEvaluation:
+    """Driver side of one evaluation: actors, the queue of each, restarts."""
+
+    def __init__(self, ray: Any, jobs: list[WorkerJob], backend: Backend) -> None:
+        self.ray, self.backend = ray, backend
+        # Absolute paths: a worker's working folder is not the driver's.
+        self.jobs = [dataclasses.replace(job, root=Path(job.root).resolve(), episodes=job.resolve_episodes())
+                     for job in jobs]
+        self.files = [describe(job_files(job)) for job in self.jobs]
+        self.actor_class = ray.remote(num_cpus=backend.worker_cpus)(EvalActor)
+        self.lost = lost_worker_errors(ray)
+        self.shipper = Shipper(ray)
+        self.restarts = [0] * len(self.jobs)
+        self.todo = [deque(range(len(job.episodes or []))) for job in self.jobs]
+        self.actors: list[Any] = [None] * len(self.jobs)
+        self.pending: dict[Any, tuple[int, int]] = {}  # call -> (worker, position in its job)
+        self.restarts_total = 0
+
+    def _start(self, w: int) -> None:
+        """A new incarnation of worker ``w``, with its files, fed its first episodes."""
+        while True:
+            actor = self.actor_class.remote(self.jobs[w], self.files[w], self.backend, self.restarts[w])
+            try:
+                self.shipper.ship(actor, self.ray.get(actor.needs.remote()))
+                break
+            except self.lost:
+                self._count_restart(w)
+        self.actors[w] = actor
+        self._feed(w)
+
+    def _count_restart(self, w: int) -> None:
+        self.restarts[w] += 1
+        self.restarts_total += 1
+        if self.restarts[w] > self.backend.max_restarts:
+            raise RuntimeError(f"eval worker {w} was lost {self.restarts[w]} times (backend max_restarts="
+                               f"{self.backend.max_restarts}); finished episodes are kept, run again to resume")
+
+    def _feed(self, w: int) -> None:
+        queued = sum(1 for worker, _ in self.pending.values() if worker == w)
+        while queued < IN_FLIGHT and self.todo[w]:
+            index = self.todo[w].popleft()
+            self.pending[self.actors[w].run.remote(index)] = (w, index)
+            queued += 1
+
+    def _restart(self, w: int) -> None:
+        """Worker ``w`` is gone: requeue what it had not returned, in plan order, and replace it."""
+        lost = sorted(i for ref, (worker, i) in list(self.pending.items()) if worker == w)
+        self.pending = {ref: v for ref, v in self.pending.items() if v[0] != w}
+        self.todo[w].extendleft(reversed(lost))
+        try:
+            self.ray.kill(self.actors[w], no_restart=True)
+        except Exception:  # noqa: BLE001 - it is already gone
+            pass
+        self._count_restart(w)
+        self._start(w)
+
+    def records(self, video: VideoSpec | None) -> Iterator[dict[str, Any]]:
+        for w in range(len(self.jobs)):
+            self._start(w)
+        while self.pending:
+            (ref,), _ = self.ray.wait(list(self.pending), num_returns=1)
+            w, index = self.pending.pop(ref)
+            try:
+                record, files = self.ray.get(ref)
+            except self.lost:
+                self.pending[ref] = (w, index)  # requeued with the others of this worker
+                self._restart(w)
+                continue
+            except self.ray.exceptions.RayTaskError as err:
+                raise RuntimeError(f"eval worker {w} failed on {episode_key(self.jobs[w].episodes[index])} "
+                                   f"(finished episodes are kept):\n{err}") from None
+            for name, data in files.items():
+                atomic_write_bytes(video.out_dir / name, data)
+            self._feed(w)
+            yield record
+
+    def close(self) -> None:
+        for actor in self.actors:
+            if actor is None:
+                continue
+            try:
+                self.ray.get(actor.close.remote())
+            except Exception:  # noqa: BLE001 - closing a lost actor
+                pass
+            self.ray.kill(actor, no_restart=True)
+
+
+def ray_records(jobs: list[WorkerJob], backend: Backend) -> Iterator[dict[str, Any]]:
+    """The jobs' records from Ray actors, as they finish (see the module docstring)."""
+    if not jobs:
+        return
+    with ray_session(backend) as ray:
+        run = RayEvaluation(ray, jobs, backend)
+        try:
+            yield from run.records(jobs[0].video)
+        finally:
+            run.close()
