@@ -12,7 +12,7 @@ from typing import Optional
 
 import typer
 
-from objnav.cli_common import fail
+from objnav.cli_common import BACKEND_HELP, RAY_ADDRESS_HELP, fail, parse_backend
 
 ROOT_HELP = "Dataset folder (built there when missing)."
 
@@ -34,20 +34,24 @@ def eval_command(
     root: Path = typer.Option(Path("data/objnav_v1"), help=ROOT_HELP),
     overwrite: bool = typer.Option(False, "--overwrite", help="Discard earlier results in --out and start over."),
     quiet: bool = typer.Option(False, help="No progress bar."),
+    backend: str = typer.Option("local", "--backend", help=BACKEND_HELP),
+    ray_address: Optional[str] = typer.Option(None, "--ray-address", help=RAY_ADDRESS_HELP),
 ) -> None:
     """Evaluate an agent on paired episodes (resumable: rerun the same command to continue)."""
     from objnav.config import ConfigError, load_config
+    from objnav.eval.backend import BackendError
     from objnav.eval.harness import evaluate
     from objnav.eval.plan import EvalError
     from objnav.eval.results import format_stat
     from objnav.task.dataset import DatasetError
 
+    where = parse_backend(backend, ray_address)
     try:
         cfg = load_config(profile, config_file, overrides or [])
         summary = evaluate(agent, cfg, split, episodes_per_scene, workers, out, root=root, seed=seed,
                            checkpoint=checkpoint, video=video, video_format=video_format, overwrite=overwrite,
-                           progress=not quiet, command=shlex.join(["objnav", *sys.argv[1:]]))
-    except (ConfigError, EvalError, DatasetError) as err:
+                           progress=not quiet, command=shlex.join(["objnav", *sys.argv[1:]]), backend=where)
+    except (BackendError, ConfigError, EvalError, DatasetError) as err:
         fail(str(err))
     typer.echo(f"{agent} on {summary['split']}: {summary['episodes']} episodes, "
                f"success {format_stat(summary['success'])}, SPL {format_stat(summary['spl'])}, "

@@ -12,7 +12,7 @@ from typing import Optional
 
 import typer
 
-from objnav.cli_common import fail
+from objnav.cli_common import BACKEND_HELP, RAY_ADDRESS_HELP, fail, parse_backend
 
 
 def experiment_command(
@@ -31,9 +31,12 @@ def experiment_command(
     overrides: Optional[list[str]] = typer.Argument(None, help="section.key=value overrides for every run."),
     root: Path = typer.Option(Path("data/objnav_v1"), help="Dataset folder (built there when missing)."),
     quiet: bool = typer.Option(False, help="No progress bars."),
+    backend: str = typer.Option("local", "--backend", help=BACKEND_HELP),
+    ray_address: Optional[str] = typer.Option(None, "--ray-address", help=RAY_ADDRESS_HELP),
 ) -> None:
     """Train what a table needs, evaluate every row on paired val episodes, write the table (resumable)."""
     from objnav.config import ConfigError
+    from objnav.eval.backend import BackendError
     from objnav.eval.plan import EvalError
     from objnav.experiments.report import PROVENANCE_HEADING
     from objnav.experiments.runner import ExperimentError, run_table
@@ -41,12 +44,13 @@ def experiment_command(
     from objnav.train.api import TrainError
     from objnav.train.checkpoint import CheckpointError
 
+    where = parse_backend(backend, ray_address)
     try:
         md = run_table(table, profile, out, runs_dir=runs, parts=part or None, frames=frames,
                        episodes_per_scene=episodes_per_scene, workers=workers, overrides=overrides or [],
                        root=root, progress=not quiet, command=shlex.join(["objnav", *sys.argv[1:]]),
-                       notice=typer.echo)
-    except (ConfigError, EvalError, ExperimentError, DatasetError, TrainError, CheckpointError) as err:
+                       notice=typer.echo, backend=where)
+    except (BackendError, ConfigError, EvalError, ExperimentError, DatasetError, TrainError, CheckpointError) as err:
         fail(str(err))
     if md is not None:
         typer.echo("\n" + md.read_text().split(PROVENANCE_HEADING)[0].rstrip())

@@ -13,7 +13,7 @@ from typing import Optional
 
 import typer
 
-from objnav.cli_common import fail
+from objnav.cli_common import BACKEND_HELP, RAY_ADDRESS_HELP, fail, parse_backend
 
 DEFAULT_PROFILE = "cpu"
 
@@ -42,14 +42,18 @@ def train_command(
     root: Path = typer.Option(Path("data/objnav_v1"), help="Dataset folder (built there when missing)."),
     no_tensorboard: bool = typer.Option(False, "--no-tensorboard", help="Log to metrics.csv only."),
     quiet: bool = typer.Option(False, help="No progress bar."),
+    backend: str = typer.Option("local", "--backend", help=BACKEND_HELP),
+    ray_address: Optional[str] = typer.Option(None, "--ray-address", help=RAY_ADDRESS_HELP),
 ) -> None:
     """Train the DrQ or SemExp long-term-goal policy (resumable; the result is --out/last.pt)."""
     from objnav.config import ConfigError, load_config
+    from objnav.eval.backend import BackendError
     from objnav.task.dataset import DatasetError
     from objnav.train.api import TrainError, train
     from objnav.train.checkpoint import CheckpointError
     from objnav.train.episodes import TrainDataError
 
+    where = parse_backend(backend, ray_address)
     try:
         if resume and config_file is None and not overrides and profile is None:
             cfg = _stored_config(out)
@@ -65,8 +69,8 @@ def train_command(
             section.validate()
             cfg = dataclasses.replace(cfg, train=section)
         summary = train(agent, cfg, out, root=root, resume=resume, overwrite=overwrite, progress=not quiet,
-                        tensorboard=not no_tensorboard, notice=typer.echo)
-    except (ConfigError, TrainError, CheckpointError, DatasetError, TrainDataError, FileNotFoundError) as err:
+                        tensorboard=not no_tensorboard, notice=typer.echo, backend=where)
+    except (BackendError, ConfigError, TrainError, CheckpointError, DatasetError, TrainDataError, FileNotFoundError) as err:
         fail(str(err))
     rate = summary["train_frames_per_s"]
     typer.echo(f"{agent}: {summary['frames']} frames, {summary['episodes']} episodes, {summary['decisions']} "

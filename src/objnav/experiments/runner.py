@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from objnav.config import Config, load_config
+from objnav.eval.backend import LOCAL, Backend
 from objnav.experiments.specs import TABLES, Part, TableSpec
 from objnav.fileio import atomic_write_bytes, atomic_write_text
 from objnav.task.dataset import DEFAULT_ROOT, SplitSpec
@@ -114,7 +115,8 @@ def trained_frames(run_dir: Path) -> int | None:
 
 
 def ensure_trained(part: Part, cfg: Config, run_dir: Path, *, root: Path, train_split: str | SplitSpec | None,
-                   eval_split: str | SplitSpec | None, progress: bool, notice: Callable[[str], None]) -> int:
+                   eval_split: str | SplitSpec | None, progress: bool, notice: Callable[[str], None],
+                   backend: Backend = LOCAL) -> int:
     """Train ``part`` into ``run_dir`` unless its budget is already spent; returns its frames."""
     from objnav.config import to_dict
     from objnav.train.api import config_differences, resolve_config, train
@@ -134,7 +136,7 @@ def ensure_trained(part: Part, cfg: Config, run_dir: Path, *, root: Path, train_
         notice(f"{part.name}: {'resuming' if done is not None else 'training'} {part.agent} in {run_dir} "
                f"to {cfg.train.total_frames} frames")
         summary = train(part.agent, cfg, run_dir, root=root, resume=done is not None, train_split=train_split,
-                        eval_split=eval_split, progress=progress, notice=notice)
+                        eval_split=eval_split, progress=progress, notice=notice, backend=backend)
     return int(summary["frames"])
 
 
@@ -170,7 +172,7 @@ def _check_experiment(out: Path, identity: dict[str, Any]) -> None:
 def run_part(part: Part, profile: str, out: Path, *, runs_dir: Path, frames: int | None,
              episodes_per_scene: int | None, workers: int, overrides: Sequence[str], root: Path,
              train_split: str | SplitSpec | None, eval_split: str | SplitSpec | None, progress: bool,
-             command: str, notice: Callable[[str], None]) -> PartResult:
+             command: str, notice: Callable[[str], None], backend: Backend = LOCAL) -> PartResult:
     """Train (if learned) and evaluate one part; returns where its summary lies."""
     from objnav.eval.harness import evaluate
     from objnav.train.checkpoint import LAST_CHECKPOINT
@@ -181,16 +183,16 @@ def run_part(part: Part, profile: str, out: Path, *, runs_dir: Path, frames: int
         eval_dir = out / EVALS_DIR / part.name
         notice(f"{part.name}: evaluating on {getattr(split, 'name', split)}")
         evaluate(part.agent, cfg, split, episodes_per_scene, workers, eval_dir, root=root, progress=progress,
-                 command=command)
+                 command=command, backend=backend)
         return PartResult(part, eval_dir / "summary.json")
     run_dir = runs_dir / profile / part.name
     done = ensure_trained(part, cfg, run_dir, root=root, train_split=train_split, eval_split=eval_split,
-                          progress=progress, notice=notice)
+                          progress=progress, notice=notice, backend=backend)
     _copy_run_files(run_dir, out / RUNS_COPY_DIR / part.name)
     eval_dir = out / EVALS_DIR / f"{part.name}-{done}f"
     notice(f"{part.name}: evaluating {run_dir / LAST_CHECKPOINT} on {getattr(split, 'name', split)}")
     evaluate(part.agent, cfg, split, episodes_per_scene, workers, eval_dir, root=root,
-             checkpoint=run_dir / LAST_CHECKPOINT, progress=progress, command=command)
+             checkpoint=run_dir / LAST_CHECKPOINT, progress=progress, command=command, backend=backend)
     return PartResult(part, eval_dir / "summary.json", run_dir, done, _train_wall_s(run_dir))
 
 
@@ -211,6 +213,7 @@ def run_table(
     progress: bool = True,
     command: str | None = None,
     notice: Callable[[str], None] = print,
+    backend: Backend = LOCAL,
 ) -> Path | None:
     """Run ``table`` ("table1", "table2", "table3"); returns the written table (``.md``),
     or None when ``parts`` named only some rows (run without it to write the table)."""
@@ -241,7 +244,7 @@ def run_table(
         results.append(run_part(part, profile, out, runs_dir=runs_dir, frames=frames,
                                 episodes_per_scene=episodes_per_scene, workers=workers, overrides=overrides,
                                 root=root, train_split=train_split, eval_split=eval_split, progress=progress,
-                                command=command, notice=notice))
+                                command=command, notice=notice, backend=backend))
     if parts and len(set(parts)) < len(set(names)):
         notice(f"{table}: ran {', '.join(parts)}; run `objnav experiment {table}` without --part to write the table")
         return None
