@@ -32,7 +32,7 @@ from objnav.train.episodes import StreamState, stream_episodes, stream_houses
 from objnav.train.metrics_log import read_metrics
 from objnav.train.workers import InlinePool, WorkerSpec, WorkUnit
 from train_helpers import one_thread  # noqa: F401  (autouse fixture)
-from train_helpers import TRAIN_SPLIT, VAL_SPLIT, tiny_config, train_kwargs
+from train_helpers import tiny_config, train_kwargs
 
 try:
     import ray
@@ -40,8 +40,9 @@ except ImportError:
     ray = None
 needs_ray = pytest.mark.skipif(ray is None, reason="Ray is not installed (pip install 'objnav[ray]')")
 
-EVAL_SPLIT = SplitSpec("raytiny", (900_201, 900_202), 5)
-PER_SCENE = 5  # 2 houses x 5: the 10 episodes of the plan
+# One split of two houses for evaluation and training alike (every house built costs seconds).
+SPLIT = SplitSpec("raytiny", (900_201, 900_202), 5)
+PER_SCENE = 5  # 2 houses x 5: the 10 episodes of the evaluation plan
 EVAL_STEPS = 25
 TRAIN_FRAMES = 200  # three rounds of two streams' 40-step episodes (fewer steps when one STOPs)
 VOLATILE = ("seconds", "wall_s", "frames_per_s", "update_seconds")  # timings differ between runs
@@ -63,7 +64,7 @@ def session():
 @pytest.fixture(scope="module")
 def root(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("rayds") / "objnav_v1"
-    build_dataset(path, [EVAL_SPLIT, TRAIN_SPLIT, VAL_SPLIT], progress=False)
+    build_dataset(path, [SPLIT], progress=False)
     return path
 
 
@@ -86,7 +87,7 @@ def by_key(recs: list[dict]) -> dict[tuple[str, str], dict]:
 @pytest.fixture(scope="module")
 def local_eval(root: Path, tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("eval_local")
-    evaluate("random-goal", eval_config(), EVAL_SPLIT, PER_SCENE, 1, out, root=root, progress=False, video=1)
+    evaluate("random-goal", eval_config(), SPLIT, PER_SCENE, 1, out, root=root, progress=False, video=1)
     return out
 
 
@@ -125,12 +126,12 @@ class KillOnce:
 def test_eval_on_ray_equals_the_local_backend_though_a_worker_is_killed(session, root: Path, local_eval: Path,
                                                                          tmp_path: Path) -> None:
     cfg = eval_config()
-    plan = select_episodes(load_split(root, EVAL_SPLIT), PER_SCENE)
+    plan = select_episodes(load_split(root, SPLIT), PER_SCENE)
     victim = plan[1]  # worker 0's second episode: its first is logged by then, its third queued
     marker = tmp_path / "killed"
     factory = KillOnce(RegistryAgent("random-goal"), episode_seed(cfg.seed, victim), str(marker))
     out = tmp_path / "out"
-    summary = evaluate("random-goal", cfg, EVAL_SPLIT, PER_SCENE, 2, out, root=root, progress=False, video=1,
+    summary = evaluate("random-goal", cfg, SPLIT, PER_SCENE, 2, out, root=root, progress=False, video=1,
                        agent_factory=factory, backend=RAY)
     assert marker.exists()  # worker 0 was killed in the middle of an episode, and replaced
     local, remote = records(local_eval), records(out)
@@ -144,8 +145,8 @@ def test_eval_on_ray_equals_the_local_backend_though_a_worker_is_killed(session,
 def unit_setup(root: Path):
     cfg = resolve_config(tiny_config("task.max_episode_steps=15"), "drq")
     channels = policy_channels(cfg.mapping)
-    houses = stream_houses([TRAIN_SPLIT.house_name(s) for s in TRAIN_SPLIT.house_seeds], 2)
-    spec = WorkerSpec(cfg, "drq", channels, root / "scenes", stream_episodes(load_split(root, TRAIN_SPLIT), houses))
+    houses = stream_houses([SPLIT.house_name(s) for s in SPLIT.house_seeds], 2)
+    spec = WorkerSpec(cfg, "drq", channels, root / "scenes", stream_episodes(load_split(root, SPLIT), houses))
     weights = DrqAgent(cfg.drq, channels, seed=1)
     state = {"encoder": weights.encoder.state_dict(), "actor": weights.actor.state_dict()}
     units = [WorkUnit(s, StreamState.start(s, len(spec.stream_episodes[s]), 0), 1, state, random_decisions=1)
@@ -190,7 +191,7 @@ def test_killed_training_actor_reruns_its_unit(session, root: Path) -> None:
 
 
 def test_worker_data_ships_what_a_worker_does_not_see(root: Path, tmp_path: Path) -> None:
-    scene_ids = sorted({ep.scene_id for ep in load_split(root, EVAL_SPLIT)})[:1]
+    scene_ids = sorted({ep.scene_id for ep in load_split(root, SPLIT)})[:1]
     files = describe(house_files(root / "scenes", scene_ids))
     assert {Path(f.path).suffix for f in files} == {".glb", ".json", ".npz"}
     assert WorkerData(files, DataMode.AUTO).needs() == []  # same machine: read in place
@@ -216,11 +217,18 @@ def test_worker_data_ships_what_a_worker_does_not_see(root: Path, tmp_path: Path
 @needs_ray
 def test_training_on_ray_equals_the_local_backend(session, root: Path, tmp_path: Path) -> None:
     cfg = tiny_config(f"train.total_frames={TRAIN_FRAMES}", "drq.seed_decisions=4", "train.eval_every_frames=0")
-    local = train("drq", cfg, tmp_path / "local", **train_kwargs(root))
-    remote = train("drq", cfg, tmp_path / "ray", backend=RAY, **train_kwargs(root))
+    kwargs = {**train_kwargs(root), "train_split": SPLIT}
+    local = train("drq", cfg, tmp_path / "local", **kwargs)
+    remote = train("drq", cfg, tmp_path / "ray", backend=RAY, **kwargs)
     assert local["frames"] == remote["frames"] >= TRAIN_FRAMES and local["updates"] == remote["updates"] > 0
     rows = [[without(r) for r in read_metrics(tmp_path / name / "metrics.csv")] for name in ("local", "ray")]
     assert rows[0] == rows[1]
     a, b = (read_checkpoint(tmp_path / name / "last.pt")["learner"] for name in ("local", "ray"))
     for net in ("encoder", "critic", "actor"):
         assert all(torch.equal(a[net][k], b[net][k]) for k in a[net])  # the same weights, bit for bit
+
+
+@needs_ray
+def test_more_workers_than_cluster_cpus_is_a_clear_error(session, root: Path, tmp_path: Path) -> None:
+    with pytest.raises(BackendError, match="3 workers need 3 CPUs but the Ray cluster has 2"):
+        evaluate("random-goal", eval_config(), SPLIT, 2, 3, tmp_path, root=root, progress=False, backend=RAY)

@@ -124,6 +124,15 @@ def ray_session(backend: Backend) -> Iterator[Any]:
         ray.shutdown()
 
 
+def check_capacity(ray: Any, workers: int, backend: Backend) -> None:
+    """Refuse more workers than the cluster has CPUs for: Ray would wait for them forever."""
+    have = float(ray.cluster_resources().get("CPU", 0.0))
+    need = workers * backend.worker_cpus
+    if need > have:
+        raise BackendError(f"{workers} workers need {need:g} CPUs but the Ray cluster has {have:g}: "
+                           "lower --workers (or train.workers), or add nodes with `ray start --address`")
+
+
 def worker_seed(run_seed: int, worker: int, restarts: int) -> int:
     """Seed of one incarnation of a worker (its global generators before any episode).
 

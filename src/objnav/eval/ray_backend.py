@@ -31,6 +31,7 @@ from objnav.eval.backend import (
     DataFile,
     Shipper,
     WorkerData,
+    check_capacity,
     describe,
     house_files,
     ray_session,
@@ -116,6 +117,7 @@ class RayEvaluation:
 
     def __init__(self, ray: Any, jobs: list[WorkerJob], backend: Backend) -> None:
         self.ray, self.backend = ray, backend
+        check_capacity(ray, len(jobs), backend)
         # Absolute paths: a worker's working folder is not the driver's.
         self.jobs = [dataclasses.replace(job, root=Path(job.root).resolve(), episodes=job.resolve_episodes())
                      for job in jobs]

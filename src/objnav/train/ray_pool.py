@@ -25,8 +25,8 @@ from typing import Any
 
 import torch
 
-from objnav.eval.backend import Backend, DataFile, Shipper, WorkerData, cpu_copy, describe, house_files, \
-    ray_session, worker_seed
+from objnav.eval.backend import Backend, DataFile, Shipper, WorkerData, check_capacity, cpu_copy, describe, \
+    house_files, ray_session, worker_seed
 from objnav.eval.ray_backend import lost_worker_errors
 from objnav.eval.rollout import seed_everything
 from objnav.train.workers import WORKER_THREADS, RolloutWorker, WorkerSpec, WorkResult, WorkUnit
@@ -81,6 +81,7 @@ class RayPool:
         self.session = ray_session(backend)
         self.ray = self.session.__enter__()
         try:
+            check_capacity(self.ray, workers, backend)
             self.actor_class = self.ray.remote(num_cpus=backend.worker_cpus)(RolloutActor)
             self.lost = lost_worker_errors(self.ray)
             self.shipper = Shipper(self.ray)
