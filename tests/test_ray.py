@@ -95,6 +95,8 @@ def test_without_ray_the_backend_says_how_to_install_it(monkeypatch) -> None:
     monkeypatch.setitem(sys.modules, "ray", None)  # what `import ray` meets when it is not installed
     with pytest.raises(BackendError, match=r"objnav\[ray\]"):
         require_ray()
+    with pytest.raises(BackendError, match=r"--backend ray needs Ray"):
+        Backend.parse("ray")
     with pytest.raises(BackendError, match="--ray-address needs --backend ray"):
         Backend.parse("local", "auto")
 
@@ -232,3 +234,18 @@ def test_training_on_ray_equals_the_local_backend(session, root: Path, tmp_path:
 def test_more_workers_than_cluster_cpus_is_a_clear_error(session, root: Path, tmp_path: Path) -> None:
     with pytest.raises(BackendError, match="3 workers need 3 CPUs but the Ray cluster has 2"):
         evaluate("random-goal", eval_config(), SPLIT, 2, 3, tmp_path, root=root, progress=False, backend=RAY)
+
+
+@pytest.mark.parametrize("command", ["eval --agent random", "train --agent drq", "experiment table1"])
+def test_cli_backend_options_give_one_line_errors(command: str, tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from objnav.cli import app
+
+    runner = CliRunner()
+    base = command.split() + ["--out", str(tmp_path / "out")]
+    bad = runner.invoke(app, base + ["--backend", "spark"])
+    assert bad.exit_code == 2 and "--backend must be one of local, ray, got 'spark'" in bad.output
+    stray = runner.invoke(app, base + ["--ray-address", "auto"])
+    assert stray.exit_code == 2 and "--ray-address needs --backend ray" in stray.output
+    assert not (tmp_path / "out").exists()  # refused before anything was written

@@ -81,6 +81,8 @@ class Backend:
             raise BackendError("--ray-address needs --backend ray")
         backend = cls(backend_kind, address or None, **kwargs)
         backend.validate()
+        if backend.is_ray:
+            require_ray()  # now, before any work, rather than when the first worker starts
         return backend
 
     def validate(self) -> None:

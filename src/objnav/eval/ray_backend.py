@@ -11,7 +11,9 @@ by :func:`objnav.eval.backend.worker_seed`); the episodes it had not returned go
 new actor in plan order. A record is yielded only from a call of the live incarnation, so
 every planned episode is logged once: none lost, none twice. An episode that raises stops
 the run with the worker's error, as locally; ``backend.max_restarts`` bounds the restarts
-of each worker. Videos are recorded in the actor's own folder and come back as bytes, so
+of each worker. The driver replaces actors itself rather than through Ray's own
+``max_restarts``: Ray would rerun the constructor with the same arguments, so the new
+incarnation could neither know its restart count nor be sent its files again. Videos are recorded in the actor's own folder and come back as bytes, so
 they work when the output folder is not shared.
 """
 
