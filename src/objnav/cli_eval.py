@@ -12,7 +12,8 @@ from typing import Optional
 
 import typer
 
-from objnav.cli_common import BACKEND_HELP, RAY_ADDRESS_HELP, fail, parse_backend
+from objnav.cli_common import fail
+from objnav.eval.backend import BACKEND_HELP, RAY_ADDRESS_HELP
 
 ROOT_HELP = "Dataset folder (built there when missing)."
 
@@ -39,14 +40,14 @@ def eval_command(
 ) -> None:
     """Evaluate an agent on paired episodes (resumable: rerun the same command to continue)."""
     from objnav.config import ConfigError, load_config
-    from objnav.eval.backend import BackendError
+    from objnav.eval.backend import Backend, BackendError
     from objnav.eval.harness import evaluate
     from objnav.eval.plan import EvalError
     from objnav.eval.results import format_stat
     from objnav.task.dataset import DatasetError
 
-    where = parse_backend(backend, ray_address)
     try:
+        where = Backend.parse(backend, ray_address)
         cfg = load_config(profile, config_file, overrides or [])
         summary = evaluate(agent, cfg, split, episodes_per_scene, workers, out, root=root, seed=seed,
                            checkpoint=checkpoint, video=video, video_format=video_format, overwrite=overwrite,

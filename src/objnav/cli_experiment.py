@@ -12,7 +12,8 @@ from typing import Optional
 
 import typer
 
-from objnav.cli_common import BACKEND_HELP, RAY_ADDRESS_HELP, fail, parse_backend
+from objnav.cli_common import fail
+from objnav.eval.backend import BACKEND_HELP, RAY_ADDRESS_HELP
 
 
 def experiment_command(
@@ -36,7 +37,7 @@ def experiment_command(
 ) -> None:
     """Train what a table needs, evaluate every row on paired val episodes, write the table (resumable)."""
     from objnav.config import ConfigError
-    from objnav.eval.backend import BackendError
+    from objnav.eval.backend import Backend, BackendError
     from objnav.eval.plan import EvalError
     from objnav.experiments.report import PROVENANCE_HEADING
     from objnav.experiments.runner import ExperimentError, run_table
@@ -44,8 +45,8 @@ def experiment_command(
     from objnav.train.api import TrainError
     from objnav.train.checkpoint import CheckpointError
 
-    where = parse_backend(backend, ray_address)
     try:
+        where = Backend.parse(backend, ray_address)
         md = run_table(table, profile, out, runs_dir=runs, parts=part or None, frames=frames,
                        episodes_per_scene=episodes_per_scene, workers=workers, overrides=overrides or [],
                        root=root, progress=not quiet, command=shlex.join(["objnav", *sys.argv[1:]]),

@@ -13,7 +13,8 @@ from typing import Optional
 
 import typer
 
-from objnav.cli_common import BACKEND_HELP, RAY_ADDRESS_HELP, fail, parse_backend
+from objnav.cli_common import fail
+from objnav.eval.backend import BACKEND_HELP, RAY_ADDRESS_HELP
 
 DEFAULT_PROFILE = "cpu"
 
@@ -47,14 +48,14 @@ def train_command(
 ) -> None:
     """Train the DrQ or SemExp long-term-goal policy (resumable; the result is --out/last.pt)."""
     from objnav.config import ConfigError, load_config
-    from objnav.eval.backend import BackendError
+    from objnav.eval.backend import Backend, BackendError
     from objnav.task.dataset import DatasetError
     from objnav.train.api import TrainError, train
     from objnav.train.checkpoint import CheckpointError
     from objnav.train.episodes import TrainDataError
 
-    where = parse_backend(backend, ray_address)
     try:
+        where = Backend.parse(backend, ray_address)
         if resume and config_file is None and not overrides and profile is None:
             cfg = _stored_config(out)
         else:

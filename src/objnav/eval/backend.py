@@ -32,6 +32,10 @@ from typing import Any, Iterator, Sequence
 import numpy as np
 
 RAY_INSTALL_HINT = "pip install 'objnav[ray]'"
+# The help of the command line's --backend and --ray-address (train, eval, experiment).
+BACKEND_HELP = "Where the workers run: local (this machine's processes) or ray (Ray actors; pip install 'objnav[ray]')."
+RAY_ADDRESS_HELP = ("With --backend ray: auto (the cluster that `ray start` runs on this machine) or HOST:PORT of "
+                    "its head node; default: start Ray on this machine alone.")
 DEFAULT_MAX_RESTARTS = 3  # per worker, per run: a worker that keeps dying is a bug, not bad luck
 DEFAULT_WORKER_CPUS = 1.0  # one torch thread and one Embree thread per worker (README "Many machines")
 STAGING_PREFIX = "objnav-ray-data-"
