@@ -71,7 +71,8 @@ def train_command(
             cfg = dataclasses.replace(cfg, train=section)
         summary = train(agent, cfg, out, root=root, resume=resume, overwrite=overwrite, progress=not quiet,
                         tensorboard=not no_tensorboard, notice=typer.echo, backend=where)
-    except (BackendError, ConfigError, TrainError, CheckpointError, DatasetError, TrainDataError, FileNotFoundError) as err:
+    except (BackendError, ConfigError, TrainError, CheckpointError, DatasetError, TrainDataError,
+            FileNotFoundError) as err:
         fail(str(err))
     rate = summary["train_frames_per_s"]
     typer.echo(f"{agent}: {summary['frames']} frames, {summary['episodes']} episodes, {summary['decisions']} "
