@@ -141,7 +141,8 @@ def test_eval_on_ray_equals_the_local_backend_though_a_worker_is_killed(session,
     assert len(keys) == len(set(keys)) == len(plan) == 2 * PER_SCENE == summary["episodes"]  # none twice, none lost
     assert by_key(remote) == by_key(local)  # every per-episode result, exactly
     assert summary["backend"] == "ray"
-    assert sorted(p.name for p in (out / "videos").iterdir()) == sorted(p.name for p in (local_eval / "videos").iterdir())
+    videos = [sorted(p.name for p in (folder / "videos").iterdir()) for folder in (out, local_eval)]
+    assert videos[0] == videos[1] and videos[0]
 
 
 def unit_setup(root: Path):

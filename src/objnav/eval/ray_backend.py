@@ -13,8 +13,9 @@ every planned episode is logged once: none lost, none twice. An episode that rai
 the run with the worker's error, as locally; ``backend.max_restarts`` bounds the restarts
 of each worker. The driver replaces actors itself rather than through Ray's own
 ``max_restarts``: Ray would rerun the constructor with the same arguments, so the new
-incarnation could neither know its restart count nor be sent its files again. Videos are recorded in the actor's own folder and come back as bytes, so
-they work when the output folder is not shared.
+incarnation could neither know its restart count nor be sent its files again. Videos
+are recorded in the actor's own folder and come back as bytes, so they work when the
+output folder is not shared.
 """
 
 from __future__ import annotations
@@ -76,7 +77,8 @@ class EvalActor:
 
         job = self.job
         if isinstance(self.factory, RegistryAgent) and self.factory.checkpoint:
-            self.factory = dataclasses.replace(self.factory, checkpoint=str(self.data.local(Path(self.factory.checkpoint))))
+            local = self.data.local(Path(self.factory.checkpoint))
+            self.factory = dataclasses.replace(self.factory, checkpoint=str(local))
         self.env = ObjectNavEnv(job.resolve_episodes(), self.data.local(job.root / SCENES_DIR), sim_cfg=job.cfg.sim,
                                 task_cfg=job.cfg.task, max_cached_houses=WORKER_CACHED_HOUSES)
 

@@ -52,7 +52,8 @@ class RolloutActor:
         """Run ``work``; ``weights`` = [reference to its version's policy state] (kept in a
         list so Ray does not fetch it unless this actor holds an older version)."""
         if self.worker is None:
-            self.worker = RolloutWorker(dataclasses.replace(self.spec, scenes_dir=self.data.local(self.spec.scenes_dir)))
+            scenes = self.data.local(self.spec.scenes_dir)
+            self.worker = RolloutWorker(dataclasses.replace(self.spec, scenes_dir=scenes))
         if work.policy_version != self.worker.version:
             import ray
 
