@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import pickle
 import resource
@@ -54,7 +55,8 @@ OVERHEAD_ROUNDS = 3
 PAPER_PROBE_STEPS = 30
 KIB = 1024
 PAPER_WORKERS = (16, 64)
-PAPER_DECISION_INTERVAL = 25  # steps per long-term goal (the paper's, SemExp's)
+PAPER_EPISODE_STEPS = 500  # the paper's step limit: the longest unit of a round
+WORKERS_PER_NODE = 16  # a 16-core node, one worker per core (README "Many machines")
 
 
 def eval_case(backend: Backend, workers: int, per_scene: int, max_steps: int, root: Path) -> dict[str, Any]:
@@ -79,7 +81,7 @@ def train_case(backend: Backend, workers: int, frames: int, max_steps: int, root
         s = train("drq", cfg, out, root=root, train_split="val", progress=False, tensorboard=False, plot=False,
                   notice=lambda m: None, backend=backend)
     return {"case": "train", "backend": backend.kind.value, "workers": workers, "frames": s["frames"],
-            "episodes": s["episodes"], "frames_per_s": s["train_frames_per_s"],
+            "episodes": s["episodes"], "decisions": s["decisions"], "frames_per_s": s["train_frames_per_s"],
             "collect_frames_per_s": s["frames"] / s["collect_seconds"]}
 
 
@@ -187,18 +189,25 @@ def paper_probe(root: Path) -> dict[str, Any]:
             "obs_shape": list(episode.obs.shape[1:])}
 
 
-def paper_estimate(probe: dict[str, Any]) -> list[dict[str, Any]]:
-    """16 and 64 workers at the paper profile, from the probe (reasoning in BENCHMARKS.md)."""
+def paper_estimate(probe: dict[str, Any], decisions_per_frame: float) -> list[dict[str, Any]]:
+    """16 and 64 workers at the paper profile, from the probe (reasoning in BENCHMARKS.md).
+
+    A round is one episode per stream (at most ``PAPER_EPISODE_STEPS`` frames); Ray keeps one
+    copy of an object per node, so a round's weights cross the network once per node.
+    """
     frames_per_worker = 1.0 / probe["seconds_per_frame"]
+    round_s = PAPER_EPISODE_STEPS / frames_per_worker
     out = []
     for workers in PAPER_WORKERS:
+        nodes = math.ceil(workers / WORKERS_PER_NODE)
         frames_s = workers * frames_per_worker
-        transitions_s = frames_s / PAPER_DECISION_INTERVAL
-        out.append({"workers": workers, "memory_gib": workers * probe["worker_peak_rss_mib"] / KIB,
-                    "weights_bytes_per_update": probe["weights_bytes"],
-                    "weights_bytes_per_round_to_workers": workers * probe["weights_bytes"],
+        transitions_s = frames_s * decisions_per_frame
+        out.append({"workers": workers, "nodes": nodes, "memory_gib": workers * probe["worker_peak_rss_mib"] / KIB,
+                    "weights_bytes_per_round": probe["weights_bytes"],
+                    "weights_network_bytes_per_s": nodes * probe["weights_bytes"] / round_s,
                     "frames_per_s": frames_s, "transitions_per_s": transitions_s,
-                    "transition_bytes_per_s": transitions_s * probe["transition_obs_bytes"]})
+                    "transition_bytes_per_s": transitions_s * probe["transition_obs_bytes"],
+                    "learner_updates_per_s_needed": transitions_s})  # DrQ: one update per transition
     return out
 
 
@@ -236,7 +245,8 @@ def main() -> None:
             out["overhead"][name] = case
         if not args.skip_paper:
             out["paper_probe"] = probe = paper_probe(args.root)
-            out["paper_estimate"] = paper_estimate(probe)
+            rate = [r for r in out["results"] if r["case"] == "train" and r["backend"] == "local"][-1]
+            out["paper_estimate"] = paper_estimate(probe, rate["decisions"] / rate["frames"])
     load.append(os.getloadavg()[0])
     out["load_before_after"] = load
     if args.json:

@@ -47,6 +47,7 @@ EVAL_STEPS = 25
 TRAIN_FRAMES = 200  # three rounds of two streams' 40-step episodes (fewer steps when one STOPs)
 VOLATILE = ("seconds", "wall_s", "frames_per_s", "update_seconds")  # timings differ between runs
 RAY = Backend(BackendKind.RAY)
+INIT_ATTEMPTS = 2  # on a heavily loaded machine Ray's own start-up can time out once
 KILL_WAIT_S = 60.0  # ray.kill is asynchronous: the victim waits here for its end
 
 
@@ -54,7 +55,14 @@ KILL_WAIT_S = 60.0  # ray.kill is asynchronous: the victim waits here for its en
 def session():
     if ray is None:
         pytest.skip("Ray is not installed (pip install 'objnav[ray]')")
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    for attempt in range(INIT_ATTEMPTS):
+        try:
+            ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+            break
+        except Exception:  # noqa: BLE001 - "node timed out during startup": Ray waits 30 s at most
+            ray.shutdown()
+            if attempt == INIT_ATTEMPTS - 1:
+                raise
     # Actors unpickle this module's helpers by value (tests/ is not on a worker's path).
     ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
     yield ray

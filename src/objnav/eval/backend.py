@@ -122,8 +122,10 @@ def ray_session(backend: Backend) -> Iterator[Any]:
         return
     try:
         ray.init(address=backend.address, include_dashboard=False, log_to_driver=True)
-    except (ConnectionError, ValueError, RuntimeError) as err:
-        raise BackendError(f"--ray-address {backend.address}: cannot connect to Ray: {err}") from err
+    except Exception as err:  # noqa: BLE001 - Ray raises plain Exception when its node does not start
+        ray.shutdown()
+        where = f"--ray-address {backend.address}: cannot connect to Ray" if backend.address else "cannot start Ray"
+        raise BackendError(f"{where}: {err}") from err
     try:
         yield ray
     finally:
