@@ -244,7 +244,7 @@ def _finished(log: EpisodeLog, plan: Sequence[Episode]) -> dict[tuple[str, str],
 
 def _run_jobs(jobs: list[WorkerJob], log: EpisodeLog, done: dict[tuple[str, str], dict[str, Any]],
               total: int, agent_name: str, progress: bool, backend: Backend = LOCAL) -> None:
-    """Run the jobs (inline for one, spawned processes for more), logging records as they come."""
+    """Run the jobs (inline for one, spawned processes for more, or Ray actors), logging records as they come."""
     from tqdm import tqdm
 
     successes = sum(bool(r["success"]) for r in done.values())

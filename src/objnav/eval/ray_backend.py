@@ -125,7 +125,10 @@ class RayEvaluation:
         # Absolute paths: a worker's working folder is not the driver's.
         self.jobs = [dataclasses.replace(job, root=Path(job.root).resolve(), episodes=job.resolve_episodes())
                      for job in jobs]
-        self.files = [describe(job_files(job)) for job in self.jobs]
+        paths = [job_files(job) for job in self.jobs]
+        unique = sorted({p for ps in paths for p in ps})
+        described = dict(zip(unique, describe(unique)))  # each file hashed once, whatever the jobs share
+        self.files = [tuple(described[p] for p in ps) for ps in paths]
         self.actor_class = ray.remote(num_cpus=backend.worker_cpus)(EvalActor)
         self.lost = lost_worker_errors(ray)
         self.shipper = Shipper(ray)
