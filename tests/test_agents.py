@@ -7,6 +7,7 @@ from the room geometry of :func:`scenes_helpers.make_room_scene` (interior [0, w
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 import math
 from pathlib import Path
@@ -16,22 +17,20 @@ import pytest
 import torch
 
 from objnav.agents.adapters import (
-    PRIV_OBSTACLE,
-    PRIV_TARGET,
     ObservationAdapter,
     episode_info,
     map_cell_centres_world,
-    run_episode,
     start_to_world,
     world_to_map_cells,
     world_to_start,
 )
 from objnav.agents.base import EpisodeInfo, GoalDecision, LongTermGoalPolicy, PolicyContext
 from objnav.agents.baselines import RANDOM_ACTIONS, FrontierPolicy, RandomAgent
-from objnav.agents.config import AgentConfig
-from objnav.agents.modular import EXTRA_GLOBAL_GOAL, ModularAgent
+from objnav.agents.episode import run_episode
+from objnav.agents.modular import ModularAgent
 from objnav.agents.registry import AgentRegistry, known_agents, make_agent
-from objnav.config import load_config
+from objnav.planning.planner import PlanReason
+from objnav.train.config import load_config
 from objnav.mapping.channels import EXPLORED, OBSTACLE
 from objnav.sim.gltf_io import save_scene
 from objnav.task.env import ObjectNavEnv
@@ -86,8 +85,7 @@ class FixedGoalPolicy(LongTermGoalPolicy):
         goal = np.zeros((g, g), dtype=bool)
         goal[int(self.xy[1] / CELL + HALF), int(self.xy[0] / CELL + HALF)] = True
         size = ctx.local_maps.shape[-1]
-        return GoalDecision(np.zeros((size, size), dtype=bool), extras={EXTRA_GLOBAL_GOAL: goal},
-                            next_decision_in=self.every)
+        return GoalDecision(np.zeros((size, size), dtype=bool), global_goal_mask=goal, next_decision_in=self.every)
 
 
 # ------------------------------------------------------------------ frames
@@ -115,14 +113,14 @@ def test_env_pose_is_the_start_frame_and_privileged_maps_by_hand(scenes: Path) -
     assert obs["pose"][:2] == pytest.approx(world_to_start(np.array([p.x, p.y]), (1.025, 1.025), math.pi / 2), abs=1e-5)
     priv = episode_info(env, CFG.mapping, privileged=True).privileged
     # Chair centre (4.7, 0.7): start frame (x, y) = (0.7 - 1.025, -(4.7 - 1.025)) -> row 166.5, col 233.5.
-    assert priv[PRIV_TARGET][166, 233] and not priv[PRIV_TARGET][166, 253]
+    assert priv.target[166, 233] and not priv.target[166, 253]
     # Facing +y, world x is start-frame -y: the wall x in [3, 3.1], y < 3 is a row band of the
     # map. At world y = 2: its faces x = 3.0 and 3.1 -> rows 200.5 and 198.5, col 259.5 (the
     # NavGrid rasterises faces, so the faces' cells 200 and 198 are obstacles); 0.5 m off, free.
-    obstacle = priv[PRIV_OBSTACLE]
+    obstacle = priv.obstacle
     assert obstacle[200, 259] and obstacle[198, 259] and obstacle[200, 250]
     assert not obstacle[209, 259] and not obstacle[189, 259]
-    assert priv[PRIV_OBSTACLE][0, 0]  # far outside the house: not floor
+    assert priv.obstacle[0, 0]  # far outside the house: not floor
 
 
 # ------------------------------------------------------------------ the agent loop
@@ -176,20 +174,21 @@ def test_blocked_move_is_recorded_in_the_collision_map(scenes: Path) -> None:
     assert mask[240, 244:247].all() and mask[236:244, 245].all() and not mask[240, 238:244].any()
     assert not mask[235, 245] and not mask[244, 245] and not mask[240, 247]
     # The agent's own memory of it: one cell just beyond the body's front (col 240.25 + 4.1).
-    assert np.argwhere(agent.debug_state()["bumped_cells"]).tolist() == [[240, 244]]
+    assert np.argwhere(agent.debug_state().bumped_cells).tolist() == [[240, 244]]
 
 
 def test_decisions_every_interval_and_local_goal_pasted_at_window_origin(scenes: Path) -> None:
     env = make_env(scenes, "walled", (0.525, 0.525), 0.0)
-    agent = make_agent("random-goal", CFG, 3, agent_cfg=AgentConfig(decision_interval=6))
+    every_six = dataclasses.replace(CFG, embodiment=dataclasses.replace(CFG.embodiment, decision_interval=6))
+    agent = make_agent("random-goal", every_six, 3)
     obs, _ = env.reset()
     agent.reset(episode_info(env, CFG.mapping))
     adapt = ObservationAdapter.from_env(env)
     for _ in range(14):
         agent.act(adapt(obs))
         dbg = agent.debug_state()
-        origin, local = dbg["goal_origin"], np.argwhere(dbg["long_term_goal_local"])
-        assert np.argwhere(dbg["long_term_goal"]).tolist() == (local + origin).tolist()
+        origin, local = dbg.goal_origin, np.argwhere(dbg.long_term_goal_local)
+        assert np.argwhere(dbg.long_term_goal).tolist() == (local + origin).tolist()
         obs, *_ = env.step(int(agent._last_action))
     assert agent.decisions >= 3  # steps 0, 6, 12 (more when a goal was reached early)
 
@@ -216,7 +215,7 @@ def test_oracle_succeeds_around_walls_and_through_doors(scenes: Path, scene: str
     agent = make_agent("oracle", CFG, 0)
     info = run_episode(env, agent, CFG.mapping)
     assert info["called_stop"] and info["success"] == 1.0 and info["spl"] > 0.6
-    assert agent.debug_state()["reason"] == "target_reached"
+    assert agent.debug_state().reason == PlanReason.TARGET_REACHED
 
 
 def test_oracle_approaches_a_target_walled_off_by_its_cabinet(scenes: Path) -> None:

@@ -4,7 +4,8 @@ from pathlib import Path
 
 import pytest
 
-from objnav.config import ConfigError, load_config
+from objnav.config import ConfigError
+from objnav.train.config import load_config
 
 
 def test_profiles_load_with_their_resolutions() -> None:

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from objnav.embodiment import Embodiment
 from objnav.sim.config import SimConfig
 from objnav.task.dataset import (
     DEFAULT_SPLITS,
@@ -71,7 +72,7 @@ def test_episodes_are_valid_in_their_houses(built: Path) -> None:
     assert len(eps) == 8
     for house in ("house_900001", "house_900002"):
         path = built / "scenes/tiny" / f"{house}.glb"
-        scene, grid = load_scene(path), load_cached_navgrid(path, SimConfig())
+        scene, grid = load_scene(path), load_cached_navgrid(path, SimConfig(), Embodiment())
         assert grid is not None
         goals = GoalIndex(scene, grid)
         for e in (e for e in eps if e.scene_id == f"tiny/{house}.glb"):

@@ -15,7 +15,7 @@ from PIL import Image
 from typer.testing import CliRunner
 
 from objnav.agents.base import Agent, EpisodeInfo
-from objnav.config import Config, load_config
+from objnav.train.config import Config, load_config
 from objnav.eval.harness import EPISODES_FILE, RUN_FILE, evaluate
 from objnav.eval.plan import EvalError, select_episodes, split_for_workers
 from objnav.eval.results import RECORD_FIELDS, EpisodeLog, compare_table

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from objnav.agents.adapters import run_episode
+from objnav.agents.episode import run_episode
 from objnav.agents.base import PolicyContext
 from objnav.agents.drq import action_to_cell
 from objnav.agents.learned import (
@@ -30,7 +30,7 @@ from objnav.mapping.policy_maps import policy_channels
 from objnav.task.dataset import build_dataset, load_split
 from objnav.task.env import ObjectNavEnv
 from objnav.train.api import make_learner, resolve_config
-from objnav.train.checkpoint import CheckpointError
+from objnav.checkpoints import CheckpointError
 from objnav.train.episodes import StreamState
 from objnav.train.loop import TrainingLoop
 from train_helpers import one_thread  # noqa: F401  (autouse fixture)

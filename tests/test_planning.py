@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from objnav.config import ConfigError, load_config
+from objnav.config import ConfigError
+from objnav.train.config import load_config
 from objnav.planning import (
     CollisionMap,
     FMMPlanner,
@@ -279,7 +280,7 @@ def test_unreachable_goal_runs_fallbacks_in_order_then_frontier_then_stop() -> N
     explored = np.zeros_like(obstacle)
     explored[:40, :40] = True
     result = planner.plan(obstacle, goal, (20.5, 20.5), 0.0, True, explored=explored, last_action=Action.TURN_LEFT)
-    assert result.attempts == ("goal", "clear_collisions", "dilation_3", "dilation_2", "dilation_1", "frontier")
+    assert result.attempt_labels == ("goal", "clear_collisions", "dilation_3", "dilation_2", "dilation_1", "frontier")
     assert result.reason == "frontier" and not result.reachable and math.isinf(result.distance_to_goal_m)
     assert result.action != Action.STOP
     assert planner.collisions.mask.any()  # clearing did not open the way: the evidence is kept
@@ -287,7 +288,7 @@ def test_unreachable_goal_runs_fallbacks_in_order_then_frontier_then_stop() -> N
     assert max(stg_r, stg_c) > 20  # towards the frontier at row/col 39
     everything = np.ones_like(obstacle)
     result = planner.plan(obstacle, goal, (20.5, 20.5), 0.0, True, explored=everything, last_action=Action.TURN_LEFT)
-    assert result.attempts[-3:] == ("frontier", "frontier_dilation_1", "nothing_left")
+    assert result.attempt_labels[-3:] == ("frontier", "frontier_dilation_1", "nothing_left")
     assert result.action == Action.STOP and result.reason == "nothing_left"
 
 
@@ -300,7 +301,7 @@ def test_collisions_all_round_are_cleared_when_that_opens_the_way() -> None:
     for k in range(8):  # bumped in every direction: walled in by its own collision cells
         planner.collisions.mark_ahead(np.array([40.5, 40.5]), k * math.pi / 4)
     result = planner.plan(obstacle, goal, (40.5, 40.5), 0.0, False, last_action=Action.TURN_LEFT)
-    assert result.attempts == ("goal", "clear_collisions") and result.reason == "clear_collisions"
+    assert result.attempt_labels == ("goal", "clear_collisions") and result.reason == "clear_collisions"
     assert result.reachable and result.action == Action.MOVE_FORWARD and not planner.collisions.mask.any()
 
 
@@ -308,7 +309,7 @@ def test_window_planner_retries_full_map_before_fallbacks() -> None:
     obstacle, goal = enclosed_goal_map()
     planner = FMMPlanner(PlannerConfig(window_margin_m=0.5))
     result = planner.plan(obstacle, goal, (20.5, 20.5), 0.0, True)
-    assert result.attempts[:2] == ("goal", "full_map") and result.reason == "nothing_left"
+    assert result.attempt_labels[:2] == ("goal", "full_map") and result.reason == "nothing_left"
 
 
 def test_narrow_door_needs_a_smaller_dilation() -> None:
@@ -318,7 +319,7 @@ def test_narrow_door_needs_a_smaller_dilation() -> None:
     goal = np.zeros_like(obstacle)
     goal[28, 50] = True
     result = FMMPlanner(PlannerConfig()).plan(obstacle, goal, (28.5, 10.5), 0.0, False)
-    assert result.attempts[-1] == "dilation_3" and result.reachable and result.action == Action.MOVE_FORWARD
+    assert result.attempt_labels[-1] == "dilation_3" and result.reachable and result.action == Action.MOVE_FORWARD
 
 
 def test_agent_inside_dilated_obstacle_still_plans_away_from_wall() -> None:
@@ -351,7 +352,7 @@ def test_hopeless_fallbacks_are_ruled_out_without_marching_the_map() -> None:
     planner = FMMPlanner(PlannerConfig())
     result = planner.plan(obstacle, goal, (100.5, 100.5), 0.0, True, explored=explored)
     assert result.reason == "nothing_left" and result.action == Action.STOP
-    assert result.attempts == (
+    assert result.attempt_labels == (
         "goal", "full_map", "dilation_3", "dilation_2", "dilation_1", "frontier", "frontier_dilation_1", "nothing_left"
     )
     # Only the first, windowed field was marched; every later stage was ruled out by labelling.
@@ -368,7 +369,7 @@ def test_detour_found_on_the_whole_map_is_replanned_on_a_window_round_it() -> No
     goal[120, 140] = True
     planner = FMMPlanner(PlannerConfig(window_margin_m=1.0))
     first = planner.plan(obstacle, goal, (120.5, 100.5), 0.0, False)
-    assert first.attempts == ("goal", "full_map") and first.window == (0, 240, 0, 240)
+    assert first.attempt_labels == ("goal", "full_map") and first.window == (0, 240, 0, 240)
     blocked = obstacle.copy()
     blocked[150:160, 100:110] = True  # on the detour's way: forces a recompute
     later = planner.plan(blocked, goal, (120.5, 100.5), 0.0, False, last_action=Action.TURN_LEFT)

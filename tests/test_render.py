@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from objnav.sim.categories import category_id
+from objnav.embodiment import CAMERA_HEIGHT_M
 from objnav.sim.config import SimConfig
 from objnav.sim.render import (
     AMBIENT,
@@ -263,7 +264,7 @@ def test_from_config_and_bad_input():
     cfg = SimConfig(width=160, height=120, depth_max_m=4.0, rgb_noise=0.0)
     r = Renderer.from_config(wall_scene(4.5), cfg)
     assert r.intrinsics == SMALL
-    f = r.render(0.0, 0.0, 0.0, cfg.camera_height_m)
+    f = r.render(0.0, 0.0, 0.0, CAMERA_HEIGHT_M)
     assert np.all(f.depth == np.float32(4.0))
     with pytest.raises(ValueError, match="depth_range"):
         Renderer(wall_scene(2.0), SMALL, depth_range=(3.0, 1.0))

@@ -14,13 +14,15 @@ from typer.testing import CliRunner
 from objnav.agents.drq import DrqAgent
 from objnav.agents.learned import build_policy
 from objnav.agents.modular import ModularAgent
-from objnav.config import from_dict, load_config, to_dict
+from objnav.config import from_dict, to_dict
+from objnav.train.config import load_config
 from objnav.mapping.channels import EXPLORED
 from objnav.mapping.policy_maps import policy_channels
 from objnav.task.dataset import build_dataset, load_split
 from objnav.task.env import ObjectNavEnv
 from objnav.train.api import TrainError, resolve_config, train
-from objnav.train.checkpoint import LAST_CHECKPOINT, CheckpointError, load_replay, read_checkpoint
+from objnav.checkpoints import CheckpointError, export_policy, read_checkpoint
+from objnav.train.checkpoint import LAST_CHECKPOINT, load_replay
 from objnav.train.drq_trainer import DrqLearner
 from objnav.train.episodes import StreamState, stream_episodes, stream_houses
 from objnav.train.metrics_log import COLUMNS, read_metrics
@@ -94,11 +96,11 @@ def test_training_run_writes_metrics_checkpoint_and_curve(drq_run: Path) -> None
             next_eval = max(next_eval, (r["frames"] // HALF + 1) * HALF)
     assert [r["frames"] for r in evaluated] == expected
     ckpt = read_checkpoint(drq_run / LAST_CHECKPOINT)
-    assert ckpt["kind"] == "drq" and ckpt["counters"]["frames"] == frames[-1]
-    assert ckpt["counters"]["decisions"] == rows[-1]["decisions"]
-    assert ckpt["config"]["train"]["total_frames"] == FRAMES
+    assert ckpt.kind == "drq" and ckpt.frames == frames[-1]
+    assert ckpt.counters["decisions"] == rows[-1]["decisions"]
+    assert ckpt.config["train"]["total_frames"] == FRAMES
     replays = sorted(drq_run.glob("replay_*.pt"))
-    assert [p.name for p in replays] == [ckpt["replay_file"]] and f"{frames[-1]:012d}" in replays[0].name
+    assert [p.name for p in replays] == [ckpt.replay_file] and f"{frames[-1]:012d}" in replays[0].name
     assert (drq_run / "learning_curve.png").read_bytes()[:8] == PNG_MAGIC
     assert list(csv.reader((drq_run / "metrics.csv").open()))[0] == list(COLUMNS)
     assert len(list((drq_run / "eval").glob("frames_*/summary.json"))) == len(evaluated)
@@ -124,20 +126,20 @@ def test_resume_repeats_the_uninterrupted_run_bit_for_bit(root: Path, drq_run: P
         assert [r[key] for r in rows] == [r[key] for r in full], key
     a, b = read_checkpoint(drq_run / LAST_CHECKPOINT), read_checkpoint(tmp_path / LAST_CHECKPOINT)
     for key in ("learner", "learner_extra", "streams", "recent", "rng"):
-        assert_same(a[key], b[key], key)
+        assert_same(getattr(a, key), getattr(b, key), key)
     schedule = VOLATILE + ("next_eval", "next_checkpoint")  # the two runs evaluate and save at other times
-    assert {k: v for k, v in a["counters"].items() if k not in schedule} == \
-        {k: v for k, v in b["counters"].items() if k not in schedule}
+    assert {k: v for k, v in a.counters.items() if k not in schedule} == \
+        {k: v for k, v in b.counters.items() if k not in schedule}
     # The next action and the next replay batch are the same too.
-    cfg = from_dict(type(drq_config(1)), a["config"])
+    cfg = from_dict(type(drq_config(1)), a.config)
     agents, batches = [], []
     for run, ckpt in ((drq_run, a), (tmp_path, b)):
-        learner = DrqLearner(cfg, ckpt["in_channels"])
-        learner.load_state_dict(ckpt["learner"], ckpt["learner_extra"])
-        load_replay(learner.replay, run / ckpt["replay_file"], ckpt["counters"]["frames"])
+        learner = DrqLearner(cfg, ckpt.in_channels)
+        learner.load_state_dict(ckpt.learner, ckpt.learner_extra)
+        load_replay(learner.replay, run / ckpt.replay_file, ckpt.frames)
         agents.append(learner.agent)
         batches.append(learner.replay.sample(4))
-    maps = (torch.rand(1, ckpt["in_channels"], 120, 120, generator=torch.Generator().manual_seed(3)) > 0.8).float()
+    maps = (torch.rand(1, ckpt.in_channels, 120, 120, generator=torch.Generator().manual_seed(3)) > 0.8).float()
     goal = torch.tensor([2])
     assert torch.equal(agents[0].act(maps, goal, sample=True), agents[1].act(maps, goal, sample=True))
     assert torch.equal(batches[0].obs, batches[1].obs) and torch.equal(batches[0].reward, batches[1].reward)
@@ -223,8 +225,8 @@ def test_ppo_trains_end_to_end(root: Path, tmp_path: Path) -> None:
     assert summary["updates"] == rows[-1]["updates"] == len(rows) >= 1
     assert all(r["value_loss"] is not None and r["critic_loss"] is None for r in rows)
     ckpt = read_checkpoint(tmp_path / LAST_CHECKPOINT)
-    assert ckpt["kind"] == "semexp" and ckpt["replay_file"] is None and "policy" in ckpt["learner"]
-    assert ckpt["learner"]["num_updates"] == len(rows)
+    assert ckpt.kind == "semexp" and ckpt.replay_file is None and "policy" in ckpt.learner
+    assert ckpt.learner["num_updates"] == len(rows)
     assert (tmp_path / "learning_curve.png").read_bytes()[:8] == PNG_MAGIC
 
 
@@ -264,8 +266,8 @@ def test_resume_config_and_stored_config_agree(drq_run: Path) -> None:
     ckpt = read_checkpoint(drq_run / LAST_CHECKPOINT)
     cfg = resolve_config(drq_config(FRAMES, f"train.eval_every_frames={HALF}", f"train.checkpoint_every_frames={HALF}"),
                          "drq")
-    assert ckpt["config"] == to_dict(cfg)
-    assert dataclasses.asdict(from_dict(type(cfg), ckpt["config"])) == to_dict(cfg)
+    assert ckpt.config == to_dict(cfg)
+    assert dataclasses.asdict(from_dict(type(cfg), ckpt.config)) == to_dict(cfg)
 
 
 # ---------------------------------------------------------------- pieces, without an env
@@ -402,7 +404,6 @@ def test_metrics_log_falls_back_to_csv_with_one_notice(tmp_path: Path) -> None:
 
 def test_exported_policy_is_small_and_acts_like_its_checkpoint(drq_run: Path, tmp_path: Path) -> None:
     from objnav.agents.learned import factory_from_checkpoint
-    from objnav.train.checkpoint import export_policy
 
     out = tmp_path / "policy.pt"
     doc = export_policy(drq_run / LAST_CHECKPOINT, out)

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from objnav.config import Config, load_config
+from objnav.train.config import Config, load_config
 from objnav.task.dataset import SplitSpec
 
 TRAIN_SPLIT = SplitSpec("traintiny", (900_301, 900_302), 3)
@@ -18,8 +18,7 @@ DECISION_INTERVAL = 10
 # Order matters: each override is validated against the ones before it (crop before input).
 TINY = [
     "sim.width=160", "sim.height=120",
-    f"task.max_episode_steps={MAX_STEPS}", f"agent.decision_interval={DECISION_INTERVAL}",
-    f"drq.decision_interval_steps={DECISION_INTERVAL}",
+    f"task.max_episode_steps={MAX_STEPS}", f"embodiment.decision_interval={DECISION_INTERVAL}",
     "mapping.global_cells=240", "mapping.local_cells=120", "mapping.recenter_margin_cells=20",
     "drq.crop_size=26", "drq.input_size=30", "drq.shift_pad=2", "drq.hidden_dim=32", "drq.feature_dim=8",
     "drq.batch_size=4", "drq.replay_capacity=200",

@@ -15,7 +15,8 @@ from objnav.cli_demo import register_demo_command
 from objnav.cli_eval import register_eval_commands
 from objnav.cli_experiment import register_experiment_command
 from objnav.cli_train import register_train_commands
-from objnav.config import ConfigError, load_config, to_dict
+from objnav.config import ConfigError, to_dict
+from objnav.train.config import load_config
 
 app = typer.Typer(help="Object Goal Navigation on a built-in 3-D simulator.", no_args_is_help=True)
 config_app = typer.Typer(help="Inspect configuration profiles.", no_args_is_help=True)

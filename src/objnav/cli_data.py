@@ -10,7 +10,8 @@ import numpy as np
 import typer
 
 from objnav.cli_common import fail
-from objnav.config import ConfigError, load_config
+from objnav.config import ConfigError
+from objnav.train.config import load_config
 
 data_app = typer.Typer(help="Build and describe the built-in ObjectNav dataset.", no_args_is_help=True)
 scenes_app = typer.Typer(help="Look at scenes: top-down plans and first-person views.", no_args_is_help=True)
@@ -128,7 +129,7 @@ def scenes_show(
         loaded = load_scene(path, up_axis=up_axis)
     except SceneFileError as err:
         fail(str(err))
-    grid = build_navgrid(loaded, cfg.sim)
+    grid = build_navgrid(loaded, cfg.sim, cfg.embodiment)
     renderer = Renderer.from_config(loaded, cfg.sim)
     if start:
         try:

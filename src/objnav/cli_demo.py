@@ -16,7 +16,8 @@ from typing import Optional
 import typer
 
 from objnav.cli_common import fail
-from objnav.config import ConfigError, load_config
+from objnav.config import ConfigError
+from objnav.train.config import load_config
 
 DEMO_CHECKPOINT = Path("models/drq_cpu.pt")
 DEMO_OUT = Path("runs/demo")

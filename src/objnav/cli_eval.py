@@ -36,7 +36,8 @@ def eval_command(
     quiet: bool = typer.Option(False, help="No progress bar."),
 ) -> None:
     """Evaluate an agent on paired episodes (resumable: rerun the same command to continue)."""
-    from objnav.config import ConfigError, load_config
+    from objnav.config import ConfigError
+    from objnav.train.config import load_config
     from objnav.eval.harness import evaluate
     from objnav.eval.plan import EvalError
     from objnav.eval.results import format_stat

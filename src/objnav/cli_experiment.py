@@ -39,7 +39,7 @@ def experiment_command(
     from objnav.experiments.runner import ExperimentError, run_table
     from objnav.task.dataset import DatasetError
     from objnav.train.api import TrainError
-    from objnav.train.checkpoint import CheckpointError
+    from objnav.checkpoints import CheckpointError
 
     try:
         md = run_table(table, profile, out, runs_dir=runs, parts=part or None, frames=frames,

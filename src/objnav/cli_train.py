@@ -19,14 +19,16 @@ DEFAULT_PROFILE = "cpu"
 
 
 def _stored_config(out: Path):  # -> Config
-    from objnav.config import Config, from_dict
+    from objnav.checkpoints import read_checkpoint
+    from objnav.config import from_dict
     from objnav.train.api import TrainError
-    from objnav.train.checkpoint import LAST_CHECKPOINT, read_checkpoint
+    from objnav.train.checkpoint import LAST_CHECKPOINT
+    from objnav.train.config import Config
 
     path = out / LAST_CHECKPOINT
     if not path.is_file():
         raise TrainError(f"nothing to resume: {path} not found")
-    return from_dict(Config, read_checkpoint(path)["config"], source=str(path))
+    return from_dict(Config, read_checkpoint(path).config, source=str(path))
 
 
 def train_command(
@@ -44,10 +46,11 @@ def train_command(
     quiet: bool = typer.Option(False, help="No progress bar."),
 ) -> None:
     """Train the DrQ or SemExp long-term-goal policy (resumable; the result is --out/last.pt)."""
-    from objnav.config import ConfigError, load_config
+    from objnav.config import ConfigError
+    from objnav.train.config import load_config
     from objnav.task.dataset import DatasetError
     from objnav.train.api import TrainError, train
-    from objnav.train.checkpoint import CheckpointError
+    from objnav.checkpoints import CheckpointError
     from objnav.train.episodes import TrainDataError
 
     try:
@@ -81,7 +84,7 @@ def export_command(
     out: Path = typer.Option(..., "--out", help="Policy file to write, e.g. models/drq_cpu.pt."),
 ) -> None:
     """Keep only the acting weights of a checkpoint (for shipping; eval and demo read it)."""
-    from objnav.train.checkpoint import CheckpointError, export_policy
+    from objnav.checkpoints import CheckpointError, export_policy
 
     try:
         doc = export_policy(checkpoint, out)

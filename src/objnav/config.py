@@ -1,9 +1,11 @@
 """One config system: nested dataclasses filled from YAML profiles, strictly.
 
-Every stage owns the dataclass of its settings (``objnav.sim.config.SimConfig`` ...);
-this module composes them into :class:`Config` and loads a profile (``cpu`` or
-``paper``) plus optional overrides. A key that no dataclass declares is an error that
-names the file and the dotted key: a mistyped setting must never be silently ignored.
+Every stage owns the dataclass of its settings (``objnav.sim.config.SimConfig`` ...); the
+run config that composes them all lives at the top (:mod:`objnav.train.config`), so this
+foundation imports no stage. Here: loading a profile (``cpu`` or ``paper``) plus optional
+overrides into any such dataclass, and reading the settings files of older objnav
+versions (:func:`upgrade_legacy`). A key that no dataclass declares is an error that names
+the file and the dotted key: a mistyped setting must never be silently ignored.
 """
 
 from __future__ import annotations
@@ -11,20 +13,10 @@ from __future__ import annotations
 import dataclasses
 import types
 import typing
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, TypeVar
 
 import yaml
-
-from objnav.agents.config import AgentConfig
-from objnav.agents.drq_config import DrqConfig
-from objnav.agents.semexp_config import SemExpConfig
-from objnav.mapping.config import MappingConfig
-from objnav.planning.config import PlannerConfig
-from objnav.sim.config import SimConfig
-from objnav.task.config import TaskConfig
-from objnav.train.config import TrainConfig
 
 PROFILE_DIR = Path(__file__).parent / "configs"
 PROFILES = ("cpu", "paper")
@@ -34,22 +26,6 @@ T = TypeVar("T")
 
 class ConfigError(ValueError):
     """A config file or override that does not match the declared settings."""
-
-
-@dataclass
-class Config:
-    """All settings of a run; each section belongs to one pipeline stage."""
-
-    profile: str = "cpu"
-    seed: int = 0
-    sim: SimConfig = field(default_factory=SimConfig)
-    task: TaskConfig = field(default_factory=TaskConfig)
-    mapping: MappingConfig = field(default_factory=MappingConfig)
-    planner: PlannerConfig = field(default_factory=PlannerConfig)
-    agent: AgentConfig = field(default_factory=AgentConfig)
-    semexp: SemExpConfig = field(default_factory=SemExpConfig)
-    drq: DrqConfig = field(default_factory=DrqConfig)
-    train: TrainConfig = field(default_factory=TrainConfig)
 
 
 def _convert(value: Any, annotation: Any, where: str, source: str) -> Any:
@@ -160,23 +136,24 @@ def read_yaml(path: Path) -> dict[str, Any]:
     return data
 
 
-def load_config(
+def load_profile(
+    cls: type[T],
     profile: str = "cpu",
     config_file: Path | None = None,
     overrides: list[str] | None = None,
-) -> Config:
-    """Load a built-in profile, then an optional user YAML file, then ``key=value`` overrides."""
+) -> T:
+    """Load a built-in profile into ``cls``, then an optional user YAML file, then ``key=value`` overrides."""
     if profile not in PROFILES:
         raise ConfigError(f"unknown profile '{profile}' (choose one of {', '.join(PROFILES)})")
     profile_path = PROFILE_DIR / f"{profile}.yaml"
     data = {"profile": profile, **read_yaml(profile_path)}
-    cfg = from_dict(Config, data, source=str(profile_path))
+    cfg = from_dict(cls, data, source=str(profile_path))
     # Validate after each layer so an error names the layer that brought the bad key.
     layers = [(str(config_file), read_yaml(Path(config_file)))] if config_file else []
     layers += [(f"override '{text}'", parse_override(text)) for text in overrides or []]
     for source, layer in layers:
         data = merge(data, layer)
-        cfg = from_dict(Config, data, source=source)
+        cfg = from_dict(cls, data, source=source)
     return cfg
 
 
@@ -202,3 +179,53 @@ def differences(old: dict[str, Any], new: dict[str, Any], ignore: Callable[[str]
     a, b = flatten(old), flatten(new)
     return [f"{k}: was {a.get(k)!r}, now {b.get(k)!r}" for k in sorted(set(a) | set(b), key=order)
             if a.get(k) != b.get(k) and not ignore(k)]
+
+
+# ---------------------------------------------------------------- older settings files
+EMBODIMENT = "embodiment"
+# Where the body's settings lived before the embodiment section: section -> moved keys.
+LEGACY_MOVED = {
+    "sim": ("agent_radius_m", "agent_height_m", "camera_height_m", "obstacle_min_height_m"),
+    "task": ("forward_step_m", "turn_angle_deg", "success_distance_m"),
+    "agent": ("decision_interval",),
+}
+# Copies that older versions kept in step by checks: (section, key) -> the embodiment key.
+LEGACY_COPIES = {
+    ("planner", "agent_radius_m"): "agent_radius_m",
+    ("planner", "success_distance_m"): "success_distance_m",
+    ("mapping", "obstacle_min_height_m"): "obstacle_min_height_m",
+    ("mapping", "obstacle_max_height_m"): "agent_height_m",
+    ("drq", "decision_interval_steps"): "decision_interval",
+}
+# planner.collision_width_m was the body's diameter spelled out; now None means that.
+DIAMETER_PER_RADIUS = 2.0
+
+
+def upgrade_legacy(data: dict[str, Any], source: str = "<dict>") -> dict[str, Any]:
+    """Settings written before the ``embodiment`` section, in today's layout (others unchanged).
+
+    Checkpoints, policy files and ``run.json`` of older runs store the body in the ``sim``,
+    ``task`` and ``agent`` sections plus copies elsewhere; the copies must agree with what
+    they copy (a run whose copies differed cannot be expressed now: an error naming it).
+    """
+    if not isinstance(data, dict) or EMBODIMENT in data or not any(
+            isinstance(data.get(sec), dict) and key in data[sec] for sec, keys in LEGACY_MOVED.items() for key in keys):
+        return data
+    out = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
+    body: dict[str, Any] = {}
+    for section, keys in LEGACY_MOVED.items():
+        for key in keys:
+            if key in out.get(section, {}):
+                body[key] = out[section].pop(key)
+    for (section, key), own in LEGACY_COPIES.items():
+        if key in out.get(section, {}):
+            value = out[section].pop(key)
+            if own in body and value != body[own]:
+                raise ConfigError(f"{source}: '{section}.{key}' ({value}) differs from the body's {own} "
+                                  f"({body[own]}); such a run cannot be read by this objnav")
+    planner = out.get("planner", {})
+    radius = body.get("agent_radius_m")
+    if radius is not None and planner.get("collision_width_m") == DIAMETER_PER_RADIUS * radius:
+        planner["collision_width_m"] = None
+    out[EMBODIMENT] = body
+    return out

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from objnav.embodiment import CAMERA_HEIGHT_M
+
 
 class Action(enum.IntEnum):
     """The four ObjectNav actions, numbered as in Habitat."""
@@ -63,7 +65,7 @@ class CameraIntrinsics:
 class CameraPose:
     """Where the camera sits on the agent: height above the floor and downward tilt."""
 
-    height_m: float = 0.88
+    height_m: float = CAMERA_HEIGHT_M
     tilt_deg: float = 0.0  # positive looks down
 
 

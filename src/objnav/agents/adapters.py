@@ -23,18 +23,13 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from objnav.agents.base import EpisodeInfo
+from objnav.agents.base import EpisodeInfo, PrivilegedMaps
 from objnav.mapping.config import MappingConfig
 from objnav.mapping.state import metres_to_cells
 from objnav.sim.navgrid import NavGrid
 from objnav.task.goals import instance_footprint
 from objnav.types import CameraIntrinsics, CameraPose, Observations
 
-# Keys of EpisodeInfo.privileged (all (G, G) bool maps in the agent's global-map cells).
-PRIV_OBSTACLE = "obstacle"  # true obstacles (NavGrid obstacle band) and everything off the floor
-PRIV_TARGET = "target"  # footprints of every instance of the goal category
-PRIV_REGION = "success_region"  # navigable cells within the success distance of a target
-PRIV_NAVIGABLE = "navigable"  # the NavGrid's navigable cells (eroded by the agent radius)
 # Where a map cell looks the NavGrid up: a quarter cell from its centre, in map-cell units.
 SUBSAMPLES = ((-0.25, -0.25), (-0.25, 0.25), (0.25, -0.25), (0.25, 0.25))
 
@@ -108,7 +103,7 @@ class NavGridResampler:
         return np.logical_and.reduce(self._samples(raster, outside))
 
 
-def privileged_maps(env: Any, cfg: MappingConfig) -> dict[str, np.ndarray]:
+def privileged_maps(env: Any, cfg: MappingConfig) -> PrivilegedMaps:
     """Ground truth of ``env``'s current episode in the agent's global-map cells.
 
     ``env`` is an :class:`objnav.task.env.ObjectNavEnv` after ``reset``. Obstacles are the
@@ -128,12 +123,12 @@ def privileged_maps(env: Any, cfg: MappingConfig) -> dict[str, np.ndarray]:
     footprints = np.zeros(grid.shape, dtype=bool)
     for obj in region.objects:
         footprints |= instance_footprint(house.scene, obj.instance_id, grid)
-    return {
-        PRIV_OBSTACLE: resample.any(grid.obstacle, outside=True) | ~resample.all(grid.floor),
-        PRIV_TARGET: resample.any(footprints),
-        PRIV_REGION: resample.all(region.region),
-        PRIV_NAVIGABLE: resample.all(grid.navigable),
-    }
+    return PrivilegedMaps(
+        obstacle=resample.any(grid.obstacle, outside=True) | ~resample.all(grid.floor),
+        target=resample.any(footprints),
+        success_region=resample.all(region.region),
+        navigable=resample.all(grid.navigable),
+    )
 
 
 def episode_info(env: Any, cfg: MappingConfig, privileged: bool = False) -> EpisodeInfo:
@@ -141,7 +136,7 @@ def episode_info(env: Any, cfg: MappingConfig, privileged: bool = False) -> Epis
     ep = env.current_episode
     if ep is None:
         raise RuntimeError("episode_info: call env.reset() first")
-    maps = privileged_maps(env, cfg) if privileged else {}
+    maps = privileged_maps(env, cfg) if privileged else None
     return EpisodeInfo(episode_id=ep.episode_id, goal=ep.goal_index, privileged=maps)
 
 
@@ -177,21 +172,3 @@ class ObservationAdapter:
             semantic=obs.get("semantic"),
             depth_range=self.depth_range,
         )
-
-
-def run_episode(
-    env: Any, agent: Any, cfg: MappingConfig, options: dict[str, Any] | None = None, seed: int | None = None
-) -> dict[str, Any]:
-    """One episode of ``agent`` (an :class:`~objnav.agents.base.Agent`) in ``env``; the final info.
-
-    Ground truth is handed over only to agents that declare ``needs_privileged`` (the oracle).
-    """
-    obs, info = env.reset(seed=seed, options=options)
-    adapt = ObservationAdapter.from_env(env)
-    # A capability flag, not a setting: agents without it are honest.
-    agent.reset(episode_info(env, cfg, privileged=bool(getattr(agent, "needs_privileged", False))))
-    done = False
-    while not done:
-        obs, _, terminated, truncated, info = env.step(int(agent.act(adapt(obs))))
-        done = terminated or truncated
-    return info

@@ -26,7 +26,6 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from objnav.agents.adapters import PRIV_OBSTACLE, PRIV_REGION, PRIV_TARGET
 from objnav.agents.base import Agent, EpisodeInfo, GoalDecision, LongTermGoalPolicy, PolicyContext, goal_mask_from_cell
 from objnav.agents.config import (
     FRONTIER_METRICS,
@@ -34,14 +33,14 @@ from objnav.agents.config import (
     FRONTIER_MIN_DISTANCE_M,
     FRONTIER_VISITED_RADIUS_M,
 )
-from objnav.agents.modular import CTX_LOCAL_ORIGIN, EXTRA_GLOBAL_GOAL, EXTRA_PLANNER_OBSTACLE, MAP_THRESHOLD
+from objnav.agents.modular import MAP_THRESHOLD
+from objnav.embodiment import AGENT_RADIUS_M
 from objnav.mapping.channels import EXPLORED, OBSTACLE
 from objnav.mapping.config import MAP_CELL_M
 from objnav.mapping.policy_maps import LOCAL_VISITED
 from objnav.planning.config import PlannerConfig
 from objnav.planning.fmm import dilate, dilation_radius_cells, distance_field
 from objnav.planning.frontier import frontier_mask
-from objnav.sim.config import AGENT_RADIUS_M
 from objnav.types import Action, Observations
 
 EIGHT_CONNECTED = np.ones((3, 3), dtype=bool)
@@ -176,11 +175,7 @@ class FrontierPolicy(LongTermGoalPolicy):
         r, c = np.unravel_index(int(np.argmin(masked)), masked.shape)
         self.last_reason = "frontier"
         size = ctx.local_maps.shape[-1]
-        return GoalDecision(
-            goal_mask=goal_mask_from_cell((int(r), int(c)), (size, size)),
-            action=np.array([r, c]),
-            extras={"frontier_distance_m": float(masked[r, c])},
-        )
+        return GoalDecision(goal_mask=goal_mask_from_cell((int(r), int(c)), (size, size)), action=np.array([r, c]))
 
 
 class OraclePolicy(LongTermGoalPolicy):
@@ -203,20 +198,20 @@ class OraclePolicy(LongTermGoalPolicy):
 
     def decide(self, ctx: PolicyContext) -> GoalDecision:
         priv = ctx.privileged
-        missing = [k for k in (PRIV_TARGET, PRIV_OBSTACLE, CTX_LOCAL_ORIGIN) if k not in priv]
-        if missing:
+        if priv is None:
             raise ValueError(
-                f"OraclePolicy: privileged info lacks {missing}; reset the agent with "
+                "OraclePolicy: no privileged info; reset the agent with "
                 "objnav.agents.adapters.episode_info(env, cfg.mapping, privileged=True)"
             )
-        target = np.asarray(priv[PRIV_TARGET], dtype=bool)
+        target = np.asarray(priv.target, dtype=bool)
         found = bool(target.any())
         if not found:
-            target = self._region_core(np.asarray(priv.get(PRIV_REGION, np.zeros_like(target)), dtype=bool))
+            target = self._region_core(np.asarray(priv.success_region, dtype=bool))
         size = ctx.local_maps.shape[-1]
-        r0, c0 = (int(v) for v in priv[CTX_LOCAL_ORIGIN])
+        r0, c0 = (int(v) for v in ctx.local_origin_rc)
         return GoalDecision(
             goal_mask=target[r0 : r0 + size, c0 : c0 + size].copy(),
             target_found=found,
-            extras={EXTRA_GLOBAL_GOAL: target, EXTRA_PLANNER_OBSTACLE: np.asarray(priv[PRIV_OBSTACLE], dtype=bool)},
+            global_goal_mask=target,
+            planner_obstacle=np.asarray(priv.obstacle, dtype=bool),
         )

@@ -1,15 +1,19 @@
 """Settings of the modular agent and of the classical long-term-goal baselines.
 
-Kept free of torch so :mod:`objnav.config` can compose it into the top-level ``Config``
-(section ``agent``) without importing the agent itself.
+Kept free of torch so the run config (:mod:`objnav.train.config`) can compose it (section
+``agent``) without importing the agent itself. :class:`AgentSections` names the sections
+an agent is built from; the run config has them all.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
-# Paper and SemExp: a new long-term goal every 25 steps (objnav.agents.base repeats it).
-DECISION_INTERVAL_STEPS = 25
+from objnav.embodiment import Embodiment
+from objnav.mapping.config import MappingConfig
+from objnav.planning.config import PlannerConfig
+
 # The ObjectNav step limit (objnav.task.config.MAX_EPISODE_STEPS).
 MAX_AGENT_STEPS = 500
 SEGMENTERS = ("ground-truth",)
@@ -28,8 +32,8 @@ FRONTIER_VISITED_RADIUS_M = 1.0
 class AgentConfig:
     """The modular agent's loop (SPEC section 3) and its baseline policies.
 
-    ``decision_interval``: steps between long-term-goal decisions (a policy may ask for
-    fewer with ``GoalDecision.next_decision_in``; the smaller of the two applies).
+    Steps between long-term-goal decisions: ``embodiment.decision_interval`` (a policy may
+    ask for fewer with ``GoalDecision.next_decision_in``; the smaller of the two applies).
     ``segmenter``: which perception turns frames into category channels.
     ``max_steps``: the agent's own safety limit; its ``max_steps``-th action is STOP, so an
     agent never runs past the task's limit and ends inside the region under either
@@ -46,7 +50,6 @@ class AgentConfig:
     ``device``: torch device of the map state.
     """
 
-    decision_interval: int = DECISION_INTERVAL_STEPS
     segmenter: str = "ground-truth"
     max_steps: int = MAX_AGENT_STEPS
     stop_only_at_target: bool = True
@@ -58,8 +61,6 @@ class AgentConfig:
     device: str = "cpu"
 
     def validate(self) -> None:
-        if self.decision_interval < 1:
-            raise ValueError("agent.decision_interval must be >= 1")
         if self.segmenter not in SEGMENTERS:
             raise ValueError(f"agent.segmenter must be one of {', '.join(SEGMENTERS)}, got '{self.segmenter}'")
         if self.max_steps < 1:
@@ -74,3 +75,12 @@ class AgentConfig:
             raise ValueError("agent.frontier_visited_radius_m must be >= 0")
         if self.frontier_min_cells < 1:
             raise ValueError("agent.frontier_min_cells must be >= 1")
+
+
+class AgentSections(Protocol):
+    """What an agent is built from: the body, the map, the planner and the agent's own section."""
+
+    embodiment: Embodiment
+    mapping: MappingConfig
+    planner: PlannerConfig
+    agent: AgentConfig

@@ -70,7 +70,6 @@ class DrqConfig:
     updates_per_decision: int = 1
     seed_decisions: int = 0  # first decisions take uniformly random goals
     learning_starts: int = 0  # updates begin at max(learning_starts, batch_size) transitions
-    decision_interval_steps: int = 25  # simulator steps per long-term goal
 
     def validate(self) -> None:
         positive_ints = {
@@ -88,7 +87,6 @@ class DrqConfig:
             "critic_target_update_freq": self.critic_target_update_freq,
             "actor_update_freq": self.actor_update_freq,
             "updates_per_decision": self.updates_per_decision,
-            "decision_interval_steps": self.decision_interval_steps,
         }
         for name, value in positive_ints.items():
             if value <= 0:

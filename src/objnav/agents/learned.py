@@ -21,21 +21,24 @@ import functools
 from abc import abstractmethod
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import torch
 
 from objnav.agents.base import Agent, GoalDecision, LongTermGoalPolicy, PolicyContext, goal_mask_from_cell
+from objnav.agents.config import AgentConfig, AgentSections
 from objnav.agents.drq import DrqAgent
 from objnav.agents.drq import action_to_cell as drq_action_to_cell
+from objnav.agents.drq_config import DrqConfig
 from objnav.agents.semexp import SemExpPolicy, orientation_bin
 from objnav.agents.semexp import action_to_cell as semexp_action_to_cell
-from objnav.config import Config, from_dict
+from objnav.agents.semexp_config import SemExpConfig
+from objnav.checkpoints import KINDS, CheckpointError, read_policy
+from objnav.config import from_dict
 from objnav.mapping.config import MappingConfig
 from objnav.mapping.policy_maps import policy_channels
 
-KINDS = ("drq", "semexp")
 UINT8_MAX = 255
 TRAIN_HINT = "train one with `objnav train --agent {kind} --profile cpu --out runs/{kind}`"
 # Map geometry that must match between training and evaluation (channel count, window).
@@ -66,14 +69,38 @@ class DecisionRecord:
     random: bool = False
 
 
-def effective_mapping(train_cfg: Config, kind: str) -> MappingConfig:
+class PolicySections(Protocol):
+    """The sections a learned policy's networks and input are built from."""
+
+    mapping: MappingConfig
+    drq: DrqConfig
+    semexp: SemExpConfig
+
+
+@dataclass
+class TrainedSections:
+    """:class:`PolicySections` read from the run config a checkpoint stores (a plain dict)."""
+
+    mapping: MappingConfig
+    drq: DrqConfig
+    semexp: SemExpConfig
+
+    @classmethod
+    def from_stored(cls, config: dict[str, Any], source: str) -> "TrainedSections":
+        sections = {}
+        for name, section_cls in (("mapping", MappingConfig), ("drq", DrqConfig), ("semexp", SemExpConfig)):
+            sections[name] = from_dict(section_cls, config.get(name, {}), source=source, prefix=name)
+        return cls(**sections)
+
+
+def effective_mapping(cfg: PolicySections, kind: str) -> MappingConfig:
     """The mapping a learned policy of ``kind`` is trained and evaluated with.
 
     ``drq.goal_map_channel`` (SPEC section 3's "target's own channel first") is the
     policy input's ``goal_channel = "first"`` unless the mapping already asks for one.
     """
-    mapping = train_cfg.mapping
-    if kind == "drq" and train_cfg.drq.goal_map_channel and mapping.goal_channel == "none":
+    mapping = cfg.mapping
+    if kind == "drq" and cfg.drq.goal_map_channel and mapping.goal_channel == "none":
         return dataclasses.replace(mapping, goal_channel="first")
     return mapping
 
@@ -118,7 +145,7 @@ class TrainablePolicy(LongTermGoalPolicy):
 
     @abstractmethod
     def load_policy_state(self, state: dict[str, Any]) -> None:
-        """Load acting weights (:func:`policy_state_of`'s layout)."""
+        """Load acting weights (:func:`objnav.checkpoints.policy_state_of`'s layout)."""
 
 
 class DrqGoalPolicy(TrainablePolicy):
@@ -197,7 +224,7 @@ class SemExpGoalPolicy(TrainablePolicy):
         self.policy.load_state_dict(state["policy"])
 
 
-def build_policy(kind: str, cfg: Config, in_channels: int, seed: int = 0) -> TrainablePolicy:
+def build_policy(kind: str, cfg: PolicySections, in_channels: int, seed: int = 0) -> TrainablePolicy:
     """A freshly initialised policy of ``kind`` for ``cfg`` (load weights afterwards)."""
     local = cfg.mapping.local_cells
     if kind == "drq":
@@ -208,13 +235,6 @@ def build_policy(kind: str, cfg: Config, in_channels: int, seed: int = 0) -> Tra
             net = SemExpPolicy(in_channels, cfg.semexp)
         return SemExpGoalPolicy(net, local)
     raise ValueError(f"unknown learned agent kind '{kind}' (known: {', '.join(KINDS)})")
-
-
-def policy_state_of(kind: str, learner_state: dict[str, Any]) -> dict[str, Any]:
-    """The acting weights inside a learner's state (DrqAgent's or PPO's state_dict)."""
-    if kind == "drq":
-        return {"encoder": learner_state["encoder"], "actor": learner_state["actor"]}
-    return {"policy": learner_state["policy"]}
 
 
 # ---------------------------------------------------------------- agents for evaluation
@@ -239,10 +259,10 @@ class LearnedAgentFactory:
         state["_policy"] = None  # rebuilt in the receiving process
         return state
 
-    def training_config(self) -> Config:
-        return from_dict(Config, self.train_config, source=self.source)
+    def training_config(self) -> TrainedSections:
+        return TrainedSections.from_stored(self.train_config, self.source)
 
-    def mapping_for(self, cfg: Config) -> MappingConfig:
+    def mapping_for(self, cfg: AgentSections) -> MappingConfig:
         """``cfg.mapping`` with the checkpoint's policy-input layout; refuses other geometry."""
         trained = effective_mapping(self.training_config(), self.kind)
         for name in LAYOUT_FIELDS:
@@ -265,13 +285,13 @@ class LearnedAgentFactory:
             self._policy = policy
         return self._policy
 
-    def __call__(self, cfg: Config, seed: int, agent_cfg: Any = None) -> Agent:
+    def __call__(self, cfg: AgentSections, seed: int, agent_cfg: AgentConfig | None = None) -> Agent:
         from objnav.agents.registry import modular_agent
 
         mapping = self.mapping_for(cfg)
         policy = self.policy()
         policy.begin_episode(seed, sample=policy.eval_samples, record=False)
-        return modular_agent(dataclasses.replace(cfg, mapping=mapping), policy, agent_cfg)
+        return modular_agent(cfg, policy, agent_cfg, mapping=mapping)
 
 
 def factory_from_checkpoint(kind: str, checkpoint: str | Path | None) -> LearnedAgentFactory:
@@ -291,19 +311,19 @@ def factory_from_checkpoint(kind: str, checkpoint: str | Path | None) -> Learned
 
 @functools.lru_cache(maxsize=CACHED_CHECKPOINTS)
 def _cached_factory(kind: str, path: str, mtime_ns: int, size: int) -> LearnedAgentFactory:
-    from objnav.train.checkpoint import CheckpointError, read_policy
-
-    ckpt = read_policy(Path(path))
-    if ckpt["kind"] != kind:
-        raise CheckpointError(f"{path}: a '{ckpt['kind']}' checkpoint, not '{kind}'")
-    return LearnedAgentFactory(kind, ckpt["config"], int(ckpt["in_channels"]), ckpt["policy_state"], path)
+    policy = read_policy(Path(path))
+    if policy.kind != kind:
+        raise CheckpointError(f"{path}: a '{policy.kind}' checkpoint, not '{kind}'")
+    return LearnedAgentFactory(kind, policy.config, policy.in_channels, policy.policy_state, path)
 
 
-def drq_agent(cfg: Config, seed: int, checkpoint: str | Path | None = None, agent_cfg: Any = None) -> Agent:
+def drq_agent(cfg: AgentSections, seed: int, checkpoint: str | Path | None = None,
+              agent_cfg: AgentConfig | None = None) -> Agent:
     """Registry factory "drq": the modular agent with a trained DrQ policy (greedy)."""
     return factory_from_checkpoint("drq", checkpoint)(cfg, seed, agent_cfg)
 
 
-def semexp_agent(cfg: Config, seed: int, checkpoint: str | Path | None = None, agent_cfg: Any = None) -> Agent:
+def semexp_agent(cfg: AgentSections, seed: int, checkpoint: str | Path | None = None,
+                 agent_cfg: AgentConfig | None = None) -> Agent:
     """Registry factory "semexp": the modular agent with a PPO-trained SemExp policy (sampling its Gaussian, as SemExp evaluates)."""
     return factory_from_checkpoint("semexp", checkpoint)(cfg, seed, agent_cfg)

@@ -16,11 +16,9 @@ bools, two thresholded views of the map tensor; the local window and the policy 
 are built only at decisions; fast marching runs on windows with field re-use
 (:mod:`objnav.planning`).
 
-Extension keys a policy may set in ``GoalDecision.extras`` (used by the oracle):
-:data:`EXTRA_GLOBAL_GOAL` a (G, G) goal mask in global cells (targets beyond the local
-window), :data:`EXTRA_PLANNER_OBSTACLE` a (G, G) obstacle map the planner uses instead of
-the mapped one. A policy given privileged info also finds the window origin in
-``ctx.privileged[CTX_LOCAL_ORIGIN]`` (PolicyContext has no field for it).
+A decision may also give its goal in global cells (``GoalDecision.global_goal_mask``:
+targets beyond the local window) and the obstacles the planner should use
+(``GoalDecision.planner_obstacle``), as the oracle does.
 """
 
 from __future__ import annotations
@@ -29,13 +27,12 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import replace
-from typing import Any
-
 import numpy as np
 import torch
 
-from objnav.agents.base import Agent, EpisodeInfo, GoalDecision, LongTermGoalPolicy, PolicyContext
+from objnav.agents.base import Agent, EpisodeInfo, GoalDecision, LongTermGoalPolicy, MapDebugState, PolicyContext
 from objnav.agents.config import AgentConfig
+from objnav.embodiment import Embodiment
 from objnav.agents.modular_goals import ApproachGoal, TargetPixels
 from objnav.mapping.channels import EXPLORED, OBSTACLE, category_channel
 from objnav.mapping.config import MappingConfig
@@ -43,14 +40,10 @@ from objnav.mapping.mapper import SemanticMapper
 from objnav.mapping.policy_maps import policy_input
 from objnav.perception.segmenter import GroundTruthSegmenter, Segmenter
 from objnav.planning.config import PlannerConfig
-from objnav.planning.planner import FMMPlanner, PlanResult
+from objnav.planning.planner import FMMPlanner, PlanReason, PlanResult
 from objnav.planning.targets import TargetTracker, choose_goal
-from objnav.task.config import FORWARD_STEP_M, TURN_ANGLE_DEG
 from objnav.types import Action, Observations
 
-EXTRA_GLOBAL_GOAL = "global_goal_mask"
-EXTRA_PLANNER_OBSTACLE = "planner_obstacle"
-CTX_LOCAL_ORIGIN = "local_origin_rc"
 # Map channels are 0/1 (categories may hold scores); a cell counts from this value up.
 MAP_THRESHOLD = 0.5
 # Keeps the planner's agent position strictly inside the map when the agent walks off it.
@@ -79,36 +72,30 @@ class ModularAgent(Agent):
         planner_cfg: PlannerConfig | None = None,
         agent_cfg: AgentConfig | None = None,
         segmenter: Segmenter | None = None,
-        forward_step_m: float = FORWARD_STEP_M,
-        turn_angle_deg: float = TURN_ANGLE_DEG,
+        body: Embodiment | None = None,
     ) -> None:
         self.cfg = agent_cfg or AgentConfig()
         self.cfg.validate()
         self.mapping_cfg = mapping_cfg or MappingConfig()
+        self.body = body or Embodiment()
         self.policy = policy
         self.name = f"modular-{policy.name}"
+        self.needs_privileged = policy.needs_privileged
         self.segmenter = segmenter or make_segmenter(self.cfg.segmenter)
-        self.mapper = SemanticMapper(self.mapping_cfg)
+        self.mapper = SemanticMapper(self.mapping_cfg, self.body)
         self.state = self.mapper.new_state(1, torch.device(self.cfg.device))
-        self.planner = FMMPlanner(
-            planner_cfg or PlannerConfig(), self.mapping_cfg.cell_m, forward_step_m, turn_angle_deg
-        )
+        self.planner = FMMPlanner(planner_cfg or PlannerConfig(), self.mapping_cfg.cell_m, self.body)
         g = self.mapping_cfg.global_cells
         self.tracker = TargetTracker.from_config(self.planner.cfg, (g, g))
         self._pixels = TargetPixels(self.mapping_cfg)
         pcfg = self.planner.cfg
-        self._approach = ApproachGoal(pcfg.success_distance_m - pcfg.stop_margin_m - pcfg.goal_reached_m,
+        self._approach = ApproachGoal(self.body.success_distance_m - pcfg.stop_margin_m - pcfg.goal_reached_m,
                                       self.mapping_cfg.cell_m)
         self.timings = {k: 0.0 for k in TIMING_KEYS}
         # Seconds per stage accumulate in ``timings``; a benchmark on a shared machine may
         # swap in ``time.process_time`` to count CPU time instead of wall time.
         self.clock: Callable[[], float] = time.perf_counter
         self.reset(EpisodeInfo())
-
-    @property
-    def needs_privileged(self) -> bool:
-        """Whether ``reset`` must be given ground truth (``adapters.episode_info(..., privileged=True)``)."""
-        return bool(getattr(self.policy, "needs_privileged", False))
 
     def reset(self, info: EpisodeInfo) -> None:
         self.info = info
@@ -166,9 +153,6 @@ class ModularAgent(Agent):
         state, cfg = self.state, self.mapping_cfg
         state.recenter()
         origin = state.local_origin[0].cpu().numpy()
-        privileged = dict(self.info.privileged)
-        if privileged:
-            privileged[CTX_LOCAL_ORIGIN] = origin.copy()
         local_maps = state.local_maps()[0].cpu().numpy()
         if self._bumped:
             l = cfg.local_cells
@@ -181,21 +165,24 @@ class ModularAgent(Agent):
             heading=float(obs.pose[2]),
             goal=int(obs.goal),
             step=self.steps,
-            privileged=privileged,
+            local_origin_rc=origin.copy(),
+            privileged=self.info.privileged,
         )
         decision = self.policy.decide(ctx)
         l = cfg.local_cells
         if np.shape(decision.goal_mask) != (l, l):
             raise ValueError(f"policy '{self.policy.name}' returned a goal_mask of shape "
                              f"{np.shape(decision.goal_mask)}, the local window is ({l}, {l})")
-        glob = decision.extras.get(EXTRA_GLOBAL_GOAL)
+        glob = decision.global_goal_mask
         if glob is None:
             glob = np.zeros((cfg.global_cells,) * 2, dtype=bool)
             glob[origin[0] : origin[0] + l, origin[1] : origin[1] + l] = decision.goal_mask
         self._goal_global = np.asarray(glob, dtype=bool)
         self._goal_origin = origin
         self._decision = decision
-        self._until_decision = max(1, min(self.cfg.decision_interval, int(decision.next_decision_in)))
+        interval = self.body.decision_interval
+        asked = interval if decision.next_decision_in is None else int(decision.next_decision_in)
+        self._until_decision = max(1, min(interval, asked))
         self.decisions += 1
         self._goal_was_away = False
 
@@ -204,7 +191,7 @@ class ModularAgent(Agent):
         decision = self._decision
         assert decision is not None
         maps = self.state.maps[0]
-        obstacle = decision.extras.get(EXTRA_PLANNER_OBSTACLE)
+        obstacle = decision.planner_obstacle
         if obstacle is None:
             obstacle = maps[OBSTACLE].cpu().numpy() >= MAP_THRESHOLD
         if self._bumped:
@@ -222,7 +209,7 @@ class ModularAgent(Agent):
             result = self.planner.plan(obstacle, self._approach.mask, agent_rc, heading, False, explored=explored,
                                        last_action=self._last_action)
             if result.goal_reached:
-                result = replace(result, action=Action.STOP, reason="target_reached")
+                result = replace(result, action=Action.STOP, reason=PlanReason.TARGET_REACHED)
         else:
             result = self.planner.plan(obstacle, goal, agent_rc, heading, stop, explored=explored,
                                        last_action=self._last_action)
@@ -234,7 +221,7 @@ class ModularAgent(Agent):
         self._last_plan = result
         self._last_heading = heading
         action = result.action
-        at_target = stop and result.reason == "target_reached"
+        at_target = stop and result.reason == PlanReason.TARGET_REACHED
         if action == Action.STOP and not at_target and self.cfg.stop_only_at_target:
             action = Action.TURN_LEFT  # nothing reachable is left: look round, decide again soon
             self._until_decision = min(self._until_decision, UNREACHABLE_RETRY_STEPS)
@@ -261,7 +248,7 @@ class ModularAgent(Agent):
         collision rectangle, dilated, boxed agents in: 84% vs 92% success of the frontier
         agent on 25 val episodes).
         """
-        ahead = (self.planner.cfg.agent_radius_m / self.mapping_cfg.cell_m) + BUMP_AHEAD_CELLS
+        ahead = (self.body.agent_radius_m / self.mapping_cfg.cell_m) + BUMP_AHEAD_CELLS
         r = int(math.floor(agent_rc[0] + ahead * math.sin(self._last_heading)))
         c = int(math.floor(agent_rc[1] + ahead * math.cos(self._last_heading)))
         g = self.mapping_cfg.global_cells
@@ -275,33 +262,33 @@ class ModularAgent(Agent):
         return np.clip(rc, 0.0, self.mapping_cfg.global_cells - EDGE_EPS_CELLS)
 
     # ------------------------------------------------------------------ pictures
-    def debug_state(self) -> dict[str, Any]:
+    def debug_state(self) -> MapDebugState:
         """Copies of what a video frame shows: maps, trajectory, goals, the plan and why."""
         state = self.state
         plan = self._last_plan
         decision = self._decision
-        return {
-            "step": self.steps,
-            "decisions": self.decisions,
-            "global_maps": state.maps[0].cpu().numpy().copy(),
-            "visited": state.visited[0].cpu().numpy().copy(),
-            "local_maps": state.local_maps()[0].cpu().numpy(),
-            "local_origin": state.local_origin[0].cpu().numpy().copy(),
-            "agent_rc": self._agent_rc(),
-            "heading": float(state.pose[0, 2]),
-            "trajectory": np.asarray(self.trajectory, dtype=np.float64).reshape(-1, 2),
-            "long_term_goal": self._goal_global.copy(),
-            "long_term_goal_local": None if decision is None else np.asarray(decision.goal_mask).copy(),
-            "goal_origin": self._goal_origin.copy(),
-            "target_cells": self.tracker.accepted_mask().copy(),
-            "target_found": bool(self._stop_goal),
-            "short_term_goal": None if plan is None else plan.short_term_goal_rc,
-            "reason": "" if plan is None else plan.reason,
-            "attempts": () if plan is None else plan.attempts,
-            "collision_map": None if self.planner.collisions is None else self.planner.collisions.mask.copy(),
-            "bumped_cells": self._blocked.copy(),
-            "timings": dict(self.timings),
-        }
+        return MapDebugState(
+            step=self.steps,
+            decisions=self.decisions,
+            global_maps=state.maps[0].cpu().numpy().copy(),
+            visited=state.visited[0].cpu().numpy().copy(),
+            local_maps=state.local_maps()[0].cpu().numpy(),
+            local_origin=state.local_origin[0].cpu().numpy().copy(),
+            agent_rc=self._agent_rc(),
+            heading=float(state.pose[0, 2]),
+            trajectory=np.asarray(self.trajectory, dtype=np.float64).reshape(-1, 2),
+            long_term_goal=self._goal_global.copy(),
+            long_term_goal_local=None if decision is None else np.asarray(decision.goal_mask).copy(),
+            goal_origin=self._goal_origin.copy(),
+            target_cells=self.tracker.accepted_mask().copy(),
+            target_found=bool(self._stop_goal),
+            short_term_goal=None if plan is None else plan.short_term_goal_rc,
+            reason=None if plan is None else plan.reason,
+            attempts=() if plan is None else plan.attempts,
+            collision_map=None if self.planner.collisions is None else self.planner.collisions.mask.copy(),
+            bumped_cells=self._blocked.copy(),
+            timings=dict(self.timings),
+        )
 
     def target_channel(self) -> np.ndarray:
         """(G, G) the accumulated map channel of the current goal category (for pictures)."""

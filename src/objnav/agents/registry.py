@@ -5,7 +5,9 @@ Built in: "random" (the paper's Random), and the modular agent with the "random-
 module importing them: add ``"name": "package.module:function"`` to
 :data:`LAZY_FACTORIES` (imported only when that name is asked for), or call
 :meth:`AgentRegistry.register` on a registry of your own. A factory has the signature
-``factory(cfg: Config, seed: int, **kw) -> Agent``; learned agents take their checkpoint
+``factory(cfg: AgentSections, seed: int, **kw) -> Agent`` (``cfg``: any object with the
+sections of :class:`~objnav.agents.config.AgentSections`, e.g. the run config); learned
+agents take their checkpoint
 as ``checkpoint=PATH`` (e.g. ``make_agent("drq", cfg, 0, checkpoint="runs/drq/last.pt")``).
 """
 
@@ -17,9 +19,9 @@ from typing import Any
 
 from objnav.agents.base import Agent, LongTermGoalPolicy
 from objnav.agents.baselines import FrontierPolicy, OraclePolicy, RandomAgent, RandomGoalPolicy
-from objnav.agents.config import AgentConfig
+from objnav.agents.config import AgentConfig, AgentSections
 from objnav.agents.modular import ModularAgent, make_segmenter
-from objnav.config import Config
+from objnav.mapping.config import MappingConfig
 
 AgentFactory = Callable[..., Agent]
 
@@ -30,54 +32,49 @@ LAZY_FACTORIES: dict[str, str] = {
 }
 
 
-def agent_config(cfg: Config) -> AgentConfig:
+def agent_config(cfg: AgentSections) -> AgentConfig:
     """The ``agent`` section of ``cfg``, validated."""
     cfg.agent.validate()
     return cfg.agent
 
 
-def modular_agent(cfg: Config, policy: LongTermGoalPolicy, agent_cfg: AgentConfig | None = None) -> ModularAgent:
-    """A :class:`ModularAgent` with ``policy``, built from the config's sections."""
+def modular_agent(cfg: AgentSections, policy: LongTermGoalPolicy, agent_cfg: AgentConfig | None = None,
+                  mapping: MappingConfig | None = None) -> ModularAgent:
+    """A :class:`ModularAgent` with ``policy``, built from the sections (``mapping`` replaces
+    ``cfg.mapping``: a learned policy's input layout comes from its checkpoint)."""
     acfg = agent_cfg or agent_config(cfg)
-    planner_cfg = cfg.planner
-    if planner_cfg.success_distance_m > cfg.task.success_distance_m:
-        raise ValueError(
-            f"planner.success_distance_m ({planner_cfg.success_distance_m}) exceeds the task's "
-            f"success distance ({cfg.task.success_distance_m}): the agent would STOP outside the region"
-        )
     return ModularAgent(
         policy,
-        mapping_cfg=cfg.mapping,
-        planner_cfg=planner_cfg,
+        mapping_cfg=mapping or cfg.mapping,
+        planner_cfg=cfg.planner,
         agent_cfg=acfg,
         segmenter=make_segmenter(acfg.segmenter),
-        forward_step_m=cfg.task.forward_step_m,
-        turn_angle_deg=cfg.task.turn_angle_deg,
+        body=cfg.embodiment,
     )
 
 
-def _random(cfg: Config, seed: int, **kw: Any) -> Agent:
+def _random(cfg: AgentSections, seed: int, **kw: Any) -> Agent:
     _no_extra("random", kw)
     return RandomAgent(seed)
 
 
-def _random_goal(cfg: Config, seed: int, agent_cfg: AgentConfig | None = None, **kw: Any) -> Agent:
+def _random_goal(cfg: AgentSections, seed: int, agent_cfg: AgentConfig | None = None, **kw: Any) -> Agent:
     _no_extra("random-goal", kw)
     return modular_agent(cfg, RandomGoalPolicy(seed), agent_cfg)
 
 
-def _frontier(cfg: Config, seed: int, agent_cfg: AgentConfig | None = None, **kw: Any) -> Agent:
+def _frontier(cfg: AgentSections, seed: int, agent_cfg: AgentConfig | None = None, **kw: Any) -> Agent:
     _no_extra("frontier", kw)
     acfg = agent_cfg or agent_config(cfg)
     policy = FrontierPolicy(
         seed, metric=acfg.frontier_metric, min_distance_m=acfg.frontier_min_distance_m,
         min_cells=acfg.frontier_min_cells, visited_radius_m=acfg.frontier_visited_radius_m,
-        cell_m=cfg.mapping.cell_m, agent_radius_m=cfg.planner.agent_radius_m,
+        cell_m=cfg.mapping.cell_m, agent_radius_m=cfg.embodiment.agent_radius_m,
     )
     return modular_agent(cfg, policy, acfg)
 
 
-def _oracle(cfg: Config, seed: int, agent_cfg: AgentConfig | None = None, **kw: Any) -> Agent:
+def _oracle(cfg: AgentSections, seed: int, agent_cfg: AgentConfig | None = None, **kw: Any) -> Agent:
     _no_extra("oracle", kw)
     return modular_agent(cfg, OraclePolicy(cfg.planner.goal_reached_m, cfg.mapping.cell_m), agent_cfg)
 
@@ -129,11 +126,11 @@ class AgentRegistry:
             return factory
         raise ValueError(f"unknown agent '{name}' (known agents: {', '.join(self.names())})")
 
-    def make(self, name: str, cfg: Config, seed: int, **kw: Any) -> Agent:
+    def make(self, name: str, cfg: AgentSections, seed: int, **kw: Any) -> Agent:
         return self.factory(name)(cfg, seed, **kw)
 
 
-def make_agent(name: str, cfg: Config, seed: int, registry: AgentRegistry | None = None, **kw: Any) -> Agent:
+def make_agent(name: str, cfg: AgentSections, seed: int, registry: AgentRegistry | None = None, **kw: Any) -> Agent:
     """Build agent ``name`` from ``cfg`` with ``seed`` (see the module docstring for ``kw``)."""
     return (registry or AgentRegistry()).make(name, cfg, seed, **kw)
 

@@ -25,7 +25,7 @@ from typing import Any, Iterator, Sequence
 
 import torch
 
-from objnav.config import Config, differences, to_dict
+from objnav.config import ConfigError, differences, to_dict, upgrade_legacy
 from objnav.eval.plan import EvalError, episode_key, plan_digest, select_episodes, split_for_workers
 from objnav.eval.provenance import git_commit, machine_info
 from objnav.eval.results import EpisodeLog, record_key, summarize_records, write_summary
@@ -33,6 +33,7 @@ from objnav.fileio import atomic_write_bytes
 from objnav.eval.rollout import (
     WORKER_THREADS,
     AgentFactory,
+    EvalSections,
     RegistryAgent,
     VideoSpec,
     WorkerJob,
@@ -59,7 +60,7 @@ IGNORED_CONFIG_SECTIONS = ("config.train.",)
 
 def evaluate(
     agent_name: str,
-    cfg: Config,
+    cfg: EvalSections,
     split: str | SplitSpec = "val",
     episodes_per_scene: int | None = None,
     workers: int = 1,
@@ -170,7 +171,7 @@ def _registry_factory(name: str, checkpoint: str | None) -> AgentFactory:
     return RegistryAgent(name, checkpoint)
 
 
-def _probe_agent(name: str, factory: AgentFactory, cfg: Config, seed: int) -> None:
+def _probe_agent(name: str, factory: AgentFactory, cfg: EvalSections, seed: int) -> None:
     """Build one agent up front, so a bad name/argument fails before workers start."""
     try:
         factory(cfg, seed)
@@ -210,6 +211,10 @@ def _differences(old: Any, new: dict[str, Any]) -> list[str]:
     """Human-readable 'field: was X, now Y' entries for the run identity (config flattened)."""
     if not isinstance(old, dict):
         return [f"{RUN_FILE} is not an object"]
+    try:  # a run.json of an objnav before the embodiment section, in today's layout
+        old = {**old, "config": upgrade_legacy(old.get("config"), source=RUN_FILE)}
+    except ConfigError as err:
+        return [str(err)]
     return differences({k: old.get(k) for k in RUN_IDENTITY}, new,
                        ignore=lambda key: key.startswith(IGNORED_CONFIG_SECTIONS),
                        order=lambda key: (key.startswith("config."), key))

@@ -14,21 +14,33 @@ import time
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any, Callable, Iterator, Protocol
 
 import numpy as np
 import torch
 
-from objnav.agents.adapters import ObservationAdapter, episode_info
 from objnav.agents.base import Agent
-from objnav.config import Config
+from objnav.agents.config import AgentSections
+from objnav.agents.episode import run_episode as agent_episode
 from objnav.eval.plan import EpisodeKey, episode_key, episode_seed
 from objnav.eval.results import make_record
+from objnav.sim.config import SimConfig
+from objnav.task.config import TaskConfig
 from objnav.task.dataset import SplitSpec
 from objnav.task.episodes import Episode
 from objnav.types import Action
 
-AgentFactory = Callable[[Config, int], Agent]
+
+class EvalSections(AgentSections, Protocol):
+    """The sections an evaluation reads (the run config of :mod:`objnav.train.config` has them)."""
+
+    profile: str
+    seed: int
+    sim: SimConfig
+    task: TaskConfig
+
+
+AgentFactory = Callable[[EvalSections, int], Agent]
 # A worker keeps this many houses loaded; its share of the plan is grouped by house.
 WORKER_CACHED_HOUSES = 2
 SCENES_DIR = "scenes"  # episode scene_ids are relative to root/scenes (objnav.task.dataset)
@@ -42,7 +54,7 @@ class RegistryAgent:
     name: str
     checkpoint: str | None = None
 
-    def __call__(self, cfg: Config, seed: int) -> Agent:
+    def __call__(self, cfg: EvalSections, seed: int) -> Agent:
         from objnav.agents.registry import make_agent
 
         kwargs: dict[str, Any] = {"checkpoint": self.checkpoint} if self.checkpoint else {}
@@ -67,7 +79,7 @@ class WorkerJob:
     until the child reads it); the inline job of a one-worker run passes ``episodes``.
     """
 
-    cfg: Config
+    cfg: EvalSections
     root: Path
     split: str | SplitSpec
     keys: list[EpisodeKey]
@@ -108,7 +120,28 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-def run_episode(env: Any, index: int, cfg: Config, seed: int, agent_factory: AgentFactory,
+class VideoObserver:
+    """Records an episode's frames when it is one the video spec names (else does nothing)."""
+
+    def __init__(self, video: VideoSpec | None, episode: Episode) -> None:
+        self.wanted = video is not None and episode_key(episode) in video.keys
+        self.video = video
+        self.recorder: Any = None
+
+    def start(self, env: Any, obs: dict[str, Any], info: dict[str, Any], agent: Agent) -> None:
+        if self.wanted and self.video is not None:
+            from objnav.eval.video import EpisodeRecorder
+
+            self.recorder = EpisodeRecorder(env, self.video.out_dir, self.video.fmt)
+            self.recorder.add(obs, info, agent, None)
+
+    def step(self, obs: dict[str, Any], reward: float, terminated: bool, truncated: bool, info: dict[str, Any],
+             agent: Agent, action: Action) -> None:
+        if self.recorder is not None:
+            self.recorder.add(obs, info, agent, action)
+
+
+def run_episode(env: Any, index: int, cfg: EvalSections, seed: int, agent_factory: AgentFactory,
                 video: VideoSpec | None = None) -> dict[str, Any]:
     """Run episode ``index`` of ``env`` to its end; returns its log record."""
     start = time.perf_counter()
@@ -116,30 +149,15 @@ def run_episode(env: Any, index: int, cfg: Config, seed: int, agent_factory: Age
     s = episode_seed(seed, ep)
     seed_everything(s)
     agent = agent_factory(cfg, s)
-    obs, info = env.reset(seed=s, options={"episode_index": index})
-    adapt = ObservationAdapter.from_env(env)
-    # Ground truth only for agents that declare they need it (the oracle).
-    agent.reset(episode_info(env, cfg.mapping, privileged=bool(getattr(agent, "needs_privileged", False))))
-    recorder = None
-    done = False
+    observer = VideoObserver(video, ep)
     try:
-        if video is not None and episode_key(ep) in video.keys:
-            from objnav.eval.video import EpisodeRecorder
-
-            recorder = EpisodeRecorder(env, video.out_dir, video.fmt)
-            recorder.add(obs, info, agent, None)
-        while not done:
-            action = Action(int(agent.act(adapt(obs))))
-            obs, _, terminated, truncated, info = env.step(int(action))
-            done = terminated or truncated
-            if recorder is not None:
-                recorder.add(obs, info, agent, action)
+        info = agent_episode(env, agent, cfg.mapping, options={"episode_index": index}, seed=s, observer=observer)
     except BaseException:
-        if recorder is not None:
-            recorder.abort()
+        if observer.recorder is not None:
+            observer.recorder.abort()
         raise
-    if recorder is not None:
-        recorder.close()
+    if observer.recorder is not None:
+        observer.recorder.close()
     return make_record(info, time.perf_counter() - start)
 
 
@@ -149,7 +167,7 @@ def run_job(job: WorkerJob) -> Iterator[dict[str, Any]]:
 
     episodes = job.resolve_episodes()
     env = ObjectNavEnv(episodes, job.root / SCENES_DIR, sim_cfg=job.cfg.sim, task_cfg=job.cfg.task,
-                       max_cached_houses=WORKER_CACHED_HOUSES)
+                       body=job.cfg.embodiment, max_cached_houses=WORKER_CACHED_HOUSES)
     try:
         for i in range(len(episodes)):
             yield run_episode(env, i, job.cfg, job.seed, job.agent_factory, job.video)

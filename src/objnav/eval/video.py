@@ -1,7 +1,7 @@
 """Episode videos: per step RGB | depth | map, written as GIF (or MP4 with imageio-ffmpeg).
 
-The map panel shows what the agent believes when it says so (``agent.debug_state()``
-with ``global_maps``: obstacles, explored area, categories, its trajectory, long-term goal
+The map panel shows what the agent believes when it says so (``agent.debug_state()``, a
+:class:`~objnav.agents.base.MapDebugState`: obstacles, explored area, categories, its trajectory, long-term goal
 and target cells); an agent without maps gets the ground-truth top-down plan with its true
 trajectory, the target's success region tinted and its objects ringed, so any agent's
 video can be read. Frames are composed at the sensor's resolution (reduced to at most
@@ -89,8 +89,8 @@ class EpisodeRecorder:
         rgb = resize_nearest(np.asarray(obs["rgb"]), self.panel_h, self.panel_w)
         depth = colorize_depth(resize_nearest(obs["depth"][..., 0], self.panel_h, self.panel_w),
                                *self.depth_range, self.lut)
-        state = agent.debug_state() or {}
-        if AgentMapPanel.MAPS_KEY in state:
+        state = agent.debug_state()
+        if state is not None:
             panel = self._agent_map.render(state)
         else:
             panel = self._plan_panel().render(np.array(self.trajectory), pose)

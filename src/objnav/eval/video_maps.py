@@ -1,11 +1,11 @@
 """The map panel of episode videos: the agent's own semantic map, or the true plan.
 
-:class:`AgentMapPanel` draws ``agent.debug_state()`` when it holds ``global_maps`` (K, G, G)
-in the channel layout of :mod:`objnav.mapping.channels` (as :class:`ModularAgent` gives it);
-optional keys: ``trajectory`` (N, 2) continuous (row, col) global cells, ``agent_rc`` and
-``heading`` (radians CCW from the start frame's +x), ``long_term_goal`` (G, G) mask, and
-``target_cells`` (G, G) mask of cells believed to be the target. Map row r grows with +y,
-so the panel is flipped to show +y up. The view is the bounding box of everything seen so
+:class:`AgentMapPanel` draws an agent's :class:`~objnav.agents.base.MapDebugState` (as
+:class:`ModularAgent` gives it): its ``global_maps`` (K, G, G) in the channel layout of
+:mod:`objnav.mapping.channels`, ``trajectory`` and ``agent_rc`` (continuous (row, col)
+global cells), ``heading`` (radians CCW from the start frame's +x), the ``long_term_goal``
+mask and the ``target_cells`` believed to be the target. Map row r grows with +y, so the
+panel is flipped to show +y up. The view is the bounding box of everything seen so
 far (it only grows, so the picture does not jump).
 
 :class:`PlanPanel` rasterises the ground-truth plan once per episode (matplotlib) and then
@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from objnav.agents.base import MapDebugState
 from objnav.eval.drawing import draw_disc, draw_heading, draw_polyline, resize_nearest
 from objnav.mapping.channels import EXPLORED, FIRST_CATEGORY, OBSTACLE
 from objnav.sim.categories import GOAL_CATEGORIES
@@ -56,23 +57,19 @@ def _rgb(color: tuple[float, float, float]) -> tuple[int, int, int]:
 class AgentMapPanel:
     """The agent's map (see the module docstring), cropped to what it has seen."""
 
-    MAPS_KEY = "global_maps"
-
     def __init__(self, size: int) -> None:
         self.size = size
         self._box: tuple[int, int, int, int] | None = None  # r0, r1, c0, c1 (end exclusive)
         self._colors = np.array([_rgb(category_color(c)) for c in GOAL_CATEGORIES], dtype=np.uint8)
 
-    def render(self, state: dict[str, Any]) -> np.ndarray:
-        maps = _numpy(state[self.MAPS_KEY])
+    def render(self, state: MapDebugState) -> np.ndarray:
+        maps = _numpy(state.global_maps)
         if maps.ndim != 3 or maps.shape[0] < FIRST_CATEGORY or maps.shape[1] != maps.shape[2]:
-            raise ValueError(f"debug_state()['{self.MAPS_KEY}'] must be (K, G, G) with K >= {FIRST_CATEGORY}, "
+            raise ValueError(f"debug_state().global_maps must be (K, G, G) with K >= {FIRST_CATEGORY}, "
                              f"got {maps.shape}")
         g = maps.shape[-1]
-        traj = _numpy(state.get("trajectory", np.zeros((0, 2)))).astype(np.float64).reshape(-1, 2)
-        agent = state.get("agent_rc")
-        if agent is not None:
-            traj = np.concatenate([traj, _numpy(agent).astype(np.float64).reshape(1, 2)])
+        traj = _numpy(state.trajectory).astype(np.float64).reshape(-1, 2)
+        traj = np.concatenate([traj, _numpy(state.agent_rc).astype(np.float64).reshape(1, 2)])
         explored = maps[EXPLORED] > MAP_THRESHOLD
         rows, cols = np.flatnonzero(explored.any(axis=1)), np.flatnonzero(explored.any(axis=0))
         corners = np.floor(traj).astype(int)
@@ -86,9 +83,9 @@ class AgentMapPanel:
         img[maps[(OBSTACLE, *window)] > MAP_THRESHOLD] = OBSTACLE_RGB
         for c in range(min(len(GOAL_CATEGORIES), maps.shape[0] - FIRST_CATEGORY)):
             img[maps[(FIRST_CATEGORY + c, *window)] > MAP_THRESHOLD] = self._colors[c]
-        goal = _mask(state.get("long_term_goal"), g)
+        goal = _mask(state.long_term_goal, g)
         img[goal[window]] = GOAL_RGB
-        img[_mask(state.get("target_cells"), g)[window]] = TARGET_RGB
+        img[_mask(state.target_cells, g)[window]] = TARGET_RGB
         panel = np.ascontiguousarray(resize_nearest(img[::-1], self.size, self.size))  # +y up
         scale = self.size / (r1 - r0)
 
@@ -104,8 +101,7 @@ class AgentMapPanel:
             px = to_px(traj)
             draw_polyline(panel, px, TRAJECTORY_RGB)
             draw_disc(panel, px[-1, 0], px[-1, 1], AGENT_RADIUS_PX, AGENT_RGB)
-            if state.get("heading") is not None:
-                draw_heading(panel, px[-1, 0], px[-1, 1], float(state["heading"]), HEADING_LENGTH_PX, AGENT_RGB)
+            draw_heading(panel, px[-1, 0], px[-1, 1], float(state.heading), HEADING_LENGTH_PX, AGENT_RGB)
         return panel
 
     def _grow(self, cells: np.ndarray, g: int) -> tuple[int, int, int, int]:
@@ -128,7 +124,7 @@ class AgentMapPanel:
 
 
 def _mask(value: Any, g: int) -> np.ndarray:
-    """A (G, G) bool mask from an optional debug-state entry (None: empty)."""
+    """A (G, G) bool mask from a debug-state field (None: empty)."""
     if value is None:
         return np.zeros((g, g), dtype=bool)
     m = _numpy(value).astype(bool)

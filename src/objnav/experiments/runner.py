@@ -21,10 +21,11 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from objnav.config import Config, load_config
+from objnav.checkpoints import TrainingCheckpoint
 from objnav.experiments.specs import TABLES, Part, TableSpec
 from objnav.fileio import atomic_write_bytes, atomic_write_text
 from objnav.task.dataset import DEFAULT_ROOT, SplitSpec
+from objnav.train.config import Config, load_config
 
 DEFAULT_RUNS = Path("runs/experiments")
 EVALS_DIR = "evals"
@@ -100,8 +101,9 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def _last_checkpoint(run_dir: Path) -> dict[str, Any] | None:
-    from objnav.train.checkpoint import LAST_CHECKPOINT, read_checkpoint
+def _last_checkpoint(run_dir: Path) -> TrainingCheckpoint | None:
+    from objnav.checkpoints import read_checkpoint
+    from objnav.train.checkpoint import LAST_CHECKPOINT
 
     path = run_dir / LAST_CHECKPOINT
     return read_checkpoint(path) if path.is_file() else None
@@ -110,7 +112,7 @@ def _last_checkpoint(run_dir: Path) -> dict[str, Any] | None:
 def trained_frames(run_dir: Path) -> int | None:
     """Frames of the run's ``last.pt`` (None when it has none)."""
     ckpt = _last_checkpoint(run_dir)
-    return None if ckpt is None else int(ckpt["counters"]["frames"])
+    return None if ckpt is None else ckpt.frames
 
 
 def ensure_trained(part: Part, cfg: Config, run_dir: Path, *, root: Path, train_split: str | SplitSpec | None,
@@ -121,9 +123,9 @@ def ensure_trained(part: Part, cfg: Config, run_dir: Path, *, root: Path, train_
     from objnav.train.checkpoint import LAST_CHECKPOINT
 
     ckpt = _last_checkpoint(run_dir)
-    done = None if ckpt is None else int(ckpt["counters"]["frames"])
-    if done is not None and done >= cfg.train.total_frames:
-        diff = config_differences(ckpt["config"], to_dict(resolve_config(cfg, part.agent)))
+    done = None if ckpt is None else ckpt.frames
+    if ckpt is not None and ckpt.frames >= cfg.train.total_frames:
+        diff = config_differences(ckpt.config, to_dict(resolve_config(cfg, part.agent)))
         if diff:
             raise ExperimentError(f"{run_dir / LAST_CHECKPOINT} was trained with another config than "
                                   f"part '{part.name}' asks for ({'; '.join(diff[:5])})")

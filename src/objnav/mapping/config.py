@@ -8,10 +8,6 @@ MAP_CELL_M = 0.05
 GLOBAL_MAP_CELLS = 480  # 24 m at 5 cm (SemExp)
 LOCAL_MAP_CELLS = 240  # 12 m window re-centred on the agent
 NUM_CATEGORIES = 6  # the ObjectNav goal categories (objnav.sim.categories.GOAL_CATEGORIES)
-# Height band of obstacles above the floor: the same band the simulator's navigable grid
-# uses (floor clearance .. agent height), so the map and the ground-truth plan agree.
-OBSTACLE_MIN_HEIGHT_M = 0.1
-OBSTACLE_MAX_HEIGHT_M = 0.88
 # Adjacent pixels whose points lie at most this far apart (3-D) are taken to see one
 # surface, and the gap between them is filled with points (far floor at 160x120 is sampled
 # every ~25 cm radially, which would leave holes in the explored channel).
@@ -24,6 +20,8 @@ GOAL_CHANNEL_MODES = ("none", "first", "extra")
 @dataclass
 class MappingConfig:
     """Semantic map geometry and projection settings (SPEC section 3). K = 2 + num_categories.
+
+    The obstacle height band is the body's (:class:`objnav.embodiment.Embodiment`).
 
     ``min_points_per_cell``: a cell becomes obstacle (or category c) only when at least this
     many points of one frame fall into it (1 maps every point; 2 or more ignores stray
@@ -40,8 +38,6 @@ class MappingConfig:
     global_cells: int = GLOBAL_MAP_CELLS
     local_cells: int = LOCAL_MAP_CELLS
     num_categories: int = NUM_CATEGORIES
-    obstacle_min_height_m: float = OBSTACLE_MIN_HEIGHT_M
-    obstacle_max_height_m: float = OBSTACLE_MAX_HEIGHT_M
     min_points_per_cell: int = 1
     category_min_score: float = 0.5
     map_range_m: float | None = None
@@ -60,10 +56,6 @@ class MappingConfig:
             raise ValueError("mapping.cell_m must be positive")
         if self.num_categories < 0:
             raise ValueError("mapping.num_categories must be >= 0")
-        if not 0.0 <= self.obstacle_min_height_m < self.obstacle_max_height_m:
-            raise ValueError(
-                "mapping.obstacle_min_height_m must be >= 0 and below mapping.obstacle_max_height_m"
-            )
         if self.min_points_per_cell < 1:
             raise ValueError("mapping.min_points_per_cell must be >= 1")
         if not 0.0 < self.category_min_score <= 1.0:

@@ -8,7 +8,8 @@ map and no ``grid_sample`` rotation, so nothing is resampled twice, and no voxel
 built or rounded: points are enough, since neighbouring pixels are joined where they see
 one surface. Height bands (floor z = 0):
 
-* obstacle: points with ``obstacle_min_height_m <= z <= obstacle_max_height_m``;
+* obstacle: points in the body's obstacle band (``Embodiment.obstacle_band_m``: floor
+  clearance <= z <= agent height), the band the simulator's navigable grid uses too;
 * explored: every valid point (floor included);
 * category c: points whose score for c is at least ``category_min_score``, at any height
   (a tv on a wall is mapped; SemExp kept only 25-85 cm).
@@ -35,6 +36,7 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
+from objnav.embodiment import Embodiment
 from objnav.mapping.channels import EXPLORED, FIRST_CATEGORY, OBSTACLE, num_map_channels
 from objnav.mapping.config import MappingConfig
 from objnav.mapping.projection import DirectionCache, fill_gaps, points_in_start_frame
@@ -66,9 +68,12 @@ class SemanticMapper:
     contents live in the state, so one mapper serves any number of states and devices.
     """
 
-    def __init__(self, cfg: MappingConfig | None = None) -> None:
+    def __init__(self, cfg: MappingConfig | None = None, body: Embodiment | None = None) -> None:
         self.cfg = cfg or MappingConfig()
         self.cfg.validate()
+        self.body = body or Embodiment()
+        self.body.validate()
+        self.band_m = self.body.obstacle_band_m
         self._dirs = DirectionCache()
 
     def new_state(self, batch_size: int, device: torch.device | str = "cpu") -> MapState:
@@ -206,8 +211,8 @@ class SemanticMapper:
         return valid
 
     def _band(self, z: torch.Tensor) -> torch.Tensor:
-        above_min = (z >= self.cfg.obstacle_min_height_m).to(torch.int8)
-        above_max = (z > self.cfg.obstacle_max_height_m).to(torch.int8)
+        above_min = (z >= self.band_m[0]).to(torch.int8)
+        above_max = (z > self.band_m[1]).to(torch.int8)
         return above_min + above_max
 
     def _splat(

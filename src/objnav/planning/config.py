@@ -1,8 +1,9 @@
 """Settings of the Fast Marching local policy, its collision map and goal denoising.
 
-Geometry that another stage owns (cell size, forward step, turn angle) is passed to
-:class:`objnav.planning.planner.FMMPlanner` by whoever builds it, from ``mapping`` and
-``task``; this section holds only what the planner itself decides.
+Geometry that another section owns (the map's cell size; the body's radius, step, turn and
+success distance, :class:`objnav.embodiment.Embodiment`) is passed to
+:class:`objnav.planning.planner.FMMPlanner` by whoever builds it; this section holds only
+what the planner itself decides.
 """
 
 from __future__ import annotations
@@ -18,10 +19,8 @@ TARGET_CLUSTER_MODES = ("all", "best")
 class PlannerConfig:
     """Fast Marching planner over the obstacle channel (SPEC section 3)."""
 
-    # --- body and success -------------------------------------------------------------
-    agent_radius_m: float = 0.18
-    success_distance_m: float = 1.0
-    # STOP at success_distance_m - stop_margin_m: success is judged geodesically to the
+    # --- stopping --------------------------------------------------------------------
+    # STOP at embodiment.success_distance_m - stop_margin_m: success is judged geodesically to the
     # object itself, and mapped target cells are only an estimate of it.
     stop_margin_m: float = 0.1
     # "geodesic": distance along the distance field (what success is judged on);
@@ -38,7 +37,7 @@ class PlannerConfig:
     turn_cost_m: float = 0.01
 
     # --- obstacle dilation and fallbacks ---------------------------------------------
-    # Dilation radius in cells = ceil(agent_radius_m / cell_m - 1e-6) (0.18 m at 5 cm -> 4).
+    # Dilation radius in cells = ceil(embodiment.agent_radius_m / cell_m - 1e-6) (0.18 m at 5 cm -> 4).
     # When a goal is unreachable the radius shrinks one cell at a time down to this.
     min_dilation_cells: int = 1
 
@@ -64,10 +63,10 @@ class PlannerConfig:
     # --- collision map ---------------------------------------------------------------
     # A MOVE_FORWARD that moved less than this fraction of the commanded step was blocked.
     collision_min_fraction: float = 0.2
-    # Blocked cells: a rectangle ahead of the agent, from its body's front (agent_radius_m
-    # ahead of its centre) this deep, and this wide (the agent's diameter by default).
+    # Blocked cells: a rectangle ahead of the agent, from its body's front (the body's radius
+    # ahead of its centre) this deep, and this wide (None: the body's diameter).
     collision_depth_m: float = 0.15
-    collision_width_m: float = 0.36
+    collision_width_m: float | None = None
 
     # --- goal denoising (TargetTracker) ----------------------------------------------
     # A target cluster (8-connected cells seen at least once) is accepted when it has at
@@ -84,12 +83,8 @@ class PlannerConfig:
     target_cluster: str = "all"
 
     def validate(self) -> None:
-        if self.agent_radius_m <= 0:
-            raise ValueError("planner.agent_radius_m must be positive")
-        if self.success_distance_m <= 0:
-            raise ValueError("planner.success_distance_m must be positive")
-        if not 0 <= self.stop_margin_m < self.success_distance_m:
-            raise ValueError("planner.stop_margin_m must be in [0, success_distance_m)")
+        if self.stop_margin_m < 0:
+            raise ValueError("planner.stop_margin_m must be >= 0 (and below embodiment.success_distance_m)")
         if self.stop_metric not in STOP_METRICS:
             raise ValueError(f"planner.stop_metric must be one of {STOP_METRICS}, got '{self.stop_metric}'")
         if self.steering not in STEERING_MODES:
@@ -108,7 +103,7 @@ class PlannerConfig:
             raise ValueError(f"planner.fmm_order must be 1 or 2, got {self.fmm_order}")
         if not 0 < self.collision_min_fraction <= 1:
             raise ValueError("planner.collision_min_fraction must be in (0, 1]")
-        if self.collision_depth_m <= 0 or self.collision_width_m <= 0:
+        if self.collision_depth_m <= 0 or (self.collision_width_m is not None and self.collision_width_m <= 0):
             raise ValueError("planner.collision_depth_m and planner.collision_width_m must be positive")
         if self.min_target_cells < 1 or self.min_target_frames < 1:
             raise ValueError("planner.min_target_cells and planner.min_target_frames must be >= 1")

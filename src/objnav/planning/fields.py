@@ -8,6 +8,7 @@ reachability pre-check live.
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass
 
@@ -33,7 +34,22 @@ LOS_SAMPLES_PER_CELL = 2
 # Where a stage may march: a window round agent and goal; the whole map; or the whole map
 # unless an earlier whole-map field of the stage left a detour window (retried whole if that
 # window no longer holds a way).
-WINDOW, WHOLE_MAP, WHOLE_OR_DETOUR = "window", "whole", "whole_or_detour"
+class FieldScope(str, enum.Enum):
+    """Where a stage marches its field (see above)."""
+
+    WINDOW = "window"
+    WHOLE_MAP = "whole"
+    WHOLE_OR_DETOUR = "whole_or_detour"
+
+
+WINDOW, WHOLE_MAP, WHOLE_OR_DETOUR = FieldScope.WINDOW, FieldScope.WHOLE_MAP, FieldScope.WHOLE_OR_DETOUR
+
+
+class StageKind(str, enum.Enum):
+    """What a stage plans to; each kind keeps its own cached fields."""
+
+    GOAL = "goal"
+    FRONTIER = "frontier"
 
 
 @dataclass
@@ -78,14 +94,14 @@ class FieldPlanner:
 
     def stage(
         self,
-        kind: str,
+        kind: StageKind,
         obstacle: np.ndarray,
         collision: np.ndarray,
         goal: np.ndarray,
         agent: np.ndarray,
         radius: int,
         goal_band: bool,
-        where: str = WINDOW,
+        where: FieldScope = WINDOW,
         precheck: bool = False,
     ) -> StageOutcome:
         """Field to ``goal`` at dilation ``radius`` (re-used when safe), then the best next cell.
@@ -103,7 +119,7 @@ class FieldPlanner:
 
     def _stage_once(
         self,
-        kind: str,
+        kind: StageKind,
         obstacle: np.ndarray,
         collision: np.ndarray,
         goal: np.ndarray,
@@ -111,7 +127,7 @@ class FieldPlanner:
         radius: int,
         goal_band: bool,
         precheck: bool,
-        where: str,
+        where: FieldScope,
     ) -> StageOutcome:
         key = (kind, radius)
         cached = self._fields.get(key)
@@ -193,7 +209,7 @@ class FieldPlanner:
 
     # ------------------------------------------------------------------ windows
     def _choose_window(
-        self, cached: CachedField | None, goal: np.ndarray, agent: np.ndarray, where: str
+        self, cached: CachedField | None, goal: np.ndarray, agent: np.ndarray, where: FieldScope
     ) -> tuple[Window, bool]:
         """The window to march on, and whether it is a detour window."""
         full = full_window(self.shape)

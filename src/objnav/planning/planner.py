@@ -27,22 +27,59 @@ moves and at every new episode.
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from objnav.embodiment import Embodiment
 from objnav.mapping.config import MAP_CELL_M
 from objnav.planning.collision import CollisionMap
 from objnav.planning.config import PlannerConfig
-from objnav.planning.fields import WHOLE_MAP, WHOLE_OR_DETOUR, WINDOW, FieldPlanner, StageOutcome, lookahead_turns
+from objnav.planning.fields import (
+    WHOLE_MAP,
+    WHOLE_OR_DETOUR,
+    WINDOW,
+    FieldPlanner,
+    FieldScope,
+    StageKind,
+    StageOutcome,
+    lookahead_turns,
+)
 from objnav.planning.fmm import dilation_radius_cells, full_window
 from objnav.planning.frontier import frontier_mask
-from objnav.task.config import FORWARD_STEP_M, TURN_ANGLE_DEG
 from objnav.types import Action
 
 # Below this many cells the short-term goal is the agent's own spot: no direction to take.
 MIN_STEER_CELLS = 0.5
+
+
+class PlanReason(str, enum.Enum):
+    """Why the planner chose its action: an outcome, or the stage (module docstring) that planned it."""
+
+    TARGET_REACHED = "target_reached"  # STOP within the success distance of a target
+    GOAL_REACHED = "goal_reached"  # a non-target goal within goal_reached_m: turn, decide anew
+    GOAL = "goal"
+    FULL_MAP = "full_map"
+    CLEAR_COLLISIONS = "clear_collisions"
+    DILATION = "dilation"
+    FRONTIER = "frontier"
+    FRONTIER_DILATION = "frontier_dilation"
+    NOTHING_LEFT = "nothing_left"
+
+
+@dataclass(frozen=True)
+class PlanAttempt:
+    """One stage the planner tried; the shrinking-dilation stages say at which radius."""
+
+    stage: PlanReason
+    dilation_cells: int | None = None
+
+    @property
+    def label(self) -> str:
+        """``"goal"``, ``"dilation_3"``, ... (as the module docstring names the stages)."""
+        return self.stage.value if self.dilation_cells is None else f"{self.stage.value}_{self.dilation_cells}"
 
 
 @dataclass(frozen=True)
@@ -51,21 +88,25 @@ class PlanResult:
 
     ``reachable``: the requested goal was reached by a plan (possibly after clearing
     collisions or shrinking the dilation); ``distance_to_goal_m`` is the geodesic distance
-    to it (+inf when not reachable). ``reason`` names the stage that produced the action:
-    ``target_reached`` (STOP), ``goal_reached`` (a non-target goal within goal_reached_m:
-    the agent turns in place, pick a new goal), or the last of ``attempts``.
+    to it (+inf when not reachable). ``reason``: :attr:`PlanReason.TARGET_REACHED` (STOP),
+    :attr:`PlanReason.GOAL_REACHED` (a non-target goal within goal_reached_m: the agent
+    turns in place, pick a new goal), or the stage of the last of ``attempts``.
     """
 
     action: Action
     short_term_goal_rc: tuple[int, int] | None
     reachable: bool
-    reason: str
+    reason: PlanReason
     distance_to_goal_m: float
     goal_reached: bool = False
-    attempts: tuple[str, ...] = ()
+    attempts: tuple[PlanAttempt, ...] = ()
     collision: bool = False  # this call recorded a blocked move
     fmm_runs: int = 0  # fast-marching runs this call cost
     window: tuple[int, int, int, int] | None = None  # (r0, r1, c0, c1) of the deciding field
+
+    @property
+    def attempt_labels(self) -> tuple[str, ...]:
+        return tuple(a.label for a in self.attempts)
 
 
 class FMMPlanner:
@@ -75,19 +116,25 @@ class FMMPlanner:
         self,
         cfg: PlannerConfig,
         cell_m: float = MAP_CELL_M,
-        forward_step_m: float = FORWARD_STEP_M,
-        turn_angle_deg: float = TURN_ANGLE_DEG,
+        body: Embodiment | None = None,
     ) -> None:
+        """``cell_m``: the map's cells; ``body``: radius, step, turn and success distance."""
         cfg.validate()
-        if cell_m <= 0 or forward_step_m <= 0 or turn_angle_deg <= 0:
-            raise ValueError("FMMPlanner: cell_m, forward_step_m and turn_angle_deg must be positive")
+        body = body or Embodiment()
+        body.validate()
+        if cell_m <= 0:
+            raise ValueError("FMMPlanner: cell_m must be positive")
+        if cfg.stop_margin_m >= body.success_distance_m:
+            raise ValueError(f"planner.stop_margin_m ({cfg.stop_margin_m}) must be below "
+                             f"embodiment.success_distance_m ({body.success_distance_m})")
         self.cfg = cfg
+        self.body = body
         self.cell_m = cell_m
-        self.forward_step_m = forward_step_m
-        self.turn_rad = math.radians(turn_angle_deg)
+        self.forward_step_m = body.forward_step_m
+        self.turn_rad = math.radians(body.turn_angle_deg)
         self.half_turn = self.turn_rad / 2.0
-        self.radius = dilation_radius_cells(cfg.agent_radius_m, cell_m)
-        self.fields = FieldPlanner(cfg, cell_m, reach_cells=forward_step_m / cell_m)
+        self.radius = dilation_radius_cells(body.agent_radius_m, cell_m)
+        self.fields = FieldPlanner(cfg, cell_m, reach_cells=body.forward_step_m / cell_m)
         self.collisions: CollisionMap | None = None
         self._prev: tuple[np.ndarray, float, Action] | None = None
 
@@ -140,13 +187,13 @@ class FMMPlanner:
         explored: np.ndarray | None,
     ) -> PlanResult:
         cfg = self.cfg
-        stop_m = cfg.success_distance_m - cfg.stop_margin_m
-        attempts: list[str] = []
+        stop_m = self.body.success_distance_m - cfg.stop_margin_m
+        attempts: list[PlanAttempt] = []
         has_goal = bool(goal.any())
         if has_goal and stop_when_reached and cfg.stop_metric == "euclidean":
             euclid = self._euclidean_distance_m(goal, agent)
             if euclid <= stop_m:
-                return PlanResult(Action.STOP, None, True, "target_reached", euclid, goal_reached=True)
+                return PlanResult(Action.STOP, None, True, PlanReason.TARGET_REACHED, euclid, goal_reached=True)
         if has_goal:
             outcome = self._goal_stages(obstacle, goal, agent, attempts)
             if outcome.reachable:
@@ -159,31 +206,31 @@ class FMMPlanner:
                 else:
                     action = self._steer(frontier, agent, heading)
                 return PlanResult(
-                    action, frontier.stg_rc, False, attempts[-1], math.inf,
+                    action, frontier.stg_rc, False, attempts[-1].stage, math.inf,
                     attempts=tuple(attempts), window=_box(frontier),
                 )
-        attempts.append("nothing_left")
-        return PlanResult(Action.STOP, None, False, "nothing_left", math.inf, attempts=tuple(attempts))
+        attempts.append(PlanAttempt(PlanReason.NOTHING_LEFT))
+        return PlanResult(Action.STOP, None, False, PlanReason.NOTHING_LEFT, math.inf, attempts=tuple(attempts))
 
     def _towards_goal(
         self, outcome: StageOutcome, agent: np.ndarray, heading: float, stop_when_reached: bool,
-        stop_m: float, attempts: list[str],
+        stop_m: float, attempts: list[PlanAttempt],
     ) -> PlanResult:
         """STOP at a target, turn in place at a reached long-term goal, else steer."""
         common = dict(attempts=tuple(attempts), window=_box(outcome))
         if stop_when_reached and outcome.distance_m <= stop_m:
             return PlanResult(
-                Action.STOP, outcome.stg_rc, True, "target_reached", outcome.distance_m, goal_reached=True, **common
+                Action.STOP, outcome.stg_rc, True, PlanReason.TARGET_REACHED, outcome.distance_m, goal_reached=True, **common
             )
         if not stop_when_reached and outcome.distance_m <= self.cfg.goal_reached_m:
             return PlanResult(
-                Action.TURN_LEFT, outcome.stg_rc, True, "goal_reached", outcome.distance_m, goal_reached=True, **common
+                Action.TURN_LEFT, outcome.stg_rc, True, PlanReason.GOAL_REACHED, outcome.distance_m, goal_reached=True, **common
             )
         action = self._steer(outcome, agent, heading)
-        return PlanResult(action, outcome.stg_rc, True, attempts[-1], outcome.distance_m, **common)
+        return PlanResult(action, outcome.stg_rc, True, attempts[-1].stage, outcome.distance_m, **common)
 
     def _goal_stages(
-        self, obstacle: np.ndarray, goal: np.ndarray, agent: np.ndarray, attempts: list[str]
+        self, obstacle: np.ndarray, goal: np.ndarray, agent: np.ndarray, attempts: list[PlanAttempt]
     ) -> StageOutcome:
         """Plan to the goal, then the fallbacks that still aim at it (in order)."""
         assert self.collisions is not None
@@ -192,20 +239,20 @@ class FMMPlanner:
         fallback_where = WHOLE_OR_DETOUR if cfg.full_map_before_fallback else WINDOW
 
         def stage(
-            radius: int, where: str = fallback_where, precheck: bool = True, collision: np.ndarray | None = None
+            radius: int, where: FieldScope = fallback_where, precheck: bool = True, collision: np.ndarray | None = None
         ) -> StageOutcome:
             return self.fields.stage(
-                "goal", obstacle, self.collisions.mask if collision is None else collision, goal, agent, radius,
+                StageKind.GOAL, obstacle, self.collisions.mask if collision is None else collision, goal, agent, radius,
                 goal_band=True, where=where, precheck=precheck,
             )
 
-        attempts.append("goal")
+        attempts.append(PlanAttempt(PlanReason.GOAL))
         outcome = stage(self.radius, where=WINDOW, precheck=False)
         if outcome.reachable:
             return outcome
         full_map = full_window(self._shape)
         if cfg.full_map_before_fallback and outcome.window != full_map:
-            attempts.append("full_map")
+            attempts.append(PlanAttempt(PlanReason.FULL_MAP))
             outcome = stage(self.radius, where=WHOLE_MAP)
             if outcome.reachable:
                 return outcome
@@ -213,21 +260,21 @@ class FMMPlanner:
             # Cleared only if that opens the way: collisions are evidence, and the smaller
             # dilations below keep them, or the agent would bump into the same too-narrow gap
             # again and again (measured: most collisions of the benchmark, without this).
-            attempts.append("clear_collisions")
+            attempts.append(PlanAttempt(PlanReason.CLEAR_COLLISIONS))
             no_collisions = np.zeros_like(self.collisions.mask)
             outcome = stage(self.radius, collision=no_collisions)
             if outcome.reachable:
                 self.collisions.clear()
                 return outcome
         for radius in range(self.radius - 1, cfg.min_dilation_cells - 1, -1):
-            attempts.append(f"dilation_{radius}")
+            attempts.append(PlanAttempt(PlanReason.DILATION, radius))
             outcome = stage(radius)
             if outcome.reachable:
                 return outcome
         return outcome
 
     def _frontier_stages(
-        self, obstacle: np.ndarray, explored: np.ndarray, agent: np.ndarray, attempts: list[str]
+        self, obstacle: np.ndarray, explored: np.ndarray, agent: np.ndarray, attempts: list[PlanAttempt]
     ) -> StageOutcome:
         """Nearest frontier at the full dilation, then at the smallest one."""
         assert self.collisions is not None
@@ -235,12 +282,13 @@ class FMMPlanner:
         outcome = StageOutcome(math.inf, None, full_window(self._shape))
         radii = [self.radius] + ([self.cfg.min_dilation_cells] if self.cfg.min_dilation_cells < self.radius else [])
         for radius in radii:
-            attempts.append("frontier" if radius == self.radius else f"frontier_dilation_{radius}")
+            attempts.append(PlanAttempt(PlanReason.FRONTIER) if radius == self.radius
+                            else PlanAttempt(PlanReason.FRONTIER_DILATION, radius))
             reachable_frontier = frontier & ~self.fields.dilated(obstacle, radius)
             if not reachable_frontier.any():
                 continue
             outcome = self.fields.stage(
-                "frontier", obstacle, self.collisions.mask, reachable_frontier, agent, radius,
+                StageKind.FRONTIER, obstacle, self.collisions.mask, reachable_frontier, agent, radius,
                 goal_band=False, precheck=True,
             )
             if outcome.reachable:
@@ -299,8 +347,9 @@ class FMMPlanner:
         if self.collisions is None or self.collisions.shape != obstacle.shape:
             cfg = self.cfg
             self.collisions = CollisionMap(
-                obstacle.shape, self.cell_m, offset_m=cfg.agent_radius_m, depth_m=cfg.collision_depth_m,
-                width_m=cfg.collision_width_m, min_fraction=cfg.collision_min_fraction,
+                obstacle.shape, self.cell_m, offset_m=self.body.agent_radius_m, depth_m=cfg.collision_depth_m,
+                width_m=self.body.agent_radius_m * 2 if cfg.collision_width_m is None else cfg.collision_width_m,
+                min_fraction=cfg.collision_min_fraction,
             )
             self.fields.reset(obstacle.shape)
         elif self.fields.shape != obstacle.shape:

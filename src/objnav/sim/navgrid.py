@@ -35,7 +35,8 @@ import numpy as np
 import skfmm
 from scipy import ndimage
 
-from objnav.sim.config import AGENT_HEIGHT_M, AGENT_RADIUS_M, NAV_CELL_M, OBSTACLE_MIN_HEIGHT_M
+from objnav.embodiment import AGENT_HEIGHT_M, AGENT_RADIUS_M, OBSTACLE_MIN_HEIGHT_M
+from objnav.sim.config import NAV_CELL_M
 from objnav.sim.raster import Grid, band_cells, floor_cells
 from objnav.sim.scene import Scene
 

@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
-from objnav.sim.config import AGENT_HEIGHT_M, AGENT_RADIUS_M, NAV_CELL_M, OBSTACLE_MIN_HEIGHT_M
+from objnav.embodiment import AGENT_HEIGHT_M, AGENT_RADIUS_M, OBSTACLE_MIN_HEIGHT_M
+from objnav.sim.config import NAV_CELL_M
 from objnav.sim.floorplan import Rect
 from objnav.sim.objects import Item
 from objnav.sim.shapes import moved, turned_aabb

@@ -24,9 +24,9 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from objnav.embodiment import Embodiment
 from objnav.sim.config import SimConfig
 from objnav.sim.gltf_io import load_scene, save_scene
-from objnav.task.config import SUCCESS_DISTANCE_M
 from objnav.task.episodes import CONTENT_DIR, EPISODE_SUFFIX, Episode, category_maps, load_episodes, save_episodes
 from objnav.fileio import atomic_write_bytes, write_json
 from objnav.task.goals import GOAL_REGION_VERSION, GoalIndex
@@ -115,17 +115,17 @@ def _generator_version() -> str:
     return f"{house_mod.GENERATOR_VERSION}-{digest.hexdigest()[:FINGERPRINT_HEX]}"
 
 
-def _settings(sim_cfg: SimConfig) -> dict[str, Any]:
+def _settings(sim_cfg: SimConfig, body: Embodiment) -> dict[str, Any]:
     """Everything besides the seeds that the files depend on (checked against the manifest)."""
     return {
         "generator_version": _generator_version(),
         "goal_region_version": GOAL_REGION_VERSION,
-        "agent_radius_m": sim_cfg.agent_radius_m,
-        "agent_height_m": sim_cfg.agent_height_m,
+        "agent_radius_m": body.agent_radius_m,
+        "agent_height_m": body.agent_height_m,
         "nav_cell_m": sim_cfg.nav_cell_m,
-        "obstacle_min_height_m": sim_cfg.obstacle_min_height_m,
-        "camera_height_m": sim_cfg.camera_height_m,
-        "success_distance_m": SUCCESS_DISTANCE_M,
+        "obstacle_min_height_m": body.obstacle_min_height_m,
+        "camera_height_m": body.camera_height_m,
+        "success_distance_m": body.success_distance_m,
         "min_geodesic_m": sampling.MIN_GEODESIC_M,
         "max_geodesic_m": sampling.MAX_GEODESIC_M,
         "ratio_threshold": sampling.RATIO_THRESHOLD,
@@ -159,7 +159,7 @@ def _check_compatible(root: Path, manifest: dict[str, Any] | None, spec: SplitSp
                            f"delete {root} or pick another root")
 
 
-def build_house(root: Path, spec: SplitSpec, seed: int, sim_cfg: SimConfig) -> list[Episode]:
+def build_house(root: Path, spec: SplitSpec, seed: int, sim_cfg: SimConfig, body: Embodiment) -> list[Episode]:
     """Generate (or reuse) one house's scene files and write its episodes."""
     from objnav.sim.house import generate_house
 
@@ -169,12 +169,12 @@ def build_house(root: Path, spec: SplitSpec, seed: int, sim_cfg: SimConfig) -> l
         save_scene(generate_house(seed, name=name), path)
     # Work on the scene as read back from the file: exactly what the env will see.
     scene = load_scene(path)
-    grid = navgrid_for(scene, path, sim_cfg)
-    goals = GoalIndex(scene, grid, SUCCESS_DISTANCE_M)
+    grid = navgrid_for(scene, path, sim_cfg, body)
+    goals = GoalIndex(scene, grid, body.success_distance_m)
     rng = np.random.default_rng([spec.episode_seed, seed])
     episodes = sampling.sample_episodes(
         scene, grid, spec.episodes_per_house, rng, scene_id=f"{spec.name}/{name}.glb",
-        goals=goals, camera_height_m=sim_cfg.camera_height_m,
+        goals=goals, camera_height_m=body.camera_height_m,
     )
     save_episodes(content_file(root, spec.name, name), episodes)
     return episodes
@@ -199,6 +199,7 @@ def build_dataset(
     splits: Iterable[str | SplitSpec] = SPLITS,
     progress: bool = True,
     sim_cfg: SimConfig | None = None,
+    body: Embodiment | None = None,
 ) -> dict[str, Any]:
     """Build whatever of ``splits`` is missing under ``root``; returns the manifest.
 
@@ -207,15 +208,15 @@ def build_dataset(
     from tqdm import tqdm
 
     root = Path(root)
-    sim_cfg = sim_cfg or SimConfig()
-    settings = _settings(sim_cfg)
+    sim_cfg, body = sim_cfg or SimConfig(), body or Embodiment()
+    settings = _settings(sim_cfg, body)
     specs = [split_spec(s) for s in splits]
     for spec in specs:
         manifest = read_manifest(root)
         _check_compatible(root, manifest, spec, settings)
         todo = [s for s in spec.house_seeds if not _house_complete(root, spec, s)]
         for seed in tqdm(todo, desc=f"objnav data {spec.name}", unit="house", disable=not progress or not todo):
-            build_house(root, spec, seed, sim_cfg)
+            build_house(root, spec, seed, sim_cfg, body)
         # The split file lists no episodes (Habitat reads content/); write it after the houses.
         write_json(split_file(root, spec.name), {"episodes": [], "goals_by_category": {},
                                                  **category_maps()})
@@ -234,31 +235,32 @@ def build_dataset(
 
 def ensure_dataset(
     root: Path | str = DEFAULT_ROOT, split: str | SplitSpec = "val", progress: bool = True,
-    sim_cfg: SimConfig | None = None,
+    sim_cfg: SimConfig | None = None, body: Embodiment | None = None,
 ) -> Path:
     """Make sure ``split`` exists under ``root`` (building what is missing); returns its split file."""
     root = Path(root)
     # Checked even when complete: a dataset from another generator or settings is an error.
-    _check_compatible(root, read_manifest(root), split_spec(split), _settings(sim_cfg or SimConfig()))
+    settings = _settings(sim_cfg or SimConfig(), body or Embodiment())
+    _check_compatible(root, read_manifest(root), split_spec(split), settings)
     if not split_complete(root, split):
-        build_dataset(root, [split], progress=progress, sim_cfg=sim_cfg)
+        build_dataset(root, [split], progress=progress, sim_cfg=sim_cfg, body=body)
     return split_file(root, split_spec(split).name)
 
 
 def load_split(root: Path | str, split: str | SplitSpec, check_navigable: bool = False,
-               sim_cfg: SimConfig | None = None) -> list[Episode]:
+               sim_cfg: SimConfig | None = None, body: Embodiment | None = None) -> list[Episode]:
     """All episodes of a built split (house by house); optionally check starts on the grids."""
     root = Path(root)
     spec = split_spec(split)
     path = split_file(root, spec.name)
     navgrids = None
     if check_navigable:
-        sim_cfg = sim_cfg or SimConfig()
+        sim_cfg, body = sim_cfg or SimConfig(), body or Embodiment()
         navgrids = {}
         for seed in spec.house_seeds:
             name = spec.house_name(seed)
             p = scene_path(root, spec.name, name)
-            navgrids[f"{spec.name}/{name}.glb"] = navgrid_for(load_scene(p), p, sim_cfg)
+            navgrids[f"{spec.name}/{name}.glb"] = navgrid_for(load_scene(p), p, sim_cfg, body)
     return load_episodes(path, navgrids)
 
 
@@ -271,7 +273,7 @@ def _summary(values: Sequence[float]) -> dict[str, float]:
 
 
 def dataset_stats(root: Path | str = DEFAULT_ROOT, splits: Iterable[str] | None = None,
-                  sim_cfg: SimConfig | None = None) -> dict[str, Any]:
+                  sim_cfg: SimConfig | None = None, body: Embodiment | None = None) -> dict[str, Any]:
     """Numbers for the README table, per built split (reads files only, builds nothing)."""
     from objnav.sim.categories import GOAL_CATEGORIES
 
@@ -279,7 +281,7 @@ def dataset_stats(root: Path | str = DEFAULT_ROOT, splits: Iterable[str] | None 
     manifest = read_manifest(root)
     if manifest is None:
         raise DatasetError(f"{root / MANIFEST}: no dataset manifest (build the dataset first)")
-    sim_cfg = sim_cfg or SimConfig()
+    sim_cfg, body = sim_cfg or SimConfig(), body or Embodiment()
     out: dict[str, Any] = {}
     for split in splits or list(manifest["splits"]):
         info = manifest["splits"].get(split)
@@ -293,7 +295,8 @@ def dataset_stats(root: Path | str = DEFAULT_ROOT, splits: Iterable[str] | None 
             for obj in side["objects"]:
                 if obj["category"] in objects:
                     objects[obj["category"]] += 1
-            grid = load_cached_navgrid(p, sim_cfg) or navgrid_for(load_scene(p), p, sim_cfg, write_cache=False)
+            grid = (load_cached_navgrid(p, sim_cfg, body)
+                    or navgrid_for(load_scene(p), p, sim_cfg, body, write_cache=False))
             areas.append(grid.area_m2)
         eps = load_episodes(split_file(root, split))
         per_cat = {c: sum(e.object_category == c for e in eps) for c in GOAL_CATEGORIES}

@@ -31,6 +31,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from objnav.embodiment import Embodiment
 from objnav.sim.categories import CATEGORIES, NUM_GOALS
 from objnav.sim.config import SimConfig
 from objnav.task.config import TaskConfig
@@ -79,14 +80,17 @@ class ObjectNavEnv(gymnasium.Env):
         root: str | Path | None = None,
         sim_cfg: SimConfig | None = None,
         task_cfg: TaskConfig | None = None,
+        body: Embodiment | None = None,
         shuffle: bool = False,
         render_mode: str | None = None,
         max_cached_houses: int = 8,
     ) -> None:
         self.sim_cfg = sim_cfg or SimConfig()
         self.task_cfg = task_cfg or TaskConfig()
+        self.body = body or Embodiment()
         self.sim_cfg.validate()
         self.task_cfg.validate()
+        self.body.validate()
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.render_mode = render_mode
@@ -96,10 +100,10 @@ class ObjectNavEnv(gymnasium.Env):
         self._index_of_id: dict[str, list[int]] = {}
         for i, ep in enumerate(self.episodes):
             self._index_of_id.setdefault(ep.episode_id, []).append(i)
-        self.houses = HouseCache(scenes, self.sim_cfg, self.task_cfg.success_distance_m, max_cached_houses)
+        self.houses = HouseCache(scenes, self.sim_cfg, self.body, max_cached_houses)
         self.shuffle = shuffle
         self.intrinsics = CameraIntrinsics.from_hfov(self.sim_cfg.width, self.sim_cfg.height, self.sim_cfg.hfov_deg)
-        self.camera = CameraPose(self.sim_cfg.camera_height_m, self.sim_cfg.camera_tilt_deg)
+        self.camera = CameraPose(self.body.camera_height_m, self.sim_cfg.camera_tilt_deg)
         self.action_space = spaces.Discrete(len(Action))
         self.observation_space = self._make_observation_space()
         self._order: list[int] = []
@@ -206,9 +210,9 @@ class ObjectNavEnv(gymnasium.Env):
         if action == Action.STOP:
             return False
         forward = action == Action.MOVE_FORWARD
-        turn = 0.0 if forward else math.radians(self.task_cfg.turn_angle_deg)
+        turn = 0.0 if forward else math.radians(self.body.turn_angle_deg)
         turn = -turn if action == Action.TURN_RIGHT else turn
-        delta = (self.task_cfg.forward_step_m if forward else 0.0, 0.0, turn)
+        delta = (self.body.forward_step_m if forward else 0.0, 0.0, turn)
         if self.task_cfg.actuation_noise:
             delta = noisy(delta, ACTUATION_FORWARD_SIGMA if forward else ACTUATION_TURN_SIGMA, self.np_random)
         p = self._pose

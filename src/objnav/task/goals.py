@@ -25,12 +25,11 @@ from scipy import ndimage
 
 from objnav.sim.categories import GOAL_CATEGORIES
 from objnav.sim.categories import category_id
-from objnav.sim.config import AGENT_HEIGHT_M, OBSTACLE_MIN_HEIGHT_M
+from objnav.embodiment import AGENT_HEIGHT_M, OBSTACLE_MIN_HEIGHT_M, SUCCESS_DISTANCE_M
 from objnav.sim.navgrid import NavGrid, fmm_field
 from objnav.sim.raster import Grid, band_cells
 from objnav.sim.render import build_embree_scene
 from objnav.sim.scene import Scene, SceneObject
-from objnav.task.config import SUCCESS_DISTANCE_M
 from objnav.task.episode_types import GoalObject, ViewPoint
 
 # View points for episode files: success-region cells on a lattice of this spacing, at most

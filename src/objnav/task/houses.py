@@ -17,12 +17,12 @@ from pathlib import Path
 
 import numpy as np
 
+from objnav.embodiment import Embodiment
 from objnav.sim.config import SimConfig
 from objnav.sim.gltf_io import load_scene
 from objnav.sim.navgrid import NavGrid
 from objnav.sim.render import Renderer
 from objnav.sim.scene import Scene
-from objnav.task.config import SUCCESS_DISTANCE_M
 from objnav.fileio import write_npz
 from objnav.task.goals import GoalIndex
 
@@ -34,37 +34,37 @@ def navgrid_path(scene_path: Path) -> Path:
     return scene_path.with_name(scene_path.stem + NAVGRID_SUFFIX)
 
 
-def navgrid_key(scene_path: Path, sim_cfg: SimConfig) -> str:
+def navgrid_key(scene_path: Path, sim_cfg: SimConfig, body: Embodiment) -> str:
     """What a cached grid depends on: the mesh file's bytes and the body/grid settings."""
     params = {
         "version": NAVGRID_CACHE_VERSION,
-        "agent_radius_m": sim_cfg.agent_radius_m,
-        "agent_height_m": sim_cfg.agent_height_m,
+        "agent_radius_m": body.agent_radius_m,
+        "agent_height_m": body.agent_height_m,
         "cell_m": sim_cfg.nav_cell_m,
-        "obstacle_min_height_m": sim_cfg.obstacle_min_height_m,
+        "obstacle_min_height_m": body.obstacle_min_height_m,
         "glb_sha256": hashlib.sha256(Path(scene_path).read_bytes()).hexdigest(),
     }
     return json.dumps(params, sort_keys=True)
 
 
-def build_navgrid(scene: Scene, sim_cfg: SimConfig) -> NavGrid:
+def build_navgrid(scene: Scene, sim_cfg: SimConfig, body: Embodiment) -> NavGrid:
     return NavGrid.from_scene(
         scene,
-        agent_radius_m=sim_cfg.agent_radius_m,
-        agent_height_m=sim_cfg.agent_height_m,
+        agent_radius_m=body.agent_radius_m,
+        agent_height_m=body.agent_height_m,
         cell_m=sim_cfg.nav_cell_m,
-        obstacle_min_height_m=sim_cfg.obstacle_min_height_m,
+        obstacle_min_height_m=body.obstacle_min_height_m,
     )
 
 
-def load_cached_navgrid(scene_path: Path, sim_cfg: SimConfig) -> NavGrid | None:
+def load_cached_navgrid(scene_path: Path, sim_cfg: SimConfig, body: Embodiment) -> NavGrid | None:
     """The cached grid if present and made from this very mesh with these settings."""
     path = navgrid_path(scene_path)
     if not path.is_file():
         return None
     try:
         with np.load(path, allow_pickle=False) as z:
-            if str(z["key"]) != navgrid_key(scene_path, sim_cfg):
+            if str(z["key"]) != navgrid_key(scene_path, sim_cfg, body):
                 return None
             return NavGrid(
                 navigable=z["navigable"], origin=tuple(z["origin"].tolist()), cell_m=float(z["cell_m"]),
@@ -74,9 +74,9 @@ def load_cached_navgrid(scene_path: Path, sim_cfg: SimConfig) -> NavGrid | None:
         return None  # unreadable cache: rebuild from the mesh
 
 
-def save_navgrid(grid: NavGrid, scene_path: Path, sim_cfg: SimConfig) -> None:
+def save_navgrid(grid: NavGrid, scene_path: Path, sim_cfg: SimConfig, body: Embodiment) -> None:
     write_npz(navgrid_path(scene_path), {
-        "key": np.array(navgrid_key(scene_path, sim_cfg)),
+        "key": np.array(navgrid_key(scene_path, sim_cfg, body)),
         "navigable": grid.navigable,
         "floor": grid.floor,
         "obstacle": grid.obstacle,
@@ -86,13 +86,14 @@ def save_navgrid(grid: NavGrid, scene_path: Path, sim_cfg: SimConfig) -> None:
     })
 
 
-def navgrid_for(scene: Scene, scene_path: Path, sim_cfg: SimConfig, write_cache: bool = True) -> NavGrid:
+def navgrid_for(scene: Scene, scene_path: Path, sim_cfg: SimConfig, body: Embodiment,
+                write_cache: bool = True) -> NavGrid:
     """Cached grid of ``scene`` (loaded from ``scene_path``), rebuilt from the mesh if needed."""
-    grid = load_cached_navgrid(scene_path, sim_cfg)
+    grid = load_cached_navgrid(scene_path, sim_cfg, body)
     if grid is None:
-        grid = build_navgrid(scene, sim_cfg)
+        grid = build_navgrid(scene, sim_cfg, body)
         if write_cache:
-            save_navgrid(grid, scene_path, sim_cfg)
+            save_navgrid(grid, scene_path, sim_cfg, body)
     return grid
 
 
@@ -128,7 +129,7 @@ class HouseCache:
         self,
         scenes_dir: Path | str,
         sim_cfg: SimConfig,
-        success_distance_m: float = SUCCESS_DISTANCE_M,
+        body: Embodiment | None = None,
         max_houses: int = 2,
         write_navgrid_cache: bool = False,
     ) -> None:
@@ -136,7 +137,7 @@ class HouseCache:
             raise ValueError(f"max_houses must be >= 1, got {max_houses}")
         self.scenes_dir = Path(scenes_dir)
         self.sim_cfg = sim_cfg
-        self.success_distance_m = success_distance_m
+        self.body = body or Embodiment()
         self.max_houses = max_houses
         self.write_navgrid_cache = write_navgrid_cache
         self._houses: OrderedDict[str, House] = OrderedDict()
@@ -156,5 +157,5 @@ class HouseCache:
         if not path.is_file():
             raise FileNotFoundError(f"{path}: scene of '{scene_id}' not found under {self.scenes_dir}")
         scene = load_scene(path)
-        grid = navgrid_for(scene, path, self.sim_cfg, self.write_navgrid_cache)
-        return House(scene_id, scene, grid, GoalIndex(scene, grid, self.success_distance_m), self.sim_cfg)
+        grid = navgrid_for(scene, path, self.sim_cfg, self.body, self.write_navgrid_cache)
+        return House(scene_id, scene, grid, GoalIndex(scene, grid, self.body.success_distance_m), self.sim_cfg)

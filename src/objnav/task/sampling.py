@@ -21,7 +21,7 @@ from pathlib import PurePosixPath
 import numpy as np
 
 from objnav.sim.categories import goal_index
-from objnav.sim.config import CAMERA_HEIGHT_M
+from objnav.embodiment import CAMERA_HEIGHT_M
 from objnav.sim.navgrid import NavGrid
 from objnav.sim.scene import Scene
 from objnav.task.episode_types import Episode, GoalObject

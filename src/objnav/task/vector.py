@@ -17,6 +17,7 @@ from typing import Sequence
 
 import gymnasium
 
+from objnav.embodiment import Embodiment
 from objnav.sim.config import SimConfig
 from objnav.task.config import TaskConfig
 from objnav.task.episodes import Episode, episodes_by_scene, load_episodes
@@ -46,13 +47,13 @@ def assign_houses(episodes: Sequence[Episode], num_envs: int) -> list[list[Episo
 
 
 def _make_sub_env(episodes: list[Episode], scenes_dir: Path, sim_cfg: SimConfig | None,
-                  task_cfg: TaskConfig | None, shuffle: bool) -> gymnasium.Env:
+                  task_cfg: TaskConfig | None, body: Embodiment | None, shuffle: bool) -> gymnasium.Env:
     torch = sys.modules.get("torch")
     if torch is not None:  # two cores: oversubscribed threads slow everyone down
         torch.set_num_threads(1)
     from objnav.task.env import ObjectNavEnv
 
-    return ObjectNavEnv(episodes, scenes_dir, sim_cfg=sim_cfg, task_cfg=task_cfg, shuffle=shuffle)
+    return ObjectNavEnv(episodes, scenes_dir, sim_cfg=sim_cfg, task_cfg=task_cfg, body=body, shuffle=shuffle)
 
 
 def make_vector_env(
@@ -63,6 +64,7 @@ def make_vector_env(
     scenes_dir: str | Path | None = None,
     sim_cfg: SimConfig | None = None,
     task_cfg: TaskConfig | None = None,
+    body: Embodiment | None = None,
     asynchronous: bool = True,
     shuffle: bool = False,
     progress: bool = True,
@@ -85,7 +87,7 @@ def make_vector_env(
         if scenes_dir is None:
             raise ValueError("pass scenes_dir with an episode list")
     fns = [
-        functools.partial(_make_sub_env, eps, Path(scenes_dir), sim_cfg, task_cfg, shuffle)
+        functools.partial(_make_sub_env, eps, Path(scenes_dir), sim_cfg, task_cfg, body, shuffle)
         for eps in assign_houses(episodes, num_envs)
     ]
     if asynchronous:

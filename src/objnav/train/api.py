@@ -19,20 +19,18 @@ from typing import Any, Callable
 import torch
 import yaml
 
-from objnav.agents.learned import KINDS, LearnedAgentFactory, effective_mapping
-from objnav.config import Config, differences, to_dict
+from objnav.agents.learned import LearnedAgentFactory, effective_mapping
+from objnav.checkpoints import KINDS, CheckpointError, TrainingCheckpoint, read_checkpoint
+from objnav.config import differences, to_dict
 from objnav.eval.plan import plan_digest
 from objnav.fileio import atomic_write_text
 from objnav.mapping.policy_maps import policy_channels
 from objnav.task.dataset import DEFAULT_ROOT, SplitSpec, ensure_dataset, load_split, split_spec
-from objnav.train.checkpoint import (
-    LAST_CHECKPOINT,
-    REPLAY_PREFIX,
-    CheckpointError,
-    read_checkpoint,
-)
+from objnav.train.checkpoint import LAST_CHECKPOINT, REPLAY_PREFIX
+from objnav.train.config import Config
 from objnav.train.curve import plot_learning_curve
 from objnav.train.episodes import StreamState, select_houses, stream_episodes, stream_houses
+from objnav.train.learner import Learner
 from objnav.train.loop import EVAL_DIR, TrainingLoop
 from objnav.train.metrics_log import METRICS_FILE, TENSORBOARD_DIR, MetricsLog
 from objnav.train.workers import WorkerSpec, make_pool
@@ -56,7 +54,7 @@ def resolve_config(cfg: Config, kind: str) -> Config:
     return dataclasses.replace(cfg, mapping=effective_mapping(cfg, kind))
 
 
-def make_learner(kind: str, cfg: Config, in_channels: int) -> Any:
+def make_learner(kind: str, cfg: Config, in_channels: int) -> Learner:
     if kind == "drq":
         from objnav.train.drq_trainer import DrqLearner
 
@@ -78,7 +76,7 @@ def _split(split: str | SplitSpec) -> SplitSpec:
         raise TrainError(str(err)) from err
 
 
-def _prepare_dir(run_dir: Path, resume: bool, overwrite: bool) -> dict[str, Any] | None:
+def _prepare_dir(run_dir: Path, resume: bool, overwrite: bool) -> TrainingCheckpoint | None:
     """The checkpoint to resume from, or None for a fresh run in an emptied folder."""
     last = run_dir / LAST_CHECKPOINT
     if resume:
@@ -104,7 +102,7 @@ class PeriodicEval:
 
     kind: str
     cfg: Config
-    learner: Any
+    learner: Learner
     in_channels: int
     run_dir: Path
     root: Path
@@ -150,33 +148,30 @@ def train(
     if agent not in KINDS:
         raise TrainError(f"unknown agent '{agent}' for training (choose one of {', '.join(KINDS)})")
     cfg = resolve_config(cfg, agent)
-    if agent == "drq" and cfg.drq.decision_interval_steps != cfg.agent.decision_interval:
-        raise TrainError(f"drq.decision_interval_steps={cfg.drq.decision_interval_steps} but the modular agent "
-                         f"decides every agent.decision_interval={cfg.agent.decision_interval} steps; set both")
     run_dir, root = Path(out_dir), Path(root)
     try:
         ckpt = _prepare_dir(run_dir, resume, overwrite)
     except CheckpointError as err:
         raise TrainError(str(err)) from err
     if ckpt is not None:
-        if ckpt["kind"] != agent:
-            raise TrainError(f"{run_dir / LAST_CHECKPOINT} is a '{ckpt['kind']}' run, not '{agent}'")
-        diff = config_differences(ckpt["config"], to_dict(cfg))
+        if ckpt.kind != agent:
+            raise TrainError(f"{run_dir / LAST_CHECKPOINT} is a '{ckpt.kind}' run, not '{agent}'")
+        diff = config_differences(ckpt.config, to_dict(cfg))
         if diff:
             raise TrainError(f"{run_dir / LAST_CHECKPOINT} was trained with another config "
                              f"({'; '.join(diff[:MAX_LISTED_DIFFERENCES])}); only "
                              f"{', '.join(RESUMABLE_FIELDS)} may change on --resume")
     train_spec = _split(train_split or cfg.train.train_split)
     eval_spec = _split(eval_split or cfg.train.eval_split)
-    ensure_dataset(root, train_spec, progress=progress, sim_cfg=cfg.sim)
+    ensure_dataset(root, train_spec, progress=progress, sim_cfg=cfg.sim, body=cfg.embodiment)
     if cfg.train.eval_every_frames > 0:  # built now, with a progress bar, not at the first evaluation
-        ensure_dataset(root, eval_spec, progress=progress, sim_cfg=cfg.sim)
+        ensure_dataset(root, eval_spec, progress=progress, sim_cfg=cfg.sim, body=cfg.embodiment)
     houses = select_houses(train_spec, cfg.train)
-    if ckpt is not None and list(ckpt["houses"]) != houses:
-        raise TrainError(f"{run_dir / LAST_CHECKPOINT} trained on houses {ckpt['houses']}, this split gives {houses}")
+    if ckpt is not None and list(ckpt.houses) != houses:
+        raise TrainError(f"{run_dir / LAST_CHECKPOINT} trained on houses {ckpt.houses}, this split gives {houses}")
     per_stream = stream_episodes(load_split(root, train_spec), stream_houses(houses, cfg.train.workers))
     digests = [plan_digest(eps) for eps in per_stream]
-    if ckpt is not None and list(ckpt.get("episode_digests", [])) != digests:
+    if ckpt is not None and list(ckpt.episode_digests) != digests:
         raise TrainError(f"{run_dir / LAST_CHECKPOINT}: the training episodes of {root} changed since the "
                          "checkpoint (dataset rebuilt?); the run cannot continue its episode sequence")
     in_channels = policy_channels(cfg.mapping)
@@ -191,7 +186,7 @@ def train(
         torch.set_num_threads(threads)
 
 
-def _run(agent: str, cfg: Config, run_dir: Path, root: Path, ckpt: dict[str, Any] | None, houses: list[str],
+def _run(agent: str, cfg: Config, run_dir: Path, root: Path, ckpt: TrainingCheckpoint | None, houses: list[str],
          per_stream: list, digests: list[str], in_channels: int, eval_spec: SplitSpec, progress: bool,
          tensorboard: bool, plot: bool, notice: Callable[[str], None]) -> dict[str, Any]:
     learner = make_learner(agent, cfg, in_channels)

@@ -1,4 +1,8 @@
-"""Training checkpoints: atomic files, loadable with ``torch.load(weights_only=True)``.
+"""Training checkpoints: what goes into ``last.pt`` beside the learner, and the replay file.
+
+The file format itself (:class:`~objnav.checkpoints.TrainingCheckpoint`, read with
+``torch.load(weights_only=True)``) lives in :mod:`objnav.checkpoints`, below the agents
+that read its acting weights.
 
 ``last.pt`` holds everything a run needs to continue exactly: the learner (networks,
 optimisers, temperature, its generators), the counters (frames, decisions, episodes,
@@ -16,7 +20,6 @@ buffer never wrote are not saved (a buffer far from capacity saves only what it 
 
 from __future__ import annotations
 
-import os
 import random
 from pathlib import Path
 from typing import Any
@@ -24,105 +27,12 @@ from typing import Any
 import numpy as np
 import torch
 
-from objnav.fileio import atomic_path
+from objnav.checkpoints import CHECKPOINT_FORMAT, CheckpointError, atomic_save, load_file
 
-CHECKPOINT_FORMAT = "objnav-train-checkpoint"
-CHECKPOINT_VERSION = 1
 LAST_CHECKPOINT = "last.pt"
 REPLAY_PREFIX = "replay_"
 REPLAY_SUFFIX = ".pt"
-REQUIRED_KEYS = ("format", "version", "kind", "config", "in_channels", "learner", "counters", "streams")
-
-
-class CheckpointError(ValueError):
-    """A checkpoint that is missing, unreadable or of another kind; names the file."""
-
-
-def atomic_save(obj: Any, path: Path) -> None:
-    """``torch.save`` through a temporary file in the same folder, then ``os.replace``."""
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as fh:
-            torch.save(obj, fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-
-
-def load_file(path: Path) -> dict[str, Any]:
-    """``torch.load(weights_only=True)`` with errors that name the file."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"checkpoint not found: {path}")
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as err:  # noqa: BLE001 - any unreadable file is the same error to the user
-        raise CheckpointError(f"{path}: not a readable checkpoint ({type(err).__name__}: {err})") from err
-    if not isinstance(data, dict):
-        raise CheckpointError(f"{path}: not a training checkpoint (top level is {type(data).__name__})")
-    return data
-
-
-def read_checkpoint(path: Path) -> dict[str, Any]:
-    """A training checkpoint, checked for its format, version and fields."""
-    return _checked(load_file(path), path)
-
-
-def _checked(data: dict[str, Any], path: Path) -> dict[str, Any]:
-    if data.get("format") != CHECKPOINT_FORMAT:
-        raise CheckpointError(f"{path}: not an objnav training checkpoint (field 'format')")
-    if data.get("version") != CHECKPOINT_VERSION:
-        raise CheckpointError(f"{path}: checkpoint version {data.get('version')}, "
-                              f"this objnav reads {CHECKPOINT_VERSION}")
-    missing = [k for k in REQUIRED_KEYS if k not in data]
-    if missing:
-        raise CheckpointError(f"{path}: checkpoint lacks field '{missing[0]}'")
-    return data
-
-
-POLICY_FORMAT = "objnav-policy"  # acting weights only (``export_policy``): what a demo ships
-POLICY_KEYS = ("kind", "config", "in_channels", "policy_state")
-
-
-def export_policy(checkpoint: Path, out: Path) -> dict[str, Any]:
-    """Write the acting weights of a training checkpoint to ``out`` (atomically).
-
-    A DrQ ``last.pt`` also holds both critics, their targets and three Adam states (65 MB
-    at the cpu profile); the exported file holds the encoder and actor only, and records
-    where it came from (checkpoint, frames, config). Evaluation reads either file.
-    """
-    data = read_checkpoint(Path(checkpoint))
-    doc = {"format": POLICY_FORMAT, "version": CHECKPOINT_VERSION, **_policy_of(data, Path(checkpoint)),
-           "source": {"checkpoint": str(checkpoint), "frames": int(data["counters"]["frames"])}}
-    atomic_save(doc, Path(out))
-    return doc
-
-
-def read_policy(path: Path) -> dict[str, Any]:
-    """What evaluation needs of a checkpoint: kind, config, input channels, acting weights."""
-    from objnav.agents.learned import KINDS
-
-    raw = load_file(path)
-    if raw.get("format") == POLICY_FORMAT:
-        missing = [k for k in POLICY_KEYS if k not in raw]
-        if missing:
-            raise CheckpointError(f"{path}: policy file lacks field '{missing[0]}'")
-        if raw["kind"] not in KINDS:
-            raise CheckpointError(f"{path}: unknown agent kind '{raw['kind']}'")
-        return {k: raw[k] for k in POLICY_KEYS}
-    return _policy_of(_checked(raw, path), path)
-
-
-def _policy_of(data: dict[str, Any], path: Path) -> dict[str, Any]:
-    """The acting part of a loaded training checkpoint (``path`` names it in errors)."""
-    from objnav.agents.learned import KINDS, policy_state_of
-
-    if data["kind"] not in KINDS:
-        raise CheckpointError(f"{path}: unknown agent kind '{data['kind']}'")
-    try:
-        state = policy_state_of(data["kind"], data["learner"])
-    except KeyError as err:
-        raise CheckpointError(f"{path}: learner state lacks {err}") from err
-    return {"kind": data["kind"], "config": data["config"], "in_channels": data["in_channels"],
-            "policy_state": state}
+REPLAY_FORMAT = CHECKPOINT_FORMAT + "-replay"
 
 
 # ---------------------------------------------------------------- global RNGs
@@ -178,7 +88,7 @@ def load_replay_state(replay: Any, state: dict[str, Any], source: Path) -> None:
 
 def save_replay(replay: Any, run_dir: Path, frames: int) -> Path:
     path = replay_path(run_dir, frames)
-    atomic_save({"format": CHECKPOINT_FORMAT + "-replay", "frames": frames, "replay": replay_state(replay)}, path)
+    atomic_save({"format": REPLAY_FORMAT, "frames": frames, "replay": replay_state(replay)}, path)
     return path
 
 

@@ -1,7 +1,10 @@
-"""Settings of the training pipeline shared by DrQ and SemExp's PPO (section ``train``).
+"""The run config (:class:`Config`: every stage's section) and the training section ``train``.
 
-Kept free of torch so :mod:`objnav.config` can compose it without importing the trainers.
-Both learners read the same map input, the same reward and the same frame budget from
+The run config composes the sections of all stages, so it lives here at the top of the
+pipeline (training is the one stage that reads every section); lower stages never import
+it, each takes the sections it needs (an agent factory: :class:`objnav.agents.config.
+AgentSections`; an evaluation: :class:`objnav.eval.rollout.EvalSections`). Kept free of
+torch so loading a profile imports no network. Both learners read the same map input, the same reward and the same frame budget from
 here; their own hyperparameters live in the ``drq`` and ``semexp`` sections.
 
 Reward (SPEC section 3, SemExp's): for the decision that chose a long-term goal,
@@ -18,7 +21,18 @@ SemExp: 0.1, 0.02 and no success bonus (0). DrQ applies ``drq.reward_scale`` and
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from objnav.agents.config import AgentConfig
+from objnav.agents.drq_config import DrqConfig
+from objnav.agents.semexp_config import SemExpConfig
+from objnav.config import load_profile
+from objnav.embodiment import Embodiment
+from objnav.mapping.config import MappingConfig
+from objnav.planning.config import PlannerConfig
+from objnav.sim.config import SimConfig
+from objnav.task.config import TaskConfig
 
 PAPER_FRAMES = 1_000_000  # the paper's budget per run
 DEFAULT_WORKERS = 2
@@ -105,3 +119,25 @@ class TrainConfig:
 
     def eval_worker_count(self) -> int:
         return self.eval_workers or self.workers
+
+
+@dataclass
+class Config:
+    """All settings of a run; each section belongs to one pipeline stage (``embodiment``: all)."""
+
+    profile: str = "cpu"
+    seed: int = 0
+    embodiment: Embodiment = field(default_factory=Embodiment)
+    sim: SimConfig = field(default_factory=SimConfig)
+    task: TaskConfig = field(default_factory=TaskConfig)
+    mapping: MappingConfig = field(default_factory=MappingConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    agent: AgentConfig = field(default_factory=AgentConfig)
+    semexp: SemExpConfig = field(default_factory=SemExpConfig)
+    drq: DrqConfig = field(default_factory=DrqConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+
+
+def load_config(profile: str = "cpu", config_file: Path | None = None, overrides: list[str] | None = None) -> Config:
+    """The run config of a built-in profile, an optional YAML file and ``key=value`` overrides."""
+    return load_profile(Config, profile, config_file, overrides)

@@ -24,7 +24,7 @@ from typing import Any
 from objnav.agents.drq import DrqAgent
 from objnav.agents.learned import decode_map
 from objnav.agents.replay import ReplayBuffer
-from objnav.config import Config
+from objnav.train.config import Config
 from objnav.train.learner import LearnerCounters, cpu_state
 from objnav.train.rollout import EpisodeRollout
 

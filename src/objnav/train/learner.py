@@ -1,8 +1,44 @@
-"""What DrQ's and PPO's learners share: the counters they checkpoint, CPU copies of weights."""
+"""What DrQ's and PPO's learners share: the :class:`Learner` protocol the training loop
+drives, the counters they checkpoint, CPU copies of weights."""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Protocol
+
+from objnav.agents.replay import ReplayBuffer
+from objnav.train.rollout import EpisodeRollout
+
+
+class Learner(Protocol):
+    """What :class:`objnav.train.loop.TrainingLoop` needs of a learner (DrQ's, PPO's).
+
+    ``replay``: the learner's replay buffer, checkpointed beside it (None: it learns from
+    each round's episodes only). ``version`` changes whenever the acting weights do.
+    """
+
+    kind: str
+    replay: ReplayBuffer | None
+    version: int
+    updates: int
+    update_seconds: float
+
+    def round_settings(self, decisions_done: int, streams: int) -> list[dict[str, Any]]:
+        """Per stream, the work unit's settings (min_decisions, min_frames, random_decisions, sample)."""
+        ...
+
+    def policy_state(self) -> dict[str, Any]:
+        """The acting weights on the CPU."""
+        ...
+
+    def learn(self, episodes: list[EpisodeRollout], decisions_before: int) -> dict[str, float]:
+        """Learn from a round's episodes; metrics for metrics.csv."""
+        ...
+
+    def state_dict(self) -> dict[str, Any]: ...
+
+    def extra_state(self) -> dict[str, Any]: ...
+
+    def load_state_dict(self, state: dict[str, Any], extra: dict[str, Any]) -> None: ...
 
 
 def cpu_state(state: dict[str, Any]) -> dict[str, Any]:

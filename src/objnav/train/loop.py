@@ -24,19 +24,19 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from objnav.config import Config, to_dict
+from objnav.checkpoints import TrainingCheckpoint, atomic_save
+from objnav.config import to_dict
 from objnav.train.checkpoint import (
-    CHECKPOINT_FORMAT,
-    CHECKPOINT_VERSION,
     LAST_CHECKPOINT,
-    atomic_save,
     load_replay,
     remove_stale_replays,
     restore_rng_states,
     rng_states,
     save_replay,
 )
+from objnav.train.config import Config
 from objnav.train.episodes import StreamState
+from objnav.train.learner import Learner
 from objnav.train.metrics_log import MetricsLog
 from objnav.train.rollout import EpisodeStats
 from objnav.train.workers import WorkerPool, WorkUnit
@@ -71,7 +71,7 @@ class TrainingLoop:
     ``evaluate(frames) -> {eval column: value}`` runs the periodic evaluation.
     """
 
-    def __init__(self, cfg: Config, learner: Any, pool: WorkerPool | None, streams: list[StreamState], run_dir: Path,
+    def __init__(self, cfg: Config, learner: Learner, pool: WorkerPool | None, streams: list[StreamState], run_dir: Path,
                  in_channels: int, houses: list[str], evaluate: Callable[[int], dict[str, float]] | None,
                  progress: bool = True) -> None:
         self.cfg, self.learner, self.pool, self.streams = cfg, learner, pool, streams
@@ -90,37 +90,36 @@ class TrainingLoop:
     def checkpoint(self) -> Path:
         tc = self.cfg.train
         replay_file = None
-        if tc.save_replay and hasattr(self.learner, "replay"):
+        if tc.save_replay and self.learner.replay is not None:
             replay_file = save_replay(self.learner.replay, self.run_dir, self.counters.frames)
-        payload = {
-            "format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "kind": self.learner.kind,
-            "config": to_dict(self.cfg), "in_channels": self.in_channels, "houses": list(self.houses),
-            "episode_digests": list(self.episode_digests),
-            "learner": self.learner.state_dict(), "learner_extra": self.learner.extra_state(),
-            "counters": dataclasses.asdict(self.counters), "streams": [s.as_dict() for s in self.streams],
-            "recent": [dataclasses.asdict(s) for s in self.recent], "last_eval_frames": self.last_eval_frames,
-            "rng": rng_states(), "replay_file": None if replay_file is None else replay_file.name,
-        }
+        ckpt = TrainingCheckpoint(
+            kind=self.learner.kind, config=to_dict(self.cfg), in_channels=self.in_channels,
+            learner=self.learner.state_dict(), counters=dataclasses.asdict(self.counters),
+            streams=[s.as_dict() for s in self.streams], houses=list(self.houses),
+            episode_digests=list(self.episode_digests), learner_extra=self.learner.extra_state(),
+            recent=[dataclasses.asdict(s) for s in self.recent], last_eval_frames=self.last_eval_frames,
+            rng=rng_states(), replay_file=None if replay_file is None else replay_file.name,
+        )
         path = self.run_dir / LAST_CHECKPOINT
-        atomic_save(payload, path)
+        atomic_save(ckpt.to_payload(), path)
         remove_stale_replays(self.run_dir, replay_file)
         return path
 
-    def restore(self, ckpt: dict[str, Any], notice: Callable[[str], None]) -> None:
-        """Continue from a checkpoint read by :func:`objnav.train.checkpoint.read_checkpoint`."""
-        self.learner.load_state_dict(ckpt["learner"], ckpt["learner_extra"])
-        self.counters = Counters(**ckpt["counters"])
-        self.streams = [StreamState.from_dict(s) for s in ckpt["streams"]]
-        self.recent.extend(EpisodeStats(**s) for s in ckpt["recent"])
-        self.last_eval_frames = int(ckpt["last_eval_frames"])
+    def restore(self, ckpt: TrainingCheckpoint, notice: Callable[[str], None]) -> None:
+        """Continue from a checkpoint read by :func:`objnav.checkpoints.read_checkpoint`."""
+        self.learner.load_state_dict(ckpt.learner, ckpt.learner_extra)
+        self.counters = Counters(**ckpt.counters)
+        self.streams = [StreamState.from_dict(s) for s in ckpt.streams]
+        self.recent.extend(EpisodeStats(**s) for s in ckpt.recent)
+        self.last_eval_frames = ckpt.last_eval_frames
         self.logged_frames = self.counters.frames
-        if hasattr(self.learner, "replay"):
-            if ckpt["replay_file"] is not None:
-                load_replay(self.learner.replay, self.run_dir / ckpt["replay_file"], self.counters.frames)
+        if self.learner.replay is not None:
+            if ckpt.replay_file is not None:
+                load_replay(self.learner.replay, self.run_dir / ckpt.replay_file, self.counters.frames)
             else:
                 notice("note: the checkpoint holds no replay buffer (train.save_replay was off): "
                        "resuming with an empty one, so the run will not repeat the uninterrupted one")
-        restore_rng_states(ckpt["rng"])
+        restore_rng_states(ckpt.rng)
 
     # ------------------------------------------------------------ one round
     def run_round(self) -> tuple[list[EpisodeStats], dict[str, float], int, float]:

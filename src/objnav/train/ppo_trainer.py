@@ -26,7 +26,7 @@ import torch
 from objnav.agents.learned import decode_map
 from objnav.agents.ppo import PPO, RolloutStorage
 from objnav.agents.semexp import SemExpPolicy
-from objnav.config import Config
+from objnav.train.config import Config
 from objnav.train.learner import LearnerCounters, cpu_state
 from objnav.train.rollout import EpisodeRollout
 
@@ -73,6 +73,7 @@ class PpoLearner(LearnerCounters):
     """SemExpPolicy + PPO, one update per round."""
 
     kind = "semexp"
+    replay = None  # on-policy: each round's episodes only
 
     def __init__(self, cfg: Config, in_channels: int) -> None:
         super().__init__()

@@ -1,6 +1,6 @@
 """One training episode of the modular agent with a learned policy -> its decision transitions.
 
-Every ``agent.decision_interval`` steps (sooner when the planner reached or lost its goal)
+Every ``embodiment.decision_interval`` steps (sooner when the planner reached or lost its goal)
 the modular agent asks the policy for a long-term goal; each such decision is one
 transition (s, a, r, s', g, g', done):
 
@@ -30,7 +30,8 @@ from typing import Any, Iterator
 import numpy as np
 import torch
 
-from objnav.agents.adapters import ObservationAdapter, episode_info
+from objnav.agents.base import Agent
+from objnav.agents.episode import run_episode
 from objnav.agents.learned import DecisionRecord, TrainablePolicy
 from objnav.agents.modular import MAP_THRESHOLD, ModularAgent
 from objnav.eval.rollout import seed_everything
@@ -125,6 +126,40 @@ def step_limit(agent: ModularAgent, env: Any) -> int:
     return min(int(env.task_cfg.max_episode_steps), int(agent.cfg.max_steps))
 
 
+class DecisionLog:
+    """Per decision of a running episode: its step, the explored area then, the env's rewards.
+
+    The modular agent decides inside ``act``; a decision is seen after that step's
+    ``env.step`` (the map does not change in between, so the area is the one at the decision).
+    """
+
+    def __init__(self, policy: TrainablePolicy, sample: bool, seed: int, random_decisions: int) -> None:
+        self.policy, self.sample, self.seed, self.random_decisions = policy, sample, seed, random_decisions
+        self.geodesic: list[float] = []
+        self.explored: list[float] = []
+        self.steps_at: list[int] = []
+        self.steps = 0
+        self.terminated = False
+        self._decisions = 0
+
+    def start(self, env: Any, obs: dict[str, Any], info: dict[str, Any], agent: Agent) -> None:
+        self.policy.begin_episode(self.seed, sample=self.sample, random_decisions=self.random_decisions, record=True)
+
+    def step(self, obs: dict[str, Any], reward: float, terminated: bool, truncated: bool, info: dict[str, Any],
+             agent: Agent, action: Action) -> None:
+        assert isinstance(agent, ModularAgent)
+        if agent.decisions > self._decisions:
+            self._decisions = agent.decisions
+            self.steps_at.append(self.steps)
+            self.explored.append(explored_area_m2(agent))
+            self.geodesic.append(0.0)
+        if not self.geodesic:
+            raise RuntimeError("the modular agent acted before its first decision (agent.max_steps too small?)")
+        self.geodesic[-1] += float(reward)
+        self.steps += 1
+        self.terminated = terminated
+
+
 def run_training_episode(
     env: Any,
     index: int,
@@ -138,27 +173,10 @@ def run_training_episode(
     """Run episode ``index`` of ``env`` with ``agent`` (whose policy is ``policy``)."""
     start = time.perf_counter()
     seed_everything(seed)
-    obs, info = env.reset(seed=seed, options={"episode_index": index})
-    adapt = ObservationAdapter.from_env(env)
-    agent.reset(episode_info(env, agent.mapping_cfg))
-    policy.begin_episode(seed, sample=sample, random_decisions=random_decisions, record=True)
-    geodesic: list[float] = []
-    explored: list[float] = []
-    steps_at: list[int] = []
-    steps, done, terminated = 0, False, False
-    while not done:
-        before = agent.decisions
-        action = Action(int(agent.act(adapt(obs))))
-        if agent.decisions > before:
-            steps_at.append(steps)
-            explored.append(explored_area_m2(agent))
-            geodesic.append(0.0)
-        if not geodesic:
-            raise RuntimeError("the modular agent acted before its first decision (agent.max_steps too small?)")
-        obs, reward, terminated, truncated, info = env.step(int(action))
-        geodesic[-1] += float(reward)
-        steps += 1
-        done = terminated or truncated
+    log = DecisionLog(policy, sample, seed, random_decisions)
+    info = run_episode(env, agent, agent.mapping_cfg, options={"episode_index": index}, seed=seed, observer=log)
+    geodesic, explored, steps_at, steps = log.geodesic, log.explored, log.steps_at, log.steps
+    terminated = log.terminated
     explored.append(explored_area_m2(agent))
     goal = int(env.current_episode.goal_index)
     records: list[DecisionRecord] = list(policy.records)

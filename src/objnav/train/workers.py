@@ -46,8 +46,8 @@ from typing import Any, Protocol
 import torch
 
 from objnav.agents.learned import build_policy
-from objnav.config import Config
 from objnav.task.episodes import Episode
+from objnav.train.config import Config
 from objnav.train.episodes import StreamState
 from objnav.train.rollout import EpisodeRollout, run_training_episode
 
@@ -122,7 +122,8 @@ class RolloutWorker:
             episodes = self.spec.stream_episodes[stream]
             houses = max(CACHED_HOUSES_MIN, len({ep.scene_id for ep in episodes}))
             self.envs[stream] = ObjectNavEnv(episodes, self.spec.scenes_dir, sim_cfg=self.spec.cfg.sim,
-                                             task_cfg=self.spec.cfg.task, max_cached_houses=houses)
+                                             task_cfg=self.spec.cfg.task, body=self.spec.cfg.embodiment,
+                                             max_cached_houses=houses)
         return self.envs[stream]
 
     def run(self, work: WorkUnit) -> WorkResult:
