@@ -20,7 +20,9 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(VENV)/bin/objnav demo
 
+# The layers contract first (pyproject.toml, [tool.importlinter]): a stage never imports a later one.
 test: $(STAMP)
+	$(VENV)/bin/lint-imports --no-logo
 	$(PY) -m pytest -q
 
 bench: $(STAMP)

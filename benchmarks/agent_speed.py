@@ -50,14 +50,14 @@ def run(agent_name: str, episodes: int, profile: str, overrides: list[str] | Non
     torch.set_num_threads(1)
     from objnav.agents.adapters import ObservationAdapter, episode_info
     from objnav.agents.registry import make_agent
-    from objnav.config import load_config
+    from objnav.train.config import load_config
     from objnav.task.env import ObjectNavEnv
 
     cfg = load_config(profile, overrides=overrides)
-    env = ObjectNavEnv(split="val", sim_cfg=cfg.sim, task_cfg=cfg.task)
+    env = ObjectNavEnv(split="val", sim_cfg=cfg.sim, task_cfg=cfg.task, body=cfg.embodiment)
     agent = make_agent(agent_name, cfg, cfg.seed)
     adapt = ObservationAdapter.from_env(env)
-    privileged = bool(getattr(agent, "needs_privileged", False))
+    privileged = agent.needs_privileged
     timings = getattr(agent, "timings", None)
     if timings is not None:
         agent.clock = time.process_time  # stage split in CPU time: the VM is shared

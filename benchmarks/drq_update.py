@@ -36,7 +36,8 @@ from objnav.eval.provenance import short_commit
 from objnav.agents.drq import DrqAgent
 from objnav.agents.drq_config import DrqConfig
 from objnav.agents.replay import ReplayBuffer
-from objnav.config import from_dict, load_config
+from objnav.config import from_dict
+from objnav.train.config import load_config
 
 THREADS = 2
 FRAMES_PER_DECISION = 25

@@ -42,7 +42,8 @@ from objnav.eval.provenance import short_commit
 from objnav.mapping import EXPLORED, FIRST_CATEGORY, OBSTACLE, MappingConfig, SemanticMapper, policy_input
 from objnav.perception import GroundTruthSegmenter
 from objnav.sim.categories import GOAL_CATEGORIES, goal_semantic_id
-from objnav.sim.config import AGENT_HEIGHT_M, CAMERA_HEIGHT_M, DEPTH_MAX_M, DEPTH_MIN_M, HFOV_DEG
+from objnav.embodiment import AGENT_HEIGHT_M, CAMERA_HEIGHT_M, OBSTACLE_MIN_HEIGHT_M
+from objnav.sim.config import DEPTH_MAX_M, DEPTH_MIN_M, HFOV_DEG
 from objnav.sim.house import generate_house
 from objnav.sim.navgrid import NavGrid
 from objnav.sim.raster import Grid, band_cells
@@ -143,7 +144,7 @@ def plan_maps(scene: Scene, start: np.ndarray, cfg: MappingConfig) -> dict[str, 
     grid = map_grid(start, cfg)
     tri = scene.vertices.astype(np.float64)[scene.faces]
     fh = float(scene.floor_height)
-    out = {"obstacle": band_cells(grid, tri, fh + cfg.obstacle_min_height_m, fh + cfg.obstacle_max_height_m)}
+    out = {"obstacle": band_cells(grid, tri, fh + OBSTACLE_MIN_HEIGHT_M, fh + AGENT_HEIGHT_M)}
     for g, name in enumerate(GOAL_CATEGORIES):
         faces = scene.face_semantic == goal_semantic_id(g)
         if faces.any():
@@ -173,7 +174,7 @@ def dense_reference(renderer: Renderer, poses, start: np.ndarray, intr: CameraIn
         ok = (rows >= 0) & (rows < g) & (cols >= 0) & (cols < g)
         sem = frame.semantic.reshape(-1)[hit]
         out["seen"][rows[ok], cols[ok]] = True
-        low = ok & (pts[:, 2] <= cfg.obstacle_max_height_m)
+        low = ok & (pts[:, 2] <= AGENT_HEIGHT_M)
         out["low"][rows[low], cols[low]] = True
         for c, name in enumerate(GOAL_CATEGORIES):
             sel = ok & (sem == goal_semantic_id(c))

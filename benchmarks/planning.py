@@ -191,7 +191,7 @@ def worst_cases() -> dict[str, float]:
 
     out["enclosed_goal_chain_ms"] = best_of(chain, repeats=3)
     attempts = FMMPlanner(PlannerConfig()).plan(boxed, goal, centre, 0.0, True, explored=explored).attempts
-    out["enclosed_goal_chain"] = ">".join(attempts)  # type: ignore[assignment]
+    out["enclosed_goal_chain"] = ">".join(a.label for a in attempts)  # type: ignore[assignment]
     # The costliest chain: the agent walled in (say by a mapping error), the goal outside, so
     # every stage marches the whole open map before giving up.
     trapped = empty.copy()
@@ -208,7 +208,7 @@ def worst_cases() -> dict[str, float]:
 
     out["trapped_agent_chain_ms"] = best_of(trapped_chain, repeats=3)
     attempts = FMMPlanner(PlannerConfig()).plan(trapped, outside, centre, 0.0, True, explored=box_explored).attempts
-    out["trapped_agent_chain"] = ">".join(attempts)  # type: ignore[assignment]
+    out["trapped_agent_chain"] = ">".join(a.label for a in attempts)  # type: ignore[assignment]
     return out
 
 

@@ -253,6 +253,7 @@ def env_steps_per_second(scene: "Scene", width: int, height: int, seconds: float
 
     import numpy as np
 
+    from objnav.embodiment import Embodiment
     from objnav.sim.config import SimConfig
     from objnav.sim.gltf_io import save_scene
     from objnav.task.env import ObjectNavEnv
@@ -266,7 +267,7 @@ def env_steps_per_second(scene: "Scene", width: int, height: int, seconds: float
     with tempfile.TemporaryDirectory(prefix="objnav-bench-") as folder:
         scene_id = "bench.glb"
         save_scene(scene, Path(folder) / scene_id)
-        episodes = sample_episodes(scene, build_navgrid(scene, cfg), num_episodes, rng, scene_id=scene_id)
+        episodes = sample_episodes(scene, build_navgrid(scene, cfg, Embodiment()), num_episodes, rng, scene_id=scene_id)
         env = ObjectNavEnv(episodes, folder, sim_cfg=cfg)
         env.reset(seed=seed)
         steps = episodes_done = 0
@@ -293,13 +294,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         parser.error("--seconds must be positive")
 
     single_thread()
+    from objnav.embodiment import Embodiment
     from objnav.sim.config import SimConfig
     from objnav.sim.render import Renderer, tune_malloc_for_frames
 
-    cfg = SimConfig()
+    cfg, body = SimConfig(), Embodiment()
     scene, source = load_scene(args.scene, args.seed)
     renderer = Renderer.from_config(scene, cfg)
-    poses = navigable_poses(renderer, NUM_POSES, POSE_SEED, cfg.camera_height_m, cfg.agent_radius_m)
+    poses = navigable_poses(renderer, NUM_POSES, POSE_SEED, body.camera_height_m, body.agent_radius_m)
     result: dict[str, Any] = {
         "scene": scene.name,
         "scene_source": source,
@@ -316,7 +318,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         if malloc == "tuned" and not tune_malloc_for_frames():
             continue
         for width, height in RESOLUTIONS:
-            figures = time_resolution(renderer, poses, width, height, cfg.camera_height_m, args.seconds)
+            figures = time_resolution(renderer, poses, width, height, body.camera_height_m, args.seconds)
             result["resolutions"].setdefault(f"{width}x{height}", {})[f"{malloc}_malloc"] = figures
     result["env_steps_per_s"] = {}
     for width, height in RESOLUTIONS:

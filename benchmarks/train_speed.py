@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 from objnav.eval.provenance import short_commit
-from objnav.config import load_config
+from objnav.train.config import load_config
 from objnav.train.api import train
 
 DEFAULT_CASES = "drq:2,drq:1,semexp:2,semexp:1"

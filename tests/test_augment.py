@@ -117,7 +117,16 @@ def test_registry_gives_every_augmentation_at_the_crop_size() -> None:
 
 def test_same_generator_seed_gives_same_views() -> None:
     x = _maps()
-    aug = make_augmentation("shift", DrqConfig(input_size=SIZE, crop_size=CROP))
+    shift = RandomShift(PAD, CROP)
+    aug = make_augmentation("shift", DrqConfig(input_size=SIZE, crop_size=CROP, shift_pad=PAD))
     a = aug(x, torch.Generator().manual_seed(7))
     b = aug(x, torch.Generator().manual_seed(7))
     torch.testing.assert_close(a, b)
+    # Each view is the translation its seed draws (the same draws as RandomShift's own), and
+    # another seed draws other translations: an augmentation that did nothing would fail both.
+    drawn = shift.sample(x.shape[0], SIZE, torch.Generator().manual_seed(7))
+    torch.testing.assert_close(a, shift.apply(x, drawn))
+    other = shift.sample(x.shape[0], SIZE, torch.Generator().manual_seed(8))
+    assert not torch.equal(drawn, other)
+    assert not torch.equal(a, aug(x, torch.Generator().manual_seed(8)))
+    assert not torch.equal(a, centre_crop(x, CROP)) and (drawn != PAD).any()

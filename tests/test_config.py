@@ -35,3 +35,45 @@ def test_wrong_type_and_invalid_value_are_errors() -> None:
 def test_unknown_profile() -> None:
     with pytest.raises(ConfigError, match="unknown profile"):
         load_config("gpu")
+
+
+def test_the_body_lives_once_and_every_stage_reads_it(tmp_path: Path) -> None:
+    from objnav.agents.registry import make_agent
+
+    cfg = load_config("cpu", overrides=["embodiment.agent_radius_m=0.25", "embodiment.agent_height_m=1.2",
+                                        "embodiment.success_distance_m=0.8", "embodiment.decision_interval=7"])
+    agent = make_agent("frontier", cfg, 0)
+    assert agent.planner.radius == 5  # ceil(0.25 / 0.05)
+    assert agent.mapper.band_m == (0.1, 1.2) and agent.body.decision_interval == 7
+    assert agent.policy.radius == 5 and agent.planner.body.success_distance_m == 0.8
+    for old in ("sim.agent_radius_m=0.2", "planner.agent_radius_m=0.2", "task.success_distance_m=1.0",
+                "mapping.obstacle_max_height_m=1.0", "agent.decision_interval=5", "drq.decision_interval_steps=5"):
+        with pytest.raises(ConfigError, match="unknown config key '" + old.split("=")[0].replace(".", r"\.")):
+            load_config("cpu", overrides=[old])
+    bad = tmp_path / "body.yaml"
+    bad.write_text("embodiment:\n  radius_m: 0.2\n")
+    with pytest.raises(ConfigError, match=r"body\.yaml.*embodiment\.radius_m"):
+        load_config("cpu", config_file=bad)
+    with pytest.raises(ConfigError, match="obstacle_min_height_m"):
+        load_config("cpu", overrides=["embodiment.obstacle_min_height_m=0.9"])
+
+
+def test_settings_of_older_versions_are_read_in_todays_layout() -> None:
+    from objnav.config import flatten, to_dict, upgrade_legacy
+
+    today = to_dict(load_config("cpu"))
+    old = {k: dict(v) if isinstance(v, dict) else v for k, v in today.items() if k != "embodiment"}
+    body = today["embodiment"]
+    for key in ("agent_radius_m", "agent_height_m", "camera_height_m", "obstacle_min_height_m"):
+        old["sim"][key] = body[key]
+    for key in ("forward_step_m", "turn_angle_deg", "success_distance_m"):
+        old["task"][key] = body[key]
+    old["agent"]["decision_interval"] = body["decision_interval"]
+    old["planner"].update(agent_radius_m=0.18, success_distance_m=1.0, collision_width_m=0.36)
+    old["mapping"].update(obstacle_min_height_m=0.1, obstacle_max_height_m=0.88)
+    old["drq"]["decision_interval_steps"] = 25
+    assert flatten(upgrade_legacy(old)) == flatten(today)
+    assert upgrade_legacy(today) is today  # today's layout passes through
+    old["planner"]["success_distance_m"] = 0.9  # a copy that disagreed cannot be expressed now
+    with pytest.raises(ConfigError, match=r"planner\.success_distance_m"):
+        upgrade_legacy(old, source="old.pt")

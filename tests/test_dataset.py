@@ -26,37 +26,31 @@ from objnav.task.houses import load_cached_navgrid
 from objnav.sim.gltf_io import load_scene
 
 TINY = SplitSpec("tiny", (900_001, 900_002), 4)
+DATASET_SPLITS = [TINY]
 
 
 def files(root: Path) -> dict[str, bytes]:
     return {p.relative_to(root).as_posix(): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
 
 
-@pytest.fixture(scope="module")
-def built(tmp_path_factory) -> Path:
-    root = tmp_path_factory.mktemp("ds") / "objnav_v1"
-    build_dataset(root, [TINY], progress=False)
-    return root
-
-
-def test_layout_and_manifest(built: Path) -> None:
-    names = set(files(built))
+def test_layout_and_manifest(root: Path) -> None:
+    names = set(files(root))
     for house in ("house_900001", "house_900002"):
         for suffix in (".glb", ".json", ".navgrid.npz"):
             assert f"scenes/tiny/{house}{suffix}" in names
         assert f"episodes/tiny/content/{house}.json.gz" in names
     assert {"episodes/tiny/tiny.json.gz", MANIFEST} <= names
-    manifest = json.loads((built / MANIFEST).read_text())
+    manifest = json.loads((root / MANIFEST).read_text())
     info = manifest["splits"]["tiny"]
     assert info["house_seeds"] == [900_001, 900_002] and info["episodes"] == 8
     assert manifest["settings"]["generator_version"] and manifest["settings"]["success_distance_m"] == 1.0
-    assert split_complete(built, TINY)
+    assert split_complete(root, TINY)
 
 
-def test_second_build_is_byte_identical(built: Path, tmp_path: Path) -> None:
-    before = files(built)
-    build_dataset(built, [TINY], progress=False)  # nothing missing: no change
-    assert files(built) == before
+def test_second_build_is_byte_identical(root: Path, tmp_path: Path) -> None:
+    before = files(root)
+    build_dataset(root, [TINY], progress=False)  # nothing missing: no change
+    assert files(root) == before
     other = tmp_path / "again"
     build_dataset(other, [TINY], progress=False)  # from scratch elsewhere
     assert files(other) == before
@@ -67,11 +61,11 @@ def test_second_build_is_byte_identical(built: Path, tmp_path: Path) -> None:
     assert files(other) == before
 
 
-def test_episodes_are_valid_in_their_houses(built: Path) -> None:
-    eps = load_split(built, TINY, check_navigable=True)
+def test_episodes_are_valid_in_their_houses(root: Path) -> None:
+    eps = load_split(root, TINY, check_navigable=True)
     assert len(eps) == 8
     for house in ("house_900001", "house_900002"):
-        path = built / "scenes/tiny" / f"{house}.glb"
+        path = root / "scenes/tiny" / f"{house}.glb"
         scene, grid = load_scene(path), load_cached_navgrid(path, SimConfig(), Embodiment())
         assert grid is not None
         goals = GoalIndex(scene, grid)
@@ -82,22 +76,22 @@ def test_episodes_are_valid_in_their_houses(built: Path) -> None:
                 e.geodesic_distance, abs=1e-5)
 
 
-def test_stats_and_env_on_the_split(built: Path) -> None:
-    stats = dataset_stats(built)["tiny"]
+def test_stats_and_env_on_the_split(root: Path) -> None:
+    stats = dataset_stats(root)["tiny"]
     assert stats["houses"] == 2 and stats["episodes"] == 8
     assert sum(stats["episodes_per_category"].values()) == 8
     assert stats["navigable_area_m2"]["min"] > 10.0
     assert 1.5 <= stats["start_geodesic_m"]["min"] <= stats["start_geodesic_m"]["max"] <= 30.0
-    env = ObjectNavEnv(load_split(built, TINY), built / "scenes", sim_cfg=SimConfig(width=16, height=12))
+    env = ObjectNavEnv(load_split(root, TINY), root / "scenes", sim_cfg=SimConfig(width=16, height=12))
     obs, info = env.reset(options={"episode_index": 5})
-    assert info["start_distance"] == pytest.approx(load_split(built, TINY)[5].geodesic_distance, abs=1e-5)
+    assert info["start_distance"] == pytest.approx(load_split(root, TINY)[5].geodesic_distance, abs=1e-5)
     assert obs["depth"].shape == (12, 16, 1) and np.isfinite(obs["depth"]).all()
 
 
-def test_incompatible_rebuild_is_refused(built: Path) -> None:
+def test_incompatible_rebuild_is_refused(root: Path) -> None:
     changed = SplitSpec("tiny", (900_001, 900_003), 4)
     with pytest.raises(DatasetError, match="tiny.*other seeds"):
-        build_dataset(built, [changed], progress=False)
+        build_dataset(root, [changed], progress=False)
 
 
 def test_default_splits_are_disjoint_and_sized() -> None:

@@ -23,13 +23,8 @@ SMALL = DrqConfig(input_size=24, crop_size=20, shift_pad=2, hidden_dim=32, featu
 CPU_PROFILE = dict(input_size=60, crop_size=52, first_stride=2, shift_pad=1)
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    """Tiny networks: one thread avoids OpenMP waits on a shared 2-core machine."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+# Tiny networks: one thread avoids OpenMP waits on a shared 2-core machine.
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def _batch(b: int = 8, size: int = 24, channels: int = C, seed: int = 0) -> ReplayBatch:
@@ -79,7 +74,8 @@ def test_action_cell_mapping_and_its_inverse() -> None:
     assert rows.tolist() == [0, 239, 120, 0] and cols.tolist() == [0, 239, 120, 239]
     r, c = np.meshgrid(np.arange(7), np.arange(7), indexing="ij")
     back = action_to_cell(cell_to_action(r, c, 7), 7)
-    np.testing.assert_array_equal(back[0], r) and np.testing.assert_array_equal(back[1], c)
+    np.testing.assert_array_equal(back[0], r)
+    np.testing.assert_array_equal(back[1], c)
     rt, ct = action_to_cell(cell_to_action(torch.tensor(r), torch.tensor(c), 7), 7)
     assert torch.equal(rt, torch.tensor(r)) and torch.equal(ct, torch.tensor(c))
 

@@ -20,11 +20,12 @@ from objnav.eval.harness import EPISODES_FILE, RUN_FILE, evaluate
 from objnav.eval.plan import EvalError, select_episodes, split_for_workers
 from objnav.eval.results import RECORD_FIELDS, EpisodeLog, compare_table
 from objnav.eval.video_maps import AGENT_RGB
-from objnav.task.dataset import SplitSpec, build_dataset, content_file
+from objnav.task.dataset import SplitSpec, content_file
 from objnav.task.episodes import episodes_by_scene, load_episodes
 from objnav.types import Action, Observations
 
 TINY = SplitSpec("evaltiny", (900_101, 900_102), 4)
+DATASET_SPLITS = [TINY]
 PER_SCENE = 2
 MAX_STEPS = 12
 VOLATILE = ("seconds",)  # per-episode wall time differs between runs; everything else must not
@@ -69,13 +70,6 @@ def walker(cfg: Config, seed: int) -> Agent:
 
 def turn_left(cfg: Config, seed: int) -> Agent:
     return TurnLeftAgent()
-
-
-@pytest.fixture(scope="module")
-def root(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("evalds") / "objnav_v1"
-    build_dataset(path, [TINY], progress=False)
-    return path
 
 
 @pytest.fixture(scope="module")

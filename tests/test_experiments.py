@@ -13,19 +13,13 @@ from objnav.experiments import TABLES, ExperimentError, run_table
 from objnav.experiments.report import _average
 from objnav.experiments.runner import LOCK_FILE, run_lock, trained_frames
 from objnav.experiments.specs import TABLE2_SPLITS
-from objnav.task.dataset import build_dataset
-from train_helpers import one_thread  # noqa: F401  (autouse fixture)
 from train_helpers import TINY, TRAIN_SPLIT, VAL_SPLIT
+
+DATASET_SPLITS = [TRAIN_SPLIT, VAL_SPLIT]
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 FRAMES = 80  # one round of two 40-step episodes
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-
-
-@pytest.fixture(scope="module")
-def root(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("expds") / "objnav_v1"
-    build_dataset(path, [TRAIN_SPLIT, VAL_SPLIT], progress=False)
-    return path
 
 
 def kwargs(root: Path, tmp: Path, **extra) -> dict:

@@ -27,23 +27,18 @@ from objnav.agents.semexp import diag_gaussian_log_prob, orientation_bin
 from objnav.config import to_dict
 from objnav.eval.harness import evaluate
 from objnav.mapping.policy_maps import policy_channels
-from objnav.task.dataset import build_dataset, load_split
+from objnav.task.dataset import load_split
 from objnav.task.env import ObjectNavEnv
 from objnav.train.api import make_learner, resolve_config
 from objnav.checkpoints import CheckpointError
 from objnav.train.episodes import StreamState
 from objnav.train.loop import TrainingLoop
-from train_helpers import one_thread  # noqa: F401  (autouse fixture)
 from train_helpers import MAX_STEPS, VAL_SPLIT, tiny_config
 
+DATASET_SPLITS = [VAL_SPLIT]
+pytestmark = pytest.mark.usefixtures("one_thread")
+
 LOCAL = 120  # tiny_config's local window
-
-
-@pytest.fixture(scope="module")
-def root(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("learnedds") / "objnav_v1"
-    build_dataset(path, [VAL_SPLIT], progress=False)
-    return path
 
 
 def context(channels: int, goal: int = 2, heading: float = 0.5, seed: int = 0) -> PolicyContext:
@@ -199,3 +194,22 @@ def test_bad_checkpoints_are_clear_errors_naming_the_file(tmp_path: Path) -> Non
     drq = checkpoint_of("drq", tmp_path / "drq")
     with pytest.raises(ValueError, match=f"{drq.resolve()}.*local_cells"):
         make_agent("drq", tiny_config("mapping.global_cells=480", "mapping.local_cells=240"), 0, checkpoint=drq)
+
+
+def test_the_committed_policy_file_of_an_older_version_loads() -> None:
+    """``models/drq_cpu.pt`` was exported before the embodiment section: read in today's layout."""
+    from objnav.checkpoints import read_policy
+    from objnav.train.config import load_config
+
+    path = Path(__file__).resolve().parents[1] / "models" / "drq_cpu.pt"
+    raw = torch.load(path, map_location="cpu", weights_only=True)
+    assert "agent_radius_m" in raw["config"]["sim"]  # the old layout
+    policy = read_policy(path)
+    assert policy.kind == "drq" and policy.in_channels == raw["in_channels"]
+    assert policy.config["embodiment"]["agent_radius_m"] == raw["config"]["sim"]["agent_radius_m"]
+    assert "agent_radius_m" not in policy.config["sim"] and "decision_interval_steps" not in policy.config["drq"]
+    agent = make_agent("drq", load_config("cpu"), 0, checkpoint=path)
+    assert agent.mapping_cfg.goal_channel == raw["config"]["mapping"]["goal_channel"]
+    for net in ("encoder", "actor"):
+        loaded = getattr(agent.policy.agent, net).state_dict()
+        assert all(torch.equal(loaded[k], v) for k, v in raw["policy_state"][net].items())

@@ -18,7 +18,7 @@ from objnav.config import from_dict, to_dict
 from objnav.train.config import load_config
 from objnav.mapping.channels import EXPLORED
 from objnav.mapping.policy_maps import policy_channels
-from objnav.task.dataset import build_dataset, load_split
+from objnav.task.dataset import load_split
 from objnav.task.env import ObjectNavEnv
 from objnav.train.api import TrainError, resolve_config, train
 from objnav.checkpoints import CheckpointError, export_policy, read_checkpoint
@@ -28,21 +28,16 @@ from objnav.train.episodes import StreamState, stream_episodes, stream_houses
 from objnav.train.metrics_log import COLUMNS, read_metrics
 from objnav.train.rollout import run_training_episode
 from objnav.train.workers import InlinePool, LocalProcessPool, WorkerSpec, WorkUnit
-from train_helpers import one_thread  # noqa: F401  (autouse fixture)
 from train_helpers import MAX_STEPS, TRAIN_SPLIT, VAL_SPLIT, synthetic_episode, tiny_config, train_kwargs
+
+DATASET_SPLITS = [TRAIN_SPLIT, VAL_SPLIT]
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 FRAMES = 160  # two rounds of two 40-step episodes (more when an episode STOPs early)
 HALF = 80
 SEED_DECISIONS = 4
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 VOLATILE = ("update_seconds", "seconds", "wall_s", "train_s", "collect_s")  # timings differ between runs
-
-
-@pytest.fixture(scope="module")
-def root(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("trainds") / "objnav_v1"
-    build_dataset(path, [TRAIN_SPLIT, VAL_SPLIT], progress=False)
-    return path
 
 
 def drq_config(frames: int, *extra: str):

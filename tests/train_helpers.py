@@ -2,11 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
-
-import pytest
-import torch
 
 from objnav.train.config import Config, load_config
 from objnav.task.dataset import SplitSpec
@@ -53,12 +49,3 @@ def synthetic_episode(channels: int, size: int, decisions: int, seed: int, termi
         values=rng.normal(size=decisions + 1).astype(np.float32),
         log_probs=rng.normal(size=decisions).astype(np.float32), terminal=terminal, stats=stats,
     )
-
-
-@pytest.fixture(autouse=True)
-def one_thread() -> Iterator[None]:
-    """One torch thread per test, as the trainer's learner and workers use (2-core machine)."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)

@@ -1,6 +1,9 @@
 # Scaled to 2 CPU cores: 160x120 frames (SemExp also strides 640x480 by 4).
 # Every deviation from `paper` is listed in the README.
 seed: 0
+# The paper's body, actions and success radius (objnav.embodiment defaults), as in `paper`;
+# every stage takes them from this one section.
+embodiment: {}
 sim:
   width: 160
   height: 120

@@ -1,5 +1,8 @@
 # The paper's settings (Gireesh et al., "Object Goal Navigation using DrQ"): 640x480 RGB-D.
 seed: 0
+# The paper's body, actions and success radius (objnav.embodiment defaults); every stage
+# takes them from this one section.
+embodiment: {}
 sim:
   width: 640
   height: 480

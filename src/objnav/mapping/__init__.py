@@ -1,7 +1,7 @@
 """Semantic mapping (paper Sec. III-B): a stateless batched mapper beside an explicit MapState.
 
-Names are imported lazily so that ``objnav.config`` (which needs only
-:class:`MappingConfig`) does not pull in torch.
+Names are imported lazily so that the run config (:mod:`objnav.train.config`, which needs
+only :class:`MappingConfig`) does not pull in torch.
 """
 
 from __future__ import annotations
