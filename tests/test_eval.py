@@ -295,3 +295,20 @@ def test_plan_order_and_worker_shares(root: Path) -> None:
     assert split_for_workers([0, 1], 4) == [[0], [1]]
     with pytest.raises(EvalError, match="episodes_per_scene must be >= 1"):
         select_episodes(eps, 0)
+
+
+def test_table_one_folders_written_before_the_embodiment_section_stay_resumable() -> None:
+    """Their run.json holds the body in the old sections; read in today's layout, it is the same run."""
+    from objnav.config import to_dict
+    from objnav.eval.harness import RUN_IDENTITY, _differences
+
+    folders = sorted((Path(__file__).resolve().parents[1] / "results" / "paper" / "evals").glob("*/run.json"))
+    assert folders
+    for path in folders:
+        old = json.loads(path.read_text())
+        assert "embodiment" not in old["config"] and "agent_radius_m" in old["config"]["sim"]
+        today = {**{k: old[k] for k in RUN_IDENTITY if k != "config"}, "config": to_dict(load_config(old["profile"]))}
+        assert _differences(old, today) == [], path
+        moved = {**today, "config": {**today["config"], "embodiment": {**today["config"]["embodiment"],
+                                                                        "agent_radius_m": 0.2}}}
+        assert _differences(old, moved) == ["config.embodiment.agent_radius_m: was 0.18, now 0.2"]

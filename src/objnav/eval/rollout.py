@@ -124,12 +124,11 @@ class VideoObserver:
     """Records an episode's frames when it is one the video spec names (else does nothing)."""
 
     def __init__(self, video: VideoSpec | None, episode: Episode) -> None:
-        self.wanted = video is not None and episode_key(episode) in video.keys
-        self.video = video
+        self.video = video if video is not None and episode_key(episode) in video.keys else None
         self.recorder: Any = None
 
     def start(self, env: Any, obs: dict[str, Any], info: dict[str, Any], agent: Agent) -> None:
-        if self.wanted and self.video is not None:
+        if self.video is not None:
             from objnav.eval.video import EpisodeRecorder
 
             self.recorder = EpisodeRecorder(env, self.video.out_dir, self.video.fmt)
