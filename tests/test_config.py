@@ -48,7 +48,8 @@ def test_the_body_lives_once_and_every_stage_reads_it(tmp_path: Path) -> None:
     assert agent.policy.radius == 5 and agent.planner.body.success_distance_m == 0.8
     for old in ("sim.agent_radius_m=0.2", "planner.agent_radius_m=0.2", "task.success_distance_m=1.0",
                 "mapping.obstacle_max_height_m=1.0", "agent.decision_interval=5", "drq.decision_interval_steps=5"):
-        with pytest.raises(ConfigError, match="unknown config key '" + old.split("=")[0].replace(".", r"\.")):
+        with pytest.raises(ConfigError, match="unknown config key '" + old.split("=")[0].replace(".", r"\.")
+                           + ".*moved to 'embodiment"):
             load_config("cpu", overrides=[old])
     bad = tmp_path / "body.yaml"
     bad.write_text("embodiment:\n  radius_m: 0.2\n")

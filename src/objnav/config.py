@@ -85,7 +85,7 @@ def from_dict(cls: type[T], data: dict[str, Any], source: str = "<dict>", prefix
         where = f"{prefix}.{unknown[0]}" if prefix else unknown[0]
         raise ConfigError(
             f"{source}: unknown config key '{where}' (known keys of "
-            f"'{prefix or 'top level'}': {', '.join(sorted(names))})"
+            f"'{prefix or 'top level'}': {', '.join(sorted(names))}){_moved_hint(prefix, unknown[0])}"
         )
     kwargs = {
         key: _convert(value, hints[key], f"{prefix}.{key}" if prefix else key, source)
@@ -199,6 +199,12 @@ LEGACY_COPIES = {
 }
 # planner.collision_width_m was the body's diameter spelled out; now None means that.
 DIAMETER_PER_RADIUS = 2.0
+
+
+def _moved_hint(section: str, key: str) -> str:
+    """Where a key of an older layout lives now ('' when it never moved)."""
+    own = key if key in LEGACY_MOVED.get(section, ()) else LEGACY_COPIES.get((section, key))
+    return f"; the body's settings moved to '{EMBODIMENT}.{own}'" if own else ""
 
 
 def upgrade_legacy(data: dict[str, Any], source: str = "<dict>") -> dict[str, Any]:
