@@ -11,6 +11,7 @@ the file and the dotted key: a mistyped setting must never be silently ignored.
 from __future__ import annotations
 
 import dataclasses
+import enum
 import types
 import typing
 from pathlib import Path
@@ -57,6 +58,12 @@ def _convert(value: Any, annotation: Any, where: str, source: str) -> Any:
         item = args[0] if args else Any
         seq = [_convert(v, item, f"{where}[{i}]", source) for i, v in enumerate(value)]
         return tuple(seq) if origin is tuple else seq
+    if isinstance(annotation, type) and issubclass(annotation, enum.Enum):
+        try:
+            return annotation(value)
+        except ValueError as err:
+            names = ", ".join(str(m.value) for m in annotation)
+            raise ConfigError(f"{source}: '{where}' must be one of {names}, got {value!r}") from err
     if annotation is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{source}: '{where}' must be a number, got {value!r}")
@@ -157,9 +164,13 @@ def load_profile(
     return cfg
 
 
+def _plain(items: list[tuple[str, Any]]) -> dict[str, Any]:
+    return {k: v.value if isinstance(v, enum.Enum) else v for k, v in items}
+
+
 def to_dict(cfg: Any) -> dict[str, Any]:
-    """Plain-dict view of a config (for YAML dumps, checkpoints, results)."""
-    return dataclasses.asdict(cfg)
+    """Plain-dict view of a config (for YAML dumps, checkpoints, results): enums as their values."""
+    return dataclasses.asdict(cfg, dict_factory=_plain)
 
 
 def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:

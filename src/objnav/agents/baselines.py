@@ -28,7 +28,6 @@ from scipy import ndimage
 
 from objnav.agents.base import Agent, EpisodeInfo, GoalDecision, LongTermGoalPolicy, PolicyContext, goal_mask_from_cell
 from objnav.agents.config import (
-    FRONTIER_METRICS,
     FRONTIER_MIN_CELLS,
     FRONTIER_MIN_DISTANCE_M,
     FRONTIER_VISITED_RADIUS_M,
@@ -38,7 +37,7 @@ from objnav.embodiment import AGENT_RADIUS_M
 from objnav.mapping.channels import EXPLORED, OBSTACLE
 from objnav.mapping.config import MAP_CELL_M
 from objnav.mapping.policy_maps import LOCAL_VISITED
-from objnav.planning.config import PlannerConfig
+from objnav.planning.config import DistanceMetric, PlannerConfig
 from objnav.planning.fmm import dilate, dilation_radius_cells, distance_field
 from objnav.planning.frontier import frontier_mask
 from objnav.types import Action, Observations
@@ -87,16 +86,14 @@ class FrontierPolicy(LongTermGoalPolicy):
     def __init__(
         self,
         seed: int = 0,
-        metric: str = "geodesic",
+        metric: DistanceMetric | str = DistanceMetric.GEODESIC,
         min_distance_m: float = FRONTIER_MIN_DISTANCE_M,
         min_cells: int = FRONTIER_MIN_CELLS,
         visited_radius_m: float = FRONTIER_VISITED_RADIUS_M,
         cell_m: float = MAP_CELL_M,
         agent_radius_m: float = AGENT_RADIUS_M,
     ) -> None:
-        if metric not in FRONTIER_METRICS:
-            raise ValueError(f"FrontierPolicy: metric must be one of {FRONTIER_METRICS}, got '{metric}'")
-        self.metric = metric
+        self.metric = DistanceMetric(metric)
         self.min_distance_m = min_distance_m
         self.min_cells = min_cells
         self.visited_radius_m = visited_radius_m
@@ -128,7 +125,7 @@ class FrontierPolicy(LongTermGoalPolicy):
         size = local_maps.shape[-1]
         r = int(np.clip(agent_rc[0], 0, size - 1))
         c = int(np.clip(agent_rc[1], 0, size - 1))
-        if self.metric == "euclidean":
+        if self.metric == DistanceMetric.EUCLIDEAN:
             rows, cols = np.mgrid[0:size, 0:size]
             return np.hypot(rows - r, cols - c) * self.cell_m
         explored = local_maps[EXPLORED] >= MAP_THRESHOLD

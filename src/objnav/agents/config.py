@@ -12,12 +12,11 @@ from typing import Protocol
 
 from objnav.embodiment import Embodiment
 from objnav.mapping.config import MappingConfig
-from objnav.planning.config import PlannerConfig
+from objnav.planning.config import DistanceMetric, PlannerConfig
 
 # The ObjectNav step limit (objnav.task.config.MAX_EPISODE_STEPS).
 MAX_AGENT_STEPS = 500
 SEGMENTERS = ("ground-truth",)
-FRONTIER_METRICS = ("geodesic", "euclidean")
 # A frontier closer than this is reached after a step or two and shows little that is new;
 # the nearest one beyond it is taken (any frontier when none is that far).
 FRONTIER_MIN_DISTANCE_M = 1.0
@@ -54,21 +53,20 @@ class AgentConfig:
     max_steps: int = MAX_AGENT_STEPS
     stop_only_at_target: bool = True
     remember_bumps: bool = True
-    frontier_metric: str = "geodesic"
+    frontier_metric: DistanceMetric = DistanceMetric.GEODESIC
     frontier_min_distance_m: float = FRONTIER_MIN_DISTANCE_M
     frontier_min_cells: int = FRONTIER_MIN_CELLS
     frontier_visited_radius_m: float = FRONTIER_VISITED_RADIUS_M
     device: str = "cpu"
+
+    def __post_init__(self) -> None:
+        self.frontier_metric = DistanceMetric(self.frontier_metric)  # a plain string from code
 
     def validate(self) -> None:
         if self.segmenter not in SEGMENTERS:
             raise ValueError(f"agent.segmenter must be one of {', '.join(SEGMENTERS)}, got '{self.segmenter}'")
         if self.max_steps < 1:
             raise ValueError("agent.max_steps must be >= 1")
-        if self.frontier_metric not in FRONTIER_METRICS:
-            raise ValueError(
-                f"agent.frontier_metric must be one of {', '.join(FRONTIER_METRICS)}, got '{self.frontier_metric}'"
-            )
         if self.frontier_min_distance_m < 0:
             raise ValueError("agent.frontier_min_distance_m must be >= 0")
         if self.frontier_visited_radius_m < 0:

@@ -8,11 +8,29 @@ what the planner itself decides.
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
 
-STOP_METRICS = ("geodesic", "euclidean")
-STEERING_MODES = ("angle", "lookahead")
-TARGET_CLUSTER_MODES = ("all", "best")
+
+class DistanceMetric(str, enum.Enum):
+    """How a distance on the map is measured."""
+
+    GEODESIC = "geodesic"  # along the distance field round obstacles (what success is judged on)
+    EUCLIDEAN = "euclidean"  # straight line (can see through a wall)
+
+
+class Steering(str, enum.Enum):
+    """How the short-term goal becomes an action (see ``PlannerConfig.steering``)."""
+
+    ANGLE = "angle"
+    LOOKAHEAD = "lookahead"
+
+
+class TargetCluster(str, enum.Enum):
+    """Which accepted target clusters are goals (see ``PlannerConfig.target_cluster``)."""
+
+    ALL = "all"
+    BEST = "best"
 
 
 @dataclass
@@ -25,7 +43,7 @@ class PlannerConfig:
     stop_margin_m: float = 0.1
     # "geodesic": distance along the distance field (what success is judged on);
     # "euclidean": straight-line distance to the nearest target cell (can STOP behind a wall).
-    stop_metric: str = "geodesic"
+    stop_metric: DistanceMetric = DistanceMetric.GEODESIC
     # A goal that is not a target (a long-term goal, a frontier) counts as reached within this.
     goal_reached_m: float = 0.25
 
@@ -33,7 +51,7 @@ class PlannerConfig:
     # goal is more than half a turn off the heading, else MOVE_FORWARD. "lookahead": score
     # the headings the turns can reach by the field at the end of one forward step (plus
     # turn_cost_m per turn) and turn towards the best, moving only along a clear line.
-    steering: str = "angle"
+    steering: Steering = Steering.ANGLE
     turn_cost_m: float = 0.01
 
     # --- obstacle dilation and fallbacks ---------------------------------------------
@@ -80,15 +98,17 @@ class PlannerConfig:
     target_erosion_cells: int = 0
     # "all": every accepted cluster is a goal (the planner goes to the nearest);
     # "best": only the accepted cluster with the most evidence.
-    target_cluster: str = "all"
+    target_cluster: TargetCluster = TargetCluster.ALL
+
+    def __post_init__(self) -> None:
+        # Plain strings (a constructor call in code) become the enums; a bad one raises.
+        self.stop_metric = DistanceMetric(self.stop_metric)
+        self.steering = Steering(self.steering)
+        self.target_cluster = TargetCluster(self.target_cluster)
 
     def validate(self) -> None:
         if self.stop_margin_m < 0:
             raise ValueError("planner.stop_margin_m must be >= 0 (and below embodiment.success_distance_m)")
-        if self.stop_metric not in STOP_METRICS:
-            raise ValueError(f"planner.stop_metric must be one of {STOP_METRICS}, got '{self.stop_metric}'")
-        if self.steering not in STEERING_MODES:
-            raise ValueError(f"planner.steering must be one of {STEERING_MODES}, got '{self.steering}'")
         if self.turn_cost_m < 0:
             raise ValueError("planner.turn_cost_m must be >= 0")
         if self.goal_reached_m < 0:
@@ -109,7 +129,3 @@ class PlannerConfig:
             raise ValueError("planner.min_target_cells and planner.min_target_frames must be >= 1")
         if self.target_erosion_cells < 0:
             raise ValueError("planner.target_erosion_cells must be >= 0")
-        if self.target_cluster not in TARGET_CLUSTER_MODES:
-            raise ValueError(
-                f"planner.target_cluster must be one of {TARGET_CLUSTER_MODES}, got '{self.target_cluster}'"
-            )

@@ -36,7 +36,7 @@ import numpy as np
 from objnav.embodiment import Embodiment
 from objnav.mapping.config import MAP_CELL_M
 from objnav.planning.collision import CollisionMap
-from objnav.planning.config import PlannerConfig
+from objnav.planning.config import DistanceMetric, PlannerConfig, Steering
 from objnav.planning.fields import (
     WHOLE_MAP,
     WHOLE_OR_DETOUR,
@@ -190,7 +190,7 @@ class FMMPlanner:
         stop_m = self.body.success_distance_m - cfg.stop_margin_m
         attempts: list[PlanAttempt] = []
         has_goal = bool(goal.any())
-        if has_goal and stop_when_reached and cfg.stop_metric == "euclidean":
+        if has_goal and stop_when_reached and cfg.stop_metric == DistanceMetric.EUCLIDEAN:
             euclid = self._euclidean_distance_m(goal, agent)
             if euclid <= stop_m:
                 return PlanResult(Action.STOP, None, True, PlanReason.TARGET_REACHED, euclid, goal_reached=True)
@@ -298,7 +298,7 @@ class FMMPlanner:
     # ------------------------------------------------------------------ helpers
     def _steer(self, outcome: StageOutcome, agent: np.ndarray, heading: float) -> Action:
         """The action towards the short-term goal (see ``PlannerConfig.steering``)."""
-        if self.cfg.steering == "lookahead":
+        if self.cfg.steering == Steering.LOOKAHEAD:
             turns = lookahead_turns(
                 outcome, agent, heading, self.turn_rad, self.fields.reach_cells, self.cfg.turn_cost_m
             )

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from objnav.planning.config import TARGET_CLUSTER_MODES, PlannerConfig
+from objnav.planning.config import PlannerConfig, TargetCluster
 from objnav.planning.fmm import bounding_box, disk
 
 EIGHT_CONNECTED = np.ones((3, 3), dtype=bool)
@@ -38,18 +38,16 @@ class TargetTracker:
         min_frames: int,
         require_both: bool = True,
         erosion_cells: int = 0,
-        cluster: str = "all",
+        cluster: TargetCluster | str = TargetCluster.ALL,
     ) -> None:
         if min_cells < 1 or min_frames < 1 or erosion_cells < 0:
             raise ValueError("TargetTracker: min_cells and min_frames must be >= 1, erosion_cells >= 0")
-        if cluster not in TARGET_CLUSTER_MODES:
-            raise ValueError(f"TargetTracker: cluster must be one of {TARGET_CLUSTER_MODES}, got '{cluster}'")
         self.shape = shape
         self.min_cells = min_cells
         self.min_frames = min_frames
         self.require_both = require_both
         self.erosion_cells = erosion_cells
-        self.cluster = cluster
+        self.cluster = TargetCluster(cluster)
         self.counts = np.zeros(shape, dtype=np.int32)
         self.updates = 0
         self._accepted = np.zeros(shape, dtype=bool)
@@ -120,7 +118,7 @@ class TargetTracker:
         keep = index[ok]
         if keep.size == 0:
             return out
-        if self.cluster == "best":
+        if self.cluster == TargetCluster.BEST:
             keep = keep[[int(np.argmax(np.asarray(evidence)[ok]))]]
         out[r0:r1, c0:c1] = np.isin(labels, keep)
         return out
