@@ -138,8 +138,8 @@ def scenes_show(
             fail(f"--start '{start}': expected three numbers x,y,yaw_deg")
         pose = (x, y, float(np.radians(yaw_deg)))
     else:
-        pose = best_view(renderer, grid, np.random.default_rng(seed), cfg.sim.camera_height_m)
-    frame = renderer.render(pose[0], pose[1], pose[2], cfg.sim.camera_height_m, cfg.sim.camera_tilt_deg)
+        pose = best_view(renderer, grid, np.random.default_rng(seed), cfg.embodiment.camera_height_m)
+    frame = renderer.render(pose[0], pose[1], pose[2], cfg.embodiment.camera_height_m, cfg.sim.camera_tilt_deg)
     save_scene_picture(loaded, out, navgrid=grid, frame=frame, start=pose,
                        depth_range=(cfg.sim.depth_min_m, cfg.sim.depth_max_m))
     typer.echo(f"wrote {out} ({loaded.name}: {loaded.num_triangles} triangles, "
