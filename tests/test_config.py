@@ -74,7 +74,22 @@ def test_settings_of_older_versions_are_read_in_todays_layout() -> None:
     old["mapping"].update(obstacle_min_height_m=0.1, obstacle_max_height_m=0.88)
     old["drq"]["decision_interval_steps"] = 25
     assert flatten(upgrade_legacy(old)) == flatten(today)
-    assert upgrade_legacy(today) is today  # today's layout passes through
+    assert upgrade_legacy(today) == today  # today's layout passes through
     old["planner"]["success_distance_m"] = 0.9  # a copy that disagreed cannot be expressed now
     with pytest.raises(ConfigError, match=r"planner\.success_distance_m"):
         upgrade_legacy(old, source="old.pt")
+
+
+def test_stored_configs_of_earlier_versions_upgrade() -> None:
+    from objnav.config import to_dict, upgrade_stored
+    from objnav.train.config import Config
+
+    stored = to_dict(load_config("cpu", overrides=["sim.width=96"]))
+    del stored["robot"]  # written before the robot section existed ...
+    stored["task"]["actuation_noise"] = False  # ... with the noise switches it replaced
+    stored["task"]["odometry_noise"] = False
+    upgraded = upgrade_stored(stored, Config, "old.pt")
+    assert upgraded == to_dict(load_config("cpu", overrides=["sim.width=96"]))
+    stored["task"]["odometry_noise"] = True
+    with pytest.raises(ConfigError, match=r"old\.pt.*task\.odometry_noise"):
+        upgrade_stored(stored, Config, "old.pt")

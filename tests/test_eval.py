@@ -308,7 +308,7 @@ def test_table_one_folders_written_before_the_embodiment_section_stay_resumable(
         old = json.loads(path.read_text())
         assert "embodiment" not in old["config"] and "agent_radius_m" in old["config"]["sim"]
         today = {**{k: old[k] for k in RUN_IDENTITY if k != "config"}, "config": to_dict(load_config(old["profile"]))}
-        assert _differences(old, today) == [], path
+        assert _differences(old, today, Config) == [], path
         moved = {**today, "config": {**today["config"], "embodiment": {**today["config"]["embodiment"],
                                                                         "agent_radius_m": 0.2}}}
-        assert _differences(old, moved) == ["config.embodiment.agent_radius_m: was 0.18, now 0.2"]
+        assert _differences(old, moved, Config) == ["config.embodiment.agent_radius_m: was 0.18, now 0.2"]

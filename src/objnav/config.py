@@ -10,6 +10,7 @@ the file and the dotted key: a mistyped setting must never be silently ignored.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import enum
 import types
@@ -21,6 +22,12 @@ import yaml
 
 PROFILE_DIR = Path(__file__).parent / "configs"
 PROFILES = ("cpu", "paper")
+# Keys that earlier versions wrote into stored configs (checkpoints, run files), each with
+# the value that means what the current defaults mean: dropped when they hold it.
+RETIRED_KEYS: dict[str, Any] = {
+    "task.actuation_noise": False,  # now robot.actuation (README, "A realistic robot")
+    "task.odometry_noise": False,  # now robot.pose
+}
 
 T = TypeVar("T")
 
@@ -168,6 +175,12 @@ def _plain(items: list[tuple[str, Any]]) -> dict[str, Any]:
     return {k: v.value if isinstance(v, enum.Enum) else v for k, v in items}
 
 
+def upgrade_stored(data: dict[str, Any], cls: type[Any], source: str = "<stored config>") -> dict[str, Any]:
+    """A stored config as this version writes it for the config class ``cls`` (the run config):
+    older layouts read (:func:`upgrade_legacy`), new keys at their defaults."""
+    return to_dict(from_dict(cls, upgrade_legacy(data, source), source=source))
+
+
 def to_dict(cfg: Any) -> dict[str, Any]:
     """Plain-dict view of a config (for YAML dumps, checkpoints, results): enums as their values."""
     return dataclasses.asdict(cfg, dict_factory=_plain)
@@ -218,17 +231,36 @@ def _moved_hint(section: str, key: str) -> str:
     return f"; the body's settings moved to '{EMBODIMENT}.{own}'" if own else ""
 
 
-def upgrade_legacy(data: dict[str, Any], source: str = "<dict>") -> dict[str, Any]:
-    """Settings written before the ``embodiment`` section, in today's layout (others unchanged).
+def _drop_retired(data: dict[str, Any], source: str) -> None:
+    """Drop :data:`RETIRED_KEYS` holding their retired value; another value is an error."""
+    for dotted, value in RETIRED_KEYS.items():
+        *parents, leaf = dotted.split(".")
+        node: Any = data
+        for part in parents:
+            node = node.get(part) if isinstance(node, dict) else None
+        if isinstance(node, dict) and leaf in node:
+            if node[leaf] != value:
+                raise ConfigError(f"{source}: '{dotted}: {node[leaf]!r}' is no longer supported "
+                                  f"(only {value!r}; see RETIRED_KEYS in objnav.config)")
+            del node[leaf]
 
-    Checkpoints, policy files and ``run.json`` of older runs store the body in the ``sim``,
-    ``task`` and ``agent`` sections plus copies elsewhere; the copies must agree with what
-    they copy (a run whose copies differed cannot be expressed now: an error naming it).
+
+def upgrade_legacy(data: dict[str, Any], source: str = "<dict>") -> dict[str, Any]:
+    """Settings written by an older objnav, in today's layout (a copy; keys it does not know stay).
+
+    Retired keys (:data:`RETIRED_KEYS`) are dropped. Checkpoints, policy files and
+    ``run.json`` written before the ``embodiment`` section store the body in the ``sim``,
+    ``task`` and ``agent`` sections plus copies elsewhere; it moves to ``embodiment``, and
+    the copies must agree with what they copy (a run whose copies differed cannot be
+    expressed now: an error naming it).
     """
-    if not isinstance(data, dict) or EMBODIMENT in data or not any(
-            isinstance(data.get(sec), dict) and key in data[sec] for sec, keys in LEGACY_MOVED.items() for key in keys):
+    if not isinstance(data, dict):
         return data
-    out = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
+    out = copy.deepcopy(data)
+    _drop_retired(out, source)
+    if EMBODIMENT in out or not any(
+            isinstance(out.get(sec), dict) and key in out[sec] for sec, keys in LEGACY_MOVED.items() for key in keys):
+        return out
     body: dict[str, Any] = {}
     for section, keys in LEGACY_MOVED.items():
         for key in keys:

@@ -35,7 +35,7 @@ from objnav.agents.semexp import SemExpPolicy, orientation_bin
 from objnav.agents.semexp import action_to_cell as semexp_action_to_cell
 from objnav.agents.semexp_config import SemExpConfig
 from objnav.checkpoints import KINDS, CheckpointError, read_policy
-from objnav.config import from_dict
+from objnav.config import from_dict, upgrade_legacy
 from objnav.mapping.config import MappingConfig
 from objnav.mapping.policy_maps import policy_channels
 
@@ -87,6 +87,7 @@ class TrainedSections:
 
     @classmethod
     def from_stored(cls, config: dict[str, Any], source: str) -> "TrainedSections":
+        config = upgrade_legacy(config, source)  # a config an earlier objnav stored
         sections = {}
         for name, section_cls in (("mapping", MappingConfig), ("drq", DrqConfig), ("semexp", SemExpConfig)):
             sections[name] = from_dict(section_cls, config.get(name, {}), source=source, prefix=name)

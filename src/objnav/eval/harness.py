@@ -25,7 +25,7 @@ from typing import Any, Iterator, Sequence
 
 import torch
 
-from objnav.config import ConfigError, differences, to_dict, upgrade_legacy
+from objnav.config import ConfigError, differences, to_dict, upgrade_stored
 from objnav.eval.plan import EvalError, episode_key, plan_digest, select_episodes, split_for_workers
 from objnav.eval.provenance import git_commit, machine_info
 from objnav.eval.results import EpisodeLog, record_key, summarize_records, write_summary
@@ -103,7 +103,7 @@ def evaluate(
     identity = {"agent": agent_name, "split": spec_name, "profile": cfg.profile, "seed": seed,
                 "checkpoint": checkpoint, "config": to_dict(cfg)}
     if not overwrite:
-        _check_out_dir(out, identity)  # before building anything
+        _check_out_dir(out, identity, type(cfg))  # before building anything
     root = Path(root)
     ensure_dataset(root, split, progress=progress)
     plan = select_episodes(load_split(root, split), episodes_per_scene)
@@ -179,7 +179,7 @@ def _probe_agent(name: str, factory: AgentFactory, cfg: EvalSections, seed: int)
         raise EvalError(f"agent '{name}': {err}") from err
 
 
-def _check_out_dir(out: Path, identity: dict[str, Any]) -> None:
+def _check_out_dir(out: Path, identity: dict[str, Any], config_cls: type[Any]) -> None:
     """Refuse a non-empty folder that is not a run of exactly this evaluation."""
     run_file = out / RUN_FILE
     if not (out.is_dir() and any(out.iterdir())):
@@ -191,7 +191,7 @@ def _check_out_dir(out: Path, identity: dict[str, Any]) -> None:
         old = json.loads(run_file.read_text())
     except ValueError as err:
         raise EvalError(f"{run_file}: not valid JSON ({err}); pass --overwrite to start over") from err
-    diff = _differences(old, identity)
+    diff = _differences(old, identity, config_cls)
     if diff:
         raise EvalError(f"{out} holds another evaluation ({'; '.join(diff[:5])}); "
                         "use another --out or pass --overwrite")
@@ -207,15 +207,18 @@ def _start_out_dir(out: Path, identity: dict[str, Any], overwrite: bool) -> Epis
     return EpisodeLog(out / EPISODES_FILE)
 
 
-def _differences(old: Any, new: dict[str, Any]) -> list[str]:
-    """Human-readable 'field: was X, now Y' entries for the run identity (config flattened)."""
+def _differences(old: Any, new: dict[str, Any], config_cls: type[Any]) -> list[str]:
+    """Human-readable 'field: was X, now Y' entries for the run identity (config flattened;
+    ``config_cls``: the class of the evaluated config, which fills in what older files lack)."""
     if not isinstance(old, dict):
         return [f"{RUN_FILE} is not an object"]
-    try:  # a run.json of an objnav before the embodiment section, in today's layout
-        old = {**old, "config": upgrade_legacy(old.get("config"), source=RUN_FILE)}
-    except ConfigError as err:
-        return [str(err)]
-    return differences({k: old.get(k) for k in RUN_IDENTITY}, new,
+    stored = {k: old.get(k) for k in RUN_IDENTITY}
+    if isinstance(stored["config"], dict):
+        try:  # a run.json of an earlier objnav, in today's layout with today's defaults
+            stored["config"] = upgrade_stored(stored["config"], config_cls, RUN_FILE)
+        except ConfigError as err:
+            return [str(err)]
+    return differences(stored, new,
                        ignore=lambda key: key.startswith(IGNORED_CONFIG_SECTIONS),
                        order=lambda key: (key.startswith("config."), key))
 

@@ -28,6 +28,7 @@ from objnav.sim.config import SimConfig
 from objnav.task.config import TaskConfig
 from objnav.task.dataset import SplitSpec
 from objnav.task.episodes import Episode
+from objnav.task.robot_config import RobotConfig
 from objnav.types import Action
 
 
@@ -38,6 +39,7 @@ class EvalSections(AgentSections, Protocol):
     seed: int
     sim: SimConfig
     task: TaskConfig
+    robot: RobotConfig
 
 
 AgentFactory = Callable[[EvalSections, int], Agent]
@@ -166,7 +168,7 @@ def run_job(job: WorkerJob) -> Iterator[dict[str, Any]]:
 
     episodes = job.resolve_episodes()
     env = ObjectNavEnv(episodes, job.root / SCENES_DIR, sim_cfg=job.cfg.sim, task_cfg=job.cfg.task,
-                       body=job.cfg.embodiment, max_cached_houses=WORKER_CACHED_HOUSES)
+                       body=job.cfg.embodiment, robot_cfg=job.cfg.robot, max_cached_houses=WORKER_CACHED_HOUSES)
     try:
         for i in range(len(episodes)):
             yield run_episode(env, i, job.cfg, job.seed, job.agent_factory, job.video)

@@ -20,8 +20,6 @@ class TaskConfig:
     max_episode_steps: int = MAX_EPISODE_STEPS
     success_protocol: str = "end"
     allow_sliding: bool = False
-    actuation_noise: bool = False
-    odometry_noise: bool = False
 
     def validate(self) -> None:
         if self.success_protocol not in SUCCESS_PROTOCOLS:

@@ -21,7 +21,7 @@ import yaml
 
 from objnav.agents.learned import LearnedAgentFactory, effective_mapping
 from objnav.checkpoints import KINDS, CheckpointError, TrainingCheckpoint, read_checkpoint
-from objnav.config import differences, to_dict
+from objnav.config import differences, to_dict, upgrade_stored
 from objnav.eval.plan import plan_digest
 from objnav.fileio import atomic_write_text
 from objnav.mapping.policy_maps import policy_channels
@@ -66,7 +66,7 @@ def make_learner(kind: str, cfg: Config, in_channels: int) -> Learner:
 
 def config_differences(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
     """'key: was X, now Y' for every setting that differs, the resumable ones left out."""
-    return differences(old, new, ignore=lambda key: key in RESUMABLE_FIELDS)
+    return differences(upgrade_stored(old, Config, "the checkpoint's config"), new, ignore=lambda key: key in RESUMABLE_FIELDS)
 
 
 def _split(split: str | SplitSpec) -> SplitSpec:

@@ -33,6 +33,7 @@ from objnav.mapping.config import MappingConfig
 from objnav.planning.config import PlannerConfig
 from objnav.sim.config import SimConfig
 from objnav.task.config import TaskConfig
+from objnav.task.robot_config import RobotConfig
 
 PAPER_FRAMES = 1_000_000  # the paper's budget per run
 DEFAULT_WORKERS = 2
@@ -130,6 +131,7 @@ class Config:
     embodiment: Embodiment = field(default_factory=Embodiment)
     sim: SimConfig = field(default_factory=SimConfig)
     task: TaskConfig = field(default_factory=TaskConfig)
+    robot: RobotConfig = field(default_factory=RobotConfig)
     mapping: MappingConfig = field(default_factory=MappingConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     agent: AgentConfig = field(default_factory=AgentConfig)

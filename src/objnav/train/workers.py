@@ -123,6 +123,7 @@ class RolloutWorker:
             houses = max(CACHED_HOUSES_MIN, len({ep.scene_id for ep in episodes}))
             self.envs[stream] = ObjectNavEnv(episodes, self.spec.scenes_dir, sim_cfg=self.spec.cfg.sim,
                                              task_cfg=self.spec.cfg.task, body=self.spec.cfg.embodiment,
+                                             robot_cfg=self.spec.cfg.robot,
                                              max_cached_houses=houses)
         return self.envs[stream]
 
