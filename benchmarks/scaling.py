@@ -40,13 +40,13 @@ from typing import Any
 
 import torch
 
-from objnav.config import load_config
 from objnav.eval.backend import LOCAL, Backend, BackendKind, ray_session
 from objnav.eval.harness import evaluate
 from objnav.eval.plan import select_episodes
 from objnav.eval.provenance import short_commit
 from objnav.eval.rollout import RegistryAgent, WorkerJob, run_job
 from objnav.task.dataset import ensure_dataset, load_split, split_spec
+from objnav.train.config import load_config
 
 RAY = Backend(BackendKind.RAY)
 AGENT = "random-goal"

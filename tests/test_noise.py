@@ -17,7 +17,8 @@ from scipy import stats
 
 from objnav.agents.adapters import ObservationAdapter, episode_info
 from objnav.agents.registry import make_agent
-from objnav.config import PROFILES, ConfigError, load_config
+from objnav.config import PROFILES, ConfigError
+from objnav.train.config import load_config
 from objnav.sim.gltf_io import save_scene
 from objnav.task.env import ObjectNavEnv
 from objnav.task.episodes import Episode

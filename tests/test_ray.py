@@ -18,7 +18,7 @@ import pytest
 import torch
 
 from objnav.agents.drq import DrqAgent
-from objnav.config import Config, load_config
+from objnav.checkpoints import read_checkpoint
 from objnav.eval.backend import Backend, BackendError, BackendKind, DataMode, WorkerData, describe, house_files, \
     require_ray, worker_seed
 from objnav.eval.harness import EPISODES_FILE, evaluate
@@ -27,7 +27,7 @@ from objnav.eval.rollout import RegistryAgent
 from objnav.mapping.policy_maps import policy_channels
 from objnav.task.dataset import SplitSpec, build_dataset, load_split
 from objnav.train.api import resolve_config, train
-from objnav.train.checkpoint import read_checkpoint
+from objnav.train.config import Config, load_config
 from objnav.train.episodes import StreamState, stream_episodes, stream_houses
 from objnav.train.metrics_log import read_metrics
 from objnav.train.workers import InlinePool, WorkerSpec, WorkUnit
@@ -234,7 +234,7 @@ def test_training_on_ray_equals_the_local_backend(session, root: Path, tmp_path:
     assert local["frames"] == remote["frames"] >= TRAIN_FRAMES and local["updates"] == remote["updates"] > 0
     rows = [[without(r) for r in read_metrics(tmp_path / name / "metrics.csv")] for name in ("local", "ray")]
     assert rows[0] == rows[1]
-    a, b = (read_checkpoint(tmp_path / name / "last.pt")["learner"] for name in ("local", "ray"))
+    a, b = (read_checkpoint(tmp_path / name / "last.pt").learner for name in ("local", "ray"))
     for net in ("encoder", "critic", "actor"):
         assert all(torch.equal(a[net][k], b[net][k]) for k in a[net])  # the same weights, bit for bit
 

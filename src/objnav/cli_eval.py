@@ -39,8 +39,9 @@ def eval_command(
     ray_address: Optional[str] = typer.Option(None, "--ray-address", help=RAY_ADDRESS_HELP),
 ) -> None:
     """Evaluate an agent on paired episodes (resumable: rerun the same command to continue)."""
-    from objnav.config import ConfigError, load_config
+    from objnav.config import ConfigError
     from objnav.eval.backend import Backend, BackendError
+    from objnav.train.config import load_config
     from objnav.eval.harness import evaluate
     from objnav.eval.plan import EvalError
     from objnav.eval.results import format_stat

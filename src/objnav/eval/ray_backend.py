@@ -41,8 +41,8 @@ from objnav.eval.backend import (
     worker_seed,
 )
 from objnav.eval.plan import episode_key
-from objnav.eval.rollout import SCENES_DIR, WORKER_CACHED_HOUSES, WORKER_THREADS, RegistryAgent, VideoSpec, \
-    WorkerJob, run_episode, seed_everything
+from objnav.eval.rollout import SCENES_DIR, WORKER_THREADS, RegistryAgent, VideoSpec, WorkerJob, job_env, \
+    run_episode, seed_everything
 from objnav.fileio import atomic_write_bytes
 
 IN_FLIGHT = 2  # episodes queued on each actor: the next starts while a record travels back
@@ -73,14 +73,11 @@ class EvalActor:
         self.data.receive(path, data)
 
     def _setup(self) -> None:
-        from objnav.task.env import ObjectNavEnv
-
         job = self.job
         if isinstance(self.factory, RegistryAgent) and self.factory.checkpoint:
             local = self.data.local(Path(self.factory.checkpoint))
             self.factory = dataclasses.replace(self.factory, checkpoint=str(local))
-        self.env = ObjectNavEnv(job.resolve_episodes(), self.data.local(job.root / SCENES_DIR), sim_cfg=job.cfg.sim,
-                                task_cfg=job.cfg.task, max_cached_houses=WORKER_CACHED_HOUSES)
+        self.env = job_env(job, self.data.local(job.root / SCENES_DIR))
 
     def run(self, index: int) -> tuple[dict[str, Any], dict[str, bytes]]:
         """Episode ``index`` of the job: its record, and its video files (name -> bytes)."""
