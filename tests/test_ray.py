@@ -25,13 +25,12 @@ from objnav.eval.harness import EPISODES_FILE, evaluate
 from objnav.eval.plan import episode_seed, select_episodes
 from objnav.eval.rollout import RegistryAgent
 from objnav.mapping.policy_maps import policy_channels
-from objnav.task.dataset import SplitSpec, build_dataset, load_split
+from objnav.task.dataset import SplitSpec, load_split
 from objnav.train.api import resolve_config, train
 from objnav.train.config import Config, load_config
 from objnav.train.episodes import StreamState, stream_episodes, stream_houses
 from objnav.train.metrics_log import read_metrics
 from objnav.train.workers import InlinePool, WorkerSpec, WorkUnit
-from train_helpers import one_thread  # noqa: F401  (autouse fixture)
 from train_helpers import tiny_config, train_kwargs
 
 try:
@@ -42,6 +41,8 @@ needs_ray = pytest.mark.skipif(ray is None, reason="Ray is not installed (pip in
 
 # One split of two houses for evaluation and training alike (every house built costs seconds).
 SPLIT = SplitSpec("raytiny", (900_201, 900_202), 5)
+DATASET_SPLITS = [SPLIT]  # the conftest's ``root`` fixture builds them
+pytestmark = pytest.mark.usefixtures("one_thread")
 PER_SCENE = 5  # 2 houses x 5: the 10 episodes of the evaluation plan
 EVAL_STEPS = 25
 TRAIN_FRAMES = 200  # three rounds of two streams' 40-step episodes (fewer steps when one STOPs)
@@ -67,13 +68,6 @@ def session():
     ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
     yield ray
     ray.shutdown()
-
-
-@pytest.fixture(scope="module")
-def root(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("rayds") / "objnav_v1"
-    build_dataset(path, [SPLIT], progress=False)
-    return path
 
 
 def eval_config() -> Config:
