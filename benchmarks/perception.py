@@ -44,7 +44,7 @@ def main() -> None:
     import numpy as np
     import torch
 
-    from objnav.config import load_config
+    from objnav.train.config import load_config
     from objnav.eval.provenance import short_commit
     from objnav.perception.learned import LearnedSegmenter
     from objnav.perception.network import MobileNetV3LRASPP, SegmenterArch
@@ -64,14 +64,15 @@ def main() -> None:
                                                input_downsample=tcfg.input_downsample))
         segmenter, source = LearnedSegmenter(net, sim.depth_max_m), "random weights (no weights file)"
     scene = generate_house(args.seed)
-    grid = NavGrid.from_scene(scene, sim.agent_radius_m, sim.agent_height_m, sim.nav_cell_m, sim.obstacle_min_height_m)
+    body = cfg.embodiment
+    grid = NavGrid.from_scene(scene, body.agent_radius_m, body.agent_height_m, sim.nav_cell_m, body.obstacle_min_height_m)
     renderer = Renderer.from_config(scene, sim, seed=args.seed)
     intrinsics = CameraIntrinsics.from_hfov(sim.width, sim.height, sim.hfov_deg)
     rng = np.random.default_rng(args.seed)
     n = args.frames + WARMUP_FRAMES
     observations = []
     for (x, y), yaw in zip(grid.sample_navigable(rng, n), rng.uniform(-np.pi, np.pi, n)):
-        f = renderer.render(float(x), float(y), float(yaw), sim.camera_height_m, sim.camera_tilt_deg)
+        f = renderer.render(float(x), float(y), float(yaw), body.camera_height_m, sim.camera_tilt_deg)
         observations.append(Observations(rgb=f.rgb, depth=f.depth, pose=np.zeros(3), goal=0, intrinsics=intrinsics,
                                          depth_range=(sim.depth_min_m, sim.depth_max_m)))
     wall, cpu = [], []

@@ -25,6 +25,7 @@ for _name in THREAD_ENV_VARS:  # before numpy loads (script entry only, not a li
 
 import numpy as np  # noqa: E402
 
+from objnav.embodiment import CAMERA_HEIGHT_M, FORWARD_STEP_M, Embodiment  # noqa: E402
 from objnav.eval.provenance import short_commit  # noqa: E402
 from objnav.sim.config import SimConfig  # noqa: E402
 from objnav.sim.house import generate_house  # noqa: E402
@@ -48,7 +49,7 @@ def locobot() -> RobotConfig:
 
 
 def poses(scene, cfg: SimConfig, count: int, seed: int) -> list[tuple[float, float, float]]:
-    grid = build_navgrid(scene, cfg)
+    grid = build_navgrid(scene, cfg, Embodiment())
     cells = np.argwhere(grid.navigable)
     rng = np.random.default_rng(seed)
     picks = cells[rng.choice(len(cells), count, replace=False)]
@@ -68,7 +69,7 @@ def time_depth(scene, robot: RobotConfig, width: int, height: int, frames: int) 
     views = poses(scene, cfg, frames, seed=0)
     for _ in range(ROUNDS):
         start = time.perf_counter()
-        depths = [renderer.render(x, y, th, cfg.camera_height_m).depth for x, y, th in views]
+        depths = [renderer.render(x, y, th, CAMERA_HEIGHT_M).depth for x, y, th in views]
         render_ms.append((time.perf_counter() - start) * 1000 / frames)
         start = time.perf_counter()
         for depth in depths:
@@ -85,11 +86,11 @@ def time_motion(robot: RobotConfig) -> dict[str, float]:
     for _ in range(ROUNDS):
         start = time.perf_counter()
         for _ in range(MOTION_STEPS):
-            actuation.executed(0.25, 0.0, rng)
+            actuation.executed(FORWARD_STEP_M, 0.0, rng)
         act_us.append((time.perf_counter() - start) * 1e6 / MOTION_STEPS)
         start = time.perf_counter()
         for _ in range(MOTION_STEPS):
-            sensor.update(Action.MOVE_FORWARD, (0.25, 0.0, 0.0), rng)
+            sensor.update(Action.MOVE_FORWARD, (FORWARD_STEP_M, 0.0, 0.0), rng)
         pose_us.append((time.perf_counter() - start) * 1e6 / MOTION_STEPS)
     return {"actuation_us": statistics.median(act_us), "pose_sensor_us": statistics.median(pose_us)}
 

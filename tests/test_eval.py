@@ -15,16 +15,17 @@ from PIL import Image
 from typer.testing import CliRunner
 
 from objnav.agents.base import Agent, EpisodeInfo
-from objnav.config import Config, load_config
+from objnav.train.config import Config, load_config
 from objnav.eval.harness import EPISODES_FILE, RUN_FILE, evaluate
 from objnav.eval.plan import EvalError, select_episodes, split_for_workers
 from objnav.eval.results import RECORD_FIELDS, EpisodeLog, compare_table
 from objnav.eval.video_maps import AGENT_RGB
-from objnav.task.dataset import SplitSpec, build_dataset, content_file
+from objnav.task.dataset import SplitSpec, content_file
 from objnav.task.episodes import episodes_by_scene, load_episodes
 from objnav.types import Action, Observations
 
 TINY = SplitSpec("evaltiny", (900_101, 900_102), 4)
+DATASET_SPLITS = [TINY]
 PER_SCENE = 2
 MAX_STEPS = 12
 VOLATILE = ("seconds",)  # per-episode wall time differs between runs; everything else must not
@@ -69,13 +70,6 @@ def walker(cfg: Config, seed: int) -> Agent:
 
 def turn_left(cfg: Config, seed: int) -> Agent:
     return TurnLeftAgent()
-
-
-@pytest.fixture(scope="module")
-def root(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("evalds") / "objnav_v1"
-    build_dataset(path, [TINY], progress=False)
-    return path
 
 
 @pytest.fixture(scope="module")
@@ -301,3 +295,20 @@ def test_plan_order_and_worker_shares(root: Path) -> None:
     assert split_for_workers([0, 1], 4) == [[0], [1]]
     with pytest.raises(EvalError, match="episodes_per_scene must be >= 1"):
         select_episodes(eps, 0)
+
+
+def test_table_one_folders_written_before_the_embodiment_section_stay_resumable() -> None:
+    """Their run.json holds the body in the old sections; read in today's layout, it is the same run."""
+    from objnav.config import to_dict
+    from objnav.eval.harness import RUN_IDENTITY, _differences
+
+    folders = sorted((Path(__file__).resolve().parents[1] / "results" / "paper" / "evals").glob("*/run.json"))
+    assert folders
+    for path in folders:
+        old = json.loads(path.read_text())
+        assert "embodiment" not in old["config"] and "agent_radius_m" in old["config"]["sim"]
+        today = {**{k: old[k] for k in RUN_IDENTITY if k != "config"}, "config": to_dict(load_config(old["profile"]))}
+        assert _differences(old, today, Config) == [], path
+        moved = {**today, "config": {**today["config"], "embodiment": {**today["config"]["embodiment"],
+                                                                        "agent_radius_m": 0.2}}}
+        assert _differences(old, moved, Config) == ["config.embodiment.agent_radius_m: was 0.18, now 0.2"]

@@ -78,5 +78,5 @@ def test_make_tracker_keeps_the_ground_truth_rule() -> None:
     assert isinstance(learned, EvidenceTracker) and learned.spacing == pytest.approx(10.0)
     forced = PlannerConfig(target_evidence="count")
     assert isinstance(make_tracker(forced, SHAPE, 0.05, ground_truth=False), TargetTracker)
-    with pytest.raises(ValueError, match="target_evidence"):
-        PlannerConfig(target_evidence="vote").validate()
+    with pytest.raises(ValueError, match="vote"):
+        PlannerConfig(target_evidence="vote")

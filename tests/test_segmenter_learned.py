@@ -23,7 +23,7 @@ from objnav.types import CameraIntrinsics, Observations
 H, W = 48, 64
 
 
-from train_helpers import one_thread  # noqa: F401,E402  (autouse fixture)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def _obs(rng: np.random.Generator) -> Observations:
@@ -100,7 +100,8 @@ def test_perception_settings_are_checked() -> None:
         PerceptionConfig(kind="oracle").validate()
     with pytest.raises(ValueError, match="Mask R-CNN weights"):
         PerceptionConfig(kind="maskrcnn").validate()
-    from objnav.config import ConfigError, load_config
+    from objnav.config import ConfigError
+    from objnav.train.config import load_config
 
     assert load_config("cpu", overrides=["perception.kind=learned"]).perception.kind == "learned"
     with pytest.raises(ConfigError, match="perception.train.nope"):
@@ -204,7 +205,7 @@ def test_metrics_on_hand_made_frames() -> None:
 def test_agents_use_the_perception_setting_and_the_oracle_keeps_ground_truth(tmp_path: Path) -> None:
     from objnav.agents.base import EpisodeInfo
     from objnav.agents.registry import make_agent
-    from objnav.config import load_config
+    from objnav.train.config import load_config
     from objnav.planning.evidence import EvidenceTracker
     from objnav.planning.targets import TargetTracker
     from objnav.types import Action
@@ -257,7 +258,7 @@ SAMPLE_FRAMES = 24
 def test_committed_weights_reach_the_reports_val_iou(tmp_path_factory) -> None:
     import json
 
-    from objnav.config import load_config
+    from objnav.train.config import load_config
     from objnav.perception.evaluation import evaluate
     from objnav.perception.renders import render_split
     from objnav.task.dataset import VAL_SEED_BASE, SplitSpec, build_dataset
@@ -267,7 +268,7 @@ def test_committed_weights_reach_the_reports_val_iou(tmp_path_factory) -> None:
     one_house = SplitSpec("val", (VAL_SEED_BASE,), 2)
     build_dataset(root, [one_house], progress=False)
     cfg = load_config("cpu")
-    frames = render_split(root, one_house, cfg.sim, cfg.perception.train, SAMPLE_FRAMES, seed=0, with_instance=True,
+    frames = render_split(root, one_house, cfg.sim, cfg.embodiment, cfg.perception.train, SAMPLE_FRAMES, seed=0, with_instance=True,
                           progress=False)
     seg = LearnedSegmenter.from_file(COMMITTED_WEIGHTS)
     intrinsics = CameraIntrinsics.from_hfov(cfg.sim.width, cfg.sim.height, cfg.sim.hfov_deg)

@@ -10,7 +10,8 @@ import numpy as np
 import typer
 
 from objnav.cli_common import fail
-from objnav.config import ConfigError, load_config
+from objnav.config import ConfigError
+from objnav.train.config import load_config
 
 data_app = typer.Typer(help="Build and describe the built-in ObjectNav dataset.", no_args_is_help=True)
 scenes_app = typer.Typer(help="Look at scenes: top-down plans and first-person views.", no_args_is_help=True)
@@ -128,7 +129,7 @@ def scenes_show(
         loaded = load_scene(path, up_axis=up_axis)
     except SceneFileError as err:
         fail(str(err))
-    grid = build_navgrid(loaded, cfg.sim)
+    grid = build_navgrid(loaded, cfg.sim, cfg.embodiment)
     renderer = Renderer.from_config(loaded, cfg.sim)
     if start:
         try:
@@ -137,8 +138,8 @@ def scenes_show(
             fail(f"--start '{start}': expected three numbers x,y,yaw_deg")
         pose = (x, y, float(np.radians(yaw_deg)))
     else:
-        pose = best_view(renderer, grid, np.random.default_rng(seed), cfg.sim.camera_height_m)
-    frame = renderer.render(pose[0], pose[1], pose[2], cfg.sim.camera_height_m, cfg.sim.camera_tilt_deg)
+        pose = best_view(renderer, grid, np.random.default_rng(seed), cfg.embodiment.camera_height_m)
+    frame = renderer.render(pose[0], pose[1], pose[2], cfg.embodiment.camera_height_m, cfg.sim.camera_tilt_deg)
     save_scene_picture(loaded, out, navgrid=grid, frame=frame, start=pose,
                        depth_range=(cfg.sim.depth_min_m, cfg.sim.depth_max_m))
     typer.echo(f"wrote {out} ({loaded.name}: {loaded.num_triangles} triangles, "

@@ -18,7 +18,8 @@ DATA_HELP = "Dataset folder (built there when missing)."
 
 
 def _config(profile: str, config_file: Optional[Path], overrides: Optional[list[str]]):
-    from objnav.config import ConfigError, load_config
+    from objnav.config import ConfigError
+    from objnav.train.config import load_config
 
     try:
         return load_config(profile, config_file, overrides or [])

@@ -6,16 +6,29 @@ import platform
 import subprocess
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import torch
 
-from objnav.config import Config
+from objnav.embodiment import Embodiment
+from objnav.mapping.config import MappingConfig
+from objnav.perception.config import PerceptionConfig
+from objnav.sim.config import SimConfig
 from objnav.perception.renders import FrameSet, render_split
 from objnav.task.dataset import read_manifest
 from objnav.types import CameraIntrinsics
 
 TRAIN_SPLIT, VAL_SPLIT = "train", "val"
+
+
+class PerceptionSections(Protocol):
+    """What training and the report read of a run config (``objnav.train.config.Config``)."""
+
+    profile: str
+    embodiment: Embodiment
+    sim: SimConfig
+    perception: PerceptionConfig
+    mapping: MappingConfig
 
 
 def _git_commit() -> str:
@@ -32,27 +45,27 @@ def dataset_tag(root: Path) -> str:
     return f"{root.name} (version {manifest.get('version', '?')})"
 
 
-def val_frames(cfg: Config, root: Path, seed: int, progress: bool) -> FrameSet:
+def val_frames(cfg: PerceptionSections, root: Path, seed: int, progress: bool) -> FrameSet:
     tcfg = cfg.perception.train
-    return render_split(root, VAL_SPLIT, cfg.sim, tcfg, tcfg.val_frames_per_house, seed, with_instance=True,
+    return render_split(root, VAL_SPLIT, cfg.sim, cfg.embodiment, tcfg, tcfg.val_frames_per_house, seed, with_instance=True,
                         progress=progress)
 
 
-def train(cfg: Config, out: Path, root: Path, seed: int, progress: bool = True) -> dict[str, Any]:
+def train(cfg: PerceptionSections, out: Path, root: Path, seed: int, progress: bool = True) -> dict[str, Any]:
     """Render the train (and val) houses and train the segmenter into ``out``."""
     from objnav.perception.training import train_segmenter
 
     tcfg = cfg.perception.train
     torch.set_num_threads(tcfg.threads)
-    train_set = render_split(root, TRAIN_SPLIT, cfg.sim, tcfg, tcfg.frames_per_house, seed, progress=progress)
+    train_set = render_split(root, TRAIN_SPLIT, cfg.sim, cfg.embodiment, tcfg, tcfg.frames_per_house, seed, progress=progress)
     val_set = val_frames(cfg, root, seed, progress)
     record = {"profile": cfg.profile, "dataset": dataset_tag(root), "resolution": f"{cfg.sim.width}x{cfg.sim.height}",
-              "sim": asdict(cfg.sim), "commit": _git_commit(),
+              "sim": asdict(cfg.sim), "embodiment": asdict(cfg.embodiment), "commit": _git_commit(),
               "command": f"objnav perception train --out {out} --profile {cfg.profile} --seed {seed}"}
     return train_segmenter(train_set, val_set, tcfg, out, seed, record, progress=progress)
 
 
-def report(cfg: Config, weights: Path, out: Path, root: Path, seed: int, command: str,
+def report(cfg: PerceptionSections, weights: Path, out: Path, root: Path, seed: int, command: str,
            progress: bool = True) -> dict[str, Any]:
     """Evaluate ``weights`` on val renders and write the report files into ``out``."""
     from objnav.perception.evaluation import evaluate, ms_per_frame

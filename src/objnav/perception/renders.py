@@ -6,7 +6,7 @@ so a frame set is the same for any order of houses and any run. A share of the p
 looks at a goal object from a random navigable spot within a distance band (heading
 towards it, jittered inside the field of view); the rest are uniform over the navigable
 area with a uniform heading, as an exploring agent sees the house. The camera height,
-tilt, resolution, FOV and texture noise are the profile's (``sim``), exactly what the
+tilt, resolution, FOV and texture noise are the profile's (``embodiment``, ``sim``), exactly what the
 agents see. Labels: 0 background, g + 1 goal g (the network's classes).
 """
 
@@ -21,6 +21,7 @@ from tqdm import tqdm
 
 from objnav.perception.config import SegmenterTrainConfig
 from objnav.sim.categories import GOAL_CATEGORIES, semantic_to_goal_lut
+from objnav.embodiment import Embodiment
 from objnav.sim.config import SimConfig
 from objnav.task.dataset import SplitSpec, ensure_dataset, split_spec
 from objnav.task.houses import House, HouseCache
@@ -87,6 +88,7 @@ def render_split(
     root: Path | str,
     split: str | SplitSpec,
     sim_cfg: SimConfig,
+    body: Embodiment,
     tcfg: SegmenterTrainConfig,
     frames_per_house: int,
     seed: int,
@@ -99,7 +101,7 @@ def render_split(
     ensure_dataset(root, split, progress=progress)
     spec = split_spec(split)
     seeds = spec.house_seeds[:houses] if houses else spec.house_seeds
-    cache = HouseCache(root / "scenes", sim_cfg, max_houses=1)
+    cache = HouseCache(root / "scenes", sim_cfg, body, max_houses=1)
     h, w, n = sim_cfg.height, sim_cfg.width, frames_per_house * len(seeds)
     rgb = np.empty((n, h, w, 3), np.uint8)
     depth = np.empty((n, h, w), np.float16)
@@ -112,7 +114,7 @@ def render_split(
         house = cache.get(f"{spec.name}/{name}.glb")
         rng = np.random.default_rng([seed, hs])
         for x, y, yaw in sample_poses(house, frames_per_house, rng, tcfg, sim_cfg.hfov_deg):
-            frame = house.renderer.render(x, y, yaw, sim_cfg.camera_height_m, sim_cfg.camera_tilt_deg)
+            frame = house.renderer.render(x, y, yaw, body.camera_height_m, sim_cfg.camera_tilt_deg)
             rgb[k], depth[k], labels[k] = frame.rgb, frame.depth, goal_labels(frame.semantic)
             if instance is not None:
                 instance[k] = frame.instance

@@ -26,6 +26,7 @@ import math
 import numpy as np
 from scipy import ndimage
 
+from objnav.planning.config import TargetCluster
 from objnav.planning.fmm import bounding_box
 
 EIGHT_CONNECTED = np.ones((3, 3), dtype=bool)
@@ -72,7 +73,7 @@ class EvidenceTracker(AcceptedTargets):
         self.min_viewpoints = min_viewpoints
         self.spacing = viewpoint_spacing_cells
         self.min_cells = min_cells
-        self.cluster = cluster
+        self.cluster = TargetCluster(cluster)
         self.log_odds = np.zeros(shape, dtype=np.float32)
         self.views = np.zeros(shape, dtype=np.int32)
         self._last_view = np.full(shape, -1, dtype=np.int32)
@@ -139,7 +140,7 @@ class EvidenceTracker(AcceptedTargets):
         keep = index[ok]
         if keep.size == 0:
             return out
-        if self.cluster == "best":
+        if self.cluster == TargetCluster.BEST:
             evidence = np.asarray(ndimage.sum_labels(np.maximum(self.log_odds[window], 0), labels, index))
             keep = keep[[int(np.argmax(evidence[ok]))]]
         out[window] = np.isin(labels, keep)

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from objnav.planning.config import TARGET_CLUSTER_MODES, PlannerConfig
+from objnav.planning.config import PlannerConfig, TargetCluster, TargetEvidence
 from objnav.planning.evidence import EIGHT_CONNECTED, AcceptedTargets, EvidenceTracker
 from objnav.planning.fmm import bounding_box, disk
 
@@ -41,18 +41,16 @@ class TargetTracker(AcceptedTargets):
         min_frames: int,
         require_both: bool = True,
         erosion_cells: int = 0,
-        cluster: str = "all",
+        cluster: TargetCluster | str = TargetCluster.ALL,
     ) -> None:
         if min_cells < 1 or min_frames < 1 or erosion_cells < 0:
             raise ValueError("TargetTracker: min_cells and min_frames must be >= 1, erosion_cells >= 0")
-        if cluster not in TARGET_CLUSTER_MODES:
-            raise ValueError(f"TargetTracker: cluster must be one of {TARGET_CLUSTER_MODES}, got '{cluster}'")
         self.shape = shape
         self.min_cells = min_cells
         self.min_frames = min_frames
         self.require_both = require_both
         self.erosion_cells = erosion_cells
-        self.cluster = cluster
+        self.cluster = TargetCluster(cluster)
         self.counts = np.zeros(shape, dtype=np.int32)
         self.updates = 0
         self._accepted = np.zeros(shape, dtype=bool)
@@ -121,7 +119,7 @@ class TargetTracker(AcceptedTargets):
         keep = index[ok]
         if keep.size == 0:
             return out
-        if self.cluster == "best":
+        if self.cluster == TargetCluster.BEST:
             keep = keep[[int(np.argmax(np.asarray(evidence)[ok]))]]
         out[r0:r1, c0:c1] = np.isin(labels, keep)
         return out
@@ -131,9 +129,9 @@ def make_tracker(cfg: PlannerConfig, shape: tuple[int, int], cell_m: float,
                  ground_truth: bool) -> "TargetTracker | EvidenceTracker":
     """The tracker ``cfg.target_evidence`` names ("auto": count for ground truth, else log-odds)."""
     mode = cfg.target_evidence
-    if mode == "auto":
-        mode = "count" if ground_truth else "log-odds"
-    if mode == "count":
+    if mode == TargetEvidence.AUTO:
+        mode = TargetEvidence.COUNT if ground_truth else TargetEvidence.LOG_ODDS
+    if mode == TargetEvidence.COUNT:
         return TargetTracker.from_config(cfg, shape)
     return EvidenceTracker(
         shape,
