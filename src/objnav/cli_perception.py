@@ -70,7 +70,8 @@ def perception_report(
     cfg = _config(profile, config_file, overrides)
     command = "objnav " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     try:
-        metrics = api.report(cfg, weights, out, data, seed, command, progress=not quiet)
+        metrics = api.report(cfg, weights, out, data, seed, command, cfg.mapping.category_min_score,
+                             progress=not quiet)
     except (DatasetError, WeightsError) as err:
         fail(str(err))
     for name, c in metrics["categories"].items():

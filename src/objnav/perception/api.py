@@ -11,7 +11,6 @@ from typing import Any, Protocol
 import torch
 
 from objnav.embodiment import Embodiment
-from objnav.mapping.config import MappingConfig
 from objnav.perception.config import PerceptionConfig
 from objnav.sim.config import SimConfig
 from objnav.perception.renders import FrameSet, render_split
@@ -28,7 +27,6 @@ class PerceptionSections(Protocol):
     embodiment: Embodiment
     sim: SimConfig
     perception: PerceptionConfig
-    mapping: MappingConfig
 
 
 def _git_commit() -> str:
@@ -65,9 +63,12 @@ def train(cfg: PerceptionSections, out: Path, root: Path, seed: int, progress: b
     return train_segmenter(train_set, val_set, tcfg, out, seed, record, progress=progress)
 
 
-def report(cfg: PerceptionSections, weights: Path, out: Path, root: Path, seed: int, command: str,
+def report(cfg: PerceptionSections, weights: Path, out: Path, root: Path, seed: int, command: str, min_score: float,
            progress: bool = True) -> dict[str, Any]:
-    """Evaluate ``weights`` on val renders and write the report files into ``out``."""
+    """Evaluate ``weights`` on val renders and write the report files into ``out``.
+
+    ``min_score``: a pixel counts as a category from this score up (the mapper's
+    ``mapping.category_min_score``, what an agent maps)."""
     from objnav.perception.evaluation import evaluate, ms_per_frame
     from objnav.perception.learned import LearnedSegmenter
     from objnav.perception.report import frames_picture, write_report
@@ -78,7 +79,7 @@ def report(cfg: PerceptionSections, weights: Path, out: Path, root: Path, seed: 
     frames = val_frames(cfg, root, seed, progress)
     intrinsics = CameraIntrinsics.from_hfov(cfg.sim.width, cfg.sim.height, cfg.sim.hfov_deg)
     torch.set_num_threads(1)
-    metrics = evaluate(segmenter, frames, intrinsics, cfg.mapping.category_min_score)
+    metrics = evaluate(segmenter, frames, intrinsics, min_score)
     metrics.update({
         "weights": str(weights), "dataset": dataset_tag(root), "val_houses": len(frames.houses),
         "train_houses": len(rec.get("houses", [])), "train_frames": rec.get("frames"),
@@ -88,7 +89,7 @@ def report(cfg: PerceptionSections, weights: Path, out: Path, root: Path, seed: 
         "seed": seed, "in_depth": segmenter.arch.in_depth,
     })
     out.mkdir(parents=True, exist_ok=True)
-    frames_picture(segmenter, frames, intrinsics, cfg.mapping.category_min_score, out / "frames.png")
+    frames_picture(segmenter, frames, intrinsics, min_score, out / "frames.png")
     if rec.get("history"):
         plot_curve(rec["history"], out / "val_loss.png")
     write_report(out, metrics, command)
