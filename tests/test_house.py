@@ -15,7 +15,7 @@ import pytest
 from scipy import ndimage
 
 from objnav.sim.categories import CATEGORIES, DISTRACTOR_CATEGORIES, GOAL_CATEGORIES, STRUCTURE_CATEGORIES, category_id
-from objnav.sim.house import HouseConfig, generate_house
+from objnav.sim.house import GENERATOR_VERSION, HouseConfig, generate_house
 from objnav.sim.navgrid import NavGrid
 from objnav.sim.scene import Scene
 
@@ -105,7 +105,7 @@ def test_determinism_does_not_depend_on_hash_seed(houses: dict[int, Scene]) -> N
 def test_metadata_and_name(houses: dict[int, Scene]) -> None:
     s = houses[7]
     assert s.name == "house_00007" and generate_house(7, name="mine").name == "mine"
-    assert s.metadata["generator"] == "objnav.sim.house" and s.metadata["version"] == 1 and s.metadata["seed"] == 7
+    assert s.metadata["generator"] == "objnav.sim.house" and s.metadata["version"] == GENERATOR_VERSION and s.metadata["seed"] == 7
     assert s.floor_height == 0.0
     mats = s.metadata["materials"]
     assert set(mats["floors"]) == {str(r.room_id) for r in s.rooms}
@@ -340,8 +340,11 @@ def test_room_type_priors(houses: dict[int, Scene]) -> None:
 
 def test_triangle_counts_are_low_poly(houses: dict[int, Scene]) -> None:
     tris = [s.num_triangles for s in houses.values()]
-    assert 1000 <= min(tris) and max(tris) <= 12000
-    assert np.median(tris) >= 2500
+    # v2 houses hold tens of objects per room, so more triangles, but each object stays low-poly.
+    assert 2500 <= min(tris) and max(tris) <= 40000
+    for s in houses.values():
+        object_faces = np.isin(s.face_instance, [o.instance_id for o in s.objects]).sum()
+        assert object_faces / len(s.objects) <= 100, s.name
 
 
 # ---------------------------------------------------------------- free floor

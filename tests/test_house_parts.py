@@ -69,6 +69,9 @@ def test_config_validation_names_the_field() -> None:
         generate_house(-1)
 
 
+LARGE_HOME_BATHROOM_M2 = 18.0
+
+
 def test_room_counts_types_and_shapes_over_many_plans() -> None:
     cfg = HouseConfig()
     counts = []
@@ -81,8 +84,9 @@ def test_room_counts_types_and_shapes_over_many_plans() -> None:
             assert short >= ROOM_MIN_SIDE_M[t] - 1e-6
             if t != "hallway":
                 assert long / short <= MAX_ASPECT + 1e-6
-            if t == "bathroom":
-                assert 2.5 <= r.area <= 12.0
+            if t == "bathroom":  # bathrooms of large homes grow a little too
+                large = sum(q.area for q in plan.rects) > 0.95 * cfg.large_home_area_range_m2[0]
+                assert 2.5 <= r.area <= (LARGE_HOME_BATHROOM_M2 if large else 12.0)
             if t == "living room":
                 assert r.area >= 14.0
         # Rooms tile the interior: no overlaps, areas add up to the union's.

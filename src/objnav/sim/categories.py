@@ -25,6 +25,27 @@ DISTRACTOR_CATEGORIES: tuple[str, ...] = (
     "stove",
     "nightstand",
     "rug",
+    # v2 clutter: the small non-goal things real rooms are full of, and goal look-alikes.
+    "stool",
+    "bench",
+    "ottoman",
+    "coffee table",
+    "lamp",
+    "box",
+    "books",
+    "toy",
+    "bin",
+    "laundry",
+    "bag",
+    "appliance",
+    "monitor",
+    "speaker",
+    "picture",
+    "mirror",
+    "bottle",
+    "vase",
+    "bowl",
+    "laptop",
 )
 CATEGORIES: tuple[str, ...] = (VOID, *GOAL_CATEGORIES, *STRUCTURE_CATEGORIES, *DISTRACTOR_CATEGORIES)
 CATEGORY_ID: dict[str, int] = {name: i for i, name in enumerate(CATEGORIES)}

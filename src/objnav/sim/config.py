@@ -31,6 +31,7 @@ class SimConfig:
     nav_cell_m: float = NAV_CELL_M
     obstacle_min_height_m: float = OBSTACLE_MIN_HEIGHT_M
     rgb_noise: float = 0.03
+    textures: bool = True  # procedural surface textures (objnav.sim.textures); False: flat colours
     semantic_sensor: bool = True
 
     def validate(self) -> None:

@@ -38,6 +38,7 @@ ROOM_MIN_SIDE_M: dict[str, float] = {
     "hallway": 1.1,
 }
 MAX_ASPECT = 2.6
+LARGE_HOME_MIN_ROOMS = 8
 SPACIOUSNESS_RANGE = (1.0, 1.45)  # some homes have bigger rooms than others (bathrooms excepted)  # rooms longer than this look like corridors
 HALLWAY_WIDTH_RANGE_M = (1.1, 1.5)
 # Extra rooms beyond the core ones, with draw weights and a cap per house.
@@ -358,24 +359,30 @@ def _doors(
     return doors
 
 
-def _sample_areas(rng: np.random.Generator, types: list[str], cfg: HouseConfig) -> list[float]:
+def _sample_areas(rng: np.random.Generator, types: list[str], cfg: HouseConfig, large: bool = False) -> list[float]:
     """Room areas: per-type draws, a house-wide spaciousness, then clipped to the config's range."""
     spacious = float(rng.uniform(*SPACIOUSNESS_RANGE))
     areas = [float(rng.uniform(*ROOM_AREA_RANGE_M2[t])) for t in types]
     lo, hi = cfg.interior_area_range_m2
     total = sum(areas)
-    scale = float(np.clip(total * spacious, lo, hi)) / total
+    target = float(np.clip(total * spacious, lo, hi))
+    if large:  # the tail of larger homes
+        target = float(rng.uniform(*cfg.large_home_area_range_m2))
+    scale = target / total
     # Growing a small house: bathrooms stay small, the other rooms take the area.
+    # (in a large home they grow a little too, or they end up as slivers beside big rooms).
     if scale > 1.0:
-        fixed = sum(a for a, t in zip(areas, types) if t == "bathroom")
-        grow = (total * scale - fixed) / max(total - fixed, 1e-9)
-        return [a if t == "bathroom" else a * grow for a, t in zip(areas, types)]
+        bath = float(np.sqrt(scale)) if large else 1.0
+        fixed = sum(a * bath for a, t in zip(areas, types) if t == "bathroom")
+        grow = (total * scale - fixed) / max(total - fixed / bath, 1e-9)
+        return [a * bath if t == "bathroom" else a * grow for a, t in zip(areas, types)]
     return [a * scale for a in areas]
 
 
 def generate_floorplan(rng: np.random.Generator, cfg: HouseConfig) -> FloorPlan:
     """Draw room types, areas and a layout until the rooms are plausible and all connect."""
-    n = sample_room_count(rng, cfg)
+    large = rng.random() < cfg.large_home_probability  # large homes have more rooms, not only bigger ones
+    n = int(rng.integers(min(LARGE_HOME_MIN_ROOMS, cfg.max_rooms), cfg.max_rooms + 1)) if large else sample_room_count(rng, cfg)
     types = choose_room_types(rng, n)
     if n >= 6 and rng.random() < cfg.hallway_probability:
         types[-1] = "hallway"
@@ -385,7 +392,7 @@ def generate_floorplan(rng: np.random.Generator, cfg: HouseConfig) -> FloorPlan:
                 types = types[:-1]
             elif len(types) >= 6 and "hallway" not in types:  # a fixed count: a corridor helps
                 types[-1] = "hallway"
-        areas = _sample_areas(rng, types, cfg)
+        areas = _sample_areas(rng, types, cfg, large)
         try:
             rects, shape = _layout(rng, types, areas, cfg)
         except _LayoutFailed:

@@ -10,13 +10,16 @@ from __future__ import annotations
 import numpy as np
 
 from objnav.sim.materials import HouseMaterials
-from objnav.sim.objects import SEGMENTS, Item, legs, normalized
+from objnav.sim.objects import SEGMENTS, TOP_HEADROOM_M, Item, legs, normalized
 from objnav.sim.shapes import Part, box, cylinder
 
 COUNTER_HEIGHT_RANGE_M = (0.86, 0.92)
 COUNTER_DEPTH_M = 0.6
 PANEL_T = 0.015
-RUG_MIN_SIDE_M = 0.6  # cabinet doors and drawer fronts stand this far proud
+RUG_MIN_SIDE_M = 0.6
+TALL_TOP_HEADROOM_M = 0.25
+INSCRIBED = 0.7  # half side of the square that fits on a round top, per unit radius
+LOW_SHELF_M = 1.3  # things stand on top of shelves lower than this  # cabinet doors and drawer fronts stand this far proud
 
 
 def _doors(
@@ -57,6 +60,9 @@ def dining_table(
             cylinder((0.0, r), 0.0, h - t, (0.05, 0.05), None, wood, 8, rng, bottom=False, top=False),
             cylinder((0.0, r), 0.0, 0.04, (r * 0.5, r * 0.5), None, wood, 8, rng, bottom=False),
         ]
+        half = r * INSCRIBED
+        return normalized("dining table", parts, support_height=h,
+                          surfaces=[np.array([-half, r - half, h, half, r + half, h + TOP_HEADROOM_M])])
     else:
         parts = [box((-w / 2, 0.0, h - t), (w / 2, d, h), wood, rng)]
         parts += legs(rng, w, d, h - t, rng.uniform(0.05, 0.08), wood, round_legs=rng.random() < 0.3)
@@ -88,8 +94,6 @@ def desk(rng: np.random.Generator, mats: HouseMaterials) -> Item:
             parts.append(
                 box((w / 2 - 0.03 - dw, 0.05, 0.0), (w / 2 - 0.03, d - 0.04, h - t - 0.12), wood, rng, bottom=False)
             )
-    if rng.random() < 0.5:
-        parts.append(box((-0.17, d * 0.35, h), (0.17, d * 0.35 + 0.24, h + 0.02), mats.color(rng, "metal"), rng))
     return normalized("desk", parts, support_height=h)
 
 
@@ -110,7 +114,9 @@ def cabinet(rng: np.random.Generator, mats: HouseMaterials, kind: str = "low") -
     if z0 > 0:
         parts += legs(rng, w, d, z0, 0.04, mats.color(rng, "metal"))
     parts += _doors(rng, w, d, z0, h, front, mats.color(rng, "metal"))
-    return normalized("cabinet", parts, support_height=h)
+    # Boxes go on top of a wardrobe, but below the lowest ceiling (2.4 m).
+    top = [np.array([-w / 2, 0.0, h, w / 2, d, h + TALL_TOP_HEADROOM_M])] if kind == "tall" else None
+    return normalized("cabinet", parts, support_height=h, surfaces=top)
 
 
 def shelf(rng: np.random.Generator, mats: HouseMaterials) -> Item:
@@ -128,7 +134,15 @@ def shelf(rng: np.random.Generator, mats: HouseMaterials) -> Item:
     for i in range(n_boards):
         z = min(i * gap, h - t)
         parts.append(box((-w / 2 + t, 0.012, z), (w / 2 - t, d, z + t), wood, rng, bottom=i > 0))
-        if i == n_boards - 1 or rng.random() < 0.3:
+        if i == n_boards - 1:
+            continue
+        if rng.random() < 0.3:  # a board of storage boxes and ornaments instead of books
+            for j in range(int(rng.integers(0, 3))):
+                bw = min((w - 2 * t) / 2 - 0.02, rng.uniform(0.12, 0.3))
+                x = -w / 2 + t + 0.01 + j * (w - 2 * t) / 2
+                bh = min(gap - t - 0.02, rng.uniform(0.1, 0.25))
+                parts.append(box((x, 0.03, z + t), (x + bw, d - 0.02, z + t + bh), rng.uniform(60, 220, size=3), rng,
+                                 bottom=False))
             continue
         x = -w / 2 + t + rng.uniform(0.0, 0.1)
         for _ in range(int(rng.integers(1, 4))):
@@ -141,7 +155,7 @@ def shelf(rng: np.random.Generator, mats: HouseMaterials) -> Item:
                 box((x, 0.03, z + t), (x + bw, d - rng.uniform(0.02, 0.08), z + t + bh), book, rng, bottom=False)
             )
             x += bw + rng.uniform(0.02, 0.15)
-    return normalized("shelf", parts)
+    return normalized("shelf", parts, support_height=h if h < LOW_SHELF_M else None)
 
 
 def nightstand(rng: np.random.Generator, mats: HouseMaterials) -> Item:
@@ -150,28 +164,7 @@ def nightstand(rng: np.random.Generator, mats: HouseMaterials) -> Item:
     wood = mats.color(rng, "wood")
     parts = [box((-w / 2, 0.0, 0.0), (w / 2, d, h), wood, rng, bottom=False)]
     parts += _doors(rng, w, d, h * 0.55, h, mats.color(rng, "wood"), mats.color(rng, "metal"), n=1)
-    if rng.random() < 0.7:
-        cy = d / 2
-        shade = mats.color(rng, "linen")
-        parts.append(
-            cylinder((0.0, cy), h, h + 0.03, (0.07, 0.07), None, mats.color(rng, "metal"), 8, rng, bottom=False)
-        )
-        parts.append(
-            cylinder(
-                (0.0, cy),
-                h + 0.03,
-                h + 0.25,
-                (0.012, 0.012),
-                None,
-                mats.color(rng, "metal"),
-                8,
-                rng,
-                bottom=False,
-                top=False,
-            )
-        )
-        parts.append(cylinder((0.0, cy), h + 0.2, h + 0.38, (0.14, 0.14), (0.09, 0.09), shade, SEGMENTS, rng))
-    return normalized("nightstand", parts)
+    return normalized("nightstand", parts, support_height=h)
 
 
 def refrigerator(rng: np.random.Generator, mats: HouseMaterials) -> Item:

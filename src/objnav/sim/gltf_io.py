@@ -36,7 +36,7 @@ import numpy as np
 from objnav.fileio import atomic_write_bytes
 from objnav.sim.categories import CATEGORIES, VOID, category_id
 from objnav.sim.glb import Glb, SceneFileError, linear_to_srgb, read_glb, srgb_to_linear, walk_nodes, write_glb
-from objnav.sim.gltf_write import FACE_COLORS_KEY, MAX_COLOR_RUNS, MODE_TRIANGLES, node_name, scene_to_gltf
+from objnav.sim.gltf_write import FACE_COLORS_KEY, FACE_TEXTURES_KEY, MAX_COLOR_RUNS, MODE_TRIANGLES, node_name, scene_to_gltf
 from objnav.sim.scene import Scene, objects_from_faces
 from objnav.sim.sidecar import read_sidecar, sidecar_dict
 
@@ -77,6 +77,7 @@ class _Part:
     vertices: np.ndarray  # (V, 3) float32, world frame
     faces: np.ndarray  # (F, 3) int32
     colors: np.ndarray  # (F, 3) uint8
+    textures: np.ndarray  # (F,) uint8 texture ids (0 = plain)
 
 
 def _labels(glb: Glb, i: int, node: dict[str, Any], mesh: dict[str, Any]) -> tuple[str, int | None]:
@@ -153,15 +154,18 @@ def _to_world(vertices: np.ndarray, matrix: np.ndarray, up_axis: str) -> np.ndar
     return v.astype(np.float32)
 
 
-def _exact_face_colors(glb: Glb, mesh: dict[str, Any], nfaces: int, where: str) -> np.ndarray | None:
-    """Per-face sRGB bytes written by :func:`save_scene` for instances with many colours."""
+def _face_bytes(glb: Glb, mesh: dict[str, Any], key: str, shape: tuple[int, ...], where: str) -> np.ndarray | None:
+    """Per-face bytes written by :func:`save_scene` under mesh extras ``key`` (colours, texture ids)."""
     extras = mesh.get("extras")
-    if not isinstance(extras, dict) or FACE_COLORS_KEY not in extras:
+    if not isinstance(extras, dict) or key not in extras:
         return None
-    colors = glb.accessor(extras[FACE_COLORS_KEY], f"{where} extras.{FACE_COLORS_KEY}")
-    if colors.dtype != np.uint8 or colors.shape != (nfaces, 3):
-        raise glb.error(f"{where}: extras.{FACE_COLORS_KEY} must be {nfaces} x 3 bytes, got {colors.shape} {colors.dtype}")
-    return colors
+    values = glb.accessor(extras[key], f"{where} extras.{key}")
+    if values.ndim == 2 and values.shape[1] == 1 and len(shape) == 1:
+        values = values[:, 0]
+    if values.dtype != np.uint8 or values.shape != shape:
+        raise glb.error(f"{where}: extras.{key} must be {' x '.join(map(str, shape))} bytes, "
+                        f"got {values.shape} {values.dtype}")
+    return values
 
 
 def _read_parts(glb: Glb, up_axis: str) -> list[_Part]:
@@ -199,9 +203,11 @@ def _read_parts(glb: Glb, up_axis: str) -> list[_Part]:
         if not verts:
             continue
         face_arr = np.concatenate(faces).astype(np.int32)
-        exact = _exact_face_colors(glb, mesh, len(face_arr), where)
+        exact = _face_bytes(glb, mesh, FACE_COLORS_KEY, (len(face_arr), 3), where)
+        textures = _face_bytes(glb, mesh, FACE_TEXTURES_KEY, (len(face_arr),), where)
         parts.append(_Part(i, str(node.get("name", f"node_{i}")), category, iid, np.concatenate(verts), face_arr,
-                           np.concatenate(colors) if exact is None else exact))
+                           np.concatenate(colors) if exact is None else exact,
+                           np.zeros(len(face_arr), np.uint8) if textures is None else textures))
     return parts
 
 
@@ -256,6 +262,7 @@ def load_scene(path: Path, up_axis: str = "y") -> Scene:
     inst = np.concatenate([np.full(len(p.faces), p.instance_id, dtype=np.int32) for p in parts])
     sem = np.concatenate([np.full(len(p.faces), category_id(p.category), dtype=np.uint8) for p in parts])
     colors = np.concatenate([p.colors for p in parts])
+    textures = np.concatenate([p.textures for p in parts])
 
     scene_extras = {}
     scenes = glb.doc.get("scenes", [])
@@ -274,5 +281,5 @@ def load_scene(path: Path, up_axis: str = "y") -> Scene:
         floor_height = float(fh) if isinstance(fh, (int, float)) else _estimate_floor_height(vertices, faces, sem)
     return Scene(
         name=name, vertices=vertices, faces=faces, face_colors=colors, face_semantic=sem, face_instance=inst,
-        objects=objects, rooms=rooms, doors=doors, floor_height=floor_height, metadata=metadata,
+        objects=objects, rooms=rooms, doors=doors, floor_height=floor_height, metadata=metadata, face_texture=textures,
     )

@@ -23,6 +23,7 @@ from objnav.sim.scene import Scene
 
 MAX_COLOR_RUNS = 16  # more colour runs than this in one instance: exact colours in an accessor
 FACE_COLORS_KEY = "objnav_face_colors"  # mesh extras: accessor of exact per-face sRGB bytes
+FACE_TEXTURES_KEY = "objnav_face_textures"  # mesh extras: accessor of per-face texture ids (bytes)
 GENERATOR = "objnav gltf_io"
 MODE_TRIANGLES = 4
 
@@ -75,7 +76,8 @@ class _Writer:
             )
         return self.material_of[color]
 
-    def mesh(self, name: str, labels: dict[str, Any], vertices: np.ndarray, faces: np.ndarray, colors: np.ndarray) -> dict[str, Any]:
+    def mesh(self, name: str, labels: dict[str, Any], vertices: np.ndarray, faces: np.ndarray, colors: np.ndarray,
+             textures: np.ndarray) -> dict[str, Any]:
         """One mesh: shared vertices; a primitive per colour run, or one primitive plus exact face colours."""
         used, local = np.unique(faces, return_inverse=True)
         local = local.reshape(-1, 3).astype(np.uint32)
@@ -89,6 +91,9 @@ class _Writer:
             runs = [(_modal_color(colors), np.arange(len(colors)))]
             extras[FACE_COLORS_KEY] = self.accessor(2, np.ascontiguousarray(colors, dtype=np.uint8),
                                                     COMPONENT_UBYTE, "VEC3", len(colors))
+        if textures.any():  # procedural texture kinds (objnav.sim.textures), ignored by other readers
+            extras[FACE_TEXTURES_KEY] = self.accessor(2, np.ascontiguousarray(textures, dtype=np.uint8),
+                                                      COMPONENT_UBYTE, "SCALAR", len(textures))
         primitives = []
         for color, which in runs:
             tri = np.ascontiguousarray(local[which])
@@ -134,7 +139,8 @@ def scene_to_gltf(scene: Scene) -> tuple[dict[str, Any], bytes, dict[int, tuple[
         name = node_name(category, int(iid))
         labels = {"category": category, "instance_id": int(iid)}
         table[int(iid)] = (category, name)
-        meshes.append(writer.mesh(name, labels, scene.vertices, scene.faces[fidx], scene.face_colors[fidx]))
+        meshes.append(writer.mesh(name, labels, scene.vertices, scene.faces[fidx], scene.face_colors[fidx],
+                                  scene.face_texture[fidx]))
         nodes.append({"name": name, "mesh": len(meshes) - 1, "extras": dict(labels)})
     blob, views = writer.blob_and_views()
     doc = {

@@ -20,12 +20,17 @@ import numpy as np
 
 from objnav.sim.floorplan import FloorPlan, PlanDoor, generate_floorplan
 from objnav.sim.furnish import furnish
+from objnav.sim.recipes import HouseShapes
 from objnav.sim.materials import HouseMaterials, choose_materials
 from objnav.sim.scene import Door, Room, Scene, SceneBuilder
-from objnav.sim.shapes import Part, box
+from objnav.sim.lighting import METADATA_KEY as LIGHTING_KEY
+from objnav.sim.lighting import draw_lighting
+from objnav.sim.shapes import box
+from objnav.sim.textures import TEXTURE_ID
 
 GENERATOR_NAME = "objnav.sim.house"
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2  # 2: clutter, goal shape variants, textures, per-house lighting, larger homes
+PAINT = TEXTURE_ID["paint"]
 FRAME_PROTRUSION_M = 0.015  # door jambs stand this far proud of the wall faces
 HEAD_CASING_M = 0.05  # height of the frame head under the lintel
 FRAME_RGB_CHOICES = ((238, 236, 230), (120, 86, 60), (60, 60, 62), (182, 150, 110))
@@ -49,7 +54,9 @@ class HouseConfig:
     extra_loop_probability: float = 0.3  # chance that a non-tree shared wall gets a door
     l_shape_probability: float = 0.3
     hallway_probability: float = 0.35  # for houses of 6+ rooms
-    interior_area_range_m2: tuple[float, float] = (85.0, 330.0)  # navigable is about half
+    interior_area_range_m2: tuple[float, float] = (95.0, 360.0)  # navigable is about half (with clutter)
+    large_home_probability: float = 0.1  # a house is drawn from the larger range instead
+    large_home_area_range_m2: tuple[float, float] = (280.0, 380.0)  # navigable up to about 250 m2
     clutter_per_room_range: tuple[int, int] = (0, 2)  # extra plants, cabinets, shelves, chairs
 
     def validate(self) -> None:
@@ -72,12 +79,13 @@ class HouseConfig:
         ordered("door_width_range_m", 0.5, 2.0, 0.0)
         ordered("door_height_range_m", 1.5, 3.0, 0.0)
         ordered("interior_area_range_m2", 10.0, 2000.0, 0.0)
+        ordered("large_home_area_range_m2", 10.0, 2000.0, 0.0)
         ordered("clutter_per_room_range", 0, 10, 0)
         if self.door_height_range_m[1] + HEAD_CASING_M >= self.wall_height_range_m[0]:
             raise ValueError(
                 "house.door_height_range_m must stay below house.wall_height_range_m (room for the lintel)"
             )
-        for name in ("extra_loop_probability", "l_shape_probability", "hallway_probability"):
+        for name in ("extra_loop_probability", "l_shape_probability", "hallway_probability", "large_home_probability"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"house.{name} must be a probability in [0, 1], got {getattr(self, name)}")
         for name in ("door_corner_margin_m", "door_frame_width_m", "door_clearance_m"):
@@ -136,6 +144,14 @@ def _side_colors(
     return np.stack([bottom, inner, inner, inner, cm, cp])
 
 
+def _side_textures(mats: HouseMaterials, axis: str, minus: int | None, plus: int | None) -> np.ndarray:
+    """Per-face texture ids of a wall box without its bottom (sides as in :func:`_side_colors`)."""
+    tm, tp = mats.wall_texture(minus), mats.wall_texture(plus)
+    inner = tm if minus is not None else tp
+    sides = [inner, inner, tm, tp, inner, inner] if axis == "x" else [inner, inner, inner, inner, tm, tp]
+    return np.repeat(np.asarray(sides, dtype=np.uint8), 2)[2:]
+
+
 def _along_box(axis: str, coord: float, a: float, b: float, half: float, z0: float, z1: float) -> tuple[tuple, tuple]:
     if axis == "x":
         return (a, coord - half, z0), (b, coord + half, z1)
@@ -154,10 +170,11 @@ def _build_structure(
     for i, r in enumerate(plan.rects):
         iid = builder.new_instance("floor", i)
         v, f = _quad(r.x0, r.y0, r.x1, r.y1, 0.0, up=True)
-        builder.add(v, f, np.array(mats.floor_rgb(i)) + rng.normal(0, STRUCTURE_JITTER, 3), iid)
+        builder.add(v, f, np.array(mats.floor_rgb(i)) + rng.normal(0, STRUCTURE_JITTER, 3), iid,
+                    mats.floor_texture(i))
         iid = builder.new_instance("ceiling", i)
         v, f = _quad(r.x0, r.y0, r.x1, r.y1, height, up=False)
-        builder.add(v, f, mats.ceiling_rgb(), iid)
+        builder.add(v, f, mats.ceiling_rgb(), iid, PAINT)
     gaps: dict[tuple[str, float], list[tuple[float, float]]] = {}
     for d in plan.doors:
         c_along, coord = (d.center[0], d.center[1]) if d.axis == "x" else (d.center[1], d.center[0])
@@ -185,14 +202,10 @@ def _build_structure(
         iid = builder.new_instance("wall", minus if minus is not None else plus)
         p0, p1 = _along_box(axis, coord, lo, hi, t / 2, 0.0, height)
         wall = box(p0, p1, _side_colors(mats, axis, minus, plus), rng, STRUCTURE_JITTER, bottom=False)
-        builder.add(wall.vertices, wall.faces, wall.colors, iid)
+        builder.add(wall.vertices, wall.faces, wall.colors, iid, _side_textures(mats, axis, minus, plus))
     frame_rgb = np.array(FRAME_RGB_CHOICES[int(rng.integers(len(FRAME_RGB_CHOICES)))], float)
     for d in plan.doors:
         _build_door(builder, rng, plan, mats, cfg, d, height, frame_rgb)
-
-
-def _part_arrays(part: Part) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    return part.vertices, part.faces, part.colors
 
 
 def _build_door(
@@ -215,33 +228,16 @@ def _build_door(
     iid = builder.new_instance("door frame", None)
     frame_half = t / 2 + FRAME_PROTRUSION_M
     for a, b in ((g0, g0 + jw), (g1 - jw, g1)):
-        builder.add(
-            *_part_arrays(
-                box(
-                    *_along_box(d.axis, coord, a, b, frame_half, 0.0, door_h),
-                    frame_rgb,
-                    rng,
-                    STRUCTURE_JITTER,
-                    bottom=False,
-                )
-            ),
-            iid,
-        )
-    builder.add(
-        *_part_arrays(
-            box(
-                *_along_box(d.axis, coord, g0, g1, frame_half, door_h, door_h + HEAD_CASING_M),
-                frame_rgb,
-                rng,
-                STRUCTURE_JITTER,
-            )
-        ),
-        iid,
-    )
+        jamb = box(*_along_box(d.axis, coord, a, b, frame_half, 0.0, door_h), frame_rgb, rng, STRUCTURE_JITTER,
+                   bottom=False)
+        builder.add(jamb.vertices, jamb.faces, jamb.colors, iid, PAINT)
+    head = box(*_along_box(d.axis, coord, g0, g1, frame_half, door_h, door_h + HEAD_CASING_M), frame_rgb, rng,
+               STRUCTURE_JITTER)
+    builder.add(head.vertices, head.faces, head.colors, iid, PAINT)
     lintel = _along_box(d.axis, coord, g0, g1, t / 2, door_h + HEAD_CASING_M, height)
-    builder.add(
-        *_part_arrays(box(*lintel, _side_colors(mats, d.axis, minus, plus), rng, STRUCTURE_JITTER, bottom=False)), iid
-    )
+    lintel_part = box(*lintel, _side_colors(mats, d.axis, minus, plus), rng, STRUCTURE_JITTER, bottom=False)
+    builder.add(lintel_part.vertices, lintel_part.faces, lintel_part.colors, iid,
+                _side_textures(mats, d.axis, minus, plus))
 
 
 def generate_house(seed: int, name: str | None = None, config: HouseConfig | None = None) -> Scene:
@@ -250,16 +246,17 @@ def generate_house(seed: int, name: str | None = None, config: HouseConfig | Non
     cfg.validate()
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"house seed must be a non-negative integer, got {seed!r}")
-    plan_rng, mat_rng, furn_rng, struct_rng = np.random.default_rng(int(seed)).spawn(4)
+    plan_rng, mat_rng, furn_rng, struct_rng, light_rng, shape_rng = np.random.default_rng(int(seed)).spawn(6)
     plan = generate_floorplan(plan_rng, cfg)
     height = round(float(plan_rng.uniform(*cfg.wall_height_range_m)), 3)
     mats = choose_materials(mat_rng, plan.room_types)
     builder = SceneBuilder(name or f"house_{int(seed):05d}")
     _build_structure(builder, struct_rng, plan, mats, cfg, height)
-    for placed in furnish(furn_rng, plan, mats, cfg):
+    shapes = HouseShapes.draw(shape_rng)
+    for placed in furnish(furn_rng, plan, mats, cfg, shapes):
         iid = builder.new_instance(placed.item.category, placed.room_id)
         for part in placed.item.parts:
-            builder.add(part.vertices, part.faces, part.colors, iid)
+            builder.add(part.vertices, part.faces, part.colors, iid, part.texture)
     rooms = [
         Room(room_id=i, room_type=rt, polygon=r.polygon()) for i, (rt, r) in enumerate(zip(plan.room_types, plan.rects))
     ]
@@ -273,6 +270,8 @@ def generate_house(seed: int, name: str | None = None, config: HouseConfig | Non
         "shape": plan.shape,
         "interior_area": round(sum(r.area for r in plan.rects), 4),
         "materials": mats.to_metadata(),
+        LIGHTING_KEY: draw_lighting(light_rng).to_metadata(),
+        "shapes": shapes.to_metadata(),
     }
     return builder.build(rooms=rooms, doors=doors, floor_height=0.0, metadata=metadata)
 

@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from objnav.sim.textures import MATERIAL_TEXTURE, TEXTURE_ID, Tinted
+
 RGB = tuple[int, int, int]
 
 WALL_PAINTS: dict[str, RGB] = {
@@ -124,6 +126,11 @@ FURNITURE: dict[str, dict[str, RGB]] = {
 SCREEN_RGB: RGB = (18, 20, 26)
 TV_BEZEL_RGB: RGB = (30, 30, 32)
 SOIL_RGB: RGB = (70, 52, 38)
+# Floor names -> texture kind (the rest of FLOORS are wood).
+FLOOR_TEXTURE: dict[str, str] = {
+    **{name: "tile" for name in _TILES}, **{name: "carpet" for name in _CARPETS}, "concrete": "concrete",
+}
+WALLPAPER_PROBABILITY = 0.2  # a room's walls are papered rather than painted
 ACCENT_WALL_PROBABILITY = 0.25  # a room gets its own paint instead of the house paint
 STYLE_DEVIATION_PROBABILITY = 0.3  # an object ignores the house style for one material
 
@@ -141,12 +148,20 @@ class HouseMaterials:
     walls: dict[int, str] = field(default_factory=dict)  # room id -> paint name
     floors: dict[int, str] = field(default_factory=dict)  # room id -> floor name
     style: dict[str, str] = field(default_factory=dict)  # kind -> name in FURNITURE[kind]
+    papered: set[int] = field(default_factory=set)  # room ids with wallpaper instead of paint
 
     def wall_rgb(self, room_id: int | None) -> RGB:
         return EXTERIOR_PAINTS[self.exterior] if room_id is None else WALL_PAINTS[self.walls[room_id]]
 
     def floor_rgb(self, room_id: int) -> RGB:
         return FLOORS[self.floors[room_id]]
+
+    def wall_texture(self, room_id: int | None) -> int:
+        """Texture id of a wall side facing ``room_id`` (None: outside, painted render)."""
+        return TEXTURE_ID["wallpaper" if room_id in self.papered else "paint"]
+
+    def floor_texture(self, room_id: int) -> int:
+        return TEXTURE_ID[FLOOR_TEXTURE.get(self.floors[room_id], "wood")]
 
     def ceiling_rgb(self) -> RGB:
         return CEILING_PAINTS[self.ceiling]
@@ -158,7 +173,8 @@ class HouseMaterials:
         if rng.random() < STYLE_DEVIATION_PROBABILITY:
             name = _pick(rng, names)
         tint = rng.normal(0.0, 6.0, size=3)
-        return np.clip(np.asarray(FURNITURE[kind][name], dtype=np.float64) + tint, 0, 255)
+        rgb = np.clip(np.asarray(FURNITURE[kind][name], dtype=np.float64) + tint, 0, 255)
+        return Tinted(rgb, TEXTURE_ID[MATERIAL_TEXTURE[kind]])
 
     def to_metadata(self) -> dict[str, Any]:
         """Plain JSON-able summary for ``Scene.metadata['materials']``."""
@@ -168,6 +184,7 @@ class HouseMaterials:
             "walls": {str(k): v for k, v in sorted(self.walls.items())},
             "floors": {str(k): v for k, v in sorted(self.floors.items())},
             "style": dict(sorted(self.style.items())),
+            "papered": sorted(self.papered),
         }
 
 
@@ -181,6 +198,8 @@ def choose_materials(rng: np.random.Generator, room_types: list[str]) -> HouseMa
     shared_floor: dict[str, str] = {}
     for room_id, room_type in enumerate(room_types):
         mats.walls[room_id] = _pick(rng, paints) if rng.random() < ACCENT_WALL_PROBABILITY else house_paint
+        if room_type != "bathroom" and rng.random() < WALLPAPER_PROBABILITY:
+            mats.papered.add(room_id)
         options = FLOORS_BY_ROOM[room_type]
         # Rooms of one kind of floor (the dry rooms, the wet rooms) usually share it.
         wet = room_type in ("bathroom", "kitchen")

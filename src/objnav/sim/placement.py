@@ -27,6 +27,8 @@ WALL_GAP_M = 0.01  # furniture stands this far off the wall face
 MAIN_COMPONENT_FRACTION = 0.9  # free floor outside the doorways' component must stay below 10 %
 MAX_BLOCKED_FRACTION = 0.55  # never fill more of a room's floor than this
 EPS = 1e-6
+SURFACE_MARGIN_M = 0.02  # small things stand this far inside the edge of a table or shelf
+SURFACE_SPACING_M = 0.02
 WINDOW_ATTEMPTS = 6  # poses tried inside each wall's longest free stretch
 
 
@@ -63,11 +65,12 @@ class Group:
 
 @dataclass
 class Placed:
-    """An item in world coordinates, with its box and room."""
+    """An item in world coordinates, with its box, room and the surfaces on it (world boxes)."""
 
     item: Item
     aabb: np.ndarray
     room_id: int
+    surfaces: list[np.ndarray] = field(default_factory=list)
 
 
 def _overlap_2d(a: np.ndarray, b: np.ndarray, pad: float = 0.0) -> bool:
@@ -240,11 +243,44 @@ class RoomLayout:
             out = []
             for m, bb in zip(group.members, boxes):
                 parts = [moved(moved(p, m.turn, np.asarray(m.offset)), k, t) for p in m.item.parts]
-                out.append(Placed(Item(m.item.category, parts, m.item.support_height), bb, self.room_id))
+                tops = [turned_aabb(turned_aabb(s, m.turn, np.asarray(m.offset)), k, t) for s in m.item.support_boxes()]
+                out.append(Placed(Item(m.item.category, parts, m.item.support_height), bb, self.room_id, tops))
                 if blocks_robot(bb):
                     self._mark(self._blocked, bb)
             self.placed.extend(out)
             return out
+        return None
+
+    def place_on(self, rng: np.random.Generator, item: Item, attempts: int = 12,
+                 spacing: float = SURFACE_SPACING_M) -> Placed | None:
+        """Stand a small item on a free spot of some placed item's surface (a table, a counter top).
+
+        The item must fit the surface's footprint and headroom and touch no other object
+        but its support. It stands inside its support's footprint, so the floor stays as
+        passable as it was.
+        """
+        spots = [(p, s) for p in self.placed for s in p.surfaces]
+        if not spots:
+            return None
+        areas = np.array([(s[3] - s[0]) * (s[4] - s[1]) for _, s in spots])
+        local = item.aabb()
+        for _ in range(attempts):
+            support, top = spots[int(rng.choice(len(spots), p=areas / areas.sum()))]
+            k = int(rng.integers(4))
+            bb = turned_aabb(local, k, np.zeros(3))
+            lo_x, hi_x = top[0] + SURFACE_MARGIN_M - bb[0], top[3] - SURFACE_MARGIN_M - bb[3]
+            lo_y, hi_y = top[1] + SURFACE_MARGIN_M - bb[1], top[4] - SURFACE_MARGIN_M - bb[4]
+            if hi_x < lo_x or hi_y < lo_y or bb[5] - bb[2] > top[5] - top[2]:
+                continue
+            t = np.array([rng.uniform(lo_x, hi_x), rng.uniform(lo_y, hi_y), top[2]])
+            world = turned_aabb(local, k, t)
+            if any(_overlap_3d(world, p.aabb, spacing) for p in self.placed if p is not support):
+                continue
+            parts = [moved(p, k, t) for p in item.parts]
+            placed = Placed(Item(item.category, parts, item.support_height), world, self.room_id,
+                            [turned_aabb(s, k, t) for s in item.support_boxes()])
+            self.placed.append(placed)
+            return placed
         return None
 
     def free_wall_span(self, side: str, depth: float) -> tuple[float, float]:

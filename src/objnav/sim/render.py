@@ -30,31 +30,23 @@ from numpy.lib.stride_tricks import as_strided
 from embreex import mesh_construction, rtcore_scene
 
 from objnav.sim.config import SimConfig
+from objnav.sim.lighting import AMBIENT, LIGHT_DIRECTION, Lighting
 from objnav.sim.scene import Scene
+from objnav.sim.textures import PATTERN_BITS, PATTERN_CELLS, TextureMap
 from objnav.types import CameraIntrinsics
 
-# Fixed directional light (unit vector towards the light, world frame) and the split
-# between ambient and diffuse: colour = face_colour * (AMBIENT + DIFFUSE * |n . l|).
-# Walls facing x and walls facing y get different brightness, which helps perception.
-LIGHT_DIRECTION: tuple[float, float, float] = (0.3, 0.5, 0.81)
-AMBIENT = 0.35
+# Shading: colour = face_colour * texture gain * intensity * (ambient + (1 - ambient) |n . l|),
+# with the scene's own :class:`~objnav.sim.lighting.Lighting` (defaults re-exported here).
 DIFFUSE = 1.0 - AMBIENT
 BACKGROUND_RGB: tuple[int, int, int] = (0, 0, 0)  # misses, as Habitat renders the void
 
-# Texture noise: each face gets a grid of texels of about TEXEL_M in its barycentric
-# coordinates; a texel's hash picks one of ``levels`` brightness factors spread uniformly in
-# [1 - rgb_noise, 1 + rgb_noise]. The colour table holds every (face, level) pair, capped
-# at MAX_COLOR_TABLE_ROWS rows so huge scans keep a bounded table.
-TEXEL_M = 0.04
-MAX_NOISE_LEVELS = 16
-MIN_NOISE_LEVELS = 2
+# Textures (objnav.sim.textures): a hit's planar texture coordinates pick a texel of its
+# face's pattern, whose brightness level selects one of ``levels`` shades of the face. The
+# colour table holds every (face, level) pair, capped at MAX_COLOR_TABLE_ROWS rows so huge
+# scans keep a bounded table (with fewer, coarser levels).
+TEXTURE_LEVELS = 31  # gains 0.55 .. 1.3 in steps of 0.025, so 1.0 is a level
+MIN_TEXTURE_LEVELS = 4
 MAX_COLOR_TABLE_ROWS = 1 << 22
-NOISE_TABLE_SIZE = 1 << 12  # power of two: the hash is masked, not taken modulo
-# Odd multipliers of the texel hash (large primes, as in spatial hashing).
-HASH_U = 73856093
-HASH_V = 19349663
-HASH_FACE = 83492791
-MAX_TEXELS_PER_EDGE = 1 << 16  # keeps u * scale far inside int32
 # glibc mallopt parameters and the values tune_malloc_for_frames sets (the mmap threshold
 # cannot exceed 32 MiB on 64-bit glibc).
 M_TRIM_THRESHOLD = -1
@@ -107,11 +99,9 @@ def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.divide(n, norm, out=np.zeros_like(n), where=norm > 0)
 
 
-def lambert_factors(normals: np.ndarray) -> np.ndarray:
-    """Two-sided Lambertian brightness per face: AMBIENT + DIFFUSE * |n . l|."""
-    light = np.asarray(LIGHT_DIRECTION, dtype=np.float64)
-    light = light / np.linalg.norm(light)
-    return AMBIENT + DIFFUSE * np.abs(normals @ light)
+def lambert_factors(normals: np.ndarray, lighting: Lighting | None = None) -> np.ndarray:
+    """Two-sided Lambertian brightness per face (the default light: AMBIENT + DIFFUSE * |n . l|)."""
+    return (lighting or Lighting()).factors(normals)
 
 
 @functools.cache
@@ -154,8 +144,10 @@ class _RayCache:
         # All rays share the camera position: a zero-stride (N, 3) view of one point.
         self.position = np.zeros(3, dtype=np.float32)
         self.origins = as_strided(self.position, shape=(n, 3), strides=(0, self.position.itemsize), writeable=True)
-        self.scale = np.empty(n, dtype=np.float32)
-        self.hash = np.empty(n, dtype=np.int32)
+        self.coef = np.empty((n, 6), dtype=np.float32)
+        self.s = np.empty(n, dtype=np.float32)
+        self.t = np.empty(n, dtype=np.float32)
+        self.index = np.empty(n, dtype=np.int32)
         self.work = np.empty(n, dtype=np.int32)
 
     @property
@@ -173,6 +165,7 @@ class Renderer:
         depth_range: tuple[float, float] = (0.5, 5.0),
         rgb_noise: float = 0.03,
         seed: int = 0,
+        textures: bool = True,
     ) -> None:
         depth_min, depth_max = (float(v) for v in depth_range)
         if not 0.0 <= depth_min < depth_max:
@@ -186,6 +179,7 @@ class Renderer:
         self.depth_range = (depth_min, depth_max)
         self.rgb_noise = float(rgb_noise)
         self.seed = int(seed)
+        self.textures = bool(textures)
         self._build_tables()
         self._embree: rtcore_scene.EmbreeScene | None = None
         self._rays: dict[CameraIntrinsics, _RayCache] = {}
@@ -201,6 +195,7 @@ class Renderer:
             depth_range=(sim_cfg.depth_min_m, sim_cfg.depth_max_m),
             rgb_noise=sim_cfg.rgb_noise,
             seed=seed,
+            textures=sim_cfg.textures,
         )
 
     # -- construction -------------------------------------------------------------------
@@ -212,28 +207,22 @@ class Renderer:
         self._semantic = np.append(scene.face_semantic, np.uint8(0))
         self._instance = np.append(scene.face_instance, np.int32(0))
 
-        shaded = scene.face_colors.astype(np.float64) * lambert_factors(
-            face_normals(scene.vertices, scene.faces)
-        )[:, None]
-        if self.rgb_noise > 0.0:
-            levels = int(np.clip(MAX_COLOR_TABLE_ROWS // (n_faces + 1), MIN_NOISE_LEVELS, MAX_NOISE_LEVELS))
-        else:
-            levels = 1
-        gains = 1.0 + self.rgb_noise * np.linspace(-1.0, 1.0, levels) if levels > 1 else np.ones(1)
+        lighting = Lighting.from_metadata(scene.metadata)
+        shaded = scene.face_colors.astype(np.float64) * lighting.factors(face_normals(scene.vertices, scene.faces))[:, None]
+        face_texture = scene.face_texture if self.textures else np.zeros(n_faces, dtype=np.uint8)
+        textured = self.rgb_noise > 0.0 or bool(face_texture.any())
+        levels = int(np.clip(MAX_COLOR_TABLE_ROWS // (n_faces + 1), MIN_TEXTURE_LEVELS, TEXTURE_LEVELS)) if textured else 1
+        self._levels = levels
+        self._texture: TextureMap | None = None
+        gains = np.ones(1)
+        if textured:
+            self._texture = TextureMap.build(scene.vertices, scene.faces, face_texture, scene.face_instance,
+                                             levels, self.seed, self.rgb_noise)
+            gains = self._texture.gains
         table = shaded[:, None, :] * gains[None, :, None]  # (F, L, 3)
         background = np.broadcast_to(np.asarray(BACKGROUND_RGB, dtype=np.float64), (1, levels, 3))
         table = np.concatenate([table, background])
-        self._levels = levels
         self._colors = np.ascontiguousarray(np.clip(np.round(table), 0, 255).astype(np.uint8).reshape(-1, 3))
-
-        if levels > 1:
-            rng = np.random.default_rng(self.seed)
-            self._noise_level = rng.integers(0, levels, NOISE_TABLE_SIZE).astype(np.int32)
-            tri = scene.vertices[scene.faces].astype(np.float64)
-            edge_u = np.linalg.norm(tri[:, 1] - tri[:, 0], axis=1)  # barycentric u runs along v0->v1
-            edge_v = np.linalg.norm(tri[:, 2] - tri[:, 0], axis=1)
-            self._texels_u = np.append(np.clip(edge_u / TEXEL_M, 1, MAX_TEXELS_PER_EDGE), 1).astype(np.float32)
-            self._texels_v = np.append(np.clip(edge_v / TEXEL_M, 1, MAX_TEXELS_PER_EDGE), 1).astype(np.float32)
 
     @property
     def embree_scene(self) -> rtcore_scene.EmbreeScene:
@@ -319,24 +308,32 @@ class Renderer:
         )
 
     def _color_rows(self, cache: _RayCache, prim: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Row of the colour table per pixel: face * levels + the texel's noise level.
+        """Row of the colour table per pixel: face * levels + the level of its texel.
 
-        Misses (-1) land in the trailing background rows by wrapping. Works in the cache's
-        scratch buffers (and overwrites ``u`` and ``v``); the result is ``cache.hash``.
+        Texture coordinates are affine in Embree's (u, v): s = c0 + c1 u + c2 v, t likewise
+        (:func:`objnav.sim.textures.planar_coefficients`). Misses (-1) land in the trailing
+        background rows by wrapping. Works in the cache's scratch buffers.
         """
-        if self._levels == 1:
+        tex = self._texture
+        if tex is None:
             return prim
-        texel, work, scale = cache.hash, cache.work, cache.scale
-        np.multiply(u, self._texels_u.take(prim, mode="wrap", out=scale), out=u)
-        np.multiply(v, self._texels_v.take(prim, mode="wrap", out=scale), out=v)
-        np.copyto(texel, u, casting="unsafe")  # floor: barycentrics are >= 0
-        np.copyto(work, v, casting="unsafe")
-        texel *= np.int32(HASH_U)  # int32 arithmetic wraps, which is what a hash wants
-        work *= np.int32(HASH_V)
-        texel += work
-        texel += np.multiply(prim, np.int32(HASH_FACE), out=work)
-        texel &= NOISE_TABLE_SIZE - 1
-        level = self._noise_level.take(texel, mode="wrap", out=work)
-        rows = np.multiply(prim, np.int32(self._levels), out=texel)
+        coef, s, t, index, work = cache.coef, cache.s, cache.t, cache.index, cache.work
+        tex.coefficients.take(prim, axis=0, mode="wrap", out=coef)
+        np.multiply(u, coef[:, 1], out=s)
+        s += coef[:, 0]
+        s += np.multiply(v, coef[:, 2], out=t)
+        np.multiply(u, coef[:, 4], out=t)
+        t += coef[:, 3]
+        np.multiply(v, coef[:, 5], out=u)  # u is not needed any more
+        t += u
+        np.copyto(index, t, casting="unsafe")  # truncation = floor: coordinates are positive
+        np.copyto(work, s, casting="unsafe")
+        index &= PATTERN_CELLS - 1
+        index <<= PATTERN_BITS
+        work &= PATTERN_CELLS - 1
+        index += work
+        index += tex.base.take(prim, mode="wrap", out=work)
+        level = tex.levels.take(index, mode="wrap", out=work)
+        rows = np.multiply(prim, np.int32(self._levels), out=index)
         rows += level
         return rows

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from objnav.sim.categories import CATEGORIES, STRUCTURE_CATEGORIES, category_id
+from objnav.sim.textures import texture_of
 
 
 @dataclass
@@ -74,6 +75,7 @@ class Scene:
     doors: list[Door] = field(default_factory=list)
     floor_height: float = 0.0
     metadata: dict[str, Any] = field(default_factory=dict)
+    face_texture: np.ndarray | None = None  # (F,) uint8, ids into objnav.sim.textures.TEXTURES; None: plain
 
     def __post_init__(self) -> None:
         self.vertices = np.ascontiguousarray(self.vertices, dtype=np.float32)
@@ -82,7 +84,10 @@ class Scene:
         self.face_semantic = np.ascontiguousarray(self.face_semantic, dtype=np.uint8)
         self.face_instance = np.ascontiguousarray(self.face_instance, dtype=np.int32)
         n = len(self.faces)
-        for name in ("face_colors", "face_semantic", "face_instance"):
+        if self.face_texture is None:
+            self.face_texture = np.zeros(n, dtype=np.uint8)
+        self.face_texture = np.ascontiguousarray(self.face_texture, dtype=np.uint8)
+        for name in ("face_colors", "face_semantic", "face_instance", "face_texture"):
             if len(getattr(self, name)) != n:
                 raise ValueError(f"scene '{self.name}': {name} has {len(getattr(self, name))} rows, faces {n}")
 
@@ -120,6 +125,7 @@ class SceneBuilder:
         self._colors: list[np.ndarray] = []
         self._sem: list[np.ndarray] = []
         self._inst: list[np.ndarray] = []
+        self._tex: list[np.ndarray] = []
         self._count = 0
         self._next_instance = 1
         self.instance_category: dict[int, str] = {}
@@ -134,8 +140,13 @@ class SceneBuilder:
         self.instance_room[iid] = room_id
         return iid
 
-    def add(self, vertices: np.ndarray, faces: np.ndarray, color: Any, instance_id: int) -> None:
-        """Add triangles of one instance; ``color`` is one RGB triple or one per face (0-255)."""
+    def add(self, vertices: np.ndarray, faces: np.ndarray, color: Any, instance_id: int,
+            texture: Any = None) -> None:
+        """Add triangles of one instance; ``color`` is one RGB triple or one per face (0-255).
+
+        ``texture`` is one texture id or one per face (default: the colour's own, see
+        :func:`objnav.sim.textures.texture_of`, else plain).
+        """
         vertices = np.asarray(vertices, dtype=np.float32).reshape(-1, 3)
         faces = np.asarray(faces, dtype=np.int32).reshape(-1, 3)
         colors = np.asarray(color, dtype=np.float64)
@@ -146,6 +157,8 @@ class SceneBuilder:
         self._colors.append(np.clip(np.round(colors), 0, 255).astype(np.uint8))
         self._sem.append(np.full(len(faces), category_id(category), dtype=np.uint8))
         self._inst.append(np.full(len(faces), instance_id, dtype=np.int32))
+        texture = texture_of(color) if texture is None else texture
+        self._tex.append(np.broadcast_to(np.asarray(texture, dtype=np.uint8), (len(faces),)).copy())
         self._count += len(vertices)
 
     def build(self, **layout: Any) -> Scene:
@@ -164,6 +177,7 @@ class SceneBuilder:
             face_semantic=np.concatenate(self._sem),
             face_instance=inst,
             objects=objects,
+            face_texture=np.concatenate(self._tex),
             **layout,
         )
 

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from objnav.sim.textures import texture_of
+
 # Box sides in the order the per-side colours are given: bottom, top, -y, +y, -x, +x.
 BOX_SIDES = ("bottom", "top", "-y", "+y", "-x", "+x")
 # fmt: off
@@ -57,6 +59,7 @@ class Part:
     vertices: np.ndarray  # (N, 3)
     faces: np.ndarray  # (M, 3)
     colors: np.ndarray  # (M, 3)
+    texture: int = 0  # texture kind of every face (objnav.sim.textures.TEXTURES)
 
     def aabb(self) -> np.ndarray:
         """Axis-aligned bounds as (xmin, ymin, zmin, xmax, ymax, zmax)."""
@@ -99,7 +102,32 @@ def box(
     faces = _BOX_TRIS
     if not bottom:
         faces, colors = faces[2:], colors[2:]
-    return Part(verts, faces.copy(), colors)
+    return Part(verts, faces.copy(), colors, texture_of(color))
+
+
+def bar(
+    p0: tuple[float, float],
+    p1: tuple[float, float],
+    half_width: float,
+    z0: float,
+    z1: float,
+    color: object,
+    rng: np.random.Generator | None = None,
+    jitter: float = DEFAULT_JITTER,
+) -> Part:
+    """A box from ``p0`` to ``p1`` in plan at any angle (a chair spoke, a lamp arm), z0..z1."""
+    a, b = np.asarray(p0, dtype=np.float64), np.asarray(p1, dtype=np.float64)
+    u = b - a
+    length = float(np.linalg.norm(u))
+    if length <= 0 or half_width <= 0 or z1 <= z0:
+        raise ValueError(f"bar needs p0 != p1, half_width > 0 and z1 > z0, got {p0} {p1} {half_width} {z0} {z1}")
+    u /= length
+    w = np.array([-u[1], u[0]]) * half_width  # u, w right-handed, so the box's winding holds
+    idx = np.arange(8)
+    plan = a + np.where(idx & 1, 1.0, 0.0)[:, None] * (b - a) + np.where(idx & 2, 1.0, -1.0)[:, None] * w
+    verts = np.concatenate([plan, np.where(idx & 4, z1, z0)[:, None]], axis=1)
+    colors = _shade(rng, color, np.repeat(np.arange(6), 2), jitter)
+    return Part(verts, _BOX_TRIS.copy(), colors, texture_of(color))
 
 
 def cylinder(
@@ -136,7 +164,7 @@ def cylinder(
         tris.append(np.stack([np.zeros_like(fan), fan + 1, fan], 1))
         groups.append(np.full_like(fan, segments + 1))
     faces = np.concatenate(tris)
-    return Part(verts, faces, _shade(rng, color, np.concatenate(groups), jitter))
+    return Part(verts, faces, _shade(rng, color, np.concatenate(groups), jitter), texture_of(color))
 
 
 def blob(
@@ -155,7 +183,7 @@ def blob(
     normal = np.cross(verts[faces[:, 1]] - verts[faces[:, 0]], verts[faces[:, 2]] - verts[faces[:, 0]])
     flip = np.einsum("ij,ij->i", normal, cent) < 0
     faces[flip] = faces[flip][:, ::-1]
-    return Part(verts, faces, _shade(rng, color, np.arange(len(faces)), jitter))
+    return Part(verts, faces, _shade(rng, color, np.arange(len(faces)), jitter), texture_of(color))
 
 
 def rotate_xy(xy: np.ndarray, quarter_turns: int) -> np.ndarray:
@@ -175,7 +203,7 @@ def rotate_xy(xy: np.ndarray, quarter_turns: int) -> np.ndarray:
 def moved(part: Part, quarter_turns: int, offset: np.ndarray) -> Part:
     """A copy of ``part`` turned about Z through the origin, then translated by ``offset``."""
     verts = rotate_xy(part.vertices, quarter_turns) + np.asarray(offset, dtype=np.float64)
-    return Part(verts, part.faces, part.colors)
+    return Part(verts, part.faces, part.colors, part.texture)
 
 
 def aabb_of(parts: list[Part]) -> np.ndarray:
