@@ -57,7 +57,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=DEFAULT_FRAMES)
     parser.add_argument("--profile", default="cpu")
     parser.add_argument("--cases", default=DEFAULT_CASES, help="agent:workers, comma separated")
-    parser.add_argument("--root", type=Path, default=Path("data/objnav_v1"))
+    parser.add_argument("--root", type=Path, default=Path("data/objnav_v2"))
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     results = []

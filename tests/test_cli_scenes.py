@@ -54,3 +54,14 @@ def test_scenes_show_errors_are_clear(tmp_path: Path) -> None:
 def test_data_build_rejects_unknown_split(tmp_path: Path) -> None:
     result = runner.invoke(app, ["data", "build", "--root", str(tmp_path), "--split", "validation"])
     assert result.exit_code == 2 and "validation" in result.output
+
+
+def test_scenes_frames_writes_a_row_and_names_a_missing_file(tmp_path: Path) -> None:
+    glb = tmp_path / "room.glb"
+    save_scene(make_room_scene(objects=[("chair", (1.0, 3.0, 0.0), (1.5, 3.5, 0.9))]), glb)
+    out = tmp_path / "row.png"
+    result = runner.invoke(app, ["scenes", "frames", str(glb), str(glb), "--out", str(out), "--profile", "cpu"])
+    assert result.exit_code == 0, result.output
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and "2 frames" in result.output
+    missing = runner.invoke(app, ["scenes", "frames", str(tmp_path / "nope.glb"), "--out", str(out)])
+    assert missing.exit_code == 2 and "nope.glb" in missing.output

@@ -106,3 +106,44 @@ def test_default_splits_are_disjoint_and_sized() -> None:
     assert len(seeds[1]) * DEFAULT_SPLITS["val"].episodes_per_house == 1000
     with pytest.raises(ValueError, match="unknown split"):
         ensure_dataset(Path("nowhere"), "valid")
+
+
+def test_stale_v1_dataset_is_refused_with_what_to_run(built: Path, tmp_path: Path) -> None:
+    stale = tmp_path / "old"
+    stale.mkdir()
+    manifest = json.loads((built / MANIFEST).read_text())
+    manifest["version"] = 1
+    (stale / MANIFEST).write_text(json.dumps(manifest))
+    message = rf"{stale / MANIFEST}.*'version' is 1.*objnav data build --root {stale}"
+    with pytest.raises(DatasetError, match=message):
+        ensure_dataset(stale, TINY, progress=False)
+    with pytest.raises(DatasetError, match=message):
+        build_dataset(stale, [TINY], progress=False)
+    with pytest.raises(DatasetError, match=message):
+        dataset_stats(stale)
+    assert sorted(p.name for p in stale.iterdir()) == [MANIFEST]  # nothing written over stale data
+
+
+def test_stats_count_objects_per_room_and_distractors(built: Path) -> None:
+    stats = dataset_stats(built)["tiny"]
+    scenes = [load_scene(built / "scenes/tiny" / f"house_{s}.glb") for s in (900_001, 900_002)]
+    per_room = [sum(o.room_id == r.room_id for o in sc.objects) for sc in scenes for r in sc.rooms]
+    assert stats["objects_per_room"]["mean"] == pytest.approx(np.mean(per_room), abs=1e-3)
+    counts = stats["objects_per_category"]
+    assert sum(counts.values()) == sum(len(sc.objects) for sc in scenes)
+    assert counts["picture"] == sum(len(sc.objects_of("picture")) for sc in scenes)
+    goals = sum(counts[c] for c in ("chair", "couch", "potted plant", "bed", "toilet", "tv"))
+    assert stats["goal_object_share"] == pytest.approx(goals / sum(counts.values()), abs=1e-3)
+
+
+def test_stats_give_the_farthest_target_corner_from_a_start(built: Path) -> None:
+    """What sizes the global map: max over episodes and target instances of start-to-corner distance."""
+    eps = load_split(built, TINY)
+    scenes = {f"tiny/house_{s}.glb": load_scene(built / "scenes/tiny" / f"house_{s}.glb") for s in (900_001, 900_002)}
+    far = 0.0
+    for e in eps:
+        for o in scenes[e.scene_id].objects_of(e.object_category):
+            for x in (o.bounds_min[0], o.bounds_max[0]):
+                for y in (o.bounds_min[1], o.bounds_max[1]):
+                    far = max(far, math.hypot(x - e.start_position[0], y - e.start_position[1]))
+    assert dataset_stats(built)["tiny"]["max_start_to_target_m"] == pytest.approx(far, abs=1e-3)

@@ -20,7 +20,7 @@ ROOT_HELP = "Dataset folder (built there when missing)."
 
 @data_app.command("build")
 def data_build(
-    root: Path = typer.Option(Path("data/objnav_v1"), help=ROOT_HELP),
+    root: Path = typer.Option(Path("data/objnav_v2"), help=ROOT_HELP),
     split: Optional[list[str]] = typer.Option(None, "--split", help="Splits to build (default: all)."),
     quiet: bool = typer.Option(False, help="No progress bar."),
 ) -> None:
@@ -41,7 +41,7 @@ def data_build(
 
 @data_app.command("stats")
 def data_stats(
-    root: Path = typer.Option(Path("data/objnav_v1"), help=ROOT_HELP),
+    root: Path = typer.Option(Path("data/objnav_v2"), help=ROOT_HELP),
     as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a Markdown table."),
 ) -> None:
     """Describe the built dataset (the README's dataset table)."""
@@ -75,13 +75,25 @@ def dataset_table(stats: dict) -> str:
 
     rows.append("| rooms per house (min / median / max) | " + span("rooms_per_house", ".0f") + " |")
     rows.append("| navigable area m2 (min / median / max) | " + span("navigable_area_m2", ".1f") + " |")
+    rows.append("| objects per room (mean) | " + " | ".join(f"{stats[s]['objects_per_room']['mean']:.1f}" for s in splits)
+                + " |")
+    rows.append("| objects per room (min / median / max) | " + span("objects_per_room", ".0f") + " |")
+    rows.append("| share of objects that are goal objects | "
+                + " | ".join(f"{stats[s]['goal_object_share']:.2f}" for s in splits) + " |")
     rows.append("| start geodesic distance m (min / median / max) | " + span("start_geodesic_m", ".2f") + " |")
+    rows.append("| largest start-to-target distance m (sizes the global map) | "
+                + " | ".join(f"{stats[s]['max_start_to_target_m']:.2f}" for s in splits) + " |")
     rows.append("| share of episodes with geodesic/Euclidean >= 1.05 | "
                 + " | ".join(f"{stats[s]['share_ratio_ge_1_05']:.2f}" for s in splits) + " |")
     for cat in GOAL_CATEGORIES:
         rows.append(f"| {cat}: objects / episodes | "
                     + " | ".join(f"{stats[s]['objects_per_category'][cat]} / {stats[s]['episodes_per_category'][cat]}"
                                  for s in splits) + " |")
+    rows += ["", "| non-goal objects (distractors, clutter) | " + " | ".join(splits) + " |", "|---|" + "---|" * len(splits)]
+    others = sorted({c for s in splits for c in stats[s]["objects_per_category"] if c not in GOAL_CATEGORIES},
+                    key=lambda c: -sum(stats[s]["objects_per_category"].get(c, 0) for s in splits))
+    for cat in others:
+        rows.append(f"| {cat} | " + " | ".join(str(stats[s]["objects_per_category"].get(cat, 0)) for s in splits) + " |")
     return "\n".join(rows)
 
 
@@ -107,7 +119,7 @@ def _resolve_scene(scene: str, root: Path) -> Path:
 def scenes_show(
     scene: str = typer.Argument(..., help="A .glb file, or SPLIT/HOUSE of the dataset (e.g. val/house_200000)."),
     out: Path = typer.Option(..., "--out", help="PNG file to write."),
-    root: Path = typer.Option(Path("data/objnav_v1"), help=ROOT_HELP),
+    root: Path = typer.Option(Path("data/objnav_v2"), help=ROOT_HELP),
     start: Optional[str] = typer.Option(None, help="First-person pose 'x,y,yaw_deg' (default: a telling view)."),
     up_axis: str = typer.Option("y", help="Up axis of an external .glb: y (glTF) or z."),
     profile: str = typer.Option("paper", help="Config profile giving the camera (resolution, FOV, height)."),
@@ -116,7 +128,7 @@ def scenes_show(
     """Draw the top-down plan and an RGB / depth / semantic panel of a scene."""
     from objnav.sim.gltf_io import SceneFileError, load_scene
     from objnav.sim.pictures import best_view, save_scene_picture
-    from objnav.sim.render import Renderer
+    from objnav.sim.render import Renderer, texture_seed
     from objnav.task.houses import build_navgrid
 
     try:
@@ -129,7 +141,7 @@ def scenes_show(
     except SceneFileError as err:
         fail(str(err))
     grid = build_navgrid(loaded, cfg.sim)
-    renderer = Renderer.from_config(loaded, cfg.sim)
+    renderer = Renderer.from_config(loaded, cfg.sim, seed=texture_seed(loaded))
     if start:
         try:
             x, y, yaw_deg = (float(v) for v in start.split(","))
@@ -143,3 +155,35 @@ def scenes_show(
                        depth_range=(cfg.sim.depth_min_m, cfg.sim.depth_max_m))
     typer.echo(f"wrote {out} ({loaded.name}: {loaded.num_triangles} triangles, "
                f"{len(loaded.rooms)} rooms, navigable {grid.area_m2:.1f} m2)")
+
+
+@scenes_app.command("frames")
+def scenes_frames(
+    scenes: list[str] = typer.Argument(..., help="SPLIT/HOUSE names (e.g. val/house_200000) or .glb files."),
+    out: Path = typer.Option(..., "--out", help="PNG file to write."),
+    root: Path = typer.Option(Path("data/objnav_v2"), help=ROOT_HELP),
+    profile: str = typer.Option("paper", help="Config profile giving the camera (resolution, FOV, height)."),
+    seed: int = typer.Option(0, help="Seed for picking each view."),
+) -> None:
+    """A row of first-person frames (RGB over semantic), one telling view per scene."""
+    from objnav.sim.gltf_io import SceneFileError, load_scene
+    from objnav.sim.pictures import best_view, save_frame_row
+    from objnav.sim.render import Renderer, texture_seed
+    from objnav.task.houses import build_navgrid
+
+    try:
+        cfg = load_config(profile)
+    except ConfigError as err:
+        fail(str(err))
+    frames, titles = [], []
+    for scene in scenes:
+        try:
+            loaded = load_scene(_resolve_scene(scene, root))
+        except SceneFileError as err:
+            fail(str(err))
+        renderer = Renderer.from_config(loaded, cfg.sim, seed=texture_seed(loaded))
+        pose = best_view(renderer, build_navgrid(loaded, cfg.sim), np.random.default_rng(seed), cfg.sim.camera_height_m)
+        frames.append(renderer.render(pose[0], pose[1], pose[2], cfg.sim.camera_height_m, cfg.sim.camera_tilt_deg))
+        titles.append(loaded.name)
+    save_frame_row(frames, titles, out)
+    typer.echo(f"wrote {out} ({len(frames)} frames)")

@@ -65,7 +65,7 @@ def register_demo_command(app: typer.Typer) -> None:
                                                help="Episodes per val house."),
         checkpoint: Optional[Path] = typer.Option(DEMO_CHECKPOINT, help="DrQ checkpoint to show."),
         workers: int = typer.Option(DEMO_WORKERS, help="Worker processes."),
-        root: Path = typer.Option(Path("data/objnav_v1"), help="Dataset folder (built when missing)."),
+        root: Path = typer.Option(Path("data/objnav_v2"), help="Dataset folder (built when missing)."),
     ) -> None:
         """Run a handful of val episodes and print Success / SPL / DTS beside the baselines."""
         try:

@@ -31,7 +31,7 @@ def eval_command(
     video_format: str = typer.Option("gif", "--video-format", help="gif, or mp4 (needs imageio-ffmpeg)."),
     checkpoint: Optional[Path] = typer.Option(None, "--checkpoint", help="Checkpoint of a learned agent."),
     seed: Optional[int] = typer.Option(None, help="Run seed (default: the config's seed)."),
-    root: Path = typer.Option(Path("data/objnav_v1"), help=ROOT_HELP),
+    root: Path = typer.Option(Path("data/objnav_v2"), help=ROOT_HELP),
     overwrite: bool = typer.Option(False, "--overwrite", help="Discard earlier results in --out and start over."),
     quiet: bool = typer.Option(False, help="No progress bar."),
 ) -> None:

@@ -29,7 +29,7 @@ def experiment_command(
                                                      help="Val episodes per house (default 200: the paper's 1000 episodes)."),
     workers: int = typer.Option(2, help="Evaluation worker processes."),
     overrides: Optional[list[str]] = typer.Argument(None, help="section.key=value overrides for every run."),
-    root: Path = typer.Option(Path("data/objnav_v1"), help="Dataset folder (built there when missing)."),
+    root: Path = typer.Option(Path("data/objnav_v2"), help="Dataset folder (built there when missing)."),
     quiet: bool = typer.Option(False, help="No progress bars."),
 ) -> None:
     """Train what a table needs, evaluate every row on paired val episodes, write the table (resumable)."""

@@ -39,7 +39,7 @@ def train_command(
     overwrite: bool = typer.Option(False, "--overwrite", help="Discard a run already in --out and start again."),
     workers: Optional[int] = typer.Option(None, "--workers", help="Env worker processes (train.workers)."),
     frames: Optional[int] = typer.Option(None, "--frames", help="Frame budget (train.total_frames)."),
-    root: Path = typer.Option(Path("data/objnav_v1"), help="Dataset folder (built there when missing)."),
+    root: Path = typer.Option(Path("data/objnav_v2"), help="Dataset folder (built there when missing)."),
     no_tensorboard: bool = typer.Option(False, "--no-tensorboard", help="Log to metrics.csv only."),
     quiet: bool = typer.Option(False, help="No progress bar."),
 ) -> None:

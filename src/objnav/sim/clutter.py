@@ -84,7 +84,7 @@ def toy(rng: np.random.Generator, mats: HouseMaterials) -> Item:
     kind = int(rng.integers(4))
     if kind == 0:
         r = rng.uniform(0.08, 0.14)
-        return normalized("toy", [blob((0.0, r, r), (r, r, r), _any_color(rng), rng, roughness=0.03)])
+        return normalized("toy", [blob((0.0, r, r), (r, r, r), _any_color(rng), rng, roughness=0.03)], ground=True)
     if kind == 1:
         w, d, h = rng.uniform(0.2, 0.35), rng.uniform(0.12, 0.18), rng.uniform(0.08, 0.12)
         body = _any_color(rng)
@@ -99,7 +99,7 @@ def toy(rng: np.random.Generator, mats: HouseMaterials) -> Item:
         r = rng.uniform(0.09, 0.14)
         fur = tinted(rng.uniform(110, 200, size=3) * np.array([1.0, 0.8, 0.6]), "fabric")
         return normalized("toy", [blob((0.0, r, r), (r, r * 0.8, r), fur, rng),
-                                  blob((0.0, r, 2.3 * r), (r * 0.7, r * 0.65, r * 0.7), fur, rng)])
+                                  blob((0.0, r, 2.3 * r), (r * 0.7, r * 0.65, r * 0.7), fur, rng)], ground=True)
     parts = []
     for _ in range(int(rng.integers(3, 7))):
         s = rng.uniform(0.04, 0.08)
@@ -134,7 +134,7 @@ def laundry(rng: np.random.Generator, mats: HouseMaterials) -> Item:
     for _ in range(int(rng.integers(2, 5))):
         c = rng.uniform(-r * 0.4, r * 0.4, size=2)
         parts.append(blob((c[0], r + c[1], h + 0.06), (r * 0.6, r * 0.5, 0.1), mats.color(rng, "fabric"), rng))
-    return normalized("laundry", parts)
+    return normalized("laundry", parts, ground=True)
 
 
 def bag(rng: np.random.Generator, mats: HouseMaterials) -> Item:

@@ -59,13 +59,14 @@ class Item:
 
 
 def normalized(category: str, parts: list[Part], support_height: float | None = None,
-               surfaces: list[np.ndarray] | None = None) -> Item:
+               surfaces: list[np.ndarray] | None = None, ground: bool = False) -> Item:
     """Shift parts (and surfaces) so the footprint is centred on x = 0 and starts at y = 0.
 
-    Lumpy parts (blobs) that dip below z = 0 lift the whole item onto the floor.
+    Lumpy parts (blobs) that dip below z = 0 lift the whole item onto the floor; ``ground``
+    also lowers one whose lowest point is above it (a ball rests on what it stands on).
     """
     bb = aabb_of(parts)
-    offset = np.array([-(bb[0] + bb[3]) / 2.0, -bb[1], max(0.0, -bb[2])])
+    offset = np.array([-(bb[0] + bb[3]) / 2.0, -bb[1], -bb[2] if ground else max(0.0, -bb[2])])
     if support_height is not None:
         support_height += offset[2]
     shifted = [np.asarray(s, dtype=np.float64) + np.concatenate([offset, offset]) for s in surfaces or []]

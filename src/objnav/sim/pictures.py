@@ -158,6 +158,28 @@ def save_scene_picture(scene: Scene, out: Path, navgrid=None, frame=None,
     return out
 
 
+def save_frame_row(frames: list, titles: list[str], out: Path, dpi: int = 130) -> Path:
+    """A row of RGB frames with their semantic images underneath, as one PNG."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(2, len(frames), figsize=(3.2 * len(frames), 5.0), squeeze=False)
+    for i, (frame, title) in enumerate(zip(frames, titles)):
+        axes[0, i].imshow(frame.rgb)
+        axes[0, i].set_title(title, fontsize=8)
+        axes[1, i].imshow(colorize_semantic(frame.semantic))
+        for ax in axes[:, i]:
+            ax.set_xticks([])
+            ax.set_yticks([])
+    axes[1, 0].set_ylabel("semantic", fontsize=8)
+    axes[0, 0].set_ylabel("RGB", fontsize=8)
+    fig.tight_layout()
+    tmp = out.with_name(out.name + ".tmp.png")
+    fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
+    plt.close(fig)
+    tmp.replace(out)
+    return out
+
+
 VIEW_HEADINGS = 12  # candidate headings when picking a telling first-person view
 
 

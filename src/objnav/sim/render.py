@@ -22,6 +22,7 @@ import ctypes
 import functools
 import math
 import platform
+import zlib
 from dataclasses import dataclass
 from typing import Any
 
@@ -32,7 +33,7 @@ from embreex import mesh_construction, rtcore_scene
 from objnav.sim.config import SimConfig
 from objnav.sim.lighting import AMBIENT, LIGHT_DIRECTION, Lighting
 from objnav.sim.scene import Scene
-from objnav.sim.textures import PATTERN_BITS, PATTERN_CELLS, TextureMap
+from objnav.sim.textures import COORD_OFFSET_M, HORIZONTAL_FLAG, PATTERN_BITS, PATTERN_CELLS, TEXELS_PER_M, TextureMap
 from objnav.types import CameraIntrinsics
 
 # Shading: colour = face_colour * texture gain * intensity * (ambient + (1 - ambient) |n . l|),
@@ -82,6 +83,11 @@ def camera_to_world(yaw: float, tilt_deg: float = 0.0) -> np.ndarray:
     down = (-cy * st, -sy * st, -ct)
     forward = (cy * ct, sy * ct, -st)
     return np.array([right, down, forward], dtype=np.float64).T
+
+
+def texture_seed(scene: Scene) -> int:
+    """The per-house seed of texture patterns and noise: the same house always looks the same."""
+    return zlib.crc32(scene.name.encode("utf-8"))
 
 
 def build_embree_scene(scene: Scene) -> rtcore_scene.EmbreeScene:
@@ -144,9 +150,12 @@ class _RayCache:
         # All rays share the camera position: a zero-stride (N, 3) view of one point.
         self.position = np.zeros(3, dtype=np.float32)
         self.origins = as_strided(self.position, shape=(n, 3), strides=(0, self.position.itemsize), writeable=True)
-        self.coef = np.empty((n, 6), dtype=np.float32)
-        self.s = np.empty(n, dtype=np.float32)
-        self.t = np.empty(n, dtype=np.float32)
+        self.scaled = np.empty(n, dtype=np.float32)
+        self.a = np.empty(n, dtype=np.float32)
+        self.b = np.empty(n, dtype=np.float32)
+        self.c = np.empty(n, dtype=np.float32)
+        self.flag = np.empty(n, dtype=bool)
+        self.s_int = np.empty(n, dtype=np.int32)
         self.index = np.empty(n, dtype=np.int32)
         self.work = np.empty(n, dtype=np.int32)
 
@@ -216,8 +225,8 @@ class Renderer:
         self._texture: TextureMap | None = None
         gains = np.ones(1)
         if textured:
-            self._texture = TextureMap.build(scene.vertices, scene.faces, face_texture, scene.face_instance,
-                                             levels, self.seed, self.rgb_noise)
+            self._texture = TextureMap.build(scene.vertices, scene.faces, face_texture, levels, self.seed,
+                                             self.rgb_noise)
             gains = self._texture.gains
         table = shaded[:, None, :] * gains[None, :, None]  # (F, L, 3)
         background = np.broadcast_to(np.asarray(BACKGROUND_RGB, dtype=np.float64), (1, levels, 3))
@@ -292,13 +301,13 @@ class Renderer:
         hit = self.embree_scene.run(cache.origins, cache.directions, output=1)
         prim = hit["primID"]
         height, width = cache.shape
+        rows = self._color_rows(cache, prim, hit["tfar"])  # before tfar is clipped
         # Directions have unit forward component, so the ray parameter is the z-depth.
         depth = np.clip(hit["tfar"], self.depth_range[0], self.depth_range[1], out=hit["tfar"])
         # mode="wrap": primID -1 picks the trailing miss row, and "raise" would buffer ``out``.
         semantic = self._semantic.take(prim, mode="wrap")
         instance = self._instance.take(prim, mode="wrap")
         rgb = np.empty((height, width, 3), dtype=np.uint8)
-        rows = self._color_rows(cache, prim, hit["u"], hit["v"])
         self._colors.take(rows, axis=0, mode="wrap", out=rgb.reshape(-1, 3))
         return Frame(
             rgb=rgb,
@@ -307,32 +316,42 @@ class Renderer:
             instance=instance.reshape(height, width),
         )
 
-    def _color_rows(self, cache: _RayCache, prim: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    def _color_rows(self, cache: _RayCache, prim: np.ndarray, tfar: np.ndarray) -> np.ndarray:
         """Row of the colour table per pixel: face * levels + the level of its texel.
 
-        Texture coordinates are affine in Embree's (u, v): s = c0 + c1 u + c2 v, t likewise
-        (:func:`objnav.sim.textures.planar_coefficients`). Misses (-1) land in the trailing
-        background rows by wrapping. Works in the cache's scratch buffers.
+        The texel comes from the hit point (camera position + tfar * direction, in
+        :data:`~objnav.sim.textures.TEXELS_PER_M` units), see :mod:`objnav.sim.textures`.
+        Misses (-1, tfar huge) land in the trailing background rows by wrapping. Must run
+        before ``tfar`` is clipped; works in the cache's scratch buffers.
         """
         tex = self._texture
         if tex is None:
             return prim
-        coef, s, t, index, work = cache.coef, cache.s, cache.t, cache.index, cache.work
-        tex.coefficients.take(prim, axis=0, mode="wrap", out=coef)
-        np.multiply(u, coef[:, 1], out=s)
-        s += coef[:, 0]
-        s += np.multiply(v, coef[:, 2], out=t)
-        np.multiply(u, coef[:, 4], out=t)
-        t += coef[:, 3]
-        np.multiply(v, coef[:, 5], out=u)  # u is not needed any more
-        t += u
-        np.copyto(index, t, casting="unsafe")  # truncation = floor: coordinates are positive
-        np.copyto(work, s, casting="unsafe")
+        scaled, a, b, c = cache.scaled, cache.a, cache.b, cache.c
+        index, work = cache.index, cache.work
+        d = cache.directions_t
+        origin = (cache.position.astype(np.float64) + COORD_OFFSET_M) * TEXELS_PER_M
+        with np.errstate(over="ignore", invalid="ignore"):  # misses: tfar is huge, any texel will do
+            np.multiply(tfar, np.float32(TEXELS_PER_M), out=scaled)
+            np.multiply(d[0], scaled, out=a)
+            a += np.float32(origin[0])  # x
+            np.multiply(d[1], scaled, out=b)
+            b += np.float32(origin[1])  # y
+            np.multiply(d[2], scaled, out=c)
+            c += np.float32(origin[2])  # z
+            code = tex.codes.take(prim, mode="wrap", out=work)
+            flat = np.greater_equal(code, HORIZONTAL_FLAG, out=cache.flag)
+            np.add(a, b, out=scaled)  # s: x + y on walls and sides, x on floors
+            np.copyto(scaled, a, where=flat)
+            np.copyto(c, b, where=flat)  # t: z on walls and sides, y on floors
+            np.copyto(index, c, casting="unsafe")  # truncation = floor: coordinates are positive
+            np.copyto(cache.s_int, scaled, casting="unsafe")
         index &= PATTERN_CELLS - 1
         index <<= PATTERN_BITS
-        work &= PATTERN_CELLS - 1
-        index += work
-        index += tex.base.take(prim, mode="wrap", out=work)
+        cache.s_int &= PATTERN_CELLS - 1
+        index += cache.s_int
+        code &= HORIZONTAL_FLAG - 1
+        index += code
         level = tex.levels.take(index, mode="wrap", out=work)
         rows = np.multiply(prim, np.int32(self._levels), out=index)
         rows += level

@@ -2,13 +2,14 @@
 
 Real surfaces are not flat colours (SPEC 2.1, "Appearance"). Every triangle carries a
 texture kind (:data:`TEXTURES`, stored per face in the scene and its .glb). The renderer
-maps a hit point to planar texture coordinates (the two world axes across the face's
-normal, so a pattern runs on across the triangles of one wall or floor) and looks up a
-brightness in a small tileable pattern image of that kind. Patterns are drawn per house
-from a seed (plank width, tile size, wallpaper motif), so houses differ.
+maps a hit point to planar texture coordinates in world units, (x, y) on faces that face
+up or down and (x + y, z) on all others, so a pattern runs on across the triangles of a
+wall or a floor, and looks up a brightness in a small tileable pattern image of the face's
+kind. Patterns are drawn per house from a seed (plank width, tile size, wallpaper motif),
+so houses differ.
 
-Costs nothing at build time beyond a few small images, and per pixel a handful of vector
-operations (see :class:`TextureMap`), so rendering stays near the raw ray-cast rate.
+Costs a few small images at build time and, per pixel, a dozen cheap vector operations and
+two table lookups (see :class:`TextureMap`), so rendering stays near the raw ray-cast rate.
 """
 
 from __future__ import annotations
@@ -31,12 +32,9 @@ MATERIAL_TEXTURE: dict[str, str] = {
 }
 PATTERN_CELLS = 128  # pattern images are PATTERN_CELLS x PATTERN_CELLS texels (a power of two)
 PATTERN_BITS = 7
-# Texel size (metres) per kind: fine weaves are small, paint is coarse.
-TEXEL_M: dict[str, float] = {
-    "plain": 0.04, "paint": 0.03, "wallpaper": 0.01, "wood": 0.008, "tile": 0.01, "carpet": 0.006,
-    "fabric": 0.004, "stone": 0.006, "leaf": 0.015, "concrete": 0.02,
-}
-COORD_OFFSET = float(1 << 14)  # keeps texture coordinates positive (int conversion truncates)
+TEXELS_PER_M = 100.0  # one texel is 1 cm: a pattern repeats every 1.28 m
+HORIZONTAL_FLAG = 1 << 24  # above every pattern offset (K * N * N < 2**24)
+COORD_OFFSET_M = 1000.0  # keeps texture coordinates positive (int conversion truncates)
 # Brightness gains a pattern may use; the renderer quantises them to its colour levels.
 GAIN_RANGE = (0.55, 1.3)
 TILE_CELLS = (16, 32)  # tile edge in texels (divides PATTERN_CELLS, so tiles repeat seamlessly)
@@ -79,7 +77,7 @@ def _patterns(rng: np.random.Generator, rgb_noise: float) -> np.ndarray:
     white = rng.normal(0.0, 1.0, size=(len(TEXTURES), n, n))
     out = np.ones((len(TEXTURES), n, n))
     out[TEXTURE_ID["plain"]] += rgb_noise * np.clip(white[0], -1.0, 1.0)
-    out[TEXTURE_ID["paint"]] += 0.02 * _smooth(white[1], 3) + 0.5 * rgb_noise * white[1].clip(-1, 1)
+    out[TEXTURE_ID["paint"]] += 0.012 * _smooth(white[1], 3) + 0.3 * rgb_noise * white[1].clip(-1, 1)
     # Wallpaper: stripes, or a grid of dots; two tones.
     period = int(rng.choice([8, 16, 32]))
     if rng.random() < 0.5:
@@ -111,50 +109,34 @@ def _patterns(rng: np.random.Generator, rgb_noise: float) -> np.ndarray:
     return np.clip(out, *GAIN_RANGE)
 
 
-def planar_coefficients(vertices: np.ndarray, faces: np.ndarray, face_texture: np.ndarray,
-                        face_instance: np.ndarray) -> np.ndarray:
-    """Per face (F, 6) float32: s = c0 + c1 u + c2 v and t = c3 + c4 u + c5 v in texels.
-
-    (u, v) are Embree's barycentric coordinates (hit = v0 + u (v1 - v0) + v (v2 - v0)).
-    (s, t) are the two world axes across the face's dominant normal axis (x, y for floors;
-    x or y, and z for walls), scaled by the kind's texel size and shifted per instance so
-    two chairs do not start their pattern at the same point.
-    """
-    tri = vertices[faces].astype(np.float64)  # (F, 3, 3)
+def face_codes(vertices: np.ndarray, faces: np.ndarray, face_texture: np.ndarray) -> np.ndarray:
+    """Per face (F,) int32: the kind's offset into the pattern table, plus HORIZONTAL_FLAG for
+    faces that face up or down (their texture runs on x, y; all others on x + y, z)."""
+    tri = vertices[faces].astype(np.float64)
     normal = np.abs(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]))
-    across = np.argmax(normal, axis=1)  # 0: faces x, 1: faces y, 2: faces up/down
-    axes = np.array([[1, 2], [0, 2], [0, 1]])[across]  # (F, 2) world axes of s and t
-    texel = np.array([TEXEL_M[k] for k in TEXTURES])[np.asarray(face_texture, dtype=np.int64)]
-    shift = (np.asarray(face_instance, dtype=np.int64) * 2654435761 % 997).astype(np.float64)
-    out = np.empty((len(faces), 6), dtype=np.float64)
-    for j in range(2):
-        coord = np.take_along_axis(tri, axes[:, j][:, None, None].repeat(3, axis=1), axis=2)[..., 0] / texel[:, None]
-        out[:, 3 * j] = coord[:, 0] + COORD_OFFSET + shift * (j + 1)
-        out[:, 3 * j + 1] = coord[:, 1] - coord[:, 0]
-        out[:, 3 * j + 2] = coord[:, 2] - coord[:, 0]
-    return out.astype(np.float32)
+    horizontal = np.argmax(normal, axis=1) == 2
+    base = np.asarray(face_texture, dtype=np.int32) * np.int32(PATTERN_CELLS * PATTERN_CELLS)
+    return np.where(horizontal, base | HORIZONTAL_FLAG, base).astype(np.int32)
 
 
 @dataclass
 class TextureMap:
-    """What the renderer needs: per-face coordinate coefficients and pattern level images.
+    """What the renderer needs: per-face codes and the pattern level images.
 
     ``levels`` (K * N * N,) holds, per kind and texel, the index of the brightness level
-    (into ``gains``); ``base`` (F + 1,) is each face's kind offset into ``levels``.
+    (into ``gains``); ``codes`` (F + 1,) is each face's kind offset into ``levels`` with
+    HORIZONTAL_FLAG set for floors, ceilings and table tops (last row: misses).
     """
 
-    coefficients: np.ndarray  # (F + 1, 6) float32, last row for misses
-    base: np.ndarray  # (F + 1,) int32
+    codes: np.ndarray  # (F + 1,) int32
     levels: np.ndarray  # (K * N * N,) int32
     gains: np.ndarray  # (L,) float64
 
     @classmethod
-    def build(cls, vertices: np.ndarray, faces: np.ndarray, face_texture: np.ndarray, face_instance: np.ndarray,
-              n_levels: int, seed: int, rgb_noise: float) -> "TextureMap":
+    def build(cls, vertices: np.ndarray, faces: np.ndarray, face_texture: np.ndarray, n_levels: int, seed: int,
+              rgb_noise: float) -> "TextureMap":
         gains = np.linspace(GAIN_RANGE[0], GAIN_RANGE[1], n_levels)
         pattern = _patterns(np.random.default_rng(seed), rgb_noise)
         levels = np.clip(np.round((pattern - gains[0]) / (gains[1] - gains[0])), 0, n_levels - 1)
-        coef = np.concatenate([planar_coefficients(vertices, faces, face_texture, face_instance),
-                               np.zeros((1, 6), dtype=np.float32)])
-        base = np.append(np.asarray(face_texture, dtype=np.int32) * np.int32(PATTERN_CELLS * PATTERN_CELLS), 0)
-        return cls(np.ascontiguousarray(coef), base.astype(np.int32), levels.astype(np.int32).ravel(), gains)
+        codes = np.append(face_codes(vertices, faces, face_texture), np.int32(0))
+        return cls(codes.astype(np.int32), levels.astype(np.int32).ravel(), gains)

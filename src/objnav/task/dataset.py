@@ -1,6 +1,6 @@
 """The default ObjectNav dataset: procedural houses and episodes, deterministic from seeds.
 
-Layout under ``root`` (default ``data/objnav_v1``, relative to the working directory)::
+Layout under ``root`` (default ``data/objnav_v2``, relative to the working directory)::
 
     manifest.json                              generator version, seeds, settings, counts
     scenes/<split>/<house>.glb                 the mesh (glTF, labelled nodes)
@@ -33,9 +33,9 @@ from objnav.task.goals import GOAL_REGION_VERSION, GoalIndex
 from objnav.task.houses import load_cached_navgrid, navgrid_for, navgrid_path
 from objnav.task import sampling
 
-DEFAULT_ROOT = Path("data/objnav_v1")
+DEFAULT_ROOT = Path("data/objnav_v2")
 DATASET_FORMAT = "objnav-objectnav-dataset"
-DATASET_VERSION = 1
+DATASET_VERSION = 2  # 2: cluttered, textured houses with goal shape variants (generator version 2)
 MANIFEST = "manifest.json"
 SPLITS = ("train", "val", "test")
 TRAIN_SEED_BASE, TRAIN_HOUSES, TRAIN_EPISODES_PER_HOUSE = 100_000, 25, 500
@@ -110,7 +110,8 @@ def _generator_version() -> str:
 
     scene = house_mod.generate_house(FINGERPRINT_SEED)
     digest = hashlib.sha256()
-    for array in (scene.vertices, scene.faces, scene.face_colors, scene.face_semantic, scene.face_instance):
+    for array in (scene.vertices, scene.faces, scene.face_colors, scene.face_semantic, scene.face_instance,
+                  scene.face_texture):
         digest.update(array.tobytes())
     return f"{house_mod.GENERATOR_VERSION}-{digest.hexdigest()[:FINGERPRINT_HEX]}"
 
@@ -143,7 +144,14 @@ def read_manifest(root: Path) -> dict[str, Any] | None:
         raise DatasetError(f"{path}: not valid JSON: {err}") from err
     if not isinstance(doc, dict) or doc.get("format") != DATASET_FORMAT:
         raise DatasetError(f"{path}: not an objnav dataset manifest (field 'format')")
+    if doc.get("version") != DATASET_VERSION:  # stale data is refused everywhere, never reused
+        raise DatasetError(f"{path}: field 'version' is {doc.get('version')!r}, this objnav reads dataset version "
+                           f"{DATASET_VERSION} (data from an older generator); {rebuild_hint(Path(root))}")
     return doc
+
+
+def rebuild_hint(root: Path) -> str:
+    return f"delete {root} and run `objnav data build --root {root}`, or pick another --root"
 
 
 def _check_compatible(root: Path, manifest: dict[str, Any] | None, spec: SplitSpec, settings: dict[str, Any]) -> None:
@@ -151,12 +159,10 @@ def _check_compatible(root: Path, manifest: dict[str, Any] | None, spec: SplitSp
         return
     where = Path(root) / MANIFEST
     if manifest.get("settings") != settings:
-        raise DatasetError(f"{where}: built with other settings ({manifest.get('settings')}); "
-                           f"delete {root} or pick another root")
+        raise DatasetError(f"{where}: built with other settings ({manifest.get('settings')}); {rebuild_hint(root)}")
     old = manifest.get("splits", {}).get(spec.name)
     if old is not None and {k: old.get(k) for k in spec.as_dict()} != spec.as_dict():
-        raise DatasetError(f"{where}: split '{spec.name}' was built with other seeds/sizes; "
-                           f"delete {root} or pick another root")
+        raise DatasetError(f"{where}: split '{spec.name}' was built with other seeds/sizes; {rebuild_hint(root)}")
 
 
 def build_house(root: Path, spec: SplitSpec, seed: int, sim_cfg: SimConfig) -> list[Episode]:
@@ -273,7 +279,7 @@ def _summary(values: Sequence[float]) -> dict[str, float]:
 def dataset_stats(root: Path | str = DEFAULT_ROOT, splits: Iterable[str] | None = None,
                   sim_cfg: SimConfig | None = None) -> dict[str, Any]:
     """Numbers for the README table, per built split (reads files only, builds nothing)."""
-    from objnav.sim.categories import GOAL_CATEGORIES
+    from objnav.sim.categories import DISTRACTOR_CATEGORIES, GOAL_CATEGORIES
 
     root = Path(root)
     manifest = read_manifest(root)
@@ -285,28 +291,44 @@ def dataset_stats(root: Path | str = DEFAULT_ROOT, splits: Iterable[str] | None 
         info = manifest["splits"].get(split)
         if info is None:
             raise DatasetError(f"{root / MANIFEST}: split '{split}' is not built")
-        rooms, areas, objects = [], [], {c: 0 for c in GOAL_CATEGORIES}
+        rooms, areas, per_room = [], [], []
+        corners: dict[tuple[str, str], np.ndarray] = {}  # (scene id, category) -> footprint corners (K, 2)
+        objects = {c: 0 for c in (*GOAL_CATEGORIES, *DISTRACTOR_CATEGORIES)}
         for house in info["houses"]:
             p = scene_path(root, split, house)
             side = json.loads(p.with_suffix(".json").read_text())
             rooms.append(len(side["rooms"]))
+            in_room = {room["room_id"]: 0 for room in side["rooms"]}
             for obj in side["objects"]:
-                if obj["category"] in objects:
-                    objects[obj["category"]] += 1
+                objects[obj["category"]] = objects.get(obj["category"], 0) + 1
+                (x0, y0, _), (x1, y1, _) = obj["bounds_min"], obj["bounds_max"]
+                key = (f"{split}/{house}.glb", obj["category"])
+                box = np.array([[x0, y0], [x0, y1], [x1, y0], [x1, y1]])
+                corners[key] = box if key not in corners else np.concatenate([corners[key], box])
+                if obj.get("room_id") in in_room:
+                    in_room[obj["room_id"]] += 1
+            per_room += list(in_room.values())
             grid = load_cached_navgrid(p, sim_cfg) or navgrid_for(load_scene(p), p, sim_cfg, write_cache=False)
             areas.append(grid.area_m2)
         eps = load_episodes(split_file(root, split))
         per_cat = {c: sum(e.object_category == c for e in eps) for c in GOAL_CATEGORIES}
         geo = [e.geodesic_distance for e in eps]
+        # How far the map must reach from a start (the agent starts at the map centre).
+        reach = [float(np.linalg.norm(corners[(e.scene_id, e.object_category)] - e.start_position[:2], axis=1).max())
+                 for e in eps]
         ratio = [e.geodesic_distance / e.euclidean_distance for e in eps if e.euclidean_distance > 0]
         out[split] = {
             "houses": len(info["houses"]),
             "episodes": len(eps),
             "rooms_per_house": _summary(rooms),
             "navigable_area_m2": _summary(areas),
+            "objects_per_room": _summary(per_room),
+            "goal_object_share": round(sum(objects[c] for c in GOAL_CATEGORIES) / max(sum(objects.values()), 1),
+                                       STATS_DIGITS),
             "objects_per_category": objects,
             "episodes_per_category": per_cat,
             "start_geodesic_m": _summary(geo),
+            "max_start_to_target_m": round(max(reach, default=0.0), STATS_DIGITS),
             "share_ratio_ge_1_05": round(float(np.mean([r >= sampling.RATIO_THRESHOLD for r in ratio])), STATS_DIGITS)
             if ratio else 0.0,
         }

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import zlib
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,7 +19,7 @@ import numpy as np
 from objnav.sim.config import SimConfig
 from objnav.sim.gltf_io import load_scene
 from objnav.sim.navgrid import NavGrid
-from objnav.sim.render import Renderer
+from objnav.sim.render import Renderer, texture_seed
 from objnav.sim.scene import Scene
 from objnav.task.config import SUCCESS_DISTANCE_M
 from objnav.fileio import write_npz
@@ -110,9 +109,7 @@ class House:
     @property
     def renderer(self) -> Renderer:
         if self._renderer is None:
-            # A fixed per-house texture seed: the same house always looks the same.
-            seed = zlib.crc32(self.scene.name.encode("utf-8"))
-            self._renderer = Renderer.from_config(self.scene, self.sim_cfg, seed=seed)
+            self._renderer = Renderer.from_config(self.scene, self.sim_cfg, seed=texture_seed(self.scene))
         return self._renderer
 
 
