@@ -39,7 +39,8 @@ from objnav.task.episodes import Episode
 from objnav.types import Action
 from scenes_helpers import make_room_scene
 
-CFG = load_config("cpu")  # 160x120, 5 cm map of 480 cells, the start at cell (240, 240)
+# The hand-worked cells below use a 480-cell map (the start at cell (240, 240)), not the default size.
+CFG = load_config("cpu", overrides=["mapping.global_cells=480"])  # 160x120, 5 cm map of 480 cells
 CELL, HALF = CFG.mapping.cell_m, CFG.mapping.global_cells // 2
 CHAIR_H = 0.9
 

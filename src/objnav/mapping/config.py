@@ -2,10 +2,21 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 MAP_CELL_M = 0.05
-GLOBAL_MAP_CELLS = 480  # 24 m at 5 cm (SemExp)
+# Map-size rule: the agent starts at the centre of the global map, so half its side must
+# reach the farthest target of any val episode (every instance of the target category, its
+# footprint's farthest corner) plus the success distance, rounded up to whole 2 m steps.
+# The farthest target is `objnav data stats`' row "largest start-to-target distance" of
+# the default dataset's val split (v2: 12.72 m, beyond the 12 m of SemExp's 480-cell map).
+VAL_MAX_START_TO_TARGET_M = 12.72
+MAP_TARGET_MARGIN_M = 1.0  # the success distance: an agent may stop this far beyond a target
+MAP_SIZE_STEP_CELLS = 40
+GLOBAL_MAP_CELLS = MAP_SIZE_STEP_CELLS * math.ceil(
+    2 * (VAL_MAX_START_TO_TARGET_M + MAP_TARGET_MARGIN_M) / MAP_CELL_M / MAP_SIZE_STEP_CELLS
+)  # 560 cells, 28 m
 LOCAL_MAP_CELLS = 240  # 12 m window re-centred on the agent
 NUM_CATEGORIES = 6  # the ObjectNav goal categories (objnav.sim.categories.GOAL_CATEGORIES)
 # Height band of obstacles above the floor: the same band the simulator's navigable grid
