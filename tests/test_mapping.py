@@ -23,6 +23,13 @@ from objnav.sim.categories import category_id
 from objnav.types import CameraIntrinsics, CameraPose, Observations
 
 FAR = 5.0
+HAND_CELLS = 480  # the hand-computed cells below use a 480-cell map, not the default size
+
+
+def hand_cfg(**kw) -> MappingConfig:
+    return MappingConfig(global_cells=HAND_CELLS, **kw)
+
+
 RANGE = (0.5, FAR)
 SMALL = CameraIntrinsics.from_hfov(3, 3, 90.0)  # f = 1.5; centre pixel ray (0, 0, 1)
 WIDE = CameraIntrinsics.from_hfov(160, 120, 79.0)
@@ -55,7 +62,7 @@ def _cells(channel: torch.Tensor) -> set[tuple[int, int]]:
     ],
 )
 def test_single_pixel_lands_in_hand_computed_cell(pose, depth, u, cell) -> None:
-    mapper = SemanticMapper()
+    mapper = SemanticMapper(hand_cfg())
     state = _update(mapper, mapper.new_state(1), _one_pixel(depth, v=1, u=u), pose)
     assert _cells(state.maps[0, EXPLORED]) == {cell}
     assert _cells(state.maps[0, OBSTACLE]) == {cell}  # 0.5 m high: an obstacle
@@ -70,7 +77,7 @@ def _wall_and_floor_depth(wall_x: float, intr: CameraIntrinsics, height: float) 
 
 
 def test_wall_two_metres_ahead_fills_one_line_of_obstacles() -> None:
-    mapper = SemanticMapper()
+    mapper = SemanticMapper(hand_cfg())
     wall_x = 2.025  # column floor(2.025 / 0.05 + 240) = 280
     depth = _wall_and_floor_depth(wall_x, WIDE, 0.88)
     state = _update(mapper, mapper.new_state(1), depth, (0.0, 0.0, 0.0), intr=WIDE, camera=CameraPose())
@@ -92,7 +99,7 @@ def test_wall_mounted_tv_is_mapped_but_not_an_obstacle() -> None:
     semantic[0, 1] = category_id("tv")
     obs = Observations(rgb=np.zeros((3, 3, 3), np.uint8), depth=depth[0], pose=np.array([0.01, 0.01, 0.0]),
                        goal=5, intrinsics=SMALL, camera=CameraPose(), semantic=semantic, depth_range=RANGE)
-    mapper = SemanticMapper()
+    mapper = SemanticMapper(hand_cfg())
     state = mapper.update_from_observations(mapper.new_state(1), [obs], GroundTruthSegmenter())
     cell = (240, math.floor(0.94 / 0.05 + 240))  # x = 0.01 + 0.93
     assert float(state.maps[0, OBSTACLE].sum()) == 0.0
@@ -106,14 +113,14 @@ def test_pixels_without_return_add_nothing() -> None:
     depth[0, :10] = np.inf
     depth[0, 10:20] = FAR - 1e-4  # within the far tolerance: still "no return"
     depth[0, 20:30] = 0.0  # invalid
-    mapper = SemanticMapper()
+    mapper = SemanticMapper(hand_cfg())
     masks = np.ones((1, 6, 120, 160), bool)
     state = _update(mapper, mapper.new_state(1), depth, (0, 0, 0), intr=WIDE, masks=masks)
     assert float(state.maps.sum()) == 0.0
 
 
 def test_category_scores_keep_the_maximum_above_the_threshold() -> None:
-    mapper = SemanticMapper(MappingConfig(category_min_score=0.5))
+    mapper = SemanticMapper(hand_cfg(category_min_score=0.5))
     state = mapper.new_state(1)
     for score in (0.7, 0.6, 0.4):  # the same pixel seen three times
         masks = np.zeros((1, 6, 3, 3), np.float32)
@@ -131,10 +138,10 @@ def test_category_scores_keep_the_maximum_above_the_threshold() -> None:
 def test_nan_depth_is_an_error_naming_the_element_unless_dropped() -> None:
     depth = np.concatenate([_one_pixel(2.0), _one_pixel(2.0)])
     depth[1, 0, 0] = np.nan
-    mapper = SemanticMapper()
+    mapper = SemanticMapper(hand_cfg())
     with pytest.raises(ValueError, match="batch element 1"):
         _update(mapper, mapper.new_state(2), depth, [(0.01, 0.01, 0)] * 2)
-    lenient = SemanticMapper(MappingConfig(drop_nan_depth=True))
+    lenient = SemanticMapper(hand_cfg(drop_nan_depth=True))
     state = _update(lenient, lenient.new_state(2), depth, [(0.01, 0.01, 0)] * 2)
     assert _cells(state.maps[1, EXPLORED]) == {(213, 280)}  # (2.01, 0.01 - 4/3)
 
@@ -151,7 +158,7 @@ def _floor_depth(intr: CameraIntrinsics, camera: CameraPose) -> np.ndarray:
 
 def test_tilted_camera_maps_the_floor_without_obstacles_or_holes() -> None:
     camera = CameraPose(height_m=0.88, tilt_deg=30.0)
-    mapper = SemanticMapper()
+    mapper = SemanticMapper(hand_cfg())
     state = _update(mapper, mapper.new_state(1), _floor_depth(WIDE, camera), (0, 0.01, 0), intr=WIDE, camera=camera)
     assert float(state.maps[0, OBSTACLE].sum()) == 0.0
     explored = state.maps[0, EXPLORED]
@@ -171,7 +178,7 @@ def test_batch_of_two_equals_two_single_updates() -> None:
     depth = np.concatenate([_wall_and_floor_depth(2.5, WIDE, 0.88), _floor_depth(WIDE, cams[1])])
     depth[:, 30:50, 40:70] = rng.uniform(0.6, 4.0, (2, 20, 30))
     masks = rng.uniform(0, 1, (2, 6, 120, 160)).astype(np.float32)
-    mapper = SemanticMapper()
+    mapper = SemanticMapper(hand_cfg())
     both = mapper.update(mapper.new_state(2), depth, masks, poses, WIDE, cams, RANGE)
     for i in range(2):
         one = mapper.update(mapper.new_state(1), depth[i : i + 1], masks[i : i + 1], poses[i : i + 1], WIDE,
@@ -181,7 +188,7 @@ def test_batch_of_two_equals_two_single_updates() -> None:
 
 
 def test_reset_clears_one_element_and_active_freezes_one() -> None:
-    mapper = SemanticMapper()
+    mapper = SemanticMapper(hand_cfg())
     state = _update(mapper, mapper.new_state(2), np.concatenate([_one_pixel(2.0)] * 2), [(0.51, 0.01, 0)] * 2)
     kept = state.maps[1].clone()
     far = np.full((2, 3, 3), FAR, np.float32)
@@ -192,7 +199,7 @@ def test_reset_clears_one_element_and_active_freezes_one() -> None:
 
 
 def test_trajectory_marks_every_cell_passed() -> None:
-    mapper = SemanticMapper()
+    mapper = SemanticMapper(hand_cfg())
     state = mapper.new_state(1)
     far = np.full((1, 3, 3), FAR, np.float32)
     for x in (0.01, 0.26):
@@ -201,19 +208,19 @@ def test_trajectory_marks_every_cell_passed() -> None:
 
 
 def test_min_points_per_cell_ignores_a_stray_point() -> None:
-    strict = SemanticMapper(MappingConfig(min_points_per_cell=2))
+    strict = SemanticMapper(hand_cfg(min_points_per_cell=2))
     state = _update(strict, strict.new_state(1), _one_pixel(2.0), (0.01, 0.01, 0))
     _update(strict, state, _one_pixel(2.0), (0.01, 0.01, 0))  # seen twice, but one point per frame
     assert float(state.maps[0, OBSTACLE].sum()) == 0.0 and float(state.maps[0, EXPLORED].sum()) == 1.0
     # a wall puts dozens of points in each of its cells: the same line as without the threshold
     depth = _wall_and_floor_depth(2.025, WIDE, 0.88)
     maps = [_update(m, m.new_state(1), depth, (0, 0, 0), intr=WIDE, camera=CameraPose()).maps
-            for m in (strict, SemanticMapper())]
+            for m in (strict, SemanticMapper(hand_cfg()))]
     assert torch.equal(maps[0][0, OBSTACLE], maps[1][0, OBSTACLE]) and float(maps[0][0, OBSTACLE].sum()) > 60
 
 
 def test_recenter_puts_the_agent_at_the_window_centre() -> None:
-    mapper = SemanticMapper()
+    mapper = SemanticMapper(hand_cfg())
     state = _update(mapper, mapper.new_state(2), np.full((2, 3, 3), FAR, np.float32),
                     [(3.01, -1.99, 0.0), (11.9, 0.01, 0.0)])
     assert state.agent_cells().tolist() == [[200, 300], [240, 478]]
@@ -228,7 +235,7 @@ def test_recenter_puts_the_agent_at_the_window_centre() -> None:
 
 
 def test_policy_input_shapes_and_channel_order() -> None:
-    cfg = MappingConfig()
+    cfg = hand_cfg()
     mapper = SemanticMapper(cfg)
     state = _update(mapper, mapper.new_state(1), np.full((1, 3, 3), FAR, np.float32), (0.01, 0.01, 0))
     state.maps[0, OBSTACLE, 250, 260] = 1
@@ -252,17 +259,17 @@ def test_policy_input_shapes_and_channel_order() -> None:
 
 
 def test_goal_channel_puts_the_target_first() -> None:
-    base = MappingConfig()
+    base = hand_cfg()
     state = SemanticMapper(base).new_state(2)
     for c in range(6):
         state.maps[:, FIRST_CATEGORY + c, 200 + c, 250] = 1  # category c at local row 80 + c
     def rows(x, b):
         return [int(torch.nonzero(x[b, ch])[0, 0]) - 80 for ch in range(8, x.shape[1])]
-    first = MappingConfig(goal_channel="first")
+    first = hand_cfg(goal_channel="first")
     x = policy_input(state, torch.tensor([3, 0]), first)
     assert x.shape[1] == policy_channels(first) == 14
     assert rows(x, 0) == [3, 0, 1, 2, 4, 5] and rows(x, 1) == [0, 1, 2, 3, 4, 5]
-    extra = MappingConfig(goal_channel="extra")
+    extra = hand_cfg(goal_channel="extra")
     x = policy_input(state, [5, 1], extra)
     assert x.shape[1] == policy_channels(extra) == 15
     assert rows(x, 0) == [5, 0, 1, 2, 3, 4, 5] and rows(x, 1) == [1, 0, 1, 2, 3, 4, 5]
@@ -278,7 +285,7 @@ def test_map_of_rendered_room_matches_the_plan_at_known_cells() -> None:
     scene = make_room_scene(4.0, 6.0, objects=[("couch", *couch), ("tv", *tv)])
     renderer = Renderer(scene, WIDE, depth_range=RANGE, rgb_noise=0.0)
     start = np.array([1.025, 1.025])  # map cell edges then lie at world x = 1.025 + 0.05 k
-    mapper, seg = SemanticMapper(), GroundTruthSegmenter()
+    mapper, seg = SemanticMapper(hand_cfg()), GroundTruthSegmenter()
     state = mapper.new_state(1)
     for spot in (start, np.array([2.025, 3.025])):
         for k in range(12):

@@ -165,7 +165,7 @@ def scenes_frames(
     profile: str = typer.Option("paper", help="Config profile giving the camera (resolution, FOV, height)."),
     seed: int = typer.Option(0, help="Seed for picking each view."),
 ) -> None:
-    """A row of first-person frames (RGB over semantic), one telling view per scene."""
+    """A row of first-person frames (RGB over semantic), per scene the view with the most objects."""
     from objnav.sim.gltf_io import SceneFileError, load_scene
     from objnav.sim.pictures import best_view, save_frame_row
     from objnav.sim.render import Renderer, texture_seed
@@ -182,7 +182,8 @@ def scenes_frames(
         except SceneFileError as err:
             fail(str(err))
         renderer = Renderer.from_config(loaded, cfg.sim, seed=texture_seed(loaded))
-        pose = best_view(renderer, build_navgrid(loaded, cfg.sim), np.random.default_rng(seed), cfg.sim.camera_height_m)
+        pose = best_view(renderer, build_navgrid(loaded, cfg.sim), np.random.default_rng(seed), cfg.sim.camera_height_m,
+                         prefer="objects")
         frames.append(renderer.render(pose[0], pose[1], pose[2], cfg.sim.camera_height_m, cfg.sim.camera_tilt_deg))
         titles.append(loaded.name)
     save_frame_row(frames, titles, out)

@@ -17,7 +17,7 @@ import numpy as np  # noqa: E402
 from matplotlib.collections import PolyCollection  # noqa: E402
 from matplotlib.patches import FancyArrow, Patch  # noqa: E402
 
-from objnav.sim.categories import CATEGORIES, CATEGORY_ID, GOAL_CATEGORIES  # noqa: E402
+from objnav.sim.categories import CATEGORIES, CATEGORY_ID, GOAL_CATEGORIES, STRUCTURE_CATEGORIES  # noqa: E402
 from objnav.sim.scene import Scene  # noqa: E402
 
 # Goal categories get saturated colours, distractors muted ones, structure greys.
@@ -184,16 +184,26 @@ VIEW_HEADINGS = 12  # candidate headings when picking a telling first-person vie
 
 
 def best_view(renderer, navgrid, rng: np.random.Generator, camera_height: float,
-              candidates: int = 8) -> tuple[float, float, float]:
-    """A navigable pose that looks into the house (largest mean depth), for pictures."""
+              candidates: int = 8, prefer: str = "goals") -> tuple[float, float, float]:
+    """A navigable pose that looks into the house, for pictures.
+
+    ``prefer="goals"`` favours deep views with goal objects in them; ``"objects"`` favours
+    views with many distinct objects (the clutter of a room).
+    """
+    if prefer not in ("goals", "objects"):
+        raise ValueError(f"prefer must be 'goals' or 'objects', got '{prefer}'")
+    structure = np.isin(np.arange(len(CATEGORIES)), [CATEGORY_ID[c] for c in STRUCTURE_CATEGORIES])
     best, best_score = None, -1.0
     for x, y in navgrid.sample_navigable(rng, candidates):
         for k in range(VIEW_HEADINGS):
             yaw = 2.0 * np.pi * k / VIEW_HEADINGS
             frame = renderer.render(float(x), float(y), yaw, camera_height)
             score = float(frame.depth.mean()) + 2.0 * float((frame.semantic > 0).mean() > 0)
-            objects = np.isin(frame.semantic, np.arange(1, 1 + len(GOAL_CATEGORIES))).mean()
-            score += 10.0 * float(objects)
+            if prefer == "goals":
+                score += 10.0 * float(np.isin(frame.semantic, np.arange(1, 1 + len(GOAL_CATEGORIES))).mean())
+            else:
+                objects = frame.instance[~structure[frame.semantic] & (frame.semantic > 0)]
+                score += float(len(np.unique(objects)))
             if score > best_score:
                 best, best_score = (float(x), float(y), float(yaw)), score
     assert best is not None
