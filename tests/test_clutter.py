@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from objnav.embodiment import Embodiment
 from objnav.sim import objects as ob
 from objnav.sim import seating as se
 from objnav.sim.categories import GOAL_CATEGORIES
@@ -21,6 +22,7 @@ from objnav.sim.scene import Scene
 from objnav.sim.textures import TEXTURE_ID, TEXTURES
 
 SEEDS = (3, 5, 8, 200_001)
+EYE = Embodiment().camera_height_m
 NEAR_M = 1.0  # a look-alike "beside" its goal: footprints at most this far apart
 MIN_OBJECTS_PER_ROOM = 20
 
@@ -112,9 +114,9 @@ def test_textures_change_pixels_but_not_depth_or_labels(houses: dict[int, Scene]
     grid = NavGrid.from_scene(scene)
     flat = Renderer.from_config(scene, SimConfig(width=80, height=60, textures=False, rgb_noise=0.0))
     textured = Renderer.from_config(scene, cfg)
-    pose = best_view(textured, grid, np.random.default_rng(0), cfg.camera_height_m)
-    a = flat.render(*pose, cfg.camera_height_m)
-    b = textured.render(*pose, cfg.camera_height_m)
+    pose = best_view(textured, grid, np.random.default_rng(0), EYE)
+    a = flat.render(*pose, EYE)
+    b = textured.render(*pose, EYE)
     np.testing.assert_array_equal(a.depth, b.depth)
     np.testing.assert_array_equal(a.semantic, b.semantic)
     np.testing.assert_array_equal(a.instance, b.instance)
