@@ -162,13 +162,19 @@ def run_episode(env: Any, index: int, cfg: EvalSections, seed: int, agent_factor
     return make_record(info, time.perf_counter() - start)
 
 
-def run_job(job: WorkerJob) -> Iterator[dict[str, Any]]:
-    """Records of the job's episodes, in its plan order."""
+def job_env(job: WorkerJob, scenes_dir: Path | None = None) -> Any:
+    """The env of the job's episodes (houses from ``scenes_dir``, default ``root/scenes``)."""
     from objnav.task.env import ObjectNavEnv
 
+    return ObjectNavEnv(job.resolve_episodes(), scenes_dir or job.root / SCENES_DIR, sim_cfg=job.cfg.sim,
+                        task_cfg=job.cfg.task, body=job.cfg.embodiment, robot_cfg=job.cfg.robot,
+                        max_cached_houses=WORKER_CACHED_HOUSES)
+
+
+def run_job(job: WorkerJob) -> Iterator[dict[str, Any]]:
+    """Records of the job's episodes, in its plan order."""
     episodes = job.resolve_episodes()
-    env = ObjectNavEnv(episodes, job.root / SCENES_DIR, sim_cfg=job.cfg.sim, task_cfg=job.cfg.task,
-                       body=job.cfg.embodiment, robot_cfg=job.cfg.robot, max_cached_houses=WORKER_CACHED_HOUSES)
+    env = job_env(job)
     try:
         for i in range(len(episodes)):
             yield run_episode(env, i, job.cfg, job.seed, job.agent_factory, job.video)
