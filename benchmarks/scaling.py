@@ -217,7 +217,7 @@ def main() -> None:
     parser.add_argument("--episodes-per-scene", type=int, default=2)
     parser.add_argument("--frames", type=int, default=800)
     parser.add_argument("--max-steps", type=int, default=100)
-    parser.add_argument("--root", type=Path, default=Path("data/objnav_v1"))
+    parser.add_argument("--root", type=Path, default=Path("data/objnav_v2"))
     parser.add_argument("--skip-paper", action="store_true", help="no paper-profile probe")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
