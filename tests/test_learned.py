@@ -208,7 +208,8 @@ def test_the_committed_policy_file_of_an_older_version_loads() -> None:
     assert policy.kind == "drq" and policy.in_channels == raw["in_channels"]
     assert policy.config["embodiment"]["agent_radius_m"] == raw["config"]["sim"]["agent_radius_m"]
     assert "agent_radius_m" not in policy.config["sim"] and "decision_interval_steps" not in policy.config["drq"]
-    agent = make_agent("drq", load_config("cpu"), 0, checkpoint=path)
+    # It was trained with SemExp's 480-cell map (the default grew to 560 cells for dataset v2).
+    agent = make_agent("drq", load_config("cpu", overrides=["mapping.global_cells=480"]), 0, checkpoint=path)
     assert agent.mapping_cfg.goal_channel == raw["config"]["mapping"]["goal_channel"]
     for net in ("encoder", "actor"):
         loaded = getattr(agent.policy.agent, net).state_dict()

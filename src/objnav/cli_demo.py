@@ -24,6 +24,7 @@ DEMO_OUT = Path("runs/demo")
 DEMO_EPISODES_PER_SCENE = 1  # 5 val houses -> 5 episodes
 DEMO_BASELINES = ("random", "frontier")
 DEMO_WORKERS = 2
+DEMO_MAP_CELLS = 480  # the global map size models/drq_cpu.pt was trained with
 TRAIN_HINT = "objnav train --agent drq --profile cpu --out runs/drq"
 
 
@@ -33,7 +34,9 @@ def run_demo(out: Path, episodes_per_scene: int, checkpoint: Optional[Path], wor
     from objnav.eval.harness import evaluate
     from objnav.eval.results import compare_table
 
-    cfg = load_config("cpu")
+    # The committed policy was trained (on v1 houses) with SemExp's 480-cell map; the demo runs
+    # every agent on that map until a policy is trained on v2 (issue 10), so they compare.
+    cfg = load_config("cpu", overrides=[f"mapping.global_cells={DEMO_MAP_CELLS}"])
     learned = checkpoint is not None and checkpoint.is_file()
     if not learned:
         where = checkpoint or DEMO_CHECKPOINT
@@ -66,7 +69,7 @@ def register_demo_command(app: typer.Typer) -> None:
                                                help="Episodes per val house."),
         checkpoint: Optional[Path] = typer.Option(DEMO_CHECKPOINT, help="DrQ checkpoint to show."),
         workers: int = typer.Option(DEMO_WORKERS, help="Worker processes."),
-        root: Path = typer.Option(Path("data/objnav_v1"), help="Dataset folder (built when missing)."),
+        root: Path = typer.Option(Path("data/objnav_v2"), help="Dataset folder (built when missing)."),
     ) -> None:
         """Run a handful of val episodes and print Success / SPL / DTS beside the baselines."""
         try:

@@ -26,6 +26,7 @@ class SimConfig:
     depth_max_m: float = DEPTH_MAX_M
     nav_cell_m: float = NAV_CELL_M
     rgb_noise: float = 0.03
+    textures: bool = True  # procedural surface textures (objnav.sim.textures); False: flat colours
     semantic_sensor: bool = True
 
     def validate(self) -> None:
