@@ -117,8 +117,10 @@ def report_markdown(metrics: dict[str, Any], command: str) -> str:
         f"Regenerate: `{command}`",
         "",
         f"Weights: `{metrics['weights']}`; trained on {metrics['train_houses']} houses of "
-        f"`{metrics['dataset']}` ({metrics['train_frames']} frames, {metrics['epochs']} epochs). "
-        f"Val: {metrics['frames']} renders of the {metrics['val_houses']} val houses. A pixel counts as a "
+        f"`{metrics['trained_on']}` ({metrics['train_frames']} frames, {metrics['epochs']} epochs). "
+        f"Val: {metrics['frames']} renders of the {metrics['val_houses']} val houses of `{metrics['dataset']}`"
+        f"{' (not the dataset it was trained on: retrain on it)' if metrics['trained_on'] != metrics['dataset'] else ''}. "
+        "A pixel counts as a "
         f"category at score >= {metrics['min_score']} (the mapper's `category_min_score`).",
         "",
         f"Speed: {metrics['ms_per_frame']['cpu_ms']:.2f} ms of CPU time ({metrics['ms_per_frame']['wall_ms']:.2f} ms "
