@@ -13,6 +13,7 @@ import numpy as np
 import pygltflib
 import pytest
 import trimesh
+from gltf_helpers import GltfWriter as _Gltf
 from scenes_helpers import make_room_scene
 
 from objnav.sim.categories import CATEGORIES
@@ -104,45 +105,6 @@ def test_other_readers_see_the_labels(tmp_path: Path) -> None:
     assert np.allclose(acc.min, [2.0, 1.0, -5.9]) and np.allclose(acc.max, [3.0, 1.6, -5.8])
 
 
-class _Gltf:
-    """A tiny glb writer for hand-made external files."""
-
-    def __init__(self) -> None:
-        self.doc: dict[str, Any] = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": []}],
-                                    "nodes": [], "meshes": [], "materials": [], "accessors": [], "bufferViews": []}
-        self.blob = bytearray()
-
-    def accessor(self, arr: np.ndarray, ctype: int, atype: str, **extra: Any) -> int:
-        self.blob += b"\0" * (-len(self.blob) % 4)
-        self.doc["bufferViews"].append({"buffer": 0, "byteOffset": len(self.blob), "byteLength": arr.nbytes})
-        self.blob += arr.tobytes()
-        self.doc["accessors"].append({"bufferView": len(self.doc["bufferViews"]) - 1, "componentType": ctype,
-                                      "count": len(arr), "type": atype, **extra})
-        return len(self.doc["accessors"]) - 1
-
-    def triangle_mesh(self, pos: Any, indices: Any = None, extras: Any = None, **prim: Any) -> int:
-        p = {"attributes": {"POSITION": self.accessor(np.asarray(pos, np.float32), 5126, "VEC3")}, **prim}
-        if indices is not None:
-            p["indices"] = self.accessor(np.asarray(indices, np.uint16), 5123, "SCALAR")
-        mesh = {"primitives": [p]}
-        if extras is not None:
-            mesh["extras"] = extras
-        self.doc["meshes"].append(mesh)
-        return len(self.doc["meshes"]) - 1
-
-    def node(self, root: bool = True, **node: Any) -> int:
-        self.doc["nodes"].append(node)
-        i = len(self.doc["nodes"]) - 1
-        if root:
-            self.doc["scenes"][0]["nodes"].append(i)
-        return i
-
-    def save(self, path: Path) -> Path:
-        self.doc["buffers"] = [{"byteLength": len(self.blob)}]
-        path.write_bytes(write_glb(self.doc, bytes(self.blob)))
-        return path
-
-
 def _external(tmp_path: Path) -> Path:
     g = _Gltf()
     rgb = np.array([[255, 0, 0, 255], [0, 255, 0, 255], [0, 0, 255, 255]], np.uint8)
@@ -172,7 +134,7 @@ def test_external_file_with_hierarchy_vertex_colours_and_no_sidecar(tmp_path: Pa
 
     z_up = load_scene(tmp_path / "scan.glb", up_axis="z")  # the file's own coordinates
     assert np.allclose(z_up.vertices[z_up.faces[bed[0]]], [[0, -0.5, 0], [2, -0.5, 0], [0, -0.5, 2]])
-    with pytest.raises(ValueError, match="up_axis"):
+    with pytest.raises(SceneFileError, match="up_axis"):
         load_scene(tmp_path / "scan.glb", up_axis="x")
 
 
@@ -226,9 +188,9 @@ def test_bad_labels_and_accessors_are_named_errors(tmp_path: Path) -> None:
         g.node(name="mystery", mesh=m, **({"extras": extras} if extras else {}))
         return g.save(tmp_path / "one.glb")
 
-    _raises(one_node(None), r"node 0 \('mystery'\) has a mesh but no 'category' label")
-    _raises(one_node({"category": "unicorn"}), r"node 0 \('mystery'\): unknown category 'unicorn'")
-    _raises(one_node({"category": "chair", "instance_id": 0}), r"node 0 .*instance_id must be an integer >= 1")
+    _raises(one_node(None), r"no labels at all: no node or mesh carries a 'category'")
+    _raises(one_node({"category": "chair", "instance_id": -1}), r"node 0 .*'instance_id' must be an integer >= 0")
+    _raises(one_node({"category": ""}), r"node 0 .*'category' must be a non-empty string")
     _raises(one_node({"category": "chair"}, indices=(0, 1, 7)), r"node 0 .*accessor out of range: index 7 but only 3")
     _raises(one_node({"category": "chair"}, count=4), r"accessors\[0\].*out of range")
 

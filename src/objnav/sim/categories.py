@@ -3,7 +3,9 @@
 Semantic ids are indices into :data:`CATEGORIES`. Id 0 is ``void`` (a ray that hit
 nothing). The six ObjectNav goal categories come next, so goal index ``g`` (the
 ``objectgoal`` observation, Habitat's task category id) is semantic id ``g + 1``. Then
-come the structural classes and the distractor categories that add clutter.
+come the structural classes and the distractor categories that add clutter, and last
+``other``: any obstacle of a category objnav does not know (a user's scan labels "piano" or
+"lamp"); it blocks and occludes like any object but is never a goal.
 """
 
 from __future__ import annotations
@@ -26,7 +28,8 @@ DISTRACTOR_CATEGORIES: tuple[str, ...] = (
     "nightstand",
     "rug",
 )
-CATEGORIES: tuple[str, ...] = (VOID, *GOAL_CATEGORIES, *STRUCTURE_CATEGORIES, *DISTRACTOR_CATEGORIES)
+OTHER = "other"
+CATEGORIES: tuple[str, ...] = (VOID, *GOAL_CATEGORIES, *STRUCTURE_CATEGORIES, *DISTRACTOR_CATEGORIES, OTHER)
 CATEGORY_ID: dict[str, int] = {name: i for i, name in enumerate(CATEGORIES)}
 NUM_GOALS = len(GOAL_CATEGORIES)
 

@@ -16,10 +16,17 @@ File layout written by :func:`save_scene`:
 - the sidecar ``<name>.json`` holds the layout (rooms, doors, floor height, objects with
   bounds and room ids, metadata) and the instance -> category table.
 
-:func:`load_scene` reads any glb whose mesh nodes carry such labels (node extras first,
-mesh extras as fallback): node transforms through the hierarchy, indexed or plain
-triangle lists, strips and fans, ``COLOR_0`` times ``baseColorFactor``. Points and lines
-are ignored. Round trips of files written here are exact (float32 geometry, colours,
+:func:`load_scene` reads any glTF 2.0 binary whose nodes or meshes carry a category
+label (:mod:`objnav.sim.gltf_labels`: ``category``, or ``class``/``label``, in node or mesh
+extras; a mesh without one takes its nearest labelled ancestor's): node transforms through
+the hierarchy, indexed or plain triangle lists, strips and fans, ``COLOR_0`` times
+``baseColorFactor``. Points and lines are ignored. Names go through a category map
+(:mod:`objnav.sim.category_map`); unknown ones and unlabelled meshes become ``other``
+obstacles, with one warning listing them. Instance id 0 (structure, in most labelled
+scans) and missing ids get fresh ids, one per labelled node. The up axis comes from
+:func:`objnav.sim.scene_frame.scene_frame`. Without a sidecar, the floor height is the
+median height of the ``floor`` triangles (else the lowest vertex) and objects come from
+the labels. Round trips of files written here are exact (float32 geometry, colours,
 labels, layout) for scenes whose instances each own a contiguous block of faces and of
 vertices, as :class:`~objnav.sim.scene.SceneBuilder` makes them.
 """
@@ -34,19 +41,19 @@ from typing import Any
 import numpy as np
 
 from objnav.fileio import atomic_write_bytes
-from objnav.sim.categories import CATEGORIES, VOID, category_id
+from objnav.sim.categories import category_id
+from objnav.sim.category_map import IDENTITY, CategoryNameMap
 from objnav.sim.glb import Glb, SceneFileError, linear_to_srgb, read_glb, srgb_to_linear, walk_nodes, write_glb
+from objnav.sim.gltf_labels import NodeLabels, assign_ids, node_labels, warn_unknown
 from objnav.sim.gltf_write import FACE_COLORS_KEY, MAX_COLOR_RUNS, MODE_TRIANGLES, node_name, scene_to_gltf
 from objnav.sim.scene import Scene, objects_from_faces
+from objnav.sim.scene_frame import FrameError, SceneFrame, scene_frame
 from objnav.sim.sidecar import read_sidecar, sidecar_dict
 
 __all__ = ["SceneFileError", "save_scene", "load_scene", "srgb_to_linear", "linear_to_srgb", "node_name", "MAX_COLOR_RUNS"]
 
 DEFAULT_GREY = (128, 128, 128)
-UP_AXES = ("y", "z")
 MODE_STRIP, MODE_FAN = 5, 6
-
-
 
 
 def save_scene(scene: Scene, path: Path) -> None:
@@ -72,30 +79,10 @@ def save_scene(scene: Scene, path: Path) -> None:
 class _Part:
     node: int
     name: str
-    category: str
-    instance_id: int | None
+    labels: NodeLabels
     vertices: np.ndarray  # (V, 3) float32, world frame
     faces: np.ndarray  # (F, 3) int32
     colors: np.ndarray  # (F, 3) uint8
-
-
-def _labels(glb: Glb, i: int, node: dict[str, Any], mesh: dict[str, Any]) -> tuple[str, int | None]:
-    labels: dict[str, Any] = {}
-    for extras in (mesh.get("extras"), node.get("extras")):
-        if isinstance(extras, dict):
-            labels.update(extras)
-    where = f"node {i} ('{node.get('name', '')}')"
-    category = labels.get("category")
-    if category is None:
-        raise glb.error(f"{where} has a mesh but no 'category' label in its extras or its mesh's extras")
-    if not isinstance(category, str) or category not in CATEGORIES or category == VOID:
-        raise glb.error(f"{where}: unknown category {category!r} (known: {', '.join(CATEGORIES[1:])})")
-    iid = labels.get("instance_id")
-    if iid is not None:
-        if isinstance(iid, bool) or not isinstance(iid, (int, float)) or iid != int(iid) or int(iid) < 1:
-            raise glb.error(f"{where}: instance_id must be an integer >= 1, got {iid!r}")
-        iid = int(iid)
-    return category, iid
 
 
 def _primitive_faces(glb: Glb, prim: dict[str, Any], nverts: int, where: str) -> np.ndarray:
@@ -144,13 +131,11 @@ def _primitive_colors(glb: Glb, prim: dict[str, Any], faces: np.ndarray, nverts:
     return np.broadcast_to(np.array(DEFAULT_GREY, dtype=np.uint8), (len(faces), 3)).copy()
 
 
-def _to_world(vertices: np.ndarray, matrix: np.ndarray, up_axis: str) -> np.ndarray:
+def _to_world(vertices: np.ndarray, matrix: np.ndarray, frame: SceneFrame) -> np.ndarray:
     v = vertices.astype(np.float64)
     if not np.array_equal(matrix, np.eye(4)):
         v = v @ matrix[:3, :3].T + matrix[:3, 3]
-    if up_axis == "y":
-        v = np.stack([v[:, 0], -v[:, 2], v[:, 1]], axis=1)
-    return v.astype(np.float32)
+    return frame.apply(v).astype(np.float32)
 
 
 def _exact_face_colors(glb: Glb, mesh: dict[str, Any], nfaces: int, where: str) -> np.ndarray | None:
@@ -164,15 +149,16 @@ def _exact_face_colors(glb: Glb, mesh: dict[str, Any], nfaces: int, where: str) 
     return colors
 
 
-def _read_parts(glb: Glb, up_axis: str) -> list[_Part]:
+def _read_parts(glb: Glb, frame: SceneFrame, names: CategoryNameMap) -> list[_Part]:
     parts = []
+    labelled = node_labels(glb, names)
     for i, matrix in walk_nodes(glb):
         node = glb.doc["nodes"][i]
         if "mesh" not in node:
             continue
         where = f"node {i} ('{node.get('name', '')}') mesh {node['mesh']}"
         mesh = glb.item("meshes", node["mesh"], f"node {i}")
-        category, iid = _labels(glb, i, node, mesh)
+        labels = labelled(i)
         mirrored = np.linalg.det(matrix[:3, :3]) < 0
         verts, faces, colors = [], [], []
         offset_of: dict[int, int] = {}  # primitives sharing a POSITION accessor share vertices
@@ -193,39 +179,16 @@ def _read_parts(glb: Glb, up_axis: str) -> list[_Part]:
             colors.append(_primitive_colors(glb, prim, tri, len(pos), pwhere))
             if a_pos not in offset_of:
                 offset_of[a_pos] = count
-                verts.append(_to_world(pos, matrix, up_axis))
+                verts.append(_to_world(pos, matrix, frame))
                 count += len(pos)
             faces.append((tri[:, [0, 2, 1]] if mirrored else tri) + offset_of[a_pos])
         if not verts:
             continue
         face_arr = np.concatenate(faces).astype(np.int32)
         exact = _exact_face_colors(glb, mesh, len(face_arr), where)
-        parts.append(_Part(i, str(node.get("name", f"node_{i}")), category, iid, np.concatenate(verts), face_arr,
+        parts.append(_Part(i, str(node.get("name", f"node_{i}")), labels, np.concatenate(verts), face_arr,
                            np.concatenate(colors) if exact is None else exact))
     return parts
-
-
-def _assign_ids(glb: Glb, parts: list[_Part]) -> dict[int, str]:
-    """Give unlabelled parts fresh ids; parts sharing an id must share a category."""
-    category_of: dict[int, str] = {}
-    node_of: dict[int, int] = {}
-    for part in parts:
-        if part.instance_id is None:
-            continue
-        known = category_of.setdefault(part.instance_id, part.category)
-        if known != part.category:
-            raise glb.error(
-                f"instance_id {part.instance_id} is '{known}' in node {node_of[part.instance_id]} "
-                f"but '{part.category}' in node {part.node} ('{part.name}')"
-            )
-        node_of.setdefault(part.instance_id, part.node)
-    next_id = max(category_of, default=0) + 1
-    for part in parts:
-        if part.instance_id is None:
-            part.instance_id = next_id
-            category_of[next_id] = part.category
-            next_id += 1
-    return category_of
 
 
 def _estimate_floor_height(vertices: np.ndarray, faces: np.ndarray, semantic: np.ndarray) -> float:
@@ -236,25 +199,36 @@ def _estimate_floor_height(vertices: np.ndarray, faces: np.ndarray, semantic: np
     return float(vertices[:, 2].min())
 
 
-def load_scene(path: Path, up_axis: str = "y") -> Scene:
+def load_scene(path: Path, up_axis: str | SceneFrame | None = None,
+               category_map: CategoryNameMap | None = None, scenes_dir: Path | None = None) -> Scene:
     """Read a labelled glb (and its sidecar when present) into a Z-up :class:`Scene`.
 
-    ``up_axis`` is the file's up direction: "y" for standard glTF, "z" for Z-up scans.
-    Without a sidecar, rooms and doors are empty and objects come from the labels.
+    ``up_axis``: "y" (glTF), "z" (Z-up scans), a :class:`SceneFrame`, or None/"auto" to
+    take it from a dataset config, the file's ``asset.extras.up_axis`` or glTF's default
+    (:func:`~objnav.sim.scene_frame.scene_frame`; ``scenes_dir`` bounds the config search).
+    ``category_map`` turns the file's names into objnav's. Without a sidecar, rooms and
+    doors are empty and objects come from the labels.
     """
-    if up_axis not in UP_AXES:
-        raise ValueError(f"up_axis must be one of {UP_AXES}, got {up_axis!r}")
     path = Path(path)
     glb = read_glb(path)
-    parts = _read_parts(glb, up_axis)
+    try:
+        frame = scene_frame(path, glb.doc, up_axis, scenes_dir)
+    except FrameError as err:
+        raise SceneFileError(str(err)) from None
+    parts = _read_parts(glb, frame, category_map or IDENTITY)
     if not parts or sum(len(p.faces) for p in parts) == 0:
         raise glb.error("no labelled triangles (no node with a mesh reached from the scene)")
-    instance_category = _assign_ids(glb, parts)
+    if not any(p.labels.raw_category is not None for p in parts):
+        raise glb.error("no labels at all: no node or mesh carries a 'category' in its extras "
+                        "(objnav needs at least the goal objects labelled)")
+    ids = assign_ids(glb, [(p.node, p.name, p.labels) for p in parts])
+    warn_unknown(path, [p.labels for p in parts])
+    instance_category = {iid: cat for iid, cat in ids.values()}
     offsets = np.cumsum([0] + [len(p.vertices) for p in parts[:-1]])
     vertices = np.concatenate([p.vertices for p in parts])
     faces = np.concatenate([p.faces + o for p, o in zip(parts, offsets)])
-    inst = np.concatenate([np.full(len(p.faces), p.instance_id, dtype=np.int32) for p in parts])
-    sem = np.concatenate([np.full(len(p.faces), category_id(p.category), dtype=np.uint8) for p in parts])
+    inst = np.concatenate([np.full(len(p.faces), ids[p.node][0], dtype=np.int32) for p in parts])
+    sem = np.concatenate([np.full(len(p.faces), category_id(p.labels.category), dtype=np.uint8) for p in parts])
     colors = np.concatenate([p.colors for p in parts])
 
     scene_extras = {}
