@@ -85,7 +85,7 @@ class _Part:
     colors: np.ndarray  # (F, 3) uint8
 
 
-def _primitive_faces(glb: Glb, prim: dict[str, Any], nverts: int, where: str) -> np.ndarray:
+def primitive_faces(glb: Glb, prim: dict[str, Any], nverts: int, where: str) -> np.ndarray:
     mode = prim.get("mode", MODE_TRIANGLES)
     if "indices" in prim:
         idx = glb.accessor(prim["indices"], f"{where} indices").reshape(-1).astype(np.int64)
@@ -175,7 +175,7 @@ def _read_parts(glb: Glb, frame: SceneFrame, names: CategoryNameMap) -> list[_Pa
                 raise glb.error(f"{pwhere}: POSITION must be float VEC3")
             if not np.isfinite(pos).all():
                 raise glb.error(f"{pwhere}: POSITION holds non-finite values")
-            tri = _primitive_faces(glb, prim, len(pos), pwhere)
+            tri = primitive_faces(glb, prim, len(pos), pwhere)
             colors.append(_primitive_colors(glb, prim, tri, len(pos), pwhere))
             if a_pos not in offset_of:
                 offset_of[a_pos] = count
@@ -191,7 +191,7 @@ def _read_parts(glb: Glb, frame: SceneFrame, names: CategoryNameMap) -> list[_Pa
     return parts
 
 
-def _estimate_floor_height(vertices: np.ndarray, faces: np.ndarray, semantic: np.ndarray) -> float:
+def estimate_floor_height(vertices: np.ndarray, faces: np.ndarray, semantic: np.ndarray) -> float:
     """Median height of the 'floor' triangles, else the lowest vertex (external scans)."""
     floor = faces[semantic == category_id("floor")]
     if len(floor):
@@ -245,7 +245,7 @@ def load_scene(path: Path, up_axis: str | SceneFrame | None = None,
         rooms, doors, metadata = [], [], {}
         name = str(scene_extras.get("name", path.stem))
         fh = scene_extras.get("floor_height")
-        floor_height = float(fh) if isinstance(fh, (int, float)) else _estimate_floor_height(vertices, faces, sem)
+        floor_height = float(fh) if isinstance(fh, (int, float)) else estimate_floor_height(vertices, faces, sem)
     return Scene(
         name=name, vertices=vertices, faces=faces, face_colors=colors, face_semantic=sem, face_instance=inst,
         objects=objects, rooms=rooms, doors=doors, floor_height=floor_height, metadata=metadata,

@@ -122,8 +122,12 @@ def asset_frame(doc: dict[str, Any], source: str) -> SceneFrame | None:
 
 
 def scene_frame(scene_path: Path, doc: dict[str, Any], up_axis: str | SceneFrame | None,
-                scenes_dir: Path | None = None) -> SceneFrame:
-    """The frame of one scene file (see the module docstring for the order)."""
+                scenes_dir: Path | None = None, default: str = "y") -> SceneFrame:
+    """The frame of one scene file (see the module docstring for the order).
+
+    ``default`` is the format's own convention when nothing says otherwise: glTF's "y",
+    or "z" for HM3D's glbs (habitat-sim takes a glb without a config as Z up).
+    """
     if isinstance(up_axis, SceneFrame):
         return up_axis
     if up_axis is not None and up_axis != AUTO:
@@ -133,4 +137,4 @@ def scene_frame(scene_path: Path, doc: dict[str, Any], up_axis: str | SceneFrame
         frame = dataset_config_frame(config)
         if frame is not None:
             return frame
-    return asset_frame(doc, str(scene_path)) or axis_frame("y", "glTF default")
+    return asset_frame(doc, str(scene_path)) or axis_frame(default, "format default")
