@@ -106,12 +106,12 @@ def _write(tmp_path: Path, mutate) -> Path:
 @pytest.mark.parametrize(
     "mutate, pattern",
     [
-        (lambda d: d["episodes"][0].update(object_category="sofa"), r"a_0000.*object_category.*unknown category 'sofa'"),
+        (lambda d: d["episodes"][0].update(object_category="unicorn"), r"a_0000.*object_category.*'unicorn' missing from category_to_task"),
         (lambda d: d["episodes"][0].update(start_position=[1.0, 2.0]), r"a_0000.*'start_position'.*3 numbers"),
         (lambda d: d["episodes"][0].update(start_position=[1.0, "x", 2.0]), r"a_0000.*'start_position'"),
         (lambda d: d["episodes"][0].pop("start_rotation"), r"a_0000.*missing key 'start_rotation'"),
         (lambda d: d["episodes"][0].update(start_rotation=[0, 0, 0, 3]), r"a_0000.*'start_rotation'.*unit"),
-        (lambda d: d["episodes"][0]["info"].pop("geodesic_distance"), r"a_0000.*info\.geodesic_distance"),
+        (lambda d: d["episodes"][0]["info"].update(geodesic_distance="far"), r"a_0000.*info\.geodesic_distance"),
         (lambda d: d["episodes"][0]["info"].update(euclidean_distance=-1), r"a_0000.*info\.euclidean_distance"),
         (lambda d: d.pop("goals_by_category"), r"goals_by_category"),
         (lambda d: d.pop("category_to_task_category_id"), r"category_to_task_category_id"),

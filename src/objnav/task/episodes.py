@@ -12,12 +12,19 @@ happens at this file boundary only (helpers in :mod:`objnav.task.episode_types`)
 (x, y, z) <-> Habitat (X, Y, Z) = (x, z, -y), and a rotation by phi about +Y is our
 heading theta = phi + pi/2.
 
+Other datasets' files read as well (HM3D ObjectNav v2, MP3D): their goal names (``sofa``,
+``plant``, ``tv_monitor``) map to ours (:data:`objnav.sim.category_map.HABITAT_GOAL_NAMES`),
+episodes of a category the file declares but objnav has no goal for (MP3D's ``table``) are
+skipped with one warning, and ``info`` is optional: a missing distance reads NaN and is
+computed from the scene by :func:`objnav.task.habitat_episodes.check_episodes`.
+
 Episode sampling lives in :mod:`objnav.task.sampling` (re-exported here).
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping
 from pathlib import Path, PurePosixPath
 from typing import TYPE_CHECKING, Any, Sequence
@@ -25,6 +32,7 @@ from typing import TYPE_CHECKING, Any, Sequence
 import numpy as np
 
 from objnav.sim.categories import GOAL_CATEGORIES, goal_index, goal_semantic_id
+from objnav.sim.category_map import episode_category
 from objnav.task.episode_types import (  # re-exported: the public names live here too
     Episode,
     GoalObject,
@@ -56,6 +64,10 @@ EPISODE_SUFFIX = ".json.gz"
 
 class EpisodeFileError(ValueError):
     """An episode file that is not valid; the message names the file, episode and field."""
+
+
+class SkippedEpisodesWarning(UserWarning):
+    """Episodes of categories that the file declares but objnav has no goal for were left out."""
 
 
 # --- writing ----------------------------------------------------------------------------
@@ -99,8 +111,8 @@ def _episode_json(ep: Episode) -> dict[str, Any]:
         "start_position": to_habitat_position(ep.start_position),
         "start_rotation": heading_to_quaternion(ep.start_heading),
         "info": {
-            "geodesic_distance": round_float(ep.geodesic_distance),
-            "euclidean_distance": round_float(ep.euclidean_distance),
+            "geodesic_distance": _optional(ep.geodesic_distance),
+            "euclidean_distance": _optional(ep.euclidean_distance),
             "closest_goal_object_id": ep.closest_goal_object_id,
         },
         "goals": [],
@@ -108,6 +120,11 @@ def _episode_json(ep: Episode) -> dict[str, Any]:
         "shortest_paths": None,
         "object_category": ep.object_category,
     }
+
+
+def _optional(value: float) -> float | None:
+    """A distance for the file; null when it was not known (NaN)."""
+    return round_float(value) if math.isfinite(value) else None
 
 
 def episodes_json(episodes: Sequence[Episode]) -> dict[str, Any]:
@@ -157,7 +174,7 @@ def load_episodes(
     ``navgrids`` maps scene_id -> NavGrid; a start off the navigable area of a listed scene is
     an error. Every error names the file, the episode and the field.
     """
-    path = Path(path)
+    path = split_file_in(Path(path))
     doc = _read_doc(path)
     episodes = _parse_doc(path, doc, navgrids)
     content = path.parent / CONTENT_DIR
@@ -170,6 +187,17 @@ def load_episodes(
             raise EpisodeFileError(f"{path}: episode '{ep.episode_id}' of '{ep.scene_id}' appears twice")
         seen.add((ep.scene_id, ep.episode_id))
     return episodes
+
+
+def split_file_in(path: Path) -> Path:
+    """``path`` itself, or for a folder its one episode file (``val/`` -> ``val/val.json.gz``)."""
+    if not path.is_dir():
+        return path
+    found = sorted(p for p in path.iterdir() if p.is_file() and p.name.endswith((EPISODE_SUFFIX, ".json")))
+    if len(found) != 1:
+        raise EpisodeFileError(f"{path}: a folder given as episodes must hold exactly one .json(.gz) split file "
+                               f"beside content/, found {len(found)}")
+    return found[0]
 
 
 def _read_doc(path: Path) -> dict[str, Any]:
@@ -193,8 +221,9 @@ def _parse_doc(path: Path, doc: dict[str, Any], navgrids: Mapping[str, "NavGrid"
     task_ids = doc["category_to_task_category_id"]
     if not isinstance(task_ids, dict):
         raise EpisodeFileError(f"{path}: 'category_to_task_category_id' must be an object")
+    ours = set(task_ids) <= set(GOAL_CATEGORIES)  # another dataset's ids are its own business
     for cat, tid in task_ids.items():
-        if cat in GOAL_CATEGORIES and tid != goal_index(cat):
+        if ours and tid != goal_index(cat):
             raise EpisodeFileError(
                 f"{path}: category_to_task_category_id['{cat}'] = {tid}, expected {goal_index(cat)}"
             )
@@ -205,11 +234,17 @@ def _parse_doc(path: Path, doc: dict[str, Any], navgrids: Mapping[str, "NavGrid"
         raise EpisodeFileError(f"{path}: missing top-level key 'goals_by_category' (an object)")
     goal_cache: dict[str, tuple[GoalObject, ...]] = {}
     out = []
+    skipped: dict[str, int] = {}
     for i, raw in enumerate(doc["episodes"]):
-        ep = _parse_episode(path, i, raw, task_ids)
-        if ep.goals_key not in goal_cache:
-            goal_cache[ep.goals_key] = _parse_goals(path, ep, raw_goals)
-        ep = Episode(**{**_fields(ep), "goals": goal_cache[ep.goals_key]})
+        parsed = _parse_episode(path, i, raw, task_ids)
+        if isinstance(parsed, str):
+            skipped[parsed] = skipped.get(parsed, 0) + 1
+            continue
+        ep, file_category = parsed
+        key = goals_key(ep.scene_id, file_category)
+        if key not in goal_cache:
+            goal_cache[key] = _parse_goals(path, ep, key, file_category, raw_goals)
+        ep = Episode(**{**_fields(ep), "goals": goal_cache[key]})
         grid = None if navgrids is None else navgrids.get(ep.scene_id)
         if grid is not None and not grid.is_navigable(np.asarray(ep.start_position[:2])):
             raise EpisodeFileError(
@@ -217,6 +252,10 @@ def _parse_doc(path: Path, doc: dict[str, Any], navgrids: Mapping[str, "NavGrid"
                 f"{list(ep.start_position)} is off the navigable area of '{ep.scene_id}'"
             )
         out.append(ep)
+    if skipped:
+        listed = ", ".join(f"{n} {c}" for c, n in sorted(skipped.items()))
+        warnings.warn(f"{path}: {sum(skipped.values())} episodes skipped, their categories are not objnav goals "
+                      f"({listed}; goals: {', '.join(GOAL_CATEGORIES)})", SkippedEpisodesWarning, stacklevel=3)
     return out
 
 
@@ -224,37 +263,42 @@ def _fields(ep: Episode) -> dict[str, Any]:
     return {f: getattr(ep, f) for f in Episode.__dataclass_fields__}
 
 
-def _parse_episode(path: Path, i: int, raw: Any, task_ids: dict[str, Any]) -> Episode:
+def _parse_episode(path: Path, i: int, raw: Any, task_ids: dict[str, Any]) -> tuple[Episode, str] | str:
+    """The episode and its file's category name, or just that name when objnav has no such goal."""
     if not isinstance(raw, dict):
         raise EpisodeFileError(f"{path}: episode #{i}: must be an object")
     eid = raw.get("episode_id", f"#{i}")
     where = f"{path}: episode '{eid}'"
-    for key in ("episode_id", "scene_id", "start_position", "start_rotation", "object_category", "info"):
+    for key in ("episode_id", "scene_id", "start_position", "start_rotation", "object_category"):
         if key not in raw:
             raise EpisodeFileError(f"{where}: missing key '{key}'")
     if not isinstance(eid, (str, int)) or isinstance(eid, bool):
         raise EpisodeFileError(f"{where}: field 'episode_id' must be a string")
     scene_id = _string(raw["scene_id"], where, "scene_id")
-    cat = _string(raw["object_category"], where, "object_category")
-    if cat not in GOAL_CATEGORIES:
-        raise EpisodeFileError(
-            f"{where}: field 'object_category': unknown category '{cat}' (goals: {', '.join(GOAL_CATEGORIES)})"
-        )
-    if cat not in task_ids:
-        raise EpisodeFileError(f"{where}: category '{cat}' missing from category_to_task_category_id")
+    file_cat = _string(raw["object_category"], where, "object_category")
+    if file_cat not in task_ids:
+        raise EpisodeFileError(f"{where}: field 'object_category': '{file_cat}' missing from "
+                               "category_to_task_category_id")
+    cat = episode_category(file_cat)
+    if cat is None:
+        if set(task_ids) <= set(GOAL_CATEGORIES):
+            raise EpisodeFileError(f"{where}: field 'object_category': unknown category '{file_cat}' "
+                                   f"(goals: {', '.join(GOAL_CATEGORIES)})")
+        return file_cat
     pos = from_habitat_position(_vector(raw["start_position"], 3, where, "start_position"))
     rot = _vector(raw["start_rotation"], 4, where, "start_rotation")
     try:
         heading = quaternion_to_heading(rot)
     except ValueError as err:
         raise EpisodeFileError(f"{where}: field 'start_rotation': {err}") from None
-    info = raw["info"]
+    info = raw.get("info") or {}
     if not isinstance(info, dict):
         raise EpisodeFileError(f"{where}: field 'info' must be an object")
     dists = {}
     for key in ("geodesic_distance", "euclidean_distance"):
-        if key not in info:
-            raise EpisodeFileError(f"{where}: missing key 'info.{key}'")
+        if info.get(key) is None:  # optional in Habitat's format: computed from the scene
+            dists[key] = math.nan
+            continue
         dists[key] = _number(info[key], where, f"info.{key}")
         if dists[key] < 0:
             raise EpisodeFileError(f"{where}: field 'info.{key}' must be >= 0, got {dists[key]}")
@@ -262,11 +306,11 @@ def _parse_episode(path: Path, i: int, raw: Any, task_ids: dict[str, Any]) -> Ep
     if closest is not None and (isinstance(closest, bool) or not isinstance(closest, int)):
         raise EpisodeFileError(f"{where}: field 'info.closest_goal_object_id' must be an integer or null")
     return Episode(str(eid), scene_id, pos, heading, cat, dists["geodesic_distance"],
-                   dists["euclidean_distance"], closest)
+                   dists["euclidean_distance"], closest), file_cat
 
 
-def _parse_goals(path: Path, ep: Episode, raw_goals: dict[str, Any]) -> tuple[GoalObject, ...]:
-    key = ep.goals_key
+def _parse_goals(path: Path, ep: Episode, key: str, file_cat: str,
+                 raw_goals: dict[str, Any]) -> tuple[GoalObject, ...]:
     where = f"{path}: goals_by_category['{key}']"
     if key not in raw_goals:
         raise EpisodeFileError(f"{path}: episode '{ep.episode_id}': no goals_by_category entry '{key}'")
@@ -284,9 +328,9 @@ def _parse_goals(path: Path, ep: Episode, raw_goals: dict[str, Any]) -> tuple[Go
         oid = g["object_id"]
         if isinstance(oid, bool) or not isinstance(oid, int):
             raise EpisodeFileError(f"{gw}: field 'object_id' must be an integer")
-        if g["object_category"] != ep.object_category:
+        if g["object_category"] != file_cat:
             raise EpisodeFileError(
-                f"{gw}: field 'object_category' is '{g['object_category']}', key says '{ep.object_category}'"
+                f"{gw}: field 'object_category' is '{g['object_category']}', key says '{file_cat}'"
             )
         views = []
         for v_i, v in enumerate(g.get("view_points") or []):
