@@ -111,16 +111,18 @@ class NavGridResampler:
 def privileged_maps(env: Any, cfg: MappingConfig) -> dict[str, np.ndarray]:
     """Ground truth of ``env``'s current episode in the agent's global-map cells.
 
-    ``env`` is an :class:`objnav.task.env.ObjectNavEnv` after ``reset``. Obstacles are the
-    NavGrid's obstacle band plus every cell that is not floor (outside the house); the
-    planner dilates them by the agent radius like mapped obstacles.
+    ``env`` is an :class:`objnav.task.env.ObjectNavEnv` after ``reset`` (or gymnasium's
+    wrappers around one). Obstacles are the NavGrid's obstacle band plus every cell that is
+    not floor (outside the house); the planner dilates them by the agent radius like mapped
+    obstacles. The success region is the one the env scores (instances or view points).
     """
+    env = base_env(env)
     ep = env.current_episode
     if ep is None:
         raise RuntimeError("privileged_maps: call env.reset() first")
     house = env.houses.get(ep.scene_id)
     grid = house.navgrid
-    region = house.goals.region(ep.object_category)
+    region = getattr(env, "current_region", None) or house.goals.region(ep.object_category)
     if region is None:
         raise ValueError(f"episode '{ep.episode_id}': scene '{ep.scene_id}' has no reachable {ep.object_category}")
     start_xy = (float(ep.start_position[0]), float(ep.start_position[1]))
@@ -136,8 +138,14 @@ def privileged_maps(env: Any, cfg: MappingConfig) -> dict[str, np.ndarray]:
     }
 
 
+def base_env(env: Any) -> Any:
+    """The :class:`~objnav.task.env.ObjectNavEnv` inside gymnasium's wrappers (``gymnasium.make``)."""
+    return getattr(env, "unwrapped", env)
+
+
 def episode_info(env: Any, cfg: MappingConfig, privileged: bool = False) -> EpisodeInfo:
     """:class:`EpisodeInfo` of ``env``'s current episode; ground truth only when ``privileged``."""
+    env = base_env(env)
     ep = env.current_episode
     if ep is None:
         raise RuntimeError("episode_info: call env.reset() first")
@@ -155,6 +163,7 @@ class ObservationAdapter:
 
     @classmethod
     def from_env(cls, env: Any) -> "ObservationAdapter":
+        env = base_env(env)
         sim = env.sim_cfg
         return cls(env.intrinsics, env.camera, (float(sim.depth_min_m), float(sim.depth_max_m)))
 

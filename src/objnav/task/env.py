@@ -35,6 +35,8 @@ from objnav.sim.categories import CATEGORIES, NUM_GOALS
 from objnav.sim.config import SimConfig
 from objnav.task.config import TaskConfig
 from objnav.task.episodes import Episode, load_episodes
+from objnav.sim.scene_source import DEFAULT_SETTINGS, SceneSettings
+from objnav.task.habitat_episodes import INSTANCES, episode_region, region_kind
 from objnav.task.houses import House, HouseCache
 from objnav.task.metrics import EpisodeMetrics
 from objnav.task.motion import (
@@ -55,6 +57,7 @@ from objnav.types import Action, CameraIntrinsics, CameraPose
 RENDER_FPS = 10
 # Bound of the pose observation's x, y (m): far beyond any house, finite for space checks.
 POSE_LIMIT_M = 1000.0
+VIEW_REGION_CACHE = 16  # view-point success regions kept (one per scene and goal category)
 
 
 class ObjectNavEnv(gymnasium.Env):
@@ -66,6 +69,11 @@ class ObjectNavEnv(gymnasium.Env):
     {"episode_index": i})`` or ``{"episode_id": ...}`` picks an episode (paired evaluation);
     otherwise episodes run in order, or reshuffled every pass when ``shuffle``; a ``seed``
     restarts that sequence (so ``reset(seed=s)`` is reproducible).
+
+    ``scene_settings`` says how the scenes folder's files are read (up axis, category map);
+    ``success_region`` whether success is near the labelled instances (``instances``, the
+    default), near the goals' Habitat view points (``view_points``) or the latter where
+    present (``auto``), see :mod:`objnav.task.habitat_episodes`.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": RENDER_FPS}
@@ -82,6 +90,8 @@ class ObjectNavEnv(gymnasium.Env):
         shuffle: bool = False,
         render_mode: str | None = None,
         max_cached_houses: int = 8,
+        scene_settings: SceneSettings = DEFAULT_SETTINGS,
+        success_region: str = INSTANCES,
     ) -> None:
         self.sim_cfg = sim_cfg or SimConfig()
         self.task_cfg = task_cfg or TaskConfig()
@@ -96,7 +106,12 @@ class ObjectNavEnv(gymnasium.Env):
         self._index_of_id: dict[str, list[int]] = {}
         for i, ep in enumerate(self.episodes):
             self._index_of_id.setdefault(ep.episode_id, []).append(i)
-        self.houses = HouseCache(scenes, self.sim_cfg, self.task_cfg.success_distance_m, max_cached_houses)
+        self.houses = HouseCache(scenes, self.sim_cfg, self.task_cfg.success_distance_m, max_cached_houses,
+                                 scene_settings=scene_settings)
+        for ep in self.episodes:
+            region_kind(ep, success_region)  # a bad setting fails here, not mid-run
+        self.success_region = success_region
+        self._view_regions: dict[tuple[str, str], Any] = {}
         self.shuffle = shuffle
         self.intrinsics = CameraIntrinsics.from_hfov(self.sim_cfg.width, self.sim_cfg.height, self.sim_cfg.hfov_deg)
         self.camera = CameraPose(self.sim_cfg.camera_height_m, self.sim_cfg.camera_tilt_deg)
@@ -162,7 +177,7 @@ class ObjectNavEnv(gymnasium.Env):
             self._cursor = len(self._order)  # seeding restarts the episode sequence
         ep = self.episodes[self._pick(options)]
         house = self.houses.get(ep.scene_id)
-        region = house.goals.region(ep.object_category)
+        region = self._region_of(house, ep)
         if region is None:
             raise ValueError(f"episode '{ep.episode_id}': scene '{ep.scene_id}' has no reachable {ep.object_category}")
         x, y = ep.start_position[0], ep.start_position[1]
@@ -177,6 +192,16 @@ class ObjectNavEnv(gymnasium.Env):
             raise ValueError(f"episode '{ep.episode_id}': start is not connected to any {ep.object_category}")
         self._metrics = EpisodeMetrics(start_distance_m=distance, protocol=self.task_cfg.success_protocol)
         return self._observe(), self._info(collided=False)
+
+    def _region_of(self, house: House, ep: Episode) -> Any:
+        if region_kind(ep, self.success_region) == INSTANCES:
+            return house.goals.region(ep.object_category)
+        key = (ep.scene_id, ep.goals_key)
+        if key not in self._view_regions:
+            if len(self._view_regions) >= VIEW_REGION_CACHE:
+                self._view_regions.clear()
+            self._view_regions[key] = episode_region(house, ep, self.success_region)
+        return self._view_regions[key]
 
     def step(self, action):
         if self._episode is None:
@@ -260,6 +285,11 @@ class ObjectNavEnv(gymnasium.Env):
     @property
     def current_episode(self) -> Episode | None:
         return self._episode
+
+    @property
+    def current_region(self) -> Any:
+        """The current episode's success region (:class:`objnav.task.goals.GoalRegion`), after reset."""
+        return self._region
 
 
 def _resolve_episodes(

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from objnav.sim.config import SimConfig
-from objnav.sim.gltf_io import load_scene
+from objnav.sim.scene_source import DEFAULT_SETTINGS, SceneSettings, load_any_scene
 from objnav.sim.navgrid import NavGrid
 from objnav.sim.render import Renderer
 from objnav.sim.scene import Scene
@@ -119,6 +119,9 @@ class House:
 class HouseCache:
     """Loads houses by ``scene_id`` (relative to ``scenes_dir``), keeping the last few.
 
+    Any supported scene format loads (:func:`objnav.sim.scene_source.load_any_scene`, with
+    the dataset's ``scene_settings``: up axis, category map).
+
     It reads navgrid caches but by default never writes them: only the dataset builder
     does, so envs with other body settings (or many workers at once) leave the dataset's
     files alone and rebuild their grid in memory instead.
@@ -131,6 +134,7 @@ class HouseCache:
         success_distance_m: float = SUCCESS_DISTANCE_M,
         max_houses: int = 2,
         write_navgrid_cache: bool = False,
+        scene_settings: SceneSettings = DEFAULT_SETTINGS,
     ) -> None:
         if max_houses < 1:
             raise ValueError(f"max_houses must be >= 1, got {max_houses}")
@@ -139,6 +143,7 @@ class HouseCache:
         self.success_distance_m = success_distance_m
         self.max_houses = max_houses
         self.write_navgrid_cache = write_navgrid_cache
+        self.scene_settings = scene_settings
         self._houses: OrderedDict[str, House] = OrderedDict()
 
     def get(self, scene_id: str) -> House:
@@ -155,6 +160,6 @@ class HouseCache:
         path = self.scenes_dir / scene_id
         if not path.is_file():
             raise FileNotFoundError(f"{path}: scene of '{scene_id}' not found under {self.scenes_dir}")
-        scene = load_scene(path)
+        scene = load_any_scene(path, self.scene_settings, self.scenes_dir)
         grid = navgrid_for(scene, path, self.sim_cfg, self.write_navgrid_cache)
         return House(scene_id, scene, grid, GoalIndex(scene, grid, self.success_distance_m), self.sim_cfg)

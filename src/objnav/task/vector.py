@@ -6,6 +6,10 @@ house i goes to sub-env i mod n (sorted by scene_id); with fewer, each house is 
 several sub-envs, which split its episodes in turn. ``asynchronous`` picks
 ``AsyncVectorEnv`` (one process per sub-env, one torch/BLAS thread each) or
 ``SyncVectorEnv`` (all in this process, for debugging and tiny tests).
+
+``gymnasium.make_vec("objnav/ObjectNav-v0", num_envs=n, ...)`` comes here too
+(:func:`vector_entry_point`), so each sub-env gets its own houses' episodes rather than n
+copies of the same sequence.
 """
 
 from __future__ import annotations
@@ -13,7 +17,7 @@ from __future__ import annotations
 import functools
 import sys
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 import gymnasium
 
@@ -46,13 +50,13 @@ def assign_houses(episodes: Sequence[Episode], num_envs: int) -> list[list[Episo
 
 
 def _make_sub_env(episodes: list[Episode], scenes_dir: Path, sim_cfg: SimConfig | None,
-                  task_cfg: TaskConfig | None, shuffle: bool) -> gymnasium.Env:
+                  task_cfg: TaskConfig | None, shuffle: bool, env_kwargs: dict[str, Any] | None = None) -> gymnasium.Env:
     torch = sys.modules.get("torch")
     if torch is not None:  # two cores: oversubscribed threads slow everyone down
         torch.set_num_threads(1)
     from objnav.task.env import ObjectNavEnv
 
-    return ObjectNavEnv(episodes, scenes_dir, sim_cfg=sim_cfg, task_cfg=task_cfg, shuffle=shuffle)
+    return ObjectNavEnv(episodes, scenes_dir, sim_cfg=sim_cfg, task_cfg=task_cfg, shuffle=shuffle, **(env_kwargs or {}))
 
 
 def make_vector_env(
@@ -66,8 +70,13 @@ def make_vector_env(
     asynchronous: bool = True,
     shuffle: bool = False,
     progress: bool = True,
+    **env_kwargs: Any,
 ) -> gymnasium.vector.VectorEnv:
-    """Vector env over a split name of the default dataset, an episode file, or a list."""
+    """Vector env over a split name of the default dataset, an episode file, or a list.
+
+    ``env_kwargs`` go to every :class:`~objnav.task.env.ObjectNavEnv` (``scene_settings``,
+    ``success_region``, ``render_mode``, ``max_cached_houses``).
+    """
     from objnav.task.dataset import DEFAULT_ROOT, SPLITS, ensure_dataset, load_split
 
     if isinstance(source, str) and source in SPLITS:
@@ -85,9 +94,17 @@ def make_vector_env(
         if scenes_dir is None:
             raise ValueError("pass scenes_dir with an episode list")
     fns = [
-        functools.partial(_make_sub_env, eps, Path(scenes_dir), sim_cfg, task_cfg, shuffle)
+        functools.partial(_make_sub_env, eps, Path(scenes_dir), sim_cfg, task_cfg, shuffle, env_kwargs)
         for eps in assign_houses(episodes, num_envs)
     ]
     if asynchronous:
         return gymnasium.vector.AsyncVectorEnv(fns)
     return gymnasium.vector.SyncVectorEnv(fns)
+
+
+def vector_entry_point(num_envs: int = 1, episodes: str | Path | Sequence[Episode] | None = None,
+                       scenes_dir: str | Path | None = None, split: str = "val", root: str | Path | None = None,
+                       asynchronous: bool = True, **kwargs: Any) -> gymnasium.vector.VectorEnv:
+    """``gymnasium.make_vec``'s way in: the env's own arguments, houses split over sub-envs."""
+    return make_vector_env(split if episodes is None else episodes, num_envs, root=root, scenes_dir=scenes_dir,
+                           asynchronous=asynchronous, **kwargs)
