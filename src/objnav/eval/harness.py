@@ -6,6 +6,9 @@ as episodes finish) and, at the end, ``summary.json`` / ``summary.md`` recompute
 log in plan order. Running again into the same folder continues where it stopped; a
 folder holding another run is refused so results of different settings never mix
 (the ``train`` section aside: no evaluation reads it).
+Episodes come from the built-in dataset (``root``, ``split``) or from a user's Habitat
+episode file and scenes folder (``episodes``, ``scenes``; :mod:`objnav.eval.user_episodes`),
+which are only read.
 Workers are spawned (not forked: Embree scenes and torch threads do not survive a fork
 well); each builds its own env and agents and runs one contiguous share of the plan.
 """
@@ -42,16 +45,18 @@ from objnav.eval.rollout import (
     worker_main,
 )
 from objnav.task.dataset import DEFAULT_ROOT, SplitSpec, ensure_dataset, load_split, split_spec
+from objnav.sim.scene_source import DEFAULT_SETTINGS, SceneSettings
 from objnav.task.episodes import Episode
+from objnav.eval import user_episodes
 
 LOG = logging.getLogger("objnav.eval")
 RUN_FILE = "run.json"
 EPISODES_FILE = "episodes.jsonl"
-OUTPUT_FILES = (RUN_FILE, EPISODES_FILE, "summary.json", "summary.md")
+OUTPUT_FILES = (RUN_FILE, EPISODES_FILE, "summary.json", "summary.md", user_episodes.CHECKED_EPISODES)
 VIDEO_DIR = "videos"
 POLL_SECONDS = 1.0  # how often the parent checks that its workers are alive
 START_METHOD = "spawn"
-RUN_IDENTITY = ("agent", "split", "profile", "seed", "checkpoint", "config")
+RUN_IDENTITY = ("agent", "split", "profile", "seed", "checkpoint", "config", "scenes")
 # Config sections no evaluation reads (a learned agent's networks come from its checkpoint's
 # stored config): changing them, e.g. a longer train.total_frames, keeps a folder resumable.
 IGNORED_CONFIG_SECTIONS = ("config.train.",)
@@ -74,6 +79,10 @@ def evaluate(
     progress: bool = True,
     agent_factory: AgentFactory | None = None,
     command: str | None = None,
+    episodes: Path | str | Sequence[Episode] | None = None,
+    scenes: Path | str | None = None,
+    scene_settings: SceneSettings = DEFAULT_SETTINGS,
+    success_region: str = "auto",
 ) -> dict[str, Any]:
     """Evaluate ``agent_name`` on the first ``episodes_per_scene`` episodes of each house.
 
@@ -86,6 +95,12 @@ def evaluate(
     ``episodes_per_scene`` keeps a folder's finished episodes (the plan of N is a prefix
     of the plan of N + 1 per house); anything else that differs is refused. Bad input
     raises :class:`EvalError` before any episode runs.
+
+    ``episodes`` (a Habitat episode file, a split file with ``content/``, or a list) with
+    ``scenes`` (the folder their ``scene_id`` are relative to) replace ``root``/``split``:
+    nothing is built and nothing is written there. ``scene_settings`` say how the scenes are
+    read; ``success_region`` (auto, view_points, instances) where success is scored; the
+    summary says which applied.
     """
     started = time.perf_counter()
     seed = cfg.seed if seed is None else int(seed)
@@ -98,14 +113,25 @@ def evaluate(
     checkpoint = _check_checkpoint(checkpoint)
     factory = agent_factory or _registry_factory(agent_name, checkpoint)
     _probe_agent(agent_name, factory, cfg, seed)
-    spec_name = _check_split(split)
+    user = None
+    if episodes is not None:
+        scenes_dir = user_episodes.check_inputs(episodes, scenes, success_region)
+        spec_name = user_episodes.split_name(episodes)
+        scenes_identity = user_episodes.identity(episodes, scenes_dir, scene_settings, success_region)
+    else:
+        spec_name, scenes_identity = _check_split(split), None
     identity = {"agent": agent_name, "split": spec_name, "profile": cfg.profile, "seed": seed,
-                "checkpoint": checkpoint, "config": to_dict(cfg)}
+                "checkpoint": checkpoint, "config": to_dict(cfg), "scenes": scenes_identity}
     if not overwrite:
         _check_out_dir(out, identity)  # before building anything
     root = Path(root)
-    ensure_dataset(root, split, progress=progress)
-    plan = select_episodes(load_split(root, split), episodes_per_scene)
+    if episodes is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        checked, user = user_episodes.prepare(episodes, scenes_dir, scene_settings, success_region, cfg, out)
+        plan = select_episodes(checked, episodes_per_scene)
+    else:
+        ensure_dataset(root, split, progress=progress)
+        plan = select_episodes(load_split(root, split), episodes_per_scene)
     log = _start_out_dir(out, identity, overwrite)
     done = _finished(log, plan)
     todo = [i for i, ep in enumerate(plan) if episode_key(ep) not in done]
@@ -114,7 +140,7 @@ def evaluate(
         video_spec = VideoSpec(frozenset(episode_key(ep) for ep in plan[:video]), out / VIDEO_DIR, video_format)
     shares = split_for_workers(todo, workers)
     jobs = [WorkerJob(cfg, root, split, [episode_key(plan[i]) for i in share], seed, factory, video_spec, w,
-                      episodes=[plan[i] for i in share] if len(shares) == 1 else None)
+                      episodes=[plan[i] for i in share] if len(shares) == 1 else None, user=user)
             for w, share in enumerate(shares)]
     _run_jobs(jobs, log, done, len(plan), agent_name, progress)
     records = _finished(log, plan)
@@ -128,6 +154,8 @@ def evaluate(
         **summarize_records(ordered),
         "seed": seed, "episodes_per_scene": episodes_per_scene, "checkpoint": checkpoint,
         "plan_digest": plan_digest(plan), "workers": workers,
+        **({} if user is None else {"scenes": scenes_identity,
+                                    "success_region": user_episodes.region_counts(plan, success_region)}),
         "command": command if command is not None else shlex.join(sys.argv),
         **git_commit(), "machine": machine_info(),
         "seconds": round(time.perf_counter() - started, 3),

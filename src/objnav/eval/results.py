@@ -20,6 +20,7 @@ from typing import Any, Iterable, Mapping, Sequence
 from objnav.eval.plan import EpisodeKey, EvalError
 from objnav.fileio import FILE_MODE, atomic_write_bytes
 from objnav.task.metrics import summarize
+from objnav.task.habitat_episodes import VIEW_POINT_SUCCESS_M
 
 LOG = logging.getLogger("objnav.eval")
 
@@ -191,6 +192,8 @@ def summary_markdown(summary: Mapping[str, Any]) -> str:
         f"- profile: {summary.get('profile')}, seed: {summary.get('seed')}, episodes: {summary['episodes']}"
         f" ({which})",
         f"- paired-episode digest: `{summary.get('plan_digest')}`",
+        *([f"- success regions (episodes): {summary['success_region']} (view points: Habitat's, within {VIEW_POINT_SUCCESS_M} m; "
+           "instances: within the success distance of the labelled goal objects)"] if "success_region" in summary else []),
         f"- git commit: `{summary.get('git_commit')}`{' (with uncommitted changes)' if summary.get('git_dirty') else ''}"
         f"; wall time {summary.get('seconds')} s",
         "- intervals: 95% percentile-bootstrap confidence intervals of the mean (10000 resamples)",

@@ -24,6 +24,7 @@ from objnav.agents.base import Agent
 from objnav.config import Config
 from objnav.eval.plan import EpisodeKey, episode_key, episode_seed
 from objnav.eval.results import make_record
+from objnav.eval.user_episodes import UserEpisodes
 from objnav.task.dataset import SplitSpec
 from objnav.task.episodes import Episode
 from objnav.types import Action
@@ -76,14 +77,17 @@ class WorkerJob:
     video: VideoSpec | None = None
     worker_id: int = 0
     episodes: list[Episode] | None = None
+    user: UserEpisodes | None = None  # a user's scenes and checked episodes instead of root/split
 
     def resolve_episodes(self) -> list[Episode]:
         """The job's episodes in plan order."""
         if self.episodes is not None:
             return self.episodes
         from objnav.task.dataset import load_split
+        from objnav.task.episodes import load_episodes
 
-        by_key = {episode_key(ep): ep for ep in load_split(self.root, self.split)}
+        source = load_episodes(self.user.episodes_file) if self.user else load_split(self.root, self.split)
+        by_key = {episode_key(ep): ep for ep in source}
         missing = [k for k in self.keys if k not in by_key]
         if missing:
             raise RuntimeError(f"{self.root}: episode '{missing[0][1]}' of '{missing[0][0]}' is no longer in the split")
@@ -148,8 +152,11 @@ def run_job(job: WorkerJob) -> Iterator[dict[str, Any]]:
     from objnav.task.env import ObjectNavEnv
 
     episodes = job.resolve_episodes()
-    env = ObjectNavEnv(episodes, job.root / SCENES_DIR, sim_cfg=job.cfg.sim, task_cfg=job.cfg.task,
-                       max_cached_houses=WORKER_CACHED_HOUSES)
+    user = job.user
+    extra: dict[str, Any] = {} if user is None else {"scene_settings": user.settings,
+                                                     "success_region": user.success_region}
+    env = ObjectNavEnv(episodes, user.scenes_dir if user else job.root / SCENES_DIR, sim_cfg=job.cfg.sim,
+                       task_cfg=job.cfg.task, max_cached_houses=WORKER_CACHED_HOUSES, **extra)
     try:
         for i in range(len(episodes)):
             yield run_episode(env, i, job.cfg, job.seed, job.agent_factory, job.video)
