@@ -14,6 +14,7 @@ from objnav.cli_data import data_app, scenes_app
 from objnav.cli_demo import register_demo_command
 from objnav.cli_eval import register_eval_commands
 from objnav.cli_experiment import register_experiment_command
+from objnav.cli_scenes_user import episodes_app
 from objnav.cli_train import register_train_commands
 from objnav.config import ConfigError, load_config, to_dict
 
@@ -22,6 +23,7 @@ config_app = typer.Typer(help="Inspect configuration profiles.", no_args_is_help
 app.add_typer(config_app, name="config")
 app.add_typer(data_app, name="data")
 app.add_typer(scenes_app, name="scenes")
+app.add_typer(episodes_app, name="episodes")
 register_eval_commands(app)
 register_train_commands(app)
 register_demo_command(app)

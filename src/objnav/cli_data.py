@@ -10,6 +10,7 @@ import numpy as np
 import typer
 
 from objnav.cli_common import fail
+from objnav.cli_scenes_user import CATEGORY_MAP_HELP, SCENES_HELP, UP_AXIS_HELP, check_pair, scene_settings, user_errors
 from objnav.config import ConfigError, load_config
 
 data_app = typer.Typer(help="Build and describe the built-in ObjectNav dataset.", no_args_is_help=True)
@@ -105,29 +106,34 @@ def _resolve_scene(scene: str, root: Path) -> Path:
 
 @scenes_app.command("show")
 def scenes_show(
-    scene: str = typer.Argument(..., help="A .glb file, or SPLIT/HOUSE of the dataset (e.g. val/house_200000)."),
+    scene: str = typer.Argument(..., help="A .glb file, SPLIT/HOUSE of the dataset (e.g. val/house_200000), or a "
+                                          "scene_id under --scenes."),
     out: Path = typer.Option(..., "--out", help="PNG file to write."),
     root: Path = typer.Option(Path("data/objnav_v1"), help=ROOT_HELP),
     start: Optional[str] = typer.Option(None, help="First-person pose 'x,y,yaw_deg' (default: a telling view)."),
-    up_axis: str = typer.Option("y", help="Up axis of an external .glb: y (glTF) or z."),
+    up_axis: str = typer.Option("auto", help=UP_AXIS_HELP),
     profile: str = typer.Option("paper", help="Config profile giving the camera (resolution, FOV, height)."),
     seed: int = typer.Option(0, help="Seed for picking the default view."),
+    scenes: Optional[Path] = typer.Option(None, "--scenes", help=SCENES_HELP),
+    episodes: Optional[Path] = typer.Option(None, "--episodes", help="Episode file: view from the scene's first "
+                                                                     "episode start (needs --scenes)."),
+    category_map: Optional[str] = typer.Option(None, "--category-map", help=CATEGORY_MAP_HELP),
 ) -> None:
     """Draw the top-down plan and an RGB / depth / semantic panel of a scene."""
-    from objnav.sim.gltf_io import SceneFileError, load_scene
     from objnav.sim.pictures import best_view, save_scene_picture
     from objnav.sim.render import Renderer
+    from objnav.sim.scene_source import load_any_scene
     from objnav.task.houses import build_navgrid
 
-    try:
+    check_pair(scenes, episodes)
+    with user_errors():
         cfg = load_config(profile)
-    except ConfigError as err:
-        fail(str(err))
-    path = _resolve_scene(scene, root)
-    try:
-        loaded = load_scene(path, up_axis=up_axis)
-    except SceneFileError as err:
-        fail(str(err))
+        settings = scene_settings(up_axis, category_map)
+        path = scenes / scene if scenes is not None else _resolve_scene(scene, root)
+        if not path.is_file():
+            fail(f"{path}: scene file not found")
+        loaded = load_any_scene(path, settings, scenes)
+        pose = _episode_start(episodes, scene) if episodes is not None else None
     grid = build_navgrid(loaded, cfg.sim)
     renderer = Renderer.from_config(loaded, cfg.sim)
     if start:
@@ -136,10 +142,20 @@ def scenes_show(
         except ValueError:
             fail(f"--start '{start}': expected three numbers x,y,yaw_deg")
         pose = (x, y, float(np.radians(yaw_deg)))
-    else:
+    elif pose is None:
         pose = best_view(renderer, grid, np.random.default_rng(seed), cfg.sim.camera_height_m)
     frame = renderer.render(pose[0], pose[1], pose[2], cfg.sim.camera_height_m, cfg.sim.camera_tilt_deg)
     save_scene_picture(loaded, out, navgrid=grid, frame=frame, start=pose,
                        depth_range=(cfg.sim.depth_min_m, cfg.sim.depth_max_m))
     typer.echo(f"wrote {out} ({loaded.name}: {loaded.num_triangles} triangles, "
-               f"{len(loaded.rooms)} rooms, navigable {grid.area_m2:.1f} m2)")
+               f"{len(loaded.rooms)} rooms, {len(loaded.objects)} objects, navigable {grid.area_m2:.1f} m2)")
+
+
+def _episode_start(episodes: Path, scene_id: str) -> tuple[float, float, float]:
+    """The start pose of the first episode of ``scene_id`` in an episode file."""
+    from objnav.task.episodes import load_episodes
+
+    for ep in load_episodes(episodes):
+        if ep.scene_id == scene_id:
+            return (ep.start_position[0], ep.start_position[1], ep.start_heading)
+    fail(f"{episodes}: no episode of scene '{scene_id}'")

@@ -13,6 +13,8 @@ from typing import Optional
 import typer
 
 from objnav.cli_common import fail
+from objnav.cli_scenes_user import (CATEGORY_MAP_HELP, EPISODES_HELP, SCENES_HELP, SUCCESS_REGION_HELP, UP_AXIS_HELP,
+                                    check_pair, scene_settings, user_errors)
 
 ROOT_HELP = "Dataset folder (built there when missing)."
 
@@ -34,24 +36,38 @@ def eval_command(
     root: Path = typer.Option(Path("data/objnav_v1"), help=ROOT_HELP),
     overwrite: bool = typer.Option(False, "--overwrite", help="Discard earlier results in --out and start over."),
     quiet: bool = typer.Option(False, help="No progress bar."),
+    scenes: Optional[Path] = typer.Option(None, "--scenes", help=SCENES_HELP),
+    episodes: Optional[Path] = typer.Option(None, "--episodes", help=EPISODES_HELP),
+    up_axis: str = typer.Option("auto", "--up-axis", help=UP_AXIS_HELP),
+    category_map: Optional[str] = typer.Option(None, "--category-map", help=CATEGORY_MAP_HELP),
+    success_region: str = typer.Option("auto", "--success-region", help=SUCCESS_REGION_HELP),
 ) -> None:
-    """Evaluate an agent on paired episodes (resumable: rerun the same command to continue)."""
+    """Evaluate an agent on paired episodes (resumable: rerun the same command to continue).
+
+    Episodes come from the built-in dataset (--root, --split) or from your own scenes and
+    Habitat episode file (--scenes, --episodes), which are only read."""
     from objnav.config import ConfigError, load_config
     from objnav.eval.harness import evaluate
     from objnav.eval.plan import EvalError
     from objnav.eval.results import format_stat
     from objnav.task.dataset import DatasetError
 
-    try:
-        cfg = load_config(profile, config_file, overrides or [])
-        summary = evaluate(agent, cfg, split, episodes_per_scene, workers, out, root=root, seed=seed,
-                           checkpoint=checkpoint, video=video, video_format=video_format, overwrite=overwrite,
-                           progress=not quiet, command=shlex.join(["objnav", *sys.argv[1:]]))
-    except (ConfigError, EvalError, DatasetError) as err:
-        fail(str(err))
+    check_pair(scenes, episodes)
+    with user_errors():
+        user = {} if episodes is None else {"episodes": episodes, "scenes": scenes, "success_region": success_region,
+                                             "scene_settings": scene_settings(up_axis, category_map)}
+        try:
+            cfg = load_config(profile, config_file, overrides or [])
+            summary = evaluate(agent, cfg, split, episodes_per_scene, workers, out, root=root, seed=seed,
+                               checkpoint=checkpoint, video=video, video_format=video_format, overwrite=overwrite,
+                               progress=not quiet, command=shlex.join(["objnav", *sys.argv[1:]]), **user)
+        except (ConfigError, EvalError, DatasetError) as err:
+            fail(str(err))
     typer.echo(f"{agent} on {summary['split']}: {summary['episodes']} episodes, "
                f"success {format_stat(summary['success'])}, SPL {format_stat(summary['spl'])}, "
                f"DTS {format_stat(summary['dts'])} m")
+    if "success_region" in summary:
+        typer.echo(f"success regions: {summary['success_region']}")
     typer.echo(f"wrote {out / 'summary.json'} and {out / 'summary.md'}")
 
 

@@ -154,8 +154,13 @@ class GoalIndex:
         """Goal categories with at least one reachable instance, in GOAL_CATEGORIES order."""
         return [c for c in GOAL_CATEGORIES if self.region(c) is not None]
 
-    def goal_objects(self, category: str, camera_height_m: float) -> tuple[GoalObject, ...]:
-        """Habitat-style goals of a category, with view points and their visibility scores."""
+    def goal_objects(self, category: str, camera_height_m: float, spacing_m: float = VIEW_POINT_SPACING_M,
+                     max_points: int = MAX_VIEW_POINTS) -> tuple[GoalObject, ...]:
+        """Habitat-style goals of a category, with view points and their visibility scores.
+
+        View points lie on a lattice of ``spacing_m`` over each instance's success region,
+        at most ``max_points`` of them (evenly thinned).
+        """
         reg = self.region(category)
         if reg is None:
             return ()
@@ -164,7 +169,7 @@ class GoalIndex:
         embree = self._embree
         out = []
         for k, obj in enumerate(reg.objects):
-            views = self._view_points(obj, reg.instance_regions[k], camera_height_m, embree)
+            views = self._view_points(obj, reg.instance_regions[k], camera_height_m, embree, spacing_m, max_points)
             center = obj.center
             out.append(GoalObject(
                 object_id=obj.instance_id,
@@ -183,13 +188,14 @@ class GoalIndex:
                 return room.room_type
         return None
 
-    def _view_points(self, obj: SceneObject, region: np.ndarray, camera_height_m: float, embree) -> tuple[ViewPoint, ...]:
-        stride = max(1, int(round(VIEW_POINT_SPACING_M / self.grid.cell_m)))
+    def _view_points(self, obj: SceneObject, region: np.ndarray, camera_height_m: float, embree,
+                     spacing_m: float, max_points: int) -> tuple[ViewPoint, ...]:
+        stride = max(1, int(round(spacing_m / self.grid.cell_m)))
         rows, cols = np.nonzero(region)
         on_lattice = (rows % stride == 0) & (cols % stride == 0)
         rows, cols = rows[on_lattice], cols[on_lattice]
-        if len(rows) > MAX_VIEW_POINTS:
-            pick = np.linspace(0, len(rows) - 1, MAX_VIEW_POINTS).round().astype(np.int64)
+        if len(rows) > max_points:
+            pick = np.linspace(0, len(rows) - 1, max_points).round().astype(np.int64)
             rows, cols = rows[pick], cols[pick]
         if len(rows) == 0:
             return ()
