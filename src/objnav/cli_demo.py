@@ -16,6 +16,7 @@ from typing import Optional
 import typer
 
 from objnav.cli_common import fail
+from objnav.cli_scenes_user import CATEGORY_MAP_HELP, EPISODES_HELP, SCENES_HELP, UP_AXIS_HELP, check_pair, scene_settings, user_errors
 from objnav.config import ConfigError, load_config
 
 DEMO_CHECKPOINT = Path("models/drq_cpu.pt")
@@ -27,8 +28,11 @@ TRAIN_HINT = "objnav train --agent drq --profile cpu --out runs/drq"
 
 
 def run_demo(out: Path, episodes_per_scene: int, checkpoint: Optional[Path], workers: int, root: Path,
-             progress: bool = True) -> str:
-    """Evaluate the demo's agents on the same val episodes; returns the comparison table."""
+             progress: bool = True, user: Optional[dict] = None) -> str:
+    """Evaluate the demo's agents on the same val episodes; returns the comparison table.
+
+    ``user``: ``evaluate``'s episodes/scenes/scene_settings arguments for a user's own folder.
+    """
     from objnav.eval.harness import evaluate
     from objnav.eval.results import compare_table
 
@@ -47,7 +51,7 @@ def run_demo(out: Path, episodes_per_scene: int, checkpoint: Optional[Path], wor
         typer.echo(f"-- {name}")
         evaluate(name, cfg, "val", episodes_per_scene, workers, out / name, root=root,
                  checkpoint=checkpoint if name == "drq" else None, video=1 if name == main else 0,
-                 overwrite=True, progress=progress, command=command)
+                 overwrite=True, progress=progress, command=command, **(user or {}))
         paths.append(out / name / "summary.json")
     table = compare_table(paths)
     videos = sorted((out / main / "videos").glob("*"))
@@ -66,9 +70,17 @@ def register_demo_command(app: typer.Typer) -> None:
         checkpoint: Optional[Path] = typer.Option(DEMO_CHECKPOINT, help="DrQ checkpoint to show."),
         workers: int = typer.Option(DEMO_WORKERS, help="Worker processes."),
         root: Path = typer.Option(Path("data/objnav_v1"), help="Dataset folder (built when missing)."),
+        scenes: Optional[Path] = typer.Option(None, "--scenes", help=SCENES_HELP),
+        episodes: Optional[Path] = typer.Option(None, "--episodes", help=EPISODES_HELP),
+        up_axis: str = typer.Option("auto", "--up-axis", help=UP_AXIS_HELP),
+        category_map: Optional[str] = typer.Option(None, "--category-map", help=CATEGORY_MAP_HELP),
     ) -> None:
         """Run a handful of val episodes and print Success / SPL / DTS beside the baselines."""
-        try:
-            run_demo(out, episodes_per_scene, checkpoint, workers, root)
-        except (ConfigError, ValueError, FileNotFoundError) as err:
-            fail(str(err))
+        check_pair(scenes, episodes)
+        with user_errors():
+            user = None if episodes is None else {"episodes": episodes, "scenes": scenes,
+                                                  "scene_settings": scene_settings(up_axis, category_map)}
+            try:
+                run_demo(out, episodes_per_scene, checkpoint, workers, root, user=user)
+            except (ConfigError, ValueError, FileNotFoundError) as err:
+                fail(str(err))

@@ -159,6 +159,15 @@ def _check_compatible(root: Path, manifest: dict[str, Any] | None, spec: SplitSp
                            f"delete {root} or pick another root")
 
 
+def refuse_foreign_folder(root: Path) -> None:
+    """Never generate the built-in dataset into a folder that holds other data (a user's scenes)."""
+    root = Path(root)
+    if root.is_dir() and read_manifest(root) is None and any(root.iterdir()):
+        raise DatasetError(f"{root}: holds other files and no objnav {MANIFEST}, so the built-in dataset is not "
+                           "generated there; pick an empty or new --root, or use your own scenes with "
+                           "--scenes DIR --episodes FILE")
+
+
 def build_house(root: Path, spec: SplitSpec, seed: int, sim_cfg: SimConfig) -> list[Episode]:
     """Generate (or reuse) one house's scene files and write its episodes."""
     from objnav.sim.house import generate_house
@@ -207,6 +216,7 @@ def build_dataset(
     from tqdm import tqdm
 
     root = Path(root)
+    refuse_foreign_folder(root)
     sim_cfg = sim_cfg or SimConfig()
     settings = _settings(sim_cfg)
     specs = [split_spec(s) for s in splits]

@@ -1,4 +1,10 @@
-"""A tiny HM3D-Semantics scene and ObjectNav v2 episodes, written in exactly the release layout.
+"""Scenes as users bring them: a labelled glTF file, and a tiny HM3D-Semantics scene with
+ObjectNav v2 episodes written in exactly the release layout.
+
+:func:`write_labelled_glb` writes the two rooms below as a plain glTF file, one node per
+instance with its label in the node's extras the way labelled scans do it: structure
+with ``instance_id`` 0, dataset names (``armchair``, ``office chair``, ``piano``) rather
+than objnav's, +Y up (glTF) or +Z up with ``asset.extras.up_axis``.
 
 Layout under ``root`` (as habitat-sim's DATASETS.md and HM3D ObjectNav v2 lay them out)::
 
@@ -139,3 +145,24 @@ def chair_episodes() -> tuple[list[dict], dict[str, list[dict]]]:
         ],
     }
     return eps, goals
+
+
+def write_labelled_glb(path: Path, up_axis: str = "y") -> Path:
+    """The two rooms as one labelled glTF file, structure with instance id 0 (see the module docstring)."""
+    g = GltfWriter()
+    if up_axis == "z":
+        g.doc["asset"]["extras"] = {"up_axis": "z"}
+    for iid, name, _, lo, hi in INSTANCES:
+        v, f = box_mesh(lo, hi)
+        if up_axis == "y":  # world (x, y, z) -> glTF (x, z, -y)
+            v = np.stack([v[:, 0], v[:, 2], -v[:, 1]], axis=1)
+        structure = name in ("floor", "ceiling", "wall")
+        extras = {"category": name, "instance_id": 0 if structure else iid}
+        if name == "piano":
+            extras.pop("instance_id")  # a missing id is fine too
+        mesh = g.triangle_mesh(v, f.reshape(-1), colors=np.tile(srgb_to_linear(np.array(appearance(iid), np.uint8)), (8, 1)))
+        g.node(name=f"{name}_{iid}", mesh=mesh, extras=extras)
+    return g.save(path)
+
+
+CATEGORY_MAP_CSV = "name,category\narmchair,chair\noffice chair,chair\n"
