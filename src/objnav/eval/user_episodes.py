@@ -67,10 +67,11 @@ def check_inputs(episodes: Any, scenes: Path | str | None, success_region: str) 
 def prepare(episodes: Path | str | Sequence[Episode], scenes_dir: Path, settings: SceneSettings,
             success_region: str, cfg: Config, out: Path) -> tuple[list[Episode], UserEpisodes]:
     """The checked episodes and the worker's view of them (written under ``out``)."""
-    source = Path(episodes) if isinstance(episodes, (str, Path)) else "episode list"
-    loaded = load_episodes(episodes) if isinstance(episodes, (str, Path)) else list(episodes)
+    sources: dict[tuple[str, str], Path] = {}
+    loaded = load_episodes(episodes, sources=sources) if isinstance(episodes, (str, Path)) else list(episodes)
+    source = sources if isinstance(episodes, (str, Path)) else "episode list"
     if not loaded:
-        raise EvalError(f"{source}: no episodes")
+        raise EvalError(f"{episodes if isinstance(episodes, (str, Path)) else 'episode list'}: no episodes")
     houses = scene_houses(scenes_dir, settings, cfg.sim, cfg.task.success_distance_m)
     checked = check_episodes(loaded, source, houses, success_region)
     path = out / CHECKED_EPISODES

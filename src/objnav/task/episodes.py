@@ -167,20 +167,27 @@ def save_split(episodes_dir: Path | str, split: str, episodes: Sequence[Episode]
 
 
 def load_episodes(
-    path: Path | str, navgrids: Mapping[str, "NavGrid"] | None = None
+    path: Path | str, navgrids: Mapping[str, "NavGrid"] | None = None,
+    sources: dict[tuple[str, str], Path] | None = None,
 ) -> list[Episode]:
     """Read and validate an episode file; a split file with a ``content/`` folder reads it all.
 
     ``navgrids`` maps scene_id -> NavGrid; a start off the navigable area of a listed scene is
-    an error. Every error names the file, the episode and the field.
+    an error. Every error names the file, the episode and the field. ``sources``, when
+    given, is filled with (scene_id, episode_id) -> the file that holds the episode.
     """
     path = split_file_in(Path(path))
     doc = _read_doc(path)
-    episodes = _parse_doc(path, doc, navgrids)
+    files = [(path, doc)]
     content = path.parent / CONTENT_DIR
     if not doc["episodes"] and content.is_dir():
-        for sub in sorted(content.glob(f"*{EPISODE_SUFFIX}")):
-            episodes.extend(_parse_doc(sub, _read_doc(sub), navgrids))
+        files += [(sub, _read_doc(sub)) for sub in sorted(content.glob(f"*{EPISODE_SUFFIX}"))]
+    episodes: list[Episode] = []
+    for file, file_doc in files:
+        parsed = _parse_doc(file, file_doc, navgrids)
+        episodes.extend(parsed)
+        if sources is not None:
+            sources.update(((ep.scene_id, ep.episode_id), file) for ep in parsed)
     seen: set[tuple[str, str]] = set()
     for ep in episodes:
         if (ep.scene_id, ep.episode_id) in seen:

@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 from pathlib import Path
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -105,12 +105,16 @@ def episode_region(house: House, ep: Episode, mode: str) -> GoalRegion | None:
     return house.goals.region(ep.object_category)
 
 
-def check_episodes(episodes: Sequence[Episode], source: Path | str, houses: HouseCache,
-                   mode: str = AUTO) -> list[Episode]:
-    """The episodes, checked against their scenes, starts snapped and ``info`` filled in."""
+def check_episodes(episodes: Sequence[Episode], source: Path | str | Mapping[tuple[str, str], Path],
+                   houses: HouseCache, mode: str = AUTO) -> list[Episode]:
+    """The episodes, checked against their scenes, starts snapped and ``info`` filled in.
+
+    ``source`` names the file in errors: one name, or (scene_id, episode_id) -> file.
+    """
     out = []
     for ep in episodes:
-        where = f"{source}: episode '{ep.episode_id}'"
+        file = source.get((ep.scene_id, ep.episode_id), "episodes") if isinstance(source, Mapping) else source
+        where = f"{file}: episode '{ep.episode_id}'"
         try:
             house = houses.get(ep.scene_id)
         except FileNotFoundError:
