@@ -203,3 +203,20 @@ def test_gymnasium_make_passes_check_env_and_runs_a_frontier_episode(tmp_path: P
         shares = [[e.episode_id for e in sub.unwrapped.episodes] for sub in venv.envs]
         assert shares == [["0"], ["1"]]
         venv.close()
+
+
+def test_train_on_a_users_scenes_and_episodes(tmp_path: Path) -> None:
+    from objnav.train.api import train
+    from train_helpers import tiny_config
+
+    data, scenes, split = _user_folder(tmp_path)
+    before = _tree_digest(data)
+    cfg = tiny_config("train.total_frames=120", "train.eval_every_frames=0", "train.workers=1",
+                      "drq.seed_decisions=4")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UnknownCategoryWarning)
+        summary = train("drq", cfg, tmp_path / "run", episodes=split, scenes=scenes, progress=False,
+                        tensorboard=False, plot=False, notice=lambda s: None)
+    assert summary["frames"] >= 120 and summary["episodes"] >= 1
+    assert (tmp_path / "run" / "last.pt").is_file() and (tmp_path / "run" / "episodes.checked.json.gz").is_file()
+    assert _tree_digest(data) == before

@@ -14,6 +14,8 @@ from typing import Optional
 import typer
 
 from objnav.cli_common import fail
+from objnav.cli_scenes_user import (CATEGORY_MAP_HELP, EPISODES_HELP, SCENES_HELP, SUCCESS_REGION_HELP, UP_AXIS_HELP,
+                                    check_pair, scene_settings, user_errors)
 
 DEFAULT_PROFILE = "cpu"
 
@@ -42,14 +44,25 @@ def train_command(
     root: Path = typer.Option(Path("data/objnav_v1"), help="Dataset folder (built there when missing)."),
     no_tensorboard: bool = typer.Option(False, "--no-tensorboard", help="Log to metrics.csv only."),
     quiet: bool = typer.Option(False, help="No progress bar."),
+    scenes: Optional[Path] = typer.Option(None, "--scenes", help=SCENES_HELP),
+    episodes: Optional[Path] = typer.Option(None, "--episodes", help="Training episodes: " + EPISODES_HELP),
+    up_axis: str = typer.Option("auto", "--up-axis", help=UP_AXIS_HELP),
+    category_map: Optional[str] = typer.Option(None, "--category-map", help=CATEGORY_MAP_HELP),
+    success_region: str = typer.Option("auto", "--success-region", help=SUCCESS_REGION_HELP),
 ) -> None:
-    """Train the DrQ or SemExp long-term-goal policy (resumable; the result is --out/last.pt)."""
+    """Train the DrQ or SemExp long-term-goal policy (resumable; the result is --out/last.pt).
+
+    --scenes/--episodes train on your own scenes instead of the built-in train split."""
     from objnav.config import ConfigError, load_config
     from objnav.task.dataset import DatasetError
     from objnav.train.api import TrainError, train
     from objnav.train.checkpoint import CheckpointError
     from objnav.train.episodes import TrainDataError
 
+    check_pair(scenes, episodes)
+    with user_errors():
+        user = {} if episodes is None else {"episodes": episodes, "scenes": scenes, "success_region": success_region,
+                                             "scene_settings": scene_settings(up_axis, category_map)}
     try:
         if resume and config_file is None and not overrides and profile is None:
             cfg = _stored_config(out)
@@ -64,8 +77,9 @@ def train_command(
             section = dataclasses.replace(cfg.train, **changes)
             section.validate()
             cfg = dataclasses.replace(cfg, train=section)
-        summary = train(agent, cfg, out, root=root, resume=resume, overwrite=overwrite, progress=not quiet,
-                        tensorboard=not no_tensorboard, notice=typer.echo)
+        with user_errors():
+            summary = train(agent, cfg, out, root=root, resume=resume, overwrite=overwrite, progress=not quiet,
+                            tensorboard=not no_tensorboard, notice=typer.echo, **user)
     except (ConfigError, TrainError, CheckpointError, DatasetError, TrainDataError, FileNotFoundError) as err:
         fail(str(err))
     rate = summary["train_frames_per_s"]

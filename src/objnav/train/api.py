@@ -25,6 +25,7 @@ from objnav.eval.plan import plan_digest
 from objnav.fileio import atomic_write_text
 from objnav.mapping.policy_maps import policy_channels
 from objnav.task.dataset import DEFAULT_ROOT, SplitSpec, ensure_dataset, load_split, split_spec
+from objnav.sim.scene_source import DEFAULT_SETTINGS, SceneSettings
 from objnav.train.checkpoint import (
     LAST_CHECKPOINT,
     REPLAY_PREFIX,
@@ -32,7 +33,7 @@ from objnav.train.checkpoint import (
     read_checkpoint,
 )
 from objnav.train.curve import plot_learning_curve
-from objnav.train.episodes import StreamState, select_houses, stream_episodes, stream_houses
+from objnav.train.episodes import StreamState, select_houses, select_scene_houses, stream_episodes, stream_houses
 from objnav.train.loop import EVAL_DIR, TrainingLoop
 from objnav.train.metrics_log import METRICS_FILE, TENSORBOARD_DIR, MetricsLog
 from objnav.train.workers import WorkerSpec, make_pool
@@ -140,8 +141,16 @@ def train(
     tensorboard: bool = True,
     plot: bool = True,
     notice: Callable[[str], None] = print,
+    episodes: Path | str | None = None,
+    scenes: Path | str | None = None,
+    scene_settings: SceneSettings = DEFAULT_SETTINGS,
+    success_region: str = "auto",
 ) -> dict[str, Any]:
     """Train ``agent`` ("drq" or "semexp") under ``cfg`` into ``out_dir``; returns a summary.
+
+    ``episodes`` (a Habitat episode file or split) with ``scenes`` (their scenes folder)
+    replace the built-in train split: ``train.houses`` then picks among their scenes, by
+    file stem. Periodic evaluation stays on the built-in ``eval_split`` under ``root``.
 
     ``train_split`` / ``eval_split`` (default: ``cfg.train``'s split names) may be a
     :class:`SplitSpec` of one's own (tests). The returned dict holds the counters, the
@@ -168,13 +177,20 @@ def train(
                              f"{', '.join(RESUMABLE_FIELDS)} may change on --resume")
     train_spec = _split(train_split or cfg.train.train_split)
     eval_spec = _split(eval_split or cfg.train.eval_split)
-    ensure_dataset(root, train_spec, progress=progress, sim_cfg=cfg.sim)
+    user = None
+    if episodes is None:
+        ensure_dataset(root, train_spec, progress=progress, sim_cfg=cfg.sim)
     if cfg.train.eval_every_frames > 0:  # built now, with a progress bar, not at the first evaluation
         ensure_dataset(root, eval_spec, progress=progress, sim_cfg=cfg.sim)
-    houses = select_houses(train_spec, cfg.train)
+    if episodes is None:
+        train_episodes = load_split(root, train_spec)
+        houses = select_houses(train_spec, cfg.train)
+    else:
+        train_episodes, user = _user_episodes(episodes, scenes, scene_settings, success_region, cfg, run_dir)
+        houses = select_scene_houses(train_episodes, cfg.train)
     if ckpt is not None and list(ckpt["houses"]) != houses:
         raise TrainError(f"{run_dir / LAST_CHECKPOINT} trained on houses {ckpt['houses']}, this split gives {houses}")
-    per_stream = stream_episodes(load_split(root, train_spec), stream_houses(houses, cfg.train.workers))
+    per_stream = stream_episodes(train_episodes, stream_houses(houses, cfg.train.workers))
     digests = [plan_digest(eps) for eps in per_stream]
     if ckpt is not None and list(ckpt.get("episode_digests", [])) != digests:
         raise TrainError(f"{run_dir / LAST_CHECKPOINT}: the training episodes of {root} changed since the "
@@ -186,14 +202,24 @@ def train(
     torch.set_num_threads(cfg.train.learner_threads)
     try:
         return _run(agent, cfg, run_dir, root, ckpt, houses, per_stream, digests, in_channels, eval_spec,
-                    progress, tensorboard, plot, notice)
+                    progress, tensorboard, plot, notice, user)
     finally:
         torch.set_num_threads(threads)
 
 
+def _user_episodes(episodes: Path | str, scenes: Path | str | None, settings: SceneSettings, success_region: str,
+                   cfg: Config, run_dir: Path) -> tuple[list[Any], Any]:
+    """A user's training episodes, checked against their scenes (the checked copy goes in the run folder)."""
+    from objnav.eval import user_episodes
+
+    scenes_dir = user_episodes.check_inputs(episodes, scenes, success_region)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    return user_episodes.prepare(episodes, scenes_dir, settings, success_region, cfg, run_dir)
+
+
 def _run(agent: str, cfg: Config, run_dir: Path, root: Path, ckpt: dict[str, Any] | None, houses: list[str],
          per_stream: list, digests: list[str], in_channels: int, eval_spec: SplitSpec, progress: bool,
-         tensorboard: bool, plot: bool, notice: Callable[[str], None]) -> dict[str, Any]:
+         tensorboard: bool, plot: bool, notice: Callable[[str], None], user: Any = None) -> dict[str, Any]:
     learner = make_learner(agent, cfg, in_channels)
     streams = [StreamState.start(s, len(eps), cfg.seed) for s, eps in enumerate(per_stream)]
     evaluator = None
@@ -207,7 +233,9 @@ def _run(agent: str, cfg: Config, run_dir: Path, root: Path, ckpt: dict[str, Any
     atomic_write_text(run_dir / RUN_CONFIG, yaml.safe_dump(to_dict(cfg), sort_keys=False))
     log = MetricsLog(run_dir, resume_frames=None if ckpt is None else loop.counters.frames,
                      tensorboard=tensorboard, notice=notice)
-    loop.pool = make_pool(WorkerSpec(cfg, agent, in_channels, root / "scenes", per_stream), cfg.train.use_processes())
+    data = {} if user is None else {"scene_settings": user.settings, "success_region": user.success_region}
+    spec = WorkerSpec(cfg, agent, in_channels, user.scenes_dir if user else root / "scenes", per_stream, **data)
+    loop.pool = make_pool(spec, cfg.train.use_processes())
     try:
         loop.run(log)
     finally:

@@ -41,18 +41,32 @@ def select_houses(spec: SplitSpec, cfg: TrainConfig) -> list[str]:
     A number draws that many houses without replacement with ``houses_seed``, so Table II's
     five repetitions are ``houses_seed`` 0..4 with ``houses: 10``.
     """
-    names = sorted(spec.house_name(s) for s in spec.house_seeds)
+    return _select(sorted(spec.house_name(s) for s in spec.house_seeds), cfg, f"split '{spec.name}'")
+
+
+def select_scene_houses(episodes: Sequence[Episode], cfg: TrainConfig) -> list[str]:
+    """The training houses (scene file stems) of a user's episodes under ``train.houses``."""
+    stems: dict[str, str] = {}
+    for ep in episodes:
+        other = stems.setdefault(house_name_of(ep.scene_id), ep.scene_id)
+        if other != ep.scene_id:
+            raise TrainDataError(f"scenes '{other}' and '{ep.scene_id}' share the name "
+                                 f"'{house_name_of(ep.scene_id)}'; training needs distinct scene file names")
+    return _select(sorted(stems), cfg, "the episode file")
+
+
+def _select(names: list[str], cfg: TrainConfig, where: str) -> list[str]:
     houses = cfg.houses
     if houses == ALL_HOUSES:
         return names
     if isinstance(houses, int):
         if houses > len(names):
-            raise TrainDataError(f"train.houses={houses} but split '{spec.name}' has {len(names)} houses")
+            raise TrainDataError(f"train.houses={houses} but {where} has {len(names)} houses")
         rng = np.random.default_rng(cfg.houses_seed)
         return sorted(names[i] for i in rng.choice(len(names), size=houses, replace=False))
     unknown = [h for h in houses if h not in names]
     if unknown:
-        raise TrainDataError(f"train.houses: {unknown[0]} is not a house of split '{spec.name}' "
+        raise TrainDataError(f"train.houses: {unknown[0]} is not a house of {where} "
                              f"(houses: {', '.join(names)})")
     return sorted(houses)
 

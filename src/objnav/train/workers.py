@@ -47,6 +47,8 @@ import torch
 
 from objnav.agents.learned import build_policy
 from objnav.config import Config
+from objnav.sim.scene_source import DEFAULT_SETTINGS, SceneSettings
+from objnav.task.habitat_episodes import INSTANCES
 from objnav.task.episodes import Episode
 from objnav.train.episodes import StreamState
 from objnav.train.rollout import EpisodeRollout, run_training_episode
@@ -67,6 +69,8 @@ class WorkerSpec:
     in_channels: int
     scenes_dir: Path
     stream_episodes: list[list[Episode]]
+    scene_settings: SceneSettings = DEFAULT_SETTINGS  # how a user's scenes folder is read
+    success_region: str = INSTANCES
 
 
 @dataclass
@@ -122,7 +126,9 @@ class RolloutWorker:
             episodes = self.spec.stream_episodes[stream]
             houses = max(CACHED_HOUSES_MIN, len({ep.scene_id for ep in episodes}))
             self.envs[stream] = ObjectNavEnv(episodes, self.spec.scenes_dir, sim_cfg=self.spec.cfg.sim,
-                                             task_cfg=self.spec.cfg.task, max_cached_houses=houses)
+                                             task_cfg=self.spec.cfg.task, max_cached_houses=houses,
+                                             scene_settings=self.spec.scene_settings,
+                                             success_region=self.spec.success_region)
         return self.envs[stream]
 
     def run(self, work: WorkUnit) -> WorkResult:
