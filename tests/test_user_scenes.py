@@ -170,3 +170,30 @@ def test_labelled_glb_evaluated_with_frontier_and_oracle(tmp_path: Path) -> None
     assert summaries["oracle"]["spl"]["mean"] > 0.5
     assert 0.0 <= summaries["frontier"]["success"]["mean"] <= 1.0
     assert [e.episode_id for e in load_episodes(tmp_path / "eps.json.gz")] == [e.episode_id for e in episodes]
+
+
+def test_png_texture_gives_each_face_the_texel_under_its_centre(tmp_path: Path) -> None:
+    import io
+
+    from PIL import Image
+
+    from gltf_helpers import FLOAT, GltfWriter
+
+    texels = np.array([[[200, 30, 40], [10, 220, 30]], [[20, 40, 230], [250, 250, 10]]], dtype=np.uint8)
+    png = io.BytesIO()
+    Image.fromarray(texels).save(png, format="PNG")
+    g = GltfWriter()
+    start = len(g.blob)
+    g.blob += png.getvalue()
+    g.doc["bufferViews"].append({"buffer": 0, "byteOffset": start, "byteLength": len(png.getvalue())})
+    g.doc["images"] = [{"bufferView": 0, "mimeType": "image/png"}]
+    g.doc["textures"] = [{"source": 0}]
+    g.doc["materials"].append({"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}})
+    # Two triangles of a floor quad; UVs put the first in texel (row 0, col 0), the second in (row 1, col 1).
+    pos = [[0, 0, 0], [1, 0, 0], [1, 0, -1], [0, 0, -1], [0.5, 0, -0.5], [0.6, 0, -0.4]]
+    uv = np.array([[0.1, 0.1], [0.2, 0.1], [0.1, 0.2], [0.8, 0.8], [0.9, 0.8], [0.8, 0.9]], np.float32)
+    mesh = g.triangle_mesh(pos, [0, 1, 2, 3, 4, 5], {"category": "floor"}, material=0)
+    g.doc["meshes"][mesh]["primitives"][0]["attributes"]["TEXCOORD_0"] = g.accessor(uv, FLOAT, "VEC2")
+    g.node(name="floor", mesh=mesh)
+    scene = load_scene(g.save(tmp_path / "textured.glb"))
+    assert scene.face_colors.tolist() == [texels[0, 0].tolist(), texels[1, 1].tolist()]

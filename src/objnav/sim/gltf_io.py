@@ -20,7 +20,8 @@ File layout written by :func:`save_scene`:
 label (:mod:`objnav.sim.gltf_labels`: ``category``, or ``class``/``label``, in node or mesh
 extras; a mesh without one takes its nearest labelled ancestor's): node transforms through
 the hierarchy, indexed or plain triangle lists, strips and fans, ``COLOR_0`` times
-``baseColorFactor``. Points and lines are ignored. Names go through a category map
+``baseColorFactor`` times the base-colour texture at each face's centroid (PNG/JPEG,
+:mod:`objnav.sim.gltf_textures`). Points and lines are ignored. Names go through a category map
 (:mod:`objnav.sim.category_map`); unknown ones and unlabelled meshes become ``other``
 obstacles, with one warning listing them. Instance id 0 (structure, in most labelled
 scans) and missing ids get fresh ids, one per labelled node. The up axis comes from
@@ -45,6 +46,7 @@ from objnav.sim.categories import category_id
 from objnav.sim.category_map import IDENTITY, CategoryNameMap
 from objnav.sim.glb import Glb, SceneFileError, linear_to_srgb, read_glb, srgb_to_linear, walk_nodes, write_glb
 from objnav.sim.gltf_labels import NodeLabels, assign_ids, node_labels, warn_unknown
+from objnav.sim.gltf_textures import texture_face_linear
 from objnav.sim.gltf_write import FACE_COLORS_KEY, MAX_COLOR_RUNS, MODE_TRIANGLES, node_name, scene_to_gltf
 from objnav.sim.scene import Scene, objects_from_faces
 from objnav.sim.scene_frame import FrameError, SceneFrame, scene_frame
@@ -110,9 +112,10 @@ def primitive_faces(glb: Glb, prim: dict[str, Any], nverts: int, where: str) -> 
 
 
 def _primitive_colors(glb: Glb, prim: dict[str, Any], faces: np.ndarray, nverts: int, where: str) -> np.ndarray:
-    factor = None
+    factor, texture = None, None
     if "material" in prim:
         mat = glb.item("materials", prim["material"], where)
+        texture = texture_face_linear(glb, prim, mat, faces, where)
         bcf = mat.get("pbrMetallicRoughness", {}).get("baseColorFactor")
         if bcf is not None:
             if not (isinstance(bcf, list) and len(bcf) == 4 and all(isinstance(v, (int, float)) for v in bcf)):
@@ -125,7 +128,10 @@ def _primitive_colors(glb: Glb, prim: dict[str, Any], faces: np.ndarray, nverts:
         if vcol.dtype.kind in "iu":
             vcol = vcol / float(np.iinfo(vcol.dtype).max)
         lin = vcol[:, :3].astype(np.float64)[faces].mean(axis=1)
+        lin = lin if texture is None else lin * texture
         return linear_to_srgb(lin * (1.0 if factor is None else factor))
+    if texture is not None:
+        return linear_to_srgb(texture * (1.0 if factor is None else factor))
     if factor is not None:
         return np.broadcast_to(linear_to_srgb(factor), (len(faces), 3)).copy()
     return np.broadcast_to(np.array(DEFAULT_GREY, dtype=np.uint8), (len(faces), 3)).copy()

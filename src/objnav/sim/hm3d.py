@@ -19,9 +19,9 @@ HM3D's glbs are Z up (its ``scene_dataset_config`` says up +Z, front +Y, and hab
 takes any glb without one as Z up), so by default file coordinates are world coordinates.
 
 RGB: the semantic mesh's colours are ids, not appearance. Face colours come from the render
-mesh when its surfaces carry vertex colours or plain material colours (nearest face
-centre); HM3D's own render meshes are textured with Basis Universal, which objnav does not
-decode, so those scenes render in flat per-category colours. Depth, semantics and
+mesh when its surfaces carry vertex colours, material colours or PNG/JPEG textures
+(nearest face centre); HM3D's own render meshes are textured with Basis Universal, which
+objnav does not decode, so those scenes render in flat per-category colours. Depth, semantics and
 instances are exact either way.
 """
 
@@ -37,9 +37,10 @@ from scipy.spatial import cKDTree
 
 from objnav.sim.categories import OTHER, category_id
 from objnav.sim.category_map import CategoryNameMap, load_category_map
-from objnav.sim.glb import Glb, SceneFileError, linear_to_srgb, read_glb, walk_nodes
+from objnav.sim.glb import Glb, SceneFileError, linear_to_srgb, read_glb, srgb_to_linear, walk_nodes
 from objnav.sim.gltf_io import MODE_FAN, MODE_STRIP, estimate_floor_height, primitive_faces
 from objnav.sim.gltf_labels import NodeLabels, warn_unknown
+from objnav.sim.gltf_textures import texture_face_linear
 from objnav.sim.gltf_write import MODE_TRIANGLES
 from objnav.sim.scene import Scene, objects_from_faces
 from objnav.sim.scene_frame import FrameError, SceneFrame, scene_frame
@@ -170,6 +171,11 @@ def _read_meshes(glb: Glb, frame: SceneFrame) -> list[_Mesh]:
                 vrgb = linear_to_srgb(col[:, :3].astype(np.float64))
             factor, textured = _material(glb, prim, where)
             frgb = None if factor is None else np.broadcast_to(factor, (len(tri), 3)).copy()
+            if textured:  # a PNG/JPEG texture is decoded; Basis is not
+                lin = texture_face_linear(glb, prim, glb.item("materials", prim["material"], where), tri, where)
+                if lin is not None:
+                    scale = 1.0 if factor is None else srgb_to_linear(factor)
+                    frgb, textured = linear_to_srgb(lin * scale), False
             out.append(_Mesh(world, tri[:, [0, 2, 1]] if mirrored else tri, vrgb, frgb, textured))
     return out
 
