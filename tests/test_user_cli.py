@@ -127,6 +127,10 @@ def test_bad_files_are_one_line_errors_naming_file_and_field(tmp_path: Path) -> 
     line = _error_line(evaluate())
     assert "TESTscene.json.gz" in line and "episode '0'" in line and "'start_position'" in line and "off the navigable" in line
 
+    rewrite(lambda d: d["episodes"][0].update(start_position=habitat_position(2.0, 2.5, 2.6)))  # a storey up
+    line = _error_line(evaluate())
+    assert "episode '0'" in line and "'start_position'" in line and "not the floor" in line
+
     rewrite(lambda d: (d["episodes"][0].update(object_category="toilet"),
                        d["goals_by_category"].update({f"{SCENE}.basis.glb_toilet": [
                            {"object_id": 99, "object_category": "toilet", "position": [1, 0, -1]}]})))

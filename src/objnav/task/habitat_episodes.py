@@ -38,6 +38,8 @@ from objnav.task.houses import House, HouseCache
 
 VIEW_POINT_SUCCESS_M = 0.1
 START_SNAP_M = 0.1
+# A start this far above or below the scene's floor is on another storey (storeys are ~2.5 m).
+START_HEIGHT_TOL_M = 0.5
 INSTANCES, VIEW_POINTS, AUTO = "instances", "view_points", "auto"
 SUCCESS_REGIONS = (INSTANCES, VIEW_POINTS, AUTO)
 
@@ -131,6 +133,10 @@ def check_episodes(episodes: Sequence[Episode], source: Path | str | Mapping[tup
 
 
 def _completed(ep: Episode, grid: NavGrid, region: GoalRegion, where: str) -> Episode:
+    if abs(ep.start_position[2] - grid.floor_height) > START_HEIGHT_TOL_M:
+        raise EpisodeFileError(f"{where}: field 'start_position': height {ep.start_position[2]:.2f} m is not the "
+                               f"floor objnav navigates in '{ep.scene_id}' ({grid.floor_height:.2f} m; one floor "
+                               "per scene)")
     xy = np.array(ep.start_position[:2], dtype=np.float64)
     if not grid.is_navigable(xy):
         snapped = grid.snap(xy)
