@@ -114,6 +114,7 @@ def check_episodes(episodes: Sequence[Episode], source: Path | str | Mapping[tup
     ``source`` names the file in errors: one name, or (scene_id, episode_id) -> file.
     """
     out = []
+    regions: dict[tuple[str, str, str], GoalRegion | None] = {}  # one per scene, goals and region kind
     for ep in episodes:
         file = source.get((ep.scene_id, ep.episode_id), "episodes") if isinstance(source, Mapping) else source
         where = f"{file}: episode '{ep.episode_id}'"
@@ -124,7 +125,10 @@ def check_episodes(episodes: Sequence[Episode], source: Path | str | Mapping[tup
                                    f"{houses.scenes_dir}") from None
         except SceneFileError as err:
             raise EpisodeFileError(f"{where}: field 'scene_id': {err}") from None
-        region = episode_region(house, ep, mode)
+        key = (ep.scene_id, ep.goals_key, region_kind(ep, mode))
+        if key not in regions:
+            regions[key] = episode_region(house, ep, mode)
+        region = regions[key]
         if region is None:
             raise EpisodeFileError(f"{where}: field 'object_category': scene '{ep.scene_id}' has no reachable "
                                    f"'{ep.object_category}' ({region_kind(ep, mode).replace('_', ' ')})")
