@@ -54,7 +54,7 @@ def test_eval_on_a_users_folder_leaves_it_byte_identical(tmp_path: Path) -> None
     before = _tree_digest(data)
     out = tmp_path / "run"
     result = runner.invoke(app, ["eval", "--agent", "random", "--scenes", str(scenes), "--episodes",
-                                 str(split.parent), "--out", str(out), "--quiet"])
+                                 str(split.parent), "--out", str(out), "--quiet", "--workers", "2"])
     assert result.exit_code == 0, result.output
     assert _tree_digest(data) == before  # nothing written, changed or added in the user's folders
     summary = json.loads((out / "summary.json").read_text())

@@ -52,7 +52,8 @@ from objnav.eval import user_episodes
 LOG = logging.getLogger("objnav.eval")
 RUN_FILE = "run.json"
 EPISODES_FILE = "episodes.jsonl"
-OUTPUT_FILES = (RUN_FILE, EPISODES_FILE, "summary.json", "summary.md", user_episodes.CHECKED_EPISODES)
+# (A user run's checked episodes, user_episodes.CHECKED_EPISODES, are rewritten by every run.)
+OUTPUT_FILES = (RUN_FILE, EPISODES_FILE, "summary.json", "summary.md")
 VIDEO_DIR = "videos"
 POLL_SECONDS = 1.0  # how often the parent checks that its workers are alive
 START_METHOD = "spawn"

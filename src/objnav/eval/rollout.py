@@ -12,6 +12,7 @@ from __future__ import annotations
 import random
 import time
 import traceback
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterator
@@ -25,6 +26,7 @@ from objnav.config import Config
 from objnav.eval.plan import EpisodeKey, episode_key, episode_seed
 from objnav.eval.results import make_record
 from objnav.eval.user_episodes import UserEpisodes
+from objnav.sim.gltf_labels import UnknownCategoryWarning
 from objnav.task.dataset import SplitSpec
 from objnav.task.episodes import Episode
 from objnav.types import Action
@@ -172,6 +174,7 @@ def worker_main(job: WorkerJob, queue: Any) -> None:
     """
     try:
         torch.set_num_threads(WORKER_THREADS)
+        warnings.simplefilter("ignore", UnknownCategoryWarning)  # the parent reported them when checking
         for record in run_job(job):
             queue.put(("episode", job.worker_id, record))
         queue.put(("done", job.worker_id, None))

@@ -39,6 +39,7 @@ import multiprocessing as mp
 import queue as queue_mod
 import time
 import traceback
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -47,6 +48,7 @@ import torch
 
 from objnav.agents.learned import build_policy
 from objnav.config import Config
+from objnav.sim.gltf_labels import UnknownCategoryWarning
 from objnav.sim.scene_source import DEFAULT_SETTINGS, SceneSettings
 from objnav.task.habitat_episodes import INSTANCES
 from objnav.task.episodes import Episode
@@ -189,6 +191,7 @@ class InlinePool:
 
 def _worker_main(spec: WorkerSpec, tasks: Any, results: Any) -> None:
     """Spawned process: run units from ``tasks`` until None; errors go back as text."""
+    warnings.simplefilter("ignore", UnknownCategoryWarning)  # the trainer reported them when checking
     torch.set_num_threads(WORKER_THREADS)
     worker = None
     index = -1
