@@ -224,3 +224,14 @@ def test_train_on_a_users_scenes_and_episodes(tmp_path: Path) -> None:
     assert summary["frames"] >= 120 and summary["episodes"] >= 1
     assert (tmp_path / "run" / "last.pt").is_file() and (tmp_path / "run" / "episodes.checked.json.gz").is_file()
     assert _tree_digest(data) == before
+
+
+def test_demo_on_a_users_folder(tmp_path: Path) -> None:
+    data, scenes, split = _user_folder(tmp_path)
+    before = _tree_digest(data)
+    result = runner.invoke(app, ["demo", "--scenes", str(scenes), "--episodes", str(split), "--out", str(tmp_path / "d"),
+                                 "--workers", "1", "--checkpoint", str(tmp_path / "no_checkpoint.pt")])
+    assert result.exit_code == 0, result.output
+    assert "| random" in result.output and "| frontier" in result.output
+    assert json.loads((tmp_path / "d" / "frontier" / "summary.json").read_text())["episodes"] == 1
+    assert _tree_digest(data) == before
