@@ -244,14 +244,18 @@ def load_hm3d_scene(path: Path, up_axis: str | SceneFrame | None = None,
     vertices, faces, meshes = _concat(_read_meshes(glb, frame), files.semantic_glb)
     rgb = _face_colors(meshes, files.semantic_glb)
     code = (rgb[:, 0].astype(np.int64) << 16) | (rgb[:, 1].astype(np.int64) << 8) | rgb[:, 2]
-    by_color = {e.color: e for e in entries}
-    unknown_id = max(e.instance_id for e in entries) + 1
-    inst = np.array([by_color[c].instance_id if c in by_color else unknown_id for c in code.tolist()], dtype=np.int32)
+    table = np.array(sorted((e.color, e.instance_id) for e in entries), dtype=np.int64)
+    pos = np.searchsorted(table[:, 0], code).clip(0, len(table) - 1)
+    unknown_id = int(table[:, 1].max()) + 1
+    inst = np.where(table[pos, 0] == code, table[pos, 1], unknown_id).astype(np.int32)
+    present = np.unique(inst).tolist()
     labels = {e.instance_id: NodeLabels(e.name, names.category(e.name), e.instance_id, e.instance_id) for e in entries}
-    warn_unknown(files.semantic_txt, [labels[i] for i in np.unique(inst).tolist() if i in labels])
-    instance_category = {i: labels[i].category if i in labels else OTHER for i in np.unique(inst).tolist()}
-    lut = {i: category_id(c) for i, c in instance_category.items()}
-    face_sem = np.array([lut[i] for i in inst.tolist()], dtype=np.uint8)
+    warn_unknown(files.semantic_txt, [labels[i] for i in present if i in labels])
+    instance_category = {i: labels[i].category if i in labels else OTHER for i in present}
+    lut = np.zeros(unknown_id + 1, dtype=np.uint8)
+    for i, c in instance_category.items():
+        lut[i] = category_id(c)
+    face_sem = lut[inst]
     centres = vertices[faces].astype(np.float64).mean(axis=1)
     colors = _render_colors(files.render, frame, centres)
     if colors is None:
