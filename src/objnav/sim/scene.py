@@ -175,16 +175,22 @@ def objects_from_faces(
     instance_category: dict[int, str],
     instance_room: dict[int, int | None] | None = None,
 ) -> list[SceneObject]:
-    """Derive the non-structural objects and their bounds from labelled triangles."""
+    """Derive the non-structural objects and their bounds from labelled triangles.
+
+    Faces are grouped by instance with one sort, so scans with many instances and
+    millions of triangles cost O(F log F), not instances x F.
+    """
+    order = np.argsort(face_instance, kind="stable")
+    sorted_ids = face_instance[order]
     objects = []
     for iid in sorted(instance_category):
         category = instance_category[iid]
         if category in STRUCTURE_CATEGORIES or category not in CATEGORIES:
             continue
-        tri = faces[face_instance == iid]
-        if len(tri) == 0:
+        lo, hi = np.searchsorted(sorted_ids, iid, side="left"), np.searchsorted(sorted_ids, iid, side="right")
+        if lo == hi:
             continue
-        pts = vertices[np.unique(tri)]
+        pts = vertices[faces[order[lo:hi]].reshape(-1)]
         objects.append(
             SceneObject(
                 instance_id=int(iid),
