@@ -14,7 +14,9 @@ the episode's goals carry them); :func:`region_kind` says which applied.
 scene exists, the goal category has a reachable region there, the start is on the
 navigable area (a start within :data:`START_SNAP_M` of it, as Habitat's navmesh and our
 eroded grid differ by a few centimetres, moves to the nearest navigable cell centre), and
-the optional ``info`` distances are filled in from the grid. Every problem is an
+the optional ``info`` distances are filled in from the grid. A ``scene_id`` that starts
+with habitat-lab's ``data/scene_datasets/`` is read relative to the scenes folder without
+it, as habitat-lab does. Every problem is an
 :class:`~objnav.task.episodes.EpisodeFileError` naming the file, episode and field.
 """
 
@@ -40,6 +42,8 @@ VIEW_POINT_SUCCESS_M = 0.1
 START_SNAP_M = 0.1
 # A start this far above or below the scene's floor is on another storey (storeys are ~2.5 m).
 START_HEIGHT_TOL_M = 0.5
+# habitat-lab strips this prefix from scene_ids before joining its scenes_dir (pointnav_dataset.py).
+HABITAT_SCENE_PREFIX = "data/scene_datasets/"
 INSTANCES, VIEW_POINTS, AUTO = "instances", "view_points", "auto"
 SUCCESS_REGIONS = (INSTANCES, VIEW_POINTS, AUTO)
 
@@ -118,6 +122,8 @@ def check_episodes(episodes: Sequence[Episode], source: Path | str | Mapping[tup
     for ep in episodes:
         file = source.get((ep.scene_id, ep.episode_id), "episodes") if isinstance(source, Mapping) else source
         where = f"{file}: episode '{ep.episode_id}'"
+        if ep.scene_id.startswith(HABITAT_SCENE_PREFIX) and not (houses.scenes_dir / ep.scene_id).is_file():
+            ep = replace(ep, scene_id=ep.scene_id[len(HABITAT_SCENE_PREFIX):])
         try:
             house = houses.get(ep.scene_id)
         except FileNotFoundError:
