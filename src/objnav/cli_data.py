@@ -125,7 +125,7 @@ def scenes_show(
     from objnav.sim.scene_source import load_any_scene
     from objnav.task.houses import build_navgrid
 
-    check_pair(scenes, episodes)
+    check_pair(scenes, episodes, scenes_alone=True)
     with user_errors():
         cfg = load_config(profile)
         settings = scene_settings(up_axis, category_map)

@@ -68,7 +68,10 @@ def scene_settings(up_axis: str, category_map: Optional[str]):  # -> SceneSettin
     return settings
 
 
-def check_pair(scenes: Optional[Path], episodes: Optional[Path]) -> None:
+def check_pair(scenes: Optional[Path], episodes: Optional[Path], scenes_alone: bool = False) -> None:
+    """``--episodes`` needs ``--scenes``; ``--scenes`` alone only where ``scenes_alone``; both must exist."""
+    if scenes is not None and episodes is None and not scenes_alone:
+        fail(f"--scenes {scenes} needs --episodes (make some with `objnav episodes make --scenes {scenes} --out FILE`)")
     if episodes is not None and scenes is None:
         fail(f"--episodes {episodes} needs --scenes (the folder its scene_ids are relative to)")
     if episodes is not None and not episodes.exists():
@@ -94,7 +97,7 @@ def episodes_make(
 
     if per_scene < 1:
         fail(f"--per-scene must be >= 1, got {per_scene}")
-    check_pair(scenes, None)
+    check_pair(scenes, None, scenes_alone=True)
     if not out.name.endswith((".json", ".json.gz")):
         fail(f"--out {out}: an episode file ends in .json or .json.gz")
     with user_errors():
