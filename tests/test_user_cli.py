@@ -33,7 +33,7 @@ from user_scene_helpers import (SCENE, SCENE_ID, chair_episodes, habitat_positio
                                 write_labelled_glb, write_objectnav_v2)
 
 runner = CliRunner()
-HABITAT_READER = Path(__file__).parent / "habitat" / "read_with_habitat_lab.py"
+HABITAT_READER = Path(__file__).parent / "habitat_lab_reader" / "read_with_habitat_lab.py"
 
 
 def _tree_digest(root: Path) -> dict[str, str]:
@@ -150,7 +150,8 @@ def test_bad_files_are_one_line_errors_naming_file_and_field(tmp_path: Path) -> 
 def _habitat_python() -> str | None:
     if os.environ.get("OBJNAV_HABITAT_PYTHON"):
         return os.environ["OBJNAV_HABITAT_PYTHON"]
-    return sys.executable if importlib.util.find_spec("habitat") is not None else None
+    spec = importlib.util.find_spec("habitat")
+    return sys.executable if spec is not None and spec.origin is not None else None  # not a bare folder
 
 
 @pytest.mark.skipif(_habitat_python() is None, reason="habitat-lab is not installed here: set OBJNAV_HABITAT_PYTHON "
