@@ -158,7 +158,8 @@ def run_job(job: WorkerJob) -> Iterator[dict[str, Any]]:
     extra: dict[str, Any] = {} if user is None else {"scene_settings": user.settings,
                                                      "success_region": user.success_region}
     env = ObjectNavEnv(episodes, user.scenes_dir if user else job.root / SCENES_DIR, sim_cfg=job.cfg.sim,
-                       task_cfg=job.cfg.task, max_cached_houses=WORKER_CACHED_HOUSES, **extra)
+                       task_cfg=job.cfg.task, robot_cfg=job.cfg.robot, max_cached_houses=WORKER_CACHED_HOUSES,
+                       **extra)
     try:
         for i in range(len(episodes)):
             yield run_episode(env, i, job.cfg, job.seed, job.agent_factory, job.video)

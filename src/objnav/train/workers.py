@@ -128,8 +128,8 @@ class RolloutWorker:
             episodes = self.spec.stream_episodes[stream]
             houses = max(CACHED_HOUSES_MIN, len({ep.scene_id for ep in episodes}))
             self.envs[stream] = ObjectNavEnv(episodes, self.spec.scenes_dir, sim_cfg=self.spec.cfg.sim,
-                                             task_cfg=self.spec.cfg.task, max_cached_houses=houses,
-                                             scene_settings=self.spec.scene_settings,
+                                             task_cfg=self.spec.cfg.task, robot_cfg=self.spec.cfg.robot,
+                                             max_cached_houses=houses, scene_settings=self.spec.scene_settings,
                                              success_region=self.spec.success_region)
         return self.envs[stream]
 
