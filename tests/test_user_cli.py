@@ -20,10 +20,10 @@ from gymnasium.utils.env_checker import check_env
 from typer.testing import CliRunner
 
 import objnav.task  # noqa: F401  (registers objnav/ObjectNav-v0)
-from objnav.agents.adapters import run_episode
+from objnav.agents.episode import run_episode
 from objnav.agents.registry import make_agent
 from objnav.cli import app
-from objnav.config import load_config
+from objnav.train.config import load_config
 from objnav.sim.glb import read_glb, write_glb
 from objnav.sim.gltf_labels import UnknownCategoryWarning
 from objnav.sim.scene_source import SceneSettings
@@ -193,7 +193,7 @@ def test_gymnasium_make_passes_check_env_and_runs_a_frontier_episode(tmp_path: P
         warnings.simplefilter("ignore", UnknownCategoryWarning)
         eps = load_episodes(split)
         env = gymnasium.make("objnav/ObjectNav-v0", episodes=eps, scenes_dir=scenes, sim_cfg=cfg.sim,
-                             task_cfg=cfg.task, scene_settings=settings)
+                             task_cfg=cfg.task, body=cfg.embodiment, scene_settings=settings)
         assert env.unwrapped is not env  # wrapped (order enforcing, env checker)
         check_env(env, skip_render_check=True)
         agent = make_agent("frontier", cfg, 0)

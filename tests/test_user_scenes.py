@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from objnav.config import load_config
+from objnav.train.config import load_config
 from objnav.eval.harness import evaluate
 from objnav.sim.category_map import CategoryMapError, load_category_map, shipped_maps
 from objnav.sim.categories import CATEGORY_ID, GOAL_CATEGORIES, OTHER
@@ -64,14 +64,14 @@ def test_labelled_y_up_glb_with_id_zero_unknown_names_and_a_map(tmp_path: Path) 
 
 
 def test_the_same_scene_z_up_gives_the_same_navigable_grid(tmp_path: Path) -> None:
-    cfg = load_config("cpu").sim
+    cfg = load_config("cpu")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UnknownCategoryWarning)
         y_up = load_scene(write_labelled_glb(tmp_path / "y.glb", "y"))
         z_up = load_scene(write_labelled_glb(tmp_path / "z.glb", "z"))  # asset.extras.up_axis = "z"
         z_as_y = load_scene(tmp_path / "z.glb", up_axis="y")  # an explicit setting wins over the file
     np.testing.assert_array_equal(y_up.vertices, z_up.vertices)
-    a, b = build_navgrid(y_up, cfg), build_navgrid(z_up, cfg)
+    a, b = build_navgrid(y_up, cfg.sim, cfg.embodiment), build_navgrid(z_up, cfg.sim, cfg.embodiment)
     assert a.origin == b.origin and a.navigable.any()
     np.testing.assert_array_equal(a.navigable, b.navigable)
     assert not np.allclose(z_as_y.vertices, z_up.vertices)
@@ -157,7 +157,7 @@ def test_labelled_glb_evaluated_with_frontier_and_oracle(tmp_path: Path) -> None
     cfg = load_config("cpu")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UnknownCategoryWarning)
-        episodes = make_episodes(scenes, 3, seed=1, sim_cfg=cfg.sim, settings=settings)
+        episodes = make_episodes(scenes, 3, seed=1, sim_cfg=cfg.sim, settings=settings, body=cfg.embodiment)
         save_episodes(tmp_path / "eps.json.gz", episodes)
         assert {e.object_category for e in episodes} <= {"chair", "bed", "tv"} and len(episodes) == 3
         summaries = {agent: evaluate(agent, cfg, out_dir=tmp_path / agent, episodes=tmp_path / "eps.json.gz",

@@ -17,7 +17,8 @@ import typer
 
 from objnav.cli_common import fail
 from objnav.cli_scenes_user import CATEGORY_MAP_HELP, EPISODES_HELP, SCENES_HELP, UP_AXIS_HELP, check_pair, scene_settings, user_errors
-from objnav.config import ConfigError, load_config
+from objnav.config import ConfigError
+from objnav.train.config import load_config
 
 DEMO_CHECKPOINT = Path("models/drq_cpu.pt")
 DEMO_OUT = Path("runs/demo")

@@ -46,7 +46,8 @@ def eval_command(
 
     Episodes come from the built-in dataset (--root, --split) or from your own scenes and
     Habitat episode file (--scenes, --episodes), which are only read."""
-    from objnav.config import ConfigError, load_config
+    from objnav.config import ConfigError
+    from objnav.train.config import load_config
     from objnav.eval.harness import evaluate
     from objnav.eval.plan import EvalError
     from objnav.eval.results import format_stat

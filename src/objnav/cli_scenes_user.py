@@ -91,7 +91,7 @@ def episodes_make(
     profile: str = typer.Option("cpu", help="Config profile giving the agent body and camera."),
 ) -> None:
     """Sample ObjectNav episodes for every scene in a folder (the built-in rules), in Habitat's format."""
-    from objnav.config import load_config
+    from objnav.train.config import load_config
     from objnav.task.episode_sampling import make_episodes
     from objnav.task.episodes import episodes_by_scene, save_episodes
 
@@ -104,7 +104,7 @@ def episodes_make(
         cfg = load_config(profile)
         settings = scene_settings(up_axis, category_map)
         try:
-            episodes = make_episodes(scenes, per_scene, seed, cfg.sim, settings, cfg.task.success_distance_m)
+            episodes = make_episodes(scenes, per_scene, seed, cfg.sim, settings, cfg.embodiment)
         except ValueError as err:
             if isinstance(err, _user_error_types()):
                 raise

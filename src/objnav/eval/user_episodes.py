@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
-from objnav.config import Config
 from objnav.eval.plan import EvalError
 from objnav.sim.scene_source import SceneSettings
 from objnav.task.episodes import Episode, load_episodes, save_episodes
@@ -65,14 +64,17 @@ def check_inputs(episodes: Any, scenes: Path | str | None, success_region: str) 
 
 
 def prepare(episodes: Path | str | Sequence[Episode], scenes_dir: Path, settings: SceneSettings,
-            success_region: str, cfg: Config, out: Path) -> tuple[list[Episode], UserEpisodes]:
-    """The checked episodes and the worker's view of them (written under ``out``)."""
+            success_region: str, cfg: Any, out: Path) -> tuple[list[Episode], UserEpisodes]:
+    """The checked episodes and the worker's view of them (written under ``out``).
+
+    ``cfg`` has the ``sim`` and ``embodiment`` sections (an evaluation's or a run's config).
+    """
     sources: dict[tuple[str, str], Path] = {}
     loaded = load_episodes(episodes, sources=sources) if isinstance(episodes, (str, Path)) else list(episodes)
     source = sources if isinstance(episodes, (str, Path)) else "episode list"
     if not loaded:
         raise EvalError(f"{episodes if isinstance(episodes, (str, Path)) else 'episode list'}: no episodes")
-    houses = scene_houses(scenes_dir, settings, cfg.sim, cfg.task.success_distance_m)
+    houses = scene_houses(scenes_dir, settings, cfg.sim, cfg.embodiment)
     checked = check_episodes(loaded, source, houses, success_region)
     path = out / CHECKED_EPISODES
     save_episodes(path, checked)

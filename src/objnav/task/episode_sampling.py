@@ -24,10 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
+from objnav.embodiment import Embodiment
 from objnav.sim.config import SimConfig
 from objnav.sim.scene_source import SceneSettings, find_scenes, load_any_scene
 from objnav.task import sampling
-from objnav.task.config import SUCCESS_DISTANCE_M
 from objnav.task.episode_types import Episode
 from objnav.task.goals import GoalIndex
 from objnav.task.habitat_episodes import VIEW_POINT_SUCCESS_M
@@ -44,26 +44,26 @@ class NoEpisodesWarning(UserWarning):
 
 def make_episodes(scenes_dir: Path | str, episodes_per_scene: int = DEFAULT_EPISODES_PER_SCENE, seed: int = 0,
                   sim_cfg: SimConfig | None = None, settings: SceneSettings = SceneSettings(),
-                  success_distance_m: float = SUCCESS_DISTANCE_M) -> list[Episode]:
+                  body: Embodiment | None = None) -> list[Episode]:
     """Episodes for every scene under ``scenes_dir``; deterministic in (seed, scene_id)."""
     scenes_dir = Path(scenes_dir)
-    sim_cfg = sim_cfg or SimConfig()
+    sim_cfg, body = sim_cfg or SimConfig(), body or Embodiment()
     scene_ids = find_scenes(scenes_dir)
     if not scene_ids:
         raise ValueError(f"{scenes_dir}: no .glb scene found")
     out: list[Episode] = []
     for scene_id in scene_ids:
         scene = load_any_scene(scenes_dir / scene_id, settings, scenes_dir)
-        grid = build_navgrid(scene, sim_cfg)
-        goals = GoalIndex(scene, grid, success_distance_m)
+        grid = build_navgrid(scene, sim_cfg, body)
+        goals = GoalIndex(scene, grid, body.success_distance_m)
         rng = np.random.default_rng([seed, zlib.crc32(scene_id.encode("utf-8"))])
         try:
             eps = sampling.sample_episodes(scene, grid, episodes_per_scene, rng, scene_id=scene_id, goals=goals,
-                                           camera_height_m=sim_cfg.camera_height_m)
+                                           camera_height_m=body.camera_height_m)
         except ValueError as err:
             warnings.warn(f"{scenes_dir / scene_id}: no episodes: {err}", NoEpisodesWarning, stacklevel=2)
             continue
-        dense = {c: goals.goal_objects(c, sim_cfg.camera_height_m, VIEW_POINT_SPACING_M, MAX_VIEW_POINTS)
+        dense = {c: goals.goal_objects(c, body.camera_height_m, VIEW_POINT_SPACING_M, MAX_VIEW_POINTS)
                  for c in {e.object_category for e in eps}}
         out.extend(replace(e, goals=dense[e.object_category]) for e in eps)
     if not out:

@@ -29,6 +29,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from objnav.embodiment import Embodiment
+from objnav.sim.config import SimConfig
 from objnav.sim.navgrid import NavGrid
 from objnav.sim.scene import Scene, SceneObject
 from objnav.sim.scene_source import SceneSettings
@@ -167,7 +169,7 @@ def _completed(ep: Episode, grid: NavGrid, region: GoalRegion, where: str) -> Ep
                    geodesic_distance=geo, euclidean_distance=euc, closest_goal_object_id=closest)
 
 
-def scene_houses(scenes_dir: Path, settings: SceneSettings, sim_cfg, success_distance_m: float) -> HouseCache:
+def scene_houses(scenes_dir: Path, settings: SceneSettings, sim_cfg: SimConfig, body: Embodiment) -> HouseCache:
     """A house cache for a user's scenes folder (reads only: no cache is written there)."""
-    return HouseCache(scenes_dir, sim_cfg, success_distance_m, max_houses=2, write_navgrid_cache=False,
+    return HouseCache(scenes_dir, sim_cfg, body, max_houses=2, write_navgrid_cache=False,
                       scene_settings=settings)
