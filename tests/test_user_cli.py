@@ -66,6 +66,10 @@ def test_eval_on_a_users_folder_leaves_it_byte_identical(tmp_path: Path) -> None
     assert checked["1"].object_category == "tv" and np.isfinite(checked["1"].geodesic_distance)
     assert checked["0"].geodesic_distance == 1.0  # given in the file: kept
     assert "warning: " in result.output and "piano" in result.output
+    # The same folder with other inputs is another run: refused, naming what changed.
+    other = runner.invoke(app, ["eval", "--agent", "random", "--scenes", str(scenes), "--episodes", str(split.parent),
+                                "--out", str(out), "--quiet", "--success-region", "instances"])
+    assert "scenes.success_region: was 'auto', now 'instances'" in _error_line(other)
 
 
 def test_eval_root_never_generates_into_a_folder_with_other_data(tmp_path: Path) -> None:

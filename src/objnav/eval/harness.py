@@ -58,7 +58,10 @@ OUTPUT_FILES = (RUN_FILE, EPISODES_FILE, "summary.json", "summary.md")
 VIDEO_DIR = "videos"
 POLL_SECONDS = 1.0  # how often the parent checks that its workers are alive
 START_METHOD = "spawn"
-RUN_IDENTITY = ("agent", "split", "profile", "seed", "checkpoint", "config", "scenes")
+RUN_IDENTITY = ("agent", "split", "profile", "seed", "checkpoint", "config")
+# A user run's inputs (scenes folder, episode file, scene settings, success region) are part
+# of its identity too; a built-in dataset run has no such key, so its run.json is unchanged.
+USER_INPUTS = "scenes"
 # Config sections no evaluation reads (a learned agent's networks come from its checkpoint's
 # stored config): changing them, e.g. a longer train.total_frames, keeps a folder resumable.
 IGNORED_CONFIG_SECTIONS = ("config.train.",)
@@ -123,7 +126,8 @@ def evaluate(
     else:
         spec_name, scenes_identity = _check_split(split), None
     identity = {"agent": agent_name, "split": spec_name, "profile": cfg.profile, "seed": seed,
-                "checkpoint": checkpoint, "config": to_dict(cfg), "scenes": scenes_identity}
+                "checkpoint": checkpoint, "config": to_dict(cfg),
+                **({} if scenes_identity is None else {USER_INPUTS: scenes_identity})}
     if not overwrite:
         _check_out_dir(out, identity, type(cfg))  # before building anything
     root = Path(root)
@@ -242,6 +246,8 @@ def _differences(old: Any, new: dict[str, Any], config_cls: type[Any]) -> list[s
     if not isinstance(old, dict):
         return [f"{RUN_FILE} is not an object"]
     stored = {k: old.get(k) for k in RUN_IDENTITY}
+    if USER_INPUTS in old or USER_INPUTS in new:
+        stored[USER_INPUTS], new = old.get(USER_INPUTS), {**new, USER_INPUTS: new.get(USER_INPUTS)}
     if isinstance(stored["config"], dict):
         try:  # a run.json of an earlier objnav, in today's layout with today's defaults
             stored["config"] = upgrade_stored(stored["config"], config_cls, RUN_FILE)
