@@ -15,6 +15,7 @@ import typer
 from objnav.cli_common import fail
 from objnav.cli_scenes_user import (CATEGORY_MAP_HELP, EPISODES_HELP, SCENES_HELP, SUCCESS_REGION_HELP, UP_AXIS_HELP,
                                     check_pair, scene_settings, user_errors)
+from objnav.eval.backend import BACKEND_HELP, RAY_ADDRESS_HELP
 
 ROOT_HELP = "Dataset folder (built there when missing)."
 
@@ -41,12 +42,15 @@ def eval_command(
     up_axis: str = typer.Option("auto", "--up-axis", help=UP_AXIS_HELP),
     category_map: Optional[str] = typer.Option(None, "--category-map", help=CATEGORY_MAP_HELP),
     success_region: str = typer.Option("auto", "--success-region", help=SUCCESS_REGION_HELP),
+    backend: str = typer.Option("local", "--backend", help=BACKEND_HELP),
+    ray_address: Optional[str] = typer.Option(None, "--ray-address", help=RAY_ADDRESS_HELP),
 ) -> None:
     """Evaluate an agent on paired episodes (resumable: rerun the same command to continue).
 
     Episodes come from the built-in dataset (--root, --split) or from your own scenes and
     Habitat episode file (--scenes, --episodes), which are only read."""
     from objnav.config import ConfigError
+    from objnav.eval.backend import Backend, BackendError
     from objnav.train.config import load_config
     from objnav.eval.harness import evaluate
     from objnav.eval.plan import EvalError
@@ -58,11 +62,13 @@ def eval_command(
         user = {} if episodes is None else {"episodes": episodes, "scenes": scenes, "success_region": success_region,
                                              "scene_settings": scene_settings(up_axis, category_map)}
         try:
+            where = Backend.parse(backend, ray_address)
             cfg = load_config(profile, config_file, overrides or [])
             summary = evaluate(agent, cfg, split, episodes_per_scene, workers, out, root=root, seed=seed,
                                checkpoint=checkpoint, video=video, video_format=video_format, overwrite=overwrite,
-                               progress=not quiet, command=shlex.join(["objnav", *sys.argv[1:]]), **user)
-        except (ConfigError, EvalError, DatasetError) as err:
+                               progress=not quiet, command=shlex.join(["objnav", *sys.argv[1:]]), backend=where,
+                               **user)
+        except (BackendError, ConfigError, EvalError, DatasetError) as err:
             fail(str(err))
     typer.echo(f"{agent} on {summary['split']}: {summary['episodes']} episodes, "
                f"success {format_stat(summary['success'])}, SPL {format_stat(summary['spl'])}, "

@@ -16,6 +16,7 @@ import typer
 from objnav.cli_common import fail
 from objnav.cli_scenes_user import (CATEGORY_MAP_HELP, EPISODES_HELP, SCENES_HELP, SUCCESS_REGION_HELP, UP_AXIS_HELP,
                                     check_pair, scene_settings, user_errors)
+from objnav.eval.backend import BACKEND_HELP, RAY_ADDRESS_HELP
 
 DEFAULT_PROFILE = "cpu"
 
@@ -51,11 +52,14 @@ def train_command(
     up_axis: str = typer.Option("auto", "--up-axis", help=UP_AXIS_HELP),
     category_map: Optional[str] = typer.Option(None, "--category-map", help=CATEGORY_MAP_HELP),
     success_region: str = typer.Option("auto", "--success-region", help=SUCCESS_REGION_HELP),
+    backend: str = typer.Option("local", "--backend", help=BACKEND_HELP),
+    ray_address: Optional[str] = typer.Option(None, "--ray-address", help=RAY_ADDRESS_HELP),
 ) -> None:
     """Train the DrQ or SemExp long-term-goal policy (resumable; the result is --out/last.pt).
 
     --scenes/--episodes train on your own scenes instead of the built-in train split."""
     from objnav.config import ConfigError
+    from objnav.eval.backend import Backend, BackendError
     from objnav.train.config import load_config
     from objnav.task.dataset import DatasetError
     from objnav.train.api import TrainError, train
@@ -67,6 +71,7 @@ def train_command(
         user = {} if episodes is None else {"episodes": episodes, "scenes": scenes, "success_region": success_region,
                                              "scene_settings": scene_settings(up_axis, category_map)}
     try:
+        where = Backend.parse(backend, ray_address)
         if resume and config_file is None and not overrides and profile is None:
             cfg = _stored_config(out)
         else:
@@ -82,8 +87,9 @@ def train_command(
             cfg = dataclasses.replace(cfg, train=section)
         with user_errors():
             summary = train(agent, cfg, out, root=root, resume=resume, overwrite=overwrite, progress=not quiet,
-                            tensorboard=not no_tensorboard, notice=typer.echo, **user)
-    except (ConfigError, TrainError, CheckpointError, DatasetError, TrainDataError, FileNotFoundError) as err:
+                            tensorboard=not no_tensorboard, notice=typer.echo, backend=where, **user)
+    except (BackendError, ConfigError, TrainError, CheckpointError, DatasetError, TrainDataError,
+            FileNotFoundError) as err:
         fail(str(err))
     rate = summary["train_frames_per_s"]
     typer.echo(f"{agent}: {summary['frames']} frames, {summary['episodes']} episodes, {summary['decisions']} "

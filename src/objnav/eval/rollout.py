@@ -168,17 +168,23 @@ def run_episode(env: Any, index: int, cfg: EvalSections, seed: int, agent_factor
     return make_record(info, time.perf_counter() - start)
 
 
-def run_job(job: WorkerJob) -> Iterator[dict[str, Any]]:
-    """Records of the job's episodes, in its plan order."""
+def job_env(job: WorkerJob, scenes_dir: Path | None = None) -> Any:
+    """The env of the job's episodes (houses from ``scenes_dir``, default ``root/scenes``)."""
     from objnav.task.env import ObjectNavEnv
 
-    episodes = job.resolve_episodes()
-    user = job.user
+    user = job.user  # a user's scenes folder and how to read it
     extra: dict[str, Any] = {} if user is None else {"scene_settings": user.settings,
                                                      "success_region": user.success_region}
-    env = ObjectNavEnv(episodes, user.scenes_dir if user else job.root / SCENES_DIR, sim_cfg=job.cfg.sim,
-                       task_cfg=job.cfg.task, body=job.cfg.embodiment, robot_cfg=job.cfg.robot,
-                       max_cached_houses=WORKER_CACHED_HOUSES, **extra)
+    default = user.scenes_dir if user else job.root / SCENES_DIR
+    return ObjectNavEnv(job.resolve_episodes(), scenes_dir or default, sim_cfg=job.cfg.sim,
+                        task_cfg=job.cfg.task, body=job.cfg.embodiment, robot_cfg=job.cfg.robot,
+                        max_cached_houses=WORKER_CACHED_HOUSES, **extra)
+
+
+def run_job(job: WorkerJob) -> Iterator[dict[str, Any]]:
+    """Records of the job's episodes, in its plan order."""
+    episodes = job.resolve_episodes()
+    env = job_env(job)
     try:
         for i in range(len(episodes)):
             yield run_episode(env, i, job.cfg, job.seed, job.agent_factory, job.video)

@@ -22,6 +22,7 @@ import yaml
 from objnav.agents.learned import LearnedAgentFactory, effective_mapping
 from objnav.checkpoints import KINDS, CheckpointError, TrainingCheckpoint, read_checkpoint
 from objnav.config import differences, to_dict, upgrade_stored
+from objnav.eval.backend import LOCAL, Backend
 from objnav.eval.plan import plan_digest
 from objnav.fileio import atomic_write_text
 from objnav.mapping.policy_maps import policy_channels
@@ -108,6 +109,7 @@ class PeriodicEval:
     run_dir: Path
     root: Path
     split: SplitSpec
+    backend: Backend = LOCAL
 
     def __call__(self, frames: int) -> dict[str, float]:
         from objnav.eval.harness import evaluate
@@ -120,7 +122,7 @@ class PeriodicEval:
         summary = evaluate(self.kind, self.cfg, self.split, tc.eval_episodes_per_scene, tc.eval_worker_count(),
                            self.run_dir / EVAL_DIR / f"frames_{frames:012d}", root=self.root, seed=self.cfg.seed,
                            overwrite=True, progress=False, agent_factory=factory,
-                           command=f"objnav train (periodic evaluation at {frames} frames)")
+                           command=f"objnav train (periodic evaluation at {frames} frames)", backend=self.backend)
         return {"eval_success": summary["success"]["mean"], "eval_spl": summary["spl"]["mean"],
                 "eval_dts": summary["dts"]["mean"], "eval_episodes": summary["episodes"]}
 
@@ -143,6 +145,7 @@ def train(
     scenes: Path | str | None = None,
     scene_settings: SceneSettings = DEFAULT_SETTINGS,
     success_region: str = "auto",
+    backend: Backend = LOCAL,
 ) -> dict[str, Any]:
     """Train ``agent`` ("drq" or "semexp") under ``cfg`` into ``out_dir``; returns a summary.
 
@@ -153,6 +156,8 @@ def train(
     ``train_split`` / ``eval_split`` (default: ``cfg.train``'s split names) may be a
     :class:`SplitSpec` of one's own (tests). The returned dict holds the counters, the
     training frames/s (rounds only), and the paths of ``last.pt`` and the curve.
+    ``backend``: where the rollouts and periodic evaluations run (local processes or Ray
+    actors); the run's results do not depend on it.
     """
     if agent not in KINDS:
         raise TrainError(f"unknown agent '{agent}' for training (choose one of {', '.join(KINDS)})")
@@ -197,7 +202,7 @@ def train(
     torch.set_num_threads(cfg.train.learner_threads)
     try:
         return _run(agent, cfg, run_dir, root, ckpt, houses, per_stream, digests, in_channels, eval_spec,
-                    progress, tensorboard, plot, notice, user)
+                    progress, tensorboard, plot, notice, backend, user)
     finally:
         torch.set_num_threads(threads)
 
@@ -214,12 +219,13 @@ def _user_episodes(episodes: Path | str, scenes: Path | str | None, settings: Sc
 
 def _run(agent: str, cfg: Config, run_dir: Path, root: Path, ckpt: TrainingCheckpoint | None, houses: list[str],
          per_stream: list, digests: list[str], in_channels: int, eval_spec: SplitSpec, progress: bool,
-         tensorboard: bool, plot: bool, notice: Callable[[str], None], user: Any = None) -> dict[str, Any]:
+         tensorboard: bool, plot: bool, notice: Callable[[str], None], backend: Backend,
+         user: Any = None) -> dict[str, Any]:
     learner = make_learner(agent, cfg, in_channels)
     streams = [StreamState.start(s, len(eps), cfg.seed) for s, eps in enumerate(per_stream)]
     evaluator = None
     if cfg.train.eval_every_frames > 0:
-        evaluator = PeriodicEval(agent, cfg, learner, in_channels, run_dir, root, eval_spec)
+        evaluator = PeriodicEval(agent, cfg, learner, in_channels, run_dir, root, eval_spec, backend)
     loop = TrainingLoop(cfg, learner, None, streams, run_dir, in_channels, houses, evaluator, progress)
     loop.episode_digests = digests
     if ckpt is not None:
@@ -230,7 +236,7 @@ def _run(agent: str, cfg: Config, run_dir: Path, root: Path, ckpt: TrainingCheck
                      tensorboard=tensorboard, notice=notice)
     data = {} if user is None else {"scene_settings": user.settings, "success_region": user.success_region}
     spec = WorkerSpec(cfg, agent, in_channels, user.scenes_dir if user else root / "scenes", per_stream, **data)
-    loop.pool = make_pool(spec, cfg.train.use_processes())
+    loop.pool = make_pool(spec, cfg.train.use_processes(), backend)
     try:
         loop.run(log)
     finally:
