@@ -197,13 +197,19 @@ class DataFile:
 
 
 def house_files(scenes_dir: Path, scene_ids: Sequence[str]) -> list[Path]:
-    """The files of these houses: mesh, sidecar and the navigable-grid cache when present."""
+    """The files of these houses: mesh, sidecar and the navigable-grid cache when present
+    (and an HM3D-Semantics scene's semantic mesh, table and render mesh)."""
+    from objnav.sim.hm3d import hm3d_files
+
     out: list[Path] = []
     for scene_id in sorted(set(scene_ids)):
         mesh = Path(scenes_dir) / scene_id
         for path in (mesh, mesh.with_suffix(SIDECAR_SUFFIX), mesh.with_name(mesh.stem + NAVGRID_SUFFIX)):
             if path.is_file() or path == mesh:  # a missing mesh fails below, naming it
                 out.append(path)
+        hm3d = hm3d_files(mesh)
+        if hm3d is not None:
+            out += [p for p in (hm3d.semantic_glb, hm3d.semantic_txt, hm3d.render) if p is not None and p not in out]
     return out
 
 

@@ -41,7 +41,7 @@ from objnav.eval.backend import (
     worker_seed,
 )
 from objnav.eval.plan import episode_key
-from objnav.eval.rollout import SCENES_DIR, WORKER_THREADS, RegistryAgent, VideoSpec, WorkerJob, job_env, \
+from objnav.eval.rollout import WORKER_THREADS, RegistryAgent, VideoSpec, WorkerJob, job_env, \
     run_episode, seed_everything
 from objnav.fileio import atomic_write_bytes
 
@@ -77,7 +77,7 @@ class EvalActor:
         if isinstance(self.factory, RegistryAgent) and self.factory.checkpoint:
             local = self.data.local(Path(self.factory.checkpoint))
             self.factory = dataclasses.replace(self.factory, checkpoint=str(local))
-        self.env = job_env(job, self.data.local(job.root / SCENES_DIR))
+        self.env = job_env(job, self.data.local(job.scenes_dir))
 
     def run(self, index: int) -> tuple[dict[str, Any], dict[str, bytes]]:
         """Episode ``index`` of the job: its record, and its video files (name -> bytes)."""
@@ -105,8 +105,7 @@ class EvalActor:
 
 def job_files(job: WorkerJob) -> list[Path]:
     """What a job's actor reads: its houses and, for a registry agent, its checkpoint."""
-    root = Path(job.root).resolve()
-    paths = house_files(root / SCENES_DIR, [ep.scene_id for ep in job.resolve_episodes()])
+    paths = house_files(Path(job.scenes_dir).resolve(), [ep.scene_id for ep in job.resolve_episodes()])
     factory = job.agent_factory
     if isinstance(factory, RegistryAgent) and factory.checkpoint:
         paths.append(Path(factory.checkpoint).resolve())

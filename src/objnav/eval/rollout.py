@@ -95,6 +95,11 @@ class WorkerJob:
     episodes: list[Episode] | None = None
     user: UserEpisodes | None = None  # a user's scenes and checked episodes instead of root/split
 
+    @property
+    def scenes_dir(self) -> Path:
+        """Where the job's scenes are: a user's scenes folder, or the dataset's ``root/scenes``."""
+        return self.user.scenes_dir if self.user is not None else Path(self.root) / SCENES_DIR
+
     def resolve_episodes(self) -> list[Episode]:
         """The job's episodes in plan order."""
         if self.episodes is not None:
@@ -175,8 +180,7 @@ def job_env(job: WorkerJob, scenes_dir: Path | None = None) -> Any:
     user = job.user  # a user's scenes folder and how to read it
     extra: dict[str, Any] = {} if user is None else {"scene_settings": user.settings,
                                                      "success_region": user.success_region}
-    default = user.scenes_dir if user else job.root / SCENES_DIR
-    return ObjectNavEnv(job.resolve_episodes(), scenes_dir or default, sim_cfg=job.cfg.sim,
+    return ObjectNavEnv(job.resolve_episodes(), scenes_dir or job.scenes_dir, sim_cfg=job.cfg.sim,
                         task_cfg=job.cfg.task, body=job.cfg.embodiment, robot_cfg=job.cfg.robot,
                         max_cached_houses=WORKER_CACHED_HOUSES, **extra)
 
