@@ -118,7 +118,7 @@ def test_semantic_table_and_category_map_errors_name_file_and_line(tmp_path: Pat
     yaml_map = tmp_path / "m.yaml"
     yaml_map.write_text("stool: chair\ntv_monitor: tv\n")
     names = load_category_map(yaml_map)
-    assert (names.category("Stool"), names.category("TV Monitor"), names.category("lamp")) == ("chair", "tv", OTHER)
+    assert (names.category("Stool"), names.category("TV Monitor"), names.category("lamp"), names.category("piano")) == ("chair", "tv", "lamp", OTHER)
     yaml_map.write_text("stool: throne\n")
     with pytest.raises(CategoryMapError, match=r"m\.yaml: entry 'stool': 'stool' maps to 'throne'"):
         load_category_map(yaml_map)

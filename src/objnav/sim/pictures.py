@@ -17,7 +17,7 @@ import numpy as np  # noqa: E402
 from matplotlib.collections import PolyCollection  # noqa: E402
 from matplotlib.patches import FancyArrow, Patch  # noqa: E402
 
-from objnav.sim.categories import CATEGORIES, CATEGORY_ID, GOAL_CATEGORIES  # noqa: E402
+from objnav.sim.categories import CATEGORIES, CATEGORY_ID, GOAL_CATEGORIES, STRUCTURE_CATEGORIES  # noqa: E402
 from objnav.sim.scene import Scene  # noqa: E402
 
 # Goal categories get saturated colours, distractors muted ones, structure greys.
@@ -158,20 +158,52 @@ def save_scene_picture(scene: Scene, out: Path, navgrid=None, frame=None,
     return out
 
 
+def save_frame_row(frames: list, titles: list[str], out: Path, dpi: int = 130) -> Path:
+    """A row of RGB frames with their semantic images underneath, as one PNG."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(2, len(frames), figsize=(3.2 * len(frames), 5.0), squeeze=False)
+    for i, (frame, title) in enumerate(zip(frames, titles)):
+        axes[0, i].imshow(frame.rgb)
+        axes[0, i].set_title(title, fontsize=8)
+        axes[1, i].imshow(colorize_semantic(frame.semantic))
+        for ax in axes[:, i]:
+            ax.set_xticks([])
+            ax.set_yticks([])
+    axes[1, 0].set_ylabel("semantic", fontsize=8)
+    axes[0, 0].set_ylabel("RGB", fontsize=8)
+    fig.tight_layout()
+    tmp = out.with_name(out.name + ".tmp.png")
+    fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
+    plt.close(fig)
+    tmp.replace(out)
+    return out
+
+
 VIEW_HEADINGS = 12  # candidate headings when picking a telling first-person view
 
 
 def best_view(renderer, navgrid, rng: np.random.Generator, camera_height: float,
-              candidates: int = 8) -> tuple[float, float, float]:
-    """A navigable pose that looks into the house (largest mean depth), for pictures."""
+              candidates: int = 8, prefer: str = "goals") -> tuple[float, float, float]:
+    """A navigable pose that looks into the house, for pictures.
+
+    ``prefer="goals"`` favours deep views with goal objects in them; ``"objects"`` favours
+    views with many distinct objects (the clutter of a room).
+    """
+    if prefer not in ("goals", "objects"):
+        raise ValueError(f"prefer must be 'goals' or 'objects', got '{prefer}'")
+    structure = np.isin(np.arange(len(CATEGORIES)), [CATEGORY_ID[c] for c in STRUCTURE_CATEGORIES])
     best, best_score = None, -1.0
     for x, y in navgrid.sample_navigable(rng, candidates):
         for k in range(VIEW_HEADINGS):
             yaw = 2.0 * np.pi * k / VIEW_HEADINGS
             frame = renderer.render(float(x), float(y), yaw, camera_height)
             score = float(frame.depth.mean()) + 2.0 * float((frame.semantic > 0).mean() > 0)
-            objects = np.isin(frame.semantic, np.arange(1, 1 + len(GOAL_CATEGORIES))).mean()
-            score += 10.0 * float(objects)
+            if prefer == "goals":
+                score += 10.0 * float(np.isin(frame.semantic, np.arange(1, 1 + len(GOAL_CATEGORIES))).mean())
+            else:
+                objects = frame.instance[~structure[frame.semantic] & (frame.semantic > 0)]
+                score += float(len(np.unique(objects)))
             if score > best_score:
                 best, best_score = (float(x), float(y), float(yaw)), score
     assert best is not None

@@ -22,6 +22,7 @@ import ctypes
 import functools
 import math
 import platform
+import zlib
 from dataclasses import dataclass
 from typing import Any
 
@@ -30,31 +31,23 @@ from numpy.lib.stride_tricks import as_strided
 from embreex import mesh_construction, rtcore_scene
 
 from objnav.sim.config import SimConfig
+from objnav.sim.lighting import AMBIENT, LIGHT_DIRECTION, Lighting
 from objnav.sim.scene import Scene
+from objnav.sim.textures import COORD_OFFSET_M, HORIZONTAL_FLAG, PATTERN_BITS, PATTERN_CELLS, TEXELS_PER_M, TextureMap
 from objnav.types import CameraIntrinsics
 
-# Fixed directional light (unit vector towards the light, world frame) and the split
-# between ambient and diffuse: colour = face_colour * (AMBIENT + DIFFUSE * |n . l|).
-# Walls facing x and walls facing y get different brightness, which helps perception.
-LIGHT_DIRECTION: tuple[float, float, float] = (0.3, 0.5, 0.81)
-AMBIENT = 0.35
+# Shading: colour = face_colour * texture gain * intensity * (ambient + (1 - ambient) |n . l|),
+# with the scene's own :class:`~objnav.sim.lighting.Lighting` (defaults re-exported here).
 DIFFUSE = 1.0 - AMBIENT
 BACKGROUND_RGB: tuple[int, int, int] = (0, 0, 0)  # misses, as Habitat renders the void
 
-# Texture noise: each face gets a grid of texels of about TEXEL_M in its barycentric
-# coordinates; a texel's hash picks one of ``levels`` brightness factors spread uniformly in
-# [1 - rgb_noise, 1 + rgb_noise]. The colour table holds every (face, level) pair, capped
-# at MAX_COLOR_TABLE_ROWS rows so huge scans keep a bounded table.
-TEXEL_M = 0.04
-MAX_NOISE_LEVELS = 16
-MIN_NOISE_LEVELS = 2
+# Textures (objnav.sim.textures): a hit's planar texture coordinates pick a texel of its
+# face's pattern, whose brightness level selects one of ``levels`` shades of the face. The
+# colour table holds every (face, level) pair, capped at MAX_COLOR_TABLE_ROWS rows so huge
+# scans keep a bounded table (with fewer, coarser levels).
+TEXTURE_LEVELS = 31  # gains 0.55 .. 1.3 in steps of 0.025, so 1.0 is a level
+MIN_TEXTURE_LEVELS = 4
 MAX_COLOR_TABLE_ROWS = 1 << 22
-NOISE_TABLE_SIZE = 1 << 12  # power of two: the hash is masked, not taken modulo
-# Odd multipliers of the texel hash (large primes, as in spatial hashing).
-HASH_U = 73856093
-HASH_V = 19349663
-HASH_FACE = 83492791
-MAX_TEXELS_PER_EDGE = 1 << 16  # keeps u * scale far inside int32
 # glibc mallopt parameters and the values tune_malloc_for_frames sets (the mmap threshold
 # cannot exceed 32 MiB on 64-bit glibc).
 M_TRIM_THRESHOLD = -1
@@ -92,6 +85,11 @@ def camera_to_world(yaw: float, tilt_deg: float = 0.0) -> np.ndarray:
     return np.array([right, down, forward], dtype=np.float64).T
 
 
+def texture_seed(scene: Scene) -> int:
+    """The per-house seed of texture patterns and noise: the same house always looks the same."""
+    return zlib.crc32(scene.name.encode("utf-8"))
+
+
 def build_embree_scene(scene: Scene) -> rtcore_scene.EmbreeScene:
     """An Embree scene of ``scene``'s triangles; triangle ``i`` comes back as ``primID == i``."""
     embree = rtcore_scene.EmbreeScene()
@@ -107,11 +105,9 @@ def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.divide(n, norm, out=np.zeros_like(n), where=norm > 0)
 
 
-def lambert_factors(normals: np.ndarray) -> np.ndarray:
-    """Two-sided Lambertian brightness per face: AMBIENT + DIFFUSE * |n . l|."""
-    light = np.asarray(LIGHT_DIRECTION, dtype=np.float64)
-    light = light / np.linalg.norm(light)
-    return AMBIENT + DIFFUSE * np.abs(normals @ light)
+def lambert_factors(normals: np.ndarray, lighting: Lighting | None = None) -> np.ndarray:
+    """Two-sided Lambertian brightness per face (the default light: AMBIENT + DIFFUSE * |n . l|)."""
+    return (lighting or Lighting()).factors(normals)
 
 
 @functools.cache
@@ -154,8 +150,13 @@ class _RayCache:
         # All rays share the camera position: a zero-stride (N, 3) view of one point.
         self.position = np.zeros(3, dtype=np.float32)
         self.origins = as_strided(self.position, shape=(n, 3), strides=(0, self.position.itemsize), writeable=True)
-        self.scale = np.empty(n, dtype=np.float32)
-        self.hash = np.empty(n, dtype=np.int32)
+        self.scaled = np.empty(n, dtype=np.float32)
+        self.a = np.empty(n, dtype=np.float32)
+        self.b = np.empty(n, dtype=np.float32)
+        self.c = np.empty(n, dtype=np.float32)
+        self.flag = np.empty(n, dtype=bool)
+        self.s_int = np.empty(n, dtype=np.int32)
+        self.index = np.empty(n, dtype=np.int32)
         self.work = np.empty(n, dtype=np.int32)
 
     @property
@@ -173,6 +174,7 @@ class Renderer:
         depth_range: tuple[float, float] = (0.5, 5.0),
         rgb_noise: float = 0.03,
         seed: int = 0,
+        textures: bool = True,
     ) -> None:
         depth_min, depth_max = (float(v) for v in depth_range)
         if not 0.0 <= depth_min < depth_max:
@@ -186,6 +188,7 @@ class Renderer:
         self.depth_range = (depth_min, depth_max)
         self.rgb_noise = float(rgb_noise)
         self.seed = int(seed)
+        self.textures = bool(textures)
         self._build_tables()
         self._embree: rtcore_scene.EmbreeScene | None = None
         self._rays: dict[CameraIntrinsics, _RayCache] = {}
@@ -201,6 +204,7 @@ class Renderer:
             depth_range=(sim_cfg.depth_min_m, sim_cfg.depth_max_m),
             rgb_noise=sim_cfg.rgb_noise,
             seed=seed,
+            textures=sim_cfg.textures,
         )
 
     # -- construction -------------------------------------------------------------------
@@ -212,28 +216,22 @@ class Renderer:
         self._semantic = np.append(scene.face_semantic, np.uint8(0))
         self._instance = np.append(scene.face_instance, np.int32(0))
 
-        shaded = scene.face_colors.astype(np.float64) * lambert_factors(
-            face_normals(scene.vertices, scene.faces)
-        )[:, None]
-        if self.rgb_noise > 0.0:
-            levels = int(np.clip(MAX_COLOR_TABLE_ROWS // (n_faces + 1), MIN_NOISE_LEVELS, MAX_NOISE_LEVELS))
-        else:
-            levels = 1
-        gains = 1.0 + self.rgb_noise * np.linspace(-1.0, 1.0, levels) if levels > 1 else np.ones(1)
+        lighting = Lighting.from_metadata(scene.metadata)
+        shaded = scene.face_colors.astype(np.float64) * lighting.factors(face_normals(scene.vertices, scene.faces))[:, None]
+        face_texture = scene.face_texture if self.textures else np.zeros(n_faces, dtype=np.uint8)
+        textured = self.rgb_noise > 0.0 or bool(face_texture.any())
+        levels = int(np.clip(MAX_COLOR_TABLE_ROWS // (n_faces + 1), MIN_TEXTURE_LEVELS, TEXTURE_LEVELS)) if textured else 1
+        self._levels = levels
+        self._texture: TextureMap | None = None
+        gains = np.ones(1)
+        if textured:
+            self._texture = TextureMap.build(scene.vertices, scene.faces, face_texture, levels, self.seed,
+                                             self.rgb_noise)
+            gains = self._texture.gains
         table = shaded[:, None, :] * gains[None, :, None]  # (F, L, 3)
         background = np.broadcast_to(np.asarray(BACKGROUND_RGB, dtype=np.float64), (1, levels, 3))
         table = np.concatenate([table, background])
-        self._levels = levels
         self._colors = np.ascontiguousarray(np.clip(np.round(table), 0, 255).astype(np.uint8).reshape(-1, 3))
-
-        if levels > 1:
-            rng = np.random.default_rng(self.seed)
-            self._noise_level = rng.integers(0, levels, NOISE_TABLE_SIZE).astype(np.int32)
-            tri = scene.vertices[scene.faces].astype(np.float64)
-            edge_u = np.linalg.norm(tri[:, 1] - tri[:, 0], axis=1)  # barycentric u runs along v0->v1
-            edge_v = np.linalg.norm(tri[:, 2] - tri[:, 0], axis=1)
-            self._texels_u = np.append(np.clip(edge_u / TEXEL_M, 1, MAX_TEXELS_PER_EDGE), 1).astype(np.float32)
-            self._texels_v = np.append(np.clip(edge_v / TEXEL_M, 1, MAX_TEXELS_PER_EDGE), 1).astype(np.float32)
 
     @property
     def embree_scene(self) -> rtcore_scene.EmbreeScene:
@@ -303,13 +301,13 @@ class Renderer:
         hit = self.embree_scene.run(cache.origins, cache.directions, output=1)
         prim = hit["primID"]
         height, width = cache.shape
+        rows = self._color_rows(cache, prim, hit["tfar"])  # before tfar is clipped
         # Directions have unit forward component, so the ray parameter is the z-depth.
         depth = np.clip(hit["tfar"], self.depth_range[0], self.depth_range[1], out=hit["tfar"])
         # mode="wrap": primID -1 picks the trailing miss row, and "raise" would buffer ``out``.
         semantic = self._semantic.take(prim, mode="wrap")
         instance = self._instance.take(prim, mode="wrap")
         rgb = np.empty((height, width, 3), dtype=np.uint8)
-        rows = self._color_rows(cache, prim, hit["u"], hit["v"])
         self._colors.take(rows, axis=0, mode="wrap", out=rgb.reshape(-1, 3))
         return Frame(
             rgb=rgb,
@@ -318,25 +316,43 @@ class Renderer:
             instance=instance.reshape(height, width),
         )
 
-    def _color_rows(self, cache: _RayCache, prim: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Row of the colour table per pixel: face * levels + the texel's noise level.
+    def _color_rows(self, cache: _RayCache, prim: np.ndarray, tfar: np.ndarray) -> np.ndarray:
+        """Row of the colour table per pixel: face * levels + the level of its texel.
 
-        Misses (-1) land in the trailing background rows by wrapping. Works in the cache's
-        scratch buffers (and overwrites ``u`` and ``v``); the result is ``cache.hash``.
+        The texel comes from the hit point (camera position + tfar * direction, in
+        :data:`~objnav.sim.textures.TEXELS_PER_M` units), see :mod:`objnav.sim.textures`.
+        Misses (-1, tfar huge) land in the trailing background rows by wrapping. Must run
+        before ``tfar`` is clipped; works in the cache's scratch buffers.
         """
-        if self._levels == 1:
+        tex = self._texture
+        if tex is None:
             return prim
-        texel, work, scale = cache.hash, cache.work, cache.scale
-        np.multiply(u, self._texels_u.take(prim, mode="wrap", out=scale), out=u)
-        np.multiply(v, self._texels_v.take(prim, mode="wrap", out=scale), out=v)
-        np.copyto(texel, u, casting="unsafe")  # floor: barycentrics are >= 0
-        np.copyto(work, v, casting="unsafe")
-        texel *= np.int32(HASH_U)  # int32 arithmetic wraps, which is what a hash wants
-        work *= np.int32(HASH_V)
-        texel += work
-        texel += np.multiply(prim, np.int32(HASH_FACE), out=work)
-        texel &= NOISE_TABLE_SIZE - 1
-        level = self._noise_level.take(texel, mode="wrap", out=work)
-        rows = np.multiply(prim, np.int32(self._levels), out=texel)
+        scaled, a, b, c = cache.scaled, cache.a, cache.b, cache.c
+        index, work = cache.index, cache.work
+        d = cache.directions_t
+        origin = (cache.position.astype(np.float64) + COORD_OFFSET_M) * TEXELS_PER_M
+        with np.errstate(over="ignore", invalid="ignore"):  # misses: tfar is huge, any texel will do
+            np.multiply(tfar, np.float32(TEXELS_PER_M), out=scaled)
+            np.multiply(d[0], scaled, out=a)
+            a += np.float32(origin[0])  # x
+            np.multiply(d[1], scaled, out=b)
+            b += np.float32(origin[1])  # y
+            np.multiply(d[2], scaled, out=c)
+            c += np.float32(origin[2])  # z
+            code = tex.codes.take(prim, mode="wrap", out=work)
+            flat = np.greater_equal(code, HORIZONTAL_FLAG, out=cache.flag)
+            np.add(a, b, out=scaled)  # s: x + y on walls and sides, x on floors
+            np.copyto(scaled, a, where=flat)
+            np.copyto(c, b, where=flat)  # t: z on walls and sides, y on floors
+            np.copyto(index, c, casting="unsafe")  # truncation = floor: coordinates are positive
+            np.copyto(cache.s_int, scaled, casting="unsafe")
+        index &= PATTERN_CELLS - 1
+        index <<= PATTERN_BITS
+        cache.s_int &= PATTERN_CELLS - 1
+        index += cache.s_int
+        code &= HORIZONTAL_FLAG - 1
+        index += code
+        level = tex.levels.take(index, mode="wrap", out=work)
+        rows = np.multiply(prim, np.int32(self._levels), out=index)
         rows += level
         return rows

@@ -20,9 +20,9 @@ sink: sink
 bathtub: bathtub
 counter: counter
 shelving: shelf
-picture: other
+picture: picture
 cushion: other
-stool: other
+stool: stool
 towel: other
 shower: other
 fireplace: other
@@ -32,7 +32,7 @@ clothes: other
 window: other
 curtain: other
 stairs: other
-mirror: other
+mirror: mirror
 column: other
 lighting: other
 beam: other
