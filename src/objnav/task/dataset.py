@@ -165,6 +165,15 @@ def _check_compatible(root: Path, manifest: dict[str, Any] | None, spec: SplitSp
         raise DatasetError(f"{where}: split '{spec.name}' was built with other seeds/sizes; {rebuild_hint(root)}")
 
 
+def refuse_foreign_folder(root: Path) -> None:
+    """Never generate the built-in dataset into a folder that holds other data (a user's scenes)."""
+    root = Path(root)
+    if root.is_dir() and read_manifest(root) is None and any(root.iterdir()):
+        raise DatasetError(f"{root}: holds other files and no objnav {MANIFEST}, so the built-in dataset is not "
+                           "generated there; pick an empty or new --root, or use your own scenes with "
+                           "--scenes DIR --episodes FILE")
+
+
 def build_house(root: Path, spec: SplitSpec, seed: int, sim_cfg: SimConfig, body: Embodiment) -> list[Episode]:
     """Generate (or reuse) one house's scene files and write its episodes."""
     from objnav.sim.house import generate_house
@@ -214,6 +223,7 @@ def build_dataset(
     from tqdm import tqdm
 
     root = Path(root)
+    refuse_foreign_folder(root)
     sim_cfg, body = sim_cfg or SimConfig(), body or Embodiment()
     settings = _settings(sim_cfg, body)
     specs = [split_spec(s) for s in splits]
