@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 AUGMENTATIONS = ("shift", "flip", "grayscale", "rotate", "none")
 ACTION_DIM = 2  # the long-term goal: a point of the local map in [-1, 1]^2
+ACTOR_LAGS = (0, 1)  # drq.actor_lag_rounds: in step with the learner, or one round behind
 
 
 @dataclass
@@ -71,6 +72,10 @@ class DrqConfig:
     seed_decisions: int = 0  # first decisions take uniformly random goals
     learning_starts: int = 0  # updates begin at max(learning_starts, batch_size) transitions
     decision_interval_steps: int = 25  # simulator steps per long-term goal
+    # Rounds the workers' actor lags behind the learner (objnav.train.loop): 0, each round
+    # acts with the weights that learnt every earlier round; 1, with those of before the
+    # last round's updates, so the workers collect it while the learner updates.
+    actor_lag_rounds: int = 0
 
     def validate(self) -> None:
         positive_ints = {
@@ -113,6 +118,8 @@ class DrqConfig:
                 raise ValueError(f"drq.{name} must be positive, got {getattr(self, name)}")
         if self.reward_clip is not None and self.reward_clip <= 0:
             raise ValueError("drq.reward_clip must be positive or null")
+        if self.actor_lag_rounds not in ACTOR_LAGS:
+            raise ValueError(f"drq.actor_lag_rounds must be one of {ACTOR_LAGS}, got {self.actor_lag_rounds}")
         if self.shift_pad < 0 or self.seed_decisions < 0 or self.learning_starts < 0:
             raise ValueError("drq.shift_pad, drq.seed_decisions, drq.learning_starts must be >= 0")
         if self.replay_extra_frames is not None and self.replay_extra_frames < 0:

@@ -33,7 +33,7 @@ from objnav.train.checkpoint import (
 )
 from objnav.train.curve import plot_learning_curve
 from objnav.train.episodes import StreamState, select_houses, stream_episodes, stream_houses
-from objnav.train.loop import EVAL_DIR, TrainingLoop
+from objnav.train.loop import EVAL_DIR, TrainingLoop, frozen_state
 from objnav.train.metrics_log import METRICS_FILE, TENSORBOARD_DIR, MetricsLog
 from objnav.train.workers import WorkerSpec, make_pool
 
@@ -113,8 +113,7 @@ class PeriodicEval:
     def __call__(self, frames: int) -> dict[str, float]:
         from objnav.eval.harness import evaluate
 
-        weights = {net: {k: v.detach().clone() for k, v in sd.items()}
-                   for net, sd in self.learner.policy_state().items()}
+        weights = frozen_state(self.learner.policy_state())
         factory = LearnedAgentFactory(self.kind, to_dict(self.cfg), self.in_channels, weights,
                                       source=f"{self.run_dir} at {frames} frames")
         tc = self.cfg.train

@@ -8,7 +8,9 @@ the streams), their decisions go into the :class:`ReplayBuffer`, and then
 from the ``max(seed_decisions, learning_starts, batch_size)``-th on. The workers get the
 new actor weights for the next round. Algorithm 1 updates after every environment step of
 a single env; here the actor lags by at most one episode per stream, which lets the
-episodes of several streams run in parallel.
+episodes of several streams run in parallel. With ``drq.actor_lag_rounds: 1`` it lags one
+round more: the workers collect the next round with the weights of before this round's
+updates while the learner runs them (:mod:`objnav.train.loop`), instead of waiting.
 
 The replay stores the reward unscaled (``train`` section); ``drq.reward_scale`` and
 ``drq.reward_clip`` apply inside the update.
@@ -52,6 +54,7 @@ class DrqLearner(LearnerCounters):
                                    fractional_channels=d.replay_fractional_channels,
                                    extra_frames=d.replay_extra_frames, seed=cfg.seed, verbose=False)
         self.learn_start = max(d.seed_decisions, d.learning_starts, d.batch_size)
+        self.actor_lag_rounds = d.actor_lag_rounds  # DrQ is off-policy: a staler actor is allowed
 
     # ------------------------------------------------------------ what the workers run
     def round_settings(self, decisions_done: int, streams: int) -> list[dict[str, Any]]:

@@ -7,6 +7,13 @@ numbers go into that row; a failed evaluation is reported and skipped: the curve
 point, the run goes on) and the checkpoint. The run stops after the round that
 reaches ``train.total_frames``, with a last evaluation and checkpoint.
 
+With a learner's ``actor_lag_rounds`` of 1 (DrQ's ``drq.actor_lag_rounds``), round k + 1
+is handed to the workers, with the weights of before round k's updates, as soon as round
+k's episodes are in; the learner then learns round k while the workers collect k + 1.
+Which weights each round acts with is fixed by its number alone, so results stay the
+same whatever the timing; the weights the next round acts with (``acting``) are part of
+the state between rounds and of the checkpoint.
+
 Exact resume: all state lives here between rounds (the workers keep none that changes
 results), ``last.pt`` captures it (see :mod:`objnav.train.checkpoint`), and a resumed run
 repeats what the uninterrupted one does round for round, bit for bit with the same
@@ -85,6 +92,10 @@ class TrainingLoop:
         self.last_eval_frames = -1
         self.learning = False  # True while the learner and counters are between two states
         self.logged_frames = 0  # frames of the last row written to metrics.csv
+        # With an actor lag: (version, weights) the next round acts with (None: the learner's
+        # current ones), and whether that round is already with the workers.
+        self.acting: tuple[int, dict[str, Any]] | None = None
+        self.in_flight = False
 
     # ------------------------------------------------------------ checkpoints
     def checkpoint(self) -> Path:
@@ -100,6 +111,7 @@ class TrainingLoop:
             "counters": dataclasses.asdict(self.counters), "streams": [s.as_dict() for s in self.streams],
             "recent": [dataclasses.asdict(s) for s in self.recent], "last_eval_frames": self.last_eval_frames,
             "rng": rng_states(), "replay_file": None if replay_file is None else replay_file.name,
+            "acting": None if self.acting is None else {"version": self.acting[0], "state": self.acting[1]},
         }
         path = self.run_dir / LAST_CHECKPOINT
         atomic_save(payload, path)
@@ -114,6 +126,8 @@ class TrainingLoop:
         self.recent.extend(EpisodeStats(**s) for s in ckpt["recent"])
         self.last_eval_frames = int(ckpt["last_eval_frames"])
         self.logged_frames = self.counters.frames
+        acting = ckpt.get("acting")
+        self.acting = None if acting is None else (int(acting["version"]), acting["state"])
         if hasattr(self.learner, "replay"):
             if ckpt["replay_file"] is not None:
                 load_replay(self.learner.replay, self.run_dir / ckpt["replay_file"], self.counters.frames)
@@ -128,21 +142,27 @@ class TrainingLoop:
         if self.pool is None:
             raise RuntimeError("TrainingLoop.run_round needs a worker pool (set loop.pool)")
         start = time.perf_counter()
-        settings = self.learner.round_settings(self.counters.decisions, len(self.streams))
-        state = self.learner.policy_state()
-        for stream, extra in zip(self.streams, settings):
-            self.pool.submit(WorkUnit(stream=stream.stream, stream_state=stream, policy_version=self.learner.version,
-                                      policy_state=state, **extra))
+        c = self.counters
+        if not self.in_flight:
+            version, state = self.acting or (self.learner.version, self.learner.policy_state())
+            self._submit(self.streams, c.decisions, version, state)
         results = self.pool.gather()
+        self.in_flight = False
         collected = time.perf_counter()
         episodes = [ep for res in results for ep in res.episodes]
         before = self.counters.decisions
+        frames = sum(res.frames for res in results)
         self.learning = True
+        if self.learner.actor_lag_rounds:
+            # The next round acts with the weights of before this round's updates: a copy,
+            # since the updates change the learner's tensors in place while they are sent.
+            self.acting = (self.learner.version, frozen_state(self.learner.policy_state()))
+            if c.frames + frames < self.cfg.train.total_frames:
+                self._submit([res.stream_state for res in results],
+                             before + sum(ep.num_decisions for ep in episodes), *self.acting)
         metrics = self.learner.learn(episodes, before)
         # Only now, with the round learnt, does the state move on (Ctrl-C safe).
         self.streams = [res.stream_state for res in results]
-        frames = sum(res.frames for res in results)
-        c = self.counters
         c.frames += frames
         c.decisions += sum(ep.num_decisions for ep in episodes)
         c.episodes += len(episodes)
@@ -155,6 +175,15 @@ class TrainingLoop:
         self.recent.extend(stats)
         self.learning = False
         return stats, metrics, frames, seconds
+
+    def _submit(self, streams: list[StreamState], decisions_done: int, version: int, state: dict[str, Any]) -> None:
+        """Hand one round (a unit per stream) to the pool."""
+        assert self.pool is not None
+        settings = self.learner.round_settings(decisions_done, len(streams))
+        for stream, extra in zip(streams, settings):
+            self.pool.submit(WorkUnit(stream=stream.stream, stream_state=stream, policy_version=version,
+                                      policy_state=state, **extra))
+        self.in_flight = True
 
     def row(self, metrics: dict[str, float], frames: int, seconds: float) -> dict[str, Any]:
         c, recent = self.counters, list(self.recent)
@@ -214,6 +243,11 @@ class TrainingLoop:
             raise
         finally:
             bar.close()
+
+
+def frozen_state(state: dict[str, Any]) -> dict[str, Any]:
+    """A copy of a policy state (``{network: state_dict}``) that later updates leave alone."""
+    return {net: {k: v.detach().clone() for k, v in sd.items()} for net, sd in state.items()}
 
 
 def _fmt(value: float | None) -> str:

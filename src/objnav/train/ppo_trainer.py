@@ -73,6 +73,7 @@ class PpoLearner(LearnerCounters):
     """SemExpPolicy + PPO, one update per round."""
 
     kind = "semexp"
+    actor_lag_rounds = 0  # PPO learns on-policy: every round acts with the latest weights
 
     def __init__(self, cfg: Config, in_channels: int) -> None:
         super().__init__()
