@@ -8,6 +8,12 @@ decisions per 1000 frames, and the 1-minute load average before and after (the V
 shared: other jobs slow every figure down).
 
     python benchmarks/train_speed.py [--frames 8000] [--profile cpu] [--cases drq:2,drq:1,semexp:2,semexp:1]
+        [--set drq.seed_decisions=50] [--compare /tmp/objnav_old/src --repeats 3]
+
+``--compare SRC`` measures each case alternately with this checkout's code and with the
+package under ``SRC`` (another commit's ``src``, e.g. from ``git worktree add``), each in a
+fresh process, in the order new, old, old, new, ... so that the load of a shared machine
+falls on both alike, and prints the ratio of frames/s per pair and their geometric mean.
 
 A short run measures the start of training (an untrained policy); later rates move with
 what the policy does (early STOPs shorten episodes, unreachable goals add decisions).
@@ -17,7 +23,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -28,12 +37,13 @@ from objnav.train.api import train
 
 DEFAULT_CASES = "drq:2,drq:1,semexp:2,semexp:1"
 DEFAULT_FRAMES = 8000
+DEFAULT_REPEATS = 3
 SECONDS_PER_HOUR = 3600.0
 
 
-def measure(kind: str, workers: int, frames: int, profile: str, root: Path) -> dict:
+def measure(kind: str, workers: int, frames: int, profile: str, root: Path, overrides: list[str]) -> dict:
     cfg = load_config(profile, None, [f"train.workers={workers}", f"train.total_frames={frames}",
-                                      "train.eval_every_frames=0", "train.checkpoint_every_frames=0"])
+                                      "train.eval_every_frames=0", "train.checkpoint_every_frames=0", *overrides])
     load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="train_speed_") as out:
         start = time.perf_counter()
@@ -59,11 +69,17 @@ def main() -> None:
     parser.add_argument("--cases", default=DEFAULT_CASES, help="agent:workers, comma separated")
     parser.add_argument("--root", type=Path, default=Path("data/objnav_v1"))
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override (repeatable)")
+    parser.add_argument("--compare", type=Path, metavar="SRC", help="another commit's src folder to compare with")
+    parser.add_argument("--repeats", type=int, default=DEFAULT_REPEATS, help="pairs per case with --compare")
     args = parser.parse_args()
+    if args.compare is not None:
+        compare(args)
+        return
     results = []
     for case in args.cases.split(","):
         kind, workers = case.split(":")
-        results.append(measure(kind, int(workers), args.frames, args.profile, args.root))
+        results.append(measure(kind, int(workers), args.frames, args.profile, args.root, args.set))
         if not args.json:
             r = results[-1]
             print(f"{r['agent']:>6} x{r['workers']}: {r['frames_per_s']:.1f} frames/s ({r['collect_frames_per_s']:.1f} "
@@ -75,6 +91,40 @@ def main() -> None:
         print(json.dumps({"commit": short_commit(), "profile": args.profile, "results": results}, indent=1))
     else:
         print(f"commit {short_commit()}, profile {args.profile}")
+
+
+def _run_case(src: Path, case: str, args: argparse.Namespace) -> dict:
+    """One case in a fresh process with ``src`` first on the path; its result dict."""
+    command = [sys.executable, __file__, "--json", "--cases", case, "--frames", str(args.frames),
+               "--profile", args.profile, "--root", str(args.root.resolve())]
+    for override in args.set:
+        command += ["--set", override]
+    env = {**os.environ, "PYTHONPATH": str(src.resolve())}
+    out = subprocess.run(command, env=env, check=True, capture_output=True, text=True).stdout
+    data = json.loads(out[out.index("{"):])
+    return {**data["results"][0], "commit": data["commit"]}
+
+
+def compare(args: argparse.Namespace) -> None:
+    """Each case alternately with this checkout and ``args.compare`` (new, old, old, new, ...)."""
+    new_src = Path(__file__).resolve().parents[1] / "src"
+    for case in args.cases.split(","):
+        ratios = []
+        for repeat in range(args.repeats):
+            order = [("new", new_src), ("old", args.compare)]
+            runs = {}
+            for label, src in order if repeat % 2 == 0 else order[::-1]:
+                runs[label] = _run_case(src, case, args)
+                r = runs[label]
+                print(f"{case} {label} ({r['commit']}): {r['frames_per_s']:.1f} frames/s "
+                      f"({r['collect_frames_per_s']:.1f} collecting), {r['ms_per_update']:.0f} ms/update, "
+                      f"{r['updates']} updates, {r['frames']} frames, load {r['load_before']:.1f} -> "
+                      f"{r['load_after']:.1f}", flush=True)
+            ratios.append(runs["new"]["frames_per_s"] / runs["old"]["frames_per_s"])
+            print(f"{case} pair {repeat + 1}: new / old = {ratios[-1]:.2f}", flush=True)
+        mean = math.exp(sum(math.log(r) for r in ratios) / len(ratios))
+        print(f"{case}: new / old frames/s = {mean:.2f} (geometric mean of {len(ratios)} pairs: "
+              f"{', '.join(f'{r:.2f}' for r in ratios)})", flush=True)
 
 
 if __name__ == "__main__":

@@ -25,12 +25,14 @@ from objnav.train.drq_trainer import DrqLearner
 from objnav.train.episodes import StreamState, stream_episodes, stream_houses
 from objnav.train.metrics_log import COLUMNS, read_metrics
 from objnav.train.rollout import run_training_episode
-from objnav.train.workers import InlinePool, LocalProcessPool, WorkerSpec, WorkUnit
+from objnav.train.workers import InlinePool, LocalProcessPool, WorkerSpec, WorkUnit, make_pool
 from train_helpers import one_thread  # noqa: F401  (autouse fixture)
 from train_helpers import MAX_STEPS, TRAIN_SPLIT, VAL_SPLIT, synthetic_episode, tiny_config, train_kwargs
 
 FRAMES = 160  # two rounds of two 40-step episodes (more when an episode STOPs early)
 HALF = 80
+LAG_FRAMES = 240  # three rounds or more
+STREAMS = 2  # train.workers of the tiny config
 SEED_DECISIONS = 4
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 VOLATILE = ("update_seconds", "seconds", "wall_s", "train_s", "collect_s")  # timings differ between runs
@@ -248,6 +250,66 @@ def test_process_pool_gives_the_inline_results(root: Path) -> None:
     for x, y in zip(a.episodes, b.episodes):
         for name in ("obs", "actions", "rewards", "random", "decision_steps"):
             np.testing.assert_array_equal(getattr(x, name), getattr(y, name))
+
+
+class RecordingPool:
+    """The real pool, keeping every unit it was handed."""
+
+    def __init__(self, pool) -> None:
+        self.pool, self.units = pool, []
+
+    def submit(self, work) -> None:
+        from objnav.train.loop import frozen_state
+
+        # A copy of the weights as handed out (the learner updates its tensors in place).
+        self.units.append(dataclasses.replace(work, policy_state=frozen_state(work.policy_state)))
+        self.pool.submit(work)
+
+    def gather(self):
+        return self.pool.gather()
+
+    def close(self) -> None:
+        self.pool.close()
+
+
+def rounds_of_units(root: Path, out: Path, monkeypatch, *extra: str) -> tuple[list, list]:
+    """Train LAG_FRAMES with a recording pool: (units grouped by round, metrics rows)."""
+    import objnav.train.api as api
+
+    pools = []
+
+    def recording(spec, use_processes):
+        pools.append(RecordingPool(make_pool(spec, use_processes)))
+        return pools[-1]
+
+    monkeypatch.setattr(api, "make_pool", recording)
+    train("drq", drq_config(LAG_FRAMES, "train.eval_every_frames=0", *extra), out, plot=False, **train_kwargs(root))
+    units = pools[0].units
+    return [units[i : i + STREAMS] for i in range(0, len(units), STREAMS)], read_metrics(out / "metrics.csv")
+
+
+def test_actor_lag_sets_the_weights_each_round_acts_with(root: Path, tmp_path: Path, monkeypatch) -> None:
+    """Round k + 1 acts with the learner's weights after round k (lag 0) or k - 1 (lag 1)."""
+    runs = {lag: rounds_of_units(root, tmp_path / str(lag), monkeypatch, f"drq.actor_lag_rounds={lag}")
+            for lag in (0, 1)}
+    for lag, (rounds, rows) in runs.items():
+        assert len(rounds) == len(rows) >= 3  # nothing handed out beyond the budget
+        updates = [0] + [r["updates"] for r in rows]
+        # The learner's version after k rounds: one more for every round that ran updates.
+        version_after = np.cumsum([0] + [int(b > a) for a, b in zip(updates, updates[1:])])
+        for k, units in enumerate(rounds):
+            assert [u.policy_version for u in units] == [version_after[max(0, k - lag)]] * STREAMS, (lag, k)
+    # Both runs learn the same first round, so the lagged run's third round acts with the
+    # weights the in-step run's second round did (and its second with the initial ones).
+    (sync, sync_rows), (lagged, _) = runs[0], runs[1]
+    assert sync_rows[0]["updates"] > 0
+    changed = 0
+    for name, weights in sync[1][0].policy_state.items():
+        for key, value in weights.items():
+            assert torch.equal(lagged[2][0].policy_state[name][key], value), (name, key)
+            assert torch.equal(lagged[1][0].policy_state[name][key], sync[0][0].policy_state[name][key])
+            changed += not torch.equal(value, sync[0][0].policy_state[name][key])
+    assert changed  # round 1's updates did move the weights
 
 
 def test_cli_train_errors(tmp_path: Path) -> None:
