@@ -310,6 +310,18 @@ def test_actor_lag_sets_the_weights_each_round_acts_with(root: Path, tmp_path: P
             assert torch.equal(lagged[1][0].policy_state[name][key], sync[0][0].policy_state[name][key])
             changed += not torch.equal(value, sync[0][0].policy_state[name][key])
     assert changed  # round 1's updates did move the weights
+    # Lagged, stopped half-way and resumed: the same run (the next round's weights are saved).
+    out = tmp_path / "resumed"
+    lag = "drq.actor_lag_rounds=1"
+    train("drq", drq_config(HALF, "train.eval_every_frames=0", lag), out, plot=False, **train_kwargs(root))
+    train("drq", drq_config(LAG_FRAMES, "train.eval_every_frames=0", lag), out, resume=True, plot=False,
+          **train_kwargs(root))
+    rows, full = read_metrics(out / "metrics.csv"), runs[1][1]
+    for key in ("frames", "decisions", "updates", "train_return", "critic_loss"):
+        assert [r[key] for r in rows] == [r[key] for r in full], key
+    a, b = read_checkpoint(tmp_path / "1" / LAST_CHECKPOINT), read_checkpoint(out / LAST_CHECKPOINT)
+    for key in ("learner", "streams", "acting"):
+        assert_same(a[key], b[key], key)
 
 
 def test_cli_train_errors(tmp_path: Path) -> None:

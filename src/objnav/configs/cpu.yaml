@@ -22,10 +22,9 @@ drq:
   # decisions (about 5k frames) take random goals to fill the replay.
   goal_map_channel: true
   seed_decisions: 500
-  # The workers collect the next round while the learner updates (one round more of actor
-  # lag, DrQ being off-policy): about 1.3x the training frames/s (BENCHMARKS.md, "Training
-  # speed").
-  actor_lag_rounds: 1
+  # drq.actor_lag_rounds stays 0 (7b5d973's schedule): 1 (collect while the learner
+  # updates) measured 0.89-1.20x the frames/s on the shared VM (BENCHMARKS.md, "Training
+  # speed"), no gain shown yet.
 train:
   # About 2 hours on the 2-core VM with DrQ and SemExp training side by side (Table I)
   # and Table I's evaluations beside them: side by side DrQ ran at 31-78 frames/s and
