@@ -8,7 +8,7 @@ decisions per 1000 frames, and the 1-minute load average before and after (the V
 shared: other jobs slow every figure down).
 
     python benchmarks/train_speed.py [--frames 8000] [--profile cpu] [--cases drq:2,drq:1,semexp:2,semexp:1]
-        [--set drq.seed_decisions=50] [--compare /tmp/objnav_old/src --repeats 3]
+        [--set drq.seed_decisions=50] [--compare /tmp/objnav_old/src --repeats 3 --set-new drq.actor_lag_rounds=1]
 
 ``--compare SRC`` measures each case alternately with this checkout's code and with the
 package under ``SRC`` (another commit's ``src``, e.g. from ``git worktree add``), each in a
@@ -71,6 +71,8 @@ def main() -> None:
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override (repeatable)")
     parser.add_argument("--compare", type=Path, metavar="SRC", help="another commit's src folder to compare with")
+    parser.add_argument("--set-new", action="append", default=[], metavar="KEY=VALUE",
+                        help="with --compare: an override for this checkout's runs only (a setting SRC lacks)")
     parser.add_argument("--repeats", type=int, default=DEFAULT_REPEATS, help="pairs per case with --compare")
     args = parser.parse_args()
     if args.compare is not None:
@@ -93,11 +95,11 @@ def main() -> None:
         print(f"commit {short_commit()}, profile {args.profile}")
 
 
-def _run_case(src: Path, case: str, args: argparse.Namespace) -> dict:
+def _run_case(src: Path, case: str, args: argparse.Namespace, extra: list[str]) -> dict:
     """One case in a fresh process with ``src`` first on the path; its result dict."""
     command = [sys.executable, __file__, "--json", "--cases", case, "--frames", str(args.frames),
                "--profile", args.profile, "--root", str(args.root.resolve())]
-    for override in args.set:
+    for override in args.set + extra:
         command += ["--set", override]
     env = {**os.environ, "PYTHONPATH": str(src.resolve())}
     out = subprocess.run(command, env=env, check=True, capture_output=True, text=True).stdout
@@ -111,10 +113,10 @@ def compare(args: argparse.Namespace) -> None:
     for case in args.cases.split(","):
         ratios = []
         for repeat in range(args.repeats):
-            order = [("new", new_src), ("old", args.compare)]
+            order = [("new", new_src, args.set_new), ("old", args.compare, [])]
             runs = {}
-            for label, src in order if repeat % 2 == 0 else order[::-1]:
-                runs[label] = _run_case(src, case, args)
+            for label, src, extra in order if repeat % 2 == 0 else order[::-1]:
+                runs[label] = _run_case(src, case, args, extra)
                 r = runs[label]
                 print(f"{case} {label} ({r['commit']}): {r['frames_per_s']:.1f} frames/s "
                       f"({r['collect_frames_per_s']:.1f} collecting), {r['ms_per_update']:.0f} ms/update, "
