@@ -14,13 +14,15 @@ $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q "$(TORCH_SPEC)"
-	$(PY) -m pip install -q -e ".[dev]"
+	$(PY) -m pip install -q -e ".[dev,ray]"  # ray: tests/test_ray.py runs in CI too
 	touch $(STAMP)
 
 demo: $(STAMP)
 	$(VENV)/bin/objnav demo
 
+# The layers contract first (pyproject.toml, [tool.importlinter]): a stage never imports a later one.
 test: $(STAMP)
+	$(VENV)/bin/lint-imports --no-logo
 	$(PY) -m pytest -q
 
 bench: $(STAMP)

@@ -35,7 +35,6 @@ from pathlib import Path
 from typing import Any, Callable
 
 import objnav.train.workers as workers_mod
-from objnav.config import load_config
 from objnav.eval.provenance import short_commit
 
 TOP_FUNCTIONS = 25
@@ -184,6 +183,11 @@ def main() -> None:
     args = parser.parse_args()
 
     from objnav.train.api import train
+
+    try:
+        from objnav.train.config import load_config
+    except ImportError:  # commits before the run config moved to objnav.train.config (7b5d973)
+        from objnav.config import load_config
 
     with tempfile.TemporaryDirectory(prefix="train_profile_") as tmp:
         prof_dir = Path(tmp) / "profile"

@@ -32,8 +32,12 @@ import time
 from pathlib import Path
 
 from objnav.eval.provenance import short_commit
-from objnav.config import load_config
 from objnav.train.api import train
+
+try:
+    from objnav.train.config import load_config
+except ImportError:  # commits before the run config moved to objnav.train.config (7b5d973)
+    from objnav.config import load_config
 
 DEFAULT_CASES = "drq:2,drq:1,semexp:2,semexp:1"
 DEFAULT_FRAMES = 8000
@@ -67,7 +71,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=DEFAULT_FRAMES)
     parser.add_argument("--profile", default="cpu")
     parser.add_argument("--cases", default=DEFAULT_CASES, help="agent:workers, comma separated")
-    parser.add_argument("--root", type=Path, default=Path("data/objnav_v1"))
+    parser.add_argument("--root", type=Path, default=Path("data/objnav_v2"))
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override (repeatable)")
     parser.add_argument("--compare", type=Path, metavar="SRC", help="another commit's src folder to compare with")

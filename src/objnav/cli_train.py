@@ -14,19 +14,22 @@ from typing import Optional
 import typer
 
 from objnav.cli_common import fail
+from objnav.eval.backend import BACKEND_HELP, RAY_ADDRESS_HELP
 
 DEFAULT_PROFILE = "cpu"
 
 
 def _stored_config(out: Path):  # -> Config
-    from objnav.config import Config, from_dict
+    from objnav.checkpoints import read_checkpoint
+    from objnav.config import from_dict
     from objnav.train.api import TrainError
-    from objnav.train.checkpoint import LAST_CHECKPOINT, read_checkpoint
+    from objnav.train.checkpoint import LAST_CHECKPOINT
+    from objnav.train.config import Config
 
     path = out / LAST_CHECKPOINT
     if not path.is_file():
         raise TrainError(f"nothing to resume: {path} not found")
-    return from_dict(Config, read_checkpoint(path)["config"], source=str(path))
+    return from_dict(Config, read_checkpoint(path).config, source=str(path))
 
 
 def train_command(
@@ -39,18 +42,23 @@ def train_command(
     overwrite: bool = typer.Option(False, "--overwrite", help="Discard a run already in --out and start again."),
     workers: Optional[int] = typer.Option(None, "--workers", help="Env worker processes (train.workers)."),
     frames: Optional[int] = typer.Option(None, "--frames", help="Frame budget (train.total_frames)."),
-    root: Path = typer.Option(Path("data/objnav_v1"), help="Dataset folder (built there when missing)."),
+    root: Path = typer.Option(Path("data/objnav_v2"), help="Dataset folder (built there when missing)."),
     no_tensorboard: bool = typer.Option(False, "--no-tensorboard", help="Log to metrics.csv only."),
     quiet: bool = typer.Option(False, help="No progress bar."),
+    backend: str = typer.Option("local", "--backend", help=BACKEND_HELP),
+    ray_address: Optional[str] = typer.Option(None, "--ray-address", help=RAY_ADDRESS_HELP),
 ) -> None:
     """Train the DrQ or SemExp long-term-goal policy (resumable; the result is --out/last.pt)."""
-    from objnav.config import ConfigError, load_config
+    from objnav.config import ConfigError
+    from objnav.eval.backend import Backend, BackendError
+    from objnav.train.config import load_config
     from objnav.task.dataset import DatasetError
     from objnav.train.api import TrainError, train
-    from objnav.train.checkpoint import CheckpointError
+    from objnav.checkpoints import CheckpointError
     from objnav.train.episodes import TrainDataError
 
     try:
+        where = Backend.parse(backend, ray_address)
         if resume and config_file is None and not overrides and profile is None:
             cfg = _stored_config(out)
         else:
@@ -65,8 +73,9 @@ def train_command(
             section.validate()
             cfg = dataclasses.replace(cfg, train=section)
         summary = train(agent, cfg, out, root=root, resume=resume, overwrite=overwrite, progress=not quiet,
-                        tensorboard=not no_tensorboard, notice=typer.echo)
-    except (ConfigError, TrainError, CheckpointError, DatasetError, TrainDataError, FileNotFoundError) as err:
+                        tensorboard=not no_tensorboard, notice=typer.echo, backend=where)
+    except (BackendError, ConfigError, TrainError, CheckpointError, DatasetError, TrainDataError,
+            FileNotFoundError) as err:
         fail(str(err))
     rate = summary["train_frames_per_s"]
     typer.echo(f"{agent}: {summary['frames']} frames, {summary['episodes']} episodes, {summary['decisions']} "
@@ -81,7 +90,7 @@ def export_command(
     out: Path = typer.Option(..., "--out", help="Policy file to write, e.g. models/drq_cpu.pt."),
 ) -> None:
     """Keep only the acting weights of a checkpoint (for shipping; eval and demo read it)."""
-    from objnav.train.checkpoint import CheckpointError, export_policy
+    from objnav.checkpoints import CheckpointError, export_policy
 
     try:
         doc = export_policy(checkpoint, out)

@@ -71,7 +71,6 @@ class DrqConfig:
     updates_per_decision: int = 1
     seed_decisions: int = 0  # first decisions take uniformly random goals
     learning_starts: int = 0  # updates begin at max(learning_starts, batch_size) transitions
-    decision_interval_steps: int = 25  # simulator steps per long-term goal
     # Rounds the workers' actor lags behind the learner (objnav.train.loop): 0, each round
     # acts with the weights that learnt every earlier round; 1, with those of before the
     # last round's updates, so the workers collect it while the learner updates.
@@ -93,7 +92,6 @@ class DrqConfig:
             "critic_target_update_freq": self.critic_target_update_freq,
             "actor_update_freq": self.actor_update_freq,
             "updates_per_decision": self.updates_per_decision,
-            "decision_interval_steps": self.decision_interval_steps,
         }
         for name, value in positive_ints.items():
             if value <= 0:

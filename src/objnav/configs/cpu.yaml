@@ -1,11 +1,15 @@
 # Scaled to 2 CPU cores: 160x120 frames (SemExp also strides 640x480 by 4).
 # Every deviation from `paper` is listed in the README.
 seed: 0
+# The paper's body, actions and success radius (objnav.embodiment defaults), as in `paper`;
+# every stage takes them from this one section.
+embodiment: {}
 sim:
   width: 160
   height: 120
 task:
   max_episode_steps: 500
+robot: {}                   # an exact robot, as in `paper` (README, "A realistic robot")
 semexp:
   input_size: 120           # the 240 window max-pooled 2x (exact for binary maps)
   num_minibatches: 1

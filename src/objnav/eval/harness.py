@@ -25,7 +25,8 @@ from typing import Any, Iterator, Sequence
 
 import torch
 
-from objnav.config import Config, differences, to_dict
+from objnav.config import ConfigError, differences, to_dict, upgrade_stored
+from objnav.eval.backend import LOCAL, Backend
 from objnav.eval.plan import EvalError, episode_key, plan_digest, select_episodes, split_for_workers
 from objnav.eval.provenance import git_commit, machine_info
 from objnav.eval.results import EpisodeLog, record_key, summarize_records, write_summary
@@ -33,6 +34,7 @@ from objnav.fileio import atomic_write_bytes
 from objnav.eval.rollout import (
     WORKER_THREADS,
     AgentFactory,
+    EvalSections,
     RegistryAgent,
     VideoSpec,
     WorkerJob,
@@ -59,7 +61,7 @@ IGNORED_CONFIG_SECTIONS = ("config.train.",)
 
 def evaluate(
     agent_name: str,
-    cfg: Config,
+    cfg: EvalSections,
     split: str | SplitSpec = "val",
     episodes_per_scene: int | None = None,
     workers: int = 1,
@@ -74,6 +76,7 @@ def evaluate(
     progress: bool = True,
     agent_factory: AgentFactory | None = None,
     command: str | None = None,
+    backend: Backend = LOCAL,
 ) -> dict[str, Any]:
     """Evaluate ``agent_name`` on the first ``episodes_per_scene`` episodes of each house.
 
@@ -85,7 +88,9 @@ def evaluate(
     this call's wall time, ``episode_seconds`` the sum over all logged episodes. Changing
     ``episodes_per_scene`` keeps a folder's finished episodes (the plan of N is a prefix
     of the plan of N + 1 per house); anything else that differs is refused. Bad input
-    raises :class:`EvalError` before any episode runs.
+    raises :class:`EvalError` before any episode runs. ``backend``: where the workers run
+    (this machine's processes, or Ray actors: :mod:`objnav.eval.ray_backend`); the
+    per-episode results do not depend on it.
     """
     started = time.perf_counter()
     seed = cfg.seed if seed is None else int(seed)
@@ -102,7 +107,7 @@ def evaluate(
     identity = {"agent": agent_name, "split": spec_name, "profile": cfg.profile, "seed": seed,
                 "checkpoint": checkpoint, "config": to_dict(cfg)}
     if not overwrite:
-        _check_out_dir(out, identity)  # before building anything
+        _check_out_dir(out, identity, type(cfg))  # before building anything
     root = Path(root)
     ensure_dataset(root, split, progress=progress)
     plan = select_episodes(load_split(root, split), episodes_per_scene)
@@ -114,9 +119,9 @@ def evaluate(
         video_spec = VideoSpec(frozenset(episode_key(ep) for ep in plan[:video]), out / VIDEO_DIR, video_format)
     shares = split_for_workers(todo, workers)
     jobs = [WorkerJob(cfg, root, split, [episode_key(plan[i]) for i in share], seed, factory, video_spec, w,
-                      episodes=[plan[i] for i in share] if len(shares) == 1 else None)
+                      episodes=[plan[i] for i in share] if len(shares) == 1 or backend.is_ray else None)
             for w, share in enumerate(shares)]
-    _run_jobs(jobs, log, done, len(plan), agent_name, progress)
+    _run_jobs(jobs, log, done, len(plan), agent_name, progress, backend)
     records = _finished(log, plan)
     missing = [ep for ep in plan if episode_key(ep) not in records]
     if missing:
@@ -127,7 +132,7 @@ def evaluate(
         "agent": agent_name, "split": spec_name, "profile": cfg.profile,
         **summarize_records(ordered),
         "seed": seed, "episodes_per_scene": episodes_per_scene, "checkpoint": checkpoint,
-        "plan_digest": plan_digest(plan), "workers": workers,
+        "plan_digest": plan_digest(plan), "workers": workers, "backend": backend.kind.value,
         "command": command if command is not None else shlex.join(sys.argv),
         **git_commit(), "machine": machine_info(),
         "seconds": round(time.perf_counter() - started, 3),
@@ -170,7 +175,7 @@ def _registry_factory(name: str, checkpoint: str | None) -> AgentFactory:
     return RegistryAgent(name, checkpoint)
 
 
-def _probe_agent(name: str, factory: AgentFactory, cfg: Config, seed: int) -> None:
+def _probe_agent(name: str, factory: AgentFactory, cfg: EvalSections, seed: int) -> None:
     """Build one agent up front, so a bad name/argument fails before workers start."""
     try:
         factory(cfg, seed)
@@ -178,7 +183,7 @@ def _probe_agent(name: str, factory: AgentFactory, cfg: Config, seed: int) -> No
         raise EvalError(f"agent '{name}': {err}") from err
 
 
-def _check_out_dir(out: Path, identity: dict[str, Any]) -> None:
+def _check_out_dir(out: Path, identity: dict[str, Any], config_cls: type[Any]) -> None:
     """Refuse a non-empty folder that is not a run of exactly this evaluation."""
     run_file = out / RUN_FILE
     if not (out.is_dir() and any(out.iterdir())):
@@ -190,7 +195,7 @@ def _check_out_dir(out: Path, identity: dict[str, Any]) -> None:
         old = json.loads(run_file.read_text())
     except ValueError as err:
         raise EvalError(f"{run_file}: not valid JSON ({err}); pass --overwrite to start over") from err
-    diff = _differences(old, identity)
+    diff = _differences(old, identity, config_cls)
     if diff:
         raise EvalError(f"{out} holds another evaluation ({'; '.join(diff[:5])}); "
                         "use another --out or pass --overwrite")
@@ -206,11 +211,18 @@ def _start_out_dir(out: Path, identity: dict[str, Any], overwrite: bool) -> Epis
     return EpisodeLog(out / EPISODES_FILE)
 
 
-def _differences(old: Any, new: dict[str, Any]) -> list[str]:
-    """Human-readable 'field: was X, now Y' entries for the run identity (config flattened)."""
+def _differences(old: Any, new: dict[str, Any], config_cls: type[Any]) -> list[str]:
+    """Human-readable 'field: was X, now Y' entries for the run identity (config flattened;
+    ``config_cls``: the class of the evaluated config, which fills in what older files lack)."""
     if not isinstance(old, dict):
         return [f"{RUN_FILE} is not an object"]
-    return differences({k: old.get(k) for k in RUN_IDENTITY}, new,
+    stored = {k: old.get(k) for k in RUN_IDENTITY}
+    if isinstance(stored["config"], dict):
+        try:  # a run.json of an earlier objnav, in today's layout with today's defaults
+            stored["config"] = upgrade_stored(stored["config"], config_cls, RUN_FILE)
+        except ConfigError as err:
+            return [str(err)]
+    return differences(stored, new,
                        ignore=lambda key: key.startswith(IGNORED_CONFIG_SECTIONS),
                        order=lambda key: (key.startswith("config."), key))
 
@@ -233,8 +245,8 @@ def _finished(log: EpisodeLog, plan: Sequence[Episode]) -> dict[tuple[str, str],
 
 
 def _run_jobs(jobs: list[WorkerJob], log: EpisodeLog, done: dict[tuple[str, str], dict[str, Any]],
-              total: int, agent_name: str, progress: bool) -> None:
-    """Run the jobs (inline for one, spawned processes for more), logging records as they come."""
+              total: int, agent_name: str, progress: bool, backend: Backend = LOCAL) -> None:
+    """Run the jobs (inline for one, spawned processes for more, or Ray actors), logging records as they come."""
     from tqdm import tqdm
 
     successes = sum(bool(r["success"]) for r in done.values())
@@ -243,7 +255,7 @@ def _run_jobs(jobs: list[WorkerJob], log: EpisodeLog, done: dict[tuple[str, str]
               dynamic_ncols=True) as bar:
         if count:
             bar.set_postfix(success=f"{successes / count:.3f}")
-        for record in _records(jobs):
+        for record in _records(jobs, backend):
             log.append(record)
             count += 1
             successes += bool(record["success"])
@@ -251,8 +263,13 @@ def _run_jobs(jobs: list[WorkerJob], log: EpisodeLog, done: dict[tuple[str, str]
             bar.set_postfix(success=f"{successes / count:.3f}")
 
 
-def _records(jobs: list[WorkerJob]) -> Iterator[dict[str, Any]]:
+def _records(jobs: list[WorkerJob], backend: Backend = LOCAL) -> Iterator[dict[str, Any]]:
     if not jobs:
+        return
+    if backend.is_ray:
+        from objnav.eval.ray_backend import ray_records
+
+        yield from ray_records(jobs, backend)
         return
     if len(jobs) == 1:  # in this process: leave its thread count and random streams as they were
         threads, rng = torch.get_num_threads(), global_rng_state()

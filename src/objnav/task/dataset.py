@@ -1,6 +1,6 @@
 """The default ObjectNav dataset: procedural houses and episodes, deterministic from seeds.
 
-Layout under ``root`` (default ``data/objnav_v1``, relative to the working directory)::
+Layout under ``root`` (default ``data/objnav_v2``, relative to the working directory)::
 
     manifest.json                              generator version, seeds, settings, counts
     scenes/<split>/<house>.glb                 the mesh (glTF, labelled nodes)
@@ -24,18 +24,18 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from objnav.embodiment import Embodiment
 from objnav.sim.config import SimConfig
 from objnav.sim.gltf_io import load_scene, save_scene
-from objnav.task.config import SUCCESS_DISTANCE_M
 from objnav.task.episodes import CONTENT_DIR, EPISODE_SUFFIX, Episode, category_maps, load_episodes, save_episodes
 from objnav.fileio import atomic_write_bytes, write_json
 from objnav.task.goals import GOAL_REGION_VERSION, GoalIndex
 from objnav.task.houses import load_cached_navgrid, navgrid_for, navgrid_path
 from objnav.task import sampling
 
-DEFAULT_ROOT = Path("data/objnav_v1")
+DEFAULT_ROOT = Path("data/objnav_v2")
 DATASET_FORMAT = "objnav-objectnav-dataset"
-DATASET_VERSION = 1
+DATASET_VERSION = 2  # 2: cluttered, textured houses with goal shape variants (generator version 2)
 MANIFEST = "manifest.json"
 SPLITS = ("train", "val", "test")
 TRAIN_SEED_BASE, TRAIN_HOUSES, TRAIN_EPISODES_PER_HOUSE = 100_000, 25, 500
@@ -110,22 +110,23 @@ def _generator_version() -> str:
 
     scene = house_mod.generate_house(FINGERPRINT_SEED)
     digest = hashlib.sha256()
-    for array in (scene.vertices, scene.faces, scene.face_colors, scene.face_semantic, scene.face_instance):
+    for array in (scene.vertices, scene.faces, scene.face_colors, scene.face_semantic, scene.face_instance,
+                  scene.face_texture):
         digest.update(array.tobytes())
     return f"{house_mod.GENERATOR_VERSION}-{digest.hexdigest()[:FINGERPRINT_HEX]}"
 
 
-def _settings(sim_cfg: SimConfig) -> dict[str, Any]:
+def _settings(sim_cfg: SimConfig, body: Embodiment) -> dict[str, Any]:
     """Everything besides the seeds that the files depend on (checked against the manifest)."""
     return {
         "generator_version": _generator_version(),
         "goal_region_version": GOAL_REGION_VERSION,
-        "agent_radius_m": sim_cfg.agent_radius_m,
-        "agent_height_m": sim_cfg.agent_height_m,
+        "agent_radius_m": body.agent_radius_m,
+        "agent_height_m": body.agent_height_m,
         "nav_cell_m": sim_cfg.nav_cell_m,
-        "obstacle_min_height_m": sim_cfg.obstacle_min_height_m,
-        "camera_height_m": sim_cfg.camera_height_m,
-        "success_distance_m": SUCCESS_DISTANCE_M,
+        "obstacle_min_height_m": body.obstacle_min_height_m,
+        "camera_height_m": body.camera_height_m,
+        "success_distance_m": body.success_distance_m,
         "min_geodesic_m": sampling.MIN_GEODESIC_M,
         "max_geodesic_m": sampling.MAX_GEODESIC_M,
         "ratio_threshold": sampling.RATIO_THRESHOLD,
@@ -143,7 +144,14 @@ def read_manifest(root: Path) -> dict[str, Any] | None:
         raise DatasetError(f"{path}: not valid JSON: {err}") from err
     if not isinstance(doc, dict) or doc.get("format") != DATASET_FORMAT:
         raise DatasetError(f"{path}: not an objnav dataset manifest (field 'format')")
+    if doc.get("version") != DATASET_VERSION:  # stale data is refused everywhere, never reused
+        raise DatasetError(f"{path}: field 'version' is {doc.get('version')!r}, this objnav reads dataset version "
+                           f"{DATASET_VERSION} (data from an older generator); {rebuild_hint(Path(root))}")
     return doc
+
+
+def rebuild_hint(root: Path) -> str:
+    return f"delete {root} and run `objnav data build --root {root}`, or pick another --root"
 
 
 def _check_compatible(root: Path, manifest: dict[str, Any] | None, spec: SplitSpec, settings: dict[str, Any]) -> None:
@@ -151,15 +159,13 @@ def _check_compatible(root: Path, manifest: dict[str, Any] | None, spec: SplitSp
         return
     where = Path(root) / MANIFEST
     if manifest.get("settings") != settings:
-        raise DatasetError(f"{where}: built with other settings ({manifest.get('settings')}); "
-                           f"delete {root} or pick another root")
+        raise DatasetError(f"{where}: built with other settings ({manifest.get('settings')}); {rebuild_hint(root)}")
     old = manifest.get("splits", {}).get(spec.name)
     if old is not None and {k: old.get(k) for k in spec.as_dict()} != spec.as_dict():
-        raise DatasetError(f"{where}: split '{spec.name}' was built with other seeds/sizes; "
-                           f"delete {root} or pick another root")
+        raise DatasetError(f"{where}: split '{spec.name}' was built with other seeds/sizes; {rebuild_hint(root)}")
 
 
-def build_house(root: Path, spec: SplitSpec, seed: int, sim_cfg: SimConfig) -> list[Episode]:
+def build_house(root: Path, spec: SplitSpec, seed: int, sim_cfg: SimConfig, body: Embodiment) -> list[Episode]:
     """Generate (or reuse) one house's scene files and write its episodes."""
     from objnav.sim.house import generate_house
 
@@ -169,12 +175,12 @@ def build_house(root: Path, spec: SplitSpec, seed: int, sim_cfg: SimConfig) -> l
         save_scene(generate_house(seed, name=name), path)
     # Work on the scene as read back from the file: exactly what the env will see.
     scene = load_scene(path)
-    grid = navgrid_for(scene, path, sim_cfg)
-    goals = GoalIndex(scene, grid, SUCCESS_DISTANCE_M)
+    grid = navgrid_for(scene, path, sim_cfg, body)
+    goals = GoalIndex(scene, grid, body.success_distance_m)
     rng = np.random.default_rng([spec.episode_seed, seed])
     episodes = sampling.sample_episodes(
         scene, grid, spec.episodes_per_house, rng, scene_id=f"{spec.name}/{name}.glb",
-        goals=goals, camera_height_m=sim_cfg.camera_height_m,
+        goals=goals, camera_height_m=body.camera_height_m,
     )
     save_episodes(content_file(root, spec.name, name), episodes)
     return episodes
@@ -199,6 +205,7 @@ def build_dataset(
     splits: Iterable[str | SplitSpec] = SPLITS,
     progress: bool = True,
     sim_cfg: SimConfig | None = None,
+    body: Embodiment | None = None,
 ) -> dict[str, Any]:
     """Build whatever of ``splits`` is missing under ``root``; returns the manifest.
 
@@ -207,15 +214,15 @@ def build_dataset(
     from tqdm import tqdm
 
     root = Path(root)
-    sim_cfg = sim_cfg or SimConfig()
-    settings = _settings(sim_cfg)
+    sim_cfg, body = sim_cfg or SimConfig(), body or Embodiment()
+    settings = _settings(sim_cfg, body)
     specs = [split_spec(s) for s in splits]
     for spec in specs:
         manifest = read_manifest(root)
         _check_compatible(root, manifest, spec, settings)
         todo = [s for s in spec.house_seeds if not _house_complete(root, spec, s)]
         for seed in tqdm(todo, desc=f"objnav data {spec.name}", unit="house", disable=not progress or not todo):
-            build_house(root, spec, seed, sim_cfg)
+            build_house(root, spec, seed, sim_cfg, body)
         # The split file lists no episodes (Habitat reads content/); write it after the houses.
         write_json(split_file(root, spec.name), {"episodes": [], "goals_by_category": {},
                                                  **category_maps()})
@@ -234,31 +241,32 @@ def build_dataset(
 
 def ensure_dataset(
     root: Path | str = DEFAULT_ROOT, split: str | SplitSpec = "val", progress: bool = True,
-    sim_cfg: SimConfig | None = None,
+    sim_cfg: SimConfig | None = None, body: Embodiment | None = None,
 ) -> Path:
     """Make sure ``split`` exists under ``root`` (building what is missing); returns its split file."""
     root = Path(root)
     # Checked even when complete: a dataset from another generator or settings is an error.
-    _check_compatible(root, read_manifest(root), split_spec(split), _settings(sim_cfg or SimConfig()))
+    settings = _settings(sim_cfg or SimConfig(), body or Embodiment())
+    _check_compatible(root, read_manifest(root), split_spec(split), settings)
     if not split_complete(root, split):
-        build_dataset(root, [split], progress=progress, sim_cfg=sim_cfg)
+        build_dataset(root, [split], progress=progress, sim_cfg=sim_cfg, body=body)
     return split_file(root, split_spec(split).name)
 
 
 def load_split(root: Path | str, split: str | SplitSpec, check_navigable: bool = False,
-               sim_cfg: SimConfig | None = None) -> list[Episode]:
+               sim_cfg: SimConfig | None = None, body: Embodiment | None = None) -> list[Episode]:
     """All episodes of a built split (house by house); optionally check starts on the grids."""
     root = Path(root)
     spec = split_spec(split)
     path = split_file(root, spec.name)
     navgrids = None
     if check_navigable:
-        sim_cfg = sim_cfg or SimConfig()
+        sim_cfg, body = sim_cfg or SimConfig(), body or Embodiment()
         navgrids = {}
         for seed in spec.house_seeds:
             name = spec.house_name(seed)
             p = scene_path(root, spec.name, name)
-            navgrids[f"{spec.name}/{name}.glb"] = navgrid_for(load_scene(p), p, sim_cfg)
+            navgrids[f"{spec.name}/{name}.glb"] = navgrid_for(load_scene(p), p, sim_cfg, body)
     return load_episodes(path, navgrids)
 
 
@@ -271,42 +279,59 @@ def _summary(values: Sequence[float]) -> dict[str, float]:
 
 
 def dataset_stats(root: Path | str = DEFAULT_ROOT, splits: Iterable[str] | None = None,
-                  sim_cfg: SimConfig | None = None) -> dict[str, Any]:
+                  sim_cfg: SimConfig | None = None, body: Embodiment | None = None) -> dict[str, Any]:
     """Numbers for the README table, per built split (reads files only, builds nothing)."""
-    from objnav.sim.categories import GOAL_CATEGORIES
+    from objnav.sim.categories import DISTRACTOR_CATEGORIES, GOAL_CATEGORIES
 
     root = Path(root)
     manifest = read_manifest(root)
     if manifest is None:
         raise DatasetError(f"{root / MANIFEST}: no dataset manifest (build the dataset first)")
-    sim_cfg = sim_cfg or SimConfig()
+    sim_cfg, body = sim_cfg or SimConfig(), body or Embodiment()
     out: dict[str, Any] = {}
     for split in splits or list(manifest["splits"]):
         info = manifest["splits"].get(split)
         if info is None:
             raise DatasetError(f"{root / MANIFEST}: split '{split}' is not built")
-        rooms, areas, objects = [], [], {c: 0 for c in GOAL_CATEGORIES}
+        rooms, areas, per_room = [], [], []
+        corners: dict[tuple[str, str], np.ndarray] = {}  # (scene id, category) -> footprint corners (K, 2)
+        objects = {c: 0 for c in (*GOAL_CATEGORIES, *DISTRACTOR_CATEGORIES)}
         for house in info["houses"]:
             p = scene_path(root, split, house)
             side = json.loads(p.with_suffix(".json").read_text())
             rooms.append(len(side["rooms"]))
+            in_room = {room["room_id"]: 0 for room in side["rooms"]}
             for obj in side["objects"]:
-                if obj["category"] in objects:
-                    objects[obj["category"]] += 1
-            grid = load_cached_navgrid(p, sim_cfg) or navgrid_for(load_scene(p), p, sim_cfg, write_cache=False)
+                objects[obj["category"]] = objects.get(obj["category"], 0) + 1
+                (x0, y0, _), (x1, y1, _) = obj["bounds_min"], obj["bounds_max"]
+                key = (f"{split}/{house}.glb", obj["category"])
+                box = np.array([[x0, y0], [x0, y1], [x1, y0], [x1, y1]])
+                corners[key] = box if key not in corners else np.concatenate([corners[key], box])
+                if obj.get("room_id") in in_room:
+                    in_room[obj["room_id"]] += 1
+            per_room += list(in_room.values())
+            grid = (load_cached_navgrid(p, sim_cfg, body)
+                    or navgrid_for(load_scene(p), p, sim_cfg, body, write_cache=False))
             areas.append(grid.area_m2)
         eps = load_episodes(split_file(root, split))
         per_cat = {c: sum(e.object_category == c for e in eps) for c in GOAL_CATEGORIES}
         geo = [e.geodesic_distance for e in eps]
+        # How far the map must reach from a start (the agent starts at the map centre).
+        reach = [float(np.linalg.norm(corners[(e.scene_id, e.object_category)] - e.start_position[:2], axis=1).max())
+                 for e in eps]
         ratio = [e.geodesic_distance / e.euclidean_distance for e in eps if e.euclidean_distance > 0]
         out[split] = {
             "houses": len(info["houses"]),
             "episodes": len(eps),
             "rooms_per_house": _summary(rooms),
             "navigable_area_m2": _summary(areas),
+            "objects_per_room": _summary(per_room),
+            "goal_object_share": round(sum(objects[c] for c in GOAL_CATEGORIES) / max(sum(objects.values()), 1),
+                                       STATS_DIGITS),
             "objects_per_category": objects,
             "episodes_per_category": per_cat,
             "start_geodesic_m": _summary(geo),
+            "max_start_to_target_m": round(max(reach, default=0.0), STATS_DIGITS),
             "share_ratio_ge_1_05": round(float(np.mean([r >= sampling.RATIO_THRESHOLD for r in ratio])), STATS_DIGITS)
             if ratio else 0.0,
         }
