@@ -12,6 +12,7 @@ from __future__ import annotations
 import random
 import time
 import traceback
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterator, Protocol
@@ -24,6 +25,8 @@ from objnav.agents.config import AgentSections
 from objnav.agents.episode import run_episode as agent_episode
 from objnav.eval.plan import EpisodeKey, episode_key, episode_seed
 from objnav.eval.results import make_record
+from objnav.eval.user_episodes import UserEpisodes
+from objnav.sim.gltf_labels import UnknownCategoryWarning
 from objnav.sim.config import SimConfig
 from objnav.task.config import TaskConfig
 from objnav.task.dataset import SplitSpec
@@ -90,14 +93,22 @@ class WorkerJob:
     video: VideoSpec | None = None
     worker_id: int = 0
     episodes: list[Episode] | None = None
+    user: UserEpisodes | None = None  # a user's scenes and checked episodes instead of root/split
+
+    @property
+    def scenes_dir(self) -> Path:
+        """Where the job's scenes are: a user's scenes folder, or the dataset's ``root/scenes``."""
+        return self.user.scenes_dir if self.user is not None else Path(self.root) / SCENES_DIR
 
     def resolve_episodes(self) -> list[Episode]:
         """The job's episodes in plan order."""
         if self.episodes is not None:
             return self.episodes
         from objnav.task.dataset import load_split
+        from objnav.task.episodes import load_episodes
 
-        by_key = {episode_key(ep): ep for ep in load_split(self.root, self.split)}
+        source = load_episodes(self.user.episodes_file) if self.user else load_split(self.root, self.split)
+        by_key = {episode_key(ep): ep for ep in source}
         missing = [k for k in self.keys if k not in by_key]
         if missing:
             raise RuntimeError(f"{self.root}: episode '{missing[0][1]}' of '{missing[0][0]}' is no longer in the split")
@@ -166,9 +177,12 @@ def job_env(job: WorkerJob, scenes_dir: Path | None = None) -> Any:
     """The env of the job's episodes (houses from ``scenes_dir``, default ``root/scenes``)."""
     from objnav.task.env import ObjectNavEnv
 
-    return ObjectNavEnv(job.resolve_episodes(), scenes_dir or job.root / SCENES_DIR, sim_cfg=job.cfg.sim,
+    user = job.user  # a user's scenes folder and how to read it
+    extra: dict[str, Any] = {} if user is None else {"scene_settings": user.settings,
+                                                     "success_region": user.success_region}
+    return ObjectNavEnv(job.resolve_episodes(), scenes_dir or job.scenes_dir, sim_cfg=job.cfg.sim,
                         task_cfg=job.cfg.task, body=job.cfg.embodiment, robot_cfg=job.cfg.robot,
-                        max_cached_houses=WORKER_CACHED_HOUSES)
+                        max_cached_houses=WORKER_CACHED_HOUSES, **extra)
 
 
 def run_job(job: WorkerJob) -> Iterator[dict[str, Any]]:
@@ -190,6 +204,7 @@ def worker_main(job: WorkerJob, queue: Any) -> None:
     """
     try:
         torch.set_num_threads(WORKER_THREADS)
+        warnings.simplefilter("ignore", UnknownCategoryWarning)  # the parent reported them when checking
         for record in run_job(job):
             queue.put(("episode", job.worker_id, record))
         queue.put(("done", job.worker_id, None))

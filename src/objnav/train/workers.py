@@ -24,6 +24,7 @@ import multiprocessing as mp
 import queue as queue_mod
 import time
 import traceback
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -31,6 +32,9 @@ from typing import Any, Protocol
 import torch
 
 from objnav.agents.learned import build_policy
+from objnav.sim.gltf_labels import UnknownCategoryWarning
+from objnav.sim.scene_source import DEFAULT_SETTINGS, SceneSettings
+from objnav.task.habitat_episodes import INSTANCES
 from objnav.eval.backend import LOCAL, Backend
 from objnav.task.episodes import Episode
 from objnav.train.config import Config
@@ -53,6 +57,8 @@ class WorkerSpec:
     in_channels: int
     scenes_dir: Path
     stream_episodes: list[list[Episode]]
+    scene_settings: SceneSettings = DEFAULT_SETTINGS  # how a user's scenes folder is read
+    success_region: str = INSTANCES
 
 
 @dataclass
@@ -109,8 +115,9 @@ class RolloutWorker:
             houses = max(CACHED_HOUSES_MIN, len({ep.scene_id for ep in episodes}))
             self.envs[stream] = ObjectNavEnv(episodes, self.spec.scenes_dir, sim_cfg=self.spec.cfg.sim,
                                              task_cfg=self.spec.cfg.task, body=self.spec.cfg.embodiment,
-                                             robot_cfg=self.spec.cfg.robot,
-                                             max_cached_houses=houses)
+                                             robot_cfg=self.spec.cfg.robot, max_cached_houses=houses,
+                                             scene_settings=self.spec.scene_settings,
+                                             success_region=self.spec.success_region)
         return self.envs[stream]
 
     def run(self, work: WorkUnit) -> WorkResult:
@@ -171,6 +178,7 @@ class InlinePool:
 
 def _worker_main(spec: WorkerSpec, tasks: Any, results: Any) -> None:
     """Spawned process: run units from ``tasks`` until None; errors go back as text."""
+    warnings.simplefilter("ignore", UnknownCategoryWarning)  # the trainer reported them when checking
     torch.set_num_threads(WORKER_THREADS)
     worker = None
     index = -1
