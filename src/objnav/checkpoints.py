@@ -93,6 +93,9 @@ class TrainingCheckpoint:
     last_eval_frames: int = -1
     rng: dict[str, Any] = field(default_factory=dict)
     replay_file: str | None = None
+    # The weights the next round acts with, when the actor lags (``drq.actor_lag_rounds``):
+    # {"version": int, "state": policy state}; None: the learner's current ones.
+    acting: dict[str, Any] | None = None
 
     def to_payload(self) -> dict[str, Any]:
         """The dict ``torch.save`` writes (plain values and tensors only)."""
@@ -101,7 +104,7 @@ class TrainingCheckpoint:
             "in_channels": self.in_channels, "houses": list(self.houses), "episode_digests": list(self.episode_digests),
             "learner": self.learner, "learner_extra": self.learner_extra, "counters": self.counters,
             "streams": self.streams, "recent": self.recent, "last_eval_frames": self.last_eval_frames,
-            "rng": self.rng, "replay_file": self.replay_file,
+            "rng": self.rng, "replay_file": self.replay_file, "acting": self.acting,
         }
 
     @classmethod
@@ -121,7 +124,7 @@ class TrainingCheckpoint:
             houses=list(data.get("houses", [])), episode_digests=list(data.get("episode_digests", [])),
             learner_extra=data.get("learner_extra", {}), recent=list(data.get("recent", [])),
             last_eval_frames=int(data.get("last_eval_frames", -1)), rng=data.get("rng", {}),
-            replay_file=data.get("replay_file"),
+            replay_file=data.get("replay_file"), acting=data.get("acting"),
         )
 
     @property

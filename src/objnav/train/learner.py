@@ -18,6 +18,7 @@ class Learner(Protocol):
 
     kind: str
     replay: ReplayBuffer | None
+    actor_lag_rounds: int  # 0: each round acts with the latest weights; 1: one round older (see the loop)
     version: int
     updates: int
     update_seconds: float

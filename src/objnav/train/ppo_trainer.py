@@ -74,6 +74,7 @@ class PpoLearner(LearnerCounters):
 
     kind = "semexp"
     replay = None  # on-policy: each round's episodes only
+    actor_lag_rounds = 0  # PPO learns on-policy: every round acts with the latest weights
 
     def __init__(self, cfg: Config, in_channels: int) -> None:
         super().__init__()
