@@ -259,7 +259,7 @@ def test_training_settings_do_not_make_another_evaluation(root: Path, cfg: Confi
 def test_cli_errors_name_the_problem(tmp_path: Path) -> None:
     import typer
 
-    from objnav.cli_eval import register_eval_commands
+    from objnav.cli.eval import register_eval_commands
 
     app = typer.Typer()
     app.callback()(lambda: None)

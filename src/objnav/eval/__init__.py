@@ -2,7 +2,7 @@
 Markdown comparison tables and episode videos.
 
 The library entry points are :func:`evaluate` and :func:`compare_table`; ``objnav eval``
-is a thin layer over them (:mod:`objnav.cli_eval`). Submodules are imported on use, so
+is a thin layer over them (:mod:`objnav.cli.eval`). Submodules are imported on use, so
 importing this package stays cheap.
 """
 

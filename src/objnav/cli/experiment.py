@@ -12,7 +12,7 @@ from typing import Optional
 
 import typer
 
-from objnav.cli_common import fail
+from objnav.cli.common import fail
 
 
 def experiment_command(

@@ -15,7 +15,7 @@ from typing import Optional
 
 import typer
 
-from objnav.cli_common import fail
+from objnav.cli.common import fail
 from objnav.config import ConfigError, load_config
 
 DEMO_CHECKPOINT = Path("models/drq_cpu.pt")

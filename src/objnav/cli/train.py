@@ -13,7 +13,7 @@ from typing import Optional
 
 import typer
 
-from objnav.cli_common import fail
+from objnav.cli.common import fail
 
 DEFAULT_PROFILE = "cpu"
 

@@ -9,12 +9,12 @@ import typer
 import yaml
 
 from objnav import __version__
-from objnav.cli_common import fail
-from objnav.cli_data import data_app, scenes_app
-from objnav.cli_demo import register_demo_command
-from objnav.cli_eval import register_eval_commands
-from objnav.cli_experiment import register_experiment_command
-from objnav.cli_train import register_train_commands
+from objnav.cli.common import fail
+from objnav.cli.data import data_app, scenes_app
+from objnav.cli.demo import register_demo_command
+from objnav.cli.eval import register_eval_commands
+from objnav.cli.experiment import register_experiment_command
+from objnav.cli.train import register_train_commands
 from objnav.config import ConfigError, load_config, to_dict
 
 app = typer.Typer(help="Object Goal Navigation on a built-in 3-D simulator.", no_args_is_help=True)
@@ -50,6 +50,3 @@ def config_show(
         fail(str(err))
     typer.echo(yaml.safe_dump(to_dict(cfg), sort_keys=False))
 
-
-if __name__ == "__main__":
-    app()

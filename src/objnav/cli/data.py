@@ -9,7 +9,7 @@ from typing import Optional
 import numpy as np
 import typer
 
-from objnav.cli_common import fail
+from objnav.cli.common import fail
 from objnav.config import ConfigError, load_config
 
 data_app = typer.Typer(help="Build and describe the built-in ObjectNav dataset.", no_args_is_help=True)
