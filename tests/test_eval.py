@@ -257,13 +257,8 @@ def test_training_settings_do_not_make_another_evaluation(root: Path, cfg: Confi
 
 
 def test_cli_errors_name_the_problem(tmp_path: Path) -> None:
-    import typer
+    from objnav.cli import app
 
-    from objnav.cli.eval import register_eval_commands
-
-    app = typer.Typer()
-    app.callback()(lambda: None)
-    register_eval_commands(app)
     res = CliRunner().invoke(app, ["eval", "--agent", "nope", "--out", str(tmp_path / "x")])
     assert res.exit_code == 2 and "unknown agent 'nope'" in res.output
     res = CliRunner().invoke(app, ["eval", "--agent", "random", "--split", "bad", "--out", str(tmp_path / "x")])

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import pytest
@@ -11,7 +10,7 @@ import pytest
 from objnav.eval.results import EpisodeLog
 from objnav.experiments import TABLES, ExperimentError, run_table
 from objnav.experiments.report import _average
-from objnav.experiments.runner import LOCK_FILE, run_lock, trained_frames
+from objnav.experiments.runner import trained_frames
 from objnav.experiments.specs import TABLE2_SPLITS
 from objnav.task.dataset import build_dataset
 from train_helpers import one_thread  # noqa: F401  (autouse fixture)
@@ -95,19 +94,6 @@ def test_bad_input_is_refused_with_a_clear_error(root: Path, tmp_path: Path) -> 
     run_table("table1", "cpu", tmp_path / "o", parts=["random"], **kwargs(root, tmp_path))
     with pytest.raises(ExperimentError, match="holds results of another setting"):
         run_table("table1", "cpu", tmp_path / "o", parts=["random"], **kwargs(root, tmp_path, frames=FRAMES + 1))
-
-
-def test_a_live_lock_refuses_and_a_stale_one_is_taken_over(tmp_path: Path) -> None:
-    run_dir = tmp_path / "run"
-    run_dir.mkdir()
-    (run_dir / LOCK_FILE).write_text(str(os.getpid()))  # this very process: alive
-    with pytest.raises(ExperimentError, match="being trained by process"):
-        with run_lock(run_dir):
-            pass
-    (run_dir / LOCK_FILE).write_text("999999999")  # no such process
-    with run_lock(run_dir):
-        assert (run_dir / LOCK_FILE).read_text() == str(os.getpid())
-    assert not (run_dir / LOCK_FILE).exists()
 
 
 def test_cli_names_a_bad_table_and_part() -> None:

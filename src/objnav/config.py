@@ -17,6 +17,7 @@ from typing import Any, Callable, TypeVar
 
 import yaml
 
+from objnav.errors import UserError
 from objnav.agents.config import AgentConfig
 from objnav.agents.drq_config import DrqConfig
 from objnav.agents.semexp_config import SemExpConfig
@@ -32,7 +33,7 @@ PROFILES = ("cpu", "paper")
 T = TypeVar("T")
 
 
-class ConfigError(ValueError):
+class ConfigError(UserError, ValueError):
     """A config file or override that does not match the declared settings."""
 
 
@@ -202,3 +203,12 @@ def differences(old: dict[str, Any], new: dict[str, Any], ignore: Callable[[str]
     a, b = flatten(old), flatten(new)
     return [f"{k}: was {a.get(k)!r}, now {b.get(k)!r}" for k in sorted(set(a) | set(b), key=order)
             if a.get(k) != b.get(k) and not ignore(k)]
+
+
+def with_changes(cfg: Config, section: str, changes: dict[str, Any], source: str) -> Config:
+    """``cfg`` with ``changes`` made to one section (e.g. from ``--frames``), validated like
+    a YAML layer: a bad value is a :class:`ConfigError` naming ``source`` and the key."""
+    if not changes:
+        return cfg
+    data = merge(to_dict(cfg), {section: changes})
+    return from_dict(Config, data, source=source)

@@ -1,4 +1,8 @@
-"""The ``objnav`` command line (typer). Each sub-command is a thin layer over a library call."""
+"""The ``objnav`` command line (typer). Each sub-command is a thin layer over a library call.
+
+Errors are handled once, here at the top (:class:`objnav.cli.common.UserErrorGroup`): bad
+input of any command is one ``error:`` line naming the file and field, exit status 2.
+"""
 
 from __future__ import annotations
 
@@ -9,15 +13,15 @@ import typer
 import yaml
 
 from objnav import __version__
-from objnav.cli.common import fail
+from objnav.cli.common import UserErrorGroup
 from objnav.cli.data import data_app, scenes_app
 from objnav.cli.demo import register_demo_command
 from objnav.cli.eval import register_eval_commands
 from objnav.cli.experiment import register_experiment_command
 from objnav.cli.train import register_train_commands
-from objnav.config import ConfigError, load_config, to_dict
+from objnav.config import load_config, to_dict
 
-app = typer.Typer(help="Object Goal Navigation on a built-in 3-D simulator.", no_args_is_help=True)
+app = typer.Typer(cls=UserErrorGroup, help="Object Goal Navigation on a built-in 3-D simulator.", no_args_is_help=True)
 config_app = typer.Typer(help="Inspect configuration profiles.", no_args_is_help=True)
 app.add_typer(config_app, name="config")
 app.add_typer(data_app, name="data")
@@ -28,7 +32,7 @@ register_demo_command(app)
 register_experiment_command(app)
 
 
-@app.callback()
+@app.callback(invoke_without_command=True)
 def main(
     version: bool = typer.Option(False, "--version", help="Print the version and exit.", is_eager=True),
 ) -> None:
@@ -44,9 +48,6 @@ def config_show(
     overrides: Optional[list[str]] = typer.Argument(None, help="section.key=value overrides."),
 ) -> None:
     """Print the resolved configuration as YAML."""
-    try:
-        cfg = load_config(profile, config_file, overrides or [])
-    except ConfigError as err:
-        fail(str(err))
+    cfg = load_config(profile, config_file, overrides or [])
     typer.echo(yaml.safe_dump(to_dict(cfg), sort_keys=False))
 

@@ -10,7 +10,7 @@ import numpy as np
 import typer
 
 from objnav.cli.common import fail
-from objnav.config import ConfigError, load_config
+from objnav.config import load_config
 
 data_app = typer.Typer(help="Build and describe the built-in ObjectNav dataset.", no_args_is_help=True)
 scenes_app = typer.Typer(help="Look at scenes: top-down plans and first-person views.", no_args_is_help=True)
@@ -25,16 +25,13 @@ def data_build(
     quiet: bool = typer.Option(False, help="No progress bar."),
 ) -> None:
     """Build the default dataset deterministically (only what is missing)."""
-    from objnav.task.dataset import SPLITS, DatasetError, build_dataset
+    from objnav.task.dataset import SPLITS, build_dataset
 
     splits = split or list(SPLITS)
     unknown = [s for s in splits if s not in SPLITS]
     if unknown:
         fail(f"unknown split '{unknown[0]}' (choose from {', '.join(SPLITS)})")
-    try:
-        manifest = build_dataset(root, splits, progress=not quiet)
-    except DatasetError as err:
-        fail(str(err))
+    manifest = build_dataset(root, splits, progress=not quiet)
     for name, info in manifest.get("splits", {}).items():
         typer.echo(f"{name}: {len(info['houses'])} houses, {info['episodes']} episodes under {root}")
 
@@ -45,12 +42,9 @@ def data_stats(
     as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a Markdown table."),
 ) -> None:
     """Describe the built dataset (the README's dataset table)."""
-    from objnav.task.dataset import DatasetError, dataset_stats
+    from objnav.task.dataset import dataset_stats
 
-    try:
-        stats = dataset_stats(root)
-    except DatasetError as err:
-        fail(str(err))
+    stats = dataset_stats(root)
     typer.echo(json.dumps(stats, indent=1) if as_json else dataset_table(stats))
 
 
@@ -114,20 +108,14 @@ def scenes_show(
     seed: int = typer.Option(0, help="Seed for picking the default view."),
 ) -> None:
     """Draw the top-down plan and an RGB / depth / semantic panel of a scene."""
-    from objnav.sim.gltf_io import SceneFileError, load_scene
+    from objnav.sim.gltf_io import load_scene
     from objnav.sim.pictures import best_view, save_scene_picture
     from objnav.sim.render import Renderer
     from objnav.task.houses import build_navgrid
 
-    try:
-        cfg = load_config(profile)
-    except ConfigError as err:
-        fail(str(err))
+    cfg = load_config(profile)
     path = _resolve_scene(scene, root)
-    try:
-        loaded = load_scene(path, up_axis=up_axis)
-    except SceneFileError as err:
-        fail(str(err))
+    loaded = load_scene(path, up_axis=up_axis)
     grid = build_navgrid(loaded, cfg.sim)
     renderer = Renderer.from_config(loaded, cfg.sim)
     if start:

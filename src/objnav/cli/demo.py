@@ -15,8 +15,7 @@ from typing import Optional
 
 import typer
 
-from objnav.cli.common import fail
-from objnav.config import ConfigError, load_config
+from objnav.config import load_config
 
 DEMO_CHECKPOINT = Path("models/drq_cpu.pt")
 DEMO_OUT = Path("runs/demo")
@@ -68,7 +67,4 @@ def register_demo_command(app: typer.Typer) -> None:
         root: Path = typer.Option(Path("data/objnav_v1"), help="Dataset folder (built when missing)."),
     ) -> None:
         """Run a handful of val episodes and print Success / SPL / DTS beside the baselines."""
-        try:
-            run_demo(out, episodes_per_scene, checkpoint, workers, root)
-        except (ConfigError, ValueError, FileNotFoundError) as err:
-            fail(str(err))
+        run_demo(out, episodes_per_scene, checkpoint, workers, root)

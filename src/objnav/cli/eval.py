@@ -12,8 +12,6 @@ from typing import Optional
 
 import typer
 
-from objnav.cli.common import fail
-
 ROOT_HELP = "Dataset folder (built there when missing)."
 
 
@@ -36,19 +34,14 @@ def eval_command(
     quiet: bool = typer.Option(False, help="No progress bar."),
 ) -> None:
     """Evaluate an agent on paired episodes (resumable: rerun the same command to continue)."""
-    from objnav.config import ConfigError, load_config
+    from objnav.config import load_config
     from objnav.eval.harness import evaluate
-    from objnav.eval.plan import EvalError
     from objnav.eval.results import format_stat
-    from objnav.task.dataset import DatasetError
 
-    try:
-        cfg = load_config(profile, config_file, overrides or [])
-        summary = evaluate(agent, cfg, split, episodes_per_scene, workers, out, root=root, seed=seed,
-                           checkpoint=checkpoint, video=video, video_format=video_format, overwrite=overwrite,
-                           progress=not quiet, command=shlex.join(["objnav", *sys.argv[1:]]))
-    except (ConfigError, EvalError, DatasetError) as err:
-        fail(str(err))
+    cfg = load_config(profile, config_file, overrides or [])
+    summary = evaluate(agent, cfg, split, episodes_per_scene, workers, out, root=root, seed=seed,
+                       checkpoint=checkpoint, video=video, video_format=video_format, overwrite=overwrite,
+                       progress=not quiet, command=shlex.join(["objnav", *sys.argv[1:]]))
     typer.echo(f"{agent} on {summary['split']}: {summary['episodes']} episodes, "
                f"success {format_stat(summary['success'])}, SPL {format_stat(summary['spl'])}, "
                f"DTS {format_stat(summary['dts'])} m")
@@ -61,13 +54,9 @@ def compare_command(
     allow_unpaired: bool = typer.Option(False, "--allow-unpaired", help="Allow summaries of different episodes."),
 ) -> None:
     """Print the Markdown table Method | Success | SPL | DTS (means and 95% CIs)."""
-    from objnav.eval.plan import EvalError
     from objnav.eval.results import compare_table
 
-    try:
-        typer.echo(compare_table(summaries, labels=label or None, require_paired=not allow_unpaired))
-    except EvalError as err:
-        fail(str(err))
+    typer.echo(compare_table(summaries, labels=label or None, require_paired=not allow_unpaired))
 
 
 def register_eval_commands(app: typer.Typer) -> None:

@@ -12,8 +12,6 @@ from typing import Optional
 
 import typer
 
-from objnav.cli.common import fail
-
 
 def experiment_command(
     table: str = typer.Argument(..., help="table1 (Random, SemExp, ours), table2 (five splits) or table3 "
@@ -33,21 +31,13 @@ def experiment_command(
     quiet: bool = typer.Option(False, help="No progress bars."),
 ) -> None:
     """Train what a table needs, evaluate every row on paired val episodes, write the table (resumable)."""
-    from objnav.config import ConfigError
-    from objnav.eval.plan import EvalError
     from objnav.experiments.report import PROVENANCE_HEADING
-    from objnav.experiments.runner import ExperimentError, run_table
-    from objnav.task.dataset import DatasetError
-    from objnav.train.api import TrainError
-    from objnav.train.checkpoint import CheckpointError
+    from objnav.experiments.runner import run_table
 
-    try:
-        md = run_table(table, profile, out, runs_dir=runs, parts=part or None, frames=frames,
-                       episodes_per_scene=episodes_per_scene, workers=workers, overrides=overrides or [],
-                       root=root, progress=not quiet, command=shlex.join(["objnav", *sys.argv[1:]]),
-                       notice=typer.echo)
-    except (ConfigError, EvalError, ExperimentError, DatasetError, TrainError, CheckpointError) as err:
-        fail(str(err))
+    md = run_table(table, profile, out, runs_dir=runs, parts=part or None, frames=frames,
+                   episodes_per_scene=episodes_per_scene, workers=workers, overrides=overrides or [],
+                   root=root, progress=not quiet, command=shlex.join(["objnav", *sys.argv[1:]]),
+                   notice=typer.echo)
     if md is not None:
         typer.echo("\n" + md.read_text().split(PROVENANCE_HEADING)[0].rstrip())
         typer.echo(f"wrote {md}, {md.with_suffix('.json')}, {md.parent / (md.stem + '_bars.png')}")

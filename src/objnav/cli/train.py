@@ -7,13 +7,10 @@ Mounted in :mod:`objnav.cli` with ``register_train_commands(app)``. ``--resume``
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 from typing import Optional
 
 import typer
-
-from objnav.cli.common import fail
 
 DEFAULT_PROFILE = "cpu"
 
@@ -25,7 +22,8 @@ def _stored_config(out: Path):  # -> Config
 
     path = out / LAST_CHECKPOINT
     if not path.is_file():
-        raise TrainError(f"nothing to resume: {path} not found")
+        raise TrainError(f"nothing to resume: {path} not found (run without --resume to start the run)",
+                         file=path)
     return from_dict(Config, read_checkpoint(path)["config"], source=str(path))
 
 
@@ -44,30 +42,19 @@ def train_command(
     quiet: bool = typer.Option(False, help="No progress bar."),
 ) -> None:
     """Train the DrQ or SemExp long-term-goal policy (resumable; the result is --out/last.pt)."""
-    from objnav.config import ConfigError, load_config
-    from objnav.task.dataset import DatasetError
-    from objnav.train.api import TrainError, train
-    from objnav.train.checkpoint import CheckpointError
-    from objnav.train.episodes import TrainDataError
+    from objnav.config import load_config, with_changes
+    from objnav.train.api import train
 
-    try:
-        if resume and config_file is None and not overrides and profile is None:
-            cfg = _stored_config(out)
-        else:
-            cfg = load_config(profile or DEFAULT_PROFILE, config_file, overrides or [])
-        changes = {}
-        if workers is not None:
-            changes["workers"] = workers
-        if frames is not None:
-            changes["total_frames"] = frames
-        if changes:
-            section = dataclasses.replace(cfg.train, **changes)
-            section.validate()
-            cfg = dataclasses.replace(cfg, train=section)
-        summary = train(agent, cfg, out, root=root, resume=resume, overwrite=overwrite, progress=not quiet,
-                        tensorboard=not no_tensorboard, notice=typer.echo)
-    except (ConfigError, TrainError, CheckpointError, DatasetError, TrainDataError, FileNotFoundError) as err:
-        fail(str(err))
+    if resume and config_file is None and not overrides and profile is None:
+        cfg = _stored_config(out)
+    else:
+        cfg = load_config(profile or DEFAULT_PROFILE, config_file, overrides or [])
+    options = {"workers": ("--workers", workers), "total_frames": ("--frames", frames)}
+    given = {key: value for key, (_, value) in options.items() if value is not None}
+    cfg = with_changes(cfg, "train", given,
+                       " ".join(f"{flag} {value}" for flag, value in options.values() if value is not None))
+    summary = train(agent, cfg, out, root=root, resume=resume, overwrite=overwrite, progress=not quiet,
+                    tensorboard=not no_tensorboard, notice=typer.echo)
     rate = summary["train_frames_per_s"]
     typer.echo(f"{agent}: {summary['frames']} frames, {summary['episodes']} episodes, {summary['decisions']} "
                f"decisions, {summary['updates']} updates in {summary['wall_s'] / 60:.1f} min"
@@ -81,12 +68,9 @@ def export_command(
     out: Path = typer.Option(..., "--out", help="Policy file to write, e.g. models/drq_cpu.pt."),
 ) -> None:
     """Keep only the acting weights of a checkpoint (for shipping; eval and demo read it)."""
-    from objnav.train.checkpoint import CheckpointError, export_policy
+    from objnav.train.checkpoint import export_policy
 
-    try:
-        doc = export_policy(checkpoint, out)
-    except (CheckpointError, FileNotFoundError) as err:
-        fail(str(err))
+    doc = export_policy(checkpoint, out)
     typer.echo(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB): the {doc['kind']} policy of {checkpoint} "
                f"at {doc['source']['frames']} frames")
 

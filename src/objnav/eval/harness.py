@@ -29,7 +29,9 @@ from objnav.config import Config, differences, to_dict
 from objnav.eval.plan import EvalError, episode_key, plan_digest, select_episodes, split_for_workers
 from objnav.eval.provenance import git_commit, machine_info
 from objnav.eval.results import EpisodeLog, record_key, summarize_records, write_summary
-from objnav.fileio import atomic_write_bytes
+from objnav.errors import WorkerLostError
+from objnav.fileio import LOCK_FILE, atomic_write_bytes, folder_lock
+from objnav.procs import raise_report
 from objnav.eval.rollout import (
     WORKER_THREADS,
     AgentFactory,
@@ -41,7 +43,7 @@ from objnav.eval.rollout import (
     set_global_rng_state,
     worker_main,
 )
-from objnav.task.dataset import DEFAULT_ROOT, SplitSpec, ensure_dataset, load_split, split_spec
+from objnav.task.dataset import DEFAULT_ROOT, SplitSpec, check_scene_files, ensure_dataset, load_split, split_spec
 from objnav.task.episodes import Episode
 
 LOG = logging.getLogger("objnav.eval")
@@ -101,39 +103,42 @@ def evaluate(
     spec_name = _check_split(split)
     identity = {"agent": agent_name, "split": spec_name, "profile": cfg.profile, "seed": seed,
                 "checkpoint": checkpoint, "config": to_dict(cfg)}
-    if not overwrite:
-        _check_out_dir(out, identity)  # before building anything
-    root = Path(root)
-    ensure_dataset(root, split, progress=progress)
-    plan = select_episodes(load_split(root, split), episodes_per_scene)
-    log = _start_out_dir(out, identity, overwrite)
-    done = _finished(log, plan)
-    todo = [i for i, ep in enumerate(plan) if episode_key(ep) not in done]
-    video_spec = None
-    if video:
-        video_spec = VideoSpec(frozenset(episode_key(ep) for ep in plan[:video]), out / VIDEO_DIR, video_format)
-    shares = split_for_workers(todo, workers)
-    jobs = [WorkerJob(cfg, root, split, [episode_key(plan[i]) for i in share], seed, factory, video_spec, w,
-                      episodes=[plan[i] for i in share] if len(shares) == 1 else None)
-            for w, share in enumerate(shares)]
-    _run_jobs(jobs, log, done, len(plan), agent_name, progress)
-    records = _finished(log, plan)
-    missing = [ep for ep in plan if episode_key(ep) not in records]
-    if missing:
-        raise RuntimeError(f"{log.path}: {len(missing)} planned episodes have no record "
-                           f"(first: {missing[0].episode_id}); run again to finish them")
-    ordered = [records[episode_key(ep)] for ep in plan]
-    summary: dict[str, Any] = {
-        "agent": agent_name, "split": spec_name, "profile": cfg.profile,
-        **summarize_records(ordered),
-        "seed": seed, "episodes_per_scene": episodes_per_scene, "checkpoint": checkpoint,
-        "plan_digest": plan_digest(plan), "workers": workers,
-        "command": command if command is not None else shlex.join(sys.argv),
-        **git_commit(), "machine": machine_info(),
-        "seconds": round(time.perf_counter() - started, 3),
-    }
-    write_summary(out, summary)
-    return summary
+    with folder_lock(out):
+        if not overwrite:
+            _check_out_dir(out, identity)  # before building anything
+        root = Path(root)
+        ensure_dataset(root, split, progress=progress)
+        plan = select_episodes(load_split(root, split), episodes_per_scene)
+        check_scene_files(root, split, plan, cfg.sim)  # the inputs, before anything is written
+        log = _start_out_dir(out, identity, overwrite)
+        done = _finished(log, plan)
+        todo = [i for i, ep in enumerate(plan) if episode_key(ep) not in done]
+        video_spec = None
+        if video:
+            video_spec = VideoSpec(frozenset(episode_key(ep) for ep in plan[:video]), out / VIDEO_DIR,
+                                   video_format)
+        shares = split_for_workers(todo, workers)
+        jobs = [WorkerJob(cfg, root, split, [episode_key(plan[i]) for i in share], seed, factory, video_spec, w,
+                          episodes=[plan[i] for i in share] if len(shares) == 1 else None)
+                for w, share in enumerate(shares)]
+        _run_jobs(jobs, log, done, len(plan), agent_name, progress)
+        records = _finished(log, plan)
+        missing = [ep for ep in plan if episode_key(ep) not in records]
+        if missing:
+            raise EvalError(f"{log.path}: {len(missing)} planned episodes have no record "
+                            f"(first: {missing[0].episode_id}); run again to finish them")
+        ordered = [records[episode_key(ep)] for ep in plan]
+        summary: dict[str, Any] = {
+            "agent": agent_name, "split": spec_name, "profile": cfg.profile,
+            **summarize_records(ordered),
+            "seed": seed, "episodes_per_scene": episodes_per_scene, "checkpoint": checkpoint,
+            "plan_digest": plan_digest(plan), "workers": workers,
+            "command": command if command is not None else shlex.join(sys.argv),
+            **git_commit(), "machine": machine_info(),
+            "seconds": round(time.perf_counter() - started, 3),
+        }
+        write_summary(out, summary)
+        return summary
 
 
 def _check_numbers(workers: int, video: int, episodes_per_scene: int | None) -> None:
@@ -181,7 +186,7 @@ def _probe_agent(name: str, factory: AgentFactory, cfg: Config, seed: int) -> No
 def _check_out_dir(out: Path, identity: dict[str, Any]) -> None:
     """Refuse a non-empty folder that is not a run of exactly this evaluation."""
     run_file = out / RUN_FILE
-    if not (out.is_dir() and any(out.iterdir())):
+    if not (out.is_dir() and any(p.name != LOCK_FILE for p in out.iterdir())):
         return
     if not run_file.is_file():
         raise EvalError(f"{out}: output folder is not empty and holds no {RUN_FILE}; "
@@ -243,7 +248,7 @@ def _run_jobs(jobs: list[WorkerJob], log: EpisodeLog, done: dict[tuple[str, str]
               dynamic_ncols=True) as bar:
         if count:
             bar.set_postfix(success=f"{successes / count:.3f}")
-        for record in _records(jobs):
+        for record in _records(jobs, log.path):
             log.append(record)
             count += 1
             successes += bool(record["success"])
@@ -251,7 +256,7 @@ def _run_jobs(jobs: list[WorkerJob], log: EpisodeLog, done: dict[tuple[str, str]
             bar.set_postfix(success=f"{successes / count:.3f}")
 
 
-def _records(jobs: list[WorkerJob]) -> Iterator[dict[str, Any]]:
+def _records(jobs: list[WorkerJob], log_path: Path) -> Iterator[dict[str, Any]]:
     if not jobs:
         return
     if len(jobs) == 1:  # in this process: leave its thread count and random streams as they were
@@ -263,11 +268,12 @@ def _records(jobs: list[WorkerJob]) -> Iterator[dict[str, Any]]:
             torch.set_num_threads(threads)
             set_global_rng_state(rng)
         return
-    yield from _spawned(jobs)
+    yield from _spawned(jobs, log_path)
 
 
-def _spawned(jobs: list[WorkerJob]) -> Iterator[dict[str, Any]]:
-    """Records from one spawned process per job; a worker's error stops the run with its text."""
+def _spawned(jobs: list[WorkerJob], log_path: Path) -> Iterator[dict[str, Any]]:
+    """Records from one spawned process per job; a worker's error stops the run with its text
+    (a user error as itself); a worker that dies is a :class:`WorkerLostError` naming the log."""
     ctx = mp.get_context(START_METHOD)
     messages: Any = ctx.Queue()
     procs = [ctx.Process(target=worker_main, args=(job, messages), daemon=True, name=f"objnav-eval-{job.worker_id}")
@@ -284,17 +290,18 @@ def _spawned(jobs: list[WorkerJob]) -> Iterator[dict[str, Any]]:
             except queue_mod.Empty:
                 dead = [i for i, p in enumerate(procs) if i not in finished and not p.is_alive()]
                 if dead:
-                    raise RuntimeError(
-                        f"eval worker {dead[0]} died (exit code {procs[dead[0]].exitcode}) without reporting; "
-                        "finished episodes are kept, run again to resume (a script that calls evaluate with "
-                        "workers > 1 needs an `if __name__ == \"__main__\":` guard)")
+                    raise WorkerLostError(
+                        f"{log_path}: eval worker {dead[0]} died (exit code {procs[dead[0]].exitcode}) without "
+                        "reporting; the finished episodes are kept, rerun the same command to resume (a script "
+                        "that calls evaluate with workers > 1 needs an `if __name__ == \"__main__\":` guard)",
+                        file=log_path)
                 continue
             if kind == "episode":
                 yield payload
             elif kind == "done":
                 finished.add(wid)
             else:
-                raise RuntimeError(f"eval worker {wid} failed (finished episodes are kept):\n{payload}")
+                raise_report(kind, payload, f"eval worker {wid} (finished episodes are kept)")
     finally:
         for p in started:
             if p.is_alive():

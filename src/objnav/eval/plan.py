@@ -16,6 +16,7 @@ import hashlib
 import re
 from typing import Sequence
 
+from objnav.errors import UserError
 from objnav.task.episodes import Episode, episodes_by_scene
 
 SEED_BITS = 31  # seeds fit numpy, torch and python's random alike
@@ -24,7 +25,7 @@ _UNSAFE_FILE_CHARS = re.compile(r"[^A-Za-z0-9_.-]")
 EpisodeKey = tuple[str, str]  # (scene_id, episode_id): episode ids need not be unique across scenes
 
 
-class EvalError(ValueError):
+class EvalError(UserError, ValueError):
     """Bad evaluation input (agent, split, checkpoint, output folder); the message says which."""
 
 

@@ -13,12 +13,11 @@ from __future__ import annotations
 import json
 import logging
 import math
-import os
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 from objnav.eval.plan import EpisodeKey, EvalError
-from objnav.fileio import FILE_MODE, atomic_write_bytes
+from objnav.fileio import append_bytes, atomic_write_bytes
 from objnav.task.metrics import summarize
 
 LOG = logging.getLogger("objnav.eval")
@@ -113,14 +112,7 @@ class EpisodeLog:
     def append(self, record: Mapping[str, Any]) -> None:
         """Append one record as one line (one write on an O_APPEND descriptor)."""
         line = (json.dumps({k: record[k] for k in RECORD_FIELDS}, allow_nan=False) + "\n").encode("utf-8")
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, FILE_MODE)
-        try:
-            written = os.write(fd, line)
-            if written != len(line):
-                raise OSError(f"{self.path}: short write ({written} of {len(line)} bytes)")
-        finally:
-            os.close(fd)
+        append_bytes(self.path, line, "the episodes before it are kept; rerun the same command to continue")
 
 
 def _finite_or_none(value: float) -> float | None:

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import random
 import time
-import traceback
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterator
@@ -24,6 +23,7 @@ from objnav.agents.base import Agent
 from objnav.config import Config
 from objnav.eval.plan import EpisodeKey, episode_key, episode_seed
 from objnav.eval.results import make_record
+from objnav.procs import error_report, watch_parent
 from objnav.task.dataset import SplitSpec
 from objnav.task.episodes import Episode
 from objnav.types import Action
@@ -160,13 +160,16 @@ def run_job(job: WorkerJob) -> Iterator[dict[str, Any]]:
 def worker_main(job: WorkerJob, queue: Any) -> None:
     """Entry point of a spawned worker: stream ("episode", record) messages, then "done".
 
-    Any exception is sent back as text (a traceback object cannot be pickled) so the
-    parent can stop the run with the worker's own error message.
+    An exception goes back as :func:`objnav.procs.error_report` makes it (a user error as
+    itself, a bug as its traceback text) so the parent stops the run with the worker's own
+    error; the worker exits by itself once its parent is gone.
     """
+    watch_parent()
     try:
         torch.set_num_threads(WORKER_THREADS)
         for record in run_job(job):
             queue.put(("episode", job.worker_id, record))
         queue.put(("done", job.worker_id, None))
-    except BaseException:  # noqa: BLE001 - reported to the parent, which raises
-        queue.put(("error", job.worker_id, traceback.format_exc()))
+    except BaseException as err:  # noqa: BLE001 - reported to the parent, which raises
+        kind, payload = error_report(err)
+        queue.put((kind, job.worker_id, payload))

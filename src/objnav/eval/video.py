@@ -18,7 +18,6 @@ from __future__ import annotations
 import importlib.util
 import math
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -27,7 +26,7 @@ from PIL import Image, ImageDraw
 
 from objnav.eval.drawing import colorize_depth, depth_lut, resize_nearest
 from objnav.eval.plan import EvalError, video_file_stem
-from objnav.fileio import FILE_MODE, atomic_path
+from objnav.fileio import FILE_MODE, atomic_path, temp_file
 from objnav.eval.video_maps import AgentMapPanel, PlanPanel
 from objnav.types import Action
 
@@ -177,7 +176,7 @@ class Mp4Sink:
     def __init__(self, path: Path) -> None:
         import imageio.v2 as imageio
 
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
+        fd, tmp = temp_file(path)
         os.close(fd)
         self.tmp = Path(tmp)
         self.writer = imageio.get_writer(self.tmp, format="FFMPEG", fps=VIDEO_FPS, macro_block_size=1)

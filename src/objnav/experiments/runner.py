@@ -5,23 +5,23 @@ run's own periodic evaluations); every row is evaluated into
 ``<out>/evals/<name>[-<frames>f]`` on the same val episodes (paired trials), and the table
 files go to ``<out>``. Everything resumes: a finished run is not trained again, a stopped
 one continues from its ``last.pt``, an evaluation continues its ``episodes.jsonl``. Parts
-can run in parallel, one process each (``parts=["semexp"]``); a lock file keeps two
-processes from training the same run, and the table is written once every part is done.
+can run in parallel, one process each (``parts=["semexp"]``); the lock every training run and
+evaluation holds on its folder (:func:`objnav.fileio.folder_lock`) keeps two processes from
+writing the same one, and the table is written once every part is done.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import shlex
 import sys
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from objnav.config import Config, load_config
+from objnav.errors import UserError
+from objnav.config import Config, load_config, with_changes
 from objnav.experiments.specs import TABLES, Part, TableSpec
 from objnav.fileio import atomic_write_bytes, atomic_write_text
 from objnav.task.dataset import DEFAULT_ROOT, SplitSpec
@@ -30,14 +30,13 @@ DEFAULT_RUNS = Path("runs/experiments")
 EVALS_DIR = "evals"
 RUNS_COPY_DIR = "runs"  # small files of each training run, copied beside the table
 COPIED_RUN_FILES = ("config.yaml", "metrics.csv", "learning_curve.png")
-LOCK_FILE = ".experiment.lock"
 EXPERIMENT_FILE = "experiment.json"
 # Val episodes per house for the tables: the paper's 200 per house, its 1000 episodes
 # (SPEC section 4), at both profiles (about 12 min per row with 2 workers on 2 cores).
 DEFAULT_EPISODES_PER_SCENE = 200
 
 
-class ExperimentError(ValueError):
+class ExperimentError(UserError, ValueError):
     """Bad experiment input, or a run/evaluation folder that another process holds."""
 
 
@@ -55,49 +54,7 @@ class PartResult:
 def part_config(profile: str, part: Part, overrides: Sequence[str], frames: int | None) -> Config:
     """The profile with the part's overrides, then the caller's, then the frame budget."""
     cfg = load_config(profile, None, [*part.overrides, *overrides])
-    if frames is not None:
-        section = dataclasses.replace(cfg.train, total_frames=frames)
-        section.validate()
-        cfg = dataclasses.replace(cfg, train=section)
-    return cfg
-
-
-@contextmanager
-def run_lock(run_dir: Path) -> Iterator[None]:
-    """Hold ``run_dir/.experiment.lock`` (pid inside); a lock of a dead process is taken over."""
-    run_dir.mkdir(parents=True, exist_ok=True)
-    lock = run_dir / LOCK_FILE
-    try:
-        fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-    except FileExistsError:
-        try:
-            pid = int(lock.read_text().strip() or "0")
-        except (OSError, ValueError):
-            pid = 0
-        if pid and _alive(pid):
-            raise ExperimentError(f"{run_dir} is being trained by process {pid} ({lock}); "
-                                  "wait for it or run another part") from None
-        lock.unlink(missing_ok=True)  # stale: its process is gone
-        try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-        except FileExistsError:
-            raise ExperimentError(f"{run_dir}: another process took {lock} just now; run again") from None
-    with os.fdopen(fd, "w") as fh:
-        fh.write(str(os.getpid()))
-    try:
-        yield
-    finally:
-        lock.unlink(missing_ok=True)
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
+    return with_changes(cfg, "train", {} if frames is None else {"total_frames": frames}, f"--frames {frames}")
 
 
 def _last_checkpoint(run_dir: Path) -> dict[str, Any] | None:
@@ -130,11 +87,11 @@ def ensure_trained(part: Part, cfg: Config, run_dir: Path, *, root: Path, train_
         notice(f"{part.name}: trained ({done} frames in {run_dir})")
         return done
     del ckpt  # train() reads it again to resume; do not hold two copies
-    with run_lock(run_dir):
-        notice(f"{part.name}: {'resuming' if done is not None else 'training'} {part.agent} in {run_dir} "
-               f"to {cfg.train.total_frames} frames")
-        summary = train(part.agent, cfg, run_dir, root=root, resume=done is not None, train_split=train_split,
-                        eval_split=eval_split, progress=progress, notice=notice)
+    notice(f"{part.name}: {'resuming' if done is not None else 'training'} {part.agent} in {run_dir} "
+           f"to {cfg.train.total_frames} frames")
+    # train() holds run_dir's lock: a second process on the same part is refused with our pid.
+    summary = train(part.agent, cfg, run_dir, root=root, resume=done is not None, train_split=train_split,
+                    eval_split=eval_split, progress=progress, notice=notice)
     return int(summary["frames"])
 
 

@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from objnav.errors import UserError
+
 GLB_MAGIC = b"glTF"
 GLB_VERSION = 2
 HEADER_BYTES = 12
@@ -39,7 +41,7 @@ TARGET_ARRAY_BUFFER = 34962
 TARGET_ELEMENT_ARRAY_BUFFER = 34963
 
 
-class SceneFileError(ValueError):
+class SceneFileError(UserError, ValueError):
     """A scene file (glb or its JSON sidecar) that cannot be read; the message names it."""
 
 

@@ -19,15 +19,25 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from objnav.errors import UserError
 from objnav.sim.config import SimConfig
 from objnav.sim.gltf_io import load_scene, save_scene
 from objnav.task.config import SUCCESS_DISTANCE_M
-from objnav.task.episodes import CONTENT_DIR, EPISODE_SUFFIX, Episode, category_maps, load_episodes, save_episodes
+from objnav.task.episodes import (
+    CONTENT_DIR,
+    EPISODE_SUFFIX,
+    Episode,
+    EpisodeFileError,
+    category_maps,
+    episodes_by_scene,
+    load_episodes,
+    save_episodes,
+)
 from objnav.fileio import atomic_write_bytes, write_json
 from objnav.task.goals import GOAL_REGION_VERSION, GoalIndex
 from objnav.task.houses import load_cached_navgrid, navgrid_for, navgrid_path
@@ -37,6 +47,7 @@ DEFAULT_ROOT = Path("data/objnav_v1")
 DATASET_FORMAT = "objnav-objectnav-dataset"
 DATASET_VERSION = 1
 MANIFEST = "manifest.json"
+SCENES_DIR = "scenes"  # episode scene_ids are relative to root/scenes
 SPLITS = ("train", "val", "test")
 TRAIN_SEED_BASE, TRAIN_HOUSES, TRAIN_EPISODES_PER_HOUSE = 100_000, 25, 500
 VAL_SEED_BASE, VAL_HOUSES, VAL_EPISODES_PER_HOUSE = 200_000, 5, 200
@@ -45,7 +56,7 @@ EPISODE_SEED = 7
 STATS_DIGITS = 3
 
 
-class DatasetError(RuntimeError):
+class DatasetError(UserError, RuntimeError):
     """A dataset folder that does not match what was asked for."""
 
 
@@ -83,7 +94,7 @@ def split_spec(split: str | SplitSpec) -> SplitSpec:
 
 
 def scene_path(root: Path, split: str, house: str) -> Path:
-    return Path(root) / "scenes" / split / f"{house}.glb"
+    return Path(root) / SCENES_DIR / split / f"{house}.glb"
 
 
 def split_file(root: Path, split: str) -> Path:
@@ -260,6 +271,32 @@ def load_split(root: Path | str, split: str | SplitSpec, check_navigable: bool =
             p = scene_path(root, spec.name, name)
             navgrids[f"{spec.name}/{name}.glb"] = navgrid_for(load_scene(p), p, sim_cfg)
     return load_episodes(path, navgrids)
+
+
+def check_scene_files(root: Path | str, split: str | SplitSpec, episodes: Sequence[Episode],
+                      sim_cfg: SimConfig) -> None:
+    """Check what a run of ``episodes`` reads, before it writes anything: each house's scene
+    file (a truncated or foreign ``.glb`` is a :class:`SceneFileError` naming it) and each
+    start against the house's cached navigable grid (a start inside a wall or outside the
+    house is an :class:`EpisodeFileError` naming the episode file, episode and field)."""
+    from objnav.sim.glb import read_glb
+
+    root, spec = Path(root), split_spec(split)
+    for scene_id, eps in episodes_by_scene(episodes).items():
+        path = root / SCENES_DIR / scene_id
+        read_glb(path)
+        grid = load_cached_navgrid(path, sim_cfg)
+        if grid is None:  # no grid for these settings yet: the env checks each start at reset
+            continue
+        starts = np.array([ep.start_position[:2] for ep in eps], dtype=float)
+        inside = grid.is_navigable(starts)
+        if not inside.all():
+            ep = eps[int(np.argmin(inside))]
+            where = content_file(root, spec.name, PurePosixPath(scene_id).stem)
+            raise EpisodeFileError(f"{where}: episode '{ep.episode_id}': field 'start_position' "
+                                   f"{[round(v, 3) for v in ep.start_position]} is off the navigable area of "
+                                   f"'{scene_id}' (inside a wall or furniture, or outside the house)",
+                                   file=where, field="start_position")
 
 
 def _summary(values: Sequence[float]) -> dict[str, float]:

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
+from objnav.errors import UserError
 from objnav.sim.categories import GOAL_CATEGORIES, goal_index, goal_semantic_id
 from objnav.task.episode_types import (  # re-exported: the public names live here too
     Episode,
@@ -54,7 +55,7 @@ CONTENT_DIR = "content"
 EPISODE_SUFFIX = ".json.gz"
 
 
-class EpisodeFileError(ValueError):
+class EpisodeFileError(UserError, ValueError):
     """An episode file that is not valid; the message names the file, episode and field."""
 
 

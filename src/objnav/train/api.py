@@ -21,14 +21,14 @@ import yaml
 
 from objnav.agents.learned import KINDS, LearnedAgentFactory, effective_mapping
 from objnav.config import Config, differences, to_dict
-from objnav.eval.plan import plan_digest
-from objnav.fileio import atomic_write_text
+from objnav.errors import UserError, WorkerLostError
+from objnav.eval.plan import plan_digest, select_episodes
+from objnav.fileio import atomic_write_text, folder_lock
 from objnav.mapping.policy_maps import policy_channels
-from objnav.task.dataset import DEFAULT_ROOT, SplitSpec, ensure_dataset, load_split, split_spec
+from objnav.task.dataset import DEFAULT_ROOT, SplitSpec, check_scene_files, ensure_dataset, load_split, split_spec
 from objnav.train.checkpoint import (
     LAST_CHECKPOINT,
     REPLAY_PREFIX,
-    CheckpointError,
     read_checkpoint,
 )
 from objnav.train.curve import plot_learning_curve
@@ -47,7 +47,7 @@ RESUMABLE_FIELDS = ("train.total_frames", "train.pool", "train.eval_workers", "t
 MAX_LISTED_DIFFERENCES = 5
 
 
-class TrainError(ValueError):
+class TrainError(UserError, ValueError):
     """Bad training input (agent, run folder, resume); the message says what and where."""
 
 
@@ -78,17 +78,30 @@ def _split(split: str | SplitSpec) -> SplitSpec:
         raise TrainError(str(err)) from err
 
 
-def _prepare_dir(run_dir: Path, resume: bool, overwrite: bool) -> dict[str, Any] | None:
-    """The checkpoint to resume from, or None for a fresh run in an emptied folder."""
+def _resume_point(run_dir: Path, resume: bool, overwrite: bool) -> dict[str, Any] | None:
+    """The checkpoint to resume from, or None for a fresh run (nothing is deleted here).
+
+    A folder whose run stopped before its first checkpoint has nothing to continue: the
+    same command starts it again. One with a ``last.pt`` needs ``--resume`` or ``--overwrite``.
+    """
     last = run_dir / LAST_CHECKPOINT
     if resume:
         if not last.is_file():
-            raise TrainError(f"nothing to resume: {last} not found")
+            raise TrainError(f"nothing to resume: {last} not found (run without --resume to start the run)",
+                             file=last)
         return read_checkpoint(last)
-    held = [name for name in RUN_FILES if (run_dir / name).exists()]
-    if held and not overwrite:
-        raise TrainError(f"{run_dir} holds a training run ({', '.join(held)}); pass --resume to continue it, "
-                         "--overwrite to start it again, or choose another --out")
+    if last.is_file() and not overwrite:
+        raise TrainError(f"{run_dir} holds a training run ({LAST_CHECKPOINT} at its last checkpoint); pass --resume "
+                         "to continue it, --overwrite to start it again, or choose another --out", file=last)
+    return None
+
+
+def _clear_run(run_dir: Path, notice: Callable[[str], None]) -> None:
+    """Remove an earlier run's files before a fresh start."""
+    left = [name for name in (*RUN_FILES, *RUN_DIRS) if (run_dir / name).exists()]
+    if left and not (run_dir / LAST_CHECKPOINT).exists():
+        notice(f"{run_dir}: starting again (the earlier run stopped before its first checkpoint; "
+               f"its {', '.join(left)} are replaced)")
     for name in RUN_FILES:
         (run_dir / name).unlink(missing_ok=True)
     for name in RUN_DIRS:
@@ -154,10 +167,16 @@ def train(
         raise TrainError(f"drq.decision_interval_steps={cfg.drq.decision_interval_steps} but the modular agent "
                          f"decides every agent.decision_interval={cfg.agent.decision_interval} steps; set both")
     run_dir, root = Path(out_dir), Path(root)
-    try:
-        ckpt = _prepare_dir(run_dir, resume, overwrite)
-    except CheckpointError as err:
-        raise TrainError(str(err)) from err
+    with folder_lock(run_dir):
+        return _train_held(agent, cfg, run_dir, root, resume, overwrite, train_split, eval_split, progress,
+                           tensorboard, plot, notice)
+
+
+def _train_held(agent: str, cfg: Config, run_dir: Path, root: Path, resume: bool, overwrite: bool,
+                train_split: str | SplitSpec | None, eval_split: str | SplitSpec | None, progress: bool,
+                tensorboard: bool, plot: bool, notice: Callable[[str], None]) -> dict[str, Any]:
+    """:func:`train` once ``run_dir`` is held: every input is checked before anything is written."""
+    ckpt = _resume_point(run_dir, resume, overwrite)
     if ckpt is not None:
         if ckpt["kind"] != agent:
             raise TrainError(f"{run_dir / LAST_CHECKPOINT} is a '{ckpt['kind']}' run, not '{agent}'")
@@ -179,6 +198,12 @@ def train(
     if ckpt is not None and list(ckpt.get("episode_digests", [])) != digests:
         raise TrainError(f"{run_dir / LAST_CHECKPOINT}: the training episodes of {root} changed since the "
                          "checkpoint (dataset rebuilt?); the run cannot continue its episode sequence")
+    check_scene_files(root, train_spec, [ep for eps in per_stream for ep in eps], cfg.sim)
+    if cfg.train.eval_every_frames > 0:
+        check_scene_files(root, eval_spec, select_episodes(load_split(root, eval_spec),
+                                                           cfg.train.eval_episodes_per_scene), cfg.sim)
+    if ckpt is None:
+        _clear_run(run_dir, notice)
     in_channels = policy_channels(cfg.mapping)
     threads = torch.get_num_threads()
     # From here on the learner's thread count: even the initial weights (orthogonal init
@@ -210,6 +235,10 @@ def _run(agent: str, cfg: Config, run_dir: Path, root: Path, ckpt: dict[str, Any
     loop.pool = make_pool(WorkerSpec(cfg, agent, in_channels, root / "scenes", per_stream), cfg.train.use_processes())
     try:
         loop.run(log)
+    except WorkerLostError as err:
+        again = ("with --resume to continue from its last checkpoint" if (run_dir / LAST_CHECKPOINT).is_file()
+                 else "to start it again")
+        raise WorkerLostError(f"{run_dir}: {err.line()}; rerun the same command {again}", file=run_dir) from None
     finally:
         loop.pool.close()
         log.close()

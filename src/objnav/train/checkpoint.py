@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from objnav.errors import UserError
 from objnav.fileio import atomic_path
 
 CHECKPOINT_FORMAT = "objnav-train-checkpoint"
@@ -34,7 +35,7 @@ REPLAY_SUFFIX = ".pt"
 REQUIRED_KEYS = ("format", "version", "kind", "config", "in_channels", "learner", "counters", "streams")
 
 
-class CheckpointError(ValueError):
+class CheckpointError(UserError, ValueError):
     """A checkpoint that is missing, unreadable or of another kind; names the file."""
 
 
@@ -51,11 +52,14 @@ def load_file(path: Path) -> dict[str, Any]:
     """``torch.load(weights_only=True)`` with errors that name the file."""
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"checkpoint not found: {path}")
+        raise CheckpointError(f"checkpoint not found: {path}", file=path)
     try:
         data = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # noqa: BLE001 - any unreadable file is the same error to the user
-        raise CheckpointError(f"{path}: not a readable checkpoint ({type(err).__name__}: {err})") from err
+        # torch's own text is left out: it is many lines and may advise loading with
+        # weights_only=False, i.e. running whatever code the file holds.
+        raise CheckpointError(f"{path}: not a readable objnav checkpoint ({type(err).__name__}: truncated, "
+                              "damaged, or not written by objnav)", file=path) from err
     if not isinstance(data, dict):
         raise CheckpointError(f"{path}: not a training checkpoint (top level is {type(data).__name__})")
     return data

@@ -19,6 +19,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from objnav.errors import UserError
 from objnav.task.dataset import SplitSpec
 from objnav.task.episodes import Episode
 from objnav.train.config import ALL_HOUSES, TrainConfig
@@ -26,7 +27,7 @@ from objnav.train.config import ALL_HOUSES, TrainConfig
 SEED_BITS = 31  # seeds fit numpy, torch and python's random alike
 
 
-class TrainDataError(ValueError):
+class TrainDataError(UserError, ValueError):
     """Training houses or episodes that do not fit the settings (names the setting)."""
 
 

@@ -38,7 +38,6 @@ import dataclasses
 import multiprocessing as mp
 import queue as queue_mod
 import time
-import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -47,6 +46,8 @@ import torch
 
 from objnav.agents.learned import build_policy
 from objnav.config import Config
+from objnav.errors import WorkerLostError
+from objnav.procs import error_report, raise_report, watch_parent
 from objnav.task.episodes import Episode
 from objnav.train.episodes import StreamState
 from objnav.train.rollout import EpisodeRollout, run_training_episode
@@ -182,7 +183,10 @@ class InlinePool:
 
 
 def _worker_main(spec: WorkerSpec, tasks: Any, results: Any) -> None:
-    """Spawned process: run units from ``tasks`` until None; errors go back as text."""
+    """Spawned process: run units from ``tasks`` until None; errors go back as
+    :func:`objnav.procs.error_report` makes them. It exits by itself once its parent is
+    gone (it would otherwise wait on ``tasks`` forever, holding its houses and network)."""
+    watch_parent()
     torch.set_num_threads(WORKER_THREADS)
     worker = None
     index = -1
@@ -194,8 +198,9 @@ def _worker_main(spec: WorkerSpec, tasks: Any, results: Any) -> None:
                 break
             index, work = message
             results.put(("ok", index, worker.run(work)))
-    except BaseException:  # noqa: BLE001 - reported to the parent, which raises
-        results.put(("error", index, traceback.format_exc()))
+    except BaseException as err:  # noqa: BLE001 - reported to the parent, which raises
+        kind, payload = error_report(err)
+        results.put((kind, index, payload))
     finally:
         if worker is not None:
             worker.close()
@@ -237,11 +242,11 @@ class LocalProcessPool:
                 except queue_mod.Empty:
                     dead = [w for w in set(self.pending.values()) if not self.procs[w].is_alive()]
                     if dead:
-                        raise RuntimeError(f"training worker {dead[0]} died (exit code "
-                                           f"{self.procs[dead[0]].exitcode}) without reporting")
+                        raise WorkerLostError(f"training worker {dead[0]} died (exit code "
+                                              f"{self.procs[dead[0]].exitcode}) without reporting")
                     continue
-                if kind == "error":
-                    raise RuntimeError(f"training worker failed on unit {index}:\n{payload}")
+                if kind != "ok":
+                    raise_report(kind, payload, f"training worker, unit {index}")
                 done[index] = payload
         finally:
             self.pending = {}  # after an error the pool is not used again
