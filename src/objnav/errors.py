@@ -46,9 +46,10 @@ def os_reason(err: OSError) -> str:
     return str(err) or (errno.errorcode.get(err.errno, "") if err.errno else "") or type(err).__name__
 
 
-def output_error(path: Path | str, err: OSError, hint: str = "nothing already written was changed") -> OutputError:
-    """An :class:`OutputError` for ``err`` raised while writing ``path``."""
-    return OutputError(f"{path}: cannot write ({os_reason(err)}); {hint}", file=path)
+def output_error(path: Path | str, err: OSError, hint: str = "nothing already written was changed",
+                 action: str = "write") -> OutputError:
+    """An :class:`OutputError` for ``err`` raised while writing ``path`` ("cannot <action>")."""
+    return OutputError(f"{path}: cannot {action} ({os_reason(err)}); {hint}", file=path)
 
 
 def os_error_line(err: OSError) -> str:

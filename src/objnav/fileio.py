@@ -177,7 +177,7 @@ def folder_lock(folder: Path | str) -> Iterator[Path]:
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as err:
-        raise output_error(folder, err, "cannot create the output folder") from err
+        raise output_error(folder, err, "nothing was written", action="create the output folder") from err
     lock = folder / LOCK_FILE
     fd = _take_lock(folder, lock)
     try:
@@ -201,7 +201,7 @@ def _take_lock(folder: Path, lock: Path) -> int:
         try:
             fd = os.open(lock, os.O_RDWR | os.O_CREAT, FILE_MODE)
         except OSError as err:
-            raise output_error(lock, err, "cannot lock the output folder") from err
+            raise output_error(lock, err, "nothing was written", action="lock the output folder") from err
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -216,6 +216,11 @@ def _take_lock(folder: Path, lock: Path) -> int:
         if not same:  # the holder released (unlinked) it between our open and flock: again
             os.close(fd)
             continue
-        os.ftruncate(fd, 0)
-        write_all(fd, f"{os.getpid()}\n".encode("ascii"))
+        try:
+            os.ftruncate(fd, 0)
+            write_all(fd, f"{os.getpid()}\n".encode("ascii"))
+        except OSError as err:
+            lock.unlink(missing_ok=True)
+            os.close(fd)
+            raise output_error(lock, err, "nothing was written", action="lock the output folder") from err
         return fd

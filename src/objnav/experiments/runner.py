@@ -113,7 +113,12 @@ def _check_experiment(out: Path, identity: dict[str, Any]) -> None:
     """Refuse an ``--out`` that holds an experiment of another profile or setting."""
     path = out / EXPERIMENT_FILE
     if path.is_file():
-        held = json.loads(path.read_text())
+        try:
+            held = json.loads(path.read_text())
+        except ValueError as err:
+            raise ExperimentError(f"{path}: not valid JSON ({err}); fix or delete it", file=path) from err
+        if not isinstance(held, dict):
+            raise ExperimentError(f"{path}: top level must be an object; fix or delete it", file=path)
         diff = [k for k in identity if held.get(k) != identity[k]]
         if diff:
             raise ExperimentError(f"{path}: {out} holds results of another setting "
@@ -187,14 +192,15 @@ def run_table(
         raise ExperimentError(f"workers must be >= 1, got {workers}")
     out, runs_dir, root = Path(out), Path(runs_dir), Path(root)
     command = command if command is not None else shlex.join(["objnav", *sys.argv[1:]])
+    selected = [part for part in spec.parts if not parts or part.name in parts]
+    for part in selected:  # every part's settings are checked before anything is written
+        part_config(profile, part, overrides, frames)
     # The number of episodes may change: the plan of N episodes per house is a prefix of
     # the plan of N + 1, and each evaluation folder keeps what it has.
     _check_experiment(out, {"profile": profile, "frames": frames, "overrides": list(overrides),
                             "eval_split": getattr(eval_split, "name", eval_split) or "val"})
     results = []
-    for part in spec.parts:
-        if parts and part.name not in parts:
-            continue
+    for part in selected:
         results.append(run_part(part, profile, out, runs_dir=runs_dir, frames=frames,
                                 episodes_per_scene=episodes_per_scene, workers=workers, overrides=overrides,
                                 root=root, train_split=train_split, eval_split=eval_split, progress=progress,

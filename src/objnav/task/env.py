@@ -34,7 +34,7 @@ from gymnasium import spaces
 from objnav.sim.categories import CATEGORIES, NUM_GOALS
 from objnav.sim.config import SimConfig
 from objnav.task.config import TaskConfig
-from objnav.task.episodes import Episode, load_episodes
+from objnav.task.episodes import Episode, EpisodeFileError, load_episodes
 from objnav.task.houses import House, HouseCache
 from objnav.task.metrics import EpisodeMetrics
 from objnav.task.motion import (
@@ -164,17 +164,21 @@ class ObjectNavEnv(gymnasium.Env):
         house = self.houses.get(ep.scene_id)
         region = house.goals.region(ep.object_category)
         if region is None:
-            raise ValueError(f"episode '{ep.episode_id}': scene '{ep.scene_id}' has no reachable {ep.object_category}")
+            raise EpisodeFileError(f"episode '{ep.episode_id}' of '{ep.scene_id}': field 'object_category': the "
+                                   f"house has no reachable {ep.object_category}", field="object_category")
         x, y = ep.start_position[0], ep.start_position[1]
         if not house.navgrid.is_navigable(np.array([x, y])):
-            raise ValueError(f"episode '{ep.episode_id}': start {ep.start_position[:2]} is off the navigable area")
+            raise EpisodeFileError(f"episode '{ep.episode_id}' of '{ep.scene_id}': field 'start_position' "
+                                   f"{[round(v, 3) for v in ep.start_position]} is off the navigable area (inside "
+                                   "a wall or furniture, or outside the house)", field="start_position")
         self._episode, self._house, self._region = ep, house, region
         self._start = Pose2D(x, y, ep.start_heading)
         self._pose = Pose2D(x, y, ep.start_heading)
         self._odom = np.zeros(3)
         distance = region.distance(x, y)
         if not math.isfinite(distance):
-            raise ValueError(f"episode '{ep.episode_id}': start is not connected to any {ep.object_category}")
+            raise EpisodeFileError(f"episode '{ep.episode_id}' of '{ep.scene_id}': field 'start_position': the "
+                                   f"start is not connected to any {ep.object_category}", field="start_position")
         self._metrics = EpisodeMetrics(start_distance_m=distance, protocol=self.task_cfg.success_protocol)
         return self._observe(), self._info(collided=False)
 

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from objnav.sim.config import SimConfig
+from objnav.sim.glb import SceneFileError
 from objnav.sim.gltf_io import load_scene
 from objnav.sim.navgrid import NavGrid
 from objnav.sim.render import Renderer
@@ -154,7 +155,7 @@ class HouseCache:
     def _load(self, scene_id: str) -> House:
         path = self.scenes_dir / scene_id
         if not path.is_file():
-            raise FileNotFoundError(f"{path}: scene of '{scene_id}' not found under {self.scenes_dir}")
+            raise SceneFileError(f"{path}: scene of '{scene_id}' not found under {self.scenes_dir}", file=path)
         scene = load_scene(path)
         grid = navgrid_for(scene, path, self.sim_cfg, self.write_navgrid_cache)
         return House(scene_id, scene, grid, GoalIndex(scene, grid, self.success_distance_m), self.sim_cfg)
