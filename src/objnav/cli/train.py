@@ -49,10 +49,9 @@ def train_command(
         cfg = _stored_config(out)
     else:
         cfg = load_config(profile or DEFAULT_PROFILE, config_file, overrides or [])
-    options = {"workers": ("--workers", workers), "total_frames": ("--frames", frames)}
-    given = {key: value for key, (_, value) in options.items() if value is not None}
-    cfg = with_changes(cfg, "train", given,
-                       " ".join(f"{flag} {value}" for flag, value in options.values() if value is not None))
+    for key, flag, value in (("workers", "--workers", workers), ("total_frames", "--frames", frames)):
+        if value is not None:  # one at a time: an error names the option that brought it
+            cfg = with_changes(cfg, "train", {key: value}, f"{flag} {value}")
     summary = train(agent, cfg, out, root=root, resume=resume, overwrite=overwrite, progress=not quiet,
                     tensorboard=not no_tensorboard, notice=typer.echo)
     rate = summary["train_frames_per_s"]

@@ -17,7 +17,8 @@ import math
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-from objnav.fileio import atomic_write_text
+from objnav.errors import UserError
+from objnav.fileio import append_bytes, atomic_write_text
 
 METRICS_FILE = "metrics.csv"
 TENSORBOARD_DIR = "tb"
@@ -62,14 +63,14 @@ def read_metrics(path: Path) -> list[dict[str, float | None]]:
     with path.open(newline="") as fh:
         reader = csv.DictReader(fh)
         if reader.fieldnames is None or tuple(reader.fieldnames) != COLUMNS:
-            raise ValueError(f"{path}: header is not the expected columns {', '.join(COLUMNS)}")
+            raise UserError(f"{path}: header is not the expected columns {', '.join(COLUMNS)}", file=path)
         rows = []
         for line, raw in enumerate(reader, start=2):
             try:
                 rows.append({k: (None if v in ("", None) else (int(v) if k in COUNTER_COLUMNS else float(v)))
                              for k, v in raw.items()})
             except ValueError as err:
-                raise ValueError(f"{path}: line {line} is not a metrics row ({err})") from err
+                raise UserError(f"{path}: line {line} is not a metrics row ({err})", file=path) from err
         return rows
 
 
@@ -108,9 +109,8 @@ class MetricsLog:
         unknown = sorted(set(row) - set(COLUMNS))
         if unknown:
             raise KeyError(f"metrics row has unknown column(s) {unknown}")
-        with self.path.open("a", newline="") as fh:
-            fh.write(_rows_text([row]).split("\n", 1)[1])
-            fh.flush()
+        append_bytes(self.path, _rows_text([row]).split("\n", 1)[1].encode("utf-8"),
+                     "the rows before it are kept; rerun (with --resume once the run has a last.pt)")
         if self.writer is not None:
             step = int(row["frames"])
             for key, value in row.items():
