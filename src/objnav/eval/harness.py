@@ -276,14 +276,17 @@ def _spawned(jobs: list[WorkerJob], log_path: Path) -> Iterator[dict[str, Any]]:
     (a user error as itself); a worker that dies is a :class:`WorkerLostError` naming the log."""
     ctx = mp.get_context(START_METHOD)
     messages: Any = ctx.Queue()
-    procs = [ctx.Process(target=worker_main, args=(job, messages), daemon=True, name=f"objnav-eval-{job.worker_id}")
-             for job in jobs]
+    inboxes = [ctx.Queue() for _ in jobs]
+    procs = [ctx.Process(target=worker_main, args=(job.worker_id, inbox, messages), daemon=True,
+                         name=f"objnav-eval-{job.worker_id}") for job, inbox in zip(jobs, inboxes)]
     started: list[Any] = []
     finished: set[int] = set()
     try:
-        for p in procs:
+        for p, inbox, job in zip(procs, inboxes, jobs):
+            inbox.cancel_join_thread()  # a worker that died before reading its job must not block our exit
             p.start()
             started.append(p)
+            inbox.put(job)
         while len(finished) < len(procs):
             try:
                 kind, wid, payload = messages.get(timeout=POLL_SECONDS)
@@ -307,5 +310,6 @@ def _spawned(jobs: list[WorkerJob], log_path: Path) -> Iterator[dict[str, Any]]:
             if p.is_alive():
                 p.terminate()
             p.join()
-        messages.close()
+        for q in (messages, *inboxes):
+            q.close()
 

@@ -157,19 +157,22 @@ def run_job(job: WorkerJob) -> Iterator[dict[str, Any]]:
         env.close()
 
 
-def worker_main(job: WorkerJob, queue: Any) -> None:
-    """Entry point of a spawned worker: stream ("episode", record) messages, then "done".
+def worker_main(worker_id: int, inbox: Any, queue: Any) -> None:
+    """Entry point of a spawned worker: its :class:`WorkerJob` from ``inbox``, then
+    ("episode", record) messages on ``queue``, then "done".
 
-    An exception goes back as :func:`objnav.procs.error_report` makes it (a user error as
-    itself, a bug as its traceback text) so the parent stops the run with the worker's own
-    error; the worker exits by itself once its parent is gone.
+    The job comes through a queue, not the start-up pipe (a learned agent's weights are
+    megabytes, and multiprocessing waits for a child to read all of that pipe, forever if
+    it dies meanwhile). An exception goes back as :func:`objnav.procs.error_report` makes
+    it (a user error as itself, a bug as its traceback text) so the parent stops the run
+    with the worker's own error; the worker exits by itself once its parent is gone.
     """
     watch_parent()
     try:
         torch.set_num_threads(WORKER_THREADS)
-        for record in run_job(job):
-            queue.put(("episode", job.worker_id, record))
-        queue.put(("done", job.worker_id, None))
+        for record in run_job(inbox.get()):
+            queue.put(("episode", worker_id, record))
+        queue.put(("done", worker_id, None))
     except BaseException as err:  # noqa: BLE001 - reported to the parent, which raises
         kind, payload = error_report(err)
-        queue.put((kind, job.worker_id, payload))
+        queue.put((kind, worker_id, payload))

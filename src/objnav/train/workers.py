@@ -182,16 +182,17 @@ class InlinePool:
         self.worker.close()
 
 
-def _worker_main(spec: WorkerSpec, tasks: Any, results: Any) -> None:
-    """Spawned process: run units from ``tasks`` until None; errors go back as
-    :func:`objnav.procs.error_report` makes them. It exits by itself once its parent is
-    gone (it would otherwise wait on ``tasks`` forever, holding its houses and network)."""
+def _worker_main(tasks: Any, results: Any) -> None:
+    """Spawned process: the :class:`WorkerSpec` first, then units from ``tasks`` until None;
+    errors go back as :func:`objnav.procs.error_report` makes them. It exits by itself once
+    its parent is gone (it would otherwise wait on ``tasks`` forever, holding its houses and
+    network)."""
     watch_parent()
     torch.set_num_threads(WORKER_THREADS)
     worker = None
     index = -1
     try:
-        worker = RolloutWorker(spec)
+        worker = RolloutWorker(tasks.get())
         while True:
             message = tasks.get()
             if message is None:
@@ -215,10 +216,15 @@ class LocalProcessPool:
         ctx = mp.get_context(START_METHOD)
         self.results: Any = ctx.Queue()
         self.tasks: list[Any] = [ctx.Queue() for _ in range(workers)]
-        self.procs = [ctx.Process(target=_worker_main, args=(spec, self.tasks[w], self.results), daemon=True,
+        self.procs = [ctx.Process(target=_worker_main, args=(self.tasks[w], self.results), daemon=True,
                                   name=f"objnav-train-{w}") for w in range(workers)]
-        for proc in self.procs:
+        for w, proc in enumerate(self.procs):
+            # The spec (every stream's episodes: megabytes) goes through the queue's feeder
+            # thread, not the start-up pipe: multiprocessing writes that pipe from this thread
+            # and waits for the child to read it all, forever if the child dies meanwhile.
+            self.tasks[w].cancel_join_thread()  # nor may a dead worker's queue block our exit
             proc.start()
+            self.tasks[w].put(spec)
         self.sent_version = [-1] * workers
         self.pending: dict[int, int] = {}  # unit index -> process
         self.count = 0
