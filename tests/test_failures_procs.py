@@ -89,8 +89,7 @@ def test_workers_exit_when_their_parent_is_killed(case: str, command, root: Path
     proc = start_cli(command(root, tmp_path / "out"))
     workers = wait_for_workers(proc, 2)
     os.kill(proc.pid, signal.SIGKILL)
-    outcome = finish(proc)
     left = wait_gone(workers)
-    for pid in left:  # do not leave them behind if the test fails
+    for pid in left:  # do not leave them behind if the test fails (they hold its output pipes too)
         os.kill(pid, signal.SIGKILL)
-    expect(case, outcome, "the workers are gone" if not left else f"still running: {left}")
+    expect(case, finish(proc), "the workers are gone" if not left else f"still running: {left}")

@@ -11,6 +11,7 @@ bug) crosses as its traceback text.
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import os
 import pickle
 import threading
@@ -25,16 +26,22 @@ USER_ERROR = "user_error"
 BUG = "error"
 
 
-def watch_parent(poll_s: float = PARENT_POLL_S) -> threading.Thread:
-    """Exit this process (at once, no clean-up: nobody is left to report to) once the
-    process that started it is gone; a daemon thread, so it never blocks an ordinary exit."""
-    parent = os.getppid()
+def watch_parent(poll_s: float = PARENT_POLL_S) -> threading.Thread | None:
+    """Exit this worker (at once, no clean-up: nobody is left to report to) once the process
+    that started it is gone; a daemon thread, so it never blocks an ordinary exit.
+
+    It waits on multiprocessing's parent sentinel (a pipe the parent holds open while it
+    lives) and checks the parent's pid, not ``os.getppid()`` at start: a parent killed
+    while this worker was still starting up is noticed too. None outside a worker.
+    """
+    parent = mp.parent_process()
+    if parent is None:
+        return None
 
     def watch() -> None:
-        stop = threading.Event()
-        while not stop.wait(poll_s):
-            if os.getppid() != parent:  # re-parented: the parent died
-                os._exit(PARENT_GONE_EXIT)
+        while parent.is_alive() and os.getppid() == parent.pid:
+            parent.join(poll_s)
+        os._exit(PARENT_GONE_EXIT)
 
     thread = threading.Thread(target=watch, name="objnav-parent-watch", daemon=True)
     thread.start()
