@@ -35,7 +35,9 @@ TRAIN_FAST = [
     f"train.train_split={CLI_SPLIT}", "train.eval_every_frames=0", "train.save_replay=false",
 ]
 PROCESS_START_S = 180.0  # spawned workers import torch: slow on a busy 2-core machine
-GONE_S = 30.0
+# A worker notices its parent's death within a second once it runs, but one killed while
+# still importing only gets there after its imports: allow for a slow start-up.
+GONE_S = PROCESS_START_S
 
 
 def val_root(tmp_path_factory) -> Path:

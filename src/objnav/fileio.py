@@ -13,6 +13,7 @@ a killed process is swept by the next run that holds the folder's :func:`folder_
 
 from __future__ import annotations
 
+import fcntl
 import gzip
 import io
 import json
@@ -34,7 +35,7 @@ GZIP_LEVEL = 6
 ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
 FILE_MODE = 0o644  # mkstemp makes 0600 files; results and scenes are meant to be shared
 TEMP_MARK = ".tmp"
-# ".<stem>.<mkstemp's 8 random characters>.tmp<suffix>": what temp_name makes, nothing else.
+# ".<stem>.<mkstemp's 8 random characters>.tmp<suffix>": what temp_file makes, nothing else.
 TEMP_PATTERN = re.compile(r"^\..*\.[A-Za-z0-9_]{8}\.tmp(\.[^/]*)?$")
 
 
@@ -195,8 +196,6 @@ def folder_lock(folder: Path | str) -> Iterator[Path]:
 
 def _take_lock(folder: Path, lock: Path) -> int:
     """A descriptor of ``lock`` holding its exclusive flock, our pid written inside."""
-    import fcntl
-
     while True:
         try:
             fd = os.open(lock, os.O_RDWR | os.O_CREAT, FILE_MODE)
