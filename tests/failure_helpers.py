@@ -28,8 +28,8 @@ CLI_SPLIT = "val"  # the CLI takes the default splits only: the real val split (
 EVAL_FAST = ["task.max_episode_steps=5", "sim.width=160", "sim.height=120"]
 # A drq run of a few frames on one val house (the learner's sizes of tests/train_helpers.py).
 TRAIN_FAST = [
-    "sim.width=160", "sim.height=120", "task.max_episode_steps=20", "agent.decision_interval=10",
-    "drq.decision_interval_steps=10", "mapping.global_cells=240", "mapping.local_cells=120",
+    "sim.width=160", "sim.height=120", "task.max_episode_steps=20", "embodiment.decision_interval=10",
+    "mapping.global_cells=240", "mapping.local_cells=120",
     "mapping.recenter_margin_cells=20", "drq.crop_size=26", "drq.input_size=30", "drq.shift_pad=2",
     "drq.hidden_dim=32", "drq.feature_dim=8", "drq.batch_size=4", "drq.replay_capacity=200",
     f"train.train_split={CLI_SPLIT}", "train.eval_every_frames=0", "train.save_replay=false",

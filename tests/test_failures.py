@@ -29,6 +29,7 @@ from failure_helpers import (
     val_root,
 )
 from objnav.fileio import LOCK_FILE, folder_lock
+from objnav.embodiment import Embodiment
 from objnav.sim.config import SimConfig
 from objnav.task.dataset import content_file, scene_path
 from objnav.task.houses import load_cached_navgrid
@@ -116,7 +117,7 @@ def full_disk(monkeypatch: pytest.MonkeyPatch, folder: Path, free_bytes: int = 0
 
 def wall_point(root: Path) -> list[float]:
     """A point of HOUSE inside a wall: a blocked cell between two free cells of one grid row."""
-    grid = load_cached_navgrid(scene_path(root, CLI_SPLIT, HOUSE), SimConfig())
+    grid = load_cached_navgrid(scene_path(root, CLI_SPLIT, HOUSE), SimConfig(), Embodiment())
     for r, row in enumerate(grid.navigable):
         free = np.flatnonzero(row)
         gaps = [c for c in range(free.min(), free.max()) if not row[c]] if free.size else []

@@ -25,7 +25,7 @@ from failure_helpers import (
     wait_gone,
     Outcome,
 )
-from objnav.sim.config import AGENT_RADIUS_M
+from objnav.embodiment import AGENT_RADIUS_M
 from test_failures import put_start_in_wall
 
 PROCESS_CASES = {"worker-user-error", "eval-worker-killed", "train-worker-killed", "eval-parent-killed",
@@ -51,7 +51,7 @@ def test_a_user_error_in_a_worker_arrives_as_its_line(root: Path, tmp_path: Path
     own = copy_root(root, tmp_path / "data")
     put_start_in_wall(own)
     out = tmp_path / "out"
-    outcome = run_cli(eval_args(own, out, "--workers", "2", f"sim.agent_radius_m={AGENT_RADIUS_M + RADIUS_STEP_M}"))
+    outcome = run_cli(eval_args(own, out, "--workers", "2", f"embodiment.agent_radius_m={AGENT_RADIUS_M + RADIUS_STEP_M}"))
     files = digest(out) or {}
     expect("worker-user-error", outcome, "run.json and the other houses' finished episodes"
            if "run.json" in files and "summary.json" not in files else str(files), out=out)

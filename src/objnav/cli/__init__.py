@@ -19,7 +19,8 @@ from objnav.cli.demo import register_demo_command
 from objnav.cli.eval import register_eval_commands
 from objnav.cli.experiment import register_experiment_command
 from objnav.cli.train import register_train_commands
-from objnav.config import load_config, to_dict
+from objnav.config import to_dict
+from objnav.train.config import load_config
 
 app = typer.Typer(cls=UserErrorGroup, help="Object Goal Navigation on a built-in 3-D simulator.", no_args_is_help=True)
 config_app = typer.Typer(help="Inspect configuration profiles.", no_args_is_help=True)

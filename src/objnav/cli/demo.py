@@ -15,7 +15,7 @@ from typing import Optional
 
 import typer
 
-from objnav.config import load_config
+from objnav.train.config import load_config
 
 DEMO_CHECKPOINT = Path("models/drq_cpu.pt")
 DEMO_OUT = Path("runs/demo")

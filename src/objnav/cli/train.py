@@ -16,15 +16,17 @@ DEFAULT_PROFILE = "cpu"
 
 
 def _stored_config(out: Path):  # -> Config
-    from objnav.config import Config, from_dict
+    from objnav.checkpoints import read_checkpoint
+    from objnav.config import from_dict
     from objnav.train.api import TrainError
-    from objnav.train.checkpoint import LAST_CHECKPOINT, read_checkpoint
+    from objnav.train.checkpoint import LAST_CHECKPOINT
+    from objnav.train.config import Config
 
     path = out / LAST_CHECKPOINT
     if not path.is_file():
         raise TrainError(f"nothing to resume: {path} not found (run without --resume to start the run)",
                          file=path)
-    return from_dict(Config, read_checkpoint(path)["config"], source=str(path))
+    return from_dict(Config, read_checkpoint(path).config, source=str(path))
 
 
 def train_command(
@@ -42,8 +44,9 @@ def train_command(
     quiet: bool = typer.Option(False, help="No progress bar."),
 ) -> None:
     """Train the DrQ or SemExp long-term-goal policy (resumable; the result is --out/last.pt)."""
-    from objnav.config import load_config, with_changes
+    from objnav.config import with_changes
     from objnav.train.api import train
+    from objnav.train.config import load_config
 
     if resume and config_file is None and not overrides and profile is None:
         cfg = _stored_config(out)
@@ -67,7 +70,7 @@ def export_command(
     out: Path = typer.Option(..., "--out", help="Policy file to write, e.g. models/drq_cpu.pt."),
 ) -> None:
     """Keep only the acting weights of a checkpoint (for shipping; eval and demo read it)."""
-    from objnav.train.checkpoint import export_policy
+    from objnav.checkpoints import export_policy
 
     doc = export_policy(checkpoint, out)
     typer.echo(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB): the {doc['kind']} policy of {checkpoint} "

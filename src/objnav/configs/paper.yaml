@@ -1,10 +1,14 @@
 # The paper's settings (Gireesh et al., "Object Goal Navigation using DrQ"): 640x480 RGB-D.
 seed: 0
+# The paper's body, actions and success radius (objnav.embodiment defaults); every stage
+# takes them from this one section.
+embodiment: {}
 sim:
   width: 640
   height: 480
 task:
   max_episode_steps: 500
+robot: {}                   # an exact robot, as in the paper (README, "A realistic robot")
 semexp:
   input_size: 240
   num_minibatches: 0        # SemExp's rule: max(num_envs // 2, 1)

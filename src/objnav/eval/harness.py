@@ -25,7 +25,7 @@ from typing import Any, Iterator, Sequence
 
 import torch
 
-from objnav.config import Config, differences, to_dict
+from objnav.config import ConfigError, differences, to_dict, upgrade_stored
 from objnav.eval.plan import EvalError, episode_key, plan_digest, select_episodes, split_for_workers
 from objnav.eval.provenance import git_commit, machine_info
 from objnav.eval.results import EpisodeLog, record_key, summarize_records, write_summary
@@ -35,6 +35,7 @@ from objnav.procs import raise_report
 from objnav.eval.rollout import (
     WORKER_THREADS,
     AgentFactory,
+    EvalSections,
     RegistryAgent,
     VideoSpec,
     WorkerJob,
@@ -61,7 +62,7 @@ IGNORED_CONFIG_SECTIONS = ("config.train.",)
 
 def evaluate(
     agent_name: str,
-    cfg: Config,
+    cfg: EvalSections,
     split: str | SplitSpec = "val",
     episodes_per_scene: int | None = None,
     workers: int = 1,
@@ -105,11 +106,11 @@ def evaluate(
                 "checkpoint": checkpoint, "config": to_dict(cfg)}
     with folder_lock(out):
         if not overwrite:
-            _check_out_dir(out, identity)  # before building anything
+            _check_out_dir(out, identity, type(cfg))  # before building anything
         root = Path(root)
         ensure_dataset(root, split, progress=progress)
         plan = select_episodes(load_split(root, split), episodes_per_scene)
-        check_scene_files(root, split, plan, cfg.sim)  # the inputs, before anything is written
+        check_scene_files(root, split, plan, cfg.sim, cfg.embodiment)  # the inputs, before anything is written
         log = _start_out_dir(out, identity, overwrite)
         done = _finished(log, plan)
         todo = [i for i, ep in enumerate(plan) if episode_key(ep) not in done]
@@ -175,7 +176,7 @@ def _registry_factory(name: str, checkpoint: str | None) -> AgentFactory:
     return RegistryAgent(name, checkpoint)
 
 
-def _probe_agent(name: str, factory: AgentFactory, cfg: Config, seed: int) -> None:
+def _probe_agent(name: str, factory: AgentFactory, cfg: EvalSections, seed: int) -> None:
     """Build one agent up front, so a bad name/argument fails before workers start."""
     try:
         factory(cfg, seed)
@@ -183,7 +184,7 @@ def _probe_agent(name: str, factory: AgentFactory, cfg: Config, seed: int) -> No
         raise EvalError(f"agent '{name}': {err}") from err
 
 
-def _check_out_dir(out: Path, identity: dict[str, Any]) -> None:
+def _check_out_dir(out: Path, identity: dict[str, Any], config_cls: type[Any]) -> None:
     """Refuse a non-empty folder that is not a run of exactly this evaluation."""
     run_file = out / RUN_FILE
     if not (out.is_dir() and any(p.name != LOCK_FILE for p in out.iterdir())):
@@ -195,7 +196,7 @@ def _check_out_dir(out: Path, identity: dict[str, Any]) -> None:
         old = json.loads(run_file.read_text())
     except ValueError as err:
         raise EvalError(f"{run_file}: not valid JSON ({err}); pass --overwrite to start over") from err
-    diff = _differences(old, identity)
+    diff = _differences(old, identity, config_cls)
     if diff:
         raise EvalError(f"{out} holds another evaluation ({'; '.join(diff[:5])}); "
                         "use another --out or pass --overwrite")
@@ -211,11 +212,18 @@ def _start_out_dir(out: Path, identity: dict[str, Any], overwrite: bool) -> Epis
     return EpisodeLog(out / EPISODES_FILE)
 
 
-def _differences(old: Any, new: dict[str, Any]) -> list[str]:
-    """Human-readable 'field: was X, now Y' entries for the run identity (config flattened)."""
+def _differences(old: Any, new: dict[str, Any], config_cls: type[Any]) -> list[str]:
+    """Human-readable 'field: was X, now Y' entries for the run identity (config flattened;
+    ``config_cls``: the class of the evaluated config, which fills in what older files lack)."""
     if not isinstance(old, dict):
         return [f"{RUN_FILE} is not an object"]
-    return differences({k: old.get(k) for k in RUN_IDENTITY}, new,
+    stored = {k: old.get(k) for k in RUN_IDENTITY}
+    if isinstance(stored["config"], dict):
+        try:  # a run.json of an earlier objnav, in today's layout with today's defaults
+            stored["config"] = upgrade_stored(stored["config"], config_cls, RUN_FILE)
+        except ConfigError as err:
+            return [str(err)]
+    return differences(stored, new,
                        ignore=lambda key: key.startswith(IGNORED_CONFIG_SECTIONS),
                        order=lambda key: (key.startswith("config."), key))
 

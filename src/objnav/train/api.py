@@ -19,20 +19,19 @@ from typing import Any, Callable
 import torch
 import yaml
 
-from objnav.agents.learned import KINDS, LearnedAgentFactory, effective_mapping
-from objnav.config import Config, differences, to_dict
+from objnav.agents.learned import LearnedAgentFactory, effective_mapping
+from objnav.checkpoints import KINDS, TrainingCheckpoint, read_checkpoint
+from objnav.config import differences, to_dict, upgrade_stored
 from objnav.errors import UserError, WorkerLostError
 from objnav.eval.plan import plan_digest, select_episodes
 from objnav.fileio import atomic_write_text, folder_lock
 from objnav.mapping.policy_maps import policy_channels
 from objnav.task.dataset import DEFAULT_ROOT, SplitSpec, check_scene_files, ensure_dataset, load_split, split_spec
-from objnav.train.checkpoint import (
-    LAST_CHECKPOINT,
-    REPLAY_PREFIX,
-    read_checkpoint,
-)
+from objnav.train.checkpoint import LAST_CHECKPOINT, REPLAY_PREFIX
+from objnav.train.config import Config
 from objnav.train.curve import plot_learning_curve
 from objnav.train.episodes import StreamState, select_houses, stream_episodes, stream_houses
+from objnav.train.learner import Learner
 from objnav.train.loop import EVAL_DIR, TrainingLoop
 from objnav.train.metrics_log import METRICS_FILE, TENSORBOARD_DIR, MetricsLog
 from objnav.train.workers import WorkerSpec, make_pool
@@ -56,7 +55,7 @@ def resolve_config(cfg: Config, kind: str) -> Config:
     return dataclasses.replace(cfg, mapping=effective_mapping(cfg, kind))
 
 
-def make_learner(kind: str, cfg: Config, in_channels: int) -> Any:
+def make_learner(kind: str, cfg: Config, in_channels: int) -> Learner:
     if kind == "drq":
         from objnav.train.drq_trainer import DrqLearner
 
@@ -68,7 +67,7 @@ def make_learner(kind: str, cfg: Config, in_channels: int) -> Any:
 
 def config_differences(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
     """'key: was X, now Y' for every setting that differs, the resumable ones left out."""
-    return differences(old, new, ignore=lambda key: key in RESUMABLE_FIELDS)
+    return differences(upgrade_stored(old, Config, "the checkpoint's config"), new, ignore=lambda key: key in RESUMABLE_FIELDS)
 
 
 def _split(split: str | SplitSpec) -> SplitSpec:
@@ -78,7 +77,7 @@ def _split(split: str | SplitSpec) -> SplitSpec:
         raise TrainError(str(err)) from err
 
 
-def _resume_point(run_dir: Path, resume: bool, overwrite: bool) -> dict[str, Any] | None:
+def _resume_point(run_dir: Path, resume: bool, overwrite: bool) -> TrainingCheckpoint | None:
     """The checkpoint to resume from, or None for a fresh run (nothing is deleted here).
 
     A folder whose run stopped before its first checkpoint has nothing to continue: the
@@ -117,7 +116,7 @@ class PeriodicEval:
 
     kind: str
     cfg: Config
-    learner: Any
+    learner: Learner
     in_channels: int
     run_dir: Path
     root: Path
@@ -163,9 +162,6 @@ def train(
     if agent not in KINDS:
         raise TrainError(f"unknown agent '{agent}' for training (choose one of {', '.join(KINDS)})")
     cfg = resolve_config(cfg, agent)
-    if agent == "drq" and cfg.drq.decision_interval_steps != cfg.agent.decision_interval:
-        raise TrainError(f"drq.decision_interval_steps={cfg.drq.decision_interval_steps} but the modular agent "
-                         f"decides every agent.decision_interval={cfg.agent.decision_interval} steps; set both")
     run_dir, root = Path(out_dir), Path(root)
     with folder_lock(run_dir):
         return _train_held(agent, cfg, run_dir, root, resume, overwrite, train_split, eval_split, progress,
@@ -178,30 +174,30 @@ def _train_held(agent: str, cfg: Config, run_dir: Path, root: Path, resume: bool
     """:func:`train` once ``run_dir`` is held: every input is checked before anything is written."""
     ckpt = _resume_point(run_dir, resume, overwrite)
     if ckpt is not None:
-        if ckpt["kind"] != agent:
-            raise TrainError(f"{run_dir / LAST_CHECKPOINT} is a '{ckpt['kind']}' run, not '{agent}'")
-        diff = config_differences(ckpt["config"], to_dict(cfg))
+        if ckpt.kind != agent:
+            raise TrainError(f"{run_dir / LAST_CHECKPOINT} is a '{ckpt.kind}' run, not '{agent}'")
+        diff = config_differences(ckpt.config, to_dict(cfg))
         if diff:
             raise TrainError(f"{run_dir / LAST_CHECKPOINT} was trained with another config "
                              f"({'; '.join(diff[:MAX_LISTED_DIFFERENCES])}); only "
                              f"{', '.join(RESUMABLE_FIELDS)} may change on --resume")
     train_spec = _split(train_split or cfg.train.train_split)
     eval_spec = _split(eval_split or cfg.train.eval_split)
-    ensure_dataset(root, train_spec, progress=progress, sim_cfg=cfg.sim)
+    ensure_dataset(root, train_spec, progress=progress, sim_cfg=cfg.sim, body=cfg.embodiment)
     if cfg.train.eval_every_frames > 0:  # built now, with a progress bar, not at the first evaluation
-        ensure_dataset(root, eval_spec, progress=progress, sim_cfg=cfg.sim)
+        ensure_dataset(root, eval_spec, progress=progress, sim_cfg=cfg.sim, body=cfg.embodiment)
     houses = select_houses(train_spec, cfg.train)
-    if ckpt is not None and list(ckpt["houses"]) != houses:
-        raise TrainError(f"{run_dir / LAST_CHECKPOINT} trained on houses {ckpt['houses']}, this split gives {houses}")
+    if ckpt is not None and list(ckpt.houses) != houses:
+        raise TrainError(f"{run_dir / LAST_CHECKPOINT} trained on houses {ckpt.houses}, this split gives {houses}")
     per_stream = stream_episodes(load_split(root, train_spec), stream_houses(houses, cfg.train.workers))
     digests = [plan_digest(eps) for eps in per_stream]
-    if ckpt is not None and list(ckpt.get("episode_digests", [])) != digests:
+    if ckpt is not None and list(ckpt.episode_digests) != digests:
         raise TrainError(f"{run_dir / LAST_CHECKPOINT}: the training episodes of {root} changed since the "
                          "checkpoint (dataset rebuilt?); the run cannot continue its episode sequence")
-    check_scene_files(root, train_spec, [ep for eps in per_stream for ep in eps], cfg.sim)
+    check_scene_files(root, train_spec, [ep for eps in per_stream for ep in eps], cfg.sim, cfg.embodiment)
     if cfg.train.eval_every_frames > 0:
-        check_scene_files(root, eval_spec, select_episodes(load_split(root, eval_spec),
-                                                           cfg.train.eval_episodes_per_scene), cfg.sim)
+        evaluated = select_episodes(load_split(root, eval_spec), cfg.train.eval_episodes_per_scene)
+        check_scene_files(root, eval_spec, evaluated, cfg.sim, cfg.embodiment)
     if ckpt is None:
         _clear_run(run_dir, notice)
     in_channels = policy_channels(cfg.mapping)
@@ -216,7 +212,7 @@ def _train_held(agent: str, cfg: Config, run_dir: Path, root: Path, resume: bool
         torch.set_num_threads(threads)
 
 
-def _run(agent: str, cfg: Config, run_dir: Path, root: Path, ckpt: dict[str, Any] | None, houses: list[str],
+def _run(agent: str, cfg: Config, run_dir: Path, root: Path, ckpt: TrainingCheckpoint | None, houses: list[str],
          per_stream: list, digests: list[str], in_channels: int, eval_spec: SplitSpec, progress: bool,
          tensorboard: bool, plot: bool, notice: Callable[[str], None]) -> dict[str, Any]:
     learner = make_learner(agent, cfg, in_channels)

@@ -45,10 +45,10 @@ from typing import Any, Protocol
 import torch
 
 from objnav.agents.learned import build_policy
-from objnav.config import Config
 from objnav.errors import WorkerLostError
 from objnav.procs import error_report, raise_report, watch_parent
 from objnav.task.episodes import Episode
+from objnav.train.config import Config
 from objnav.train.episodes import StreamState
 from objnav.train.rollout import EpisodeRollout, run_training_episode
 
@@ -123,7 +123,9 @@ class RolloutWorker:
             episodes = self.spec.stream_episodes[stream]
             houses = max(CACHED_HOUSES_MIN, len({ep.scene_id for ep in episodes}))
             self.envs[stream] = ObjectNavEnv(episodes, self.spec.scenes_dir, sim_cfg=self.spec.cfg.sim,
-                                             task_cfg=self.spec.cfg.task, max_cached_houses=houses)
+                                             task_cfg=self.spec.cfg.task, body=self.spec.cfg.embodiment,
+                                             robot_cfg=self.spec.cfg.robot,
+                                             max_cached_houses=houses)
         return self.envs[stream]
 
     def run(self, work: WorkUnit) -> WorkResult:
