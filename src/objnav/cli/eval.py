@@ -12,6 +12,8 @@ from typing import Optional
 
 import typer
 
+from objnav.eval.backend import BACKEND_HELP, RAY_ADDRESS_HELP
+
 ROOT_HELP = "Dataset folder (built there when missing)."
 
 
@@ -32,16 +34,20 @@ def eval_command(
     root: Path = typer.Option(Path("data/objnav_v1"), help=ROOT_HELP),
     overwrite: bool = typer.Option(False, "--overwrite", help="Discard earlier results in --out and start over."),
     quiet: bool = typer.Option(False, help="No progress bar."),
+    backend: str = typer.Option("local", "--backend", help=BACKEND_HELP),
+    ray_address: Optional[str] = typer.Option(None, "--ray-address", help=RAY_ADDRESS_HELP),
 ) -> None:
     """Evaluate an agent on paired episodes (resumable: rerun the same command to continue)."""
+    from objnav.eval.backend import Backend
     from objnav.train.config import load_config
     from objnav.eval.harness import evaluate
     from objnav.eval.results import format_stat
 
+    where = Backend.parse(backend, ray_address)
     cfg = load_config(profile, config_file, overrides or [])
     summary = evaluate(agent, cfg, split, episodes_per_scene, workers, out, root=root, seed=seed,
                        checkpoint=checkpoint, video=video, video_format=video_format, overwrite=overwrite,
-                       progress=not quiet, command=shlex.join(["objnav", *sys.argv[1:]]))
+                       progress=not quiet, command=shlex.join(["objnav", *sys.argv[1:]]), backend=where)
     typer.echo(f"{agent} on {summary['split']}: {summary['episodes']} episodes, "
                f"success {format_stat(summary['success'])}, SPL {format_stat(summary['spl'])}, "
                f"DTS {format_stat(summary['dts'])} m")

@@ -12,6 +12,8 @@ from typing import Optional
 
 import typer
 
+from objnav.eval.backend import BACKEND_HELP, RAY_ADDRESS_HELP
+
 
 def experiment_command(
     table: str = typer.Argument(..., help="table1 (Random, SemExp, ours), table2 (five splits) or table3 "
@@ -29,15 +31,19 @@ def experiment_command(
     overrides: Optional[list[str]] = typer.Argument(None, help="section.key=value overrides for every run."),
     root: Path = typer.Option(Path("data/objnav_v1"), help="Dataset folder (built there when missing)."),
     quiet: bool = typer.Option(False, help="No progress bars."),
+    backend: str = typer.Option("local", "--backend", help=BACKEND_HELP),
+    ray_address: Optional[str] = typer.Option(None, "--ray-address", help=RAY_ADDRESS_HELP),
 ) -> None:
     """Train what a table needs, evaluate every row on paired val episodes, write the table (resumable)."""
+    from objnav.eval.backend import Backend
     from objnav.experiments.report import PROVENANCE_HEADING
     from objnav.experiments.runner import run_table
 
+    where = Backend.parse(backend, ray_address)
     md = run_table(table, profile, out, runs_dir=runs, parts=part or None, frames=frames,
                    episodes_per_scene=episodes_per_scene, workers=workers, overrides=overrides or [],
                    root=root, progress=not quiet, command=shlex.join(["objnav", *sys.argv[1:]]),
-                   notice=typer.echo)
+                   notice=typer.echo, backend=where)
     if md is not None:
         typer.echo("\n" + md.read_text().split(PROVENANCE_HEADING)[0].rstrip())
         typer.echo(f"wrote {md}, {md.with_suffix('.json')}, {md.parent / (md.stem + '_bars.png')}")

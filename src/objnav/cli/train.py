@@ -12,6 +12,8 @@ from typing import Optional
 
 import typer
 
+from objnav.eval.backend import BACKEND_HELP, RAY_ADDRESS_HELP
+
 DEFAULT_PROFILE = "cpu"
 
 
@@ -42,12 +44,16 @@ def train_command(
     root: Path = typer.Option(Path("data/objnav_v1"), help="Dataset folder (built there when missing)."),
     no_tensorboard: bool = typer.Option(False, "--no-tensorboard", help="Log to metrics.csv only."),
     quiet: bool = typer.Option(False, help="No progress bar."),
+    backend: str = typer.Option("local", "--backend", help=BACKEND_HELP),
+    ray_address: Optional[str] = typer.Option(None, "--ray-address", help=RAY_ADDRESS_HELP),
 ) -> None:
     """Train the DrQ or SemExp long-term-goal policy (resumable; the result is --out/last.pt)."""
     from objnav.config import with_changes
+    from objnav.eval.backend import Backend
     from objnav.train.api import train
     from objnav.train.config import load_config
 
+    where = Backend.parse(backend, ray_address)
     if resume and config_file is None and not overrides and profile is None:
         cfg = _stored_config(out)
     else:
@@ -56,7 +62,7 @@ def train_command(
         if value is not None:  # one at a time: an error names the option that brought it
             cfg = with_changes(cfg, "train", {key: value}, f"{flag} {value}")
     summary = train(agent, cfg, out, root=root, resume=resume, overwrite=overwrite, progress=not quiet,
-                    tensorboard=not no_tensorboard, notice=typer.echo)
+                    tensorboard=not no_tensorboard, notice=typer.echo, backend=where)
     rate = summary["train_frames_per_s"]
     typer.echo(f"{agent}: {summary['frames']} frames, {summary['episodes']} episodes, {summary['decisions']} "
                f"decisions, {summary['updates']} updates in {summary['wall_s'] / 60:.1f} min"
