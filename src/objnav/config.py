@@ -20,6 +20,8 @@ from typing import Any, Callable, TypeVar
 
 import yaml
 
+from objnav.errors import UserError
+
 PROFILE_DIR = Path(__file__).parent / "configs"
 PROFILES = ("cpu", "paper")
 # Keys that earlier versions wrote into stored configs (checkpoints, run files), each with
@@ -33,7 +35,7 @@ RETIRED_KEYS: dict[str, Any] = {
 T = TypeVar("T")
 
 
-class ConfigError(ValueError):
+class ConfigError(UserError, ValueError):
     """A config file or override that does not match the declared settings."""
 
 
@@ -204,6 +206,14 @@ def differences(old: dict[str, Any], new: dict[str, Any], ignore: Callable[[str]
     a, b = flatten(old), flatten(new)
     return [f"{k}: was {a.get(k)!r}, now {b.get(k)!r}" for k in sorted(set(a) | set(b), key=order)
             if a.get(k) != b.get(k) and not ignore(k)]
+
+
+def with_changes(cfg: T, section: str, changes: dict[str, Any], source: str) -> T:
+    """``cfg`` with ``changes`` made to one section (e.g. from ``--frames``), validated like
+    a YAML layer: a bad value is a :class:`ConfigError` naming ``source`` and the key."""
+    if not changes:
+        return cfg
+    return from_dict(type(cfg), merge(to_dict(cfg), {section: changes}), source=source)
 
 
 # ---------------------------------------------------------------- older settings files

@@ -31,6 +31,8 @@ from typing import Any, Iterator, Sequence
 
 import numpy as np
 
+from objnav.errors import UserError
+
 RAY_INSTALL_HINT = "pip install 'objnav[ray]'"
 # The help of the command line's --backend and --ray-address (train, eval, experiment).
 BACKEND_HELP = "Where the workers run: local (this machine's processes) or ray (Ray actors; pip install 'objnav[ray]')."
@@ -44,7 +46,7 @@ NAVGRID_SUFFIX = ".navgrid.npz"  # objnav.task.houses caches a house's grid besi
 SIDECAR_SUFFIX = ".json"
 
 
-class BackendError(ValueError):
+class BackendError(UserError, ValueError):
     """A backend that cannot be used as asked (Ray missing, bad address); one line."""
 
 

@@ -33,7 +33,9 @@ from objnav.eval.backend import LOCAL, Backend
 from objnav.eval.plan import EvalError, episode_key, plan_digest, select_episodes, split_for_workers
 from objnav.eval.provenance import git_commit, machine_info
 from objnav.eval.results import EpisodeLog, record_key, summarize_records, write_summary
-from objnav.fileio import atomic_write_bytes
+from objnav.errors import WorkerLostError
+from objnav.fileio import LOCK_FILE, atomic_write_bytes, folder_lock
+from objnav.procs import raise_report
 from objnav.eval.rollout import (
     WORKER_THREADS,
     AgentFactory,
@@ -46,7 +48,7 @@ from objnav.eval.rollout import (
     set_global_rng_state,
     worker_main,
 )
-from objnav.task.dataset import DEFAULT_ROOT, SplitSpec, ensure_dataset, load_split, split_spec
+from objnav.task.dataset import DEFAULT_ROOT, SplitSpec, check_scene_files, ensure_dataset, load_split, split_spec
 from objnav.sim.scene_source import DEFAULT_SETTINGS, SceneSettings
 from objnav.task.episodes import Episode
 from objnav.eval import user_episodes
@@ -132,47 +134,50 @@ def evaluate(
     identity = {"agent": agent_name, "split": spec_name, "profile": cfg.profile, "seed": seed,
                 "checkpoint": checkpoint, "config": to_dict(cfg),
                 **({} if scenes_identity is None else {USER_INPUTS: scenes_identity})}
-    if not overwrite:
-        _check_out_dir(out, identity, type(cfg))  # before building anything
-    root = Path(root)
-    if episodes is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        checked, user = user_episodes.prepare(episodes, scenes_dir, scene_settings, success_region, cfg, out)
-        plan = select_episodes(checked, episodes_per_scene)
-    else:
-        ensure_dataset(root, split, progress=progress)
-        plan = select_episodes(load_split(root, split), episodes_per_scene)
-    log = _start_out_dir(out, identity, overwrite)
-    done = _finished(log, plan)
-    todo = [i for i, ep in enumerate(plan) if episode_key(ep) not in done]
-    video_spec = None
-    if video:
-        video_spec = VideoSpec(frozenset(episode_key(ep) for ep in plan[:video]), out / VIDEO_DIR, video_format)
-    shares = split_for_workers(todo, workers)
-    jobs = [WorkerJob(cfg, root, split, [episode_key(plan[i]) for i in share], seed, factory, video_spec, w,
-                      episodes=[plan[i] for i in share] if len(shares) == 1 or backend.is_ray else None,
-                      user=user)
-            for w, share in enumerate(shares)]
-    _run_jobs(jobs, log, done, len(plan), agent_name, progress, backend)
-    records = _finished(log, plan)
-    missing = [ep for ep in plan if episode_key(ep) not in records]
-    if missing:
-        raise RuntimeError(f"{log.path}: {len(missing)} planned episodes have no record "
-                           f"(first: {missing[0].episode_id}); run again to finish them")
-    ordered = [records[episode_key(ep)] for ep in plan]
-    summary: dict[str, Any] = {
-        "agent": agent_name, "split": spec_name, "profile": cfg.profile,
-        **summarize_records(ordered),
-        "seed": seed, "episodes_per_scene": episodes_per_scene, "checkpoint": checkpoint,
-        "plan_digest": plan_digest(plan), "workers": workers, "backend": backend.kind.value,
-        **({} if user is None else {"scenes": scenes_identity,
-                                    "success_region": user_episodes.region_counts(plan, success_region)}),
-        "command": command if command is not None else shlex.join(sys.argv),
-        **git_commit(), "machine": machine_info(),
-        "seconds": round(time.perf_counter() - started, 3),
-    }
-    write_summary(out, summary)
-    return summary
+    with folder_lock(out):
+        if not overwrite:
+            _check_out_dir(out, identity, type(cfg))  # before building anything
+        root = Path(root)
+        if episodes is not None:
+            out.mkdir(parents=True, exist_ok=True)
+            checked, user = user_episodes.prepare(episodes, scenes_dir, scene_settings, success_region, cfg, out)
+            plan = select_episodes(checked, episodes_per_scene)
+        else:
+            ensure_dataset(root, split, progress=progress)
+            plan = select_episodes(load_split(root, split), episodes_per_scene)
+            check_scene_files(root, split, plan, cfg.sim, cfg.embodiment)  # the inputs, before anything is written
+        log = _start_out_dir(out, identity, overwrite)
+        done = _finished(log, plan)
+        todo = [i for i, ep in enumerate(plan) if episode_key(ep) not in done]
+        video_spec = None
+        if video:
+            video_spec = VideoSpec(frozenset(episode_key(ep) for ep in plan[:video]), out / VIDEO_DIR,
+                                   video_format)
+        shares = split_for_workers(todo, workers)
+        jobs = [WorkerJob(cfg, root, split, [episode_key(plan[i]) for i in share], seed, factory, video_spec, w,
+                          episodes=[plan[i] for i in share] if len(shares) == 1 or backend.is_ray else None,
+                          user=user)
+                for w, share in enumerate(shares)]
+        _run_jobs(jobs, log, done, len(plan), agent_name, progress, backend)
+        records = _finished(log, plan)
+        missing = [ep for ep in plan if episode_key(ep) not in records]
+        if missing:
+            raise EvalError(f"{log.path}: {len(missing)} planned episodes have no record "
+                            f"(first: {missing[0].episode_id}); run again to finish them")
+        ordered = [records[episode_key(ep)] for ep in plan]
+        summary: dict[str, Any] = {
+            "agent": agent_name, "split": spec_name, "profile": cfg.profile,
+            **summarize_records(ordered),
+            "seed": seed, "episodes_per_scene": episodes_per_scene, "checkpoint": checkpoint,
+            "plan_digest": plan_digest(plan), "workers": workers, "backend": backend.kind.value,
+            **({} if user is None else {"scenes": scenes_identity,
+                                        "success_region": user_episodes.region_counts(plan, success_region)}),
+            "command": command if command is not None else shlex.join(sys.argv),
+            **git_commit(), "machine": machine_info(),
+            "seconds": round(time.perf_counter() - started, 3),
+        }
+        write_summary(out, summary)
+        return summary
 
 
 def _check_numbers(workers: int, video: int, episodes_per_scene: int | None) -> None:
@@ -220,7 +225,7 @@ def _probe_agent(name: str, factory: AgentFactory, cfg: EvalSections, seed: int)
 def _check_out_dir(out: Path, identity: dict[str, Any], config_cls: type[Any]) -> None:
     """Refuse a non-empty folder that is not a run of exactly this evaluation."""
     run_file = out / RUN_FILE
-    if not (out.is_dir() and any(out.iterdir())):
+    if not (out.is_dir() and any(p.name != LOCK_FILE for p in out.iterdir())):
         return
     if not run_file.is_file():
         raise EvalError(f"{out}: output folder is not empty and holds no {RUN_FILE}; "
@@ -291,7 +296,7 @@ def _run_jobs(jobs: list[WorkerJob], log: EpisodeLog, done: dict[tuple[str, str]
               dynamic_ncols=True) as bar:
         if count:
             bar.set_postfix(success=f"{successes / count:.3f}")
-        for record in _records(jobs, backend):
+        for record in _records(jobs, log.path, backend):
             log.append(record)
             count += 1
             successes += bool(record["success"])
@@ -299,7 +304,7 @@ def _run_jobs(jobs: list[WorkerJob], log: EpisodeLog, done: dict[tuple[str, str]
             bar.set_postfix(success=f"{successes / count:.3f}")
 
 
-def _records(jobs: list[WorkerJob], backend: Backend = LOCAL) -> Iterator[dict[str, Any]]:
+def _records(jobs: list[WorkerJob], log_path: Path, backend: Backend = LOCAL) -> Iterator[dict[str, Any]]:
     if not jobs:
         return
     if backend.is_ray:
@@ -316,42 +321,48 @@ def _records(jobs: list[WorkerJob], backend: Backend = LOCAL) -> Iterator[dict[s
             torch.set_num_threads(threads)
             set_global_rng_state(rng)
         return
-    yield from _spawned(jobs)
+    yield from _spawned(jobs, log_path)
 
 
-def _spawned(jobs: list[WorkerJob]) -> Iterator[dict[str, Any]]:
-    """Records from one spawned process per job; a worker's error stops the run with its text."""
+def _spawned(jobs: list[WorkerJob], log_path: Path) -> Iterator[dict[str, Any]]:
+    """Records from one spawned process per job; a worker's error stops the run with its text
+    (a user error as itself); a worker that dies is a :class:`WorkerLostError` naming the log."""
     ctx = mp.get_context(START_METHOD)
     messages: Any = ctx.Queue()
-    procs = [ctx.Process(target=worker_main, args=(job, messages), daemon=True, name=f"objnav-eval-{job.worker_id}")
-             for job in jobs]
+    inboxes = [ctx.Queue() for _ in jobs]
+    procs = [ctx.Process(target=worker_main, args=(job.worker_id, inbox, messages), daemon=True,
+                         name=f"objnav-eval-{job.worker_id}") for job, inbox in zip(jobs, inboxes)]
     started: list[Any] = []
     finished: set[int] = set()
     try:
-        for p in procs:
+        for p, inbox, job in zip(procs, inboxes, jobs):
+            inbox.cancel_join_thread()  # a worker that died before reading its job must not block our exit
             p.start()
             started.append(p)
+            inbox.put(job)
         while len(finished) < len(procs):
             try:
                 kind, wid, payload = messages.get(timeout=POLL_SECONDS)
             except queue_mod.Empty:
                 dead = [i for i, p in enumerate(procs) if i not in finished and not p.is_alive()]
                 if dead:
-                    raise RuntimeError(
-                        f"eval worker {dead[0]} died (exit code {procs[dead[0]].exitcode}) without reporting; "
-                        "finished episodes are kept, run again to resume (a script that calls evaluate with "
-                        "workers > 1 needs an `if __name__ == \"__main__\":` guard)")
+                    raise WorkerLostError(
+                        f"{log_path}: eval worker {dead[0]} died (exit code {procs[dead[0]].exitcode}) without "
+                        "reporting; the finished episodes are kept, rerun the same command to resume (a script "
+                        "that calls evaluate with workers > 1 needs an `if __name__ == \"__main__\":` guard)",
+                        file=log_path)
                 continue
             if kind == "episode":
                 yield payload
             elif kind == "done":
                 finished.add(wid)
             else:
-                raise RuntimeError(f"eval worker {wid} failed (finished episodes are kept):\n{payload}")
+                raise_report(kind, payload, f"eval worker {wid} (finished episodes are kept)")
     finally:
         for p in started:
             if p.is_alive():
                 p.terminate()
             p.join()
-        messages.close()
+        for q in (messages, *inboxes):
+            q.close()
 

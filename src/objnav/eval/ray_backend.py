@@ -29,6 +29,7 @@ from typing import Any, Iterator
 
 import torch
 
+from objnav.errors import WorkerLostError
 from objnav.eval.backend import (
     Backend,
     DataFile,
@@ -150,8 +151,8 @@ class RayEvaluation:
         self.restarts[w] += 1
         self.restarts_total += 1
         if self.restarts[w] > self.backend.max_restarts:
-            raise RuntimeError(f"eval worker {w} was lost {self.restarts[w]} times (backend max_restarts="
-                               f"{self.backend.max_restarts}); finished episodes are kept, run again to resume")
+            raise WorkerLostError(f"eval worker {w} was lost {self.restarts[w]} times (backend max_restarts="
+                                  f"{self.backend.max_restarts}); finished episodes are kept, run again to resume")
 
     def _feed(self, w: int) -> None:
         queued = sum(1 for worker, _ in self.pending.values() if worker == w)

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import random
 import time
-import traceback
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,6 +26,7 @@ from objnav.eval.plan import EpisodeKey, episode_key, episode_seed
 from objnav.eval.results import make_record
 from objnav.eval.user_episodes import UserEpisodes
 from objnav.sim.gltf_labels import UnknownCategoryWarning
+from objnav.procs import error_report, watch_parent
 from objnav.sim.config import SimConfig
 from objnav.task.config import TaskConfig
 from objnav.task.dataset import SplitSpec
@@ -196,17 +196,23 @@ def run_job(job: WorkerJob) -> Iterator[dict[str, Any]]:
         env.close()
 
 
-def worker_main(job: WorkerJob, queue: Any) -> None:
-    """Entry point of a spawned worker: stream ("episode", record) messages, then "done".
+def worker_main(worker_id: int, inbox: Any, queue: Any) -> None:
+    """Entry point of a spawned worker: its :class:`WorkerJob` from ``inbox``, then
+    ("episode", record) messages on ``queue``, then "done".
 
-    Any exception is sent back as text (a traceback object cannot be pickled) so the
-    parent can stop the run with the worker's own error message.
+    The job comes through a queue, not the start-up pipe (a learned agent's weights are
+    megabytes, and multiprocessing waits for a child to read all of that pipe, forever if
+    it dies meanwhile). An exception goes back as :func:`objnav.procs.error_report` makes
+    it (a user error as itself, a bug as its traceback text) so the parent stops the run
+    with the worker's own error; the worker exits by itself once its parent is gone.
     """
+    watch_parent()
     try:
         torch.set_num_threads(WORKER_THREADS)
         warnings.simplefilter("ignore", UnknownCategoryWarning)  # the parent reported them when checking
-        for record in run_job(job):
-            queue.put(("episode", job.worker_id, record))
-        queue.put(("done", job.worker_id, None))
-    except BaseException:  # noqa: BLE001 - reported to the parent, which raises
-        queue.put(("error", job.worker_id, traceback.format_exc()))
+        for record in run_job(inbox.get()):
+            queue.put(("episode", worker_id, record))
+        queue.put(("done", worker_id, None))
+    except BaseException as err:  # noqa: BLE001 - reported to the parent, which raises
+        kind, payload = error_report(err)
+        queue.put((kind, worker_id, payload))

@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
+from objnav.errors import UserError
 from objnav.sim.categories import GOAL_CATEGORIES, goal_index, goal_semantic_id
 from objnav.sim.category_map import episode_category
 from objnav.task.episode_types import (  # re-exported: the public names live here too
@@ -62,7 +63,7 @@ CONTENT_DIR = "content"
 EPISODE_SUFFIX = ".json.gz"
 
 
-class EpisodeFileError(ValueError):
+class EpisodeFileError(UserError, ValueError):
     """An episode file that is not valid; the message names the file, episode and field."""
 
 

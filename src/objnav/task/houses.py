@@ -19,6 +19,7 @@ import numpy as np
 from objnav.embodiment import Embodiment
 from objnav.sim.config import SimConfig
 from objnav.sim.scene_source import DEFAULT_SETTINGS, SceneSettings, load_any_scene
+from objnav.sim.glb import SceneFileError
 from objnav.sim.navgrid import NavGrid
 from objnav.sim.render import Renderer, texture_seed
 from objnav.sim.scene import Scene
@@ -157,7 +158,7 @@ class HouseCache:
     def _load(self, scene_id: str) -> House:
         path = self.scenes_dir / scene_id
         if not path.is_file():
-            raise FileNotFoundError(f"{path}: scene of '{scene_id}' not found under {self.scenes_dir}")
+            raise SceneFileError(f"{path}: scene of '{scene_id}' not found under {self.scenes_dir}", file=path)
         scene = load_any_scene(path, self.scene_settings, self.scenes_dir)
         grid = navgrid_for(scene, path, self.sim_cfg, self.body, self.write_navgrid_cache)
         return House(scene_id, scene, grid, GoalIndex(scene, grid, self.body.success_distance_m), self.sim_cfg)

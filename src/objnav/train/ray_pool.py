@@ -25,6 +25,7 @@ from typing import Any
 
 import torch
 
+from objnav.errors import WorkerLostError
 from objnav.eval.backend import Backend, DataFile, Shipper, WorkerData, check_capacity, cpu_copy, describe, \
     house_files, ray_session, worker_seed
 from objnav.eval.ray_backend import lost_worker_errors
@@ -114,8 +115,8 @@ class RayPool:
     def _replace(self, w: int) -> None:
         self.restarts[w] += 1
         if self.restarts[w] > self.backend.max_restarts:
-            raise RuntimeError(f"training worker {w} was lost {self.restarts[w]} times "
-                               f"(backend max_restarts={self.backend.max_restarts})")
+            raise WorkerLostError(f"training worker {w} was lost {self.restarts[w]} times "
+                                  f"(backend max_restarts={self.backend.max_restarts})")
         try:
             self.ray.kill(self.actors[w], no_restart=True)
         except Exception:  # noqa: BLE001 - it is already gone

@@ -23,7 +23,6 @@ import dataclasses
 import multiprocessing as mp
 import queue as queue_mod
 import time
-import traceback
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,7 +34,9 @@ from objnav.agents.learned import build_policy
 from objnav.sim.gltf_labels import UnknownCategoryWarning
 from objnav.sim.scene_source import DEFAULT_SETTINGS, SceneSettings
 from objnav.task.habitat_episodes import INSTANCES
+from objnav.errors import WorkerLostError
 from objnav.eval.backend import LOCAL, Backend
+from objnav.procs import error_report, raise_report, watch_parent
 from objnav.task.episodes import Episode
 from objnav.train.config import Config
 from objnav.train.episodes import StreamState
@@ -176,22 +177,27 @@ class InlinePool:
         self.worker.close()
 
 
-def _worker_main(spec: WorkerSpec, tasks: Any, results: Any) -> None:
-    """Spawned process: run units from ``tasks`` until None; errors go back as text."""
+def _worker_main(tasks: Any, results: Any) -> None:
+    """Spawned process: the :class:`WorkerSpec` first, then units from ``tasks`` until None;
+    errors go back as :func:`objnav.procs.error_report` makes them. It exits by itself once
+    its parent is gone (it would otherwise wait on ``tasks`` forever, holding its houses and
+    network)."""
+    watch_parent()
     warnings.simplefilter("ignore", UnknownCategoryWarning)  # the trainer reported them when checking
     torch.set_num_threads(WORKER_THREADS)
     worker = None
     index = -1
     try:
-        worker = RolloutWorker(spec)
+        worker = RolloutWorker(tasks.get())
         while True:
             message = tasks.get()
             if message is None:
                 break
             index, work = message
             results.put(("ok", index, worker.run(work)))
-    except BaseException:  # noqa: BLE001 - reported to the parent, which raises
-        results.put(("error", index, traceback.format_exc()))
+    except BaseException as err:  # noqa: BLE001 - reported to the parent, which raises
+        kind, payload = error_report(err)
+        results.put((kind, index, payload))
     finally:
         if worker is not None:
             worker.close()
@@ -206,10 +212,15 @@ class LocalProcessPool:
         ctx = mp.get_context(START_METHOD)
         self.results: Any = ctx.Queue()
         self.tasks: list[Any] = [ctx.Queue() for _ in range(workers)]
-        self.procs = [ctx.Process(target=_worker_main, args=(spec, self.tasks[w], self.results), daemon=True,
+        self.procs = [ctx.Process(target=_worker_main, args=(self.tasks[w], self.results), daemon=True,
                                   name=f"objnav-train-{w}") for w in range(workers)]
-        for proc in self.procs:
+        for w, proc in enumerate(self.procs):
+            # The spec (every stream's episodes: megabytes) goes through the queue's feeder
+            # thread, not the start-up pipe: multiprocessing writes that pipe from this thread
+            # and waits for the child to read it all, forever if the child dies meanwhile.
+            self.tasks[w].cancel_join_thread()  # nor may a dead worker's queue block our exit
             proc.start()
+            self.tasks[w].put(spec)
         self.sent_version = [-1] * workers
         self.pending: dict[int, int] = {}  # unit index -> process
         self.count = 0
@@ -233,11 +244,11 @@ class LocalProcessPool:
                 except queue_mod.Empty:
                     dead = [w for w in set(self.pending.values()) if not self.procs[w].is_alive()]
                     if dead:
-                        raise RuntimeError(f"training worker {dead[0]} died (exit code "
-                                           f"{self.procs[dead[0]].exitcode}) without reporting")
+                        raise WorkerLostError(f"training worker {dead[0]} died (exit code "
+                                              f"{self.procs[dead[0]].exitcode}) without reporting")
                     continue
-                if kind == "error":
-                    raise RuntimeError(f"training worker failed on unit {index}:\n{payload}")
+                if kind != "ok":
+                    raise_report(kind, payload, f"training worker, unit {index}")
                 done[index] = payload
         finally:
             self.pending = {}  # after an error the pool is not used again

@@ -9,8 +9,8 @@ from typing import Optional
 import numpy as np
 import typer
 
-from objnav.cli_common import fail
-from objnav.cli_scenes_user import CATEGORY_MAP_HELP, SCENES_HELP, UP_AXIS_HELP, check_pair, scene_settings, user_errors
+from objnav.cli.common import fail
+from objnav.cli.scenes_user import CATEGORY_MAP_HELP, SCENES_HELP, UP_AXIS_HELP, check_pair, scene_settings, user_errors
 from objnav.config import ConfigError
 from objnav.train.config import load_config
 
@@ -27,16 +27,13 @@ def data_build(
     quiet: bool = typer.Option(False, help="No progress bar."),
 ) -> None:
     """Build the default dataset deterministically (only what is missing)."""
-    from objnav.task.dataset import SPLITS, DatasetError, build_dataset
+    from objnav.task.dataset import SPLITS, build_dataset
 
     splits = split or list(SPLITS)
     unknown = [s for s in splits if s not in SPLITS]
     if unknown:
         fail(f"unknown split '{unknown[0]}' (choose from {', '.join(SPLITS)})")
-    try:
-        manifest = build_dataset(root, splits, progress=not quiet)
-    except DatasetError as err:
-        fail(str(err))
+    manifest = build_dataset(root, splits, progress=not quiet)
     for name, info in manifest.get("splits", {}).items():
         typer.echo(f"{name}: {len(info['houses'])} houses, {info['episodes']} episodes under {root}")
 
@@ -47,12 +44,9 @@ def data_stats(
     as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a Markdown table."),
 ) -> None:
     """Describe the built dataset (the README's dataset table)."""
-    from objnav.task.dataset import DatasetError, dataset_stats
+    from objnav.task.dataset import dataset_stats
 
-    try:
-        stats = dataset_stats(root)
-    except DatasetError as err:
-        fail(str(err))
+    stats = dataset_stats(root)
     typer.echo(json.dumps(stats, indent=1) if as_json else dataset_table(stats))
 
 

@@ -16,7 +16,7 @@ from typing import Iterator, Optional
 
 import typer
 
-from objnav.cli_common import fail
+from objnav.cli.common import fail
 
 SCENES_HELP = "Folder of your scenes (.glb, HM3D-Semantics); episode scene_ids are relative to it. Only read."
 EPISODES_HELP = "Habitat ObjectNav episode file, or a split file/folder with content/ (needs --scenes)."

@@ -7,14 +7,13 @@ Mounted in :mod:`objnav.cli` with ``register_train_commands(app)``. ``--resume``
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 from typing import Optional
 
 import typer
 
-from objnav.cli_common import fail
-from objnav.cli_scenes_user import (CATEGORY_MAP_HELP, EPISODES_HELP, SCENES_HELP, SUCCESS_REGION_HELP, UP_AXIS_HELP,
+from objnav.cli.common import fail
+from objnav.cli.scenes_user import (CATEGORY_MAP_HELP, EPISODES_HELP, SCENES_HELP, SUCCESS_REGION_HELP, UP_AXIS_HELP,
                                     check_pair, scene_settings, user_errors)
 from objnav.eval.backend import BACKEND_HELP, RAY_ADDRESS_HELP
 
@@ -30,7 +29,8 @@ def _stored_config(out: Path):  # -> Config
 
     path = out / LAST_CHECKPOINT
     if not path.is_file():
-        raise TrainError(f"nothing to resume: {path} not found")
+        raise TrainError(f"nothing to resume: {path} not found (run without --resume to start the run)",
+                         file=path)
     return from_dict(Config, read_checkpoint(path).config, source=str(path))
 
 
@@ -58,39 +58,26 @@ def train_command(
     """Train the DrQ or SemExp long-term-goal policy (resumable; the result is --out/last.pt).
 
     --scenes/--episodes train on your own scenes instead of the built-in train split."""
-    from objnav.config import ConfigError
-    from objnav.eval.backend import Backend, BackendError
+    from objnav.config import with_changes
+    from objnav.eval.backend import Backend
+    from objnav.train.api import train
     from objnav.train.config import load_config
-    from objnav.task.dataset import DatasetError
-    from objnav.train.api import TrainError, train
-    from objnav.checkpoints import CheckpointError
-    from objnav.train.episodes import TrainDataError
 
     check_pair(scenes, episodes)
     with user_errors():
         user = {} if episodes is None else {"episodes": episodes, "scenes": scenes, "success_region": success_region,
                                              "scene_settings": scene_settings(up_axis, category_map)}
-    try:
-        where = Backend.parse(backend, ray_address)
-        if resume and config_file is None and not overrides and profile is None:
-            cfg = _stored_config(out)
-        else:
-            cfg = load_config(profile or DEFAULT_PROFILE, config_file, overrides or [])
-        changes = {}
-        if workers is not None:
-            changes["workers"] = workers
-        if frames is not None:
-            changes["total_frames"] = frames
-        if changes:
-            section = dataclasses.replace(cfg.train, **changes)
-            section.validate()
-            cfg = dataclasses.replace(cfg, train=section)
-        with user_errors():
-            summary = train(agent, cfg, out, root=root, resume=resume, overwrite=overwrite, progress=not quiet,
-                            tensorboard=not no_tensorboard, notice=typer.echo, backend=where, **user)
-    except (BackendError, ConfigError, TrainError, CheckpointError, DatasetError, TrainDataError,
-            FileNotFoundError) as err:
-        fail(str(err))
+    where = Backend.parse(backend, ray_address)
+    if resume and config_file is None and not overrides and profile is None:
+        cfg = _stored_config(out)
+    else:
+        cfg = load_config(profile or DEFAULT_PROFILE, config_file, overrides or [])
+    for key, flag, value in (("workers", "--workers", workers), ("total_frames", "--frames", frames)):
+        if value is not None:  # one at a time: an error names the option that brought it
+            cfg = with_changes(cfg, "train", {key: value}, f"{flag} {value}")
+    with user_errors():
+        summary = train(agent, cfg, out, root=root, resume=resume, overwrite=overwrite, progress=not quiet,
+                        tensorboard=not no_tensorboard, notice=typer.echo, backend=where, **user)
     rate = summary["train_frames_per_s"]
     typer.echo(f"{agent}: {summary['frames']} frames, {summary['episodes']} episodes, {summary['decisions']} "
                f"decisions, {summary['updates']} updates in {summary['wall_s'] / 60:.1f} min"
@@ -104,12 +91,9 @@ def export_command(
     out: Path = typer.Option(..., "--out", help="Policy file to write, e.g. models/drq_cpu.pt."),
 ) -> None:
     """Keep only the acting weights of a checkpoint (for shipping; eval and demo read it)."""
-    from objnav.checkpoints import CheckpointError, export_policy
+    from objnav.checkpoints import export_policy
 
-    try:
-        doc = export_policy(checkpoint, out)
-    except (CheckpointError, FileNotFoundError) as err:
-        fail(str(err))
+    doc = export_policy(checkpoint, out)
     typer.echo(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB): the {doc['kind']} policy of {checkpoint} "
                f"at {doc['source']['frames']} frames")
 

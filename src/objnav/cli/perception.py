@@ -10,7 +10,7 @@ from typing import Optional
 
 import typer
 
-from objnav.cli_common import fail
+from objnav.cli.common import fail
 from objnav.task.dataset import DEFAULT_ROOT as DEFAULT_DATA
 
 perception_app = typer.Typer(help="Train and assess the learned segmenter.", no_args_is_help=True)

@@ -15,8 +15,8 @@ from typing import Optional
 
 import typer
 
-from objnav.cli_common import fail
-from objnav.cli_scenes_user import CATEGORY_MAP_HELP, EPISODES_HELP, SCENES_HELP, UP_AXIS_HELP, check_pair, scene_settings, user_errors
+from objnav.cli.common import fail
+from objnav.cli.scenes_user import CATEGORY_MAP_HELP, EPISODES_HELP, SCENES_HELP, UP_AXIS_HELP, check_pair, scene_settings, user_errors
 from objnav.config import ConfigError
 from objnav.train.config import load_config
 

@@ -12,8 +12,8 @@ from typing import Optional
 
 import typer
 
-from objnav.cli_common import fail
-from objnav.cli_scenes_user import (CATEGORY_MAP_HELP, EPISODES_HELP, SCENES_HELP, SUCCESS_REGION_HELP, UP_AXIS_HELP,
+from objnav.cli.common import fail
+from objnav.cli.scenes_user import (CATEGORY_MAP_HELP, EPISODES_HELP, SCENES_HELP, SUCCESS_REGION_HELP, UP_AXIS_HELP,
                                     check_pair, scene_settings, user_errors)
 from objnav.eval.backend import BACKEND_HELP, RAY_ADDRESS_HELP
 
@@ -49,27 +49,21 @@ def eval_command(
 
     Episodes come from the built-in dataset (--root, --split) or from your own scenes and
     Habitat episode file (--scenes, --episodes), which are only read."""
-    from objnav.config import ConfigError
-    from objnav.eval.backend import Backend, BackendError
+    from objnav.eval.backend import Backend
     from objnav.train.config import load_config
     from objnav.eval.harness import evaluate
-    from objnav.eval.plan import EvalError
     from objnav.eval.results import format_stat
-    from objnav.task.dataset import DatasetError
 
     check_pair(scenes, episodes)
     with user_errors():
         user = {} if episodes is None else {"episodes": episodes, "scenes": scenes, "success_region": success_region,
                                              "scene_settings": scene_settings(up_axis, category_map)}
-        try:
-            where = Backend.parse(backend, ray_address)
-            cfg = load_config(profile, config_file, overrides or [])
-            summary = evaluate(agent, cfg, split, episodes_per_scene, workers, out, root=root, seed=seed,
-                               checkpoint=checkpoint, video=video, video_format=video_format, overwrite=overwrite,
-                               progress=not quiet, command=shlex.join(["objnav", *sys.argv[1:]]), backend=where,
-                               **user)
-        except (BackendError, ConfigError, EvalError, DatasetError) as err:
-            fail(str(err))
+        where = Backend.parse(backend, ray_address)
+        cfg = load_config(profile, config_file, overrides or [])
+        summary = evaluate(agent, cfg, split, episodes_per_scene, workers, out, root=root, seed=seed,
+                           checkpoint=checkpoint, video=video, video_format=video_format, overwrite=overwrite,
+                           progress=not quiet, command=shlex.join(["objnav", *sys.argv[1:]]), backend=where,
+                           **user)
     typer.echo(f"{agent} on {summary['split']}: {summary['episodes']} episodes, "
                f"success {format_stat(summary['success'])}, SPL {format_stat(summary['spl'])}, "
                f"DTS {format_stat(summary['dts'])} m")
@@ -84,13 +78,9 @@ def compare_command(
     allow_unpaired: bool = typer.Option(False, "--allow-unpaired", help="Allow summaries of different episodes."),
 ) -> None:
     """Print the Markdown table Method | Success | SPL | DTS (means and 95% CIs)."""
-    from objnav.eval.plan import EvalError
     from objnav.eval.results import compare_table
 
-    try:
-        typer.echo(compare_table(summaries, labels=label or None, require_paired=not allow_unpaired))
-    except EvalError as err:
-        fail(str(err))
+    typer.echo(compare_table(summaries, labels=label or None, require_paired=not allow_unpaired))
 
 
 def register_eval_commands(app: typer.Typer) -> None:

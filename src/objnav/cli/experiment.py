@@ -12,7 +12,6 @@ from typing import Optional
 
 import typer
 
-from objnav.cli_common import fail
 from objnav.eval.backend import BACKEND_HELP, RAY_ADDRESS_HELP
 
 
@@ -36,23 +35,15 @@ def experiment_command(
     ray_address: Optional[str] = typer.Option(None, "--ray-address", help=RAY_ADDRESS_HELP),
 ) -> None:
     """Train what a table needs, evaluate every row on paired val episodes, write the table (resumable)."""
-    from objnav.config import ConfigError
-    from objnav.eval.backend import Backend, BackendError
-    from objnav.eval.plan import EvalError
+    from objnav.eval.backend import Backend
     from objnav.experiments.report import PROVENANCE_HEADING
-    from objnav.experiments.runner import ExperimentError, run_table
-    from objnav.task.dataset import DatasetError
-    from objnav.train.api import TrainError
-    from objnav.checkpoints import CheckpointError
+    from objnav.experiments.runner import run_table
 
-    try:
-        where = Backend.parse(backend, ray_address)
-        md = run_table(table, profile, out, runs_dir=runs, parts=part or None, frames=frames,
-                       episodes_per_scene=episodes_per_scene, workers=workers, overrides=overrides or [],
-                       root=root, progress=not quiet, command=shlex.join(["objnav", *sys.argv[1:]]),
-                       notice=typer.echo, backend=where)
-    except (BackendError, ConfigError, EvalError, ExperimentError, DatasetError, TrainError, CheckpointError) as err:
-        fail(str(err))
+    where = Backend.parse(backend, ray_address)
+    md = run_table(table, profile, out, runs_dir=runs, parts=part or None, frames=frames,
+                   episodes_per_scene=episodes_per_scene, workers=workers, overrides=overrides or [],
+                   root=root, progress=not quiet, command=shlex.join(["objnav", *sys.argv[1:]]),
+                   notice=typer.echo, backend=where)
     if md is not None:
         typer.echo("\n" + md.read_text().split(PROVENANCE_HEADING)[0].rstrip())
         typer.echo(f"wrote {md}, {md.with_suffix('.json')}, {md.parent / (md.stem + '_bars.png')}")

@@ -1,0 +1,66 @@
+"""Worker-process plumbing shared by evaluation and training: parent watch, error carriage.
+
+Workers are spawned processes fed through queues. Two things must hold however the parent
+ends: a worker whose parent is gone exits (after a ``kill -9`` of the parent nothing else
+would end it: it blocks on its queue or keeps computing, holding its memory), and an
+error a worker hits reaches the user as what it is: a :class:`~objnav.errors.UserError`
+crosses the queue as the exception itself and is raised again in the parent, so the
+command line prints the same one line as for an error in the parent; anything else (a
+bug) crosses as its traceback text.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import pickle
+import threading
+import traceback
+from typing import Any
+
+from objnav.errors import UserError
+
+PARENT_POLL_S = 1.0  # how often a worker looks for its parent
+PARENT_GONE_EXIT = 3  # exit status of a worker that outlived its parent
+USER_ERROR = "user_error"
+BUG = "error"
+
+
+def watch_parent(poll_s: float = PARENT_POLL_S) -> threading.Thread | None:
+    """Exit this worker (at once, no clean-up: nobody is left to report to) once the process
+    that started it is gone; a daemon thread, so it never blocks an ordinary exit.
+
+    It waits on multiprocessing's parent sentinel (a pipe the parent holds open while it
+    lives) and checks the parent's pid, not ``os.getppid()`` at start: a parent killed
+    while this worker was still starting up is noticed too. None outside a worker.
+    """
+    parent = mp.parent_process()
+    if parent is None:
+        return None
+
+    def watch() -> None:
+        while parent.is_alive() and os.getppid() == parent.pid:
+            parent.join(poll_s)
+        os._exit(PARENT_GONE_EXIT)
+
+    thread = threading.Thread(target=watch, name="objnav-parent-watch", daemon=True)
+    thread.start()
+    return thread
+
+
+def error_report(err: BaseException) -> tuple[str, Any]:
+    """What a worker sends for ``err``: ``(USER_ERROR, the exception)`` or ``(BUG, traceback text)``."""
+    if isinstance(err, UserError):
+        try:
+            pickle.loads(pickle.dumps(err))
+            return USER_ERROR, err
+        except Exception:  # noqa: BLE001 - an unpicklable field: send the line itself
+            return USER_ERROR, UserError(err.line(), file=err.file, field=err.field)
+    return BUG, "".join(traceback.format_exception(err))
+
+
+def raise_report(kind: str, payload: Any, who: str) -> None:
+    """Raise what :func:`error_report` sent, in the parent (``who``: "eval worker 1")."""
+    if kind == USER_ERROR and isinstance(payload, UserError):
+        raise payload
+    raise RuntimeError(f"{who} failed:\n{payload}")
