@@ -178,12 +178,14 @@ def train(
     run_dir, root = Path(out_dir), Path(root)
     with folder_lock(run_dir):
         return _train_held(agent, cfg, run_dir, root, resume, overwrite, train_split, eval_split, progress,
-                           tensorboard, plot, notice, backend)
+                           tensorboard, plot, notice, backend, episodes, scenes, scene_settings, success_region)
 
 
 def _train_held(agent: str, cfg: Config, run_dir: Path, root: Path, resume: bool, overwrite: bool,
                 train_split: str | SplitSpec | None, eval_split: str | SplitSpec | None, progress: bool,
-                tensorboard: bool, plot: bool, notice: Callable[[str], None], backend: Backend) -> dict[str, Any]:
+                tensorboard: bool, plot: bool, notice: Callable[[str], None], backend: Backend,
+                episodes: Path | str | None, scenes: Path | str | None, scene_settings: SceneSettings,
+                success_region: str) -> dict[str, Any]:
     """:func:`train` once ``run_dir`` is held: every input is checked before anything is written."""
     ckpt = _resume_point(run_dir, resume, overwrite)
     if ckpt is not None:
@@ -214,7 +216,8 @@ def _train_held(agent: str, cfg: Config, run_dir: Path, root: Path, resume: bool
     if ckpt is not None and list(ckpt.episode_digests) != digests:
         raise TrainError(f"{run_dir / LAST_CHECKPOINT}: the training episodes of {root} changed since the "
                          "checkpoint (dataset rebuilt?); the run cannot continue its episode sequence")
-    check_scene_files(root, train_spec, [ep for eps in per_stream for ep in eps], cfg.sim, cfg.embodiment)
+    if episodes is None:  # a user's episodes were checked against their scenes by _user_episodes
+        check_scene_files(root, train_spec, [ep for eps in per_stream for ep in eps], cfg.sim, cfg.embodiment)
     if cfg.train.eval_every_frames > 0:
         evaluated = select_episodes(load_split(root, eval_spec), cfg.train.eval_episodes_per_scene)
         check_scene_files(root, eval_spec, evaluated, cfg.sim, cfg.embodiment)
