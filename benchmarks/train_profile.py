@@ -71,6 +71,10 @@ def _install_worker_timers(timers: Timers) -> None:
     import objnav.agents.learned as learned
     import objnav.agents.registry as registry
     import objnav.mapping.mapper as mapper
+    import objnav.perception.learned as learned_seg
+    import objnav.perception.segmenter as segmenter
+    import objnav.planning.evidence as evidence
+    import objnav.planning.targets as targets
     import objnav.planning.planner as planner
     import objnav.sim.render as render
     import objnav.task.env as env
@@ -94,13 +98,17 @@ def _install_worker_timers(timers: Timers) -> None:
     timers.wrap(modular.ModularAgent, "_plan", "agent: plan (all)")
     timers.wrap(mapper.SemanticMapper, "update", "agent: mapper update")
     timers.wrap(planner.FMMPlanner, "plan", "agent: FMM planner")
-    timers.wrap(modular.TargetTracker, "update", "agent: target tracker")
+    timers.wrap(targets.TargetTracker, "update", "agent: target tracker")
+    timers.wrap(evidence.EvidenceTracker, "update", "agent: target tracker")
+    timers.wrap(segmenter.GroundTruthSegmenter, "predict", "agent: segmenter")
+    timers.wrap(learned_seg.LearnedSegmenter, "predict", "agent: segmenter")
+    timers.wrap(modular, "policy_input", "agent: policy input")
     timers.wrap(adapters.ObservationAdapter, "__call__", "agent: observation adapter")
     timers.wrap(rollout, "explored_area_m2", "episode: explored area")
     timers.wrap(rollout, "run_training_episode", "episode: whole")
 
 
-def profiled_worker_main(spec: Any, tasks: Any, results: Any) -> None:
+def profiled_worker_main(tasks: Any, results: Any) -> None:
     """``_worker_main`` with timers (and cProfile); writes its numbers to ``OBJNAV_PROFILE_DIR``."""
     out = Path(os.environ["OBJNAV_PROFILE_DIR"])
     timers = Timers()
@@ -126,7 +134,7 @@ def profiled_worker_main(spec: Any, tasks: Any, results: Any) -> None:
     if profiler is not None:
         profiler.enable()
     try:
-        ORIGINAL_WORKER_MAIN(spec, TimedTasks(), TimedResults())
+        ORIGINAL_WORKER_MAIN(TimedTasks(), TimedResults())
     finally:
         if profiler is not None:
             profiler.disable()
@@ -147,11 +155,15 @@ def _install_main_timers(timers: Timers) -> None:
     import objnav.train.ppo_trainer as ppo_trainer
 
     timers.wrap(loop.TrainingLoop, "run_round", "learner: round (all)")
-    timers.wrap(workers_mod.LocalProcessPool, "gather", "learner: wait for workers (gather)")
+    for pool in (workers_mod.LocalProcessPool, workers_mod.InlinePool):
+        timers.wrap(pool, "gather", "learner: wait for workers")
+        if hasattr(pool, "finished"):  # commits with the barrier-free schedule
+            timers.wrap(pool, "finished", "learner: wait for workers")
     timers.wrap(workers_mod.LocalProcessPool, "submit", "learner: submit units")
-    timers.wrap(workers_mod.InlinePool, "gather", "learner: wait for workers (gather)")
     for cls in (drq_trainer.DrqLearner, ppo_trainer.PpoLearner):
         timers.wrap(cls, "policy_state", "learner: weights to send")
+    if hasattr(loop.TrainingLoop, "_snapshot"):  # commits with objnav.train.schedule
+        timers.wrap(loop.TrainingLoop, "_snapshot", "learner: weights snapshot (incl. weights to send)")
         timers.wrap(cls, "learn", "learner: learn (all)")
     timers.wrap(drq_trainer.DrqLearner, "push", "learner: replay push")
     timers.wrap(drq.DrqAgent, "update", "learner: DrQ update")
@@ -175,7 +187,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=6000)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--profile", default="cpu")
-    parser.add_argument("--root", type=Path, default=Path("data/objnav_v1"))
+    parser.add_argument("--root", type=Path, default=Path("data/objnav_v2"))
     parser.add_argument("--cprofile", action="store_true", help="also cProfile every process")
     parser.add_argument("--json", type=Path, help="write the raw numbers here")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",

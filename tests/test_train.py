@@ -256,11 +256,14 @@ class RecordingPool:
         self.pool, self.units = pool, []
 
     def submit(self, work) -> None:
-        from objnav.train.loop import frozen_state
+        from objnav.train.schedule import frozen_state
 
         # A copy of the weights as handed out (the learner updates its tensors in place).
         self.units.append(dataclasses.replace(work, policy_state=frozen_state(work.policy_state)))
         self.pool.submit(work)
+
+    def finished(self, wait: bool):
+        return self.pool.finished(wait)
 
     def gather(self):
         return self.pool.gather()
@@ -269,42 +272,82 @@ class RecordingPool:
         self.pool.close()
 
 
-def rounds_of_units(root: Path, out: Path, monkeypatch, *extra: str) -> tuple[list, list]:
-    """Train LAG_FRAMES with a recording pool: (units grouped by round, metrics rows)."""
+class ShuffledPool:
+    """The real inline pool, finishing units out of order: each wait runs every pending unit
+    and hands back a seeded random non-empty subset of what it holds, as streams of uneven
+    speed would (one stream a round ahead of the other, or both done at once)."""
+
+    def __init__(self, pool, seed: int) -> None:
+        self.pool, self.done, self.rng = pool, [], np.random.default_rng(seed)
+
+    def submit(self, work) -> None:
+        self.pool.submit(work)
+
+    def finished(self, wait: bool):
+        self.done += self.pool.gather()
+        if not self.done or not wait:
+            return []
+        order = self.rng.permutation(len(self.done))
+        keep = order[: int(self.rng.integers(1, len(self.done) + 1))]
+        out = [self.done[i] for i in sorted(keep)]
+        self.done = [r for i, r in enumerate(self.done) if i not in set(keep)]
+        return out
+
+    def gather(self):
+        return self.pool.gather()
+
+    def close(self) -> None:
+        self.pool.close()
+
+
+def wrapped_pool(monkeypatch, wrap):
+    """Make every training run's pool ``wrap(real pool)``; returns the list of wrapped pools."""
     import objnav.train.api as api
 
     pools = []
+    real = api.make_pool
 
-    def recording(*args):
-        pools.append(RecordingPool(make_pool(*args)))
+    def make(*args):
+        pools.append(wrap(real(*args)))
         return pools[-1]
 
-    monkeypatch.setattr(api, "make_pool", recording)
+    monkeypatch.setattr(api, "make_pool", make)
+    return pools
+
+
+def rounds_of_units(root: Path, out: Path, monkeypatch, *extra: str) -> tuple[list, list]:
+    """Train LAG_FRAMES with a recording pool: (per stream its units in round order, metrics rows)."""
+    pools = wrapped_pool(monkeypatch, RecordingPool)
     train("drq", drq_config(LAG_FRAMES, "train.eval_every_frames=0", *extra), out, plot=False, **train_kwargs(root))
     units = pools[0].units
-    return [units[i : i + STREAMS] for i in range(0, len(units), STREAMS)], read_metrics(out / "metrics.csv")
+    return [[u for u in units if u.stream == s] for s in range(STREAMS)], read_metrics(out / "metrics.csv")
 
 
 def test_actor_lag_sets_the_weights_each_round_acts_with(root: Path, tmp_path: Path, monkeypatch) -> None:
-    """Round k + 1 acts with the learner's weights after round k (lag 0) or k - 1 (lag 1)."""
+    """Round k acts with the learner's weights after k rounds (lag 0) or k - 1 (lag 1)."""
     runs = {lag: rounds_of_units(root, tmp_path / str(lag), monkeypatch, f"drq.actor_lag_rounds={lag}")
             for lag in (0, 1)}
-    for lag, (rounds, rows) in runs.items():
-        assert len(rounds) == len(rows) >= 3  # nothing handed out beyond the budget
+    for lag, (per_stream, rows) in runs.items():
+        assert len(rows) >= 3
         updates = [0] + [r["updates"] for r in rows]
         # The learner's version after k rounds: one more for every round that ran updates.
         version_after = np.cumsum([0] + [int(b > a) for a, b in zip(updates, updates[1:])])
-        for k, units in enumerate(rounds):
-            assert [u.policy_version for u in units] == [version_after[max(0, k - lag)]] * STREAMS, (lag, k)
+        for s, units in enumerate(per_stream):
+            # Each round's unit starts where the stream's last one ended, and at most one
+            # unit per stream goes out beyond the budget (lag 1: a stream runs ahead).
+            assert len(rows) <= len(units) <= len(rows) + lag, (lag, s)
+            assert [u.stream_state.draws for u in units] == sorted({u.stream_state.draws for u in units})
+            for k, unit in enumerate(units):
+                assert unit.policy_version == version_after[max(0, k - lag)], (lag, s, k)
     # Both runs learn the same first round, so the lagged run's third round acts with the
     # weights the in-step run's second round did (and its second with the initial ones).
     (sync, sync_rows), (lagged, _) = runs[0], runs[1]
     assert sync_rows[0]["updates"] > 0
     changed = 0
-    for name, weights in sync[1][0].policy_state.items():
+    for name, weights in sync[0][1].policy_state.items():
         for key, value in weights.items():
-            assert torch.equal(lagged[2][0].policy_state[name][key], value), (name, key)
-            assert torch.equal(lagged[1][0].policy_state[name][key], sync[0][0].policy_state[name][key])
+            assert torch.equal(lagged[0][2].policy_state[name][key], value), (name, key)
+            assert torch.equal(lagged[0][1].policy_state[name][key], sync[0][0].policy_state[name][key])
             changed += not torch.equal(value, sync[0][0].policy_state[name][key])
     assert changed  # round 1's updates did move the weights
     # Lagged, stopped half-way and resumed: the same run (the next round's weights are saved).
@@ -317,8 +360,25 @@ def test_actor_lag_sets_the_weights_each_round_acts_with(root: Path, tmp_path: P
     for key in ("frames", "decisions", "updates", "train_return", "critic_loss"):
         assert [r[key] for r in rows] == [r[key] for r in full], key
     a, b = read_checkpoint(tmp_path / "1" / LAST_CHECKPOINT), read_checkpoint(out / LAST_CHECKPOINT)
-    assert a.acting is not None
+    assert a.acting is not None and a.acting["decisions"] < a.counters["decisions"]
     for key in ("learner", "streams", "acting"):
+        assert_same(getattr(a, key), getattr(b, key), key)
+
+
+def test_lagged_run_does_not_depend_on_which_stream_finishes_first(root: Path, tmp_path: Path, monkeypatch) -> None:
+    """Streams finishing out of order and running a round ahead (lag 1): the run is the in-order one."""
+    lag = "drq.actor_lag_rounds=1"
+    train("drq", drq_config(LAG_FRAMES, "train.eval_every_frames=0", lag), tmp_path / "in_order", plot=False,
+          **train_kwargs(root))
+    pools = wrapped_pool(monkeypatch, lambda pool: ShuffledPool(pool, seed=5))
+    train("drq", drq_config(LAG_FRAMES, "train.eval_every_frames=0", lag), tmp_path / "shuffled", plot=False,
+          **train_kwargs(root))
+    assert pools and pools[0].rng.bit_generator.state != np.random.default_rng(5).bit_generator.state
+    rows = [read_metrics(tmp_path / name / "metrics.csv") for name in ("in_order", "shuffled")]
+    for key in ("frames", "decisions", "updates", "train_return", "critic_loss", "alpha"):
+        assert [r[key] for r in rows[0]] == [r[key] for r in rows[1]], key
+    a, b = (read_checkpoint(tmp_path / name / LAST_CHECKPOINT) for name in ("in_order", "shuffled"))
+    for key in ("learner", "learner_extra", "streams", "acting", "recent"):
         assert_same(getattr(a, key), getattr(b, key), key)
 
 

@@ -26,9 +26,11 @@ drq:
   # decisions (about 5k frames) take random goals to fill the replay.
   goal_map_channel: true
   seed_decisions: 500
-  # drq.actor_lag_rounds stays 0 (7b5d973's schedule): 1 (collect while the learner
-  # updates) measured 0.89-1.20x the frames/s on the shared VM (BENCHMARKS.md, "Training
-  # speed"), no gain shown yet.
+  # Each round acts with the weights of before the last round's updates: every stream
+  # starts its next episode as soon as its own is in while the learner updates, instead
+  # of waiting for the slowest stream and the updates (README "Training", BENCHMARKS.md
+  # "Training speed"). 0: 97c80ae's in-step schedule, bit for bit.
+  actor_lag_rounds: 1
 train:
   # About 2 hours on the 2-core VM with DrQ and SemExp training side by side (Table I)
   # and Table I's evaluations beside them: side by side DrQ ran at 31-78 frames/s and

@@ -1,18 +1,21 @@
 """The training loop shared by DrQ and PPO: rounds, budget, logs, evaluation, checkpoints.
 
-A *round*: every stream gets a work unit with the current weights (see the learner's
-``round_settings``), the pool runs them, the learner learns from the episodes (in stream
-order), one ``metrics.csv`` row is written; then, when due, the val evaluation (its
-numbers go into that row; a failed evaluation is reported and skipped: the curve loses a
-point, the run goes on) and the checkpoint. The run stops after the round that
-reaches ``train.total_frames``, with a last evaluation and checkpoint.
+A *round*: every stream runs a work unit (see the learner's ``round_settings``), the
+learner learns from the round's episodes (in stream order), one ``metrics.csv`` row is
+written; then, when due, the val evaluation (its numbers go into that row; a failed
+evaluation is reported and skipped: the curve loses a point, the run goes on) and the
+checkpoint. The run stops after the round that reaches ``train.total_frames``, with a
+last evaluation and checkpoint.
 
-With a learner's ``actor_lag_rounds`` of 1 (DrQ's ``drq.actor_lag_rounds``), round k + 1
-is handed to the workers, with the weights of before round k's updates, as soon as round
-k's episodes are in; the learner then learns round k while the workers collect k + 1.
-Which weights each round acts with is fixed by its number alone, so results stay the
-same whatever the timing; the weights the next round acts with (``acting``) are part of
-the state between rounds and of the checkpoint.
+When each unit goes to the workers, and with which weights, is the
+:class:`~objnav.train.schedule.RoundSchedule`'s: with the learner's ``actor_lag_rounds``
+0 (PPO; DrQ's ``drq.actor_lag_rounds: 0``) a round acts with the weights of every earlier
+round and waits for the slowest stream; with 1 (the ``cpu`` profile's DrQ) round k acts
+with the weights of before round k - 1's updates, so each stream starts its next round as
+soon as its own is in, while the learner learns the last one. Which weights each round
+acts with is fixed by its number alone, so results are the same whatever the timing; the
+weights the next round acts with (``acting``) are part of the state between rounds and of
+the checkpoint.
 
 Exact resume: all state lives here between rounds (the workers keep none that changes
 results), ``last.pt`` captures it (see :mod:`objnav.train.checkpoint`), and a resumed run
@@ -46,7 +49,8 @@ from objnav.train.episodes import StreamState
 from objnav.train.learner import Learner
 from objnav.train.metrics_log import MetricsLog
 from objnav.train.rollout import EpisodeStats
-from objnav.train.workers import WorkerPool, WorkUnit
+from objnav.train.schedule import RoundSchedule, Snapshot, frozen_state
+from objnav.train.workers import WorkerPool
 
 EVAL_DIR = "eval"
 
@@ -92,10 +96,10 @@ class TrainingLoop:
         self.last_eval_frames = -1
         self.learning = False  # True while the learner and counters are between two states
         self.logged_frames = 0  # frames of the last row written to metrics.csv
-        # With an actor lag: (version, weights) the next round acts with (None: the learner's
-        # current ones), and whether that round is already with the workers.
-        self.acting: tuple[int, dict[str, Any]] | None = None
-        self.in_flight = False
+        # With an actor lag, the learner of one round before, which the next round acts with
+        # (None without a lag: the learner's current weights); part of the checkpoint.
+        self.acting: Snapshot | None = None
+        self.schedule: RoundSchedule | None = None  # built at the first round (after a resume)
 
     # ------------------------------------------------------------ checkpoints
     def checkpoint(self) -> Path:
@@ -110,7 +114,7 @@ class TrainingLoop:
             episode_digests=list(self.episode_digests), learner_extra=self.learner.extra_state(),
             recent=[dataclasses.asdict(s) for s in self.recent], last_eval_frames=self.last_eval_frames,
             rng=rng_states(), replay_file=None if replay_file is None else replay_file.name,
-            acting=None if self.acting is None else {"version": self.acting[0], "state": self.acting[1]},
+            acting=None if self.acting is None else dataclasses.asdict(self.acting),
         )
         path = self.run_dir / LAST_CHECKPOINT
         atomic_save(ckpt.to_payload(), path)
@@ -126,7 +130,11 @@ class TrainingLoop:
         self.last_eval_frames = ckpt.last_eval_frames
         self.logged_frames = self.counters.frames
         acting = ckpt.acting
-        self.acting = None if acting is None else (int(acting["version"]), acting["state"])
+        # Checkpoints before the decision count was saved: the random-goal share of the
+        # next round is then taken from the last round's count.
+        self.acting = None if acting is None else Snapshot(int(acting["version"]), acting["state"],
+                                                           int(acting.get("decisions", self.counters.decisions)))
+        self.schedule = None
         if self.learner.replay is not None:
             if ckpt.replay_file is not None:
                 load_replay(self.learner.replay, self.run_dir / ckpt.replay_file, self.counters.frames)
@@ -137,28 +145,25 @@ class TrainingLoop:
 
     # ------------------------------------------------------------ one round
     def run_round(self) -> tuple[list[EpisodeStats], dict[str, float], int, float]:
-        """Collect and learn once; returns (episode stats, learner metrics, frames, seconds)."""
+        """Wait for the next round's episodes and learn them; returns (episode stats, learner
+        metrics, frames, seconds). Units go out as soon as their weights exist (module docstring)."""
         if self.pool is None:
             raise RuntimeError("TrainingLoop.run_round needs a worker pool (set loop.pool)")
         start = time.perf_counter()
         c = self.counters
-        if not self.in_flight:
-            version, state = self.acting or (self.learner.version, self.learner.policy_state())
-            self._submit(self.streams, c.decisions, version, state)
-        results = self.pool.gather()
-        self.in_flight = False
+        if self.schedule is None:
+            self.schedule = self._new_schedule()
+        n = c.rounds
+        self.schedule.dispatch(self.pool, c.frames)
+        while not self.schedule.complete(n):
+            self.schedule.file(self.pool.finished(wait=True))
+            self.schedule.dispatch(self.pool, c.frames)
         collected = time.perf_counter()
+        results = self.schedule.take(n)
         episodes = [ep for res in results for ep in res.episodes]
-        before = self.counters.decisions
+        before = c.decisions
         frames = sum(res.frames for res in results)
         self.learning = True
-        if self.learner.actor_lag_rounds:
-            # The next round acts with the weights of before this round's updates: a copy,
-            # since the updates change the learner's tensors in place while they are sent.
-            self.acting = (self.learner.version, frozen_state(self.learner.policy_state()))
-            if c.frames + frames < self.cfg.train.total_frames:
-                self._submit([res.stream_state for res in results],
-                             before + sum(ep.num_decisions for ep in episodes), *self.acting)
         metrics = self.learner.learn(episodes, before)
         # Only now, with the round learnt, does the state move on (Ctrl-C safe).
         self.streams = [res.stream_state for res in results]
@@ -166,6 +171,9 @@ class TrainingLoop:
         c.decisions += sum(ep.num_decisions for ep in episodes)
         c.episodes += len(episodes)
         c.rounds += 1
+        self.schedule.learnt(c.rounds, self._snapshot())
+        self.acting = self.schedule.snapshots[c.rounds - 1] if self.learner.actor_lag_rounds else None
+        self.schedule.dispatch(self.pool, c.frames)  # the new weights' units go out before evaluating
         seconds = time.perf_counter() - start
         c.wall_s += seconds
         c.train_s += seconds
@@ -175,14 +183,19 @@ class TrainingLoop:
         self.learning = False
         return stats, metrics, frames, seconds
 
-    def _submit(self, streams: list[StreamState], decisions_done: int, version: int, state: dict[str, Any]) -> None:
-        """Hand one round (a unit per stream) to the pool."""
-        assert self.pool is not None
-        settings = self.learner.round_settings(decisions_done, len(streams))
-        for stream, extra in zip(streams, settings):
-            self.pool.submit(WorkUnit(stream=stream.stream, stream_state=stream, policy_version=version,
-                                      policy_state=state, **extra))
-        self.in_flight = True
+    def _snapshot(self) -> Snapshot:
+        """The learner now, as later rounds act with it (a copy: updates change it in place)."""
+        return Snapshot(self.learner.version, frozen_state(self.learner.policy_state()), self.counters.decisions)
+
+    def _new_schedule(self) -> RoundSchedule:
+        """The schedule from the state between rounds: every stream's next unit is round ``rounds``."""
+        n, lag = self.counters.rounds, self.learner.actor_lag_rounds
+        snapshots = {n: self._snapshot()}
+        if lag and n > 0:
+            if self.acting is None:
+                raise RuntimeError("a lagged run's state lacks the weights its next round acts with")
+            snapshots[n - 1] = self.acting
+        return RoundSchedule(self.learner, lag, self.cfg.train.total_frames, self.streams, n, snapshots)
 
     def row(self, metrics: dict[str, float], frames: int, seconds: float) -> dict[str, Any]:
         c, recent = self.counters, list(self.recent)
@@ -242,11 +255,6 @@ class TrainingLoop:
             raise
         finally:
             bar.close()
-
-
-def frozen_state(state: dict[str, Any]) -> dict[str, Any]:
-    """A copy of a policy state (``{network: state_dict}``) that later updates leave alone."""
-    return {net: {k: v.detach().clone() for k, v in sd.items()} for net, sd in state.items()}
 
 
 def _fmt(value: float | None) -> str:

@@ -7,14 +7,15 @@ object store, see :mod:`objnav.eval.backend`). Per round:
 
 - the weights are put into the object store once (``ray.put``) and every unit carries
   the reference; an actor fetches them only when its version is older;
-- ``gather`` returns the results in submission order, their numpy arrays copied out of
-  the object store, for the learner to copy into its replay.
+- ``finished`` returns the units done so far (``gather``: all, in submission order), their
+  numpy arrays copied out of the object store, for the learner to copy into its replay.
 
 A unit's result depends only on the unit (its stream state seeds every episode), so a
 lost actor is replaced (a new incarnation seeded by worker and restart count) and its
-units rerun with the same result: nothing reaches the learner before ``gather``
-returns, so no episode is lost or learnt twice. This is the synchronous mode: a round
-waits for all its units, which makes a run equal to one on the local backend, bit for bit.
+units rerun with the same result: nothing reaches the learner before its result is
+returned, so no episode is lost or learnt twice. Which weights a unit acts with is fixed
+by the training loop, not by timing, which makes a run equal to one on the local backend,
+bit for bit.
 """
 
 from __future__ import annotations
@@ -31,6 +32,8 @@ from objnav.eval.backend import Backend, DataFile, Shipper, WorkerData, check_ca
 from objnav.eval.ray_backend import lost_worker_errors
 from objnav.eval.rollout import seed_everything
 from objnav.train.workers import WORKER_THREADS, RolloutWorker, WorkerSpec, WorkResult, WorkUnit
+
+KEPT_VERSIONS = 2  # weights kept in the object store: the newest and the one before
 
 
 class RolloutActor:
@@ -97,7 +100,7 @@ class RayPool:
         except BaseException:
             self.close()
             raise
-        self.weights: tuple[int, Any] | None = None  # (version, object reference)
+        self.weights: dict[int, Any] = {}  # policy version -> object reference
         self.pending: list[tuple[WorkUnit, Any, Any]] = []  # (unit, weights, call)
 
     def _new_actor(self, w: int) -> Any:
@@ -124,38 +127,64 @@ class RayPool:
         self.actors[w] = self._new_actor(w)
 
     def submit(self, work: WorkUnit) -> None:
-        if self.weights is None or self.weights[0] != work.policy_version:
+        weights = self.weights.get(work.policy_version)
+        if weights is None:
             if work.policy_state is None:
                 raise RuntimeError(f"unit of policy version {work.policy_version} sent no weights")
-            self.weights = (work.policy_version, self.ray.put(work.policy_state))
+            weights = self.ray.put(work.policy_state)
+            # Units act with the newest version or the one before (drq.actor_lag_rounds).
+            self.weights = {v: ref for v, ref in self.weights.items() if v > work.policy_version - KEPT_VERSIONS}
+            self.weights[work.policy_version] = weights
         unit = dataclasses.replace(work, policy_state=None)
-        self.pending.append((unit, self.weights[1], self._call(unit, self.weights[1])))
+        self.pending.append((unit, weights, self._call(unit, weights)))
 
     def _call(self, unit: WorkUnit, weights: Any) -> Any:
         return self.actors[unit.stream % len(self.actors)].run.remote(unit, [weights])
 
+    def finished(self, wait: bool) -> list[WorkResult]:
+        if not self.pending:
+            return []
+        refs = [ref for _, _, ref in self.pending]
+        ready, _ = self.ray.wait(refs, num_returns=1 if wait else len(refs), timeout=None if wait else 0)
+        done: list[WorkResult] = []
+        for ref in ready:
+            # A lost actor's other units were resubmitted meanwhile: their old references go.
+            unit = next((u for u, _, r in self.pending if r == ref), None)
+            if unit is not None:
+                result = self._result(unit, ref)
+                if result is not None:
+                    done.append(result)
+        return done
+
     def gather(self) -> list[WorkResult]:
         results: list[WorkResult] = []
-        n = len(self.actors)
-        try:
-            for i in range(len(self.pending)):
-                while True:
-                    unit, _, ref = self.pending[i]
-                    try:
-                        results.append(cpu_copy(self.ray.get(ref)))
-                        break
-                    except self.lost:
-                        w = unit.stream % n
-                        self._replace(w)
-                        self._prepare(w)
-                        # The lost actor's units not yet gathered run again, in order.
-                        self.pending[i:] = [(u, wt, self._call(u, wt) if u.stream % n == w else r)
-                                            for u, wt, r in self.pending[i:]]
-                    except self.ray.exceptions.RayTaskError as err:
-                        raise RuntimeError(f"training worker failed on stream {unit.stream}:\n{err}") from None
-        finally:
-            self.pending = []
+        while self.pending:
+            unit, _, ref = self.pending[0]
+            result = self._result(unit, ref)
+            if result is not None:
+                results.append(result)
         return results
+
+    def _result(self, unit: WorkUnit, ref: Any) -> WorkResult | None:
+        """The unit's result, taken out of ``pending``; None when its actor was lost (then
+        that actor's pending units, this one included, run again in order on a new one)."""
+        try:
+            result = cpu_copy(self.ray.get(ref))
+        except self.lost:
+            w = unit.stream % len(self.actors)
+            self._replace(w)
+            self._prepare(w)
+            self.pending = [(u, wt, self._call(u, wt) if u.stream % len(self.actors) == w else r)
+                            for u, wt, r in self.pending]
+            return None
+        except self.ray.exceptions.RayTaskError as err:
+            self.pending = []  # after an error the pool is not used again
+            raise RuntimeError(f"training worker failed on stream {unit.stream}:\n{err}") from None
+        except BaseException:
+            self.pending = []
+            raise
+        self.pending = [p for p in self.pending if p[2] != ref]
+        return result
 
     def close(self) -> None:
         for actor in getattr(self, "actors", []):

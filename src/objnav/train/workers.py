@@ -90,9 +90,17 @@ class WorkResult:
 
 
 class WorkerPool(Protocol):
-    """Runs work units somewhere; ``gather`` returns the results in submission order."""
+    """Runs work units somewhere.
+
+    ``finished(wait)`` returns the results of the units that finished since the last call,
+    in any order (the training loop files them by stream), so a stream can get its next
+    unit while another still runs; with ``wait`` it blocks until at least one is in (if
+    any unit is pending). ``gather`` waits for all and returns them in submission order.
+    """
 
     def submit(self, work: WorkUnit) -> None: ...
+
+    def finished(self, wait: bool) -> list[WorkResult]: ...
 
     def gather(self) -> list[WorkResult]: ...
 
@@ -164,13 +172,24 @@ class InlinePool:
     def submit(self, work: WorkUnit) -> None:
         self.pending.append(work)
 
+    def finished(self, wait: bool) -> list[WorkResult]:
+        """With ``wait``, runs the oldest pending unit (nothing runs in the background)."""
+        if not wait or not self.pending:
+            return []
+        return [self._run(self.pending.pop(0))]
+
     def gather(self) -> list[WorkResult]:
+        try:
+            return [self._run(work) for work in self.pending]
+        finally:
+            self.pending = []
+
+    def _run(self, work: WorkUnit) -> WorkResult:
         threads = torch.get_num_threads()
         torch.set_num_threads(WORKER_THREADS)
         try:
-            return [self.worker.run(work) for work in self.pending]
+            return self.worker.run(work)
         finally:
-            self.pending = []
             torch.set_num_threads(threads)
 
     def close(self) -> None:
@@ -235,13 +254,25 @@ class LocalProcessPool:
         self.pending[self.count] = w
         self.count += 1
 
+    def finished(self, wait: bool) -> list[WorkResult]:
+        return [result for _, result in self._collect(wait, every=False)]
+
     def gather(self) -> list[WorkResult]:
-        done: dict[int, WorkResult] = {}
+        return [result for _, result in sorted(self._collect(True, every=True), key=lambda item: item[0])]
+
+    def _collect(self, wait: bool, every: bool) -> list[tuple[int, WorkResult]]:
+        """(unit index, result) of the units done: all pending ones (``every``), or those
+        already in (at least one with ``wait``). After an error the pool is not used again."""
+        done: list[tuple[int, WorkResult]] = []
         try:
-            while len(done) < len(self.pending):
+            while self.pending:
+                block = (every or (wait and not done))
                 try:
-                    kind, index, payload = self.results.get(timeout=POLL_SECONDS)
+                    kind, index, payload = self.results.get(timeout=POLL_SECONDS) if block \
+                        else self.results.get_nowait()
                 except queue_mod.Empty:
+                    if not block:
+                        break
                     dead = [w for w in set(self.pending.values()) if not self.procs[w].is_alive()]
                     if dead:
                         raise WorkerLostError(f"training worker {dead[0]} died (exit code "
@@ -249,18 +280,23 @@ class LocalProcessPool:
                     continue
                 if kind != "ok":
                     raise_report(kind, payload, f"training worker, unit {index}")
-                done[index] = payload
-        finally:
-            self.pending = {}  # after an error the pool is not used again
-        return [done[i] for i in sorted(done)]
+                del self.pending[index]
+                done.append((index, payload))
+        except BaseException:
+            self.pending = {}
+            raise
+        return done
 
     def close(self) -> None:
+        busy = set(self.pending.values())  # units no one will read: do not wait for them
         for q in self.tasks:
             try:
                 q.put(None)
             except (OSError, ValueError):
                 pass
-        for proc in self.procs:
+        for w, proc in enumerate(self.procs):
+            if w in busy:
+                proc.terminate()
             proc.join(JOIN_SECONDS)
             if proc.is_alive():
                 proc.terminate()
