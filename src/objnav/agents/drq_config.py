@@ -71,9 +71,10 @@ class DrqConfig:
     updates_per_decision: int = 1
     seed_decisions: int = 0  # first decisions take uniformly random goals
     learning_starts: int = 0  # updates begin at max(learning_starts, batch_size) transitions
-    # Rounds the workers' actor lags behind the learner (objnav.train.loop): 0, each round
-    # acts with the weights that learnt every earlier round; 1, with those of before the
-    # last round's updates, so the workers collect it while the learner updates.
+    # Rounds the workers' actor lags behind the learner (objnav.train.schedule): 0, each
+    # round acts with the weights that learnt every earlier round (a barrier per round);
+    # 1, with those of before the last round's updates, so each stream starts its next
+    # round as soon as its own is in, while the learner updates.
     actor_lag_rounds: int = 0
 
     def validate(self) -> None:

@@ -2,8 +2,8 @@
 
 Both learn in one pipeline -- same map input, same reward, same frame budget -- from
 decisions of the modular agent in the train houses (:mod:`objnav.train.rollout`), run by
-a worker pool (:mod:`objnav.train.workers`) and driven by one loop
-(:mod:`objnav.train.loop`). Entry points: :func:`train` (``objnav train``) and
+a worker pool (:mod:`objnav.train.workers`), handed out by a schedule
+(:mod:`objnav.train.schedule`) and driven by one loop (:mod:`objnav.train.loop`). Entry points: :func:`train` (``objnav train``) and
 :func:`plot_learning_curve`. Submodules are imported on use, so importing this package
 (and its torch-free :mod:`objnav.train.config`) stays cheap.
 """

@@ -8,9 +8,11 @@ the streams), their decisions go into the :class:`ReplayBuffer`, and then
 from the ``max(seed_decisions, learning_starts, batch_size)``-th on. The workers get the
 new actor weights for the next round. Algorithm 1 updates after every environment step of
 a single env; here the actor lags by at most one episode per stream, which lets the
-episodes of several streams run in parallel. With ``drq.actor_lag_rounds: 1`` it lags one
-round more: the workers collect the next round with the weights of before this round's
-updates while the learner runs them (:mod:`objnav.train.loop`), instead of waiting.
+episodes of several streams run in parallel. With ``drq.actor_lag_rounds: 1`` (the ``cpu``
+profile) it lags one round more: each stream collects its next round with the weights of
+before the last round's updates, as soon as its own round is in, while the learner runs
+them (:mod:`objnav.train.schedule`), instead of waiting for the slowest stream and the
+updates.
 
 The replay stores the reward unscaled (``train`` section); ``drq.reward_scale`` and
 ``drq.reward_clip`` apply inside the update.

@@ -13,7 +13,7 @@ state that changes results (each episode is seeded from its stream draw), so
   torch thread (SPEC section 7);
 
 and both give the same results, bit for bit. Another backend only has to implement
-:class:`WorkerPool`'s three methods: :class:`objnav.train.ray_pool.RayPool` runs the units
+:class:`WorkerPool`'s four methods: :class:`objnav.train.ray_pool.RayPool` runs the units
 on Ray actors (``--backend ray``), with the same results too.
 """
 
@@ -44,7 +44,7 @@ from objnav.train.rollout import EpisodeRollout, run_training_episode
 
 START_METHOD = "spawn"  # Embree scenes and torch threads do not survive a fork well
 WORKER_THREADS = 1
-POLL_SECONDS = 1.0  # how often gather() checks that the workers are alive
+POLL_SECONDS = 1.0  # how often a blocking wait for results checks that the workers are alive
 JOIN_SECONDS = 10.0
 CACHED_HOUSES_MIN = 1
 
