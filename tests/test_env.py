@@ -226,3 +226,25 @@ def test_async_vector_env_runs_workers(scenes: Path) -> None:
         np.testing.assert_allclose(obs["pose"], [[0.5, 0.0, 0.0], [0.0, 0.0, math.radians(60)]], atol=1e-5)
     finally:
         venv.close()
+
+
+def test_failure_split_from_ground_truth_view(scenes: Path) -> None:
+    # The corridor's chair is 5 m ahead at the start (beyond SEEN_RANGE_M = 3 m), 2 m ahead
+    # after 12 forward steps (x = 3.525), where DTS is 1.0 m (region starts at 4.525).
+    sim = SimConfig(width=64, height=48, rgb_noise=0.0)
+
+    def outcome(actions, max_steps):
+        env = ObjectNavEnv([ep("c0")], scenes, sim_cfg=sim, task_cfg=TaskConfig(max_episode_steps=max_steps))
+        env.reset()
+        return run(env, actions)[1]
+
+    far = outcome([F] * 4, 4)  # timeout at x = 1.525: the chair 4 m away, never in view
+    assert not far["target_seen"] and far["outcome"] == "timeout_exploring"
+    near = outcome([F] * 12, 12)  # timeout 2 m from the chair: seen, not reached
+    assert near["target_seen"] and near["outcome"] == "seen_not_reached"
+    early = outcome([STOP], 12)  # STOP 3 m from the success region: a false-positive stop
+    assert not early["target_seen"] and early["outcome"] == "false_positive_stop"
+    short = outcome([F] * 13 + [STOP], 20)  # STOP 0.75 m short of the region: at the target, short of it
+    assert short["dts"] == pytest.approx(0.75, abs=0.03) and short["outcome"] == "seen_not_reached"
+    done = outcome([F] * 16 + [STOP], 20)
+    assert done["outcome"] == "success"

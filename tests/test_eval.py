@@ -18,7 +18,7 @@ from objnav.agents.base import Agent, EpisodeInfo
 from objnav.train.config import Config, load_config
 from objnav.eval.harness import EPISODES_FILE, RUN_FILE, evaluate
 from objnav.eval.plan import EvalError, select_episodes, split_for_workers
-from objnav.eval.results import RECORD_FIELDS, EpisodeLog, compare_table
+from objnav.eval.results import OPTIONAL_RECORD_FIELDS, RECORD_FIELDS, EpisodeLog, compare_table
 from objnav.eval.video_maps import AGENT_RGB
 from objnav.task.dataset import SplitSpec, content_file
 from objnav.task.episodes import episodes_by_scene, load_episodes
@@ -101,7 +101,10 @@ def test_summary_is_the_mean_of_the_log(walker_run: Path) -> None:
     summary = json.loads((walker_run / "summary.json").read_text())
     rows = lines(walker_run)
     assert len(rows) == summary["episodes"] == 2 * PER_SCENE
-    assert all(list(r) == list(RECORD_FIELDS) for r in rows)
+    assert all(list(r) == list(RECORD_FIELDS + OPTIONAL_RECORD_FIELDS) for r in rows)
+    outcomes = summary["outcomes"]  # the failure split: shares of every outcome, summing to 1
+    assert sum(outcomes.values()) == pytest.approx(1.0)
+    assert outcomes["success"] == pytest.approx(summary["success"]["mean"])
     for key in ("success", "spl", "softspl", "dts", "path_length", "collisions", "steps"):
         values = np.array([float(r[key]) for r in rows])
         ref = summarize(values)  # the interval itself is tested in test_metrics

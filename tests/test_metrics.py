@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 
 from objnav.task.metrics import (
@@ -130,3 +131,19 @@ def test_aggregate_over_episode_dicts() -> None:
     assert out["spl"].mean == pytest.approx(0.5)  # l = 1 > p = 0.25 -> SPL 1 for the good ones
     with pytest.raises(KeyError, match="nope"):
         aggregate([good], keys=("nope",))
+
+
+def test_outcome_split_and_view_rule() -> None:
+    from objnav.task.metrics import NEAR_TARGET_DTS_M, SEEN_MIN_PIXELS, SEEN_RANGE_M, Outcome, episode_outcome, target_in_view
+
+    assert episode_outcome(True, True, 0.0, True) is Outcome.SUCCESS
+    assert episode_outcome(False, True, NEAR_TARGET_DTS_M + 0.01, True) is Outcome.FALSE_POSITIVE_STOP
+    assert episode_outcome(False, True, NEAR_TARGET_DTS_M, False) is Outcome.SEEN_NOT_REACHED
+    assert episode_outcome(False, False, 5.0, True) is Outcome.SEEN_NOT_REACHED
+    assert episode_outcome(False, False, 5.0, False) is Outcome.TIMEOUT_EXPLORING
+    sem = np.zeros((10, 10), dtype=np.uint8)
+    depth = np.full((10, 10), SEEN_RANGE_M, dtype=np.float32)
+    sem.flat[:SEEN_MIN_PIXELS] = 3
+    assert target_in_view(sem, depth, 3) and not target_in_view(sem, depth, 2)
+    depth.flat[0] = SEEN_RANGE_M + 0.01  # one pixel too far: one short of the count
+    assert not target_in_view(sem, depth, 3)

@@ -18,7 +18,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 from objnav.eval.plan import EpisodeKey, EvalError
 from objnav.fileio import append_bytes, atomic_write_bytes
-from objnav.task.metrics import summarize
+from objnav.task.metrics import Outcome, summarize
 from objnav.task.habitat_episodes import VIEW_POINT_SUCCESS_M
 
 LOG = logging.getLogger("objnav.eval")
@@ -28,11 +28,19 @@ RECORD_FIELDS = (
     "episode_id", "scene_id", "category", "success", "spl", "softspl", "dts", "path_length",
     "collisions", "steps", "start_distance", "stop_called", "seconds",
 )
+# Written when known, never required: logs from before the failure split lack them.
+OPTIONAL_RECORD_FIELDS = ("target_seen", "outcome")
 # Metrics summarised overall (mean and 95% CI), and those of the per-category/house tables.
 SUMMARY_METRICS = ("success", "spl", "softspl", "dts", "path_length", "collisions", "steps")
 TABLE_METRICS = ("success", "spl", "softspl", "dts")
 DIGITS = 3  # Markdown tables: metrics are fractions or metres; 1e-3 is far below any CI
 SECONDS_DIGITS = 3
+OUTCOME_NAMES = {
+    Outcome.SUCCESS.value: "success",
+    Outcome.FALSE_POSITIVE_STOP.value: "false-positive stop (STOP away from the target)",
+    Outcome.SEEN_NOT_REACHED.value: "target seen but not reached",
+    Outcome.TIMEOUT_EXPLORING.value: "timeout while exploring (target never in view)",
+}
 
 
 def make_record(info: Mapping[str, Any], seconds: float) -> dict[str, Any]:
@@ -51,6 +59,8 @@ def make_record(info: Mapping[str, Any], seconds: float) -> dict[str, Any]:
         "start_distance": float(info["start_distance"]),
         "stop_called": bool(info["called_stop"]),
         "seconds": round(float(seconds), SECONDS_DIGITS),
+        "target_seen": bool(info["target_seen"]),
+        "outcome": str(info["outcome"]),
     }
 
 
@@ -112,7 +122,8 @@ class EpisodeLog:
 
     def append(self, record: Mapping[str, Any]) -> None:
         """Append one record as one line (one write on an O_APPEND descriptor)."""
-        line = (json.dumps({k: record[k] for k in RECORD_FIELDS}, allow_nan=False) + "\n").encode("utf-8")
+        fields = RECORD_FIELDS + tuple(k for k in OPTIONAL_RECORD_FIELDS if k in record)
+        line = (json.dumps({k: record[k] for k in fields}, allow_nan=False) + "\n").encode("utf-8")
         append_bytes(self.path, line, "the episodes before it are kept; rerun the same command to continue")
 
 
@@ -150,6 +161,8 @@ def summarize_records(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     out["per_category"] = _grouped(records, "category")
     out["per_house"] = _grouped(records, "scene_id")
     out["episode_seconds"] = round(sum(float(r["seconds"]) for r in records), SECONDS_DIGITS)
+    if all("outcome" in r for r in records):
+        out["outcomes"] = {o.value: sum(r["outcome"] == o.value for r in records) / len(records) for o in Outcome}
     return out
 
 
@@ -198,6 +211,10 @@ def summary_markdown(summary: Mapping[str, Any]) -> str:
     for key in SUMMARY_METRICS:
         lines.append(f"| {names[key]} | {format_stat(summary[key])} |")
     lines.append("")
+    if "outcomes" in summary:
+        lines += ["### How episodes ended (share of all episodes)", "", "| Outcome | Share |", "|---|---|"]
+        lines += [f"| {OUTCOME_NAMES[name]} | {share:.{DIGITS}f} |" for name, share in summary["outcomes"].items()]
+        lines.append("")
     lines += _group_table("Per category", summary["per_category"])
     lines += _group_table("Per house", summary["per_house"])
     return "\n".join(lines).rstrip()

@@ -38,14 +38,14 @@ import numpy as np
 from gymnasium import spaces
 
 from objnav.embodiment import Embodiment
-from objnav.sim.categories import CATEGORIES, NUM_GOALS
+from objnav.sim.categories import CATEGORIES, NUM_GOALS, goal_semantic_id
 from objnav.sim.config import SimConfig
 from objnav.task.config import TaskConfig
 from objnav.task.episodes import Episode, EpisodeFileError, load_episodes
 from objnav.sim.scene_source import DEFAULT_SETTINGS, SceneSettings
 from objnav.task.habitat_episodes import INSTANCES, episode_region, region_kind
 from objnav.task.houses import House, HouseCache
-from objnav.task.metrics import EpisodeMetrics
+from objnav.task.metrics import EpisodeMetrics, target_in_view
 from objnav.task.motion import SEGMENT_SAMPLE_FRACTION, Pose2D, body_delta, move, wrap_angle
 from objnav.task.noise import ActuationNoise, DepthNoise, NoiseStreams, PoseSensor, episode_streams
 from objnav.task.registration import ENV_ID  # noqa: F401  (re-exported)
@@ -211,6 +211,7 @@ class ObjectNavEnv(gymnasium.Env):
             raise EpisodeFileError(f"episode '{ep.episode_id}' of '{ep.scene_id}': field 'start_position': the "
                                    f"start is not connected to any {ep.object_category}", field="start_position")
         self._metrics = EpisodeMetrics(start_distance_m=distance, protocol=self.task_cfg.success_protocol)
+        self._goal_semantic_id = goal_semantic_id(ep.goal_index)
         return self._observe(), self._info(collided=False)
 
     def _region_of(self, house: House, ep: Episode) -> Any:
@@ -280,6 +281,8 @@ class ObjectNavEnv(gymnasium.Env):
         }
         if self.sim_cfg.semantic_sensor:
             obs["semantic"] = frame.semantic
+        if not self._metrics.target_seen:  # ground truth, for the failure split only
+            self._metrics.target_seen = target_in_view(frame.semantic, frame.depth, self._goal_semantic_id)
         self._last_rgb = frame.rgb
         return obs
 

@@ -15,6 +15,13 @@ Definitions, for one episode:
 - **DTS** (distance to success) = geodesic distance from the final position to the success
   region, 0 inside it. The paper writes it with an L2 norm; SemExp's code, which produced its
   numbers, uses the geodesic distance, and so do we.
+- **Outcome** (:func:`episode_outcome`, the failure split of issue 10): a failed episode is
+  a *false-positive stop* (STOP called more than :data:`NEAR_TARGET_DTS_M` from the success
+  region: the agent stopped at something that is not the target), *target seen but not
+  reached* (STOP called short of it, or the step limit after the target was in view), or a
+  *timeout while exploring* (the step limit, the target never in view). "In view" is
+  ground truth: some frame showed at least :data:`SEEN_MIN_PIXELS` pixels of the target
+  category within :data:`SEEN_RANGE_M` (the segmenter quality floor's object view and range).
 
 Aggregates report the mean and a 95% confidence interval. The default is a percentile
 bootstrap (10000 resamples, fixed seed): unlike the normal approximation it never leaves
@@ -27,6 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import Enum
 from typing import Iterable, Mapping, Sequence
 
 import numpy as np
@@ -40,6 +48,34 @@ BOOTSTRAP_SEED = 0
 CI_METHODS = ("normal", "bootstrap")
 # Keys of the per-episode metric dict that aggregate() summarises by default.
 METRIC_KEYS = ("success", "spl", "softspl", "dts", "path_length", "collisions")
+# The target is "in view" once a frame shows this many of its category's pixels this near.
+SEEN_MIN_PIXELS = 20
+SEEN_RANGE_M = 3.0
+# A failed STOP within this DTS stopped at the target but short of its success region.
+NEAR_TARGET_DTS_M = 1.0
+
+
+class Outcome(str, Enum):
+    """How an episode ended (see the module docstring)."""
+
+    SUCCESS = "success"
+    FALSE_POSITIVE_STOP = "false_positive_stop"
+    SEEN_NOT_REACHED = "seen_not_reached"
+    TIMEOUT_EXPLORING = "timeout_exploring"
+
+
+def episode_outcome(success: bool, called_stop: bool, dts_m: float, target_seen: bool) -> Outcome:
+    """The failure split: why an episode failed, from its end state and whether the target was in view."""
+    if success:
+        return Outcome.SUCCESS
+    if called_stop:
+        return Outcome.FALSE_POSITIVE_STOP if dts_m > NEAR_TARGET_DTS_M else Outcome.SEEN_NOT_REACHED
+    return Outcome.SEEN_NOT_REACHED if target_seen else Outcome.TIMEOUT_EXPLORING
+
+
+def target_in_view(semantic: np.ndarray, depth: np.ndarray, semantic_id: int) -> bool:
+    """Whether a frame shows at least :data:`SEEN_MIN_PIXELS` pixels of ``semantic_id`` within :data:`SEEN_RANGE_M`."""
+    return int(np.count_nonzero((semantic == semantic_id) & (depth <= SEEN_RANGE_M))) >= SEEN_MIN_PIXELS
 
 
 def is_success(distance_to_region_m: float, called_stop: bool, protocol: str = "end") -> bool:
@@ -100,6 +136,7 @@ class EpisodeMetrics:
     distance_to_goal_m: float = math.nan
     called_stop: bool = False
     done: bool = False
+    target_seen: bool = False  # set by the env from ground truth (target_in_view)
 
     def __post_init__(self) -> None:
         if self.protocol not in SUCCESS_PROTOCOLS:
@@ -156,6 +193,8 @@ class EpisodeMetrics:
             "steps": self.steps,
             "called_stop": self.called_stop,
             "start_distance": self.start_distance_m,
+            "target_seen": self.target_seen,
+            "outcome": episode_outcome(self.success, self.called_stop, self.dts, self.target_seen).value,
         }
 
 
