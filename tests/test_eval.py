@@ -148,6 +148,11 @@ def test_paired_episodes_for_every_agent(root: Path, cfg: Config, walker_run: Pa
     table = compare_table([walker_run, tmp_path / "left"], labels=["Walker", "Left"])
     assert table.splitlines()[0] == "| Method | Success | SPL | DTS (m) |"
     assert f"| Left | {left['success']['mean']:.3f} [" in table
+    split = compare_table([walker_run, tmp_path / "left"], labels=["Walker", "Left"], outcomes=True).splitlines()
+    assert split[0].endswith("| False-positive stop | Seen, not reached | Timeout exploring |")
+    # An agent that never moves never calls STOP: its failures are timeouts, none a stop.
+    fp, seen, timeout = (float(c) for c in split[3].strip("|").split("|")[4:7])
+    assert fp == 0.0 and seen + timeout == pytest.approx(1.0 - left["success"]["mean"], abs=1e-3)
 
 
 def test_resume_after_losing_half_the_log(root: Path, cfg: Config, walker_run: Path, tmp_path: Path,

@@ -76,11 +76,13 @@ def compare_command(
     summaries: list[Path] = typer.Argument(..., help="summary.json files or evaluation folders."),
     label: Optional[list[str]] = typer.Option(None, "--label", help="Row names, one per summary (default: agent)."),
     allow_unpaired: bool = typer.Option(False, "--allow-unpaired", help="Allow summaries of different episodes."),
+    outcomes: bool = typer.Option(False, "--outcomes", help="Add the failure split (false-positive stops, target "
+                                  "seen but not reached, timeouts while exploring)."),
 ) -> None:
     """Print the Markdown table Method | Success | SPL | DTS (means and 95% CIs)."""
     from objnav.eval.results import compare_table
 
-    typer.echo(compare_table(summaries, labels=label or None, require_paired=not allow_unpaired))
+    typer.echo(compare_table(summaries, labels=label or None, require_paired=not allow_unpaired, outcomes=outcomes))
 
 
 def register_eval_commands(app: typer.Typer) -> None:

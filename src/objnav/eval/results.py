@@ -35,6 +35,11 @@ SUMMARY_METRICS = ("success", "spl", "softspl", "dts", "path_length", "collision
 TABLE_METRICS = ("success", "spl", "softspl", "dts")
 DIGITS = 3  # Markdown tables: metrics are fractions or metres; 1e-3 is far below any CI
 SECONDS_DIGITS = 3
+FAILURE_COLUMNS = {  # compare_table's failure-split columns
+    Outcome.FALSE_POSITIVE_STOP.value: "False-positive stop",
+    Outcome.SEEN_NOT_REACHED.value: "Seen, not reached",
+    Outcome.TIMEOUT_EXPLORING.value: "Timeout exploring",
+}
 OUTCOME_NAMES = {
     Outcome.SUCCESS.value: "success",
     Outcome.FALSE_POSITIVE_STOP.value: "false-positive stop (STOP away from the target)",
@@ -243,11 +248,12 @@ def load_summary(path: Path | str) -> dict[str, Any]:
 
 
 def compare_table(summary_paths: Iterable[Path | str], labels: Sequence[str] | None = None,
-                  require_paired: bool = True) -> str:
+                  require_paired: bool = True, outcomes: bool = False) -> str:
     """The README's baseline table: Method | Success | SPL | DTS, each mean [95% CI].
 
     With ``require_paired`` the summaries must come from the same episode plan (same
-    split and digest): rows from different episodes are not comparable.
+    split and digest): rows from different episodes are not comparable. ``outcomes`` adds
+    the failure split (shares of all episodes; n/a for logs from before it was recorded).
     """
     paths = [Path(p) for p in summary_paths]
     if not paths:
@@ -260,8 +266,12 @@ def compare_table(summary_paths: Iterable[Path | str], labels: Sequence[str] | N
         for p, d in zip(paths[1:], docs[1:]):
             if (d["split"], d.get("plan_digest")) != first:
                 raise EvalError(f"{p}: not paired with {paths[0]} (split or episode list differ)")
-    rows = ["| Method | Success | SPL | DTS (m) |", "|---|---|---|---|"]
+    failures = [o.value for o in Outcome if o is not Outcome.SUCCESS] if outcomes else []
+    head = "| Method | Success | SPL | DTS (m) |" + "".join(f" {FAILURE_COLUMNS[f]} |" for f in failures)
+    rows = [head, "|---|---|---|---|" + "---|" * len(failures)]
     for i, d in enumerate(docs):
         name = labels[i] if labels is not None else d["agent"]
-        rows.append(f"| {name} | {format_stat(d['success'])} | {format_stat(d['spl'])} | {format_stat(d['dts'])} |")
+        split = d.get("outcomes")
+        cells = "".join(f" {split[f]:.{DIGITS}f} |" if split else " n/a |" for f in failures)
+        rows.append(f"| {name} | {format_stat(d['success'])} | {format_stat(d['spl'])} | {format_stat(d['dts'])} |" + cells)
     return "\n".join(rows)
