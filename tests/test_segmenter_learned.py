@@ -185,9 +185,12 @@ def test_metrics_on_hand_made_frames() -> None:
     pred[0, 5:10, 5:15] = True  # half of instance 7: detected (>= 30%)
     pred[0, 20:21, 30:32] = True  # 2 of 25 pixels of instance 8: missed
     pred[5, 0:4, 30:36] = True  # a 24-pixel tv blob on nothing: a confident false positive
+    semantic = np.full((30, 40), category_id("wall"), np.uint8)
+    semantic[0:4, 30:34] = category_id("monitor")  # 16 of the false tv's 24 pixels on a monitor, 8 on the wall
     stats = [CategoryStats() for _ in GOAL_CATEGORIES]
-    frame_stats(stats, pred, labels, instance, depth, far_m=4.999)
+    frame_stats(stats, pred, labels, instance, depth, far_m=4.999, semantic=semantic)
     chair, tv = stats[0].summary(1), stats[5].summary(1)
+    assert tv["fp_sources"] == pytest.approx({"monitor": 16 / 24, "wall": 8 / 24}) and chair["fp_sources"] == {}
     assert stats[0].tp == 52 and stats[0].fn == 73 and stats[0].fp == 0
     assert chair["near_views"] == 1 and chair["near_recall"] == 1.0
     assert chair["views_by_distance"] == [0, 0, 1, 0, 1, 0] and chair["recall_by_distance"][4] == 0.0

@@ -12,7 +12,8 @@ A pixel counts as category c when its score is at least ``min_score`` (the mappe
 * false-positive frames: a frame has a confident false positive of c when a connected
   blob of at least :data:`MIN_BLOB_PIXELS` pixels predicted c has less than
   :data:`BLOB_OVERLAP_SHARE` of its pixels on (or within :data:`BLOB_TOLERANCE_PX` of)
-  true c pixels.
+  true c pixels. What such blobs lie on (the true category of their pixels: a stool, a
+  monitor, a wall) is counted too, to say why a category misses the floor.
 
 The quality floor (issue 10) for every goal category: recall of object views within
 :data:`NEAR_M` of at least :data:`FLOOR_RECALL`, and at most :data:`FLOOR_FP_FRAMES` of
@@ -30,7 +31,7 @@ from scipy import ndimage
 
 from objnav.perception.renders import FrameSet
 from objnav.perception.segmenter import Segmenter
-from objnav.sim.categories import GOAL_CATEGORIES
+from objnav.sim.categories import CATEGORIES, GOAL_CATEGORIES
 from objnav.types import CameraIntrinsics, Observations
 
 MIN_VISIBLE_PIXELS = 20
@@ -45,6 +46,7 @@ FLOOR_FP_FRAMES = 0.10
 EVAL_BATCH = 16
 TIMING_FRAMES = 200
 TIMING_WARMUP = 10
+FP_SOURCES_SHOWN = 3  # the categories most of a goal's false-positive pixels lie on
 EIGHT = np.ones((3, 3), dtype=bool)
 
 
@@ -60,6 +62,13 @@ class CategoryStats:
     near_views: int = 0
     near_detected: int = 0
     fp_frames: int = 0
+    fp_on: np.ndarray = field(default_factory=lambda: np.zeros(len(CATEGORIES), np.int64))  # false-blob pixels by true category
+
+    def fp_sources(self) -> dict[str, float]:
+        """The categories most false-blob pixels lie on, with their shares of those pixels."""
+        total = int(self.fp_on.sum())
+        top = np.argsort(-self.fp_on, kind="stable")[:FP_SOURCES_SHOWN]
+        return {CATEGORIES[i]: float(self.fp_on[i] / total) for i in top if total and self.fp_on[i]}
 
     def summary(self, frames: int) -> dict[str, object]:
         iou = self.tp / max(1, self.tp + self.fp + self.fn)
@@ -73,6 +82,7 @@ class CategoryStats:
             "views_by_distance": self.views.tolist(),
             "near_recall": near, "near_views": self.near_views,
             "fp_frame_share": fp_share,
+            "fp_sources": self.fp_sources(),
             "passes": bool(self.near_views and near >= FLOOR_RECALL and fp_share <= FLOOR_FP_FRAMES),
         }
 
@@ -82,8 +92,9 @@ def distance_bin(distance_m: float) -> int:
 
 
 def frame_stats(stats: list[CategoryStats], pred: np.ndarray, labels: np.ndarray, instance: np.ndarray,
-                depth: np.ndarray, far_m: float) -> None:
-    """Add one frame: ``pred`` (C, H, W) bool, ``labels`` (H, W) classes, ``instance`` ids, ``depth``."""
+                depth: np.ndarray, far_m: float, semantic: np.ndarray | None = None) -> None:
+    """Add one frame: ``pred`` (C, H, W) bool, ``labels`` (H, W) classes, ``instance`` ids, ``depth``
+    (and ``semantic`` category ids, to count what false positives lie on)."""
     for g, st in enumerate(stats):
         truth = labels == g + 1
         p = pred[g]
@@ -104,21 +115,29 @@ def frame_stats(stats: list[CategoryStats], pred: np.ndarray, labels: np.ndarray
                 if dist <= NEAR_M:
                     st.near_views += 1
                     st.near_detected += int(hit)
-        if p.any() and has_false_blob(p, truth):
+        false = false_blobs(p, truth) if p.any() else None
+        if false is not None and false.any():
             st.fp_frames += 1
+            if semantic is not None:
+                st.fp_on += np.bincount(semantic[false], minlength=len(CATEGORIES))[:len(CATEGORIES)]
 
 
-def has_false_blob(pred: np.ndarray, truth: np.ndarray) -> bool:
-    """Whether a predicted blob of at least MIN_BLOB_PIXELS lies (almost) off the true pixels."""
+def false_blobs(pred: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """(H, W) bool: the predicted blobs of at least MIN_BLOB_PIXELS that lie (almost) off the true pixels."""
     blobs, n = ndimage.label(pred, structure=EIGHT)
     if n == 0:
-        return False
+        return np.zeros_like(pred, dtype=bool)
     near = ndimage.binary_dilation(truth, iterations=BLOB_TOLERANCE_PX) if truth.any() else truth
     index = np.arange(1, n + 1)
     sizes = ndimage.sum_labels(np.ones_like(pred), blobs, index)
     on_truth = ndimage.sum_labels(near, blobs, index)
     false = (sizes >= MIN_BLOB_PIXELS) & (on_truth < BLOB_OVERLAP_SHARE * sizes)
-    return bool(false.any())
+    return np.concatenate([[False], false])[blobs]
+
+
+def has_false_blob(pred: np.ndarray, truth: np.ndarray) -> bool:
+    """Whether a predicted blob of at least MIN_BLOB_PIXELS lies (almost) off the true pixels."""
+    return bool(false_blobs(pred, truth).any())
 
 
 def frame_observation(frames: FrameSet, i: int, intrinsics: CameraIntrinsics) -> Observations:
@@ -144,7 +163,8 @@ def evaluate(segmenter: Segmenter, frames: FrameSet, intrinsics: CameraIntrinsic
         index = np.arange(start, min(len(frames), start + EVAL_BATCH))
         pred = predict_scores(segmenter, frames, index, intrinsics) >= min_score
         for j, i in enumerate(index):
-            frame_stats(stats, pred[j], frames.labels[i], frames.instance[i], frames.depth[i].astype(np.float32), far)
+            frame_stats(stats, pred[j], frames.labels[i], frames.instance[i], frames.depth[i].astype(np.float32), far,
+                        None if frames.semantic is None else frames.semantic[i])
     per = {name: st.summary(len(frames)) for name, st in zip(GOAL_CATEGORIES, stats)}
     tp = sum(st.tp for st in stats)
     return {

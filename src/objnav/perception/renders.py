@@ -43,6 +43,7 @@ class FrameSet:
     house: np.ndarray  # (N,) int32 index into ``houses``
     houses: tuple[str, ...]
     depth_max_m: float
+    semantic: np.ndarray | None = None  # (N, H, W) uint8 category ids (with the instance ids)
 
     def __len__(self) -> int:
         return int(self.labels.shape[0])
@@ -50,7 +51,7 @@ class FrameSet:
     def subset(self, index: np.ndarray) -> "FrameSet":
         return FrameSet(self.rgb[index], self.depth[index], self.labels[index],
                         None if self.instance is None else self.instance[index], self.house[index],
-                        self.houses, self.depth_max_m)
+                        self.houses, self.depth_max_m, None if self.semantic is None else self.semantic[index])
 
 
 def goal_labels(semantic: np.ndarray) -> np.ndarray:
@@ -107,6 +108,7 @@ def render_split(
     depth = np.empty((n, h, w), np.float16)
     labels = np.empty((n, h, w), np.uint8)
     instance = np.empty((n, h, w), np.int32) if with_instance else None
+    semantic = np.empty((n, h, w), np.uint8) if with_instance else None
     house_index = np.repeat(np.arange(len(seeds), dtype=np.int32), frames_per_house)
     names = tuple(spec.house_name(s) for s in seeds)
     k = 0
@@ -117,6 +119,6 @@ def render_split(
             frame = house.renderer.render(x, y, yaw, body.camera_height_m, sim_cfg.camera_tilt_deg)
             rgb[k], depth[k], labels[k] = frame.rgb, frame.depth, goal_labels(frame.semantic)
             if instance is not None:
-                instance[k] = frame.instance
+                instance[k], semantic[k] = frame.instance, frame.semantic
             k += 1
-    return FrameSet(rgb, depth, labels, instance, house_index, names, float(sim_cfg.depth_max_m))
+    return FrameSet(rgb, depth, labels, instance, house_index, names, float(sim_cfg.depth_max_m), semantic)

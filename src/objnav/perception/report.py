@@ -18,7 +18,7 @@ import numpy as np
 from objnav.fileio import atomic_path, atomic_write_text
 from objnav.perception.evaluation import (
     BLOB_OVERLAP_SHARE, DETECTED_SHARE, DISTANCE_BINS_M, FLOOR_FP_FRAMES, FLOOR_RECALL, MIN_BLOB_PIXELS,
-    MIN_VISIBLE_PIXELS, NEAR_M, predict_scores,
+    FP_SOURCES_SHOWN, MIN_VISIBLE_PIXELS, NEAR_M, predict_scores,
 )
 from objnav.perception.renders import FrameSet
 from objnav.perception.segmenter import Segmenter
@@ -148,6 +148,13 @@ def report_markdown(metrics: dict[str, Any], command: str) -> str:
     for name in GOAL_CATEGORIES:
         c = cats[name]
         cells = [f"{_fmt(r, 2)} ({v})" for r, v in zip(c["recall_by_distance"], c["views_by_distance"])]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += ["", "What the confident false positives lie on (true category of their pixels, share of them):", "",
+              "| category | " + " | ".join(f"#{k + 1}" for k in range(FP_SOURCES_SHOWN)) + " |",
+              "|---|" + "---|" * FP_SOURCES_SHOWN]
+    for name in GOAL_CATEGORIES:
+        src = list(cats[name].get("fp_sources", {}).items())
+        cells = [f"{c} {share:.2f}" for c, share in src] + [""] * (FP_SOURCES_SHOWN - len(src))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines += [
         "",
