@@ -28,6 +28,8 @@ import json
 import os
 import pickle
 import pstats
+import signal
+import sys
 import tempfile
 import time
 from collections import defaultdict
@@ -130,6 +132,8 @@ def profiled_worker_main(tasks: Any, results: Any) -> None:
             timers.counts["ipc: result bytes"] += len(payload)
             results.put(message)
 
+    # The pool terminates a worker whose unit is past the budget: its numbers are written still.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
     start = time.perf_counter()
     if profiler is not None:
         profiler.enable()
