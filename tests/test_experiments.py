@@ -7,11 +7,13 @@ from pathlib import Path
 
 import pytest
 
+from objnav.config import to_dict
 from objnav.eval.results import EpisodeLog
 from objnav.experiments import TABLES, ExperimentError, run_table
 from objnav.experiments.report import _average
-from objnav.experiments.runner import trained_frames
-from objnav.experiments.specs import TABLE2_SPLITS
+from objnav.experiments.runner import part_config, run_folder, table_frames, trained_frames
+from objnav.experiments.specs import GT_DRQ, OURS, PLAIN_DRQ, TABLE2_SPLITS, Budget
+from objnav.train.config import load_config
 from train_helpers import TINY, TRAIN_SPLIT, VAL_SPLIT
 
 DATASET_SPLITS = [TRAIN_SPLIT, VAL_SPLIT]
@@ -56,6 +58,14 @@ def test_table1_on_a_tiny_budget_trains_evaluates_and_writes_its_table(root: Pat
     random_row = doc["rows"][0]
     assert random_row["frames"] is None and random_row["success"]["mean"] == 0.0  # 40 random steps never succeed
     assert (out / "runs" / "drq" / "metrics.csv").is_file()  # the run's small files beside the table
+    # The perception row evaluates DrQ's own checkpoint, with ground truth; DrQ with the profile's.
+    rows = {r["part"]: r for r in doc["rows"]}
+    runs = {name: json.loads((Path(rows[name]["summary"]).parent / "run.json").read_text()) for name in ("drq", "drq_gt")}
+    assert runs["drq"]["checkpoint"] == runs["drq_gt"]["checkpoint"]
+    assert runs["drq_gt"]["config"]["perception"]["kind"] == "gt"
+    assert runs["drq"]["config"]["perception"] == to_dict(load_config("cpu").perception)
+    assert not (tmp_path / "runs" / "cpu" / "drq_gt").exists()  # no run of its own
+    assert rows["drq_plain"]["frames"] >= FRAMES  # the plain setting is a run of its own
 
 
 def test_table2_splits_differ_in_seed_and_houses_and_share_split1_with_table1() -> None:
@@ -99,3 +109,46 @@ def test_cli_names_a_bad_table_and_part() -> None:
     assert result.exit_code != 0 and "unknown table 'table9'" in result.output
     result = CliRunner().invoke(app, ["experiment", "table1", "--part", "nope"])
     assert result.exit_code != 0 and "table1 has no part nope" in result.output
+
+
+def test_table1_rows_and_what_each_trains_and_evaluates_with() -> None:
+    parts = {p.name: p for p in TABLES["table1"].parts}
+    assert list(parts) == ["random", "semexp", "drq", "drq_plain", "drq_gt", "random-goal", "frontier"]
+    plain = part_config("cpu", PLAIN_DRQ, [], None)
+    assert not plain.drq.goal_map_channel and plain.drq.seed_decisions == 0
+    ours = part_config("cpu", OURS, [], None)
+    assert ours.drq.goal_map_channel and ours.drq.seed_decisions > 0
+    semexp = load_config("cpu").semexp
+    assert semexp.goal_map_channel  # the same input help as ours
+    # Perception: the profile's (or the caller's) in training and evaluation; only the
+    # perception row evaluates with ground truth, from the run of ours.
+    learned = ["perception.kind=learned"]
+    assert TABLES["table1"].trainer(GT_DRQ) is OURS
+    assert part_config("cpu", OURS, learned, None).perception.kind == "learned"
+    assert part_config("cpu", OURS, learned, None, evaluation=True).perception.kind == "learned"
+    assert part_config("cpu", GT_DRQ, learned, None, evaluation=True).perception.kind == "gt"
+
+
+def test_tables2_and_3_train_one_smaller_budget_in_runs_of_their_own() -> None:
+    cpu = load_config("cpu")
+    ablation = cpu.experiment.ablation_frames
+    assert ablation is not None and ablation < cpu.train.total_frames  # nine runs at the full budget do not fit
+    assert TABLES["table1"].budget is Budget.FULL and table_frames(TABLES["table1"], "cpu", [], None) is None
+    for name in ("table2", "table3"):
+        spec = TABLES[name]
+        assert spec.budget is Budget.ABLATION and table_frames(spec, "cpu", [], None) == ablation
+        assert run_folder(spec, spec.parts[0], ablation, own_budget=True).endswith(f"-{ablation}f")
+    assert run_folder(TABLES["table1"], OURS, None, own_budget=False) == "drq"
+    assert table_frames(TABLES["table2"], "cpu", [], 500) == 500  # --frames sizes every run
+    assert table_frames(TABLES["table2"], "paper", [], None) is None  # the paper: 1M frames everywhere
+
+
+def test_ablation_run_trains_its_own_budget_beside_table1s(root: Path, tmp_path: Path) -> None:
+    out = tmp_path / "paper"
+    extra = kwargs(root, tmp_path, frames=None)
+    extra["overrides"] = extra["overrides"] + ["train.total_frames=40", f"experiment.ablation_frames={FRAMES}"]
+    assert run_table("table3", "cpu", out, parts=["drq"], **extra) is None
+    assert trained_frames(tmp_path / "runs" / "cpu" / f"drq-{FRAMES}f") >= FRAMES
+    assert not (tmp_path / "runs" / "cpu" / "drq").exists()  # Table I's run is another
+    assert (out / "runs" / f"drq-{FRAMES}f" / "metrics.csv").is_file()  # its small files as soon as it ended
+    assert list((out / "evals").iterdir())[0].name.startswith("drq-")

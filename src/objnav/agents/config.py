@@ -7,6 +7,7 @@ an agent is built from; the run config has them all.
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -27,12 +28,29 @@ FRONTIER_MIN_CELLS = 3
 FRONTIER_VISITED_RADIUS_M = 1.0
 
 
+class DecisionCadence(str, enum.Enum):
+    """When the modular agent asks its policy for a new long-term goal.
+
+    ``FIXED``: exactly every ``embodiment.decision_interval`` steps (steps 0, 25, 50, ...):
+    the paper's and SemExp's MDP, every transition spans the same number of steps. ``EARLY``:
+    also as soon as the goal is reached (the next step) or is unreachable (within
+    ``UNREACHABLE_RETRY_STEPS``), and when a policy asks for fewer steps
+    (``GoalDecision.next_decision_in``): more, shorter decisions, none spent waiting at a
+    reached goal.
+    """
+
+    FIXED = "fixed"
+    EARLY = "early"
+
+
 @dataclass
 class AgentConfig:
     """The modular agent's loop (SPEC section 3) and its baseline policies.
 
-    Steps between long-term-goal decisions: ``embodiment.decision_interval`` (a policy may
-    ask for fewer with ``GoalDecision.next_decision_in``; the smaller of the two applies).
+    Steps between long-term-goal decisions: ``embodiment.decision_interval``, exactly with
+    ``decision_cadence`` FIXED (the paper's); with EARLY (the default: what the agent did
+    before the setting existed) sooner when a goal is reached or unreachable, or when a
+    policy asks for fewer with ``GoalDecision.next_decision_in`` (the smaller applies).
     ``max_steps``: the agent's own safety limit; its ``max_steps``-th action is STOP, so an
     agent never runs past the task's limit and ends inside the region under either
     success protocol when it is there. ``stop_only_at_target``: a planner STOP that is not
@@ -49,6 +67,7 @@ class AgentConfig:
     """
 
     max_steps: int = MAX_AGENT_STEPS
+    decision_cadence: DecisionCadence = DecisionCadence.EARLY
     stop_only_at_target: bool = True
     remember_bumps: bool = True
     frontier_metric: DistanceMetric = DistanceMetric.GEODESIC
@@ -59,6 +78,7 @@ class AgentConfig:
 
     def __post_init__(self) -> None:
         self.frontier_metric = DistanceMetric(self.frontier_metric)  # a plain string from code
+        self.decision_cadence = DecisionCadence(self.decision_cadence)
 
     def validate(self) -> None:
         if self.max_steps < 1:

@@ -97,11 +97,13 @@ class TrainedSections:
 def effective_mapping(cfg: PolicySections, kind: str) -> MappingConfig:
     """The mapping a learned policy of ``kind`` is trained and evaluated with.
 
-    ``drq.goal_map_channel`` (SPEC section 3's "target's own channel first") is the
-    policy input's ``goal_channel = "first"`` unless the mapping already asks for one.
+    ``drq.goal_map_channel`` / ``semexp.goal_map_channel`` (SPEC section 3's "target's own
+    channel first") is the policy input's ``goal_channel = "first"`` unless the mapping
+    already asks for one.
     """
     mapping = cfg.mapping
-    if kind == "drq" and cfg.drq.goal_map_channel and mapping.goal_channel == "none":
+    wants = {"drq": cfg.drq.goal_map_channel, "semexp": cfg.semexp.goal_map_channel}.get(kind, False)
+    if wants and mapping.goal_channel == "none":
         return dataclasses.replace(mapping, goal_channel="first")
     return mapping
 

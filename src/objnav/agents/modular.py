@@ -5,9 +5,10 @@ Per step: the segmenter's category channels and the depth frame go into the
 detections go into the target tracker (goal denoising: :class:`TargetTracker` for ground
 truth, the log-odds :class:`EvidenceTracker` for a learned segmenter, which also gets the
 cells the frame saw without a detection). Every
-``decision_interval`` steps -- sooner when the policy's ``next_decision_in`` elapses, or
-when the last plan reached its (non-target) goal or found it unreachable -- the local
-window is re-centred on the agent and the :class:`LongTermGoalPolicy` picks a goal in it.
+``decision_interval`` steps -- with ``agent.decision_cadence`` EARLY also sooner, when the
+policy's ``next_decision_in`` elapses or the last plan reached its (non-target) goal or
+found it unreachable -- the local window is re-centred on the agent and the
+:class:`LongTermGoalPolicy` picks a goal in it.
 The :class:`FMMPlanner` then plans in the one fixed frame of the episode, the global
 map: a decision's local goal mask is pasted into global cells at the window origin it
 was decided in. Once the tracker accepts the target, the goal becomes the target's cells
@@ -33,7 +34,7 @@ import numpy as np
 import torch
 
 from objnav.agents.base import Agent, EpisodeInfo, GoalDecision, LongTermGoalPolicy, MapDebugState, PolicyContext
-from objnav.agents.config import AgentConfig
+from objnav.agents.config import AgentConfig, DecisionCadence
 from objnav.embodiment import Embodiment
 from objnav.agents.modular_goals import ApproachGoal, TargetPixels
 from objnav.mapping.channels import EXPLORED, OBSTACLE, category_channel
@@ -71,6 +72,7 @@ class ModularAgent(Agent):
     ) -> None:
         self.cfg = agent_cfg or AgentConfig()
         self.cfg.validate()
+        self._early = self.cfg.decision_cadence is DecisionCadence.EARLY
         self.mapping_cfg = mapping_cfg or MappingConfig()
         self.body = body or Embodiment()
         self.policy = policy
@@ -182,7 +184,7 @@ class ModularAgent(Agent):
         self._goal_origin = origin
         self._decision = decision
         interval = self.body.decision_interval
-        asked = interval if decision.next_decision_in is None else int(decision.next_decision_in)
+        asked = interval if decision.next_decision_in is None or not self._early else int(decision.next_decision_in)
         self._until_decision = max(1, min(interval, asked))
         self.decisions += 1
         self._goal_was_away = False
@@ -224,19 +226,24 @@ class ModularAgent(Agent):
         action = result.action
         at_target = stop and result.reason == PlanReason.TARGET_REACHED
         if action == Action.STOP and not at_target and self.cfg.stop_only_at_target:
-            action = Action.TURN_LEFT  # nothing reachable is left: look round, decide again soon
-            self._until_decision = min(self._until_decision, UNREACHABLE_RETRY_STEPS)
+            action = Action.TURN_LEFT  # nothing reachable is left: look round (and, EARLY, decide again soon)
+            self._sooner(UNREACHABLE_RETRY_STEPS)
         # A goal the agent stood at from the moment it was chosen (a policy insisting on
         # where the agent is) waits for the regular interval: no decision every step.
         was_away = self._goal_was_away
         self._goal_was_away |= not result.goal_reached
         if not stop and result.goal_reached and was_away:
-            self._until_decision = 0  # reached: a new long-term goal next step
+            self._sooner(0)  # reached: a new long-term goal next step
         elif not stop and not result.reachable:
             # Unreachable: the planner's own fallbacks (frontier) move the agent meanwhile;
             # a new goal soon, not every step (a decision costs a dozen milliseconds).
-            self._until_decision = min(self._until_decision, UNREACHABLE_RETRY_STEPS)
+            self._sooner(UNREACHABLE_RETRY_STEPS)
         return action
+
+    def _sooner(self, steps: int) -> None:
+        """The next decision within ``steps`` steps (cadence EARLY only; FIXED keeps its interval)."""
+        if self._early:
+            self._until_decision = min(self._until_decision, steps)
 
     def _remember_bump(self, agent_rc: np.ndarray) -> None:
         """Keep a blocked move's evidence as an obstacle for the rest of the episode.

@@ -20,6 +20,7 @@ EMBEDDING_DIM = 8  # orientation and goal embeddings
 MIN_INPUT_SIZE = 16  # four 2x max-pools must leave at least one cell
 
 # PPO (SemExp's arguments.py).
+SEMEXP_TRAIN_FRAMES = 10_000_000  # the frames SemExp's schedule below was made for
 LEARNING_RATE = 2.5e-5
 ADAM_EPS = 1e-5
 CLIP_PARAM = 0.2
@@ -52,6 +53,10 @@ class SemExpConfig:
     # State-independent log standard deviation of the 2-D Gaussian; 0 gives std 1 before
     # the sigmoid, which spreads first goals over the whole window (SemExp: zeros).
     log_std_init: float = 0.0
+
+    # The target's own map channel first in the policy input (as ``drq.goal_map_channel``;
+    # SemExp: off, the goal enters through its embedding only).
+    goal_map_channel: bool = False
 
     # --- PPO -----------------------------------------------------------------------
     lr: float = LEARNING_RATE

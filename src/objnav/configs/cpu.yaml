@@ -10,9 +10,20 @@ sim:
 task:
   max_episode_steps: 500
 robot: {}                   # an exact robot, as in `paper` (README, "A realistic robot")
+agent:
+  # Today's cadence, not the paper's fixed 25 steps (README, "Reproducing the paper": more
+  # decisions per frame, no steps spent waiting at a reached goal); the paper's: `fixed`.
+  decision_cadence: early
 semexp:
   input_size: 120           # the 240 window max-pooled 2x (exact for binary maps)
   num_minibatches: 1
+  # SemExp's schedule (lr 2.5e-5, one optimiser step per ~250 frames) was made for its 10M
+  # frames; DrQ's for the paper's 1M. Rule, fixed from budgets before any run (README,
+  # "Reproducing the paper"): fit SemExp's optimisation, lr x steps, into the paper's 1M
+  # frames (10x the lr at its own steps per frame), then cut frames to the cpu budget as
+  # DrQ's were (same steps per frame): lr = 2.5e-5 x 10M / 1M = 2.5e-4.
+  lr: 2.5e-4
+  goal_map_channel: true    # the same input help as DrQ (below); no seed decisions (on-policy)
 drq:
   # The 240 window max-pooled to 60 and cropped to 52, stride 2 first (DrQ's): about 63 ms
   # of 1-thread CPU time per update (BENCHMARKS.md, "DrQ update"); the paper's sizes
@@ -40,3 +51,7 @@ train:
   eval_every_frames: 30000
   eval_episodes_per_scene: 4
   checkpoint_every_frames: 20000
+experiment:
+  # Tables II and III: every run at half Table I's budget, fixed before any run (README,
+  # "Reproducing the paper": eight runs at 240k do not fit the machine's days).
+  ablation_frames: 120000

@@ -9,6 +9,8 @@ sim:
 task:
   max_episode_steps: 500
 robot: {}                   # an exact robot, as in the paper (README, "A realistic robot")
+agent:
+  decision_cadence: fixed   # a new long-term goal exactly every 25 steps, the paper's MDP
 semexp:
   input_size: 240
   num_minibatches: 0        # SemExp's rule: max(num_envs // 2, 1)

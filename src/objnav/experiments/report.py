@@ -15,7 +15,7 @@ from typing import Any
 from objnav.eval.plan import EvalError
 from objnav.eval.provenance import git_commit, machine_info
 from objnav.eval.results import EpisodeLog, format_stat, load_summary, metric_stat, record_key
-from objnav.experiments.specs import PAPER_NUMBERS, TableSpec
+from objnav.experiments.specs import PAPER_NUMBERS, Budget, TableSpec
 from objnav.fileio import atomic_path, atomic_write_text
 
 METRICS = (("success", "Success ↑"), ("spl", "SPL ↑"), ("dts", "DTS (m) ↓"))
@@ -151,7 +151,11 @@ def _curves(spec: TableSpec, rows: list[dict[str, Any]], path: Path) -> bool:
     from objnav.train.curve import frames_axis
     from objnav.train.metrics_log import METRICS_FILE, read_metrics
 
-    learned = [r for r in rows if r["result"].run_dir is not None]
+    runs = {}  # one curve per training run (a row evaluating another row's run adds none)
+    for r in rows:
+        if r["result"].run_dir is not None:
+            runs.setdefault(r["result"].run_dir, r)
+    learned = list(runs.values())
     if not learned:
         return False
     fig = Figure(figsize=CURVE_FIGURE_SIZE, dpi=DPI)
@@ -176,15 +180,25 @@ def _curves(spec: TableSpec, rows: list[dict[str, Any]], path: Path) -> bool:
     return True
 
 
+def _budget_line(spec: TableSpec, frames_per_run: int | None) -> str:
+    if frames_per_run is None:
+        return ""
+    where = ("`experiment.ablation_frames`, one budget for every run of Tables II and III; Table I trains "
+             "`train.total_frames`" if spec.budget is Budget.ABLATION else "`train.total_frames`")
+    return f"Every trained row: {frames_per_run} training frames ({where}), fixed before any run."
+
+
 def write_report(spec: TableSpec, results: Sequence[Any], out: Path, *, profile: str, command: str,
-                 episodes_per_scene: int | None) -> Path:
+                 episodes_per_scene: int | None, frames_per_run: int | None = None) -> Path:
     """Write ``<out>/<table>.md``, ``.json``, ``_bars.png`` and ``_curves.png``; returns the .md path."""
     rows = _rows(spec, results)
     average = _average([r for r in rows if not r["part"].reference]) if spec.average_row else None
     bars, curves = out / f"{spec.name}_bars.png", out / f"{spec.name}_curves.png"
     _bar_chart(spec, rows, bars)
     has_curves = _curves(spec, rows, curves)
+    budget = _budget_line(spec, frames_per_run)
     lines = [f"# {spec.title}", "", f"Profile `{profile}`. Regenerate with `{command}`.", ""]
+    lines += [budget, ""] if budget else []
     lines += _table_lines(spec, rows, average)
     lines += _difference_lines(spec, rows)
     lines += _paper_lines(spec)
@@ -192,7 +206,7 @@ def write_report(spec: TableSpec, results: Sequence[Any], out: Path, *, profile:
     lines += _provenance_lines(rows, profile, command, episodes_per_scene)
     md = out / f"{spec.name}.md"
     atomic_write_text(md, "\n".join(lines) + "\n")
-    doc = {"table": spec.name, "profile": profile, "command": command, **git_commit(),
+    doc = {"table": spec.name, "profile": profile, "command": command, "frames_per_run": frames_per_run, **git_commit(),
            "rows": [{"part": r["part"].name, "label": r["part"].label, "reference": r["part"].reference,
                      "summary": str(r["result"].summary_path), "frames": r["result"].frames,
                      **{m: r["summary"][m] for m, _ in METRICS}} for r in rows],

@@ -1,9 +1,11 @@
 """Run one of the paper's tables: train what is missing, evaluate every row, write the table.
 
 Folders: each learned part trains in ``<runs>/<profile>/<name>`` (checkpoints, replay, the
-run's own periodic evaluations); every row is evaluated into
+run's own periodic evaluations; ``<name>-<frames>f`` for a run at Tables II and III's own
+budget, ``experiment.ablation_frames``); every row is evaluated into
 ``<out>/evals/<name>[-<frames>f]`` on the same val episodes (paired trials), and the table
-files go to ``<out>``. Everything resumes: a finished run is not trained again, a stopped
+files go to ``<out>``. A finished run's small files go to ``<out>/runs/<run folder>`` and its
+evaluation to ``<out>/evals`` as soon as each is done, before the next part starts. Everything resumes: a finished run is not trained again, a stopped
 one continues from its ``last.pt``, an evaluation continues its ``episodes.jsonl``. Parts
 can run in parallel, one process each (``parts=["semexp"]``); the lock every training run and
 evaluation holds on its folder (:func:`objnav.fileio.folder_lock`) keeps two processes from
@@ -23,7 +25,7 @@ from typing import Any
 from objnav.checkpoints import TrainingCheckpoint
 from objnav.errors import UserError
 from objnav.eval.backend import LOCAL, Backend
-from objnav.experiments.specs import TABLES, Part, TableSpec
+from objnav.experiments.specs import TABLES, Budget, Part, TableSpec
 from objnav.config import with_changes
 from objnav.fileio import atomic_write_bytes, atomic_write_text
 from objnav.task.dataset import DEFAULT_ROOT, SplitSpec
@@ -54,10 +56,27 @@ class PartResult:
     train_wall_s: float | None = None
 
 
-def part_config(profile: str, part: Part, overrides: Sequence[str], frames: int | None) -> Config:
-    """The profile with the part's overrides, then the caller's, then the frame budget."""
-    cfg = load_config(profile, None, [*part.overrides, *overrides])
+def part_config(profile: str, part: Part, overrides: Sequence[str], frames: int | None,
+                evaluation: bool = False) -> Config:
+    """The profile with the part's overrides, then the caller's, then the frame budget; for
+    ``evaluation`` the part's evaluation-only overrides last (they win over the caller's)."""
+    extra = list(part.eval_overrides) if evaluation else []
+    cfg = load_config(profile, None, [*part.overrides, *overrides, *extra])
     return with_changes(cfg, "train", {} if frames is None else {"total_frames": frames}, f"--frames {frames}")
+
+
+def table_frames(spec: TableSpec, profile: str, overrides: Sequence[str], frames: int | None) -> int | None:
+    """Frames per run of ``spec``: ``--frames``, else the profile's budget for the table
+    (Tables II and III: ``experiment.ablation_frames``); None: ``train.total_frames``."""
+    if frames is not None or spec.budget is Budget.FULL:
+        return frames
+    return load_config(profile, None, list(overrides)).experiment.ablation_frames
+
+
+def run_folder(spec: TableSpec, part: Part, frames: int | None, own_budget: bool) -> str:
+    """The training folder's name: the run's part, with ``-<frames>f`` at the ablation budget."""
+    name = spec.trainer(part).name
+    return f"{name}-{frames}f" if own_budget and frames is not None else name
 
 
 def _last_checkpoint(run_dir: Path) -> TrainingCheckpoint | None:
@@ -134,15 +153,20 @@ def _check_experiment(out: Path, identity: dict[str, Any]) -> None:
         atomic_write_text(path, json.dumps(identity, indent=1) + "\n")
 
 
-def run_part(part: Part, profile: str, out: Path, *, runs_dir: Path, frames: int | None,
-             episodes_per_scene: int | None, workers: int, overrides: Sequence[str], root: Path,
+def run_part(spec: TableSpec, part: Part, profile: str, out: Path, *, runs_dir: Path, frames: int | None,
+             own_budget: bool, episodes_per_scene: int | None, workers: int, overrides: Sequence[str], root: Path,
              train_split: str | SplitSpec | None, eval_split: str | SplitSpec | None, progress: bool,
              command: str, notice: Callable[[str], None], backend: Backend = LOCAL) -> PartResult:
-    """Train (if learned) and evaluate one part; returns where its summary lies."""
+    """Train (if learned) and evaluate one part; returns where its summary lies.
+
+    A learned part trains with its run's config and is evaluated with the same config plus
+    its evaluation-only overrides: perception, the cadence and the rest are the profile's
+    (and the caller's) in both, never fixed here.
+    """
     from objnav.eval.harness import evaluate
     from objnav.train.checkpoint import LAST_CHECKPOINT
 
-    cfg = part_config(profile, part, overrides, frames)
+    cfg = part_config(profile, part, overrides, frames, evaluation=True)
     split = eval_split or cfg.train.eval_split
     if not part.trained:
         eval_dir = out / EVALS_DIR / part.name
@@ -150,10 +174,12 @@ def run_part(part: Part, profile: str, out: Path, *, runs_dir: Path, frames: int
         evaluate(part.agent, cfg, split, episodes_per_scene, workers, eval_dir, root=root, progress=progress,
                  command=command, backend=backend)
         return PartResult(part, eval_dir / "summary.json")
-    run_dir = runs_dir / profile / part.name
-    done = ensure_trained(part, cfg, run_dir, root=root, train_split=train_split, eval_split=eval_split,
-                          progress=progress, notice=notice, backend=backend)
-    _copy_run_files(run_dir, out / RUNS_COPY_DIR / part.name)
+    trainer = spec.trainer(part)
+    run_dir = runs_dir / profile / run_folder(spec, part, frames, own_budget)
+    done = ensure_trained(trainer, part_config(profile, trainer, overrides, frames), run_dir, root=root,
+                          train_split=train_split, eval_split=eval_split, progress=progress, notice=notice,
+                          backend=backend)
+    _copy_run_files(run_dir, out / RUNS_COPY_DIR / run_dir.name)
     eval_dir = out / EVALS_DIR / f"{part.name}-{done}f"
     notice(f"{part.name}: evaluating {run_dir / LAST_CHECKPOINT} on {getattr(split, 'name', split)}")
     evaluate(part.agent, cfg, split, episodes_per_scene, workers, eval_dir, root=root,
@@ -199,19 +225,24 @@ def run_table(
     out, runs_dir, root = Path(out), Path(runs_dir), Path(root)
     command = command if command is not None else shlex.join(["objnav", *sys.argv[1:]])
     selected = [part for part in spec.parts if not parts or part.name in parts]
+    budget = table_frames(spec, profile, overrides, frames)
+    own_budget = frames is None and budget is not None
     for part in selected:  # every part's settings are checked before anything is written
-        part_config(profile, part, overrides, frames)
+        part_config(profile, spec.trainer(part), overrides, budget)
+        part_config(profile, part, overrides, budget, evaluation=True)
     # The number of episodes may change: the plan of N episodes per house is a prefix of
     # the plan of N + 1, and each evaluation folder keeps what it has.
     _check_experiment(out, {"profile": profile, "frames": frames, "overrides": list(overrides),
                             "eval_split": getattr(eval_split, "name", eval_split) or "val"})
     results = []
     for part in selected:
-        results.append(run_part(part, profile, out, runs_dir=runs_dir, frames=frames,
+        results.append(run_part(spec, part, profile, out, runs_dir=runs_dir, frames=budget, own_budget=own_budget,
                                 episodes_per_scene=episodes_per_scene, workers=workers, overrides=overrides,
                                 root=root, train_split=train_split, eval_split=eval_split, progress=progress,
                                 command=command, notice=notice, backend=backend))
     if parts and len(set(parts)) < len(set(names)):
         notice(f"{table}: ran {', '.join(parts)}; run `objnav experiment {table}` without --part to write the table")
         return None
-    return write_report(spec, results, out, profile=profile, command=command, episodes_per_scene=episodes_per_scene)
+    frames_per_run = budget if budget is not None else part_config(profile, spec.parts[0], overrides, None).train.total_frames
+    return write_report(spec, results, out, profile=profile, command=command, episodes_per_scene=episodes_per_scene,
+                        frames_per_run=frames_per_run)

@@ -2,12 +2,15 @@
 
 A :class:`Part` is one row: a fixed agent (evaluated only) or a learned one (trained by the
 experiment, then evaluated from its ``last.pt``), with the config overrides that make it
-differ from the profile. Parts with the same name are the same run: Table I's DrQ is also
-Table II's first split and Table III's random-shift row, trained and evaluated once.
+differ from the profile. A row may evaluate another row's run with evaluation-only
+overrides (Table I's DrQ with ground-truth perception). Parts with the same name and
+budget are the same run: Table II's first split is Table III's random-shift row, and also
+Table I's DrQ when ``experiment.ablation_frames`` is unset, trained and evaluated once.
 """
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
 
 LEARNED = ("drq", "semexp")
@@ -24,10 +27,19 @@ class Part:
     agent: str  # registry name of the agent that is evaluated
     overrides: tuple[str, ...] = ()  # "section.key=value" over the profile
     reference: bool = False  # a row the paper's table does not have (shown below a rule)
+    eval_overrides: tuple[str, ...] = ()  # over the run's config, for this row's evaluation only
+    run: str | None = None  # the part whose run this row evaluates (None: its own)
 
     @property
     def trained(self) -> bool:
         return self.agent in LEARNED
+
+
+class Budget(str, enum.Enum):
+    """Frames per training run of a table, fixed in the profile before any run."""
+
+    FULL = "full"  # train.total_frames (Table I)
+    ABLATION = "ablation"  # experiment.ablation_frames (Tables II and III, every run alike)
 
 
 @dataclass(frozen=True)
@@ -41,9 +53,22 @@ class TableSpec:
     parts: tuple[Part, ...]
     ours: str
     average_row: bool = False
+    budget: Budget = Budget.FULL
+
+    def trainer(self, part: Part) -> Part:
+        """The part whose run ``part`` evaluates (itself unless ``part.run`` names another)."""
+        if part.run is None:
+            return part
+        return next(p for p in self.parts if p.name == part.run and p.run is None)
 
 
 OURS = Part("drq", "Our framework (DrQ)", "drq")
+# SPEC section 3's two cheap biases off: the paper's plain DrQ (no goal channel, no seed decisions).
+PLAIN_DRQ = Part("drq_plain", "DrQ, plain (no goal channel, no seed decisions)", "drq",
+                 ("drq.goal_map_channel=false", "drq.seed_decisions=0"), reference=True)
+# The same checkpoint as OURS, evaluated with the simulator's semantics instead of the profile's perception.
+GT_DRQ = Part("drq_gt", "Our framework (DrQ), ground-truth perception", "drq", reference=True,
+              eval_overrides=("perception.kind=gt",), run=OURS.name)
 
 
 def _split_part(index: int) -> Part:
@@ -57,18 +82,19 @@ def _split_part(index: int) -> Part:
 TABLES: dict[str, TableSpec] = {
     "table1": TableSpec(
         "table1", "Table I: our framework against the baselines (val split)", "Method",
-        (Part("random", "Random", "random"), Part("semexp", "SemExp (PPO)", "semexp"), OURS,
+        (Part("random", "Random", "random"), Part("semexp", "SemExp (PPO)", "semexp"), OURS, PLAIN_DRQ, GT_DRQ,
          Part("random-goal", "Random long-term goal", "random-goal", reference=True),
          Part("frontier", "Nearest frontier", "frontier", reference=True)),
         ours=OURS.name),
     "table2": TableSpec(
         "table2", f"Table II: our framework on {TABLE2_SPLITS} draws of the train houses", "Split",
-        tuple(_split_part(i) for i in range(1, TABLE2_SPLITS + 1)), ours=OURS.name, average_row=True),
+        tuple(_split_part(i) for i in range(1, TABLE2_SPLITS + 1)), ours=OURS.name, average_row=True,
+        budget=Budget.ABLATION),
     "table3": TableSpec(
         "table3", "Table III: image augmentations", "Augmentation",
         tuple(Part(f"drq_{aug}", label, "drq", (f"drq.augmentation={aug}",)) for aug, label in TABLE3_AUGMENTATIONS)
         + (Part(OURS.name, "Random shift", "drq"),),
-        ours=OURS.name),
+        ours=OURS.name, budget=Budget.ABLATION),
 }
 
 # SPEC section 5: the paper's numbers (Gibson val), shown beside ours; not targets.

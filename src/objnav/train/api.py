@@ -44,7 +44,7 @@ RUN_FILES = (LAST_CHECKPOINT, METRICS_FILE, RUN_CONFIG, CURVE_FILE)
 RUN_DIRS = (TENSORBOARD_DIR, EVAL_DIR)
 # Settings a resumed run may change: none of them alters what the run computes.
 RESUMABLE_FIELDS = ("train.total_frames", "train.pool", "train.eval_workers", "train.checkpoint_every_frames",
-                    "train.learner_threads")
+                    "train.learner_threads", "experiment.ablation_frames")
 MAX_LISTED_DIFFERENCES = 5
 
 

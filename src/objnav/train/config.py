@@ -124,6 +124,23 @@ class TrainConfig:
 
 
 @dataclass
+class ExperimentConfig:
+    """The paper's tables (:mod:`objnav.experiments`): frame budgets fixed before any run.
+
+    Table I's runs train ``train.total_frames``; every run of Tables II and III trains
+    ``ablation_frames`` (None: ``train.total_frames`` too, and Table I's DrQ run doubles as
+    Table II's split 1 and Table III's random shift). Not a training setting: a run's
+    checkpoint may hold another value (``objnav.train.api.RESUMABLE_FIELDS``).
+    """
+
+    ablation_frames: int | None = None
+
+    def validate(self) -> None:
+        if self.ablation_frames is not None and self.ablation_frames < 1:
+            raise ValueError(f"experiment.ablation_frames must be >= 1 or null, got {self.ablation_frames}")
+
+
+@dataclass
 class Config:
     """All settings of a run; each section belongs to one pipeline stage (``embodiment``: all)."""
 
@@ -140,6 +157,7 @@ class Config:
     semexp: SemExpConfig = field(default_factory=SemExpConfig)
     drq: DrqConfig = field(default_factory=DrqConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
+    experiment: ExperimentConfig = field(default_factory=ExperimentConfig)
 
 
 def load_config(profile: str = "cpu", config_file: Path | None = None, overrides: list[str] | None = None) -> Config:
