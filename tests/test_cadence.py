@@ -27,7 +27,7 @@ from objnav.train.api import resolve_config
 from objnav.train.config import load_config
 from objnav.train.rollout import run_training_episode
 from scenes_helpers import make_room_scene
-from train_helpers import DECISION_INTERVAL, MAX_STEPS, TRAIN_SPLIT, tiny_config
+from train_helpers import DECISION_INTERVAL, MAX_STEPS, TRAIN_SPLIT, RewardLog, tiny_config
 
 DATASET_SPLITS = [TRAIN_SPLIT]
 pytestmark = pytest.mark.usefixtures("one_thread")
@@ -102,11 +102,16 @@ def test_training_transitions_follow_the_cadence(root: Path, cadence: DecisionCa
     """Decision count, reward windows and replay transitions of one training episode."""
     cfg = resolve_config(tiny_config(f"agent.decision_cadence={cadence.value}"), "drq")
     policy = build_policy("drq", cfg, policy_channels(cfg.mapping))
-    env = ObjectNavEnv(load_split(root, TRAIN_SPLIT), root / "scenes", sim_cfg=cfg.sim, task_cfg=cfg.task)
+    env = RewardLog(ObjectNavEnv(load_split(root, TRAIN_SPLIT), root / "scenes", sim_cfg=cfg.sim, task_cfg=cfg.task))
     agent = ModularAgent(policy, cfg.mapping, cfg.planner, cfg.agent, body=cfg.embodiment)
     episode = run_training_episode(env, 1, 11, agent, policy, cfg.train, sample=True)
     steps = episode.stats.steps
+    assert steps == len(env.rewards) <= MAX_STEPS and episode.decision_steps[0] == 0
     if cadence is DecisionCadence.FIXED:
         assert list(episode.decision_steps) == list(range(0, steps, DECISION_INTERVAL))
+    # Each transition's distance term is the env's reward summed over exactly its own steps.
+    bounds = [*episode.decision_steps, steps]
+    windows = [sum(env.rewards[a:b]) for a, b in zip(bounds, bounds[1:])]
+    np.testing.assert_allclose(episode.geodesic_m, windows, rtol=1e-5, atol=1e-6)
     assert episode.num_decisions == len(episode.decision_steps) == len(list(episode.transitions()))
-    assert steps <= MAX_STEPS and episode.decision_steps[0] == 0
+

@@ -117,9 +117,12 @@ def test_semexp_policy_goes_to_the_sigmoid_cell_of_its_mean() -> None:
 
 
 def test_goal_map_channel_puts_the_target_first() -> None:
-    cfg = tiny_config("drq.goal_map_channel=true")
+    cfg = tiny_config("drq.goal_map_channel=true", "semexp.goal_map_channel=false")
     assert effective_mapping(cfg, "drq").goal_channel == "first"
     assert effective_mapping(cfg, "semexp").goal_channel == "none"
+    cfg = tiny_config("drq.goal_map_channel=false", "semexp.goal_map_channel=true")
+    assert effective_mapping(cfg, "drq").goal_channel == "none"
+    assert effective_mapping(cfg, "semexp").goal_channel == "first"
     assert effective_mapping(tiny_config("mapping.goal_channel=extra", "drq.goal_map_channel=true"),
                              "drq").goal_channel == "extra"
 

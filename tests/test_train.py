@@ -28,7 +28,7 @@ from objnav.train.episodes import StreamState, stream_episodes, stream_houses
 from objnav.train.metrics_log import COLUMNS, read_metrics
 from objnav.train.rollout import run_training_episode
 from objnav.train.workers import InlinePool, LocalProcessPool, WorkerSpec, WorkUnit, make_pool
-from train_helpers import MAX_STEPS, TRAIN_SPLIT, VAL_SPLIT, synthetic_episode, tiny_config, train_kwargs
+from train_helpers import MAX_STEPS, TRAIN_SPLIT, VAL_SPLIT, RewardLog, synthetic_episode, tiny_config, train_kwargs
 
 DATASET_SPLITS = [TRAIN_SPLIT, VAL_SPLIT]
 pytestmark = pytest.mark.usefixtures("one_thread")
@@ -150,21 +150,6 @@ class ExploredLog(ModularAgent):
         cells = int((self.state.maps[0, EXPLORED] >= 0.5).sum())
         self.log.append((cells * self.mapping_cfg.cell_m ** 2, self.decisions))
         return action
-
-
-class RewardLog:
-    """The real env, keeping the reward of every step."""
-
-    def __init__(self, env: ObjectNavEnv) -> None:
-        self.env, self.rewards = env, []
-
-    def step(self, action):
-        out = self.env.step(action)
-        self.rewards.append(out[1])
-        return out
-
-    def __getattr__(self, name):
-        return getattr(self.env, name)
 
 
 def one_episode(root: Path, cfg, random_decisions: int = 0, sample: bool = True, seed: int = 11):

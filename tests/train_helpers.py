@@ -49,3 +49,18 @@ def synthetic_episode(channels: int, size: int, decisions: int, seed: int, termi
         values=rng.normal(size=decisions + 1).astype(np.float32),
         log_probs=rng.normal(size=decisions).astype(np.float32), terminal=terminal, stats=stats,
     )
+
+
+class RewardLog:
+    """The real env, keeping the reward of every step."""
+
+    def __init__(self, env) -> None:
+        self.env, self.rewards = env, []
+
+    def step(self, action):
+        out = self.env.step(action)
+        self.rewards.append(out[1])
+        return out
+
+    def __getattr__(self, name):
+        return getattr(self.env, name)

@@ -66,8 +66,9 @@ RUN_IDENTITY = ("agent", "split", "profile", "seed", "checkpoint", "config")
 # of its identity too; a built-in dataset run has no such key, so its run.json is unchanged.
 USER_INPUTS = "scenes"
 # Config sections no evaluation reads (a learned agent's networks come from its checkpoint's
-# stored config): changing them, e.g. a longer train.total_frames, keeps a folder resumable.
-IGNORED_CONFIG_SECTIONS = ("config.train.",)
+# stored config): changing them, e.g. a longer train.total_frames or the tables' experiment
+# budgets, keeps a folder resumable.
+IGNORED_CONFIG_SECTIONS = ("config.train.", "config.experiment.")
 
 
 def evaluate(
