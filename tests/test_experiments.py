@@ -46,6 +46,7 @@ def test_table1_on_a_tiny_budget_trains_evaluates_and_writes_its_table(root: Pat
     for label in ("Random", "SemExp (PPO)", "Our framework (DrQ)", "Nearest frontier", "Paired differences",
                   "The paper's numbers", "objnav experiment test"):
         assert label in text
+    assert f"Every trained row: {FRAMES} training frames" in text  # the budget in the table's header
     for png in ("table1_bars.png", "table1_curves.png"):
         assert (out / png).read_bytes()[:8] == PNG_MAGIC
     doc = json.loads((out / "table1.json").read_text())

@@ -226,7 +226,9 @@ def run_table(
     command = command if command is not None else shlex.join(["objnav", *sys.argv[1:]])
     selected = [part for part in spec.parts if not parts or part.name in parts]
     budget = table_frames(spec, profile, overrides, frames)
-    own_budget = frames is None and budget is not None
+    full = load_config(profile, None, list(overrides)).train.total_frames
+    # Runs at the ablation budget live apart from Table I's (unless the two budgets agree).
+    own_budget = frames is None and budget is not None and budget != full
     for part in selected:  # every part's settings are checked before anything is written
         part_config(profile, spec.trainer(part), overrides, budget)
         part_config(profile, part, overrides, budget, evaluation=True)
@@ -243,6 +245,5 @@ def run_table(
     if parts and len(set(parts)) < len(set(names)):
         notice(f"{table}: ran {', '.join(parts)}; run `objnav experiment {table}` without --part to write the table")
         return None
-    frames_per_run = budget if budget is not None else part_config(profile, spec.parts[0], overrides, None).train.total_frames
     return write_report(spec, results, out, profile=profile, command=command, episodes_per_scene=episodes_per_scene,
-                        frames_per_run=frames_per_run)
+                        frames_per_run=full if budget is None else budget)
