@@ -18,7 +18,7 @@ from objnav.agents.base import Agent, EpisodeInfo
 from objnav.train.config import Config, load_config
 from objnav.eval.harness import EPISODES_FILE, RUN_FILE, evaluate
 from objnav.eval.plan import EvalError, select_episodes, split_for_workers
-from objnav.eval.results import RECORD_FIELDS, EpisodeLog, compare_table
+from objnav.eval.results import OPTIONAL_RECORD_FIELDS, RECORD_FIELDS, EpisodeLog, compare_table
 from objnav.eval.video_maps import AGENT_RGB
 from objnav.task.dataset import SplitSpec, content_file
 from objnav.task.episodes import episodes_by_scene, load_episodes
@@ -101,7 +101,10 @@ def test_summary_is_the_mean_of_the_log(walker_run: Path) -> None:
     summary = json.loads((walker_run / "summary.json").read_text())
     rows = lines(walker_run)
     assert len(rows) == summary["episodes"] == 2 * PER_SCENE
-    assert all(list(r) == list(RECORD_FIELDS) for r in rows)
+    assert all(list(r) == list(RECORD_FIELDS + OPTIONAL_RECORD_FIELDS) for r in rows)
+    outcomes = summary["outcomes"]  # the failure split: shares of every outcome, summing to 1
+    assert sum(outcomes.values()) == pytest.approx(1.0)
+    assert outcomes["success"] == pytest.approx(summary["success"]["mean"])
     for key in ("success", "spl", "softspl", "dts", "path_length", "collisions", "steps"):
         values = np.array([float(r[key]) for r in rows])
         ref = summarize(values)  # the interval itself is tested in test_metrics
@@ -145,6 +148,11 @@ def test_paired_episodes_for_every_agent(root: Path, cfg: Config, walker_run: Pa
     table = compare_table([walker_run, tmp_path / "left"], labels=["Walker", "Left"])
     assert table.splitlines()[0] == "| Method | Success | SPL | DTS (m) |"
     assert f"| Left | {left['success']['mean']:.3f} [" in table
+    split = compare_table([walker_run, tmp_path / "left"], labels=["Walker", "Left"], outcomes=True).splitlines()
+    assert split[0].endswith("| False-positive stop | Seen, not reached | Timeout exploring |")
+    # An agent that never moves never calls STOP: its failures are timeouts, none a stop.
+    fp, seen, timeout = (float(c) for c in split[3].strip("|").split("|")[4:7])
+    assert fp == 0.0 and seen + timeout == pytest.approx(1.0 - left["success"]["mean"], abs=1e-3)
 
 
 def test_resume_after_losing_half_the_log(root: Path, cfg: Config, walker_run: Path, tmp_path: Path,
