@@ -65,10 +65,10 @@ RUN_IDENTITY = ("agent", "split", "profile", "seed", "checkpoint", "config")
 # A user run's inputs (scenes folder, episode file, scene settings, success region) are part
 # of its identity too; a built-in dataset run has no such key, so its run.json is unchanged.
 USER_INPUTS = "scenes"
-# Config sections no evaluation reads (a learned agent's networks come from its checkpoint's
-# stored config): changing them, e.g. a longer train.total_frames or the tables' experiment
-# budgets, keeps a folder resumable.
-IGNORED_CONFIG_SECTIONS = ("config.train.", "config.experiment.")
+# Config sections no evaluation reads (a learned agent's networks and policy input come from
+# its checkpoint's stored drq / semexp sections): changing them, e.g. a longer
+# train.total_frames, the tables' experiment budgets or a learner's rate, keeps a folder resumable.
+IGNORED_CONFIG_SECTIONS = ("config.train.", "config.experiment.", "config.drq.", "config.semexp.")
 
 
 def evaluate(
