@@ -39,7 +39,10 @@ from objnav.types import Action
 from scenes_helpers import make_room_scene
 
 # The hand-worked cells below use a 480-cell map (the start at cell (240, 240)), not the default size.
-CFG = load_config("cpu", overrides=["mapping.global_cells=480"])  # 160x120, 5 cm map of 480 cells
+# 160x120, 5 cm map of 480 cells; ground-truth perception: these tests check the agents'
+# exploring, planning and stopping on hand-built rooms (the learned segmenter, the
+# profiles' default, is tested in test_segmenter_learned.py).
+CFG = load_config("cpu", overrides=["mapping.global_cells=480", "perception.kind=gt"])
 CELL, HALF = CFG.mapping.cell_m, CFG.mapping.global_cells // 2
 CHAIR_H = 0.9
 

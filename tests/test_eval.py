@@ -310,8 +310,9 @@ def test_table_one_folders_written_before_the_embodiment_section_stay_resumable(
     for path in folders:
         old = json.loads(path.read_text())
         assert "embodiment" not in old["config"] and "agent_radius_m" in old["config"]["sim"]
-        # Run on dataset v1 with SemExp's 480-cell map; the default map grew for v2 (issue 10).
-        same_map = [f"mapping.global_cells={old['config']['mapping']['global_cells']}"]
+        # Run on dataset v1 with SemExp's 480-cell map and ground-truth perception; the default
+        # map grew for v2 and the default perception became the learned segmenter (issue 10).
+        same_map = [f"mapping.global_cells={old['config']['mapping']['global_cells']}", "perception.kind=gt"]
         today = {**{k: old[k] for k in RUN_IDENTITY if k != "config"},
                  "config": to_dict(load_config(old["profile"], overrides=same_map))}
         assert _differences(old, today, Config) == [], path

@@ -33,7 +33,7 @@ from objnav.task.robot_config import (
 from objnav.types import Action
 from scenes_helpers import make_room_scene
 
-CFG = load_config("cpu")
+CFG = load_config("cpu", overrides=["perception.kind=gt"])  # the frontier trace on ground truth: noise, not perception, is tested
 LOCOBOT = load_config("cpu", Path(__file__).parents[1] / "src/objnav/configs/robot_locobot.yaml").robot
 DRAWS = 20000
 SE_TOLERANCE = 4.5  # standard errors allowed between an empirical moment and its expectation

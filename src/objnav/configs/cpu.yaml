@@ -10,6 +10,11 @@ sim:
 task:
   max_episode_steps: 500
 robot: {}                   # an exact robot, as in `paper` (README, "A realistic robot")
+perception:
+  # Frames -> goal channels by the segmenter trained on renders of the train houses
+  # (models/segmenter_cpu.pt, README "Perception"), in training and evaluation alike;
+  # the oracle always reads ground truth. `gt` gives the ground-truth rows.
+  kind: learned
 semexp:
   input_size: 120           # the 240 window max-pooled 2x (exact for binary maps)
   num_minibatches: 1

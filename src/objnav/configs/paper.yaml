@@ -9,6 +9,11 @@ sim:
 task:
   max_episode_steps: 500
 robot: {}                   # an exact robot, as in the paper (README, "A realistic robot")
+perception:
+  # The paper's agents see a detector's output (Mask R-CNN); ours a segmenter trained at
+  # the profile's 640x480: objnav perception train --profile paper --out models/segmenter_paper.pt
+  kind: learned
+  weights: models/segmenter_paper.pt
 semexp:
   input_size: 240
   num_minibatches: 0        # SemExp's rule: max(num_envs // 2, 1)
