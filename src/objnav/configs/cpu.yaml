@@ -10,6 +10,11 @@ sim:
 task:
   max_episode_steps: 500
 robot: {}                   # an exact robot, as in `paper` (README, "A realistic robot")
+perception:
+  # Frames -> goal channels by the segmenter trained on renders of the train houses
+  # (models/segmenter_cpu.pt, README "Perception"), in training and evaluation alike;
+  # the oracle always reads ground truth. `gt` gives the ground-truth rows.
+  kind: learned
 agent:
   # Today's cadence, not the paper's fixed 25 steps (README, "Reproducing the paper": more
   # decisions per frame, no steps spent waiting at a reached goal); the paper's: `fixed`.

@@ -9,6 +9,11 @@ sim:
 task:
   max_episode_steps: 500
 robot: {}                   # an exact robot, as in the paper (README, "A realistic robot")
+perception:
+  # The paper's agents see a detector's output (Mask R-CNN); ours a segmenter trained at
+  # the profile's 640x480: objnav perception train --profile paper --out models/segmenter_paper.pt
+  kind: learned
+  weights: models/segmenter_paper.pt
 agent:
   decision_cadence: fixed   # a new long-term goal exactly every 25 steps, the paper's MDP
 semexp:
