@@ -8,6 +8,7 @@ import pytest
 
 from objnav.sim.floorplan import MAX_ASPECT, ROOM_MIN_SIDE_M, ROOM_TYPES, Rect, generate_floorplan
 from objnav.sim.house import HouseConfig, generate_house
+from objnav.sim.plan_doors import place_doors, shared_walls
 from objnav.sim.placement import RoomLayout
 from objnav.sim.shapes import blob, box, cylinder, moved, turned_aabb
 
@@ -98,6 +99,30 @@ def test_room_counts_types_and_shapes_over_many_plans() -> None:
     for n in (1, 8, 12):  # a fixed count is kept, even the largest
         fixed = HouseConfig(min_rooms=n, max_rooms=n)
         assert len(generate_floorplan(np.random.default_rng(1), fixed).rects) == n
+
+
+def test_doors_join_every_room_through_shared_walls() -> None:
+    """Two rooms side by side under a long third one: the walls they share, and doors inside them."""
+    rects = [Rect(0.0, 0.0, 4.0, 3.0), Rect(4.0, 0.0, 8.0, 3.0), Rect(0.0, 3.0, 8.0, 6.0)]
+    assert sorted(shared_walls(rects, 0.5)) == [(0, 1, "y", 4.0, 0.0, 3.0), (0, 2, "x", 3.0, 0.0, 4.0),
+                                                (1, 2, "x", 3.0, 4.0, 8.0)]
+    assert sorted(shared_walls(rects, 3.5)) == [(0, 2, "x", 3.0, 0.0, 4.0), (1, 2, "x", 3.0, 4.0, 8.0)]
+    cfg = HouseConfig()
+    margin = cfg.door_corner_margin_m + cfg.wall_thickness_m / 2 + cfg.door_frame_width_m
+    walls = {(i, j): (axis, coord, lo, hi) for i, j, axis, coord, lo, hi in shared_walls(rects, 0.0)}
+    for seed in range(20):
+        doors = place_doors(np.random.default_rng(seed), ["living room", "office", "kitchen"], rects, cfg)
+        assert doors is not None
+        joined = {0}
+        for _ in doors:  # every room is reached from room 0 through the doors
+            joined |= {v for d in doors if set(d.rooms) & joined for v in d.rooms}
+        assert joined == {0, 1, 2}
+        for d in doors:
+            axis, coord, lo, hi = walls[d.rooms]
+            along, across = (d.center[0], d.center[1]) if axis == "x" else (d.center[1], d.center[0])
+            assert d.axis == axis and across == pytest.approx(coord)
+            assert cfg.door_width_range_m[0] - 1e-9 <= d.width <= cfg.door_width_range_m[1] + 1e-9
+            assert lo + margin + d.width / 2 - 1e-9 <= along <= hi - margin - d.width / 2 + 1e-9
 
 
 def test_room_layout_refuses_a_blocking_object() -> None:

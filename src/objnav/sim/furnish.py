@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from objnav.sim.floorplan import FloorPlan, Rect
+from objnav.sim.plan_geometry import FloorPlan, Rect
 from objnav.sim.materials import HouseMaterials
 from objnav.sim.placement import Placed, RoomLayout
 from objnav.sim.recipes import RECIPES, HouseShapes, RoomContext, on_floor, on_surface, picture

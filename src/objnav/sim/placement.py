@@ -17,7 +17,7 @@ from scipy import ndimage
 
 from objnav.embodiment import AGENT_HEIGHT_M, AGENT_RADIUS_M, OBSTACLE_MIN_HEIGHT_M
 from objnav.sim.config import NAV_CELL_M
-from objnav.sim.floorplan import Rect
+from objnav.sim.plan_geometry import Rect
 from objnav.sim.objects import Item
 from objnav.sim.shapes import moved, turned_aabb
 
