@@ -6,14 +6,13 @@ input of any command is one ``error:`` line naming the file and field, exit stat
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Optional
 
 import typer
 import yaml
 
 from objnav import __version__
-from objnav.cli.common import UserErrorGroup
+from objnav.cli.common import ConfigFileOption, UserErrorGroup
 from objnav.cli.data import data_app, scenes_app
 from objnav.cli.demo import register_demo_command
 from objnav.cli.eval import register_eval_commands
@@ -49,7 +48,7 @@ def main(
 @config_app.command("show")
 def config_show(
     profile: str = typer.Option("cpu", help="Profile: cpu or paper."),
-    config_file: Optional[Path] = typer.Option(None, "--config", help="YAML file merged over the profile."),
+    config_file: ConfigFileOption = None,
     overrides: Optional[list[str]] = typer.Argument(None, help="section.key=value overrides."),
 ) -> None:
     """Print the resolved configuration as YAML."""

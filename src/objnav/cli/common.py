@@ -1,14 +1,43 @@
-"""Helpers shared by the CLI modules: the one place where errors become a line and a status."""
+"""Helpers shared by the CLI modules: the one place where errors become a line and a status,
+and the options several commands declare alike (one ``Annotated`` type each, so a name,
+help text or type is written once; the default stays in each signature, as typer wants).
+"""
 
 from __future__ import annotations
 
-from typing import Any, NoReturn
+from pathlib import Path
+from typing import Annotated, Any, NoReturn, Optional
 
 import click
 import typer
 from typer.core import TyperGroup
 
 from objnav.errors import USER_ERROR_EXIT, UserError, os_error_line
+from objnav.eval.backend import BACKEND_HELP, RAY_ADDRESS_HELP, BackendKind
+from objnav.sim.scene_frame import AUTO as UP_AXIS_AUTO
+from objnav.task.dataset import DEFAULT_ROOT as DATASET_ROOT
+from objnav.task.habitat_episodes import AUTO as SUCCESS_REGION_AUTO
+
+ROOT_HELP = "Dataset folder (built there when missing)."
+SCENES_HELP = "Folder of your scenes (.glb, HM3D-Semantics); episode scene_ids are relative to it. Only read."
+EPISODES_HELP = "Habitat ObjectNav episode file, or a split file/folder with content/ (needs --scenes)."
+UP_AXIS_HELP = "Up axis of the scene files: auto (dataset config, asset.extras.up_axis, else the format's), y or z."
+CATEGORY_MAP_HELP = "Category map: hm3d, mp3d, or a .yaml/.csv file 'dataset name -> objnav category'."
+SUCCESS_REGION_HELP = "Success near Habitat view points where goals have them (auto), always (view_points), or never (instances)."
+LOCAL_BACKEND = BackendKind.LOCAL.value
+
+RootOption = Annotated[Path, typer.Option(help=ROOT_HELP)]
+ProfileOption = Annotated[str, typer.Option(help="Config profile: cpu or paper.")]
+ConfigFileOption = Annotated[Optional[Path], typer.Option("--config", help="YAML file merged over the profile.")]
+OverridesArgument = Annotated[Optional[list[str]], typer.Argument(help="section.key=value config overrides.")]
+QuietOption = Annotated[bool, typer.Option(help="No progress bar.")]
+ScenesOption = Annotated[Optional[Path], typer.Option("--scenes", help=SCENES_HELP)]
+EpisodesOption = Annotated[Optional[Path], typer.Option("--episodes", help=EPISODES_HELP)]
+UpAxisOption = Annotated[str, typer.Option("--up-axis", help=UP_AXIS_HELP)]
+CategoryMapOption = Annotated[Optional[str], typer.Option("--category-map", help=CATEGORY_MAP_HELP)]
+SuccessRegionOption = Annotated[str, typer.Option("--success-region", help=SUCCESS_REGION_HELP)]
+BackendOption = Annotated[str, typer.Option("--backend", help=BACKEND_HELP)]
+RayAddressOption = Annotated[Optional[str], typer.Option("--ray-address", help=RAY_ADDRESS_HELP)]
 
 
 def fail(message: str) -> NoReturn:

@@ -9,22 +9,22 @@ from typing import Optional
 import numpy as np
 import typer
 
-from objnav.cli.common import fail
-from objnav.cli.scenes_user import CATEGORY_MAP_HELP, SCENES_HELP, UP_AXIS_HELP, check_pair, scene_settings, user_errors
+from objnav.cli.common import (DATASET_ROOT, UP_AXIS_AUTO, CategoryMapOption, QuietOption, RootOption, ScenesOption,
+                               UpAxisOption, fail)
+from objnav.cli.scenes_user import check_pair, scene_settings, user_errors
 from objnav.config import ConfigError
 from objnav.train.config import load_config
 
 data_app = typer.Typer(help="Build and describe the built-in ObjectNav dataset.", no_args_is_help=True)
 scenes_app = typer.Typer(help="Look at scenes: top-down plans and first-person views.", no_args_is_help=True)
 
-ROOT_HELP = "Dataset folder (built there when missing)."
 
 
 @data_app.command("build")
 def data_build(
-    root: Path = typer.Option(Path("data/objnav_v2"), help=ROOT_HELP),
+    root: RootOption = DATASET_ROOT,
     split: Optional[list[str]] = typer.Option(None, "--split", help="Splits to build (default: all)."),
-    quiet: bool = typer.Option(False, help="No progress bar."),
+    quiet: QuietOption = False,
 ) -> None:
     """Build the default dataset deterministically (only what is missing)."""
     from objnav.task.dataset import SPLITS, build_dataset
@@ -40,7 +40,7 @@ def data_build(
 
 @data_app.command("stats")
 def data_stats(
-    root: Path = typer.Option(Path("data/objnav_v2"), help=ROOT_HELP),
+    root: RootOption = DATASET_ROOT,
     as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a Markdown table."),
 ) -> None:
     """Describe the built dataset (the README's dataset table)."""
@@ -116,15 +116,15 @@ def scenes_show(
     scene: str = typer.Argument(..., help="A .glb file, SPLIT/HOUSE of the dataset (e.g. val/house_200000), or a "
                                           "scene_id under --scenes."),
     out: Path = typer.Option(..., "--out", help="PNG file to write."),
-    root: Path = typer.Option(Path("data/objnav_v2"), help=ROOT_HELP),
+    root: RootOption = DATASET_ROOT,
     start: Optional[str] = typer.Option(None, help="First-person pose 'x,y,yaw_deg' (default: a telling view)."),
-    up_axis: str = typer.Option("auto", help=UP_AXIS_HELP),
+    up_axis: UpAxisOption = UP_AXIS_AUTO,
     profile: str = typer.Option("paper", help="Config profile giving the camera (resolution, FOV, height)."),
     seed: int = typer.Option(0, help="Seed for picking the default view."),
-    scenes: Optional[Path] = typer.Option(None, "--scenes", help=SCENES_HELP),
+    scenes: ScenesOption = None,
     episodes: Optional[Path] = typer.Option(None, "--episodes", help="Episode file: view from the scene's first "
                                                                      "episode start (needs --scenes)."),
-    category_map: Optional[str] = typer.Option(None, "--category-map", help=CATEGORY_MAP_HELP),
+    category_map: CategoryMapOption = None,
 ) -> None:
     """Draw the top-down plan and an RGB / depth / semantic panel of a scene."""
     from objnav.sim.pictures import best_view, save_scene_picture
@@ -173,7 +173,7 @@ def _episode_start(episodes: Path, scene_id: str) -> tuple[float, float, float]:
 def scenes_frames(
     scenes: list[str] = typer.Argument(..., help="SPLIT/HOUSE names (e.g. val/house_200000) or .glb files."),
     out: Path = typer.Option(..., "--out", help="PNG file to write."),
-    root: Path = typer.Option(Path("data/objnav_v2"), help=ROOT_HELP),
+    root: RootOption = DATASET_ROOT,
     profile: str = typer.Option("paper", help="Config profile giving the camera (resolution, FOV, height)."),
     seed: int = typer.Option(0, help="Seed for picking each view."),
 ) -> None:

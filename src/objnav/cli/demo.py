@@ -15,8 +15,9 @@ from typing import Optional
 
 import typer
 
-from objnav.cli.common import fail
-from objnav.cli.scenes_user import CATEGORY_MAP_HELP, EPISODES_HELP, SCENES_HELP, UP_AXIS_HELP, check_pair, scene_settings, user_errors
+from objnav.cli.common import (DATASET_ROOT, UP_AXIS_AUTO, CategoryMapOption, EpisodesOption, ScenesOption,
+                               UpAxisOption, fail)
+from objnav.cli.scenes_user import check_pair, scene_settings, user_errors
 from objnav.config import ConfigError
 from objnav.train.config import load_config
 
@@ -73,11 +74,11 @@ def register_demo_command(app: typer.Typer) -> None:
                                                help="Episodes per val house."),
         checkpoint: Optional[Path] = typer.Option(DEMO_CHECKPOINT, help="DrQ checkpoint to show."),
         workers: int = typer.Option(DEMO_WORKERS, help="Worker processes."),
-        root: Path = typer.Option(Path("data/objnav_v2"), help="Dataset folder (built when missing)."),
-        scenes: Optional[Path] = typer.Option(None, "--scenes", help=SCENES_HELP),
-        episodes: Optional[Path] = typer.Option(None, "--episodes", help=EPISODES_HELP),
-        up_axis: str = typer.Option("auto", "--up-axis", help=UP_AXIS_HELP),
-        category_map: Optional[str] = typer.Option(None, "--category-map", help=CATEGORY_MAP_HELP),
+        root: Path = typer.Option(DATASET_ROOT, help="Dataset folder (built when missing)."),
+        scenes: ScenesOption = None,
+        episodes: EpisodesOption = None,
+        up_axis: UpAxisOption = UP_AXIS_AUTO,
+        category_map: CategoryMapOption = None,
     ) -> None:
         """Run a handful of val episodes and print Success / SPL / DTS beside the baselines."""
         check_pair(scenes, episodes)

@@ -12,21 +12,19 @@ from typing import Optional
 
 import typer
 
-from objnav.cli.common import fail
-from objnav.cli.scenes_user import (CATEGORY_MAP_HELP, EPISODES_HELP, SCENES_HELP, SUCCESS_REGION_HELP, UP_AXIS_HELP,
-                                    check_pair, scene_settings, user_errors)
-from objnav.eval.backend import BACKEND_HELP, RAY_ADDRESS_HELP
-
-ROOT_HELP = "Dataset folder (built there when missing)."
+from objnav.cli.common import (DATASET_ROOT, LOCAL_BACKEND, SUCCESS_REGION_AUTO, UP_AXIS_AUTO, BackendOption,
+                               CategoryMapOption, ConfigFileOption, EpisodesOption, OverridesArgument, ProfileOption,
+                               QuietOption, RayAddressOption, RootOption, ScenesOption, SuccessRegionOption, UpAxisOption)
+from objnav.cli.scenes_user import check_pair, scene_settings, user_errors
 
 
 def eval_command(
     agent: str = typer.Option(..., "--agent", help="Agent name: random, random-goal, frontier, oracle, ..."),
     out: Path = typer.Option(..., "--out", help="Output folder (episodes.jsonl, summary.json/.md, videos/)."),
     split: str = typer.Option("val", help="Split to evaluate on: train, val or test."),
-    profile: str = typer.Option("cpu", help="Config profile: cpu or paper."),
-    config_file: Optional[Path] = typer.Option(None, "--config", help="YAML file merged over the profile."),
-    overrides: Optional[list[str]] = typer.Argument(None, help="section.key=value config overrides."),
+    profile: ProfileOption = "cpu",
+    config_file: ConfigFileOption = None,
+    overrides: OverridesArgument = None,
     episodes_per_scene: Optional[int] = typer.Option(None, "--episodes-per-scene",
                                                      help="First N episodes of each house (default: all)."),
     workers: int = typer.Option(1, help="Worker processes (each loads only its share of the houses)."),
@@ -34,16 +32,16 @@ def eval_command(
     video_format: str = typer.Option("gif", "--video-format", help="gif, or mp4 (needs imageio-ffmpeg)."),
     checkpoint: Optional[Path] = typer.Option(None, "--checkpoint", help="Checkpoint of a learned agent."),
     seed: Optional[int] = typer.Option(None, help="Run seed (default: the config's seed)."),
-    root: Path = typer.Option(Path("data/objnav_v2"), help=ROOT_HELP),
+    root: RootOption = DATASET_ROOT,
     overwrite: bool = typer.Option(False, "--overwrite", help="Discard earlier results in --out and start over."),
-    quiet: bool = typer.Option(False, help="No progress bar."),
-    scenes: Optional[Path] = typer.Option(None, "--scenes", help=SCENES_HELP),
-    episodes: Optional[Path] = typer.Option(None, "--episodes", help=EPISODES_HELP),
-    up_axis: str = typer.Option("auto", "--up-axis", help=UP_AXIS_HELP),
-    category_map: Optional[str] = typer.Option(None, "--category-map", help=CATEGORY_MAP_HELP),
-    success_region: str = typer.Option("auto", "--success-region", help=SUCCESS_REGION_HELP),
-    backend: str = typer.Option("local", "--backend", help=BACKEND_HELP),
-    ray_address: Optional[str] = typer.Option(None, "--ray-address", help=RAY_ADDRESS_HELP),
+    quiet: QuietOption = False,
+    scenes: ScenesOption = None,
+    episodes: EpisodesOption = None,
+    up_axis: UpAxisOption = UP_AXIS_AUTO,
+    category_map: CategoryMapOption = None,
+    success_region: SuccessRegionOption = SUCCESS_REGION_AUTO,
+    backend: BackendOption = LOCAL_BACKEND,
+    ray_address: RayAddressOption = None,
 ) -> None:
     """Evaluate an agent on paired episodes (resumable: rerun the same command to continue).
 

@@ -12,13 +12,13 @@ from typing import Optional
 
 import typer
 
-from objnav.eval.backend import BACKEND_HELP, RAY_ADDRESS_HELP
+from objnav.cli.common import DATASET_ROOT, LOCAL_BACKEND, BackendOption, ProfileOption, RayAddressOption, RootOption
 
 
 def experiment_command(
     table: str = typer.Argument(..., help="table1 (Random, SemExp, ours), table2 (five splits) or table3 "
                                           "(augmentations)."),
-    profile: str = typer.Option("cpu", help="Config profile: cpu or paper."),
+    profile: ProfileOption = "cpu",
     out: Path = typer.Option(Path("results/paper"), help="Folder of the tables, charts and evaluations."),
     runs: Path = typer.Option(Path("runs/experiments"), help="Folder of the training runs (<runs>/<profile>/<part>)."),
     part: Optional[list[str]] = typer.Option(None, "--part", help="Run only these rows (repeat; e.g. to run parts "
@@ -29,10 +29,10 @@ def experiment_command(
                                                      help="Val episodes per house (default 200: the paper's 1000 episodes)."),
     workers: int = typer.Option(2, help="Evaluation worker processes."),
     overrides: Optional[list[str]] = typer.Argument(None, help="section.key=value overrides for every run."),
-    root: Path = typer.Option(Path("data/objnav_v2"), help="Dataset folder (built there when missing)."),
+    root: RootOption = DATASET_ROOT,
     quiet: bool = typer.Option(False, help="No progress bars."),
-    backend: str = typer.Option("local", "--backend", help=BACKEND_HELP),
-    ray_address: Optional[str] = typer.Option(None, "--ray-address", help=RAY_ADDRESS_HELP),
+    backend: BackendOption = LOCAL_BACKEND,
+    ray_address: RayAddressOption = None,
 ) -> None:
     """Train what a table needs, evaluate every row on paired val episodes, write the table (resumable)."""
     from objnav.eval.backend import Backend

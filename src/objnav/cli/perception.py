@@ -10,11 +10,9 @@ from typing import Optional
 
 import typer
 
-from objnav.cli.common import fail
-from objnav.task.dataset import DEFAULT_ROOT as DEFAULT_DATA
+from objnav.cli.common import DATASET_ROOT, ROOT_HELP, ConfigFileOption, fail
 
 perception_app = typer.Typer(help="Train and assess the learned segmenter.", no_args_is_help=True)
-DATA_HELP = "Dataset folder (built there when missing)."
 
 
 def _config(profile: str, config_file: Optional[Path], overrides: Optional[list[str]]):
@@ -32,8 +30,8 @@ def perception_train(
     out: Path = typer.Option(..., "--out", help="Weights file to write, e.g. models/segmenter_cpu.pt."),
     profile: str = typer.Option("cpu", help="Config profile: cpu or paper (sets the resolution)."),
     seed: int = typer.Option(0, help="Seed of the renders, the initialisation and the batch order."),
-    data: Path = typer.Option(DEFAULT_DATA, "--data", help=DATA_HELP),
-    config_file: Optional[Path] = typer.Option(None, "--config", help="YAML file merged over the profile."),
+    data: Path = typer.Option(DATASET_ROOT, "--data", help=ROOT_HELP),
+    config_file: ConfigFileOption = None,
     overrides: Optional[list[str]] = typer.Argument(None, help="section.key=value overrides (perception.train.*)."),
     quiet: bool = typer.Option(False, help="No progress bars."),
 ) -> None:
@@ -57,8 +55,8 @@ def perception_report(
     out: Path = typer.Option(Path("results/perception"), "--out", help="Report folder."),
     profile: str = typer.Option("cpu", help="Config profile: cpu or paper (sets the resolution)."),
     seed: int = typer.Option(0, help="Seed of the val renders."),
-    data: Path = typer.Option(DEFAULT_DATA, "--data", help=DATA_HELP),
-    config_file: Optional[Path] = typer.Option(None, "--config", help="YAML file merged over the profile."),
+    data: Path = typer.Option(DATASET_ROOT, "--data", help=ROOT_HELP),
+    config_file: ConfigFileOption = None,
     overrides: Optional[list[str]] = typer.Argument(None, help="section.key=value overrides."),
     quiet: bool = typer.Option(False, help="No progress bars."),
 ) -> None:

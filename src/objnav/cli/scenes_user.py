@@ -1,10 +1,11 @@
-"""A user's own scenes and episodes on the command line: shared options, errors, ``episodes make``.
+"""A user's own scenes and episodes on the command line: checks, errors, ``episodes make``.
 
 ``objnav eval``, ``demo`` and ``scenes show`` take ``--scenes DIR --episodes FILE_OR_DIR``
 (Habitat's layout: one file, or a split file with ``content/``) and the dataset settings
-``--up-axis`` and ``--category-map``; ``objnav episodes make --scenes DIR --out FILE``
-samples episodes for any folder. Bad files are one-line errors with exit code 2
-(:func:`user_errors`), and warnings (unknown categories, skipped episodes) one line each.
+``--up-axis`` and ``--category-map`` (their option types live in :mod:`objnav.cli.common`);
+``objnav episodes make --scenes DIR --out FILE`` samples episodes for any folder. Bad files
+are one-line errors with exit code 2 (:func:`user_errors`), and warnings (unknown
+categories, skipped episodes) one line each.
 """
 
 from __future__ import annotations
@@ -16,13 +17,7 @@ from typing import Iterator, Optional
 
 import typer
 
-from objnav.cli.common import fail
-
-SCENES_HELP = "Folder of your scenes (.glb, HM3D-Semantics); episode scene_ids are relative to it. Only read."
-EPISODES_HELP = "Habitat ObjectNav episode file, or a split file/folder with content/ (needs --scenes)."
-UP_AXIS_HELP = "Up axis of the scene files: auto (dataset config, asset.extras.up_axis, else the format's), y or z."
-CATEGORY_MAP_HELP = "Category map: hm3d, mp3d, or a .yaml/.csv file 'dataset name -> objnav category'."
-SUCCESS_REGION_HELP = "Success near Habitat view points where goals have them (auto), always (view_points), or never (instances)."
+from objnav.cli.common import SCENES_HELP, UP_AXIS_AUTO, CategoryMapOption, UpAxisOption, fail
 
 episodes_app = typer.Typer(help="ObjectNav episode files for your own scenes.", no_args_is_help=True)
 
@@ -86,8 +81,8 @@ def episodes_make(
     out: Path = typer.Option(..., "--out", help="Episode file to write (.json.gz or .json), Habitat's format."),
     per_scene: int = typer.Option(50, "--per-scene", help="Episodes per scene."),
     seed: int = typer.Option(0, help="Sampling seed (episodes are a pure function of seed and scene)."),
-    up_axis: str = typer.Option("auto", "--up-axis", help=UP_AXIS_HELP),
-    category_map: Optional[str] = typer.Option(None, "--category-map", help=CATEGORY_MAP_HELP),
+    up_axis: UpAxisOption = UP_AXIS_AUTO,
+    category_map: CategoryMapOption = None,
     profile: str = typer.Option("cpu", help="Config profile giving the agent body and camera."),
 ) -> None:
     """Sample ObjectNav episodes for every scene in a folder (the built-in rules), in Habitat's format."""

@@ -12,10 +12,10 @@ from typing import Optional
 
 import typer
 
-from objnav.cli.common import fail
-from objnav.cli.scenes_user import (CATEGORY_MAP_HELP, EPISODES_HELP, SCENES_HELP, SUCCESS_REGION_HELP, UP_AXIS_HELP,
-                                    check_pair, scene_settings, user_errors)
-from objnav.eval.backend import BACKEND_HELP, RAY_ADDRESS_HELP
+from objnav.cli.common import (DATASET_ROOT, EPISODES_HELP, LOCAL_BACKEND, SUCCESS_REGION_AUTO, UP_AXIS_AUTO,
+                               BackendOption, CategoryMapOption, ConfigFileOption, OverridesArgument, QuietOption,
+                               RayAddressOption, RootOption, ScenesOption, SuccessRegionOption, UpAxisOption)
+from objnav.cli.scenes_user import check_pair, scene_settings, user_errors
 
 DEFAULT_PROFILE = "cpu"
 
@@ -38,22 +38,22 @@ def train_command(
     agent: str = typer.Option(..., "--agent", help="What to train: drq or semexp."),
     out: Path = typer.Option(..., "--out", help="Run folder, e.g. runs/NAME (metrics.csv, last.pt, eval/, curve)."),
     profile: Optional[str] = typer.Option(None, help=f"Config profile: cpu or paper (default {DEFAULT_PROFILE})."),
-    config_file: Optional[Path] = typer.Option(None, "--config", help="YAML file merged over the profile."),
-    overrides: Optional[list[str]] = typer.Argument(None, help="section.key=value config overrides."),
+    config_file: ConfigFileOption = None,
+    overrides: OverridesArgument = None,
     resume: bool = typer.Option(False, "--resume", help="Continue the run in --out from its last.pt."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Discard a run already in --out and start again."),
     workers: Optional[int] = typer.Option(None, "--workers", help="Env worker processes (train.workers)."),
     frames: Optional[int] = typer.Option(None, "--frames", help="Frame budget (train.total_frames)."),
-    root: Path = typer.Option(Path("data/objnav_v2"), help="Dataset folder (built there when missing)."),
+    root: RootOption = DATASET_ROOT,
     no_tensorboard: bool = typer.Option(False, "--no-tensorboard", help="Log to metrics.csv only."),
-    quiet: bool = typer.Option(False, help="No progress bar."),
-    scenes: Optional[Path] = typer.Option(None, "--scenes", help=SCENES_HELP),
+    quiet: QuietOption = False,
+    scenes: ScenesOption = None,
     episodes: Optional[Path] = typer.Option(None, "--episodes", help="Training episodes: " + EPISODES_HELP),
-    up_axis: str = typer.Option("auto", "--up-axis", help=UP_AXIS_HELP),
-    category_map: Optional[str] = typer.Option(None, "--category-map", help=CATEGORY_MAP_HELP),
-    success_region: str = typer.Option("auto", "--success-region", help=SUCCESS_REGION_HELP),
-    backend: str = typer.Option("local", "--backend", help=BACKEND_HELP),
-    ray_address: Optional[str] = typer.Option(None, "--ray-address", help=RAY_ADDRESS_HELP),
+    up_axis: UpAxisOption = UP_AXIS_AUTO,
+    category_map: CategoryMapOption = None,
+    success_region: SuccessRegionOption = SUCCESS_REGION_AUTO,
+    backend: BackendOption = LOCAL_BACKEND,
+    ray_address: RayAddressOption = None,
 ) -> None:
     """Train the DrQ or SemExp long-term-goal policy (resumable; the result is --out/last.pt).
 
