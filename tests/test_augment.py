@@ -15,7 +15,7 @@ from objnav.agents.augment import (
     centre_crop,
     make_augmentation,
 )
-from objnav.agents.drq_config import AUGMENTATIONS, DrqConfig
+from objnav.agents.drq_config import AugmentationKind, DrqConfig
 
 SIZE, CROP, PAD = 40, 34, 4
 
@@ -107,7 +107,7 @@ def test_rotate_draws_stay_within_the_range() -> None:
 def test_registry_gives_every_augmentation_at_the_crop_size() -> None:
     cfg = DrqConfig(input_size=SIZE, crop_size=CROP)
     x = _maps()
-    for name in AUGMENTATIONS:
+    for name in AugmentationKind:
         out = make_augmentation(name, cfg)(x, torch.Generator().manual_seed(0))
         assert out.shape == (6, 3, CROP, CROP), name
     torch.testing.assert_close(NoAugmentation(CROP)(x), centre_crop(x, CROP))

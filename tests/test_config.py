@@ -1,11 +1,25 @@
 """The config system: profiles load, overrides apply, unknown keys are errors naming the key."""
 
+import json
 from pathlib import Path
 
 import pytest
+import yaml
 
 from objnav.config import ConfigError
 from objnav.train.config import load_config
+
+REPO = Path(__file__).resolve().parents[1]
+# Settings with a fixed set of values (str enums) and the values each allows.
+ENUM_SETTINGS = {
+    "task.success_protocol": ("end", "stop"),
+    "mapping.goal_channel": ("none", "first", "extra"),
+    "drq.augmentation": ("shift", "flip", "grayscale", "rotate", "none"),
+    "semexp.obs_dtype": ("uint8", "float16", "float32"),
+    "train.pool": ("auto", "inline", "process"),
+    "train.train_split": ("train", "val", "test"),
+    "train.eval_split": ("train", "val", "test"),
+}
 
 
 def test_profiles_load_with_their_resolutions() -> None:
@@ -93,3 +107,58 @@ def test_stored_configs_of_earlier_versions_upgrade() -> None:
     stored["task"]["odometry_noise"] = True
     with pytest.raises(ConfigError, match=r"old\.pt.*task\.odometry_noise"):
         upgrade_stored(stored, Config, "old.pt")
+
+
+def _setting(cfg, dotted: str):
+    section, key = dotted.split(".")
+    return getattr(getattr(cfg, section), key)
+
+
+@pytest.mark.parametrize("dotted", sorted(ENUM_SETTINGS))
+def test_enum_settings_take_their_values_and_name_them_when_wrong(dotted: str, tmp_path: Path) -> None:
+    from objnav.config import to_dict
+
+    allowed = ENUM_SETTINGS[dotted]
+    for value in allowed:  # each value by override and by YAML file; stored as the plain string
+        cfg = load_config("cpu", overrides=[f"{dotted}={value}"])
+        assert _setting(cfg, dotted) == value and isinstance(_setting(cfg, dotted), str)
+        section, key = dotted.split(".")
+        stored = to_dict(cfg)[section][key]
+        assert type(stored) is str and stored == value
+        mine = tmp_path / "mine.yaml"
+        mine.write_text(f"{section}:\n  {key}: {value}\n")
+        assert _setting(load_config("paper", config_file=mine), dotted) == value
+        assert yaml.safe_load(yaml.safe_dump(to_dict(cfg)))[section][key] == value
+    mine.write_text(f"{section}:\n  {key}: sideways\n")
+    for where, kwargs in (("override", {"overrides": [f"{dotted}=sideways"]}), ("mine.yaml", {"config_file": mine})):
+        with pytest.raises(ConfigError) as err:
+            load_config("cpu", **kwargs)
+        line = str(err.value)
+        assert "\n" not in line and where in line and f"'{dotted}'" in line and "'sideways'" in line
+        assert f"must be one of {', '.join(allowed)}," in line
+
+
+def _committed_configs() -> list[tuple[str, dict]]:
+    """Every run config stored in results/ (run.json) and in the committed DrQ policy file."""
+    import torch
+
+    found = [(str(p.relative_to(REPO)), json.loads(p.read_text())["config"])
+             for p in sorted((REPO / "results").rglob("run.json"))]
+    policy = torch.load(REPO / "models" / "drq_cpu.pt", map_location="cpu", weights_only=True)
+    return found + [("models/drq_cpu.pt", policy["config"])]
+
+
+def test_committed_run_configs_load_with_their_enum_values() -> None:
+    from objnav.config import upgrade_stored
+    from objnav.train.config import Config
+
+    configs = _committed_configs()
+    assert len(configs) >= 10
+    for name, stored in configs:
+        upgraded = upgrade_stored(stored, Config, name)
+        for dotted in ENUM_SETTINGS:
+            section, key = dotted.split(".")
+            value = upgraded[section][key]
+            assert type(value) is str and value in ENUM_SETTINGS[dotted], (name, dotted)
+            if key in stored.get(section, {}):
+                assert value == stored[section][key], (name, dotted)

@@ -33,6 +33,7 @@ RETIRED_KEYS: dict[str, Any] = {
 }
 
 T = TypeVar("T")
+E = TypeVar("E", bound=enum.Enum)
 
 
 class ConfigError(UserError, ValueError):
@@ -72,8 +73,7 @@ def _convert(value: Any, annotation: Any, where: str, source: str) -> Any:
         try:
             return annotation(value)
         except ValueError as err:
-            names = ", ".join(str(m.value) for m in annotation)
-            raise ConfigError(f"{source}: '{where}' must be one of {names}, got {value!r}") from err
+            raise ConfigError(f"{source}: '{where}' must be one of {choices(annotation)}, got {value!r}") from err
     if annotation is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{source}: '{where}' must be a number, got {value!r}")
@@ -91,6 +91,20 @@ def _convert(value: Any, annotation: Any, where: str, source: str) -> Any:
             raise ConfigError(f"{source}: '{where}' must be a string, got {value!r}")
         return value
     return value
+
+
+def choices(kind: type[enum.Enum]) -> str:
+    """The values of an enum setting, for messages: ``"end, stop"``."""
+    return ", ".join(str(m.value) for m in kind)
+
+
+def choice(kind: type[E], value: Any, what: str) -> E:
+    """``value`` as a member of the enum ``kind`` (a member passes through); a value that
+    is none of them is a ``ValueError`` naming ``what`` and the choices."""
+    try:
+        return kind(value)
+    except ValueError:
+        raise ValueError(f"unknown {what} '{value}' (choose one of {choices(kind)})") from None
 
 
 def from_dict(cls: type[T], data: dict[str, Any], source: str = "<dict>", prefix: str = "") -> T:

@@ -20,7 +20,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from objnav.agents.drq_config import AUGMENTATIONS, DrqConfig
+from objnav.agents.drq_config import AugmentationKind, DrqConfig
+from objnav.config import choice
 
 
 def centre_crop(x: Tensor, crop: int) -> Tensor:
@@ -175,18 +176,15 @@ class NoAugmentation(_Base):
         return centre_crop(x, self.crop)
 
 
-_REGISTRY: dict[str, Callable[[DrqConfig], Augmentation]] = {
-    "shift": lambda cfg: RandomShift(cfg.shift_pad, cfg.crop_size),
-    "flip": lambda cfg: RandomFlip(cfg.flip_prob, cfg.crop_size),
-    "grayscale": lambda cfg: RandomGrayscale(cfg.grayscale_prob, cfg.crop_size),
-    "rotate": lambda cfg: RandomRotate(cfg.rotate_max_deg, cfg.crop_size),
-    "none": lambda cfg: NoAugmentation(cfg.crop_size),
+_REGISTRY: dict[AugmentationKind, Callable[[DrqConfig], Augmentation]] = {
+    AugmentationKind.SHIFT: lambda cfg: RandomShift(cfg.shift_pad, cfg.crop_size),
+    AugmentationKind.FLIP: lambda cfg: RandomFlip(cfg.flip_prob, cfg.crop_size),
+    AugmentationKind.GRAYSCALE: lambda cfg: RandomGrayscale(cfg.grayscale_prob, cfg.crop_size),
+    AugmentationKind.ROTATE: lambda cfg: RandomRotate(cfg.rotate_max_deg, cfg.crop_size),
+    AugmentationKind.NONE: lambda cfg: NoAugmentation(cfg.crop_size),
 }
 
 
-def make_augmentation(name: str, cfg: DrqConfig) -> Augmentation:
-    """The augmentation called ``name`` (one of ``AUGMENTATIONS``) with ``cfg``'s settings."""
-    try:
-        return _REGISTRY[name](cfg)
-    except KeyError:
-        raise ValueError(f"unknown augmentation '{name}' (choose one of {', '.join(AUGMENTATIONS)})") from None
+def make_augmentation(name: AugmentationKind | str, cfg: DrqConfig) -> Augmentation:
+    """The augmentation called ``name`` with ``cfg``'s settings."""
+    return _REGISTRY[choice(AugmentationKind, name, "augmentation")](cfg)

@@ -6,9 +6,20 @@ CPU-budget options. Every field is one named hyperparameter so a run's YAML says
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
 
-AUGMENTATIONS = ("shift", "flip", "grayscale", "rotate", "none")
+
+class AugmentationKind(enum.StrEnum):
+    """DrQ's image augmentation (paper Table III; :mod:`objnav.agents.augment`)."""
+
+    SHIFT = "shift"  # replicate-pad and random crop (DrQ's own)
+    FLIP = "flip"
+    GRAYSCALE = "grayscale"
+    ROTATE = "rotate"
+    NONE = "none"
+
+
 ACTION_DIM = 2  # the long-term goal: a point of the local map in [-1, 1]^2
 ACTOR_LAGS = (0, 1)  # drq.actor_lag_rounds: in step with the learner, or one round behind
 
@@ -49,7 +60,7 @@ class DrqConfig:
     input_size: int = 240
     crop_size: int = 208  # encoder input: random crop in training, centre crop when acting
     shift_pad: int = 4  # replicate-pad of the random shift
-    augmentation: str = "shift"
+    augmentation: AugmentationKind = AugmentationKind.SHIFT
     num_target_augs: int = 2  # K of equation (1)
     num_q_augs: int = 2  # M of equation (2)
     flip_prob: float = 0.1  # per axis, per sample
@@ -96,11 +107,9 @@ class DrqConfig:
         for name, value in positive_ints.items():
             if value <= 0:
                 raise ValueError(f"drq.{name} must be positive, got {value}")
-        if self.augmentation not in AUGMENTATIONS:
-            raise ValueError(f"drq.augmentation must be one of {AUGMENTATIONS}, got '{self.augmentation}'")
         if self.crop_size > self.input_size + 2 * self.shift_pad:
             raise ValueError("drq.crop_size must not exceed drq.input_size + 2 * drq.shift_pad")
-        if self.augmentation != "shift" and self.crop_size > self.input_size:
+        if self.augmentation != AugmentationKind.SHIFT and self.crop_size > self.input_size:
             raise ValueError("drq.crop_size must not exceed drq.input_size (only 'shift' pads)")
         if (self.input_size - self.crop_size) % 2:
             raise ValueError("drq.input_size - drq.crop_size must be even (centre crop)")

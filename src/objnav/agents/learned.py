@@ -36,7 +36,7 @@ from objnav.agents.semexp import action_to_cell as semexp_action_to_cell
 from objnav.agents.semexp_config import SemExpConfig
 from objnav.checkpoints import KINDS, CheckpointError, read_policy
 from objnav.config import from_dict, upgrade_legacy
-from objnav.mapping.config import MappingConfig
+from objnav.mapping.config import GoalChannel, MappingConfig
 from objnav.mapping.policy_maps import policy_channels
 
 UINT8_MAX = 255
@@ -101,8 +101,8 @@ def effective_mapping(cfg: PolicySections, kind: str) -> MappingConfig:
     policy input's ``goal_channel = "first"`` unless the mapping already asks for one.
     """
     mapping = cfg.mapping
-    if kind == "drq" and cfg.drq.goal_map_channel and mapping.goal_channel == "none":
-        return dataclasses.replace(mapping, goal_channel="first")
+    if kind == "drq" and cfg.drq.goal_map_channel and mapping.goal_channel == GoalChannel.NONE:
+        return dataclasses.replace(mapping, goal_channel=GoalChannel.FIRST)
     return mapping
 
 

@@ -15,11 +15,12 @@ from typing import Any, Protocol
 import torch
 from torch import nn
 
-from objnav.agents.semexp_config import OBS_DTYPES, SemExpConfig
+from objnav.agents.semexp_config import ObsDtype, SemExpConfig
+from objnav.config import choice
 
 UINT8_SCALE = 255.0
 ADVANTAGE_EPS = 1e-5  # added to the std when normalising advantages (SemExp)
-_STORE_DTYPE = {"uint8": torch.uint8, "float16": torch.float16, "float32": torch.float32}
+_STORE_DTYPE = {ObsDtype.UINT8: torch.uint8, ObsDtype.FLOAT16: torch.float16, ObsDtype.FLOAT32: torch.float32}
 
 
 class ActorCritic(Protocol):
@@ -36,11 +37,10 @@ class ActorCritic(Protocol):
     def load_state_dict(self, state: dict[str, Any]) -> Any: ...
 
 
-def encode_obs(obs: torch.Tensor, obs_dtype: str) -> torch.Tensor:
+def encode_obs(obs: torch.Tensor, obs_dtype: ObsDtype | str) -> torch.Tensor:
     """Map in [0, 1] -> storage dtype; uint8 keeps 1/255 steps, so binary maps are exact."""
-    if obs_dtype not in OBS_DTYPES:
-        raise ValueError(f"obs_dtype must be one of {OBS_DTYPES}, got '{obs_dtype}'")
-    if obs_dtype != "uint8":
+    obs_dtype = choice(ObsDtype, obs_dtype, "obs_dtype")
+    if obs_dtype != ObsDtype.UINT8:
         return obs.to(_STORE_DTYPE[obs_dtype])
     if obs.numel() and (float(obs.min()) < 0.0 or float(obs.max()) > 1.0):
         raise ValueError("uint8 rollout storage needs maps in [0, 1]; use obs_dtype float16/float32 otherwise")
@@ -113,14 +113,13 @@ class RolloutStorage:
         num_steps: int,
         num_envs: int,
         obs_shape: tuple[int, ...],
-        obs_dtype: str = "uint8",
+        obs_dtype: ObsDtype | str = ObsDtype.UINT8,
         action_dim: int = 2,
         device: str | torch.device = "cpu",
     ) -> None:
         if num_steps <= 0 or num_envs <= 0:
             raise ValueError(f"num_steps and num_envs must be positive, got {num_steps}, {num_envs}")
-        if obs_dtype not in OBS_DTYPES:
-            raise ValueError(f"obs_dtype must be one of {OBS_DTYPES}, got '{obs_dtype}'")
+        obs_dtype = choice(ObsDtype, obs_dtype, "obs_dtype")
         self.num_steps, self.num_envs = num_steps, num_envs
         self.obs_shape, self.obs_dtype = tuple(obs_shape), obs_dtype
         steps, envs = num_steps, num_envs

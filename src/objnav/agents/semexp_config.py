@@ -7,6 +7,7 @@ Where SemExp's code and the lead's brief disagree, the choice is written next to
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
 
 from objnav.sim.categories import NUM_GOALS
@@ -32,7 +33,14 @@ GAMMA = 0.99
 GAE_LAMBDA = 0.95
 # 0 means SemExp's "auto": max(num_envs // 2, 1) minibatches per epoch.
 AUTO_MINIBATCHES = 0
-OBS_DTYPES = ("uint8", "float16", "float32")
+
+
+class ObsDtype(enum.StrEnum):
+    """How PPO's rollout storage keeps the maps: uint8 (1/255 steps, binary maps exact) or floats."""
+
+    UINT8 = "uint8"
+    FLOAT16 = "float16"
+    FLOAT32 = "float32"
 
 
 @dataclass
@@ -73,7 +81,7 @@ class SemExpConfig:
     normalize_advantages: bool = True
     # How rollout maps are kept: uint8 stores [0, 1] in 1/255 steps (exact for binary
     # channels, a quarter of float32's memory).
-    obs_dtype: str = "uint8"
+    obs_dtype: ObsDtype = ObsDtype.UINT8
 
     def validate(self) -> None:
         if self.input_size < MIN_INPUT_SIZE:
@@ -94,8 +102,6 @@ class SemExpConfig:
             raise ValueError(f"semexp.max_grad_norm must be positive, got {self.max_grad_norm}")
         if self.entropy_coef < 0 or self.value_loss_coef < 0:
             raise ValueError("semexp.entropy_coef and semexp.value_loss_coef must be >= 0")
-        if self.obs_dtype not in OBS_DTYPES:
-            raise ValueError(f"semexp.obs_dtype must be one of {OBS_DTYPES}, got '{self.obs_dtype}'")
 
     def minibatches_for(self, num_envs: int) -> int:
         """Minibatches per epoch for ``num_envs`` environments (resolves the auto rule)."""

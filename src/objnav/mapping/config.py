@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass
 
@@ -25,7 +26,14 @@ NUM_CATEGORIES = 6  # the ObjectNav goal categories (objnav.sim.categories.GOAL_
 FILL_MAX_GAP_M = 0.3
 LOCATION_RADIUS_CELLS = 1  # current location drawn as a (2r+1)^2 square
 RECENTER_MARGIN_CELLS = 40  # re-centre the window when the agent gets this close to its edge
-GOAL_CHANNEL_MODES = ("none", "first", "extra")
+
+
+class GoalChannel(enum.StrEnum):
+    """Where the target's category channel goes in the policy input (:mod:`objnav.mapping.policy_maps`)."""
+
+    NONE = "none"  # nowhere special: the categories in table order
+    FIRST = "first"  # the target's channel first, the others after it in table order
+    EXTRA = "extra"  # an extra copy of the target's channel in front of all categories
 
 
 @dataclass
@@ -56,7 +64,7 @@ class MappingConfig:
     fill_max_gap_m: float = FILL_MAX_GAP_M
     location_radius_cells: int = LOCATION_RADIUS_CELLS
     recenter_margin_cells: int = RECENTER_MARGIN_CELLS
-    goal_channel: str = "none"
+    goal_channel: GoalChannel = GoalChannel.NONE
 
     def validate(self) -> None:
         if self.local_cells > self.global_cells:
@@ -79,7 +87,3 @@ class MappingConfig:
             raise ValueError("mapping.location_radius_cells must be >= 0")
         if not 0 <= self.recenter_margin_cells < self.local_cells // 2:
             raise ValueError("mapping.recenter_margin_cells must be in [0, local_cells / 2)")
-        if self.goal_channel not in GOAL_CHANNEL_MODES:
-            raise ValueError(
-                f"mapping.goal_channel must be one of {', '.join(GOAL_CHANNEL_MODES)}, got '{self.goal_channel}'"
-            )

@@ -30,7 +30,7 @@ import torch
 import torch.nn.functional as F
 
 from objnav.mapping.channels import EXPLORED, FIRST_CATEGORY, OBSTACLE
-from objnav.mapping.config import MappingConfig
+from objnav.mapping.config import GoalChannel, MappingConfig
 from objnav.mapping.state import MapState
 
 LOCAL_OBSTACLE, LOCAL_EXPLORED, LOCAL_LOCATION, LOCAL_VISITED = 0, 1, 2, 3
@@ -40,7 +40,7 @@ POLICY_FIRST_CATEGORY = 8
 
 def policy_channels(cfg: MappingConfig) -> int:
     """Number of channels N of :func:`policy_input` under ``cfg``."""
-    extra = 1 if cfg.goal_channel == "extra" else 0
+    extra = 1 if cfg.goal_channel == GoalChannel.EXTRA else 0
     return POLICY_FIRST_CATEGORY + cfg.num_categories + extra
 
 
@@ -62,12 +62,12 @@ def _pool(grid: torch.Tensor, size: int) -> torch.Tensor:
     return F.adaptive_max_pool2d(grid, size)
 
 
-def _category_order(goal: torch.Tensor, num_categories: int, mode: str) -> torch.Tensor:
+def _category_order(goal: torch.Tensor, num_categories: int, mode: GoalChannel) -> torch.Tensor:
     """(B, n) indices into the category channels for each element's target."""
     base = torch.arange(num_categories, device=goal.device)
-    if mode == "none":
+    if mode == GoalChannel.NONE:
         return base.expand(goal.shape[0], -1)
-    if mode == "first":  # stable sort: the target (key 0) first, the rest in table order
+    if mode == GoalChannel.FIRST:  # stable sort: the target (key 0) first, the rest in table order
         return torch.argsort((base[None] != goal[:, None]).int(), dim=1, stable=True)
     return torch.cat([goal[:, None], base.expand(goal.shape[0], -1)], dim=1)
 
@@ -102,7 +102,7 @@ def policy_input(
         out[i, LOCAL_OBSTACLE] = maps[OBSTACLE]
         out[i, LOCAL_EXPLORED] = maps[EXPLORED]
         out[i, LOCAL_VISITED] = state.visited[i, rows, cols]
-        if cfg.goal_channel == "none":
+        if cfg.goal_channel == GoalChannel.NONE:
             out[i, POLICY_FIRST_CATEGORY:] = maps[FIRST_CATEGORY:]
         else:
             index = torch.tensor(order[i], device=state.device) + FIRST_CATEGORY

@@ -5,12 +5,25 @@ The step, turn and success distance are the run's :class:`objnav.embodiment.Embo
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
 
 MAX_EPISODE_STEPS = 500
-# "end": success when the episode ends within the success distance (the paper and SemExp).
-# "stop": Habitat's stricter protocol, success additionally requires the STOP action.
-SUCCESS_PROTOCOLS = ("end", "stop")
+
+
+class SuccessProtocol(enum.StrEnum):
+    """When an episode that ends within the success distance counts as a success."""
+
+    END = "end"  # whenever it ends there (the paper and SemExp)
+    STOP = "stop"  # only when the agent called STOP there (Habitat's stricter protocol)
+
+
+class DatasetSplit(enum.StrEnum):
+    """The splits of the built-in dataset (:mod:`objnav.task.dataset`)."""
+
+    TRAIN = "train"
+    VAL = "val"
+    TEST = "test"
 
 
 @dataclass
@@ -18,13 +31,9 @@ class TaskConfig:
     """ObjectNav protocol (SPEC section 1)."""
 
     max_episode_steps: int = MAX_EPISODE_STEPS
-    success_protocol: str = "end"
+    success_protocol: SuccessProtocol = SuccessProtocol.END
     allow_sliding: bool = False
 
     def validate(self) -> None:
-        if self.success_protocol not in SUCCESS_PROTOCOLS:
-            raise ValueError(
-                f"task.success_protocol must be one of {SUCCESS_PROTOCOLS}, got '{self.success_protocol}'"
-            )
         if self.max_episode_steps <= 0:
             raise ValueError("task.max_episode_steps must be positive")

@@ -27,6 +27,7 @@ import numpy as np
 from objnav.embodiment import Embodiment
 from objnav.errors import UserError
 from objnav.sim.config import SimConfig
+from objnav.task.config import DatasetSplit
 from objnav.sim.gltf_io import load_scene, save_scene
 from objnav.task.episodes import (
     CONTENT_DIR,
@@ -48,7 +49,7 @@ DATASET_FORMAT = "objnav-objectnav-dataset"
 DATASET_VERSION = 2  # 2: cluttered, textured houses with goal shape variants (generator version 2)
 MANIFEST = "manifest.json"
 SCENES_DIR = "scenes"  # episode scene_ids are relative to root/scenes
-SPLITS = ("train", "val", "test")
+SPLITS = tuple(split.value for split in DatasetSplit)
 TRAIN_SEED_BASE, TRAIN_HOUSES, TRAIN_EPISODES_PER_HOUSE = 100_000, 25, 500
 VAL_SEED_BASE, VAL_HOUSES, VAL_EPISODES_PER_HOUSE = 200_000, 5, 200
 TEST_SEED_BASE, TEST_HOUSES, TEST_EPISODES_PER_HOUSE = 300_000, 5, 200

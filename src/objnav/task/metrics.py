@@ -31,7 +31,8 @@ from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 
-from objnav.task.config import SUCCESS_PROTOCOLS
+from objnav.config import choice
+from objnav.task.config import SuccessProtocol
 from objnav.types import Action
 
 Z_95 = 1.959963984540054  # two-sided 95% quantile of the standard normal
@@ -42,12 +43,12 @@ CI_METHODS = ("normal", "bootstrap")
 METRIC_KEYS = ("success", "spl", "softspl", "dts", "path_length", "collisions")
 
 
-def is_success(distance_to_region_m: float, called_stop: bool, protocol: str = "end") -> bool:
+def is_success(distance_to_region_m: float, called_stop: bool,
+               protocol: SuccessProtocol = SuccessProtocol.END) -> bool:
     """Whether an episode that ends now counts as a success under ``protocol``."""
-    if protocol not in SUCCESS_PROTOCOLS:
-        raise ValueError(f"unknown success protocol '{protocol}' (choose one of {SUCCESS_PROTOCOLS})")
+    protocol = choice(SuccessProtocol, protocol, "success protocol")
     inside = bool(distance_to_region_m <= 0.0)
-    return inside and (called_stop or protocol == "end")
+    return inside and (called_stop or protocol is SuccessProtocol.END)
 
 
 def path_efficiency(shortest_m: float, path_m: float) -> float:
@@ -93,7 +94,7 @@ class EpisodeMetrics:
     """
 
     start_distance_m: float
-    protocol: str = "end"
+    protocol: SuccessProtocol = SuccessProtocol.END
     path_length_m: float = 0.0
     collisions: int = 0
     steps: int = 0
@@ -102,8 +103,7 @@ class EpisodeMetrics:
     done: bool = False
 
     def __post_init__(self) -> None:
-        if self.protocol not in SUCCESS_PROTOCOLS:
-            raise ValueError(f"unknown success protocol '{self.protocol}' (choose one of {SUCCESS_PROTOCOLS})")
+        self.protocol = choice(SuccessProtocol, self.protocol, "success protocol")
         if not (math.isfinite(self.start_distance_m) and self.start_distance_m >= 0.0):
             raise ValueError(f"start distance must be finite and >= 0, got {self.start_distance_m}")
         if math.isnan(self.distance_to_goal_m):

@@ -20,6 +20,7 @@ SemExp: 0.1, 0.02 and no success bonus (0). DrQ applies ``drq.reward_scale`` and
 
 from __future__ import annotations
 
+import enum
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,12 +34,11 @@ from objnav.mapping.config import MappingConfig
 from objnav.perception.config import PerceptionConfig
 from objnav.planning.config import PlannerConfig
 from objnav.sim.config import SimConfig
-from objnav.task.config import TaskConfig
+from objnav.task.config import DatasetSplit, TaskConfig
 from objnav.task.robot_config import RobotConfig
 
 PAPER_FRAMES = 1_000_000  # the paper's budget per run
 DEFAULT_WORKERS = 2
-POOLS = ("auto", "inline", "process")
 ALL_HOUSES = "all"
 SEMEXP_DISTANCE_COEF = 0.1  # SemExp's reward_coeff
 SEMEXP_EXPLORED_COEF = 0.02  # SemExp's intrinsic_rew_coeff (per square metre)
@@ -48,6 +48,14 @@ DEFAULT_CHECKPOINT_EVERY_FRAMES = 50_000
 TRAIN_STATS_WINDOW = 20
 LEARNER_THREADS = 1
 DEVICE_PATTERN = re.compile(r"cpu|cuda(:\d+)?|mps")  # training success/SPL in metrics.csv: mean over the last N episodes
+
+
+class PoolMode(enum.StrEnum):
+    """Where a training run's env streams run (``train.pool``)."""
+
+    AUTO = "auto"  # in processes when there are several streams, else inline
+    INLINE = "inline"  # all in this process, one after the other
+    PROCESS = "process"  # each in its own spawned process
 
 
 @dataclass
@@ -68,14 +76,14 @@ class TrainConfig:
 
     total_frames: int = PAPER_FRAMES
     workers: int = DEFAULT_WORKERS
-    pool: str = "auto"
-    train_split: str = "train"
+    pool: PoolMode = PoolMode.AUTO
+    train_split: DatasetSplit = DatasetSplit.TRAIN
     houses: str | int | tuple[str, ...] = ALL_HOUSES
     houses_seed: int = 0
     reward_distance_coef: float = SEMEXP_DISTANCE_COEF
     reward_explored_coef: float = SEMEXP_EXPLORED_COEF
     reward_success_bonus: float = 0.0
-    eval_split: str = "val"
+    eval_split: DatasetSplit = DatasetSplit.VAL
     eval_every_frames: int = DEFAULT_EVAL_EVERY_FRAMES
     eval_episodes_per_scene: int = DEFAULT_EVAL_EPISODES_PER_SCENE
     eval_workers: int = 0  # 0: as many as ``workers``
@@ -102,8 +110,6 @@ class TrainConfig:
         for name in ("eval_every_frames", "checkpoint_every_frames", "eval_workers", "round_frames"):
             if getattr(self, name) < 0:
                 raise ValueError(f"train.{name} must be >= 0, got {getattr(self, name)}")
-        if self.pool not in POOLS:
-            raise ValueError(f"train.pool must be one of {', '.join(POOLS)}, got '{self.pool}'")
         if isinstance(self.houses, str) and self.houses != ALL_HOUSES:
             raise ValueError(f"train.houses must be '{ALL_HOUSES}', a number or a list of names, got '{self.houses}'")
         if isinstance(self.houses, int) and self.houses < 1:
@@ -117,7 +123,7 @@ class TrainConfig:
 
     def use_processes(self) -> bool:
         """Whether the streams run in spawned worker processes."""
-        return self.pool == "process" or (self.pool == "auto" and self.workers > 1)
+        return self.pool == PoolMode.PROCESS or (self.pool == PoolMode.AUTO and self.workers > 1)
 
     def eval_worker_count(self) -> int:
         return self.eval_workers or self.workers

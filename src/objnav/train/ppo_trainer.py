@@ -26,6 +26,7 @@ import torch
 from objnav.agents.learned import decode_map
 from objnav.agents.ppo import PPO, RolloutStorage
 from objnav.agents.semexp import SemExpPolicy
+from objnav.agents.semexp_config import ObsDtype
 from objnav.train.config import Config
 from objnav.train.learner import LearnerCounters, cpu_state
 from objnav.train.rollout import EpisodeRollout
@@ -35,7 +36,7 @@ METRIC_NAMES = {"value_loss": "value_loss", "action_loss": "action_loss", "entro
                 "approx_kl": "approx_kl"}
 
 
-def fill_storage(episodes: list[EpisodeRollout], obs_dtype: str, gamma: float,
+def fill_storage(episodes: list[EpisodeRollout], obs_dtype: ObsDtype, gamma: float,
                  device: str | torch.device = "cpu") -> RolloutStorage:
     """One storage row per decision of ``episodes`` (see the module docstring)."""
     total = sum(ep.num_decisions for ep in episodes)
