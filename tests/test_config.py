@@ -162,3 +162,26 @@ def test_committed_run_configs_load_with_their_enum_values() -> None:
             assert type(value) is str and value in ENUM_SETTINGS[dotted], (name, dotted)
             if key in stored.get(section, {}):
                 assert value == stored[section][key], (name, dotted)
+
+
+def test_bounds_hold_at_their_edges_and_name_the_setting() -> None:
+    from objnav.config import AT_LEAST_ONE, POSITIVE, UNIT_INTERVAL, Bounds
+
+    half_open = Bounds(0, 1, hi_open=True)
+    cases = [(AT_LEAST_ONE, 1, True), (AT_LEAST_ONE, 0.999, False), (POSITIVE, 0, False), (POSITIVE, 1e-12, True),
+             (UNIT_INTERVAL, 0, True), (UNIT_INTERVAL, 1, True), (UNIT_INTERVAL, 1.001, False),
+             (half_open, 0, True), (half_open, 1, False), (half_open, float("nan"), False)]
+    for rule, value, holds in cases:
+        assert rule.holds(value) is holds, (rule, value)
+    assert [r.describe() for r in (AT_LEAST_ONE, POSITIVE, UNIT_INTERVAL, half_open, Bounds(hi=2))] == [
+        ">= 1", "> 0", "in [0, 1]", "in [0, 1)", "<= 2"]
+    for override, message in (("perception.train.lr=0", "perception.train.lr must be > 0, got 0.0"),
+                              ("perception.train.lr=.nan", "perception.train.lr must be > 0, got nan"),
+                              ("perception.train.color_jitter=1", "perception.train.color_jitter must be in [0, 1)"),
+                              ("perception.train.crop_width=15", "perception.train.crop_width must be >= 16, got 15"),
+                              ("perception.train.input_downsample=3", "input_downsample must be one of 1, 2, 4, got 3"),
+                              ("perception.train.object_view_min_m=6", "object_view_min_m must be below object_view_max_m"),
+                              ("perception.maskrcnn_min_score=1.5", "perception.maskrcnn_min_score must be in [0, 1]")):
+        with pytest.raises(ConfigError) as err:
+            load_config("cpu", overrides=[override])
+        assert message in str(err.value) and "\n" not in str(err.value), override

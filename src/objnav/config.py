@@ -230,6 +230,45 @@ def with_changes(cfg: T, section: str, changes: dict[str, Any], source: str) -> 
     return from_dict(type(cfg), merge(to_dict(cfg), {section: changes}), source=source)
 
 
+# ---------------------------------------------------------------- value checks
+@dataclasses.dataclass(frozen=True)
+class Bounds:
+    """The range a numeric setting must lie in (None: unbounded on that side); ``validate``
+    methods check their fields with :func:`check_bounds` so each rule is written once."""
+
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False  # lo itself is outside
+    hi_open: bool = False
+
+    def holds(self, value: float) -> bool:
+        above = self.lo is None or (value > self.lo if self.lo_open else value >= self.lo)
+        below = self.hi is None or (value < self.hi if self.hi_open else value <= self.hi)
+        return above and below
+
+    def describe(self) -> str:
+        if self.hi is None:
+            return f"{'>' if self.lo_open else '>='} {self.lo:g}"
+        if self.lo is None:
+            return f"{'<' if self.hi_open else '<='} {self.hi:g}"
+        return f"in {'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}{')' if self.hi_open else ']'}"
+
+
+AT_LEAST_ONE = Bounds(1)
+POSITIVE = Bounds(0, lo_open=True)
+NON_NEGATIVE = Bounds(0)
+UNIT_INTERVAL = Bounds(0, 1)
+
+
+def check_bounds(obj: Any, section: str, bounds: dict[str, Bounds]) -> None:
+    """``ValueError`` naming ``section.field``, its range and its value for the first field of
+    ``obj`` outside its :class:`Bounds`."""
+    for name, rule in bounds.items():
+        value = getattr(obj, name)
+        if not rule.holds(value):
+            raise ValueError(f"{section}.{name} must be {rule.describe()}, got {value}")
+
+
 # ---------------------------------------------------------------- older settings files
 EMBODIMENT = "embodiment"
 # Where the body's settings lived before the embodiment section: section -> moved keys.

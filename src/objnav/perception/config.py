@@ -12,10 +12,34 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from objnav.config import AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, UNIT_INTERVAL, Bounds, check_bounds
+
+SECTION, TRAIN_SECTION = "perception", "perception.train"
 PERCEPTION_KINDS = ("gt", "learned", "maskrcnn")
 DEFAULT_LEARNED_WEIGHTS = "models/segmenter_cpu.pt"
 # Mask R-CNN: detections below this score are dropped (SemExp's sem_pred_prob_thr is 0.9).
 MASKRCNN_MIN_SCORE = 0.9
+INPUT_DOWNSAMPLES = (1, 2, 4)
+MIN_CROP_PX = 16
+# The range of each numeric training setting (checked by SegmenterTrainConfig.validate).
+TRAIN_BOUNDS = {
+    "frames_per_house": AT_LEAST_ONE,
+    "val_frames_per_house": AT_LEAST_ONE,
+    "object_view_share": UNIT_INTERVAL,
+    "object_view_min_m": POSITIVE,
+    "width": POSITIVE,
+    "crop_height": Bounds(MIN_CROP_PX),
+    "crop_width": Bounds(MIN_CROP_PX),
+    "epochs": AT_LEAST_ONE,
+    "batch_size": AT_LEAST_ONE,
+    "threads": AT_LEAST_ONE,
+    "lr": POSITIVE,
+    "weight_decay": NON_NEGATIVE,
+    "class_weight_power": NON_NEGATIVE,
+    "max_class_weight": AT_LEAST_ONE,
+    "dice_weight": NON_NEGATIVE,
+    "color_jitter": Bounds(0, 1, hi_open=True),
+}
 
 
 @dataclass
@@ -62,26 +86,12 @@ class SegmenterTrainConfig:
     threads: int = 1
 
     def validate(self) -> None:
-        if self.frames_per_house < 1 or self.val_frames_per_house < 1:
-            raise ValueError("perception.train.frames_per_house and val_frames_per_house must be >= 1")
-        if not 0.0 <= self.object_view_share <= 1.0:
-            raise ValueError("perception.train.object_view_share must be in [0, 1]")
-        if not 0.0 < self.object_view_min_m < self.object_view_max_m:
-            raise ValueError("perception.train.object_view_min_m must be positive and below object_view_max_m")
-        if self.input_downsample not in (1, 2, 4):
-            raise ValueError("perception.train.input_downsample must be 1, 2 or 4")
-        if self.width <= 0:
-            raise ValueError("perception.train.width must be positive")
-        if self.crop_height < 16 or self.crop_width < 16:
-            raise ValueError("perception.train.crop_height and crop_width must be >= 16")
-        if self.epochs < 1 or self.batch_size < 1 or self.threads < 1:
-            raise ValueError("perception.train.epochs, batch_size and threads must be >= 1")
-        if self.lr <= 0 or self.weight_decay < 0:
-            raise ValueError("perception.train.lr must be positive and weight_decay >= 0")
-        if self.class_weight_power < 0 or self.max_class_weight < 1 or self.dice_weight < 0:
-            raise ValueError("perception.train: class_weight_power and dice_weight must be >= 0, max_class_weight >= 1")
-        if not 0.0 <= self.color_jitter < 1.0:
-            raise ValueError("perception.train.color_jitter must be in [0, 1)")
+        check_bounds(self, TRAIN_SECTION, TRAIN_BOUNDS)
+        if not self.object_view_min_m < self.object_view_max_m:
+            raise ValueError(f"{TRAIN_SECTION}.object_view_min_m must be below object_view_max_m")
+        if self.input_downsample not in INPUT_DOWNSAMPLES:
+            raise ValueError(f"{TRAIN_SECTION}.input_downsample must be one of "
+                             f"{', '.join(map(str, INPUT_DOWNSAMPLES))}, got {self.input_downsample}")
 
 
 @dataclass
@@ -103,6 +113,5 @@ class PerceptionConfig:
             raise ValueError(f"perception.kind must be one of {', '.join(PERCEPTION_KINDS)}, got '{self.kind}'")
         if self.kind == "maskrcnn" and not self.weights:
             raise ValueError("perception.weights must name a local Mask R-CNN weights file when kind is 'maskrcnn'")
-        if not 0.0 <= self.maskrcnn_min_score <= 1.0:
-            raise ValueError("perception.maskrcnn_min_score must be in [0, 1]")
+        check_bounds(self, SECTION, {"maskrcnn_min_score": UNIT_INTERVAL})
         self.train.validate()
