@@ -33,6 +33,7 @@ RETIRED_KEYS: dict[str, Any] = {
 }
 
 T = TypeVar("T")
+E = TypeVar("E", bound=enum.Enum)
 
 
 class ConfigError(UserError, ValueError):
@@ -72,8 +73,7 @@ def _convert(value: Any, annotation: Any, where: str, source: str) -> Any:
         try:
             return annotation(value)
         except ValueError as err:
-            names = ", ".join(str(m.value) for m in annotation)
-            raise ConfigError(f"{source}: '{where}' must be one of {names}, got {value!r}") from err
+            raise ConfigError(f"{source}: '{where}' must be one of {choices(annotation)}, got {value!r}") from err
     if annotation is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{source}: '{where}' must be a number, got {value!r}")
@@ -91,6 +91,20 @@ def _convert(value: Any, annotation: Any, where: str, source: str) -> Any:
             raise ConfigError(f"{source}: '{where}' must be a string, got {value!r}")
         return value
     return value
+
+
+def choices(kind: type[enum.Enum]) -> str:
+    """The values of an enum setting, for messages: ``"end, stop"``."""
+    return ", ".join(str(m.value) for m in kind)
+
+
+def choice(kind: type[E], value: Any, what: str) -> E:
+    """``value`` as a member of the enum ``kind`` (a member passes through); a value that
+    is none of them is a ``ValueError`` naming ``what`` and the choices."""
+    try:
+        return kind(value)
+    except ValueError:
+        raise ValueError(f"unknown {what} '{value}' (choose one of {choices(kind)})") from None
 
 
 def from_dict(cls: type[T], data: dict[str, Any], source: str = "<dict>", prefix: str = "") -> T:
@@ -214,6 +228,45 @@ def with_changes(cfg: T, section: str, changes: dict[str, Any], source: str) -> 
     if not changes:
         return cfg
     return from_dict(type(cfg), merge(to_dict(cfg), {section: changes}), source=source)
+
+
+# ---------------------------------------------------------------- value checks
+@dataclasses.dataclass(frozen=True)
+class Bounds:
+    """The range a numeric setting must lie in (None: unbounded on that side); ``validate``
+    methods check their fields with :func:`check_bounds` so each rule is written once."""
+
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False  # lo itself is outside
+    hi_open: bool = False
+
+    def holds(self, value: float) -> bool:
+        above = self.lo is None or (value > self.lo if self.lo_open else value >= self.lo)
+        below = self.hi is None or (value < self.hi if self.hi_open else value <= self.hi)
+        return above and below
+
+    def describe(self) -> str:
+        if self.hi is None:
+            return f"{'>' if self.lo_open else '>='} {self.lo:g}"
+        if self.lo is None:
+            return f"{'<' if self.hi_open else '<='} {self.hi:g}"
+        return f"in {'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}{')' if self.hi_open else ']'}"
+
+
+AT_LEAST_ONE = Bounds(1)
+POSITIVE = Bounds(0, lo_open=True)
+NON_NEGATIVE = Bounds(0)
+UNIT_INTERVAL = Bounds(0, 1)
+
+
+def check_bounds(obj: Any, section: str, bounds: dict[str, Bounds]) -> None:
+    """``ValueError`` naming ``section.field``, its range and its value for the first field of
+    ``obj`` outside its :class:`Bounds`."""
+    for name, rule in bounds.items():
+        value = getattr(obj, name)
+        if not rule.holds(value):
+            raise ValueError(f"{section}.{name} must be {rule.describe()}, got {value}")
 
 
 # ---------------------------------------------------------------- older settings files

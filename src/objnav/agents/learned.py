@@ -36,7 +36,7 @@ from objnav.agents.semexp import action_to_cell as semexp_action_to_cell
 from objnav.agents.semexp_config import SemExpConfig
 from objnav.checkpoints import KINDS, CheckpointError, read_policy
 from objnav.config import from_dict, upgrade_legacy
-from objnav.mapping.config import MappingConfig
+from objnav.mapping.config import GoalChannel, MappingConfig
 from objnav.mapping.policy_maps import policy_channels
 
 UINT8_MAX = 255
@@ -103,8 +103,8 @@ def effective_mapping(cfg: PolicySections, kind: str) -> MappingConfig:
     """
     mapping = cfg.mapping
     wants = {"drq": cfg.drq.goal_map_channel, "semexp": cfg.semexp.goal_map_channel}.get(kind, False)
-    if wants and mapping.goal_channel == "none":
-        return dataclasses.replace(mapping, goal_channel="first")
+    if wants and mapping.goal_channel == GoalChannel.NONE:
+        return dataclasses.replace(mapping, goal_channel=GoalChannel.FIRST)
     return mapping
 
 

@@ -39,7 +39,8 @@ from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 
-from objnav.task.config import SUCCESS_PROTOCOLS
+from objnav.config import choice
+from objnav.task.config import SuccessProtocol
 from objnav.types import Action
 
 Z_95 = 1.959963984540054  # two-sided 95% quantile of the standard normal
@@ -78,12 +79,12 @@ def target_in_view(semantic: np.ndarray, depth: np.ndarray, semantic_id: int) ->
     return int(np.count_nonzero((semantic == semantic_id) & (depth <= SEEN_RANGE_M))) >= SEEN_MIN_PIXELS
 
 
-def is_success(distance_to_region_m: float, called_stop: bool, protocol: str = "end") -> bool:
+def is_success(distance_to_region_m: float, called_stop: bool,
+               protocol: SuccessProtocol = SuccessProtocol.END) -> bool:
     """Whether an episode that ends now counts as a success under ``protocol``."""
-    if protocol not in SUCCESS_PROTOCOLS:
-        raise ValueError(f"unknown success protocol '{protocol}' (choose one of {SUCCESS_PROTOCOLS})")
+    protocol = choice(SuccessProtocol, protocol, "success protocol")
     inside = bool(distance_to_region_m <= 0.0)
-    return inside and (called_stop or protocol == "end")
+    return inside and (called_stop or protocol is SuccessProtocol.END)
 
 
 def path_efficiency(shortest_m: float, path_m: float) -> float:
@@ -129,7 +130,7 @@ class EpisodeMetrics:
     """
 
     start_distance_m: float
-    protocol: str = "end"
+    protocol: SuccessProtocol = SuccessProtocol.END
     path_length_m: float = 0.0
     collisions: int = 0
     steps: int = 0
@@ -139,8 +140,7 @@ class EpisodeMetrics:
     target_seen: bool = False  # set by the env from ground truth (target_in_view)
 
     def __post_init__(self) -> None:
-        if self.protocol not in SUCCESS_PROTOCOLS:
-            raise ValueError(f"unknown success protocol '{self.protocol}' (choose one of {SUCCESS_PROTOCOLS})")
+        self.protocol = choice(SuccessProtocol, self.protocol, "success protocol")
         if not (math.isfinite(self.start_distance_m) and self.start_distance_m >= 0.0):
             raise ValueError(f"start distance must be finite and >= 0, got {self.start_distance_m}")
         if math.isnan(self.distance_to_goal_m):
