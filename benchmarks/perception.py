@@ -6,9 +6,12 @@
 Renders ``--frames`` views of a generated house (seed ``--seed``) at random navigable
 poses at the profile's resolution (cpu: 160x120) and times
 ``LearnedSegmenter.predict`` on each (batch 1, as the agent calls it; BatchNorm folded at
-load), after warm-up frames, with torch, BLAS and OpenMP pinned to one thread. Reports the
+load, the traced frozen graph the agent runs), after warm-up frames, with torch, BLAS and
+OpenMP pinned to one thread. Each frame is also run eagerly (``graph=False``, the fallback
+when tracing fails), alternating with the graph so both see the same load. Reports the
 median and mean by wall clock and by this thread's CPU time (the machine is shared, so
-the CPU figure is the steadier one). Goal (issue 10): at most 8 ms per 160x120 frame.
+the CPU figure is the steadier one) and the eager figures beside them. Goal (issue 10):
+at most 8 ms per 160x120 frame.
 Without a weights file the network of the default settings is timed with random
 weights (speed does not depend on the values) and the output says so.
 """
@@ -63,6 +66,7 @@ def main() -> None:
         net = MobileNetV3LRASPP(SegmenterArch(in_depth=tcfg.in_depth, width=tcfg.width,
                                                input_downsample=tcfg.input_downsample))
         segmenter, source = LearnedSegmenter(net, sim.depth_max_m), "random weights (no weights file)"
+    eager = LearnedSegmenter(segmenter.net, segmenter.depth_max_m, graph=False)
     scene = generate_house(args.seed)
     body = cfg.embodiment
     grid = NavGrid.from_scene(scene, body.agent_radius_m, body.agent_height_m, sim.nav_cell_m, body.obstacle_min_height_m)
@@ -75,13 +79,17 @@ def main() -> None:
         f = renderer.render(float(x), float(y), float(yaw), body.camera_height_m, sim.camera_tilt_deg)
         observations.append(Observations(rgb=f.rgb, depth=f.depth, pose=np.zeros(3), goal=0, intrinsics=intrinsics,
                                          depth_range=(sim.depth_min_m, sim.depth_max_m)))
-    wall, cpu = [], []
+    times: dict[str, tuple[list[float], list[float]]] = {"graph": ([], []), "eager": ([], [])}
     for k, obs in enumerate(observations):
-        t0, c0 = time.perf_counter(), time.thread_time()
-        segmenter.predict(obs)
-        if k >= WARMUP_FRAMES:
-            wall.append((time.perf_counter() - t0) * MS)
-            cpu.append((time.thread_time() - c0) * MS)
+        for name, seg in (("graph", segmenter), ("eager", eager)):
+            t0, c0 = time.perf_counter(), time.thread_time()
+            seg.predict(obs)
+            if k >= WARMUP_FRAMES:
+                times[name][0].append((time.perf_counter() - t0) * MS)
+                times[name][1].append((time.thread_time() - c0) * MS)
+    (wall, cpu), (eager_wall, eager_cpu) = times["graph"], times["eager"]
+    first = observations[0]
+    traced = segmenter.graphs.uses_graph(torch.as_tensor(first.rgb)[None], torch.as_tensor(first.depth)[None])
     result = {
         "benchmark": "perception",
         "weights": source,
@@ -94,6 +102,11 @@ def main() -> None:
         "wall_ms_mean": round(statistics.fmean(wall), 3),
         "cpu_ms_median": round(statistics.median(cpu), 3),
         "cpu_ms_mean": round(statistics.fmean(cpu), 3),
+        "graph": traced,
+        "eager_wall_ms_median": round(statistics.median(eager_wall), 3),
+        "eager_cpu_ms_median": round(statistics.median(eager_cpu), 3),
+        "eager_cpu_ms_mean": round(statistics.fmean(eager_cpu), 3),
+        "speedup_cpu_median": round(statistics.median(eager_cpu) / statistics.median(cpu), 3),
         "goal_ms": GOAL_MS,
         "meets_goal_cpu": statistics.median(cpu) <= GOAL_MS,
         "load_average": [round(v, 2) for v in os.getloadavg()],
@@ -109,6 +122,8 @@ def main() -> None:
     print(f"  wall  median {result['wall_ms_median']:.2f} ms  mean {result['wall_ms_mean']:.2f} ms")
     print(f"  CPU   median {result['cpu_ms_median']:.2f} ms  mean {result['cpu_ms_mean']:.2f} ms  "
           f"(goal <= {GOAL_MS} ms: {'met' if result['meets_goal_cpu'] else 'not met'})")
+    print(f"  eager CPU median {result['eager_cpu_ms_median']:.2f} ms (graph {'used' if traced else 'NOT used'}: "
+          f"{result['speedup_cpu_median']:.2f}x)")
 
 
 if __name__ == "__main__":

@@ -275,3 +275,62 @@ def test_committed_weights_reach_the_reports_val_iou(tmp_path_factory) -> None:
     metrics = evaluate(seg, frames, intrinsics, cfg.mapping.category_min_score)
     # Channels in the wrong order (or weights that do not load right) would give an IoU near 0.
     assert metrics["pooled_iou"] >= report["pooled_iou"] - IOU_TOLERANCE, (metrics["pooled_iou"], report["pooled_iou"])
+
+
+def _settled_net(seed: int, in_depth: bool) -> MobileNetV3LRASPP:
+    """A small network with BatchNorm statistics moved off their initial values."""
+    torch.manual_seed(seed)
+    net = MobileNetV3LRASPP(SegmenterArch(in_depth=in_depth, width=0.5))
+    net.train()
+    with torch.no_grad():
+        net(torch.rand(4, net.arch.in_channels, H, W))
+    return net.eval()
+
+
+@pytest.mark.parametrize("in_depth", [True, False])
+def test_traced_graph_gives_the_eager_scores(in_depth: bool) -> None:
+    net = _settled_net(2, in_depth)
+    reference = MobileNetV3LRASPP(net.arch)
+    reference.load_state_dict(net.state_dict())
+    graph, eager = LearnedSegmenter(net, 5.0), LearnedSegmenter(reference, 5.0, graph=False)
+    rng = np.random.default_rng(3)
+    frames = [_obs(rng) for _ in range(3)]
+    first = frames[0]
+    assert graph.graphs.uses_graph(torch.as_tensor(first.rgb)[None], torch.as_tensor(first.depth)[None])
+    assert not eager.graphs.uses_graph(torch.as_tensor(first.rgb)[None], torch.as_tensor(first.depth)[None])
+    for obs in frames:  # frames after the one traced on, and a batch of another shape
+        assert torch.allclose(graph.predict(obs), eager.predict(obs), rtol=0.0, atol=1e-5)
+    assert torch.allclose(graph.predict_batch(frames), eager.predict_batch(frames), rtol=0.0, atol=1e-5)
+    # and both are what the trained network computes: the softmax of the unfolded network
+    parts = [torch.as_tensor(first.rgb)[None].permute(0, 3, 1, 2).float() / 255.0]
+    if in_depth:
+        parts.append(torch.as_tensor(first.depth)[None, None] / 5.0)
+    with torch.inference_mode():
+        expected = torch.softmax(_settled_net(2, in_depth)(torch.cat(parts, dim=1)), 1)[0, 1:]
+    assert torch.allclose(graph.predict(first), expected, rtol=0.0, atol=1e-5)
+
+
+class _CallCounting(MobileNetV3LRASPP):
+    """A network whose goal logits grow with every call: a trace freezes the count, so the
+    traced graph disagrees with the eager module and must not be used."""
+
+    calls = 0
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        self.calls += 1
+        logits = super().forward(x)
+        return torch.cat([logits[:, :1], logits[:, 1:] + float(self.calls)], dim=1)
+
+
+def test_a_graph_that_differs_from_eager_is_not_used() -> None:
+    torch.manual_seed(4)
+    net = _CallCounting(SegmenterArch(width=0.5)).eval()
+    seg = LearnedSegmenter(net, 5.0)
+    obs = _obs(np.random.default_rng(5))
+    with pytest.warns(UserWarning, match="running eagerly"):
+        used = seg.graphs.uses_graph(torch.as_tensor(obs.rgb)[None], torch.as_tensor(obs.depth)[None])
+    assert not used
+    with torch.inference_mode():  # the eager module's answer for this (next) call
+        calls = net.calls
+        got = seg.predict(obs)
+    assert net.calls == calls + 1 and tuple(got.shape) == (NUM_GOALS, H, W)

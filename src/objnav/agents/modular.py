@@ -125,12 +125,12 @@ class ModularAgent(Agent):
         self.mapper.update(self.state, np.asarray(obs.depth, dtype=np.float32)[None], masks,
                            np.asarray(obs.pose, dtype=np.float32)[None], obs.intrinsics, obs.camera,
                            tuple(obs.depth_range))
-        detections = self._pixels.cells(obs, masks[0, obs.goal].cpu().numpy())
-        if self.tracker.wants_seen:
-            seen = self._pixels.seen_cells(obs, self.planner.cfg.target_miss_range_m)
-            self.tracker.update(detections, seen, self._agent_rc())
+        target = masks[0, obs.goal].cpu().numpy()
+        if self.tracker.wants_seen:  # the evidence tracker takes flat cell indices
+            seen = self._pixels.seen_indices(obs, self.planner.cfg.target_miss_range_m)
+            self.tracker.update_cells(self._pixels.cell_indices(obs, target), seen, self._agent_rc())
         else:
-            self.tracker.update(detections)
+            self.tracker.update(self._pixels.cells(obs, target))
         t2 = self.clock()
         if self._until_decision <= 0:
             self._decide(obs)

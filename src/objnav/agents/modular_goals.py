@@ -15,9 +15,9 @@ from scipy import ndimage
 from objnav.mapping.config import MappingConfig
 from objnav.mapping.mapper import FAR_TOLERANCE_M
 from objnav.mapping.projection import agent_frame_directions
-from objnav.mapping.state import metres_to_cells
 from objnav.types import CameraIntrinsics, CameraPose, Observations
 
+NO_CELLS = np.zeros(0, dtype=np.int64)
 SEEN_STRIDE = 2  # pixel stride of the cells a frame sees (at 3 m a pixel spans ~3 cm, a cell 5 cm)
 
 
@@ -31,47 +31,63 @@ class TargetPixels:
 
     def __init__(self, cfg: MappingConfig) -> None:
         self.cfg = cfg
-        self._dirs: dict[tuple[CameraIntrinsics, CameraPose], np.ndarray] = {}
+        self._dirs: dict[tuple[CameraIntrinsics, CameraPose], tuple[np.ndarray, np.ndarray]] = {}
         self._empty = np.zeros((cfg.global_cells, cfg.global_cells), dtype=bool)
         self._empty.flags.writeable = False  # returned on every frame without a detection
 
     def cells(self, obs: Observations, target: np.ndarray) -> np.ndarray:
         """(G, G) bool detections of this frame; ``target`` (H, W) mask or scores of the goal."""
+        flat = self.cell_indices(obs, target)
+        if flat.size == 0:
+            return self._empty
+        out = np.zeros((self.cfg.global_cells, self.cfg.global_cells), dtype=bool)
+        out.reshape(-1)[flat] = True
+        return out
+
+    def cell_indices(self, obs: Observations, target: np.ndarray) -> np.ndarray:
+        """:meth:`cells` as flat cell indices ``row * G + col`` (int64, may repeat)."""
         cfg = self.cfg
         depth = np.asarray(obs.depth, dtype=np.float32)
         hit = target >= cfg.category_min_score if np.issubdtype(target.dtype, np.floating) else target.astype(bool)
+        if not hit.any():  # most frames: no target pixel at all
+            return NO_CELLS
         far = float(obs.depth_range[1]) - FAR_TOLERANCE_M
         hit = hit & np.isfinite(depth) & (depth > 0) & (depth < far)
         if cfg.map_range_m is not None:
             hit &= depth <= cfg.map_range_m
-        return self._project(obs, depth, hit)
+        return self._project(obs, depth, hit, strided=False)
 
-    def seen_cells(self, obs: Observations, max_range_m: float) -> np.ndarray:
-        """(G, G) bool cells that this frame's pixels within ``max_range_m`` see (every
+    def seen_indices(self, obs: Observations, max_range_m: float) -> np.ndarray:
+        """Flat indices of the cells that this frame's pixels within ``max_range_m`` see (every
         :data:`SEEN_STRIDE`-th row and column: the tracker's misses need no more)."""
-        depth = np.asarray(obs.depth, dtype=np.float32)
-        seen = np.zeros(depth.shape, dtype=bool)
-        sub = depth[::SEEN_STRIDE, ::SEEN_STRIDE]
-        seen[::SEEN_STRIDE, ::SEEN_STRIDE] = np.isfinite(sub) & (sub > 0) & (sub <= max_range_m)
-        return self._project(obs, depth, seen)
+        sub = np.asarray(obs.depth, dtype=np.float32)[::SEEN_STRIDE, ::SEEN_STRIDE]
+        return self._project(obs, sub, np.isfinite(sub) & (sub > 0) & (sub <= max_range_m), strided=True)
 
-    def _project(self, obs: Observations, depth: np.ndarray, hit: np.ndarray) -> np.ndarray:
+    def _project(self, obs: Observations, depth: np.ndarray, hit: np.ndarray, strided: bool) -> np.ndarray:
+        """Flat cells of the ``hit`` pixels of ``depth`` (the full frame or its strided grid).
+
+        The cell convention of :func:`~objnav.mapping.state.metres_to_cells`, written out on
+        1-D arrays of the forward and left components only (the height is not needed).
+        """
         cfg = self.cfg
-        if not hit.any():
-            return self._empty
         key = (obs.intrinsics, obs.camera)
         if key not in self._dirs:
-            self._dirs[key] = agent_frame_directions(obs.intrinsics, obs.camera).numpy().astype(np.float64)
-        d = depth[hit].astype(np.float64)[:, None] * self._dirs[key][hit]
+            full = agent_frame_directions(obs.intrinsics, obs.camera).numpy().astype(np.float64)
+            self._dirs[key] = tuple(  # (forward, left) per pixel, of the full frame and the strided grid
+                (np.ascontiguousarray(grid[..., 0]).reshape(-1), np.ascontiguousarray(grid[..., 1]).reshape(-1))
+                for grid in (full, full[::SEEN_STRIDE, ::SEEN_STRIDE]))
+        fwd, left = self._dirs[key][1 if strided else 0]
+        pixels = np.flatnonzero(hit)
+        d = depth.reshape(-1)[pixels].astype(np.float64)
+        d_fwd, d_left = d * fwd[pixels], d * left[pixels]
         x0, y0, theta = (float(v) for v in obs.pose)
         c, s = math.cos(theta), math.sin(theta)
-        xy = np.stack([x0 + c * d[:, 0] - s * d[:, 1], y0 + s * d[:, 0] + c * d[:, 1]], axis=-1)
-        rc = np.floor(metres_to_cells(xy, cfg.cell_m, cfg.global_cells)).astype(np.int64)
         g = cfg.global_cells
-        ok = ((rc >= 0) & (rc < g)).all(axis=1)
-        out = np.zeros((g, g), dtype=bool)
-        out[rc[ok, 0], rc[ok, 1]] = True
-        return out
+        half = g / 2.0
+        row = np.floor((y0 + s * d_fwd + c * d_left) / cfg.cell_m + half).astype(np.int64)
+        col = np.floor((x0 + c * d_fwd - s * d_left) / cfg.cell_m + half).astype(np.int64)
+        ok = (row >= 0) & (row < g) & (col >= 0) & (col < g)
+        return row[ok] * g + col[ok]
 
 
 class ApproachGoal:

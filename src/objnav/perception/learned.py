@@ -3,13 +3,28 @@
 A weights file (``objnav perception train``) is a plain dict read with
 ``torch.load(weights_only=True)``: format tag, the network's :class:`SegmenterArch`, the
 state dict, the input scaling and the training record (settings, houses, val-loss
-history). Users' own weights load the same way, as long as they follow that layout. At
-load time every BatchNorm is folded into its convolution, which saves a fifth of the
-per-frame time on one thread and changes no output beyond float rounding.
+history). Users' own weights load the same way, as long as they follow that layout.
+
+Inference speed. At 160x120 on one CPU thread the network's cost is per-operator overhead
+(about 130 small operators) more than arithmetic, so two things are done at load time and
+first use, neither of which changes an output beyond float rounding:
+
+* every BatchNorm is folded into its convolution (a fifth of the eager per-frame time);
+* the whole frame -> scores computation (input scaling, network, softmax) is traced once
+  per input shape into a frozen TorchScript graph (:class:`FrameGraphs`), which removes
+  the Python dispatch of every module: about 40% of the per-frame time on this VM. The
+  traced graph is checked against the eager module on the frame it was traced with; if
+  tracing fails or the outputs differ by more than :data:`GRAPH_ATOL`, that shape runs
+  eagerly (a warning says so once). ``torch.jit.optimize_for_inference`` (MKLDNN weight
+  layout) was measured slower here, and ``torch.compile`` took two minutes to compile for
+  no gain, so neither is used. TorchScript is deprecated in torch 2.13 (it still works;
+  its deprecation warnings are silenced here, and the eager fallback covers its removal).
 """
 
 from __future__ import annotations
 
+import warnings
+from collections import OrderedDict
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +40,11 @@ from objnav.types import Observations
 WEIGHTS_FORMAT = "objnav-segmenter"
 WEIGHTS_VERSION = 1
 RGB_SCALE = 255.0
+# A traced graph is used only if its scores match the eager module's this closely (scores
+# are in [0, 1]; folding and graph fusion change them by ~1e-7).
+GRAPH_ATOL = 1e-5
+GRAPH_CACHE_SIZE = 4  # input shapes (batch, height, width, dtypes) with a graph kept
+GRAPH_WARMUP_CALLS = 2  # TorchScript's profiling executor optimises a graph after these runs
 
 
 class WeightsError(ValueError):
@@ -95,10 +115,90 @@ def fold_batchnorm(net: nn.Module) -> nn.Module:
     return net
 
 
+class FrameScores(nn.Module):
+    """Frames to goal scores in one module: scaling, network, softmax of the goal classes.
+
+    ``rgb`` (B, H, W, 3) uint8 and ``depth`` (B, H, W) metres (unused without a depth
+    input); returns (B, C, H, W) scores, channel g = goal g. One module, so that one traced
+    graph covers the whole per-frame computation.
+    """
+
+    def __init__(self, net: MobileNetV3LRASPP, depth_max_m: float) -> None:
+        super().__init__()
+        self.net = net
+        self.in_depth = net.arch.in_depth
+        self.depth_max_m = depth_max_m
+
+    def forward(self, rgb: torch.Tensor, depth: torch.Tensor) -> torch.Tensor:
+        x = network_input(rgb, depth if self.in_depth else None, self.depth_max_m)
+        return torch.softmax(self.net(x), dim=1)[:, 1:]
+
+
+GraphKey = tuple[tuple[int, ...], torch.dtype, tuple[int, ...], torch.dtype]
+
+
+class FrameGraphs:
+    """Frozen TorchScript graphs of a :class:`FrameScores` module, one per input shape.
+
+    A graph is traced on the first frames of a shape, frozen (constants inlined, convolution
+    arithmetic folded) and checked against the eager module on those frames; a shape whose
+    trace fails or differs runs eagerly. The last :data:`GRAPH_CACHE_SIZE` shapes are kept.
+    """
+
+    def __init__(self, module: FrameScores, enabled: bool = True) -> None:
+        self.module = module.eval()
+        self.enabled = enabled
+        self._graphs: OrderedDict[GraphKey, Any] = OrderedDict()
+        self._warned = False
+
+    def __call__(self, rgb: torch.Tensor, depth: torch.Tensor) -> torch.Tensor:
+        return self.runner(rgb, depth)(rgb, depth)
+
+    def runner(self, rgb: torch.Tensor, depth: torch.Tensor) -> Any:
+        """The graph (or the eager module) that frames like these run; built on first use."""
+        if not self.enabled:
+            return self.module
+        key = (tuple(rgb.shape), rgb.dtype, tuple(depth.shape), depth.dtype)
+        graph = self._graphs.get(key)
+        if graph is None:
+            graph = self._build(rgb, depth)
+            self._graphs[key] = graph
+            if len(self._graphs) > GRAPH_CACHE_SIZE:
+                self._graphs.popitem(last=False)
+        self._graphs.move_to_end(key)
+        return graph
+
+    def uses_graph(self, rgb: torch.Tensor, depth: torch.Tensor) -> bool:
+        """Whether frames of this shape run a traced graph (builds it if needed)."""
+        return self.runner(rgb, depth) is not self.module
+
+    def _build(self, rgb: torch.Tensor, depth: torch.Tensor) -> Any:
+        """The frozen graph for frames like these, or the eager module if it cannot be had."""
+        try:
+            with warnings.catch_warnings(), torch.no_grad():
+                warnings.simplefilter("ignore")  # deprecation and tracer warnings of torch.jit
+                graph = torch.jit.freeze(torch.jit.trace(self.module, (rgb, depth), check_trace=False))
+            with torch.inference_mode():
+                expected = self.module(rgb, depth)
+                for _ in range(GRAPH_WARMUP_CALLS):
+                    got = graph(rgb, depth)
+            if got.shape != expected.shape or not torch.allclose(got, expected, rtol=0.0, atol=GRAPH_ATOL):
+                raise ValueError(f"traced scores differ from eager by {float((got - expected).abs().max()):.2e}")
+        except Exception as err:  # tracing can fail in many ways for a user's network
+            if not self._warned:
+                warnings.warn(f"segmenter: running eagerly, no traced graph ({type(err).__name__}: "
+                              f"{str(err).strip().splitlines()[0][:160] if str(err).strip() else ''})", stacklevel=3)
+                self._warned = True
+            return self.module
+        return graph
+
+
 class LearnedSegmenter(Segmenter):
     """Per-goal scores in [0, 1] (the softmax of the goal classes) from RGB (+ depth)."""
 
-    def __init__(self, net: MobileNetV3LRASPP, depth_max_m: float, record: dict[str, Any] | None = None) -> None:
+    def __init__(self, net: MobileNetV3LRASPP, depth_max_m: float, record: dict[str, Any] | None = None,
+                 graph: bool = True) -> None:
+        """``graph``: run traced, frozen graphs (:class:`FrameGraphs`); False runs eagerly."""
         self.category_map = semantic_category_map()
         self.net = fold_batchnorm(net.eval())
         self.arch = net.arch
@@ -107,6 +207,7 @@ class LearnedSegmenter(Segmenter):
         if self.arch.num_classes != self.num_channels + 1:
             raise WeightsError(f"segmenter has {self.arch.num_classes} classes, expected {self.num_channels + 1} "
                                "(background + the goal categories)")
+        self.graphs = FrameGraphs(FrameScores(self.net, depth_max_m), enabled=graph)
 
     @classmethod
     def from_file(cls, path: Path | str) -> "LearnedSegmenter":
@@ -117,15 +218,22 @@ class LearnedSegmenter(Segmenter):
             raise WeightsError(f"{path}: {err}") from None
 
     def scores(self, rgb: np.ndarray | torch.Tensor, depth: np.ndarray | torch.Tensor | None) -> torch.Tensor:
-        """(B, C, H, W) goal scores for a batch of frames."""
-        x = network_input(rgb, depth if self.arch.in_depth else None, self.depth_max_m)
+        """(B, C, H, W) goal scores for a batch of (B, H, W, 3) uint8 frames and (B, H, W) depths.
+
+        Numpy inputs are wrapped, not copied; ``depth`` may be None for a network without a
+        depth input.
+        """
+        if self.arch.in_depth and depth is None:
+            raise ValueError("segmenter: this network takes depth, got None")
+        rgb_t = torch.as_tensor(rgb)
+        depth_t = torch.as_tensor(depth) if depth is not None else rgb_t.new_zeros(rgb_t.shape[:3], dtype=torch.float32)
         with torch.inference_mode():
-            return torch.softmax(self.net(x), dim=1)[:, 1:]
+            return self.graphs(rgb_t, depth_t)
 
     def predict(self, obs: Observations) -> torch.Tensor:
-        return self.scores(np.asarray(obs.rgb)[None], np.asarray(obs.depth)[None])[0]
+        return self.scores(np.asarray(obs.rgb)[None], np.asarray(obs.depth, dtype=np.float32)[None])[0]
 
     def predict_batch(self, observations: Any) -> torch.Tensor:
         rgb = np.stack([np.asarray(o.rgb) for o in observations])
-        depth = np.stack([np.asarray(o.depth) for o in observations])
+        depth = np.stack([np.asarray(o.depth, dtype=np.float32) for o in observations])
         return self.scores(rgb, depth)
