@@ -1,7 +1,7 @@
 """Whole-agent speed in one process: env (sim) + perception + mapping + policy + planning.
 
     python benchmarks/agent_speed.py [--json] [--agent NAME] [--episodes N] [--profile cpu]
-                                     [--set section.key=value ...]
+                                     [--set section.key=value ...] [--compare-perception]
 
 Runs ``NAME`` (default: frontier; any name of ``objnav.agents.registry``) on N episodes of
 the default dataset's val split (built by ``ensure_dataset`` if missing), spread evenly
@@ -9,7 +9,10 @@ over its 1000 episodes, at the profile's resolution (cpu: 160x120), one thread, 
 episodes (STOP or the step limit). Reports steps/s by wall clock and by this process's
 CPU time (the CI VM is shared, so the CPU figure is the steadier one), the time per step
 of each stage in CPU time ("other": the loop, the observation adapter), and the episodes'
-success as a sanity check (not a result).
+success as a sanity check (not a result). ``--compare-perception`` runs the agent with
+``perception.kind`` gt and learned on the same episodes, alternating episode by episode
+(both see the same load), and reports learned / gt steps/s; goal (issue 10): at least 80
+steps/s with learned perception.
 """
 
 from __future__ import annotations
@@ -29,6 +32,8 @@ VAL_EPISODES = 1000  # objnav.task.dataset: 5 val houses x 200
 DEFAULT_EPISODES = 10
 DEFAULT_AGENT = "frontier"
 STAGES = ("sim", "perception", "mapping", "policy", "planning")
+PERCEPTION_PAIR = ("gt", "learned")
+GOAL_LEARNED_STEPS_PER_S = 80.0  # issue 10: whole agent with learned perception, one process
 MS = 1e3
 
 
@@ -44,64 +49,110 @@ def episode_indices(count: int) -> list[int]:
     return [(i * VAL_EPISODES) // count + (i * 7) % (VAL_EPISODES // count) for i in range(count)]
 
 
-def run(agent_name: str, episodes: int, profile: str, overrides: list[str] | None = None) -> dict[str, Any]:
-    import torch
+class AgentRun:
+    """One agent in its own env, accumulating steps, times and results over episodes."""
 
-    torch.set_num_threads(1)
-    from objnav.agents.adapters import ObservationAdapter, episode_info
-    from objnav.agents.registry import make_agent
-    from objnav.train.config import load_config
-    from objnav.task.env import ObjectNavEnv
+    def __init__(self, agent_name: str, profile: str, overrides: list[str]) -> None:
+        from objnav.agents.adapters import ObservationAdapter
+        from objnav.agents.registry import make_agent
+        from objnav.train.config import load_config
+        from objnav.task.env import ObjectNavEnv
 
-    cfg = load_config(profile, overrides=overrides)
-    env = ObjectNavEnv(split="val", sim_cfg=cfg.sim, task_cfg=cfg.task, body=cfg.embodiment)
-    agent = make_agent(agent_name, cfg, cfg.seed)
-    adapt = ObservationAdapter.from_env(env)
-    privileged = agent.needs_privileged
-    timings = getattr(agent, "timings", None)
-    if timings is not None:
-        agent.clock = time.process_time  # stage split in CPU time: the VM is shared
-    totals = {k: 0.0 for k in STAGES}
-    steps, successes, spl = 0, 0.0, 0.0
-    wall = cpu = 0.0
-    for index in episode_indices(episodes):
+        self.agent_name, self.profile, self.overrides = agent_name, profile, list(overrides)
+        self.cfg = cfg = load_config(profile, overrides=self.overrides)
+        self.env = ObjectNavEnv(split="val", sim_cfg=cfg.sim, task_cfg=cfg.task, body=cfg.embodiment)
+        self.agent = make_agent(agent_name, cfg, cfg.seed)
+        self.adapt = ObservationAdapter.from_env(self.env)
+        self.timings = getattr(self.agent, "timings", None)
+        if self.timings is not None:
+            self.agent.clock = time.process_time  # stage split in CPU time: the VM is shared
+        self.totals = {k: 0.0 for k in STAGES}
+        self.steps = self.episodes = 0
+        self.successes = self.spl = self.wall = self.cpu = 0.0
+
+    def episode(self, index: int) -> None:
+        from objnav.agents.adapters import episode_info
+
+        env, agent, timings = self.env, self.agent, self.timings
         obs, _ = env.reset(options={"episode_index": index})
-        agent.reset(episode_info(env, cfg.mapping, privileged=privileged))  # ground truth: not timed
+        agent.reset(episode_info(env, self.cfg.mapping, privileged=agent.needs_privileged))  # ground truth: not timed
         before = dict(timings) if timings is not None else {}
         w0, c0 = time.perf_counter(), time.process_time()
         done, info = False, {}
         while not done:
-            action = agent.act(adapt(obs))
+            action = agent.act(self.adapt(obs))
             t = time.process_time()
             obs, _, terminated, truncated, info = env.step(int(action))
-            totals["sim"] += time.process_time() - t
+            self.totals["sim"] += time.process_time() - t
             done = terminated or truncated
-            steps += 1
-        wall += time.perf_counter() - w0
-        cpu += time.process_time() - c0
+            self.steps += 1
+        self.wall += time.perf_counter() - w0
+        self.cpu += time.process_time() - c0
         if timings is not None:
             for key in STAGES[1:]:
-                totals[key] += timings.get(key, 0.0) - before.get(key, 0.0)
-        successes += float(info["success"])
-        spl += float(info["spl"])
-    n = len(episode_indices(episodes))
-    per_step = {k: totals[k] / steps * MS for k in STAGES}
-    per_step["other"] = cpu / steps * MS - sum(per_step.values())
+                self.totals[key] += timings.get(key, 0.0) - before.get(key, 0.0)
+        self.successes += float(info["success"])
+        self.spl += float(info["spl"])
+        self.episodes += 1
+
+    def result(self) -> dict[str, Any]:
+        cfg, steps = self.cfg, self.steps
+        per_step = {k: self.totals[k] / steps * MS for k in STAGES}
+        per_step["other"] = self.cpu / steps * MS - sum(per_step.values())
+        return {
+            "agent": self.agent_name,
+            "profile": self.profile,
+            "overrides": self.overrides,
+            "perception": cfg.perception.kind,
+            "resolution": f"{cfg.sim.width}x{cfg.sim.height}",
+            "episodes": self.episodes,
+            "steps": steps,
+            "steps_per_s_wall": steps / self.wall,
+            "steps_per_s_cpu": steps / self.cpu,
+            "ms_per_step": per_step,
+            "success": self.successes / self.episodes,
+            "spl": self.spl / self.episodes,
+            "threads": 1,
+            "commit": short_commit(),
+            "machine": f"{platform.machine()} {os.cpu_count()} cores, {platform.python_version()}",
+        }
+
+
+def run(agent_name: str, episodes: int, profile: str, overrides: list[str] | None = None) -> dict[str, Any]:
+    import torch
+
+    torch.set_num_threads(1)
+    runner = AgentRun(agent_name, profile, list(overrides or []))
+    for index in episode_indices(episodes):
+        runner.episode(index)
+    return runner.result()
+
+
+def compare_perception(agent_name: str, episodes: int, profile: str, overrides: list[str] | None = None
+                       ) -> dict[str, Any]:
+    """The agent with ground-truth and with learned perception on the same episodes.
+
+    The two alternate episode by episode, so both see the same load on a shared machine;
+    the ratio learned / gt of steps/s is the figure, with the absolute learned rate.
+    """
+    import torch
+
+    torch.set_num_threads(1)
+    runs = {kind: AgentRun(agent_name, profile, list(overrides or []) + [f"perception.kind={kind}"])
+            for kind in PERCEPTION_PAIR}
+    for index in episode_indices(episodes):
+        for runner in runs.values():
+            runner.episode(index)
+    results = {kind: runner.result() for kind, runner in runs.items()}
+    gt, learned = results["gt"], results["learned"]
     return {
-        "agent": agent_name,
-        "profile": profile,
-        "overrides": list(overrides or []),
-        "resolution": f"{cfg.sim.width}x{cfg.sim.height}",
-        "episodes": n,
-        "steps": steps,
-        "steps_per_s_wall": steps / wall,
-        "steps_per_s_cpu": steps / cpu,
-        "ms_per_step": per_step,
-        "success": successes / n,
-        "spl": spl / n,
-        "threads": 1,
-        "commit": short_commit(),
-        "machine": f"{platform.machine()} {os.cpu_count()} cores, {platform.python_version()}",
+        "benchmark": "agent_speed --compare-perception",
+        **results,
+        "ratio_cpu": learned["steps_per_s_cpu"] / gt["steps_per_s_cpu"],
+        "ratio_wall": learned["steps_per_s_wall"] / gt["steps_per_s_wall"],
+        "goal_steps_per_s": GOAL_LEARNED_STEPS_PER_S,
+        "meets_goal_cpu": learned["steps_per_s_cpu"] >= GOAL_LEARNED_STEPS_PER_S,
+        "load_average": [round(v, 2) for v in os.getloadavg()],
     }
 
 
@@ -123,11 +174,22 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--profile", default="cpu", help="config profile (cpu: 160x120)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="config override, e.g. planner.fmm_order=1 (repeatable)")
+    parser.add_argument("--compare-perception", action="store_true",
+                        help="run with perception.kind gt and learned, alternating episodes; report the ratio")
     args = parser.parse_args(argv)
     single_thread()
-    result = run(args.agent, args.episodes, args.profile, args.set)
+    if args.compare_perception:
+        result = compare_perception(args.agent, args.episodes, args.profile, args.set)
+    else:
+        result = run(args.agent, args.episodes, args.profile, args.set)
     if args.json:
         print(json.dumps(result, indent=2))
+    elif args.compare_perception:
+        for kind in PERCEPTION_PAIR:
+            print_table(result[kind])
+        print(f"learned / gt steps/s: {result['ratio_cpu']:.2f} (CPU time)  {result['ratio_wall']:.2f} (wall); "
+              f"learned {result['learned']['steps_per_s_cpu']:.1f} steps/s CPU against the goal of "
+              f"{GOAL_LEARNED_STEPS_PER_S:.0f}: {'met' if result['meets_goal_cpu'] else 'not met'}")
     else:
         print_table(result)
     return result

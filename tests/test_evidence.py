@@ -80,3 +80,61 @@ def test_make_tracker_keeps_the_ground_truth_rule() -> None:
     assert isinstance(make_tracker(forced, SHAPE, 0.05, ground_truth=False), TargetTracker)
     with pytest.raises(ValueError, match="vote"):
         PlannerConfig(target_evidence="vote")
+
+
+def _reference_frames(t: EvidenceTracker, frames) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """The log-odds rule written plainly on whole masks: (log-odds, views, accepted) per frame."""
+    from scipy import ndimage
+
+    log_odds = np.zeros(SHAPE, np.float32)
+    views = np.zeros(SHAPE, np.int32)
+    last_view = np.full(SHAPE, -1)
+    view_id, anchor, accepted, out = -1, None, np.zeros(SHAPE, bool), []
+    for det, seen, pos in frames:
+        if anchor is None or np.hypot(*(pos - anchor)) >= t.spacing:
+            anchor, view_id = pos, view_id + 1
+        changed = bool(det.any())
+        log_odds[det] = np.minimum(log_odds[det] + t.hit, t.clamp)
+        fresh = det & (last_view != view_id)
+        views[fresh] += 1
+        last_view[fresh] = view_id
+        missed = seen & ~det & (log_odds > -t.clamp)
+        changed |= bool((log_odds[missed] > 0).any())
+        log_odds[missed] = np.maximum(log_odds[missed] - t.miss, -t.clamp)
+        if changed:
+            labels, n = ndimage.label(log_odds > 0, structure=np.ones((3, 3), bool))
+            accepted = np.zeros(SHAPE, bool)
+            for k in range(1, n + 1):
+                cluster = labels == k
+                if (log_odds[cluster].max() >= t.accept and views[cluster].max() >= t.min_viewpoints
+                        and cluster.sum() >= t.min_cells):
+                    accepted |= cluster
+        out.append((log_odds.copy(), views.copy(), accepted.copy()))
+    return out
+
+
+def test_flat_cell_updates_follow_the_mask_rule_frame_by_frame() -> None:
+    rng = np.random.default_rng(7)
+    frames = []
+    for step in range(40):
+        det = np.zeros(SHAPE, bool)
+        for _ in range(rng.integers(0, 3)):  # a true object at (20, 20) and stray blobs
+            r, c = (20, 20) if rng.random() < 0.6 else rng.integers(0, 36, 2)
+            det[r:r + rng.integers(1, 5), c:c + rng.integers(1, 5)] = True
+        seen = np.zeros(SHAPE, bool)
+        r, c = rng.integers(0, 25, 2)
+        seen[r:r + 15, c:c + 15] = True
+        frames.append((det, seen | det, np.array([float(step % 7) * 4.0, 5.0])))
+    t = _tracker(min_cells=2)
+    reference = _reference_frames(t, frames)
+    accepted_any = False
+    for (det, seen, pos), (log_odds, views, accepted) in zip(frames, reference):
+        seen_flat = np.flatnonzero(seen)
+        seen_flat = np.concatenate([seen_flat, seen_flat[::3]])  # repeated cells, as pixels give
+        got = t.update_cells(np.flatnonzero(det)[::-1], rng.permutation(seen_flat), pos)
+        assert np.array_equal(t.log_odds, log_odds) and np.array_equal(t.views, views)
+        assert np.array_equal(got, accepted)
+        accepted_any |= bool(accepted.any())
+    assert accepted_any  # the sequence does reach acceptance
+    with pytest.raises(ValueError, match="cell indices"):
+        t.update_cells(np.array([SHAPE[0] * SHAPE[1]]))

@@ -334,3 +334,33 @@ def test_a_graph_that_differs_from_eager_is_not_used() -> None:
         calls = net.calls
         got = seg.predict(obs)
     assert net.calls == calls + 1 and tuple(got.shape) == (NUM_GOALS, H, W)
+
+
+def test_an_agent_decides_the_same_with_the_graph_as_eagerly(tmp_path: Path) -> None:
+    from objnav.agents.base import EpisodeInfo
+    from objnav.agents.registry import make_agent
+    from objnav.mapping.channels import FIRST_CATEGORY
+    from objnav.train.config import load_config
+
+    net = _settled_net(6, True)
+    with torch.no_grad():  # goal 0 ("chair") wins on part of each frame: detections reach the tracker
+        net.high_classifier.bias[1] += 3.0
+    weights = tmp_path / "seg.pt"
+    save_weights(weights, net, 5.0, {})
+    cfg = load_config("cpu", overrides=["perception.kind=learned", f"perception.weights={weights}"])
+    agents = [make_agent("frontier", cfg, 0) for _ in range(2)]
+    agents[1].segmenter.graphs.enabled = False
+    rng = np.random.default_rng(8)
+    frames = [_obs(rng) for _ in range(8)]
+    for step, obs in enumerate(frames):
+        obs.pose[:] = (0.2 * step, 0.05 * step, 0.1 * step)
+    runs = []
+    for agent in agents:
+        agent.reset(EpisodeInfo())
+        actions = [agent.act(obs) for obs in frames]
+        runs.append((actions, agent.state.maps[0].clone(), agent.tracker.log_odds.copy(), agent.tracker.views.copy()))
+    (a_graph, m_graph, lo_graph, v_graph), (a_eager, m_eager, lo_eager, v_eager) = runs
+    assert a_graph == a_eager
+    assert torch.equal(m_graph[:FIRST_CATEGORY], m_eager[:FIRST_CATEGORY])
+    assert torch.allclose(m_graph, m_eager, rtol=0.0, atol=1e-5) and float(m_graph[FIRST_CATEGORY].max()) > 0.5
+    assert np.array_equal(lo_graph, lo_eager) and np.array_equal(v_graph, v_eager) and v_graph.max() > 0
