@@ -205,7 +205,7 @@ class SemanticMapper:
             raise ValueError(f"depth of batch element {first} has {int(per_item[first])} NaN pixels "
                              "(set mapping.drop_nan_depth to drop them)")
         far = float(depth_range[1])
-        valid = torch.isfinite(depth) & (depth > 0) & (depth < far - FAR_TOLERANCE_M)
+        valid = (depth > 0) & (depth < far - FAR_TOLERANCE_M)  # false for NaN and +-inf too
         if self.cfg.map_range_m is not None:
             valid &= depth <= self.cfg.map_range_m
         return valid
