@@ -123,11 +123,21 @@ def workers_of(pid: int) -> list[int]:
     return sorted(out)
 
 
+def _started(pid: int) -> bool:
+    """Whether a spawned worker has loaded torch: by then it has read its start-up data from
+    the parent's pipe, so killing the parent can no longer cut that read short (an
+    EOFError traceback in multiprocessing's spawn_main, not objnav's behaviour)."""
+    try:
+        return "libtorch" in Path(f"/proc/{pid}/maps").read_text()
+    except OSError:
+        return False
+
+
 def wait_for_workers(proc: subprocess.Popen, count: int) -> list[int]:
     deadline = time.monotonic() + PROCESS_START_S
     while time.monotonic() < deadline:
         found = workers_of(proc.pid)
-        if len(found) >= count:
+        if len(found) >= count and all(_started(p) for p in found):
             return found
         if proc.poll() is not None:
             raise AssertionError(f"the command ended before its workers started: {proc.communicate()}")
