@@ -36,7 +36,8 @@ EpisodesOption = Annotated[Optional[Path], typer.Option("--episodes", help=EPISO
 UpAxisOption = Annotated[str, typer.Option("--up-axis", help=UP_AXIS_HELP)]
 CategoryMapOption = Annotated[Optional[str], typer.Option("--category-map", help=CATEGORY_MAP_HELP)]
 SuccessRegionOption = Annotated[str, typer.Option("--success-region", help=SUCCESS_REGION_HELP)]
-BackendOption = Annotated[str, typer.Option("--backend", help=BACKEND_HELP)]
+# Typer renders help with rich markup, where "[ray]" would be read as a style tag and vanish.
+BackendOption = Annotated[str, typer.Option("--backend", help=BACKEND_HELP.replace("[", "\\["))]
 RayAddressOption = Annotated[Optional[str], typer.Option("--ray-address", help=RAY_ADDRESS_HELP)]
 
 
