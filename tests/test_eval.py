@@ -305,7 +305,7 @@ def test_table_one_folders_written_before_the_embodiment_section_stay_resumable(
     from objnav.config import to_dict
     from objnav.eval.harness import RUN_IDENTITY, _differences
 
-    folders = sorted((Path(__file__).resolve().parents[1] / "results" / "paper" / "evals").glob("*/run.json"))
+    folders = sorted((Path(__file__).resolve().parents[1] / "results" / "paper_v1" / "evals").glob("*/run.json"))
     assert folders
     for path in folders:
         old = json.loads(path.read_text())
