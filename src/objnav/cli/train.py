@@ -98,7 +98,25 @@ def export_command(
                f"at {doc['source']['frames']} frames")
 
 
+def critic_check_command(
+    run: Path = typer.Argument(..., help="DrQ run folder (its last.pt is checked), e.g. runs/experiments/cpu/drq."),
+    out: Path = typer.Option(..., "--out", help="Report folder (critic_check.md, .json, .png)."),
+    split: str = typer.Option("val", help="Episodes to run: val, or train (the houses it learned on)."),
+    episodes_per_scene: int = typer.Option(8, help="Episodes per house, evenly spread over the split's plan."),
+    root: RootOption = DATASET_ROOT,
+    quiet: QuietOption = False,
+) -> None:
+    """Do the critic's Q-values track the returns the policy gets? Runs the actor, compares Q with G."""
+    from objnav.train.critic_check import run_critic_check
+
+    if episodes_per_scene < 1:
+        raise typer.BadParameter(f"must be >= 1, got {episodes_per_scene}", param_hint="--episodes-per-scene")
+    run_critic_check(run, root=root, split=split, episodes_per_scene=episodes_per_scene, out=out,
+                     progress=not quiet, notice=typer.echo)
+
+
 def register_train_commands(app: typer.Typer) -> None:
-    """Add ``train`` and ``export`` to the main app."""
+    """Add ``train``, ``export`` and ``critic-check`` to the main app."""
     app.command("train")(train_command)
     app.command("export")(export_command)
+    app.command("critic-check")(critic_check_command)
