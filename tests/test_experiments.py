@@ -47,6 +47,12 @@ def test_table1_on_a_tiny_budget_trains_evaluates_and_writes_its_table(root: Pat
                   "The paper's numbers", "objnav experiment test"):
         assert label in text
     assert f"Every trained row: {FRAMES} training frames" in text  # the budget in the table's header
+    # The failure split: every row's outcome fractions add up to 1 (its one episode ends one way).
+    split = text.split("How the episodes end")[1].split("The paper's numbers")[0]
+    outcome_rows = [line for line in split.splitlines() if line.startswith("| ") and not line.startswith("| Row")]
+    assert len(outcome_rows) == len(TABLES["table1"].parts)
+    for line in outcome_rows:
+        assert sum(float(c) for c in line.strip("| ").split(" | ")[1:]) == pytest.approx(1.0)
     for png in ("table1_bars.png", "table1_curves.png"):
         assert (out / png).read_bytes()[:8] == PNG_MAGIC
     doc = json.loads((out / "table1.json").read_text())

@@ -17,12 +17,15 @@ from objnav.eval.provenance import git_commit, machine_info
 from objnav.eval.results import EpisodeLog, format_stat, load_summary, metric_stat, record_key
 from objnav.experiments.specs import PAPER_NUMBERS, Budget, TableSpec
 from objnav.fileio import atomic_path, atomic_write_text
+from objnav.task.metrics import Outcome
 
 METRICS = (("success", "Success ↑"), ("spl", "SPL ↑"), ("dts", "DTS (m) ↓"))
 BAR_FIGURE_SIZE = (11.0, 3.6)
 CURVE_FIGURE_SIZE = (11.0, 3.6)
 DPI = 110
 PROVENANCE_HEADING = "## How this was made"
+OUTCOME_NAMES = {Outcome.SUCCESS: "Success", Outcome.FALSE_POSITIVE_STOP: "Stopped away from the target",
+                 Outcome.SEEN_NOT_REACHED: "Target seen, not reached", Outcome.TIMEOUT_EXPLORING: "Timed out exploring"}
 
 
 def _records(summary_path: Path) -> dict[tuple[str, str], dict[str, Any]]:
@@ -85,6 +88,19 @@ def _difference_lines(spec: TableSpec, rows: list[dict[str, Any]]) -> list[str]:
     for r in others:
         lines.append(f"| {r['part'].label} | "
                      + " | ".join(format_stat(_difference(ours, r, m)) for m, _ in METRICS) + " |")
+    return lines
+
+
+def _outcome_lines(rows: list[dict[str, Any]]) -> list[str]:
+    """How every row's episodes end (fractions of its episodes; the failure split of the
+    task's metrics: a STOP more than 1 m from the target, a target in view but never
+    reached, the step limit while still exploring)."""
+    lines = ["", "How the episodes end (fraction of each row's episodes):", "",
+             "| Row | " + " | ".join(OUTCOME_NAMES.values()) + " |", "|---|" + "---:|" * len(OUTCOME_NAMES)]
+    for r in rows:
+        outcomes = r["summary"].get("outcomes") or {}
+        cells = [f"{outcomes[o.value]:.3f}" if o.value in outcomes else "n/a" for o in OUTCOME_NAMES]
+        lines.append(f"| {r['part'].label} | " + " | ".join(cells) + " |")
     return lines
 
 
@@ -201,6 +217,7 @@ def write_report(spec: TableSpec, results: Sequence[Any], out: Path, *, profile:
     lines += [budget, ""] if budget else []
     lines += _table_lines(spec, rows, average)
     lines += _difference_lines(spec, rows)
+    lines += _outcome_lines(rows)
     lines += _paper_lines(spec)
     lines += ["", f"![bars]({bars.name})"] + ([f"![curves]({curves.name})"] if has_curves else [])
     lines += _provenance_lines(rows, profile, command, episodes_per_scene)
