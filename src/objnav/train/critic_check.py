@@ -23,7 +23,7 @@ from __future__ import annotations
 import io
 import json
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable
 
@@ -63,6 +63,8 @@ class CriticFit:
 
 @dataclass
 class CriticCheck:
+    """The check of one run: its settings, the fits and where the numbers came from."""
+
     run_dir: str
     checkpoint_frames: int
     split: str
@@ -71,6 +73,9 @@ class CriticCheck:
     success: float
     all: CriticFit
     terminal: CriticFit | None
+    command: str = ""
+    git_commit: str | None = None
+    git_dirty: bool | None = None
 
 
 def log_prob_of(mu: torch.Tensor, log_std: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
@@ -217,9 +222,17 @@ def _summarise(rows: list[dict[str, Any]], run_dir: Path, frames: int, split: st
 
 def write_report(check: CriticCheck, rows: list[dict[str, Any]], out: Path) -> None:
     """``critic_check.md`` (the numbers), ``.json`` (they and every decision), ``.png``."""
+    import shlex
+    import sys
+
+    from objnav.eval.provenance import git_commit
+
+    check = replace(check, command=shlex.join(["objnav", *sys.argv[1:]]), **git_commit())
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / DECISIONS_FILE, json.dumps({"check": asdict(check), "decisions": rows}, indent=1) + "\n")
+    dirty = " (with uncommitted changes)" if check.git_dirty else ""
     lines = [f"# Critic check of `{check.run_dir}` ({check.checkpoint_frames} frames)", "",
+             f"Made by `{check.command}` at commit `{check.git_commit}`{dirty}.", "",
              f"Actor sampling, {check.split} split; gamma {check.gamma}, alpha {check.alpha:.4g}; "
              f"success of these episodes {check.success:.3f}. Q = min_j Q_j(s_t, a_t); G = the soft "
              "discounted return that followed (episodes cut by the step limit bootstrapped from V(s_T)).", "",
