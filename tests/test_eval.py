@@ -153,6 +153,11 @@ def test_paired_episodes_for_every_agent(root: Path, cfg: Config, walker_run: Pa
     # An agent that never moves never calls STOP: its failures are timeouts, none a stop.
     fp, seen, timeout = (float(c) for c in split[3].strip("|").split("|")[4:7])
     assert fp == 0.0 and seen + timeout == pytest.approx(1.0 - left["success"]["mean"], abs=1e-3)
+    # Paired differences, walker minus left: the mean of the per-episode differences, by hand.
+    diff = compare_table([walker_run, tmp_path / "left"], labels=["Walker", "Left"], differences=True).splitlines()
+    by_id = {r["episode_id"]: r for r in lines(tmp_path / "left")}
+    dts = np.mean([r["dts"] - by_id[r["episode_id"]]["dts"] for r in lines(walker_run)])
+    assert diff[-1].startswith("| Left | ") and f"| {dts:.3f} [" in diff[-1]
 
 
 def test_resume_after_losing_half_the_log(root: Path, cfg: Config, walker_run: Path, tmp_path: Path,

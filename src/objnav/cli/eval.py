@@ -76,11 +76,14 @@ def compare_command(
     allow_unpaired: bool = typer.Option(False, "--allow-unpaired", help="Allow summaries of different episodes."),
     outcomes: bool = typer.Option(False, "--outcomes", help="Add the failure split (false-positive stops, target "
                                   "seen but not reached, timeouts while exploring)."),
+    differences: bool = typer.Option(False, "--differences", help="Add the paired per-episode differences, the "
+                                     "first summary minus each other one (mean and 95% CI)."),
 ) -> None:
     """Print the Markdown table Method | Success | SPL | DTS (means and 95% CIs)."""
     from objnav.eval.results import compare_table
 
-    typer.echo(compare_table(summaries, labels=label or None, require_paired=not allow_unpaired, outcomes=outcomes))
+    typer.echo(compare_table(summaries, labels=label or None, require_paired=not allow_unpaired, outcomes=outcomes,
+                               differences=differences))
 
 
 def register_eval_commands(app: typer.Typer) -> None:

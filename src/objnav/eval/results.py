@@ -247,13 +247,32 @@ def load_summary(path: Path | str) -> dict[str, Any]:
     return doc
 
 
+def episode_records(summary_path: Path | str) -> dict[EpisodeKey, dict[str, Any]]:
+    """The per-episode records beside a summary (its folder's ``episodes.jsonl``), by episode."""
+    path = Path(summary_path)
+    folder = path if path.is_dir() else path.parent
+    return {record_key(r): r for r in EpisodeLog(folder / "episodes.jsonl").read()}
+
+
+def paired_difference(a: Mapping[EpisodeKey, Mapping[str, Any]], b: Mapping[EpisodeKey, Mapping[str, Any]],
+                      metric: str) -> dict[str, Any]:
+    """Mean [95% CI] of ``a - b`` per episode, over the episodes of ``a`` (paired trials: ``b``
+    must hold every one of them)."""
+    missing = [k for k in a if k not in b]
+    if missing:
+        raise EvalError(f"{len(missing)} episodes of one side are missing from the other, e.g. {missing[0]}")
+    return metric_stat([float(a[k][metric]) - float(b[k][metric]) for k in a])
+
+
 def compare_table(summary_paths: Iterable[Path | str], labels: Sequence[str] | None = None,
-                  require_paired: bool = True, outcomes: bool = False) -> str:
+                  require_paired: bool = True, outcomes: bool = False, differences: bool = False) -> str:
     """The README's baseline table: Method | Success | SPL | DTS, each mean [95% CI].
 
     With ``require_paired`` the summaries must come from the same episode plan (same
     split and digest): rows from different episodes are not comparable. ``outcomes`` adds
     the failure split (shares of all episodes; n/a for logs from before it was recorded).
+    ``differences`` (paired rows only) adds a second table: the first row minus each other
+    row, per episode, mean [95% CI].
     """
     paths = [Path(p) for p in summary_paths]
     if not paths:
@@ -274,4 +293,14 @@ def compare_table(summary_paths: Iterable[Path | str], labels: Sequence[str] | N
         split = d.get("outcomes")
         cells = "".join(f" {split[f]:.{DIGITS}f} |" if split else " n/a |" for f in failures)
         rows.append(f"| {name} | {format_stat(d['success'])} | {format_stat(d['spl'])} | {format_stat(d['dts'])} |" + cells)
+    if differences and len(docs) > 1:
+        if not require_paired:
+            raise EvalError("paired differences need paired summaries (drop --allow-unpaired)")
+        names = [labels[i] if labels is not None else d["agent"] for i, d in enumerate(docs)]
+        records = [episode_records(p) for p in paths]
+        rows += ["", f"Paired differences, {names[0]} minus each row, per episode (mean [95% CI]):", "",
+                 f"| {names[0]} minus | Success | SPL | DTS (m) |", "|---|---|---|---|"]
+        for name, other in zip(names[1:], records[1:]):
+            rows.append(f"| {name} | " + " | ".join(format_stat(paired_difference(records[0], other, m))
+                                                   for m in ("success", "spl", "dts")) + " |")
     return "\n".join(rows)

@@ -14,7 +14,7 @@ from typing import Any
 
 from objnav.eval.plan import EvalError
 from objnav.eval.provenance import git_commit, machine_info
-from objnav.eval.results import EpisodeLog, format_stat, load_summary, metric_stat, record_key
+from objnav.eval.results import episode_records, format_stat, load_summary, metric_stat, paired_difference
 from objnav.experiments.specs import PAPER_NUMBERS, Budget, TableSpec
 from objnav.fileio import atomic_path, atomic_write_text
 from objnav.task.metrics import Outcome
@@ -28,16 +28,11 @@ OUTCOME_NAMES = {Outcome.SUCCESS: "Success", Outcome.FALSE_POSITIVE_STOP: "Stopp
                  Outcome.SEEN_NOT_REACHED: "Target seen, not reached", Outcome.TIMEOUT_EXPLORING: "Timed out exploring"}
 
 
-def _records(summary_path: Path) -> dict[tuple[str, str], dict[str, Any]]:
-    log = EpisodeLog(summary_path.parent / "episodes.jsonl")
-    return {record_key(r): r for r in log.read()}
-
-
 def _rows(spec: TableSpec, results: Sequence[Any]) -> list[dict[str, Any]]:
     rows = []
     for res in results:
         summary = load_summary(res.summary_path)
-        rows.append({"part": res.part, "summary": summary, "records": _records(res.summary_path), "result": res})
+        rows.append({"part": res.part, "summary": summary, "records": episode_records(res.summary_path), "result": res})
     first = rows[0]["summary"]
     for row in rows[1:]:
         s = row["summary"]
@@ -55,8 +50,7 @@ def _average(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def _difference(a: dict[str, Any], b: dict[str, Any], metric: str) -> dict[str, Any]:
-    keys = list(a["records"])
-    return metric_stat([float(a["records"][k][metric]) - float(b["records"][k][metric]) for k in keys])
+    return paired_difference(a["records"], b["records"], metric)
 
 
 def _table_lines(spec: TableSpec, rows: list[dict[str, Any]], average: dict[str, Any] | None) -> list[str]:
