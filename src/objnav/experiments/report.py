@@ -14,18 +14,17 @@ from typing import Any
 
 from objnav.eval.plan import EvalError
 from objnav.eval.provenance import git_commit, machine_info
-from objnav.eval.results import episode_records, format_stat, load_summary, metric_stat, paired_difference
+from objnav.eval.results import (FAILURE_COLUMNS, episode_records, format_stat, load_summary, metric_stat,
+                                 paired_difference)
 from objnav.experiments.specs import PAPER_NUMBERS, Budget, TableSpec
 from objnav.fileio import atomic_path, atomic_write_text
-from objnav.task.metrics import Outcome
 
 METRICS = (("success", "Success ↑"), ("spl", "SPL ↑"), ("dts", "DTS (m) ↓"))
 BAR_FIGURE_SIZE = (11.0, 3.6)
 CURVE_FIGURE_SIZE = (11.0, 3.6)
 DPI = 110
 PROVENANCE_HEADING = "## How this was made"
-OUTCOME_NAMES = {Outcome.SUCCESS: "Success", Outcome.FALSE_POSITIVE_STOP: "Stopped away from the target",
-                 Outcome.SEEN_NOT_REACHED: "Target seen, not reached", Outcome.TIMEOUT_EXPLORING: "Timed out exploring"}
+OUTCOME_COLUMNS = {"success": "Success", **FAILURE_COLUMNS}  # the failure split's columns, as `objnav compare`'s
 
 
 def _rows(spec: TableSpec, results: Sequence[Any]) -> list[dict[str, Any]]:
@@ -90,10 +89,10 @@ def _outcome_lines(rows: list[dict[str, Any]]) -> list[str]:
     task's metrics: a STOP more than 1 m from the target, a target in view but never
     reached, the step limit while still exploring)."""
     lines = ["", "How the episodes end (fraction of each row's episodes):", "",
-             "| Row | " + " | ".join(OUTCOME_NAMES.values()) + " |", "|---|" + "---:|" * len(OUTCOME_NAMES)]
+             "| Row | " + " | ".join(OUTCOME_COLUMNS.values()) + " |", "|---|" + "---:|" * len(OUTCOME_COLUMNS)]
     for r in rows:
         outcomes = r["summary"].get("outcomes") or {}
-        cells = [f"{outcomes[o.value]:.3f}" if o.value in outcomes else "n/a" for o in OUTCOME_NAMES]
+        cells = [f"{outcomes[o]:.3f}" if o in outcomes else "n/a" for o in OUTCOME_COLUMNS]
         lines.append(f"| {r['part'].label} | " + " | ".join(cells) + " |")
     return lines
 
