@@ -112,34 +112,29 @@ def soft_returns(rewards: np.ndarray, log_probs: np.ndarray, alpha: float, gamma
     return out
 
 
-class _Critic:
-    """The checkpoint's DrqAgent, evaluated on stored (uint8) policy inputs."""
+@torch.no_grad()
+def evaluate_decisions(agent: Any, obs: np.ndarray, actions: np.ndarray, goal: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """Q(s_t, a_t) and log pi(a_t | s_t) for an episode's T decisions (``obs`` holds the T + 1
+    stored policy inputs), and the soft value of s_T, by ``agent`` (a :class:`DrqAgent`)."""
+    from objnav.agents.augment import centre_crop
+    from objnav.agents.drq import squashed_sample
+    from objnav.agents.learned import decode_map
 
-    def __init__(self, agent: Any) -> None:
-        self.agent = agent
-
-    @torch.no_grad()
-    def evaluate(self, obs: np.ndarray, actions: np.ndarray, goal: int) -> tuple[np.ndarray, np.ndarray, float]:
-        """Q(s_t, a_t), log pi(a_t | s_t) for the T decisions, and the soft value of s_T."""
-        from objnav.agents.augment import centre_crop
-        from objnav.agents.drq import squashed_sample
-        from objnav.agents.learned import decode_map
-
-        a = self.agent
-        x = centre_crop(torch.stack([decode_map(o) for o in obs]).to(a.device), a.cfg.crop_size)
-        conv = a.encoder(x)
-        onehot = a._onehot(torch.full((len(obs),), goal, dtype=torch.long, device=a.device))
-        mu, log_std = a.actor(conv, onehot)
-        act = torch.as_tensor(actions, dtype=torch.float32, device=a.device)
-        t = len(actions)
-        q1, q2 = a.critic(conv[:t], onehot[:t], act)
-        q = torch.min(q1, q2).squeeze(1)
-        log_pi = log_prob_of(mu[:t], log_std[:t], act).squeeze(1)
-        k = VALUE_SAMPLES  # the soft value at s_T from k actions of the actor
-        sampled, lp = squashed_sample(mu[t:].expand(k, -1), log_std[t:].expand(k, -1), a._noise(k))
-        v1, v2 = a.critic(conv[t:].expand(k, -1), onehot[t:].expand(k, -1), sampled)
-        value = float((torch.min(v1, v2) - a.alpha * lp).mean())
-        return q.cpu().numpy(), log_pi.cpu().numpy(), value
+    a = agent
+    x = centre_crop(torch.stack([decode_map(o) for o in obs]).to(a.device), a.cfg.crop_size)
+    conv = a.encoder(x)
+    onehot = a._onehot(torch.full((len(obs),), goal, dtype=torch.long, device=a.device))
+    mu, log_std = a.actor(conv, onehot)
+    act = torch.as_tensor(actions, dtype=torch.float32, device=a.device)
+    t = len(actions)
+    q1, q2 = a.critic(conv[:t], onehot[:t], act)
+    q = torch.min(q1, q2).squeeze(1)
+    log_pi = log_prob_of(mu[:t], log_std[:t], act).squeeze(1)
+    k = VALUE_SAMPLES  # the soft value at s_T from k actions of the actor
+    sampled, lp = squashed_sample(mu[t:].expand(k, -1), log_std[t:].expand(k, -1), a._noise(k))
+    v1, v2 = a.critic(conv[t:].expand(k, -1), onehot[t:].expand(k, -1), sampled)
+    value = float((torch.min(v1, v2) - a.alpha * lp).mean())
+    return q.cpu().numpy(), log_pi.cpu().numpy(), value
 
 
 def run_critic_check(run_dir: Path | str, *, root: Path | str, split: "str | SplitSpec" = "val", episodes_per_scene: int = 8,
@@ -167,7 +162,6 @@ def run_critic_check(run_dir: Path | str, *, root: Path | str, split: "str | Spl
     cfg = from_dict(Config, ckpt.config, source=str(path))
     agent = DrqAgent(cfg.drq, ckpt.in_channels, seed=cfg.seed)
     agent.load_state_dict(ckpt.learner)
-    critic = _Critic(agent)
     plan = select_episodes(load_split(root, split), episodes_per_scene)
     pool = InlinePool(WorkerSpec(cfg, "drq", ckpt.in_channels, root / "scenes", [plan]))
     policy = {"encoder": agent.encoder.state_dict(), "actor": agent.actor.state_dict()}
@@ -185,7 +179,7 @@ def run_critic_check(run_dir: Path | str, *, root: Path | str, split: "str | Spl
             state = result.stream_state
             for ep in result.episodes:
                 rewards = agent.shape_reward(torch.as_tensor(ep.rewards)).numpy()
-                q, log_pi, value = critic.evaluate(ep.obs, ep.actions, ep.goal)
+                q, log_pi, value = evaluate_decisions(agent, ep.obs, ep.actions, ep.goal)
                 g = soft_returns(rewards, log_pi, alpha, gamma, 0.0 if ep.terminal else value)
                 successes += int(ep.stats.success)
                 rows += [{"episode_id": ep.stats.episode_id, "t": t, "q": float(q[t]), "return": float(g[t]),
