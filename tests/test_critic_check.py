@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 import torch
 
-from objnav.agents.drq import squashed_sample
+from objnav.agents.drq import squashed_log_prob, squashed_sample
 from objnav.train.critic_check import (
-    DECISIONS_FILE, PLOT_FILE, REPORT_FILE, CriticCheckError, fit, log_prob_of, run_critic_check, soft_returns,
+    DECISIONS_FILE, PLOT_FILE, REPORT_FILE, CriticCheckError, fit, run_critic_check, soft_returns,
 )
 from test_learned import checkpoint_of
 from train_helpers import VAL_SPLIT
@@ -30,13 +30,13 @@ def test_soft_returns_by_hand() -> None:
     assert soft_returns(np.array([1.0]), np.array([0.0]), 0.5, 0.9, 10.0)[0] == pytest.approx(10.0)
 
 
-def test_log_prob_of_inverts_the_squashed_sample() -> None:
+def test_squashed_log_prob_inverts_the_squashed_sample() -> None:
     g = torch.Generator().manual_seed(0)
     mu, log_std = torch.randn(64, 2, generator=g), torch.randn(64, 2, generator=g).clamp(-2, 1)
     noise = torch.randn(64, 2, generator=g)
     action, log_prob = squashed_sample(mu, log_std, noise)
     keep = action.abs().amax(1) < 0.999  # atanh is ill-conditioned at the boundary
-    assert torch.allclose(log_prob_of(mu, log_std, action)[keep], log_prob[keep], atol=1e-3)
+    assert torch.allclose(squashed_log_prob(mu, log_std, action)[keep], log_prob[keep], atol=1e-3)
 
 
 def test_fit_of_a_calibrated_and_an_overestimating_critic() -> None:

@@ -137,6 +137,16 @@ def squashed_sample(mu: Tensor, log_std: Tensor, noise: Tensor) -> tuple[Tensor,
     return torch.tanh(u), log_prob
 
 
+ATANH_LIMIT = 1.0 - 1e-6  # keeps atanh of an action on the boundary finite
+
+
+def squashed_log_prob(mu: Tensor, log_std: Tensor, action: Tensor) -> Tensor:
+    """log pi(a | s) of given squashed actions ``a`` (B, 2): :func:`squashed_sample` inverted
+    (the same change-of-variables term)."""
+    u = torch.atanh(action.clamp(-ATANH_LIMIT, ATANH_LIMIT))
+    return squashed_sample(mu, log_std, (u - mu) / log_std.exp())[1]
+
+
 # ---------------------------------------------------------------- the agent
 class DrqAgent:
     """SAC with DrQ's augmentation-averaged target (K) and Q loss (M)."""
@@ -215,6 +225,34 @@ class DrqAgent:
         if not sample:
             return torch.tanh(mu)
         return squashed_sample(mu, log_std, self._noise(mu.shape[0]))[0]
+
+    def acting_state(self) -> dict[str, Any]:
+        """The weights :meth:`act` needs (conv trunk and actor), what a worker loads."""
+        return {"encoder": self.encoder.state_dict(), "actor": self.actor.state_dict()}
+
+    @torch.no_grad()
+    def judge(self, obs: Tensor, goal: Tensor, action: Tensor) -> tuple[Tensor, Tensor]:
+        """min_j Q_j(s, a) and log pi(a | s) of given actions (B, 2) in states ``obs`` (B, C, S, S),
+        on the centre crop as :meth:`act` sees it: what the critic thinks of what was done."""
+        x = centre_crop(self.preprocess(obs), self.cfg.crop_size)
+        conv, onehot = self.encoder(x), self._onehot(goal.to(self.device))
+        mu, log_std = self.actor(conv, onehot)
+        action = action.to(self.device, torch.float32)
+        q1, q2 = self.critic(conv, onehot, action)
+        return torch.min(q1, q2).squeeze(1), squashed_log_prob(mu, log_std, action).squeeze(1)
+
+    @torch.no_grad()
+    def soft_value(self, obs: Tensor, goal: Tensor, samples: int) -> Tensor:
+        """V(s) = E_a~pi[min_j Q_j(s, a) - alpha log pi(a | s)] of states ``obs`` (B, C, S, S),
+        estimated from ``samples`` actions each: (B,)."""
+        x = centre_crop(self.preprocess(obs), self.cfg.crop_size)
+        b = x.shape[0]
+        conv = self.encoder(x).repeat(samples, 1)
+        onehot = self._onehot(goal.to(self.device)).repeat(samples, 1)
+        mu, log_std = self.actor(conv, onehot)
+        action, log_prob = squashed_sample(mu, log_std, self._noise(samples * b))
+        q1, q2 = self.critic(conv, onehot, action)
+        return (torch.min(q1, q2) - self.alpha * log_prob).view(samples, b).mean(0)
 
     def random_action(self, batch: int) -> Tensor:
         """Uniform goals in [-1, 1]^2, for the ``seed_decisions`` first decisions."""

@@ -37,7 +37,6 @@ if TYPE_CHECKING:
     from objnav.task.dataset import SplitSpec
 
 VALUE_SAMPLES = 8  # actions drawn at s_T for the soft value of a cut episode
-ATANH_LIMIT = 1.0 - 1e-6  # keeps atanh of an action on the boundary finite
 Q_DECILES = 10
 REPORT_FILE, DECISIONS_FILE, PLOT_FILE = "critic_check.md", "critic_check.json", "critic_check.png"
 
@@ -78,16 +77,6 @@ class CriticCheck:
     git_dirty: bool | None = None
 
 
-def log_prob_of(mu: torch.Tensor, log_std: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-    """log pi(a | s) of given squashed actions ``a`` (B, 2) under the actor's (mu, log_std):
-    the inverse of :func:`objnav.agents.drq.squashed_sample` (same change-of-variables term)."""
-    from objnav.agents.drq import squashed_sample
-
-    u = torch.atanh(action.clamp(-ATANH_LIMIT, ATANH_LIMIT))
-    noise = (u - mu) / log_std.exp()
-    return squashed_sample(mu, log_std, noise)[1]
-
-
 def fit(q: np.ndarray, g: np.ndarray, episodes: int) -> CriticFit:
     """Compare predictions ``q`` with returns ``g`` (same length, at least two decisions)."""
     q, g = np.asarray(q, np.float64), np.asarray(g, np.float64)
@@ -112,29 +101,17 @@ def soft_returns(rewards: np.ndarray, log_probs: np.ndarray, alpha: float, gamma
     return out
 
 
-@torch.no_grad()
 def evaluate_decisions(agent: Any, obs: np.ndarray, actions: np.ndarray, goal: int) -> tuple[np.ndarray, np.ndarray, float]:
     """Q(s_t, a_t) and log pi(a_t | s_t) for an episode's T decisions (``obs`` holds the T + 1
     stored policy inputs), and the soft value of s_T, by ``agent`` (a :class:`DrqAgent`)."""
-    from objnav.agents.augment import centre_crop
-    from objnav.agents.drq import squashed_sample
     from objnav.agents.learned import decode_map
 
-    a = agent
-    x = centre_crop(torch.stack([decode_map(o) for o in obs]).to(a.device), a.cfg.crop_size)
-    conv = a.encoder(x)
-    onehot = a._onehot(torch.full((len(obs),), goal, dtype=torch.long, device=a.device))
-    mu, log_std = a.actor(conv, onehot)
-    act = torch.as_tensor(actions, dtype=torch.float32, device=a.device)
+    maps = torch.stack([decode_map(o) for o in obs])
+    goals = torch.full((len(obs),), goal, dtype=torch.long)
     t = len(actions)
-    q1, q2 = a.critic(conv[:t], onehot[:t], act)
-    q = torch.min(q1, q2).squeeze(1)
-    log_pi = log_prob_of(mu[:t], log_std[:t], act).squeeze(1)
-    k = VALUE_SAMPLES  # the soft value at s_T from k actions of the actor
-    sampled, lp = squashed_sample(mu[t:].expand(k, -1), log_std[t:].expand(k, -1), a._noise(k))
-    v1, v2 = a.critic(conv[t:].expand(k, -1), onehot[t:].expand(k, -1), sampled)
-    value = float((torch.min(v1, v2) - a.alpha * lp).mean())
-    return q.cpu().numpy(), log_pi.cpu().numpy(), value
+    q, log_pi = agent.judge(maps[:t], goals[:t], torch.as_tensor(actions))
+    value = agent.soft_value(maps[t:], goals[t:], VALUE_SAMPLES)
+    return q.cpu().numpy(), log_pi.cpu().numpy(), float(value[0])
 
 
 def run_critic_check(run_dir: Path | str, *, root: Path | str, split: "str | SplitSpec" = "val", episodes_per_scene: int = 8,
@@ -164,7 +141,7 @@ def run_critic_check(run_dir: Path | str, *, root: Path | str, split: "str | Spl
     agent.load_state_dict(ckpt.learner)
     plan = select_episodes(load_split(root, split), episodes_per_scene)
     pool = InlinePool(WorkerSpec(cfg, "drq", ckpt.in_channels, root / "scenes", [plan]))
-    policy = {"encoder": agent.encoder.state_dict(), "actor": agent.actor.state_dict()}
+    policy = agent.acting_state()
     state = StreamState(0, len(plan), cfg.seed, order=list(range(len(plan))))
     alpha, gamma = agent.alpha.item(), float(cfg.drq.gamma)
     rows: list[dict[str, Any]] = []

@@ -68,7 +68,7 @@ class DrqLearner(LearnerCounters):
 
     def policy_state(self) -> dict[str, Any]:
         """The actor's weights on the CPU, where the workers act."""
-        return {"encoder": cpu_state(self.agent.encoder.state_dict()), "actor": cpu_state(self.agent.actor.state_dict())}
+        return {name: cpu_state(state) for name, state in self.agent.acting_state().items()}
 
     # ------------------------------------------------------------ learning
     def push(self, episode: EpisodeRollout) -> None:
