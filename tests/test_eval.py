@@ -158,6 +158,14 @@ def test_paired_episodes_for_every_agent(root: Path, cfg: Config, walker_run: Pa
     by_id = {r["episode_id"]: r for r in lines(tmp_path / "left")}
     dts = np.mean([r["dts"] - by_id[r["episode_id"]]["dts"] for r in lines(walker_run)])
     assert diff[-1].startswith("| Left | ") and f"| {dts:.3f} [" in diff[-1]
+    # Success per category: each cell is that category's episodes' mean, by hand.
+    cats = compare_table([walker_run, tmp_path / "left"], labels=["Walker", "Left"], categories=True).splitlines()
+    head = cats.index("| Category | Episodes | Walker | Left |")
+    for row in cats[head + 2:]:
+        name, n, walker, _ = (c.strip() for c in row.strip("|").split("|"))
+        mine = [r["success"] for r in lines(walker_run) if r["category"] == name]
+        assert int(n) == len(mine) and walker.startswith(f"{np.mean(mine):.3f}")
+    assert len(cats) - head - 2 == len({r["category"] for r in lines(walker_run)})
 
 
 def test_resume_after_losing_half_the_log(root: Path, cfg: Config, walker_run: Path, tmp_path: Path,

@@ -78,12 +78,13 @@ def compare_command(
                                   "seen but not reached, timeouts while exploring)."),
     differences: bool = typer.Option(False, "--differences", help="Add the paired per-episode differences, the "
                                      "first summary minus each other one (mean and 95% CI)."),
+    categories: bool = typer.Option(False, "--categories", help="Add success per goal category, a column per summary."),
 ) -> None:
     """Print the Markdown table Method | Success | SPL | DTS (means and 95% CIs)."""
     from objnav.eval.results import compare_table
 
     typer.echo(compare_table(summaries, labels=label or None, require_paired=not allow_unpaired, outcomes=outcomes,
-                               differences=differences))
+                               differences=differences, categories=categories))
 
 
 def register_eval_commands(app: typer.Typer) -> None:

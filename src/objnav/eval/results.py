@@ -265,14 +265,16 @@ def paired_difference(a: Mapping[EpisodeKey, Mapping[str, Any]], b: Mapping[Epis
 
 
 def compare_table(summary_paths: Iterable[Path | str], labels: Sequence[str] | None = None,
-                  require_paired: bool = True, outcomes: bool = False, differences: bool = False) -> str:
+                  require_paired: bool = True, outcomes: bool = False, differences: bool = False,
+                  categories: bool = False) -> str:
     """The README's baseline table: Method | Success | SPL | DTS, each mean [95% CI].
 
     With ``require_paired`` the summaries must come from the same episode plan (same
     split and digest): rows from different episodes are not comparable. ``outcomes`` adds
     the failure split (shares of all episodes; n/a for logs from before it was recorded).
     ``differences`` (paired rows only) adds a second table: the first row minus each other
-    row, per episode, mean [95% CI].
+    row, per episode, mean [95% CI]. ``categories`` adds a table of success per goal category
+    (a column per row, its episodes in the header).
     """
     paths = [Path(p) for p in summary_paths]
     if not paths:
@@ -303,4 +305,18 @@ def compare_table(summary_paths: Iterable[Path | str], labels: Sequence[str] | N
         for name, other in zip(names[1:], records[1:]):
             rows.append(f"| {name} | " + " | ".join(format_stat(paired_difference(records[0], other, m))
                                                    for m in ("success", "spl", "dts")) + " |")
+    if categories:
+        rows += ["", *_category_table(docs, [labels[i] if labels is not None else d["agent"] for i, d in enumerate(docs)])]
     return "\n".join(rows)
+
+
+def _category_table(docs: Sequence[Mapping[str, Any]], names: Sequence[str]) -> list[str]:
+    """Success per goal category, one column per summary (``n/a``: none of its episodes)."""
+    cats = sorted({c for d in docs for c in d.get("per_category", {})})
+    lines = ["Success per goal category (mean [95% CI]):", "",
+             "| Category | Episodes | " + " | ".join(names) + " |", "|---|---|" + "---|" * len(names)]
+    for c in cats:
+        groups = [d.get("per_category", {}).get(c) for d in docs]
+        n = "/".join(str(k) for k in sorted({g["episodes"] for g in groups if g is not None}))
+        lines.append(f"| {c} | {n} | " + " | ".join(format_stat(g["success"]) if g else "n/a" for g in groups) + " |")
+    return lines
