@@ -64,7 +64,7 @@ def test_table1_on_a_tiny_budget_trains_evaluates_and_writes_its_table(root: Pat
         assert row["success"]["mean"] == pytest.approx(sum(r["success"] for r in records) / len(records))
     random_row = doc["rows"][0]
     assert random_row["frames"] is None and random_row["success"]["mean"] == 0.0  # 40 random steps never succeed
-    assert (out / "runs" / "drq" / "metrics.csv").is_file()  # the run's small files beside the table
+    assert (out / "training" / "drq" / "metrics.csv").is_file()  # the run's small files beside the table
     # The perception row evaluates DrQ's own checkpoint, with ground truth; DrQ with the profile's.
     rows = {r["part"]: r for r in doc["rows"]}
     runs = {name: json.loads((Path(rows[name]["summary"]).parent / "run.json").read_text()) for name in ("drq", "drq_gt")}
@@ -157,5 +157,5 @@ def test_ablation_run_trains_its_own_budget_beside_table1s(root: Path, tmp_path:
     assert run_table("table3", "cpu", out, parts=["drq"], **extra) is None
     assert trained_frames(tmp_path / "runs" / "cpu" / f"drq-{FRAMES}f") >= FRAMES
     assert not (tmp_path / "runs" / "cpu" / "drq").exists()  # Table I's run is another
-    assert (out / "runs" / f"drq-{FRAMES}f" / "metrics.csv").is_file()  # its small files as soon as it ended
+    assert (out / "training" / f"drq-{FRAMES}f" / "metrics.csv").is_file()  # its small files as soon as it ended
     assert list((out / "evals").iterdir())[0].name.startswith("drq-")

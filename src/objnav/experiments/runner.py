@@ -33,7 +33,7 @@ from objnav.train.config import Config, load_config
 
 DEFAULT_RUNS = Path("runs/experiments")
 EVALS_DIR = "evals"
-RUNS_COPY_DIR = "runs"  # small files of each training run, copied beside the table
+RUNS_COPY_DIR = "training"  # small files of each training run, copied beside the table
 COPIED_RUN_FILES = ("config.yaml", "metrics.csv", "learning_curve.png")
 EXPERIMENT_FILE = "experiment.json"
 # Val episodes per house for the tables: the paper's 200 per house, its 1000 episodes
