@@ -274,7 +274,7 @@ def compare_table(summary_paths: Iterable[Path | str], labels: Sequence[str] | N
     the failure split (shares of all episodes; n/a for logs from before it was recorded).
     ``differences`` (paired rows only) adds a second table: the first row minus each other
     row, per episode, mean [95% CI]. ``categories`` adds a table of success per goal category
-    (a column per row, its episodes in the header).
+    (a column per row, the category's episode count in its own column).
     """
     paths = [Path(p) for p in summary_paths]
     if not paths:
@@ -290,15 +290,14 @@ def compare_table(summary_paths: Iterable[Path | str], labels: Sequence[str] | N
     failures = [o.value for o in Outcome if o is not Outcome.SUCCESS] if outcomes else []
     head = "| Method | Success | SPL | DTS (m) |" + "".join(f" {FAILURE_COLUMNS[f]} |" for f in failures)
     rows = [head, "|---|---|---|---|" + "---|" * len(failures)]
-    for i, d in enumerate(docs):
-        name = labels[i] if labels is not None else d["agent"]
+    names = list(labels) if labels is not None else [d["agent"] for d in docs]
+    for name, d in zip(names, docs):
         split = d.get("outcomes")
         cells = "".join(f" {split[f]:.{DIGITS}f} |" if split else " n/a |" for f in failures)
         rows.append(f"| {name} | {format_stat(d['success'])} | {format_stat(d['spl'])} | {format_stat(d['dts'])} |" + cells)
     if differences and len(docs) > 1:
         if not require_paired:
             raise EvalError("paired differences need paired summaries (drop --allow-unpaired)")
-        names = [labels[i] if labels is not None else d["agent"] for i, d in enumerate(docs)]
         records = [episode_records(p) for p in paths]
         rows += ["", f"Paired differences, {names[0]} minus each row, per episode (mean [95% CI]):", "",
                  f"| {names[0]} minus | Success | SPL | DTS (m) |", "|---|---|---|---|"]
@@ -306,7 +305,7 @@ def compare_table(summary_paths: Iterable[Path | str], labels: Sequence[str] | N
             rows.append(f"| {name} | " + " | ".join(format_stat(paired_difference(records[0], other, m))
                                                    for m in ("success", "spl", "dts")) + " |")
     if categories:
-        rows += ["", *_category_table(docs, [labels[i] if labels is not None else d["agent"] for i, d in enumerate(docs)])]
+        rows += ["", *_category_table(docs, names)]
     return "\n".join(rows)
 
 
