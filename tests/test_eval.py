@@ -187,6 +187,22 @@ def test_resume_after_losing_half_the_log(root: Path, cfg: Config, walker_run: P
         assert resumed[key] == original[key]
 
 
+def test_a_finished_folder_keeps_the_summary_that_made_it(root: Path, cfg: Config, walker_run: Path,
+                                                           tmp_path: Path) -> None:
+    """Running a finished evaluation again (a table collecting its rows) runs nothing and
+    leaves summary.json as the run that made it wrote it: its command, commit and seconds."""
+    out = tmp_path / "again"
+    shutil.copytree(walker_run, out)
+    before = {name: (out / name).read_bytes() for name in ("summary.json", "summary.md")}
+    again = run(root, cfg, out, command="objnav experiment table1 (collecting rows)")
+    assert {name: (out / name).read_bytes() for name in before} == before
+    assert again == json.loads(before["summary.json"])
+    # One more episode per house is new work: the summary is rewritten, with this call's command.
+    more = run(root, cfg, out, episodes_per_scene=PER_SCENE + 1, command="objnav eval (more episodes)")
+    assert more["episodes"] == 2 * (PER_SCENE + 1) and more["command"] == "objnav eval (more episodes)"
+    assert json.loads((out / "summary.json").read_text())["command"] == "objnav eval (more episodes)"
+
+
 def test_two_workers_match_one(root: Path, cfg: Config, walker_run: Path, tmp_path: Path) -> None:
     two = run(root, cfg, tmp_path / "two", workers=2)
     assert stable(lines(tmp_path / "two")) == stable(lines(walker_run))

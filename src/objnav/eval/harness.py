@@ -166,9 +166,12 @@ def evaluate(
             raise EvalError(f"{log.path}: {len(missing)} planned episodes have no record "
                             f"(first: {missing[0].episode_id}); run again to finish them")
         ordered = [records[episode_key(ep)] for ep in plan]
+        stats = summarize_records(ordered)
+        if not todo and (previous := _unchanged_summary(out, stats, plan)) is not None:
+            return previous  # nothing ran: the summary keeps the command, commit and time that made it
         summary: dict[str, Any] = {
             "agent": agent_name, "split": spec_name, "profile": cfg.profile,
-            **summarize_records(ordered),
+            **stats,
             "seed": seed, "episodes_per_scene": episodes_per_scene, "checkpoint": checkpoint,
             "plan_digest": plan_digest(plan), "workers": workers, "backend": backend.kind.value,
             **({} if user is None else {"scenes": scenes_identity,
@@ -179,6 +182,18 @@ def evaluate(
         }
         write_summary(out, summary)
         return summary
+
+
+def _unchanged_summary(out: Path, stats: dict[str, Any], plan: Sequence[Episode]) -> dict[str, Any] | None:
+    """The folder's summary.json if it already summarises exactly these records of this plan."""
+    try:
+        previous = json.loads((out / "summary.json").read_text())
+    except (OSError, ValueError):
+        return None
+    if previous.get("plan_digest") != plan_digest(plan):
+        return None
+    same = all(previous.get(key) == value for key, value in json.loads(json.dumps(stats)).items())
+    return previous if same else None
 
 
 def _check_numbers(workers: int, video: int, episodes_per_scene: int | None) -> None:
