@@ -12,6 +12,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from objnav.eval.plan import EvalError
 from objnav.eval.provenance import git_commit, machine_info
 from objnav.eval.results import (FAILURE_COLUMNS, episode_records, format_stat, load_summary, metric_stat,
@@ -21,7 +23,10 @@ from objnav.fileio import atomic_path, atomic_write_text
 
 METRICS = (("success", "Success ↑"), ("spl", "SPL ↑"), ("dts", "DTS (m) ↓"))
 BAR_FIGURE_SIZE = (11.0, 3.6)
-CURVE_FIGURE_SIZE = (11.0, 3.6)
+CURVE_FIGURE_SIZE = (11.0, 4.2)
+# Rounds averaged in the training-success curve: one round's 20-episode window alone swings by 0.3.
+TRAIN_SUCCESS_ROUNDS = 25
+LEGEND_SPACE = 0.14  # bottom fraction of the curves figure kept for the shared legend
 DPI = 110
 PROVENANCE_HEADING = "## How this was made"
 OUTCOME_COLUMNS = {"success": "Success", **FAILURE_COLUMNS}  # the failure split's columns, as `objnav compare`'s
@@ -175,18 +180,29 @@ def _curves(spec: TableSpec, rows: list[dict[str, Any]], path: Path) -> bool:
                                (axes[2], "train_success", "-")):
             pts = [(m["frames"], m[key]) for m in metrics if m.get(key) is not None]
             if pts:
-                ax.plot([p[0] for p in pts], [p[1] for p in pts], style, markersize=3, label=r["part"].label)
-    for ax, title in zip(axes, ("val success (periodic)", "val SPL (periodic)", "training success (window)")):
-        ax.set_title(title)
+                ys = [float(p[1]) for p in pts]
+                ys = _trailing_mean(ys, TRAIN_SUCCESS_ROUNDS) if key == "train_success" else ys
+                ax.plot([p[0] for p in pts], ys, style, markersize=3, label=r["part"].label)
+    titles = ("val success (periodic)", "val SPL (periodic)",
+              f"training success (mean of {TRAIN_SUCCESS_ROUNDS} rounds)")
+    for ax, title in zip(axes, titles):
+        ax.set_title(title, fontsize="medium")
         frames_axis(ax)
         ax.grid(alpha=0.3)
-        if ax.lines:
-            ax.legend(fontsize="small")
+    # One legend under the three panels: inside them it hid the curves.
+    handles, labels = max((ax.get_legend_handles_labels() for ax in axes), key=lambda hl: len(hl[0]))
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 3), fontsize="small", frameon=False)
     fig.suptitle(f"{spec.title}: learning curves")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, LEGEND_SPACE, 1.0, 1.0))
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png")
     return True
+
+
+def _trailing_mean(values: list[float], n: int) -> list[float]:
+    """Mean of each value and the up to ``n - 1`` before it (a curve that starts at the first point)."""
+    sums = np.cumsum([0.0, *values])
+    return [float(sums[i + 1] - sums[max(0, i + 1 - n)]) / (i + 1 - max(0, i + 1 - n)) for i in range(len(values))]
 
 
 def _budget_line(spec: TableSpec, frames_per_run: int | None) -> str:
