@@ -8,6 +8,7 @@ difference from ours (per-episode differences, bootstrapped), and the paper's ow
 from __future__ import annotations
 
 import json
+import textwrap
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -22,7 +23,8 @@ from objnav.experiments.specs import PAPER_NUMBERS, Budget, TableSpec
 from objnav.fileio import atomic_path, atomic_write_text
 
 METRICS = (("success", "Success ↑"), ("spl", "SPL ↑"), ("dts", "DTS (m) ↓"))
-BAR_FIGURE_SIZE = (11.0, 3.6)
+BAR_FIGURE_SIZE = (11.0, 4.2)
+BAR_LABEL_CHARS = 30  # a bar's name is wrapped at this many characters a line
 CURVE_FIGURE_SIZE = (11.0, 4.2)
 # Rounds averaged in the training-success curve: one round's 20-episode window alone swings by 0.3.
 TRAIN_SUCCESS_ROUNDS = 25
@@ -137,8 +139,10 @@ def _bar_chart(spec: TableSpec, rows: list[dict[str, Any]], path: Path) -> None:
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=BAR_FIGURE_SIZE, dpi=DPI)
-    axes = fig.subplots(1, len(METRICS))
-    labels = [r["part"].label for r in rows]
+    # Horizontal bars sharing one axis of row names: rotated under vertical bars, long names
+    # ran into the neighbouring panel.
+    axes = fig.subplots(1, len(METRICS), sharey=True)
+    labels = [textwrap.fill(r["part"].label, BAR_LABEL_CHARS) for r in rows]
     for ax, (metric, name) in zip(axes, METRICS):
         stats = [r["summary"][metric] for r in rows]
         means = [st["mean"] for st in stats]
@@ -147,11 +151,11 @@ def _bar_chart(spec: TableSpec, rows: list[dict[str, Any]], path: Path) -> None:
         hi = [(st["ci95"][1] if st["ci95"][1] is not None else st["mean"]) - st["mean"] for st in stats]
         colors = ["tab:orange" if r["part"].name == spec.ours else
                   ("tab:gray" if r["part"].reference else "tab:blue") for r in rows]
-        ax.bar(range(len(rows)), means, yerr=[lo, hi], capsize=4, color=colors)
-        ax.set_xticks(range(len(rows)))
-        ax.set_xticklabels(labels, rotation=30, ha="right", fontsize="small")
+        ax.barh(range(len(rows)), means, xerr=[lo, hi], capsize=3, color=colors)
         ax.set_title(name)
-        ax.grid(axis="y", alpha=0.3)
+        ax.grid(axis="x", alpha=0.3)
+    axes[0].set_yticks(range(len(rows)), labels, fontsize="small")
+    axes[0].invert_yaxis()  # the table's first row on top (shared by every panel)
     fig.suptitle(f"{spec.title} (95% CI)")
     fig.tight_layout()
     with atomic_path(path) as tmp:
