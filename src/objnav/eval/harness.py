@@ -101,7 +101,8 @@ def evaluate(
     agents built in code; it must be picklable when ``workers > 1``). ``video``: record the
     first that many episodes of the plan into ``out_dir/videos``. ``command`` is recorded
     in the summary (default: this process's command line); the summary's ``seconds`` is
-    this call's wall time, ``episode_seconds`` the sum over all logged episodes. Changing
+    this call's wall time, ``episode_seconds`` the sum over all logged episodes (a folder
+    with nothing left to run keeps the summary of the call that finished it). Changing
     ``episodes_per_scene`` keeps a folder's finished episodes (the plan of N is a prefix
     of the plan of N + 1 per house); anything else that differs is refused. Bad input
     raises :class:`EvalError` before any episode runs. ``backend``: where the workers run
