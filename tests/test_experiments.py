@@ -12,6 +12,7 @@ from objnav.eval.results import EpisodeLog
 from objnav.experiments import TABLES, ExperimentError, run_table
 from objnav.experiments.report import _average
 from objnav.experiments.runner import part_config, run_folder, table_frames, trained_frames
+from objnav.experiments.status import PartStatus, status_markdown, table_status
 from objnav.experiments.specs import GT_DRQ, OURS, PLAIN_DRQ, TABLE2_SPLITS, Budget
 from objnav.train.config import load_config
 from train_helpers import TINY, TRAIN_SPLIT, VAL_SPLIT
@@ -159,3 +160,32 @@ def test_ablation_run_trains_its_own_budget_beside_table1s(root: Path, tmp_path:
     assert not (tmp_path / "runs" / "cpu" / "drq").exists()  # Table I's run is another
     assert (out / "training" / f"drq-{FRAMES}f" / "metrics.csv").is_file()  # its small files as soon as it ended
     assert list((out / "evals").iterdir())[0].name.startswith("drq-")
+    # --status reads the same folders: the shared row done, the augmentations not started.
+    status = {r.part.name: r for r in table_status("table3", "cpu", out, runs_dir=tmp_path / "runs",
+                                                     episodes_per_scene=1, overrides=extra["overrides"], root=root,
+                                                     eval_split=VAL_SPLIT)}
+    shared = status["drq"]
+    assert shared.state == "done" and shared.budget == FRAMES and shared.frames >= FRAMES
+    assert shared.episodes == shared.planned == 1 and shared.eval_dir.name == f"drq-{shared.frames}f"
+    assert [status[p].state for p in ("drq_flip", "drq_grayscale", "drq_rotate")] == ["not started"] * 3
+    (shared.eval_dir / "summary.json").unlink()  # as an evaluation stopped before its summary
+    again = table_status("table3", "cpu", out, runs_dir=tmp_path / "runs", parts=["drq"], episodes_per_scene=1,
+                         overrides=extra["overrides"], root=root, eval_split=VAL_SPLIT)
+    assert [(r.part.name, r.state) for r in again] == [("drq", "evaluating")]
+    assert "0 of 1 rows done." in status_markdown(again)
+    with pytest.raises(ExperimentError, match="no part drq_shear"):
+        table_status("table3", "cpu", out, parts=["drq_shear"], root=root)
+
+
+def test_a_rows_state_follows_its_training_then_its_evaluation() -> None:
+    split2 = TABLES["table2"].parts[1]
+
+    def state(frames: int | None, episodes: int = 0, finished: bool = False, budget: int | None = 100) -> str:
+        return PartStatus(split2, None, frames, budget, None, episodes, 1000, finished).state
+
+    assert state(None) == "not started"
+    assert state(40) == "training"
+    assert state(100) == "evaluation not started"
+    assert state(103, episodes=290) == "evaluating"
+    assert state(103, episodes=1000, finished=True) == "done"
+    assert state(None, episodes=5, budget=None) == "evaluating"  # a fixed agent has nothing to train

@@ -31,6 +31,8 @@ def experiment_command(
     overrides: Optional[list[str]] = typer.Argument(None, help="section.key=value overrides for every run."),
     root: RootOption = DATASET_ROOT,
     quiet: bool = typer.Option(False, help="No progress bars."),
+    status: bool = typer.Option(False, "--status", help="Print each row's training frames and evaluated "
+                                                         "episodes (what a run would resume from); run nothing."),
     backend: BackendOption = LOCAL_BACKEND,
     ray_address: RayAddressOption = None,
 ) -> None:
@@ -39,6 +41,13 @@ def experiment_command(
     from objnav.experiments.report import PROVENANCE_HEADING
     from objnav.experiments.runner import run_table
 
+    if status:
+        from objnav.experiments.status import status_markdown, table_status
+
+        rows = table_status(table, profile, out, runs_dir=runs, parts=part or None, frames=frames,
+                            episodes_per_scene=episodes_per_scene, overrides=overrides or [], root=root)
+        typer.echo(status_markdown(rows))
+        return
     where = Backend.parse(backend, ray_address)
     md = run_table(table, profile, out, runs_dir=runs, parts=part or None, frames=frames,
                    episodes_per_scene=episodes_per_scene, workers=workers, overrides=overrides or [],

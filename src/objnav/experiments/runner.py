@@ -73,6 +73,16 @@ def table_frames(spec: TableSpec, profile: str, overrides: Sequence[str], frames
     return load_config(profile, None, list(overrides)).experiment.ablation_frames
 
 
+def run_budget(spec: TableSpec, profile: str, overrides: Sequence[str],
+               frames: int | None) -> tuple[int | None, int, bool]:
+    """(frames per run or None, Table I's ``train.total_frames``, whether the runs live in
+    folders of their own): runs at the ablation budget live apart from Table I's, unless
+    the two budgets agree."""
+    budget = table_frames(spec, profile, overrides, frames)
+    full = load_config(profile, None, list(overrides)).train.total_frames
+    return budget, full, frames is None and budget is not None and budget != full
+
+
 def run_folder(spec: TableSpec, part: Part, frames: int | None, own_budget: bool) -> str:
     """The training folder's name: the run's part, with ``-<frames>f`` at the ablation budget."""
     name = spec.trainer(part).name
@@ -225,10 +235,7 @@ def run_table(
     out, runs_dir, root = Path(out), Path(runs_dir), Path(root)
     command = command if command is not None else shlex.join(["objnav", *sys.argv[1:]])
     selected = [part for part in spec.parts if not parts or part.name in parts]
-    budget = table_frames(spec, profile, overrides, frames)
-    full = load_config(profile, None, list(overrides)).train.total_frames
-    # Runs at the ablation budget live apart from Table I's (unless the two budgets agree).
-    own_budget = frames is None and budget is not None and budget != full
+    budget, full, own_budget = run_budget(spec, profile, overrides, frames)
     for part in selected:  # every part's settings are checked before anything is written
         part_config(profile, spec.trainer(part), overrides, budget)
         part_config(profile, part, overrides, budget, evaluation=True)

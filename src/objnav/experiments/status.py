@@ -1,0 +1,114 @@
+"""Where a table stands: each row's training frames and evaluated episodes, running nothing.
+
+Tables II and III are eight training runs and eight evaluations; on a 2-core machine they
+take days and several sittings. :func:`table_status` reads what the runner would resume
+from (each run's ``last.pt``, each evaluation's ``episodes.jsonl`` and ``summary.json``) so
+one command says what is done, what is half-way and what has not started, and never starts
+or locks anything.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from pathlib import Path
+
+from objnav.errors import UserError
+from objnav.eval.plan import episode_key, select_episodes
+from objnav.eval.results import EpisodeLog, record_key
+from objnav.experiments.runner import (DEFAULT_EPISODES_PER_SCENE, DEFAULT_RUNS, EVALS_DIR, ExperimentError,
+                                       part_config, run_budget, run_folder, trained_frames)
+from objnav.experiments.specs import TABLES, Part, TableSpec
+from objnav.task.dataset import DEFAULT_ROOT, SplitSpec, load_split
+
+SUMMARY_FILE = "summary.json"
+
+
+@dataclasses.dataclass(frozen=True)
+class PartStatus:
+    """One row's progress; ``frames``/``budget`` are None for a row that does not train."""
+
+    part: Part
+    run_dir: Path | None
+    frames: int | None  # frames in the run's last.pt (None: not started, or nothing to train)
+    budget: int | None  # frames the run trains to
+    eval_dir: Path | None  # None until its training is done (the folder is named by its frames)
+    episodes: int  # planned episodes evaluated so far
+    planned: int | None  # None when the split is not built here
+    finished: bool  # the evaluation's summary is written
+
+    @property
+    def state(self) -> str:
+        if self.finished:
+            return "done"
+        if self.budget is not None and (self.frames is None or self.frames < self.budget):
+            return "not started" if self.frames is None else "training"
+        return "evaluating" if self.episodes else "evaluation not started"
+
+
+def _planned_keys(root: Path, split: str | SplitSpec, episodes_per_scene: int) -> set[tuple[str, str]] | None:
+    try:
+        return {episode_key(ep) for ep in select_episodes(load_split(root, split), episodes_per_scene)}
+    except (UserError, OSError):
+        return None  # the split is not built (or not readable) here: episodes are still counted
+
+
+def _evaluated(eval_dir: Path, planned: set[tuple[str, str]] | None) -> int:
+    records = EpisodeLog(eval_dir / "episodes.jsonl").read()
+    return len(records) if planned is None else sum(record_key(r) in planned for r in records)
+
+
+def table_status(
+    table: str,
+    profile: str = "cpu",
+    out: Path | str = "results/paper",
+    *,
+    runs_dir: Path | str = DEFAULT_RUNS,
+    parts: Sequence[str] | None = None,
+    frames: int | None = None,
+    episodes_per_scene: int | None = None,
+    overrides: Sequence[str] = (),
+    root: Path | str = DEFAULT_ROOT,
+    eval_split: str | SplitSpec | None = None,
+) -> list[PartStatus]:
+    """Every row of ``table`` (or those named in ``parts``) with what
+    :func:`~objnav.experiments.run_table`, given the same arguments, would find done."""
+    if table not in TABLES:
+        raise ExperimentError(f"unknown table '{table}' (choose one of {', '.join(TABLES)})")
+    spec: TableSpec = TABLES[table]
+    unknown = [p for p in parts or () if p not in {q.name for q in spec.parts}]
+    if unknown:
+        raise ExperimentError(f"{table} has no part {', '.join(unknown)} "
+                              f"(its parts: {', '.join(q.name for q in spec.parts)})")
+    out, runs_dir, root = Path(out), Path(runs_dir), Path(root)
+    per_scene = DEFAULT_EPISODES_PER_SCENE if episodes_per_scene is None else episodes_per_scene
+    planned = _planned_keys(root, eval_split or "val", per_scene)
+    budget, _, own_budget = run_budget(spec, profile, overrides, frames)
+    rows = []
+    for part in [p for p in spec.parts if not parts or p.name in parts]:
+        run_dir = done = target = None
+        eval_dir: Path | None = out / EVALS_DIR / part.name
+        if part.trained:
+            trainer = spec.trainer(part)
+            run_dir = runs_dir / profile / run_folder(spec, part, budget, own_budget)
+            target = part_config(profile, trainer, overrides, budget).train.total_frames
+            done = trained_frames(run_dir)
+            eval_dir = out / EVALS_DIR / f"{part.name}-{done}f" if done is not None and done >= target else None
+        episodes = 0 if eval_dir is None else _evaluated(eval_dir, planned)
+        finished = eval_dir is not None and (eval_dir / SUMMARY_FILE).is_file()
+        rows.append(PartStatus(part, run_dir, done, target, eval_dir, episodes,
+                               None if planned is None else len(planned), finished))
+    return rows
+
+
+def status_markdown(rows: Sequence[PartStatus]) -> str:
+    """The rows as a Markdown table: row, training frames, evaluated episodes, state."""
+    lines = ["| Row | Training (frames) | Evaluation (episodes) | State |", "|---|---:|---:|---|"]
+    for r in rows:
+        training = "-" if r.budget is None else f"{r.frames or 0} / {r.budget}"
+        planned = "?" if r.planned is None else str(r.planned)
+        lines.append(f"| {r.part.label} (`{r.part.name}`) | {training} | {r.episodes} / {planned} | {r.state} |")
+    done = sum(r.finished for r in rows)
+    lines.append("")
+    lines.append(f"{done} of {len(rows)} rows done.")
+    return "\n".join(lines)
