@@ -368,3 +368,33 @@ def test_an_agent_decides_the_same_with_the_graph_as_eagerly(tmp_path: Path) -> 
     assert torch.equal(m_graph[:FIRST_CATEGORY], m_eager[:FIRST_CATEGORY])
     assert torch.allclose(m_graph, m_eager, rtol=0.0, atol=1e-5) and float(m_graph[FIRST_CATEGORY].max()) > 0.5
     assert np.array_equal(lo_graph, lo_eager) and np.array_equal(v_graph, v_eager) and v_graph.max() > 0
+
+
+def test_a_noisy_depth_sensor_changes_only_the_segmenters_input() -> None:
+    from objnav.perception.evaluation import frame_observation
+    from objnav.perception.renders import with_depth_noise
+    from objnav.task.robot_config import DepthNoiseConfig
+
+    rng = np.random.default_rng(3)
+    n = 4
+    depth = rng.uniform(0.5, 4.0, (n, H, W)).astype(np.float16)
+    labels = rng.integers(0, NUM_GOALS + 1, (n, H, W)).astype(np.uint8)
+    frames = FrameSet(rng.integers(0, 256, (n, H, W, 3), dtype=np.uint8), depth, labels, None,
+                      np.zeros(n, np.int32), ("h",), 5.0)
+    cfg = DepthNoiseConfig(enabled=True)
+    noisy = with_depth_noise(frames, cfg, (0.0, 5.0), seed=0)
+    assert noisy.depth is frames.depth and noisy.labels is frames.labels  # truth untouched
+    assert np.array_equal(noisy.sensor_depth, with_depth_noise(frames, cfg, (0.0, 5.0), seed=0).sensor_depth)
+    assert not np.array_equal(noisy.sensor_depth, with_depth_noise(frames, cfg, (0.0, 5.0), seed=1).sensor_depth)
+    intrinsics = CameraIntrinsics.from_hfov(W, H, 79.0)
+    seen = frame_observation(noisy, 2, intrinsics).depth
+    assert np.array_equal(seen, noisy.sensor_depth[2]) and not np.allclose(seen, depth[2].astype(np.float32))
+    assert np.array_equal(frame_observation(frames, 2, intrinsics).depth, depth[2].astype(np.float32))
+    # The Redwood invalid border reads as no return; the error grows with distance (disparity noise).
+    border = noisy.sensor_depth[:, 0, :]
+    assert np.all(border == 5.0)
+    inner = (slice(None), slice(H // 4, 3 * H // 4), slice(W // 4, 3 * W // 4))
+    err = np.abs(noisy.sensor_depth[inner] - depth[inner].astype(np.float32))
+    near, far = depth[inner] < 1.5, depth[inner] > 3.0
+    assert err[far].mean() > err[near].mean() > 0
+    assert np.array_equal(noisy.subset(np.array([1, 3])).sensor_depth, noisy.sensor_depth[[1, 3]])

@@ -13,8 +13,9 @@ import torch
 from objnav.embodiment import Embodiment
 from objnav.perception.config import PerceptionConfig
 from objnav.sim.config import SimConfig
-from objnav.perception.renders import FrameSet, render_split
+from objnav.perception.renders import FrameSet, render_split, with_depth_noise
 from objnav.task.dataset import read_manifest
+from objnav.task.robot_config import RobotConfig
 from objnav.types import CameraIntrinsics
 
 TRAIN_SPLIT, VAL_SPLIT = "train", "val"
@@ -27,6 +28,7 @@ class PerceptionSections(Protocol):
     embodiment: Embodiment
     sim: SimConfig
     perception: PerceptionConfig
+    robot: RobotConfig
 
 
 def _git_commit() -> str:
@@ -68,7 +70,8 @@ def report(cfg: PerceptionSections, weights: Path, out: Path, root: Path, seed: 
     """Evaluate ``weights`` on val renders and write the report files into ``out``.
 
     ``min_score``: a pixel counts as a category from this score up (the mapper's
-    ``mapping.category_min_score``, what an agent maps)."""
+    ``mapping.category_min_score``, what an agent maps). With ``robot.depth`` enabled the
+    segmenter's depth input is the noisy sensor's (labels and distances stay the true ones)."""
     from objnav.perception.evaluation import evaluate, ms_per_frame
     from objnav.perception.learned import LearnedSegmenter
     from objnav.perception.report import frames_picture, write_report
@@ -77,6 +80,9 @@ def report(cfg: PerceptionSections, weights: Path, out: Path, root: Path, seed: 
     segmenter = LearnedSegmenter.from_file(weights)
     rec = segmenter.record
     frames = val_frames(cfg, root, seed, progress)
+    depth_noise = cfg.robot.depth if cfg.robot.depth.enabled else None
+    if depth_noise is not None:  # the segmenter sees what the robot's depth sensor gives
+        frames = with_depth_noise(frames, depth_noise, (cfg.sim.depth_min_m, cfg.sim.depth_max_m), seed)
     intrinsics = CameraIntrinsics.from_hfov(cfg.sim.width, cfg.sim.height, cfg.sim.hfov_deg)
     torch.set_num_threads(1)
     metrics = evaluate(segmenter, frames, intrinsics, min_score)
@@ -87,6 +93,7 @@ def report(cfg: PerceptionSections, weights: Path, out: Path, root: Path, seed: 
         "ms_per_frame": ms_per_frame(segmenter, frames, intrinsics), "trained_on": rec.get("dataset"),
         "host": platform.node(), "commit": _git_commit(),
         "seed": seed, "in_depth": segmenter.arch.in_depth,
+        "depth_noise": None if depth_noise is None else asdict(depth_noise),
     })
     out.mkdir(parents=True, exist_ok=True)
     frames_picture(segmenter, frames, intrinsics, min_score, out / "frames.png")

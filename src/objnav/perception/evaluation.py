@@ -141,7 +141,7 @@ def has_false_blob(pred: np.ndarray, truth: np.ndarray) -> bool:
 
 
 def frame_observation(frames: FrameSet, i: int, intrinsics: CameraIntrinsics) -> Observations:
-    return Observations(rgb=frames.rgb[i], depth=frames.depth[i].astype(np.float32), pose=np.zeros(3), goal=0,
+    return Observations(rgb=frames.rgb[i], depth=frames.input_depth(i), pose=np.zeros(3), goal=0,
                         intrinsics=intrinsics, depth_range=(0.0, frames.depth_max_m))
 
 

@@ -12,6 +12,7 @@ agents see. Labels: 0 background, g + 1 goal g (the network's classes).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,9 +26,13 @@ from objnav.embodiment import Embodiment
 from objnav.sim.config import SimConfig
 from objnav.task.dataset import SplitSpec, ensure_dataset, split_spec
 from objnav.task.houses import House, HouseCache
+from objnav.task.noise import DepthNoise
+from objnav.task.robot_config import DepthNoiseConfig
 
 # Heading jitter around the object direction, as a share of half the horizontal FOV.
 AIM_JITTER_SHARE = 0.8
+# Stream of the depth noise drawn over a frame set (beside the poses' [seed, house_seed]).
+DEPTH_NOISE_STREAM = 0x64657074
 # Tries to find a navigable spot in the distance band of an object before a uniform pose.
 AIM_TRIES = 20
 
@@ -44,6 +49,9 @@ class FrameSet:
     houses: tuple[str, ...]
     depth_max_m: float
     semantic: np.ndarray | None = None  # (N, H, W) uint8 category ids (with the instance ids)
+    # (N, H, W) float32 metres as a noisy depth sensor reads them, the segmenter's input; None:
+    # the true depth. Labels and object distances always come from the true ``depth``.
+    sensor_depth: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.labels.shape[0])
@@ -51,7 +59,23 @@ class FrameSet:
     def subset(self, index: np.ndarray) -> "FrameSet":
         return FrameSet(self.rgb[index], self.depth[index], self.labels[index],
                         None if self.instance is None else self.instance[index], self.house[index],
-                        self.houses, self.depth_max_m, None if self.semantic is None else self.semantic[index])
+                        self.houses, self.depth_max_m, None if self.semantic is None else self.semantic[index],
+                        None if self.sensor_depth is None else self.sensor_depth[index])
+
+    def input_depth(self, i: int) -> np.ndarray:
+        """(H, W) float32 depth of frame ``i`` as the segmenter receives it."""
+        source = self.depth if self.sensor_depth is None else self.sensor_depth
+        return source[i].astype(np.float32)
+
+
+def with_depth_noise(frames: FrameSet, cfg: DepthNoiseConfig, depth_range: tuple[float, float],
+                     seed: int) -> FrameSet:
+    """``frames`` with ``sensor_depth`` drawn from the robot's depth noise model (one
+    deterministic stream per ``seed``), so perception is assessed on what a noisy sensor gives."""
+    noise = DepthNoise(cfg, depth_range)
+    rng = np.random.default_rng([seed, DEPTH_NOISE_STREAM])
+    noisy = np.stack([noise.apply(d.astype(np.float32), rng) for d in frames.depth])
+    return dataclasses.replace(frames, sensor_depth=noisy)
 
 
 def goal_labels(semantic: np.ndarray) -> np.ndarray:

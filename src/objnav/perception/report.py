@@ -109,6 +109,14 @@ def _fmt(v: Any, digits: int = 3) -> str:
     return f"{v:.{digits}f}"
 
 
+def _depth_input(metrics: dict[str, Any]) -> str:
+    noise = metrics.get("depth_noise")
+    if not noise:
+        return "the true depth"
+    return (f"the robot's noisy depth sensor (`robot.depth`, Redwood-style, multiplier {noise['multiplier']}; "
+            "labels and object distances from the true depth)")
+
+
 def report_markdown(metrics: dict[str, Any], command: str) -> str:
     cats = metrics["categories"]
     lines = [
@@ -121,7 +129,8 @@ def report_markdown(metrics: dict[str, Any], command: str) -> str:
         f"Val: {metrics['frames']} renders of the {metrics['val_houses']} val houses of `{metrics['dataset']}`"
         f"{' (not the dataset it was trained on: retrain on it)' if metrics['trained_on'] != metrics['dataset'] else ''}. "
         "A pixel counts as a "
-        f"category at score >= {metrics['min_score']} (the mapper's `category_min_score`).",
+        f"category at score >= {metrics['min_score']} (the mapper's `category_min_score`). "
+        f"Depth input: {_depth_input(metrics)}.",
         "",
         f"Speed: {metrics['ms_per_frame']['cpu_ms']:.2f} ms of CPU time ({metrics['ms_per_frame']['wall_ms']:.2f} ms "
         f"wall clock) per {metrics['resolution']} frame on one thread, median of single-frame calls on "
