@@ -12,9 +12,8 @@ agents see. Labels: 0 background, g + 1 goal g (the network's classes).
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -75,7 +74,7 @@ def with_depth_noise(frames: FrameSet, cfg: DepthNoiseConfig, depth_range: tuple
     noise = DepthNoise(cfg, depth_range)
     rng = np.random.default_rng([seed, DEPTH_NOISE_STREAM])
     noisy = np.stack([noise.apply(d.astype(np.float32), rng) for d in frames.depth])
-    return dataclasses.replace(frames, sensor_depth=noisy)
+    return replace(frames, sensor_depth=noisy)
 
 
 def goal_labels(semantic: np.ndarray) -> np.ndarray:
