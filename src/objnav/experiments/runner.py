@@ -73,6 +73,23 @@ def table_frames(spec: TableSpec, profile: str, overrides: Sequence[str], frames
     return load_config(profile, None, list(overrides)).experiment.ablation_frames
 
 
+def table_spec(table: str, parts: Sequence[str] | None = None) -> TableSpec:
+    """The table's spec; an unknown table or part name is an :class:`ExperimentError`."""
+    if table not in TABLES:
+        raise ExperimentError(f"unknown table '{table}' (choose one of {', '.join(TABLES)})")
+    spec = TABLES[table]
+    names = [p.name for p in spec.parts]
+    unknown = [p for p in parts or () if p not in names]
+    if unknown:
+        raise ExperimentError(f"{table} has no part {', '.join(unknown)} (its parts: {', '.join(names)})")
+    return spec
+
+
+def eval_folder(out: Path, part: Part, frames: int | None) -> Path:
+    """Where a row is evaluated: ``<out>/evals/<part>``, ``-<frames>f`` for a trained row."""
+    return out / EVALS_DIR / (part.name if frames is None else f"{part.name}-{frames}f")
+
+
 def run_budget(spec: TableSpec, profile: str, overrides: Sequence[str],
                frames: int | None) -> tuple[int | None, int, bool]:
     """(frames per run or None, Table I's ``train.total_frames``, whether the runs live in
@@ -179,7 +196,7 @@ def run_part(spec: TableSpec, part: Part, profile: str, out: Path, *, runs_dir: 
     cfg = part_config(profile, part, overrides, frames, evaluation=True)
     split = eval_split or cfg.train.eval_split
     if not part.trained:
-        eval_dir = out / EVALS_DIR / part.name
+        eval_dir = eval_folder(out, part, None)
         notice(f"{part.name}: evaluating on {getattr(split, 'name', split)}")
         evaluate(part.agent, cfg, split, episodes_per_scene, workers, eval_dir, root=root, progress=progress,
                  command=command, backend=backend)
@@ -190,7 +207,7 @@ def run_part(spec: TableSpec, part: Part, profile: str, out: Path, *, runs_dir: 
                           train_split=train_split, eval_split=eval_split, progress=progress, notice=notice,
                           backend=backend)
     _copy_run_files(run_dir, out / RUNS_COPY_DIR / run_dir.name)
-    eval_dir = out / EVALS_DIR / f"{part.name}-{done}f"
+    eval_dir = eval_folder(out, part, done)
     notice(f"{part.name}: evaluating {run_dir / LAST_CHECKPOINT} on {getattr(split, 'name', split)}")
     evaluate(part.agent, cfg, split, episodes_per_scene, workers, eval_dir, root=root,
              checkpoint=run_dir / LAST_CHECKPOINT, progress=progress, command=command, backend=backend)
@@ -220,14 +237,8 @@ def run_table(
     or None when ``parts`` named only some rows (run without it to write the table)."""
     from objnav.experiments.report import write_report
 
-    if table not in TABLES:
-        raise ExperimentError(f"unknown table '{table}' (choose one of {', '.join(TABLES)})")
-    spec: TableSpec = TABLES[table]
+    spec = table_spec(table, parts)
     names = [p.name for p in spec.parts]
-    if parts:
-        unknown = [p for p in parts if p not in names]
-        if unknown:
-            raise ExperimentError(f"{table} has no part {', '.join(unknown)} (its parts: {', '.join(names)})")
     if episodes_per_scene is None:
         episodes_per_scene = DEFAULT_EPISODES_PER_SCENE
     if workers < 1:

@@ -16,9 +16,9 @@ from pathlib import Path
 from objnav.errors import UserError
 from objnav.eval.plan import episode_key, select_episodes
 from objnav.eval.results import EpisodeLog, record_key
-from objnav.experiments.runner import (DEFAULT_EPISODES_PER_SCENE, DEFAULT_RUNS, EVALS_DIR, ExperimentError,
-                                       part_config, run_budget, run_folder, trained_frames)
-from objnav.experiments.specs import TABLES, Part, TableSpec
+from objnav.experiments.runner import (DEFAULT_EPISODES_PER_SCENE, DEFAULT_RUNS, eval_folder, part_config,
+                                       run_budget, run_folder, table_spec, trained_frames)
+from objnav.experiments.specs import Part
 from objnav.task.dataset import DEFAULT_ROOT, SplitSpec, load_split
 
 SUMMARY_FILE = "summary.json"
@@ -73,27 +73,24 @@ def table_status(
 ) -> list[PartStatus]:
     """Every row of ``table`` (or those named in ``parts``) with what
     :func:`~objnav.experiments.run_table`, given the same arguments, would find done."""
-    if table not in TABLES:
-        raise ExperimentError(f"unknown table '{table}' (choose one of {', '.join(TABLES)})")
-    spec: TableSpec = TABLES[table]
-    unknown = [p for p in parts or () if p not in {q.name for q in spec.parts}]
-    if unknown:
-        raise ExperimentError(f"{table} has no part {', '.join(unknown)} "
-                              f"(its parts: {', '.join(q.name for q in spec.parts)})")
+    spec = table_spec(table, parts)
     out, runs_dir, root = Path(out), Path(runs_dir), Path(root)
     per_scene = DEFAULT_EPISODES_PER_SCENE if episodes_per_scene is None else episodes_per_scene
     planned = _planned_keys(root, eval_split or "val", per_scene)
     budget, _, own_budget = run_budget(spec, profile, overrides, frames)
     rows = []
+    frames_of: dict[Path, int | None] = {}  # a run evaluated by two rows (Table I's drq_gt) is read once
     for part in [p for p in spec.parts if not parts or p.name in parts]:
         run_dir = done = target = None
-        eval_dir: Path | None = out / EVALS_DIR / part.name
+        eval_dir: Path | None = eval_folder(out, part, None)
         if part.trained:
             trainer = spec.trainer(part)
             run_dir = runs_dir / profile / run_folder(spec, part, budget, own_budget)
             target = part_config(profile, trainer, overrides, budget).train.total_frames
-            done = trained_frames(run_dir)
-            eval_dir = out / EVALS_DIR / f"{part.name}-{done}f" if done is not None and done >= target else None
+            if run_dir not in frames_of:
+                frames_of[run_dir] = trained_frames(run_dir)
+            done = frames_of[run_dir]
+            eval_dir = eval_folder(out, part, done) if done is not None and done >= target else None
         episodes = 0 if eval_dir is None else _evaluated(eval_dir, planned)
         finished = eval_dir is not None and (eval_dir / SUMMARY_FILE).is_file()
         rows.append(PartStatus(part, run_dir, done, target, eval_dir, episodes,
