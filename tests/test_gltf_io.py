@@ -17,7 +17,6 @@ from gltf_helpers import GltfWriter as _Gltf
 from scenes_helpers import make_room_scene
 
 from objnav.sim.categories import CATEGORIES
-from objnav.sim.glb import write_glb
 from objnav.sim.gltf_io import SceneFileError, linear_to_srgb, load_scene, save_scene, srgb_to_linear
 from objnav.sim.navgrid import NavGrid
 from objnav.sim.scene import Door, SceneBuilder

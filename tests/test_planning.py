@@ -2,112 +2,23 @@
 
 from __future__ import annotations
 
-import heapq
 import math
 
 import numpy as np
 import pytest
 from scipy import ndimage
 
-from objnav.config import ConfigError
-from objnav.train.config import load_config
 from objnav.planning import (
     CollisionMap,
     FMMPlanner,
     PlannerConfig,
-    TargetTracker,
-    choose_goal,
     dilate,
     dilation_radius_cells,
     disk,
     distance_field,
-    frontier_mask,
 )
 from objnav.types import Action
-
-CELL = 0.05
-STEP = 0.25
-TURN = math.radians(30.0)
-
-
-# ----------------------------------------------------------------------------- helpers
-def geodesic_cells(free: np.ndarray, sources: np.ndarray) -> np.ndarray:
-    """8-connected Dijkstra (steps 1 and sqrt 2) from ``sources`` over ``free``: an
-    independent check that over-estimates true geodesics by at most 8%."""
-    dist = np.full(free.shape, np.inf)
-    heap = [(0.0, int(r), int(c)) for r, c in zip(*np.nonzero(sources))]
-    for _, r, c in heap:
-        dist[r, c] = 0.0
-    heapq.heapify(heap)
-    moves = [(dr, dc, math.hypot(dr, dc)) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if dr or dc]
-    while heap:
-        d, r, c = heapq.heappop(heap)
-        if d > dist[r, c]:
-            continue
-        for dr, dc, w in moves:
-            nr, nc = r + dr, c + dc
-            if 0 <= nr < free.shape[0] and 0 <= nc < free.shape[1] and free[nr, nc] and d + w < dist[nr, nc]:
-                dist[nr, nc] = d + w
-                heapq.heappush(heap, (d + w, nr, nc))
-    return dist
-
-
-class PointRobot:
-    """0.25 m forward / 30 deg turns on a true occupancy grid; a blocked move stays put.
-
-    Navigable: cell centres farther than the agent radius from every obstacle cell's
-    centre, less half a cell (the obstacle's extent). A forward move is blocked when any
-    point along it lands in a non-navigable cell.
-    """
-
-    def __init__(self, occupancy: np.ndarray, rc: tuple[float, float], heading: float, radius_m: float = 0.18):
-        clearance = ndimage.distance_transform_edt(~occupancy) * CELL
-        self.navigable = clearance > radius_m + CELL / 2
-        self.rc = np.array(rc, dtype=float)
-        self.heading = heading
-        self.collisions = 0
-
-    def act(self, action: Action) -> None:
-        if action == Action.TURN_LEFT:
-            self.heading += TURN
-        elif action == Action.TURN_RIGHT:
-            self.heading -= TURN
-        elif action == Action.MOVE_FORWARD:
-            step = STEP / CELL * np.array([math.sin(self.heading), math.cos(self.heading)])
-            for t in np.linspace(0.1, 1.0, 10):
-                r, c = np.floor(self.rc + t * step).astype(int)
-                if not self.navigable[r, c]:
-                    self.collisions += 1
-                    return
-            self.rc = self.rc + step
-
-
-def drive(planner: FMMPlanner, robot: PointRobot, known: np.ndarray, goal: np.ndarray, steps: int,
-          reveal: np.ndarray | None = None, reveal_m: float = 2.5) -> list:
-    """Run the planner on the robot; ``reveal`` (true obstacles) is mapped within reveal_m."""
-    results = []
-    rows, cols = np.mgrid[: known.shape[0], : known.shape[1]]
-    for _ in range(steps):
-        if reveal is not None:
-            near = np.hypot(rows + 0.5 - robot.rc[0], cols + 0.5 - robot.rc[1]) * CELL <= reveal_m
-            known |= reveal & near
-        result = planner.plan(known, goal, robot.rc, robot.heading, stop_when_reached=True)
-        results.append(result)
-        if result.action == Action.STOP:
-            break
-        robot.act(result.action)
-    return results
-
-
-def wall_world(size: int = 120) -> tuple[np.ndarray, np.ndarray]:
-    """A 6 m room, a wall across 4 m of it, a 3x3-cell target behind the wall."""
-    occ = np.zeros((size, size), dtype=bool)
-    occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
-    occ[:80, 60] = True  # wall from the top edge down to row 79, at x = 3 m
-    target = np.zeros_like(occ)
-    target[30:33, 95:98] = True
-    occ |= target
-    return occ, target
+from planning_helpers import CELL, STEP, TURN, PointRobot, cluttered_map, drive, geodesic_cells, wall_world
 
 
 # ----------------------------------------------------------------------------- dilation
@@ -398,143 +309,3 @@ def test_stop_is_geodesic_by_default_euclidean_on_request() -> None:
     assert far.action == Action.MOVE_FORWARD
     not_target = FMMPlanner(PlannerConfig()).plan(open_map, target, (20.5, 31.5), 0.0, False)
     assert not_target.action == Action.MOVE_FORWARD and not not_target.goal_reached
-
-
-# ----------------------------------------------------------------------------- window, reuse
-def cluttered_map(seed: int, size: int = 200) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    obstacle = np.zeros((size, size), dtype=bool)
-    for _ in range(12):
-        r, c = rng.integers(20, size - 20, 2)
-        if rng.random() < 0.5:
-            obstacle[r, c : c + rng.integers(10, 40)] = True
-        else:
-            obstacle[r : r + rng.integers(10, 40), c] = True
-    return obstacle
-
-
-def test_window_gives_the_same_plan_as_the_full_map() -> None:
-    checked = 0
-    for seed in range(6):
-        obstacle = cluttered_map(seed)
-        rng = np.random.default_rng(100 + seed)
-        goal = np.zeros_like(obstacle)
-        goal[tuple(rng.integers(60, 140, 2))] = True
-        for _ in range(4):
-            agent = rng.uniform(60, 140, 2)
-            heading = rng.uniform(-math.pi, math.pi)
-            full = FMMPlanner(PlannerConfig(use_window=False)).plan(obstacle, goal, agent, heading, False)
-            win = FMMPlanner(PlannerConfig(window_margin_m=1.5)).plan(obstacle, goal, agent, heading, False)
-            if full.reason != "goal" or win.reason != "goal":
-                continue  # the agent starts inside a wall or the window needed the full map
-            assert win.action == full.action and win.short_term_goal_rc == full.short_term_goal_rc
-            assert win.distance_to_goal_m == pytest.approx(full.distance_to_goal_m, abs=0.02)
-            checked += 1
-    assert checked >= 12
-
-
-def test_field_reused_when_nothing_changed_and_recomputed_when_path_blocked() -> None:
-    obstacle = np.zeros((120, 120), dtype=bool)
-    goal = np.zeros_like(obstacle)
-    goal[60, 100] = True
-    planner = FMMPlanner(PlannerConfig())
-    agent = (60.5, 20.5)
-    heading = 0.0
-    for _ in range(5):
-        result = planner.plan(obstacle, goal, agent, heading, False, last_action=Action.TURN_LEFT)
-        heading += TURN
-    assert planner.stats["fmm_runs"] == 1 and planner.stats["reused"] == 4
-    far = obstacle.copy()
-    far[100:110, 10:30] = True  # behind, off the path: cannot shorten or block it
-    result = planner.plan(far, goal, agent, heading, False, last_action=Action.TURN_LEFT)
-    assert result.fmm_runs == 0
-    on_path = far.copy()
-    on_path[50:71, 60] = True  # across the straight line to the goal
-    result = planner.plan(on_path, goal, agent, heading, False, last_action=Action.TURN_LEFT)
-    assert result.fmm_runs == 1
-    moved_goal = goal.copy()
-    moved_goal[61, 100] = True
-    assert planner.plan(on_path, moved_goal, agent, heading, False, last_action=Action.TURN_LEFT).fmm_runs == 1
-
-
-def test_reused_field_decides_like_a_fresh_one_as_the_map_grows() -> None:
-    occ = cluttered_map(7, size=160)
-    goal = np.zeros_like(occ)
-    goal[80, 140] = True
-    rows, cols = np.mgrid[:160, :160]
-    known = np.zeros_like(occ)
-    planner = FMMPlanner(PlannerConfig())
-    robot = PointRobot(occ, (80.5, 15.5), 0.0)
-    for _ in range(60):
-        known |= occ & (np.hypot(rows - robot.rc[0], cols - robot.rc[1]) * CELL < 2.0)
-        mine = planner.plan(known, goal, robot.rc, robot.heading, False)
-        fresh = FMMPlanner(PlannerConfig())
-        fresh.collisions = planner.collisions  # same collisions, no cached field
-        reference = fresh.plan(known, goal, robot.rc, robot.heading, False)
-        assert mine.distance_to_goal_m == pytest.approx(reference.distance_to_goal_m, abs=0.05)
-        if mine.goal_reached:
-            break
-        robot.act(mine.action)
-    assert planner.stats["reused"] > 0
-
-
-# ----------------------------------------------------------------------------- targets
-def test_tracker_ignores_one_spurious_cell_but_accepts_a_persistent_object() -> None:
-    tracker = TargetTracker.from_config(PlannerConfig(), (50, 50))
-    spurious = np.zeros((50, 50), dtype=bool)
-    spurious[5, 5] = True
-    assert not tracker.update(spurious).any()
-    for _ in range(5):  # one cell, however often: too small
-        assert not tracker.update(spurious).any()
-    chair = np.zeros((50, 50), dtype=bool)
-    chair[20:23, 30:33] = True
-    assert not tracker.update(chair).any()  # big enough, but seen once
-    accepted = tracker.update(chair)
-    assert np.array_equal(accepted, chair) and tracker.found
-    tracker.reset()
-    assert not tracker.found and tracker.counts.sum() == 0
-
-
-def test_tracker_erosion_and_best_cluster() -> None:
-    cfg = PlannerConfig(target_erosion_cells=1, target_cluster="best", min_target_frames=1)
-    tracker = TargetTracker.from_config(cfg, (40, 40))
-    line = np.zeros((40, 40), dtype=bool)
-    line[5, 5:25] = True  # 20 cells, one wide: erodes away
-    block = np.zeros((40, 40), dtype=bool)
-    block[20:24, 20:24] = True  # 4x4 erodes to 2x2 = 4 cells
-    other = np.zeros((40, 40), dtype=bool)
-    other[30:34, 5:10] = True  # 4x5: more cells, more evidence after one frame
-    assert np.array_equal(tracker.update(line | block | other), other)  # "best": one cluster
-    tracker.update(block)
-    tracker.update(block)
-    assert np.array_equal(tracker.accepted_mask(), block)  # now the most evidence
-    goal, stop = choose_goal(np.zeros((40, 40), dtype=bool), tracker.accepted_mask())
-    assert stop and np.array_equal(goal, block)
-    ltg = np.zeros((40, 40), dtype=bool)
-    ltg[1, 1] = True
-    goal, stop = choose_goal(ltg, np.zeros_like(ltg))
-    assert not stop and np.array_equal(goal, ltg)
-
-
-# ----------------------------------------------------------------------------- frontier, config
-def test_frontier_mask_on_a_hand_made_map() -> None:
-    explored = np.zeros((6, 6), dtype=bool)
-    explored[:, :3] = True
-    explored[4, 3] = True
-    obstacle = np.zeros_like(explored)
-    obstacle[2, 2] = True
-    expected = np.zeros_like(explored)
-    expected[[0, 1, 3, 5], 2] = True  # column 2 next to unexplored column 3, minus the obstacle
-    expected[4, 3] = True  # the explored bump; (4, 2) now has only explored neighbours
-    expected[4, 2] = False
-    assert np.array_equal(frontier_mask(explored, obstacle), expected)
-    assert not frontier_mask(np.ones((4, 4), dtype=bool), np.zeros((4, 4), dtype=bool)).any()
-
-
-def test_planner_settings_are_validated_through_the_config() -> None:
-    cfg = load_config("cpu", overrides=["planner.stop_margin_m=0.2"])
-    assert cfg.planner.stop_margin_m == 0.2
-    with pytest.raises(ConfigError, match="stop_metric"):
-        load_config("cpu", overrides=["planner.stop_metric=manhattan"])
-    with pytest.raises(ConfigError, match="planner.windw_margin_m"):
-        load_config("cpu", overrides=["planner.windw_margin_m=1"])
