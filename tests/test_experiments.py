@@ -180,10 +180,13 @@ def test_ablation_run_trains_its_own_budget_beside_table1s(root: Path, tmp_path:
 def test_a_rows_state_follows_its_training_then_its_evaluation() -> None:
     split2 = TABLES["table2"].parts[1]
 
-    def state(frames: int | None, episodes: int = 0, finished: bool = False, budget: int | None = 100) -> str:
-        return PartStatus(split2, None, frames, budget, None, episodes, 1000, finished).state
+    def state(frames: int | None, episodes: int = 0, finished: bool = False, budget: int | None = 100,
+              running: bool = False) -> str:
+        return PartStatus(split2, None, frames, budget, None, episodes, 1000, finished, running).state
 
     assert state(None) == "not started"
+    assert state(None, running=True) == "training"  # started, before its first checkpoint
+    assert state(100, running=True) == "evaluating"  # its evaluation has begun, no episode yet
     assert state(40) == "training"
     assert state(100) == "evaluation not started"
     assert state(103, episodes=290) == "evaluating"

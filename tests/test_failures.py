@@ -291,6 +291,26 @@ def test_a_held_folder_is_refused_with_the_holders_pid(root: Path, tmp_path: Pat
     assert digest(out) is None  # the holder made the folder and wrote nothing: both are gone
 
 
+def test_lock_holder_names_the_live_holder_only(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    from objnav.fileio import lock_holder
+
+    out = tmp_path / "out"
+    assert lock_holder(out) is None  # no folder
+    with folder_lock(out):
+        assert lock_holder(out) == os.getpid()
+    assert lock_holder(out) is None  # released: the file and the folder are gone
+    out.mkdir()
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True, check=True)
+    (out / LOCK_FILE).write_text(dead.stdout)  # left by a run that was killed
+    assert lock_holder(out) is None
+    (out / LOCK_FILE).write_text(f"{os.getpid()}\n")  # a live pid, but nobody holds the lock
+    assert lock_holder(out) is None or not Path("/proc/locks").exists()
+
+
 def test_a_stale_lock_is_taken_over_and_stale_temporaries_are_swept(root: Path, tmp_path: Path) -> None:
     import subprocess
     import sys

@@ -161,6 +161,7 @@ def write_npz(path: Path | str, arrays: dict[str, np.ndarray]) -> None:
 
 
 LOCK_FILE = ".objnav.lock"
+PROC_LOCKS = "/proc/locks"  # Linux: every held lock, with its holder's pid and file
 
 
 @contextmanager
@@ -192,6 +193,41 @@ def folder_lock(folder: Path | str) -> Iterator[Path]:
                 folder.rmdir()  # only when empty
             except OSError:
                 pass
+
+
+def lock_holder(folder: Path | str) -> int | None:
+    """The pid of the process that holds ``folder``'s lock, or None; takes no lock itself.
+
+    For reports (``objnav experiment --status``) that must not get in a run's way. On Linux
+    the kernel's table of held locks (``/proc/locks``) is matched against the lock file's
+    device and inode, so a file a killed run left behind reads as free. Elsewhere the pid
+    inside the file is asked whether it is alive.
+    """
+    lock = Path(folder) / LOCK_FILE
+    try:
+        info = lock.stat()
+        text = lock.read_text("ascii").strip()
+    except OSError:
+        return None
+    try:
+        table = Path(PROC_LOCKS).read_text("ascii")
+    except OSError:
+        table = None
+    if table is not None:
+        # "1: FLOCK ADVISORY WRITE <pid> <major>:<minor>:<inode> 0 EOF"; "->" lines are waiters.
+        wanted = f"{os.major(info.st_dev):02x}:{os.minor(info.st_dev):02x}:{info.st_ino}"
+        for fields in (line.split() for line in table.splitlines() if "->" not in line):
+            if len(fields) >= 6 and fields[1] == "FLOCK" and fields[5] == wanted:
+                return int(fields[4])
+        return None
+    try:
+        pid = int(text)
+        os.kill(pid, 0)
+    except (ValueError, ProcessLookupError):
+        return None
+    except PermissionError:
+        pass  # alive, someone else's
+    return pid
 
 
 def _take_lock(folder: Path, lock: Path) -> int:

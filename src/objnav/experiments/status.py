@@ -3,8 +3,8 @@
 Tables II and III are eight training runs and eight evaluations; on a 2-core machine they
 take days and several sittings. :func:`table_status` reads what the runner would resume
 from (each run's ``last.pt``, each evaluation's ``episodes.jsonl`` and ``summary.json``) so
-one command says what is done, what is half-way and what has not started, and never starts
-or locks anything.
+one command says what is done, what is half-way and what has not started, and whether a
+process works on a row now (its folder's lock is held); it never starts or locks anything.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from objnav.errors import UserError
+from objnav.fileio import lock_holder
 from objnav.eval.plan import episode_key, select_episodes
 from objnav.eval.results import EpisodeLog, record_key
 from objnav.experiments.runner import (DEFAULT_EPISODES_PER_SCENE, DEFAULT_RUNS, eval_folder, part_config,
@@ -36,14 +37,15 @@ class PartStatus:
     episodes: int  # planned episodes evaluated so far
     planned: int | None  # None when the split is not built here
     finished: bool  # the evaluation's summary is written
+    running: bool = False  # a process holds the run's or the evaluation's folder now
 
     @property
     def state(self) -> str:
         if self.finished:
             return "done"
         if self.budget is not None and (self.frames is None or self.frames < self.budget):
-            return "not started" if self.frames is None else "training"
-        return "evaluating" if self.episodes else "evaluation not started"
+            return "not started" if self.frames is None and not self.running else "training"
+        return "evaluating" if self.episodes or self.running else "evaluation not started"
 
 
 def _planned_keys(root: Path, split: str | SplitSpec, episodes_per_scene: int) -> set[tuple[str, str]] | None:
@@ -93,8 +95,9 @@ def table_status(
             eval_dir = eval_folder(out, part, done) if done is not None and done >= target else None
         episodes = 0 if eval_dir is None else _evaluated(eval_dir, planned)
         finished = eval_dir is not None and (eval_dir / SUMMARY_FILE).is_file()
+        running = any(d is not None and lock_holder(d) is not None for d in (run_dir, eval_dir))
         rows.append(PartStatus(part, run_dir, done, target, eval_dir, episodes,
-                               None if planned is None else len(planned), finished))
+                               None if planned is None else len(planned), finished, running))
     return rows
 
 
@@ -104,7 +107,8 @@ def status_markdown(rows: Sequence[PartStatus]) -> str:
     for r in rows:
         training = "-" if r.budget is None else f"{r.frames or 0} / {r.budget}"
         planned = "?" if r.planned is None else str(r.planned)
-        lines.append(f"| {r.part.label} (`{r.part.name}`) | {training} | {r.episodes} / {planned} | {r.state} |")
+        now = ", running now" if r.running else ""
+        lines.append(f"| {r.part.label} (`{r.part.name}`) | {training} | {r.episodes} / {planned} | {r.state}{now} |")
     done = sum(r.finished for r in rows)
     lines.append("")
     lines.append(f"{done} of {len(rows)} rows done.")
