@@ -206,7 +206,7 @@ def lock_holder(folder: Path | str) -> int | None:
     lock = Path(folder) / LOCK_FILE
     try:
         info = lock.stat()
-        text = lock.read_text("ascii").strip()
+        text = lock.read_text("ascii", errors="replace").strip()
     except OSError:
         return None
     try:

@@ -14,9 +14,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from objnav.errors import UserError
-from objnav.fileio import lock_holder
 from objnav.eval.plan import episode_key, select_episodes
 from objnav.eval.results import EpisodeLog, record_key
+from objnav.fileio import lock_holder
 from objnav.experiments.runner import (DEFAULT_EPISODES_PER_SCENE, DEFAULT_RUNS, eval_folder, part_config,
                                        run_budget, run_folder, table_spec, trained_frames)
 from objnav.experiments.specs import Part
