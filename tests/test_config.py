@@ -139,13 +139,14 @@ def test_enum_settings_take_their_values_and_name_them_when_wrong(dotted: str, t
 
 
 def _committed_configs() -> list[tuple[str, dict]]:
-    """Every run config stored in results/ (run.json) and in the committed DrQ policy file."""
+    """Every run config stored in results/ (run.json) and in the committed DrQ policy files."""
     import torch
 
     found = [(str(p.relative_to(REPO)), json.loads(p.read_text())["config"])
              for p in sorted((REPO / "results").rglob("run.json"))]
-    policy = torch.load(REPO / "models" / "drq_cpu.pt", map_location="cpu", weights_only=True)
-    return found + [("models/drq_cpu.pt", policy["config"])]
+    policies = sorted((REPO / "models").glob("drq_cpu*.pt"))
+    return found + [(str(p.relative_to(REPO)), torch.load(p, map_location="cpu", weights_only=True)["config"])
+                    for p in policies]
 
 
 def test_committed_run_configs_load_with_their_enum_values() -> None:

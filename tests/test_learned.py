@@ -200,11 +200,11 @@ def test_bad_checkpoints_are_clear_errors_naming_the_file(tmp_path: Path) -> Non
 
 
 def test_the_committed_policy_file_of_an_older_version_loads() -> None:
-    """``models/drq_cpu.pt`` was exported before the embodiment section: read in today's layout."""
+    """``models/drq_cpu_v1.pt`` was exported before the embodiment section: read in today's layout."""
     from objnav.checkpoints import read_policy
     from objnav.train.config import load_config
 
-    path = Path(__file__).resolve().parents[1] / "models" / "drq_cpu.pt"
+    path = Path(__file__).resolve().parents[1] / "models" / "drq_cpu_v1.pt"
     raw = torch.load(path, map_location="cpu", weights_only=True)
     assert "agent_radius_m" in raw["config"]["sim"]  # the old layout
     policy = read_policy(path)
@@ -217,3 +217,26 @@ def test_the_committed_policy_file_of_an_older_version_loads() -> None:
     for net in ("encoder", "actor"):
         loaded = getattr(agent.policy.agent, net).state_dict()
         assert all(torch.equal(loaded[k], v) for k, v in raw["policy_state"][net].items())
+
+
+def test_the_committed_policy_is_table_one_drq_run_and_acts_on_the_default_profile() -> None:
+    """``models/drq_cpu.pt`` (what ``make demo`` shows) is the DrQ row of Table I: same config, same frames."""
+    import csv
+
+    import yaml
+
+    from objnav.checkpoints import read_policy
+    from objnav.config import upgrade_stored
+    from objnav.train.config import Config, load_config
+
+    repo = Path(__file__).resolve().parents[1]
+    run = repo / "results" / "paper" / "training" / "drq"
+    raw = torch.load(repo / "models" / "drq_cpu.pt", map_location="cpu", weights_only=True)
+    with (run / "metrics.csv").open() as f:
+        last_frames = int(list(csv.DictReader(f))[-1]["frames"])
+    assert raw["source"]["frames"] == last_frames
+    policy = read_policy(repo / "models" / "drq_cpu.pt")
+    trained = upgrade_stored(yaml.safe_load((run / "config.yaml").read_text()), Config, "config.yaml")
+    assert policy.config == trained and policy.config["perception"]["kind"] == "learned"
+    agent = make_agent("drq", load_config("cpu"), 0, checkpoint=repo / "models" / "drq_cpu.pt")
+    assert agent.mapping_cfg.goal_channel == trained["mapping"]["goal_channel"]

@@ -26,7 +26,6 @@ DEMO_OUT = Path("runs/demo")
 DEMO_EPISODES_PER_SCENE = 1  # 5 val houses -> 5 episodes
 DEMO_BASELINES = ("random", "frontier")
 DEMO_WORKERS = 2
-DEMO_MAP_CELLS = 480  # the global map size models/drq_cpu.pt was trained with
 TRAIN_HINT = "objnav train --agent drq --profile cpu --out runs/drq"
 
 
@@ -39,9 +38,9 @@ def run_demo(out: Path, episodes_per_scene: int, checkpoint: Optional[Path], wor
     from objnav.eval.harness import evaluate
     from objnav.eval.results import compare_table
 
-    # The committed policy was trained (on v1 houses) with SemExp's 480-cell map; the demo runs
-    # every agent on that map until a policy is trained on v2 (issue 10), so they compare.
-    cfg = load_config("cpu", overrides=[f"mapping.global_cells={DEMO_MAP_CELLS}"])
+    # The committed policy is Table I's DrQ run (dataset v2, learned perception, the cpu
+    # profile's defaults), so every agent runs on the profile as it is.
+    cfg = load_config("cpu")
     learned = checkpoint is not None and checkpoint.is_file()
     if not learned:
         where = checkpoint or DEMO_CHECKPOINT
