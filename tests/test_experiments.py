@@ -10,9 +10,9 @@ import pytest
 from objnav.config import to_dict
 from objnav.eval.results import EpisodeLog
 from objnav.experiments import TABLES, ExperimentError, run_table
-from objnav.experiments.report import _average
+from objnav.experiments.report import _average, _spread_lines
 from objnav.experiments.runner import part_config, run_folder, table_frames, trained_frames
-from objnav.experiments.status import PartStatus, status_markdown, table_status
+from objnav.experiments.status import PartStatus, status_markdown, table_status, write_so_far
 from objnav.experiments.specs import GT_DRQ, OURS, PLAIN_DRQ, TABLE2_SPLITS, Budget
 from objnav.train.config import load_config
 from train_helpers import TINY, TRAIN_SPLIT, VAL_SPLIT
@@ -96,6 +96,14 @@ def test_average_row_is_the_per_episode_mean_of_the_splits() -> None:
     assert avg["dts"]["mean"] == pytest.approx(1.0 - 5 / 8)
     lo, hi = avg["success"]["ci95"]
     assert 0.0 <= lo <= avg["success"]["mean"] <= hi <= 1.0
+    # Table II's spread: split 1 lies half their per-episode difference above the mean.
+    for row, label, success in zip(rows, ("Split 1", "Split 2"), (0.75, 0.5)):
+        row["part"] = TABLES["table2"].parts[0 if label == "Split 1" else 1]
+        row["summary"] = {m: {"mean": v} for m, v in (("success", success), ("spl", success / 2), ("dts", 1 - success))}
+    lines = _spread_lines(TABLES["table2"], rows)
+    cells = {line.split(" | ")[0].strip("| "): line.split(" | ")[1] for line in lines if line.startswith("| Split ")}
+    assert cells["Split 1"].startswith("0.125 [") and cells["Split 2"].startswith("-0.125 [")
+    assert "Success 0.250 (0.500 to 0.750)" in lines[-1]
 
 
 def test_bad_input_is_refused_with_a_clear_error(root: Path, tmp_path: Path) -> None:
@@ -117,6 +125,10 @@ def test_cli_names_a_bad_table_and_part() -> None:
     assert result.exit_code != 0 and "unknown table 'table9'" in result.output
     result = CliRunner().invoke(app, ["experiment", "table1", "--part", "nope"])
     assert result.exit_code != 0 and "table1 has no part nope" in result.output
+    result = CliRunner().invoke(app, ["experiment", "table2", "--status", "--so-far"])
+    assert result.exit_code == 2 and "--status and --so-far: choose one" in result.output
+    result = CliRunner().invoke(app, ["experiment", "table2", "--so-far", "--part", "drq"])
+    assert result.exit_code == 2 and "drop --part" in result.output
 
 
 def test_table1_rows_and_what_each_trains_and_evaluates_with() -> None:
@@ -168,11 +180,26 @@ def test_ablation_run_trains_its_own_budget_beside_table1s(root: Path, tmp_path:
     assert shared.state == "done" and shared.budget == FRAMES and shared.frames >= FRAMES
     assert shared.episodes == shared.planned == 1 and shared.eval_dir.name == f"drq-{shared.frames}f"
     assert [status[p].state for p in ("drq_flip", "drq_grayscale", "drq_rotate")] == ["not started"] * 3
+    # --so-far: the table of the one row that is done, the other three named as still to come.
+    md = write_so_far("table3", "cpu", out, runs_dir=tmp_path / "runs", episodes_per_scene=1,
+                      overrides=extra["overrides"], root=root, eval_split=VAL_SPLIT, command="objnav experiment so-far")
+    text = md.read_text()
+    assert "(1 of 4 rows so far)" in text and "**In progress: 1 of 4 rows.**" in text
+    assert "Flip (not started); Grayscale (not started); Rotate (not started)" in text
+    table_rows = [line for line in text.split("How the episodes end")[0].splitlines() if line.startswith("| **Random shift** |")]
+    assert len(table_rows) == 1 and "Paired differences" not in text  # nothing to pair with yet
+    doc = json.loads((out / "table3.json").read_text())
+    assert doc["complete"] is False and [r["part"] for r in doc["rows"]] == ["drq"]
+    assert [p["label"] for p in doc["pending"]] == ["Flip", "Grayscale", "Rotate"]
+    assert doc["rows"][0]["success"] == json.loads((shared.eval_dir / "summary.json").read_text())["success"]
     (shared.eval_dir / "summary.json").unlink()  # as an evaluation stopped before its summary
     again = table_status("table3", "cpu", out, runs_dir=tmp_path / "runs", parts=["drq"], episodes_per_scene=1,
                          overrides=extra["overrides"], root=root, eval_split=VAL_SPLIT)
     assert [(r.part.name, r.state) for r in again] == [("drq", "evaluating")]
     assert "0 of 1 rows done." in status_markdown(again)
+    with pytest.raises(ExperimentError, match="table2: no row is done yet"):
+        write_so_far("table2", "cpu", tmp_path / "empty", runs_dir=tmp_path / "runs", episodes_per_scene=1,
+                     overrides=extra["overrides"], root=root, eval_split=VAL_SPLIT)
     with pytest.raises(ExperimentError, match="no part drq_shear"):
         table_status("table3", "cpu", out, parts=["drq_shear"], root=root)
 

@@ -12,7 +12,8 @@ from typing import Optional
 
 import typer
 
-from objnav.cli.common import DATASET_ROOT, LOCAL_BACKEND, BackendOption, ProfileOption, RayAddressOption, RootOption
+from objnav.cli.common import (DATASET_ROOT, LOCAL_BACKEND, BackendOption, ProfileOption, RayAddressOption, RootOption,
+                               fail)
 
 
 def experiment_command(
@@ -33,6 +34,8 @@ def experiment_command(
     quiet: bool = typer.Option(False, help="No progress bars."),
     status: bool = typer.Option(False, "--status", help="Print each row's training frames and evaluated "
                                                          "episodes (what a run would resume from); run nothing."),
+    so_far: bool = typer.Option(False, "--so-far", help="Write the table from the rows that are done, naming the "
+                                                          "rest (as runs land over several sittings); run nothing."),
     backend: BackendOption = LOCAL_BACKEND,
     ray_address: RayAddressOption = None,
 ) -> None:
@@ -41,6 +44,18 @@ def experiment_command(
     from objnav.experiments.report import PROVENANCE_HEADING
     from objnav.experiments.runner import run_table
 
+    if status and so_far:
+        fail("--status and --so-far: choose one")
+    if so_far:
+        from objnav.experiments.status import write_so_far
+
+        if part:
+            fail("--so-far writes the whole table from the rows that are done; drop --part")
+        md = write_so_far(table, profile, out, runs_dir=runs, frames=frames, episodes_per_scene=episodes_per_scene,
+                          overrides=overrides or [], root=root, command=shlex.join(["objnav", *sys.argv[1:]]))
+        typer.echo(md.read_text().split(PROVENANCE_HEADING)[0].rstrip())
+        typer.echo(f"wrote {md}, {md.with_suffix('.json')}, {md.parent / (md.stem + '_bars.png')}")
+        return
     if status:
         from objnav.experiments.status import status_markdown, table_status
 

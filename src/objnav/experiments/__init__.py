@@ -3,7 +3,7 @@
 :mod:`.specs` says what each table trains and evaluates, :mod:`.runner` trains the runs
 that are missing (resuming stopped ones) and evaluates every row on the same val episodes,
 :mod:`.report` writes the table, the bar chart and the learning curves, :mod:`.status` says
-where a table stands without running anything.
+where a table stands, and writes the table of the rows done so far, without running anything.
 """
 
 from objnav.experiments.runner import ExperimentError, run_table

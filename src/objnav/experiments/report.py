@@ -48,18 +48,24 @@ def _rows(spec: TableSpec, results: Sequence[Any]) -> list[dict[str, Any]]:
     return rows
 
 
+def _average_records(rows: list[dict[str, Any]]) -> dict[Any, dict[str, float]]:
+    """Each episode's metrics averaged over the rows (the rows are paired trials)."""
+    return {k: {m: sum(float(r["records"][k][m]) for r in rows) / len(rows) for m, _ in METRICS}
+            for k in rows[0]["records"]}
+
+
 def _average(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """Per-episode mean over the rows, then the bootstrap: the Average row of Table II."""
-    keys = list(rows[0]["records"])
-    return {m: metric_stat([sum(float(r["records"][k][m]) for r in rows) / len(rows) for k in keys])
-            for m, _ in METRICS}
+    records = _average_records(rows)
+    return {m: metric_stat([r[m] for r in records.values()]) for m, _ in METRICS}
 
 
 def _difference(a: dict[str, Any], b: dict[str, Any], metric: str) -> dict[str, Any]:
     return paired_difference(a["records"], b["records"], metric)
 
 
-def _table_lines(spec: TableSpec, rows: list[dict[str, Any]], average: dict[str, Any] | None) -> list[str]:
+def _table_lines(spec: TableSpec, rows: list[dict[str, Any]], average: dict[str, Any] | None,
+                 partial: bool = False) -> list[str]:
     head = f"| {spec.first_column} | " + " | ".join(name for _, name in METRICS) + " |"
     lines = [head, "|---|" + "---|" * len(METRICS)]
     main = [r for r in rows if not r["part"].reference]
@@ -69,17 +75,40 @@ def _table_lines(spec: TableSpec, rows: list[dict[str, Any]], average: dict[str,
         label = f"**{r['part'].label}**" if bold else r["part"].label
         lines.append(f"| {label} | " + " | ".join(format_stat(r["summary"][m]) for m, _ in METRICS) + " |")
     if average is not None:
-        lines.append("| **Average** | " + " | ".join(format_stat(average[m]) for m, _ in METRICS) + " |")
+        label = f"**Average** (of the {len(main)} rows above)" if partial else "**Average**"
+        lines.append(f"| {label} | " + " | ".join(format_stat(average[m]) for m, _ in METRICS) + " |")
     for r in refs:
         lines.append(f"| *{r['part'].label}* (not in the paper) | "
                      + " | ".join(format_stat(r["summary"][m]) for m, _ in METRICS) + " |")
     return lines
 
 
+def _spread_lines(spec: TableSpec, rows: list[dict[str, Any]]) -> list[str]:
+    """Table II: how far each split lies from the splits' mean, per episode, and their range."""
+    main = [r for r in rows if not r["part"].reference]
+    if len(main) < 2:
+        return []
+    mean = _average_records(main)
+    lines = ["", f"Spread over the {len(main)} splits: each split minus the mean of the splits, per episode "
+             "(mean [95% CI]; an interval that excludes 0 is a split these episodes tell apart):", "",
+             f"| {spec.first_column} minus the mean | " + " | ".join(name for _, name in METRICS) + " |",
+             "|---|" + "---|" * len(METRICS)]
+    for r in main:
+        lines.append(f"| {r['part'].label} | " + " | ".join(format_stat(paired_difference(r["records"], mean, m))
+                                                           for m, _ in METRICS) + " |")
+    means = {m: [float(r["summary"][m]["mean"]) for r in main] for m, _ in METRICS}
+    lines += ["", "Range of the splits' means (max minus min): "
+              + ", ".join(f"{name.split(' ')[0]} {max(v) - min(v):.3f} ({min(v):.3f} to {max(v):.3f})"
+                          for (m, name), v in zip(METRICS, means.values())) + "."]
+    return lines
+
+
 def _difference_lines(spec: TableSpec, rows: list[dict[str, Any]]) -> list[str]:
+    if spec.average_row:
+        return _spread_lines(spec, rows)
     ours = next((r for r in rows if r["part"].name == spec.ours), None)
     others = [r for r in rows if r["part"].name != spec.ours]
-    if ours is None or not others or spec.average_row:
+    if ours is None or not others:
         return []
     lines = ["", "Paired differences, ours minus each row, per episode (mean [95% CI]; "
              "an interval that excludes 0 is a difference these episodes resolve):", "",
@@ -135,7 +164,7 @@ def _provenance_lines(rows: list[dict[str, Any]], profile: str, command: str, ep
     return lines
 
 
-def _bar_chart(spec: TableSpec, rows: list[dict[str, Any]], path: Path) -> None:
+def _bar_chart(spec: TableSpec, rows: list[dict[str, Any]], path: Path, title: str) -> None:
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=BAR_FIGURE_SIZE, dpi=DPI)
@@ -156,13 +185,13 @@ def _bar_chart(spec: TableSpec, rows: list[dict[str, Any]], path: Path) -> None:
         ax.grid(axis="x", alpha=0.3)
     axes[0].set_yticks(range(len(rows)), labels, fontsize="small")
     axes[0].invert_yaxis()  # the table's first row on top (shared by every panel)
-    fig.suptitle(f"{spec.title} (95% CI)")
+    fig.suptitle(f"{title} (95% CI)")
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png")
 
 
-def _curves(spec: TableSpec, rows: list[dict[str, Any]], path: Path) -> bool:
+def _curves(spec: TableSpec, rows: list[dict[str, Any]], path: Path, title: str) -> bool:
     """Val success / SPL (periodic evaluations) and training success of each learned row."""
     from matplotlib.figure import Figure
 
@@ -196,7 +225,7 @@ def _curves(spec: TableSpec, rows: list[dict[str, Any]], path: Path) -> bool:
     # One legend under the three panels: inside them it hid the curves.
     handles, labels = max((ax.get_legend_handles_labels() for ax in axes), key=lambda hl: len(hl[0]))
     fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 3), fontsize="small", frameon=False)
-    fig.suptitle(f"{spec.title}: learning curves")
+    fig.suptitle(f"{title}: learning curves")
     fig.tight_layout(rect=(0.0, LEGEND_SPACE, 1.0, 1.0))
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png")
@@ -217,18 +246,34 @@ def _budget_line(spec: TableSpec, frames_per_run: int | None) -> str:
     return f"Every trained row: {frames_per_run} training frames ({where}), fixed before any run."
 
 
+def _pending_lines(done: int, pending: Sequence[tuple[str, str]]) -> list[str]:
+    """The banner of a table written before all its rows are in (``--so-far``)."""
+    if not pending:
+        return []
+    waiting = "; ".join(f"{label} ({state})" for label, state in pending)
+    return [f"**In progress: {done} of {done + len(pending)} rows.** Not in the table yet: {waiting}. "
+            "The rows below are final; the table is complete once the command runs without `--so-far`.", ""]
+
+
 def write_report(spec: TableSpec, results: Sequence[Any], out: Path, *, profile: str, command: str,
-                 episodes_per_scene: int | None, frames_per_run: int | None = None) -> Path:
-    """Write ``<out>/<table>.md``, ``.json``, ``_bars.png`` and ``_curves.png``; returns the .md path."""
+                 episodes_per_scene: int | None, frames_per_run: int | None = None,
+                 pending: Sequence[tuple[str, str]] = ()) -> Path:
+    """Write ``<out>/<table>.md``, ``.json``, ``_bars.png`` and ``_curves.png``; returns the .md path.
+
+    ``pending``: (label, state) of rows not done yet, for a table written with the rows that
+    are (``objnav experiment --so-far``); an average row then averages those rows only.
+    """
     rows = _rows(spec, results)
     average = _average([r for r in rows if not r["part"].reference]) if spec.average_row else None
+    title = spec.title + (f" ({len(rows)} of {len(rows) + len(pending)} rows so far)" if pending else "")
     bars, curves = out / f"{spec.name}_bars.png", out / f"{spec.name}_curves.png"
-    _bar_chart(spec, rows, bars)
-    has_curves = _curves(spec, rows, curves)
+    _bar_chart(spec, rows, bars, title)
+    has_curves = _curves(spec, rows, curves, title)
     budget = _budget_line(spec, frames_per_run)
-    lines = [f"# {spec.title}", "", f"Profile `{profile}`. Regenerate with `{command}`.", ""]
+    lines = [f"# {title}", "", f"Profile `{profile}`. Regenerate with `{command}`.", ""]
+    lines += _pending_lines(len(rows), pending)
     lines += [budget, ""] if budget else []
-    lines += _table_lines(spec, rows, average)
+    lines += _table_lines(spec, rows, average, partial=bool(pending))
     lines += _difference_lines(spec, rows)
     lines += _outcome_lines(rows)
     lines += _paper_lines(spec)
@@ -237,6 +282,7 @@ def write_report(spec: TableSpec, results: Sequence[Any], out: Path, *, profile:
     md = out / f"{spec.name}.md"
     atomic_write_text(md, "\n".join(lines) + "\n")
     doc = {"table": spec.name, "profile": profile, "command": command, "frames_per_run": frames_per_run, **git_commit(),
+           "complete": not pending, "pending": [{"label": label, "state": state} for label, state in pending],
            "rows": [{"part": r["part"].name, "label": r["part"].label, "reference": r["part"].reference,
                      "summary": str(r["result"].summary_path), "frames": r["result"].frames,
                      **{m: r["summary"][m] for m, _ in METRICS}} for r in rows],

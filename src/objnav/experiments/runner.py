@@ -153,14 +153,22 @@ def _copy_run_files(run_dir: Path, dest: Path) -> None:
             atomic_write_bytes(dest / name, src.read_bytes())
 
 
-def _train_wall_s(run_dir: Path) -> float | None:
+def train_wall_s(run_dir: Path) -> float | None:
+    """Wall seconds of the run's training so far (the last row of its metrics log)."""
     from objnav.train.metrics_log import METRICS_FILE, read_metrics
 
     rows = read_metrics(run_dir / METRICS_FILE)
     return float(rows[-1]["wall_s"]) if rows and rows[-1].get("wall_s") is not None else None
 
 
-def _check_experiment(out: Path, identity: dict[str, Any]) -> None:
+def experiment_identity(profile: str, frames: int | None, overrides: Sequence[str],
+                        eval_split: str | SplitSpec | None) -> dict[str, Any]:
+    """What an ``--out`` folder's results were made with (``experiment.json``)."""
+    return {"profile": profile, "frames": frames, "overrides": list(overrides),
+            "eval_split": getattr(eval_split, "name", eval_split) or "val"}
+
+
+def check_experiment(out: Path, identity: dict[str, Any]) -> None:
     """Refuse an ``--out`` that holds an experiment of another profile or setting."""
     path = out / EXPERIMENT_FILE
     if path.is_file():
@@ -211,7 +219,7 @@ def run_part(spec: TableSpec, part: Part, profile: str, out: Path, *, runs_dir: 
     notice(f"{part.name}: evaluating {run_dir / LAST_CHECKPOINT} on {getattr(split, 'name', split)}")
     evaluate(part.agent, cfg, split, episodes_per_scene, workers, eval_dir, root=root,
              checkpoint=run_dir / LAST_CHECKPOINT, progress=progress, command=command, backend=backend)
-    return PartResult(part, eval_dir / "summary.json", run_dir, done, _train_wall_s(run_dir))
+    return PartResult(part, eval_dir / "summary.json", run_dir, done, train_wall_s(run_dir))
 
 
 def run_table(
@@ -252,8 +260,7 @@ def run_table(
         part_config(profile, part, overrides, budget, evaluation=True)
     # The number of episodes may change: the plan of N episodes per house is a prefix of
     # the plan of N + 1, and each evaluation folder keeps what it has.
-    _check_experiment(out, {"profile": profile, "frames": frames, "overrides": list(overrides),
-                            "eval_split": getattr(eval_split, "name", eval_split) or "val"})
+    check_experiment(out, experiment_identity(profile, frames, overrides, eval_split))
     results = []
     for part in selected:
         results.append(run_part(spec, part, profile, out, runs_dir=runs_dir, frames=budget, own_budget=own_budget,

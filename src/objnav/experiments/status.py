@@ -5,6 +5,7 @@ take days and several sittings. :func:`table_status` reads what the runner would
 from (each run's ``last.pt``, each evaluation's ``episodes.jsonl`` and ``summary.json``) so
 one command says what is done, what is half-way and what has not started, and whether a
 process works on a row now (its folder's lock is held); it never starts or locks anything.
+:func:`write_so_far` writes the table of the rows that are done, as they land.
 """
 
 from __future__ import annotations
@@ -17,8 +18,9 @@ from objnav.errors import UserError
 from objnav.eval.plan import episode_key, select_episodes
 from objnav.eval.results import EpisodeLog, record_key
 from objnav.fileio import lock_holder
-from objnav.experiments.runner import (DEFAULT_EPISODES_PER_SCENE, DEFAULT_RUNS, eval_folder, part_config,
-                                       run_budget, run_folder, table_spec, trained_frames)
+from objnav.experiments.runner import (DEFAULT_EPISODES_PER_SCENE, DEFAULT_RUNS, ExperimentError, PartResult,
+                                       check_experiment, eval_folder, experiment_identity, part_config, run_budget,
+                                       run_folder, table_spec, train_wall_s, trained_frames)
 from objnav.experiments.specs import Part
 from objnav.task.dataset import DEFAULT_ROOT, SplitSpec, load_split
 
@@ -46,6 +48,15 @@ class PartStatus:
         if self.budget is not None and (self.frames is None or self.frames < self.budget):
             return "not started" if self.frames is None and not self.running else "training"
         return "evaluating" if self.episodes or self.running else "evaluation not started"
+
+    def describe(self) -> str:
+        """The state with its counts, e.g. ``training, 80060 / 120000 frames``."""
+        state = self.state
+        if state == "training":
+            return f"training, {self.frames or 0} / {self.budget} frames"
+        if state == "evaluating":
+            return f"evaluating, {self.episodes} / {'?' if self.planned is None else self.planned} episodes"
+        return state
 
 
 def _planned_keys(root: Path, split: str | SplitSpec, episodes_per_scene: int) -> set[tuple[str, str]] | None:
@@ -113,3 +124,42 @@ def status_markdown(rows: Sequence[PartStatus]) -> str:
     lines.append("")
     lines.append(f"{done} of {len(rows)} rows done.")
     return "\n".join(lines)
+
+
+def write_so_far(
+    table: str,
+    profile: str = "cpu",
+    out: Path | str = "results/paper",
+    *,
+    runs_dir: Path | str = DEFAULT_RUNS,
+    frames: int | None = None,
+    episodes_per_scene: int | None = None,
+    overrides: Sequence[str] = (),
+    root: Path | str = DEFAULT_ROOT,
+    eval_split: str | SplitSpec | None = None,
+    command: str = "",
+) -> Path:
+    """Write ``table`` from the rows that are done, naming the rest; trains and evaluates nothing.
+
+    A table of Tables II and III's size takes several sittings; this puts the finished rows
+    in the table's own layout (intervals, differences, charts) as each one lands, with a
+    banner saying which rows are still to come. Returns the written ``.md``.
+    """
+    from objnav.experiments.report import write_report
+
+    spec = table_spec(table)
+    out = Path(out)
+    per_scene = DEFAULT_EPISODES_PER_SCENE if episodes_per_scene is None else episodes_per_scene
+    rows = table_status(table, profile, out, runs_dir=runs_dir, frames=frames, episodes_per_scene=per_scene,
+                        overrides=overrides, root=root, eval_split=eval_split)
+    done = [r for r in rows if r.finished]
+    if not done:
+        raise ExperimentError(f"{table}: no row is done yet in {out} (`objnav experiment {table} --status` "
+                              "says where each stands)")
+    check_experiment(out, experiment_identity(profile, frames, overrides, eval_split))
+    results = [PartResult(r.part, r.eval_dir / SUMMARY_FILE, r.run_dir, r.frames,
+                          None if r.run_dir is None else train_wall_s(r.run_dir)) for r in done if r.eval_dir]
+    pending = [(r.part.label, r.describe()) for r in rows if not r.finished]
+    budget, full, _ = run_budget(spec, profile, overrides, frames)
+    return write_report(spec, results, out, profile=profile, command=command, episodes_per_scene=per_scene,
+                        frames_per_run=full if budget is None else budget, pending=pending)
