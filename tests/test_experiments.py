@@ -163,7 +163,8 @@ def test_tables2_and_3_train_one_smaller_budget_in_runs_of_their_own() -> None:
     assert table_frames(TABLES["table2"], "paper", [], None) is None  # the paper: 1M frames everywhere
 
 
-def test_ablation_run_trains_its_own_budget_beside_table1s(root: Path, tmp_path: Path) -> None:
+def test_ablation_run_trains_its_own_budget_beside_table1s(root: Path, tmp_path: Path,
+                                                           monkeypatch: pytest.MonkeyPatch) -> None:
     out = tmp_path / "paper"
     extra = kwargs(root, tmp_path, frames=None)
     extra["overrides"] = extra["overrides"] + ["train.total_frames=40", f"experiment.ablation_frames={FRAMES}"]
@@ -181,10 +182,17 @@ def test_ablation_run_trains_its_own_budget_beside_table1s(root: Path, tmp_path:
     assert shared.episodes == shared.planned == 1 and shared.eval_dir.name == f"drq-{shared.frames}f"
     assert [status[p].state for p in ("drq_flip", "drq_grayscale", "drq_rotate")] == ["not started"] * 3
     # --so-far: the table of the one row that is done, the other three named as still to come.
+    from matplotlib.figure import Figure
+
+    titles: list[str] = []
+    suptitle = Figure.suptitle
+    monkeypatch.setattr(Figure, "suptitle", lambda fig, t, **kw: (titles.append(t), suptitle(fig, t, **kw))[1])
     md = write_so_far("table3", "cpu", out, runs_dir=tmp_path / "runs", episodes_per_scene=1,
                       overrides=extra["overrides"], root=root, eval_split=VAL_SPLIT, command="objnav experiment so-far")
     text = md.read_text()
     assert "(1 of 4 rows so far)" in text and "**In progress: 1 of 4 rows.**" in text
+    assert titles == ["Table III: image augmentations (1 of 4 rows so far) (95% CI)",  # the charts say so too
+                      "Table III: image augmentations (1 of 4 rows so far): learning curves"]
     assert "Flip (not started); Grayscale (not started); Rotate (not started)" in text
     table_rows = [line for line in text.split("How the episodes end")[0].splitlines() if line.startswith("| **Random shift** |")]
     assert len(table_rows) == 1 and "Paired differences" not in text  # nothing to pair with yet

@@ -164,7 +164,7 @@ def _provenance_lines(rows: list[dict[str, Any]], profile: str, command: str, ep
     return lines
 
 
-def _bar_chart(spec: TableSpec, rows: list[dict[str, Any]], path: Path, title: str) -> None:
+def _bar_chart(spec: TableSpec, rows: list[dict[str, Any]], path: Path, heading: str) -> None:
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=BAR_FIGURE_SIZE, dpi=DPI)
@@ -185,13 +185,13 @@ def _bar_chart(spec: TableSpec, rows: list[dict[str, Any]], path: Path, title: s
         ax.grid(axis="x", alpha=0.3)
     axes[0].set_yticks(range(len(rows)), labels, fontsize="small")
     axes[0].invert_yaxis()  # the table's first row on top (shared by every panel)
-    fig.suptitle(f"{title} (95% CI)")
+    fig.suptitle(f"{heading} (95% CI)")
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png")
 
 
-def _curves(spec: TableSpec, rows: list[dict[str, Any]], path: Path, title: str) -> bool:
+def _curves(spec: TableSpec, rows: list[dict[str, Any]], path: Path, heading: str) -> bool:
     """Val success / SPL (periodic evaluations) and training success of each learned row."""
     from matplotlib.figure import Figure
 
@@ -225,7 +225,7 @@ def _curves(spec: TableSpec, rows: list[dict[str, Any]], path: Path, title: str)
     # One legend under the three panels: inside them it hid the curves.
     handles, labels = max((ax.get_legend_handles_labels() for ax in axes), key=lambda hl: len(hl[0]))
     fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 3), fontsize="small", frameon=False)
-    fig.suptitle(f"{title}: learning curves")
+    fig.suptitle(f"{heading}: learning curves")
     fig.tight_layout(rect=(0.0, LEGEND_SPACE, 1.0, 1.0))
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png")
