@@ -199,7 +199,7 @@ def test_gymnasium_make_passes_check_env_and_runs_a_frontier_episode(tmp_path: P
         env = gymnasium.make("objnav/ObjectNav-v0", episodes=eps, scenes_dir=scenes, sim_cfg=cfg.sim,
                              task_cfg=cfg.task, body=cfg.embodiment, scene_settings=settings)
         assert env.unwrapped is not env  # wrapped (order enforcing, env checker)
-        check_env(env, skip_render_check=True)
+        check_env(env.unwrapped, skip_render_check=True)  # as gymnasium asks: the raw env
         agent = make_agent("frontier", cfg, 0)
         info = run_episode(env, agent, cfg.mapping, options={"episode_index": 1}, seed=0)
         assert info["episode_id"] == "1" and info["steps"] >= 1 and np.isfinite(info["dts"])
