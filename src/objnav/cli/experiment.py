@@ -16,6 +16,14 @@ from objnav.cli.common import (DATASET_ROOT, LOCAL_BACKEND, BackendOption, Profi
                                fail)
 
 
+def _show_table(md: Path) -> None:
+    """Print a written table (without its provenance) and the files beside it."""
+    from objnav.experiments.report import PROVENANCE_HEADING
+
+    typer.echo(md.read_text().split(PROVENANCE_HEADING)[0].rstrip())
+    typer.echo(f"wrote {md}, {md.with_suffix('.json')}, {md.parent / (md.stem + '_bars.png')}")
+
+
 def experiment_command(
     table: str = typer.Argument(..., help="table1 (Random, SemExp, ours), table2 (five splits) or table3 "
                                           "(augmentations)."),
@@ -41,7 +49,6 @@ def experiment_command(
 ) -> None:
     """Train what a table needs, evaluate every row on paired val episodes, write the table (resumable)."""
     from objnav.eval.backend import Backend
-    from objnav.experiments.report import PROVENANCE_HEADING
     from objnav.experiments.runner import run_table
 
     if status and so_far:
@@ -51,10 +58,9 @@ def experiment_command(
 
         if part:
             fail("--so-far writes the whole table from the rows that are done; drop --part")
-        md = write_so_far(table, profile, out, runs_dir=runs, frames=frames, episodes_per_scene=episodes_per_scene,
-                          overrides=overrides or [], root=root, command=shlex.join(["objnav", *sys.argv[1:]]))
-        typer.echo(md.read_text().split(PROVENANCE_HEADING)[0].rstrip())
-        typer.echo(f"wrote {md}, {md.with_suffix('.json')}, {md.parent / (md.stem + '_bars.png')}")
+        _show_table(write_so_far(table, profile, out, runs_dir=runs, frames=frames,
+                                 episodes_per_scene=episodes_per_scene, overrides=overrides or [], root=root,
+                                 command=shlex.join(["objnav", *sys.argv[1:]])))
         return
     if status:
         from objnav.experiments.status import status_markdown, table_status
@@ -69,8 +75,8 @@ def experiment_command(
                    root=root, progress=not quiet, command=shlex.join(["objnav", *sys.argv[1:]]),
                    notice=typer.echo, backend=where)
     if md is not None:
-        typer.echo("\n" + md.read_text().split(PROVENANCE_HEADING)[0].rstrip())
-        typer.echo(f"wrote {md}, {md.with_suffix('.json')}, {md.parent / (md.stem + '_bars.png')}")
+        typer.echo("")
+        _show_table(md)
 
 
 def register_experiment_command(app: typer.Typer) -> None:

@@ -158,7 +158,7 @@ def write_so_far(
                               "says where each stands)")
     check_experiment(out, experiment_identity(profile, frames, overrides, eval_split))
     results = [PartResult(r.part, r.eval_dir / SUMMARY_FILE, r.run_dir, r.frames,
-                          None if r.run_dir is None else train_wall_s(r.run_dir)) for r in done if r.eval_dir]
+                          None if r.run_dir is None else train_wall_s(r.run_dir)) for r in done]
     pending = [(r.part.label, r.describe()) for r in rows if not r.finished]
     budget, full, _ = run_budget(spec, profile, overrides, frames)
     return write_report(spec, results, out, profile=profile, command=command, episodes_per_scene=per_scene,
