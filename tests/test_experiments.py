@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 
@@ -49,7 +50,7 @@ def test_table1_on_a_tiny_budget_trains_evaluates_and_writes_its_table(root: Pat
         assert label in text
     assert f"Every trained row: {FRAMES} training frames" in text  # the budget in the table's header
     # The failure split: every row's outcome fractions add up to 1 (its one episode ends one way).
-    split = text.split("How the episodes end")[1].split("The paper's numbers")[0]
+    split = text.split("How the episodes end")[1].split("Training (")[0]
     outcome_rows = [line for line in split.splitlines() if line.startswith("| ") and not line.startswith("| Row")]
     assert len(outcome_rows) == len(TABLES["table1"].parts)
     for line in outcome_rows:
@@ -66,6 +67,17 @@ def test_table1_on_a_tiny_budget_trains_evaluates_and_writes_its_table(root: Pat
     random_row = doc["rows"][0]
     assert random_row["frames"] is None and random_row["success"]["mean"] == 0.0  # 40 random steps never succeed
     assert (out / "training" / "drq" / "metrics.csv").is_file()  # the run's small files beside the table
+    # One training row a run (the gt-perception row evaluates DrQ's run and adds none), its
+    # totals those of the run's last metrics row.
+    training = text.split("Training (")[1].split("The paper's numbers")[0]
+    train_rows = [line.strip("| ").split(" | ") for line in training.splitlines()
+                  if line.startswith("| ") and not line.startswith("| Row")]
+    assert [r[0] for r in train_rows] == [p.label for p in TABLES["table1"].parts if p.name in ("semexp", "drq", "drq_plain")]
+    assert [t["label"] for t in doc["training"]] == [r[0] for r in train_rows]
+    with open(out / "training" / "drq" / "metrics.csv", newline="") as fh:
+        last = list(csv.DictReader(fh))[-1]
+    drq_row = next(r for r in train_rows if r[0] == rows_label(doc, "drq"))
+    assert (int(drq_row[1]), int(drq_row[2])) == (int(last["frames"]), int(last["updates"]))
     # The perception row evaluates DrQ's own checkpoint, with ground truth; DrQ with the profile's.
     rows = {r["part"]: r for r in doc["rows"]}
     runs = {name: json.loads((Path(rows[name]["summary"]).parent / "run.json").read_text()) for name in ("drq", "drq_gt")}
@@ -74,6 +86,10 @@ def test_table1_on_a_tiny_budget_trains_evaluates_and_writes_its_table(root: Pat
     assert runs["drq"]["config"]["perception"] == to_dict(load_config("cpu").perception)
     assert not (tmp_path / "runs" / "cpu" / "drq_gt").exists()  # no run of its own
     assert rows["drq_plain"]["frames"] >= FRAMES  # the plain setting is a run of its own
+
+
+def rows_label(doc: dict, part: str) -> str:
+    return next(r["label"] for r in doc["rows"] if r["part"] == part)
 
 
 def test_table2_splits_differ_in_seed_and_houses_and_share_split1_with_table1() -> None:

@@ -151,3 +151,18 @@ def test_metrics_log_falls_back_to_csv_with_one_notice(tmp_path: Path) -> None:
     log.close()
     rows = read_metrics(tmp_path / "metrics.csv")
     assert rows == [{**{k: None for k in COLUMNS}, "frames": 10, "decisions": 1, "critic_loss": 0.5}]
+
+
+def test_training_summary_by_quarter_of_frames() -> None:
+    from objnav.train.metrics_log import summarize_training
+
+    # 8 rounds of 100 frames: quarters end at 200, 400, 600 and 800 frames.
+    success = [0.0, 1.0, None, 0.5, 0.2, 0.4, 1.0, 1.0]
+    rows = [{"frames": 100 * (i + 1), "updates": 3 * (i + 1), "wall_s": 2.0 * (i + 1), "train_success": s}
+            for i, s in enumerate(success)]
+    t = summarize_training(rows)
+    assert (t.frames, t.updates, t.wall_s) == (800, 24, 16.0)
+    assert t.frames_per_s == 50.0
+    assert t.success_by_quarter == pytest.approx((0.5, 0.5, 0.3, 1.0))
+    assert summarize_training(rows[:1]).success_by_quarter == (None, None, None, 0.0)
+    assert summarize_training([]) is None

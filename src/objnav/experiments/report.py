@@ -7,6 +7,7 @@ difference from ours (per-episode differences, bootstrapped), and the paper's ow
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import textwrap
 from collections.abc import Sequence
@@ -130,6 +131,35 @@ def _outcome_lines(rows: list[dict[str, Any]]) -> list[str]:
         outcomes = r["summary"].get("outcomes") or {}
         cells = [f"{outcomes[o]:.3f}" if o in outcomes else "n/a" for o in OUTCOME_COLUMNS]
         lines.append(f"| {r['part'].label} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _training_runs(rows: list[dict[str, Any]]) -> dict[Path, tuple[str, Any]]:
+    """Each training run once (a row evaluating another row's run adds none): run folder ->
+    (the first row's label, its :class:`TrainingSummary`)."""
+    from objnav.train.metrics_log import METRICS_FILE, read_metrics, summarize_training
+
+    runs: dict[Path, tuple[str, Any]] = {}
+    for r in rows:
+        run_dir = r["result"].run_dir
+        if run_dir is not None and run_dir not in runs:
+            runs[run_dir] = (r["part"].label, summarize_training(read_metrics(run_dir / METRICS_FILE)))
+    return runs
+
+
+def _training_lines(rows: list[dict[str, Any]]) -> list[str]:
+    """Each learned row's training: frames, updates, time, speed and training success by quarter."""
+    runs = {k: v for k, v in _training_runs(rows).items() if v[1] is not None}
+    if not runs:
+        return []
+    lines = ["", "Training (each run's metrics.csv; updates: DrQ's learning steps, PPO's rollout updates of "
+             "several epochs each; training success: the mean over the rounds of each quarter of the run's "
+             "frames, on its train houses):", "",
+             "| Row | Frames | Updates | Minutes | Frames/s | Train success by quarter |",
+             "|---|---:|---:|---:|---:|---|"]
+    for label, t in runs.values():
+        quarters = " / ".join("n/a" if q is None else f"{q:.2f}" for q in t.success_by_quarter)
+        lines.append(f"| {label} | {t.frames} | {t.updates} | {t.wall_s / 60:.1f} | {t.frames_per_s:.1f} | {quarters} |")
     return lines
 
 
@@ -276,6 +306,7 @@ def write_report(spec: TableSpec, results: Sequence[Any], out: Path, *, profile:
     lines += _table_lines(spec, rows, average, partial=bool(pending))
     lines += _difference_lines(spec, rows)
     lines += _outcome_lines(rows)
+    lines += _training_lines(rows)
     lines += _paper_lines(spec)
     lines += ["", f"![bars]({bars.name})"] + ([f"![curves]({curves.name})"] if has_curves else [])
     lines += _provenance_lines(rows, profile, command, episodes_per_scene)
@@ -286,6 +317,8 @@ def write_report(spec: TableSpec, results: Sequence[Any], out: Path, *, profile:
            "rows": [{"part": r["part"].name, "label": r["part"].label, "reference": r["part"].reference,
                      "summary": str(r["result"].summary_path), "frames": r["result"].frames,
                      **{m: r["summary"][m] for m, _ in METRICS}} for r in rows],
+           "training": [{"label": label, **dataclasses.asdict(t)} for label, t in _training_runs(rows).values()
+                        if t is not None],
            "average": average}
     atomic_write_text(out / f"{spec.name}.json", json.dumps(doc, indent=1) + "\n")
     return md

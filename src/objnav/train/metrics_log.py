@@ -14,8 +14,9 @@ from __future__ import annotations
 import csv
 import io
 import math
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, Sequence
 
 from objnav.errors import UserError
 from objnav.fileio import append_bytes, atomic_write_text
@@ -32,6 +33,7 @@ COLUMNS = (
 COUNTER_COLUMNS = ("frames", "decisions", "episodes", "updates", "rounds", "eval_episodes")
 PROGRESS_COLUMNS = ("decisions", "episodes", "updates", "rounds", "wall_s", "frames_per_s")
 FLOAT_DIGITS = 6
+TRAINING_QUARTERS = 4  # a run's training success is summarised per quarter of its frames
 TB_NOTICE = "note: tensorboard is not installed (pip install tensorboard); logging to metrics.csv only"
 
 
@@ -72,6 +74,40 @@ def read_metrics(path: Path) -> list[dict[str, float | None]]:
             except ValueError as err:
                 raise UserError(f"{path}: line {line} is not a metrics row ({err})", file=path) from err
         return rows
+
+
+@dataclass(frozen=True)
+class TrainingSummary:
+    """A run's totals from its last metrics row, and its training success per quarter.
+
+    ``success_by_quarter[q]``: the mean of ``train_success`` over the rounds that end in
+    quarter ``q`` of the run's frames (None where no round of it logged one).
+    """
+
+    frames: int
+    updates: int
+    wall_s: float
+    success_by_quarter: tuple[float | None, ...]
+
+    @property
+    def frames_per_s(self) -> float:
+        return self.frames / self.wall_s if self.wall_s > 0 else float("nan")
+
+
+def summarize_training(rows: Sequence[Mapping[str, Any]], quarters: int = TRAINING_QUARTERS) -> TrainingSummary | None:
+    """The :class:`TrainingSummary` of ``read_metrics`` rows (None for a run with no rows)."""
+    if not rows:
+        return None
+    last = rows[-1]
+    total = int(last["frames"])
+    per: list[list[float]] = [[] for _ in range(quarters)]
+    for row in rows:
+        if row.get("train_success") is None or total <= 0:
+            continue
+        q = min(max(math.ceil(quarters * int(row["frames"]) / total) - 1, 0), quarters - 1)
+        per[q].append(float(row["train_success"]))
+    return TrainingSummary(frames=total, updates=int(last.get("updates") or 0), wall_s=float(last.get("wall_s") or 0.0),
+                           success_by_quarter=tuple(sum(v) / len(v) if v else None for v in per))
 
 
 def _rows_text(rows: list[Mapping[str, Any]]) -> str:
