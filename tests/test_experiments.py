@@ -243,3 +243,21 @@ def test_a_rows_state_follows_its_training_then_its_evaluation() -> None:
     assert state(103, episodes=290) == "evaluating"
     assert state(103, episodes=1000, finished=True) == "done"
     assert state(None, episodes=5, budget=None) == "evaluating"  # a fixed agent has nothing to train
+
+
+def test_a_training_rows_progress_counts_the_metrics_log_past_its_checkpoint() -> None:
+    split2 = TABLES["table2"].parts[1]
+
+    def row(frames: int | None, logged: int | None, running: bool = True, rate: float | None = 50.0) -> PartStatus:
+        return PartStatus(split2, None, frames, 120000, None, 0, 1000, False, running, logged, rate)
+
+    # 60000 frames left at 50 frames/s: 20 minutes.
+    assert row(40000, 60000).describe() == ("training, 40000 / 120000 frames "
+                                            "(60000 logged, about 20 min left at 50 frames/s)")
+    assert row(40000, 60000, running=False).logged_progress() == "60000 logged"  # no rate for a stopped run
+    assert row(None, 3000).logged_progress() == "3000 logged, about 39 min left at 50 frames/s"
+    assert row(40000, 40000).logged_progress() == ""  # nothing past the checkpoint
+    assert row(40000, None).describe() == "training, 40000 / 120000 frames"
+    assert row(120000, 120500).logged_progress() == ""  # trained: its evaluation is what is left
+    table = status_markdown([row(40000, 60000)])
+    assert "| 40000 / 120000 (60000 logged, about 20 min left at 50 frames/s) | 0 / 1000 | training, running now |" in table

@@ -23,6 +23,7 @@ from objnav.experiments.runner import (DEFAULT_EPISODES_PER_SCENE, DEFAULT_RUNS,
                                        run_folder, table_spec, train_wall_s, trained_frames)
 from objnav.experiments.specs import Part
 from objnav.task.dataset import DEFAULT_ROOT, SplitSpec, load_split
+from objnav.train.metrics_log import METRICS_FILE, read_metrics, summarize_training
 
 SUMMARY_FILE = "summary.json"
 
@@ -40,6 +41,10 @@ class PartStatus:
     planned: int | None  # None when the split is not built here
     finished: bool  # the evaluation's summary is written
     running: bool = False  # a process holds the run's or the evaluation's folder now
+    # The run's metrics.csv, which runs ahead of last.pt (checkpoints come every 20k frames):
+    # frames logged so far and the run's frames/s over its training time.
+    logged_frames: int | None = None
+    frames_per_s: float | None = None
 
     @property
     def state(self) -> str:
@@ -49,11 +54,24 @@ class PartStatus:
             return "not started" if self.frames is None and not self.running else "training"
         return "evaluating" if self.episodes or self.running else "evaluation not started"
 
+    def logged_progress(self) -> str:
+        """What the metrics log adds to the checkpoint's count for a run in training (else ""):
+        frames logged past ``last.pt`` and, while a process trains it, the time left at the
+        run's rate, e.g. ``52300 logged, about 25 min left at 45 frames/s``."""
+        logged, rate, budget = self.logged_frames, self.frames_per_s, self.budget
+        if logged is None or budget is None or logged <= (self.frames or 0) or (self.frames or 0) >= budget:
+            return ""
+        text = f"{logged} logged"
+        if self.running and rate is not None and rate > 0:
+            text += f", about {max(budget - logged, 0) / rate / 60:.0f} min left at {rate:.0f} frames/s"
+        return text
+
     def describe(self) -> str:
         """The state with its counts, e.g. ``training, 80060 / 120000 frames``."""
         state = self.state
         if state == "training":
-            return f"training, {self.frames or 0} / {self.budget} frames"
+            ahead = self.logged_progress()
+            return f"training, {self.frames or 0} / {self.budget} frames" + (f" ({ahead})" if ahead else "")
         if state == "evaluating":
             return f"evaluating, {self.episodes} / {'?' if self.planned is None else self.planned} episodes"
         return state
@@ -94,7 +112,7 @@ def table_status(
     rows = []
     frames_of: dict[Path, int | None] = {}  # a run evaluated by two rows (Table I's drq_gt) is read once
     for part in [p for p in spec.parts if not parts or p.name in parts]:
-        run_dir = done = target = None
+        run_dir = done = target = logged = None
         eval_dir: Path | None = eval_folder(out, part, None)
         if part.trained:
             trainer = spec.trainer(part)
@@ -104,11 +122,14 @@ def table_status(
                 frames_of[run_dir] = trained_frames(run_dir)
             done = frames_of[run_dir]
             eval_dir = eval_folder(out, part, done) if done is not None and done >= target else None
+            logged = summarize_training(read_metrics(run_dir / METRICS_FILE))
         episodes = 0 if eval_dir is None else _evaluated(eval_dir, planned)
         finished = eval_dir is not None and (eval_dir / SUMMARY_FILE).is_file()
         running = any(d is not None and lock_holder(d) is not None for d in (run_dir, eval_dir))
         rows.append(PartStatus(part, run_dir, done, target, eval_dir, episodes,
-                               None if planned is None else len(planned), finished, running))
+                               None if planned is None else len(planned), finished, running,
+                               None if logged is None else logged.frames,
+                               None if logged is None else logged.frames_per_s))
     return rows
 
 
@@ -117,6 +138,8 @@ def status_markdown(rows: Sequence[PartStatus]) -> str:
     lines = ["| Row | Training (frames) | Evaluation (episodes) | State |", "|---|---:|---:|---|"]
     for r in rows:
         training = "-" if r.budget is None else f"{r.frames or 0} / {r.budget}"
+        ahead = r.logged_progress()
+        training += f" ({ahead})" if ahead else ""
         planned = "?" if r.planned is None else str(r.planned)
         now = ", running now" if r.running else ""
         lines.append(f"| {r.part.label} (`{r.part.name}`) | {training} | {r.episodes} / {planned} | {r.state}{now} |")
