@@ -147,9 +147,10 @@ def _training_runs(rows: list[dict[str, Any]]) -> dict[Path, tuple[str, Any]]:
     return runs
 
 
-def _training_lines(rows: list[dict[str, Any]]) -> list[str]:
-    """Each learned row's training: frames, updates, time, speed and training success by quarter."""
-    runs = {k: v for k, v in _training_runs(rows).items() if v[1] is not None}
+def _training_lines(training: dict[Path, tuple[str, Any]]) -> list[str]:
+    """Each learned row's training (:func:`_training_runs`): frames, updates, time, speed and
+    training success by quarter."""
+    runs = {k: v for k, v in training.items() if v[1] is not None}
     if not runs:
         return []
     lines = ["", "Training (each run's metrics.csv; updates: DrQ's learning steps, PPO's rollout updates of "
@@ -306,7 +307,8 @@ def write_report(spec: TableSpec, results: Sequence[Any], out: Path, *, profile:
     lines += _table_lines(spec, rows, average, partial=bool(pending))
     lines += _difference_lines(spec, rows)
     lines += _outcome_lines(rows)
-    lines += _training_lines(rows)
+    training = _training_runs(rows)
+    lines += _training_lines(training)
     lines += _paper_lines(spec)
     lines += ["", f"![bars]({bars.name})"] + ([f"![curves]({curves.name})"] if has_curves else [])
     lines += _provenance_lines(rows, profile, command, episodes_per_scene)
@@ -317,7 +319,7 @@ def write_report(spec: TableSpec, results: Sequence[Any], out: Path, *, profile:
            "rows": [{"part": r["part"].name, "label": r["part"].label, "reference": r["part"].reference,
                      "summary": str(r["result"].summary_path), "frames": r["result"].frames,
                      **{m: r["summary"][m] for m, _ in METRICS}} for r in rows],
-           "training": [{"label": label, **dataclasses.asdict(t)} for label, t in _training_runs(rows).values()
+           "training": [{"label": label, **dataclasses.asdict(t)} for label, t in training.values()
                         if t is not None],
            "average": average}
     atomic_write_text(out / f"{spec.name}.json", json.dumps(doc, indent=1) + "\n")

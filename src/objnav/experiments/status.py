@@ -23,7 +23,7 @@ from objnav.experiments.runner import (DEFAULT_EPISODES_PER_SCENE, DEFAULT_RUNS,
                                        run_folder, table_spec, train_wall_s, trained_frames)
 from objnav.experiments.specs import Part
 from objnav.task.dataset import DEFAULT_ROOT, SplitSpec, load_split
-from objnav.train.metrics_log import METRICS_FILE, read_metrics, summarize_training
+from objnav.train.metrics_log import METRICS_FILE, TrainingSummary, read_metrics, summarize_training
 
 SUMMARY_FILE = "summary.json"
 
@@ -110,7 +110,9 @@ def table_status(
     planned = _planned_keys(root, eval_split or "val", per_scene)
     budget, _, own_budget = run_budget(spec, profile, overrides, frames)
     rows = []
-    frames_of: dict[Path, int | None] = {}  # a run evaluated by two rows (Table I's drq_gt) is read once
+    # A run evaluated by two rows (Table I's drq_gt) is read once: its checkpoint's frames and,
+    # while it trains, its metrics log.
+    run_progress: dict[Path, tuple[int | None, TrainingSummary | None]] = {}
     for part in [p for p in spec.parts if not parts or p.name in parts]:
         run_dir = done = target = logged = None
         eval_dir: Path | None = eval_folder(out, part, None)
@@ -118,11 +120,12 @@ def table_status(
             trainer = spec.trainer(part)
             run_dir = runs_dir / profile / run_folder(spec, part, budget, own_budget)
             target = part_config(profile, trainer, overrides, budget).train.total_frames
-            if run_dir not in frames_of:
-                frames_of[run_dir] = trained_frames(run_dir)
-            done = frames_of[run_dir]
+            if run_dir not in run_progress:
+                ckpt_frames = trained_frames(run_dir)
+                trained = ckpt_frames is not None and ckpt_frames >= target
+                run_progress[run_dir] = (ckpt_frames, None if trained else summarize_training(read_metrics(run_dir / METRICS_FILE)))
+            done, logged = run_progress[run_dir]
             eval_dir = eval_folder(out, part, done) if done is not None and done >= target else None
-            logged = summarize_training(read_metrics(run_dir / METRICS_FILE))
         episodes = 0 if eval_dir is None else _evaluated(eval_dir, planned)
         finished = eval_dir is not None and (eval_dir / SUMMARY_FILE).is_file()
         running = any(d is not None and lock_holder(d) is not None for d in (run_dir, eval_dir))
