@@ -252,8 +252,9 @@ def test_a_training_rows_progress_counts_the_metrics_log_past_its_checkpoint() -
         return PartStatus(split2, None, frames, 120000, None, 0, 1000, False, running, logged, rate)
 
     # 60000 frames left at 50 frames/s: 20 minutes.
-    assert row(40000, 60000).describe() == ("training, 40000 / 120000 frames "
-                                            "(60000 logged, about 20 min left at 50 frames/s)")
+    assert row(40000, 60000).logged_progress() == "60000 logged, about 20 min left at 50 frames/s"
+    # The so-far banner (committed with the table) names the frames, not a time that goes stale.
+    assert row(40000, 60000).describe() == "training, 40000 / 120000 frames; 60000 logged"
     assert row(40000, 60000, running=False).logged_progress() == "60000 logged"  # no rate for a stopped run
     assert row(None, 3000).logged_progress() == "3000 logged, about 39 min left at 50 frames/s"
     assert row(40000, 40000).logged_progress() == ""  # nothing past the checkpoint

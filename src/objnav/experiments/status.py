@@ -54,24 +54,25 @@ class PartStatus:
             return "not started" if self.frames is None and not self.running else "training"
         return "evaluating" if self.episodes or self.running else "evaluation not started"
 
-    def logged_progress(self) -> str:
+    def logged_progress(self, time_left: bool = True) -> str:
         """What the metrics log adds to the checkpoint's count for a run in training (else ""):
-        frames logged past ``last.pt`` and, while a process trains it, the time left at the
-        run's rate, e.g. ``52300 logged, about 25 min left at 45 frames/s``."""
+        frames logged past ``last.pt`` and, with ``time_left`` while a process trains it, the
+        time left at the run's rate, e.g. ``52300 logged, about 25 min left at 45 frames/s``."""
         logged, rate, budget = self.logged_frames, self.frames_per_s, self.budget
         if logged is None or budget is None or logged <= (self.frames or 0) or (self.frames or 0) >= budget:
             return ""
         text = f"{logged} logged"
-        if self.running and rate is not None and rate > 0:
+        if time_left and self.running and rate is not None and rate > 0:
             text += f", about {max(budget - logged, 0) / rate / 60:.0f} min left at {rate:.0f} frames/s"
         return text
 
     def describe(self) -> str:
-        """The state with its counts, e.g. ``training, 80060 / 120000 frames``."""
+        """The state with its counts, e.g. ``training, 80060 / 120000 frames; 90300 logged``
+        (no time left: the ``--so-far`` banner that shows it is kept)."""
         state = self.state
         if state == "training":
-            ahead = self.logged_progress()
-            return f"training, {self.frames or 0} / {self.budget} frames" + (f" ({ahead})" if ahead else "")
+            ahead = self.logged_progress(time_left=False)
+            return f"training, {self.frames or 0} / {self.budget} frames" + (f"; {ahead}" if ahead else "")
         if state == "evaluating":
             return f"evaluating, {self.episodes} / {'?' if self.planned is None else self.planned} episodes"
         return state
