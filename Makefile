@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.objnav-installed
 TORCH_SPEC ?= torch==2.13.0
 
-.PHONY: demo test install bench clean
+.PHONY: demo test install bench readme clean
 
 install: $(STAMP)
 
@@ -27,6 +27,11 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/sim_speed.py
+
+# The README's tables that are copies of results/ files (<!-- include ... --> blocks):
+# rewrite them after a table is regenerated; tests/test_includes.py fails while they differ.
+readme: $(STAMP)
+	$(PY) -m objnav.experiments.includes README.md
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -12,7 +13,7 @@ from objnav.config import to_dict
 from objnav.eval.results import EpisodeLog
 from objnav.experiments import TABLES, ExperimentError, run_table
 from objnav.experiments.report import _average, _spread_lines
-from objnav.experiments.runner import part_config, run_folder, table_frames, trained_frames
+from objnav.experiments.runner import finished_evaluation, part_config, run_folder, table_frames, trained_frames
 from objnav.experiments.status import PartStatus, status_markdown, table_status, write_so_far
 from objnav.experiments.specs import GT_DRQ, OURS, PLAIN_DRQ, TABLE2_SPLITS, Budget
 from objnav.train.config import load_config
@@ -216,6 +217,26 @@ def test_ablation_run_trains_its_own_budget_beside_table1s(root: Path, tmp_path:
     assert doc["complete"] is False and [r["part"] for r in doc["rows"]] == ["drq"]
     assert [p["label"] for p in doc["pending"]] == ["Flip", "Grayscale", "Rotate"]
     assert doc["rows"][0]["success"] == json.loads((shared.eval_dir / "summary.json").read_text())["success"]
+    # The checkpoints gone (a fresh clone, another machine): the row is done from the results
+    # alone, nothing retrains, and the table reads the same (its training from the copy).
+    shutil.move(tmp_path / "runs", tmp_path / "runs_elsewhere")
+    other = out / "evals" / "drq-99999f"  # Table I's run, say: another run folder, not this row's
+    other.mkdir()
+    (other / "summary.json").write_text((shared.eval_dir / "summary.json").read_text())
+    (other / "run.json").write_text(json.dumps({"checkpoint": str(tmp_path / "x" / "cpu" / "drq" / "last.pt")}))
+    assert finished_evaluation(out, shared.part, shared.run_dir, FRAMES) == shared.frames
+    gone = table_status("table3", "cpu", out, runs_dir=tmp_path / "runs", parts=["drq"], episodes_per_scene=1,
+                        overrides=extra["overrides"], root=root, eval_split=VAL_SPLIT)
+    assert [(r.part.name, r.state, r.frames) for r in gone] == [("drq", "done", shared.frames)]
+    notices: list[str] = []
+    assert run_table("table3", "cpu", out, parts=["drq"], **{**extra, "notice": notices.append}) is None
+    assert any("nothing to train" in n for n in notices) and not (tmp_path / "runs").exists()
+    again_md = write_so_far("table3", "cpu", out, runs_dir=tmp_path / "runs", episodes_per_scene=1,
+                            overrides=extra["overrides"], root=root, eval_split=VAL_SPLIT,
+                            command="objnav experiment so-far")
+    assert again_md.read_text() == text
+    shutil.rmtree(other)
+    shutil.move(tmp_path / "runs_elsewhere", tmp_path / "runs")
     (shared.eval_dir / "summary.json").unlink()  # as an evaluation stopped before its summary
     again = table_status("table3", "cpu", out, runs_dir=tmp_path / "runs", parts=["drq"], episodes_per_scene=1,
                          overrides=extra["overrides"], root=root, eval_split=VAL_SPLIT)

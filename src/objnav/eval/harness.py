@@ -32,7 +32,7 @@ from objnav.config import ConfigError, differences, to_dict, upgrade_stored
 from objnav.eval.backend import LOCAL, Backend
 from objnav.eval.plan import EvalError, episode_key, plan_digest, select_episodes, split_for_workers
 from objnav.eval.provenance import git_commit, machine_info
-from objnav.eval.results import EpisodeLog, record_key, summarize_records, write_summary
+from objnav.eval.results import RUN_FILE, EpisodeLog, record_key, summarize_records, write_summary
 from objnav.errors import WorkerLostError
 from objnav.fileio import LOCK_FILE, atomic_write_bytes, folder_lock
 from objnav.procs import raise_report
@@ -54,7 +54,6 @@ from objnav.task.episodes import Episode
 from objnav.eval import user_episodes
 
 LOG = logging.getLogger("objnav.eval")
-RUN_FILE = "run.json"
 EPISODES_FILE = "episodes.jsonl"
 # (A user run's checked episodes, user_episodes.CHECKED_EPISODES, are rewritten by every run.)
 OUTPUT_FILES = (RUN_FILE, EPISODES_FILE, "summary.json", "summary.md")

@@ -225,6 +225,19 @@ def summary_markdown(summary: Mapping[str, Any]) -> str:
     return "\n".join(lines).rstrip()
 
 
+RUN_FILE = "run.json"  # an evaluation's identity: agent, split, profile, seed, checkpoint, config
+
+
+def evaluated_checkpoint(eval_dir: Path) -> Path | None:
+    """The checkpoint an evaluation folder's ``run.json`` names (None: none, or no such file):
+    which run a result came from, readable where the checkpoint itself is not."""
+    try:
+        checkpoint = json.loads((eval_dir / RUN_FILE).read_text()).get("checkpoint")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return Path(checkpoint) if isinstance(checkpoint, str) else None
+
+
 SUMMARY_REQUIRED = ("agent", "split", "episodes", "success", "spl", "dts")
 
 

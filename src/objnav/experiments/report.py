@@ -18,10 +18,11 @@ import numpy as np
 
 from objnav.eval.plan import EvalError
 from objnav.eval.provenance import git_commit, machine_info
-from objnav.eval.results import (FAILURE_COLUMNS, episode_records, format_stat, load_summary, metric_stat,
-                                 paired_difference)
+from objnav.eval.results import (FAILURE_COLUMNS, episode_records, evaluated_checkpoint, format_stat, load_summary,
+                                 metric_stat, paired_difference)
 from objnav.experiments.specs import PAPER_NUMBERS, Budget, TableSpec
 from objnav.fileio import atomic_path, atomic_write_text
+from objnav.train.metrics_log import METRICS_FILE, TrainingSummary, read_metrics, summarize_training
 
 METRICS = (("success", "Success ↑"), ("spl", "SPL ↑"), ("dts", "DTS (m) ↓"))
 BAR_FIGURE_SIZE = (11.0, 4.2)
@@ -134,23 +135,31 @@ def _outcome_lines(rows: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
-def _training_runs(rows: list[dict[str, Any]]) -> dict[Path, tuple[str, Any]]:
-    """Each training run once (a row evaluating another row's run adds none): run folder ->
-    (the first row's label, its :class:`TrainingSummary`)."""
-    from objnav.train.metrics_log import METRICS_FILE, read_metrics, summarize_training
+@dataclasses.dataclass(frozen=True)
+class _Run:
+    """One training run of the table: the first row that names it, its metrics log and totals."""
 
-    runs: dict[Path, tuple[str, Any]] = {}
+    label: str
+    metrics: list[dict[str, Any]]
+    summary: TrainingSummary | None
+
+
+def _training_runs(rows: list[dict[str, Any]]) -> dict[Path, _Run]:
+    """Each training run once (a row evaluating another row's run adds none), its metrics log
+    read once, from its copy beside the table (``PartResult.training_files``)."""
+    runs: dict[Path, _Run] = {}
     for r in rows:
-        run_dir = r["result"].run_dir
-        if run_dir is not None and run_dir not in runs:
-            runs[run_dir] = (r["part"].label, summarize_training(read_metrics(run_dir / METRICS_FILE)))
+        res = r["result"]
+        if res.run_dir is not None and res.run_dir not in runs:
+            metrics = read_metrics(res.training_files / METRICS_FILE) if res.training_files is not None else []
+            runs[res.run_dir] = _Run(r["part"].label, metrics, summarize_training(metrics))
     return runs
 
 
-def _training_lines(training: dict[Path, tuple[str, Any]]) -> list[str]:
+def _training_lines(training: dict[Path, _Run]) -> list[str]:
     """Each learned row's training (:func:`_training_runs`): frames, updates, time, speed and
     training success by quarter."""
-    runs = {k: v for k, v in training.items() if v[1] is not None}
+    runs = [(run.label, run.summary) for run in training.values() if run.summary is not None]
     if not runs:
         return []
     lines = ["", "Training (each run's metrics.csv; updates: DrQ's learning steps, PPO's rollout updates of "
@@ -158,7 +167,7 @@ def _training_lines(training: dict[Path, tuple[str, Any]]) -> list[str]:
              "frames, on its train houses):", "",
              "| Row | Frames | Updates | Minutes | Frames/s | Train success by quarter |",
              "|---|---:|---:|---:|---:|---|"]
-    for label, t in runs.values():
+    for label, t in runs:
         quarters = " / ".join("n/a" if q is None else f"{q:.2f}" for q in t.success_by_quarter)
         lines.append(f"| {label} | {t.frames} | {t.updates} | {t.wall_s / 60:.1f} | {t.frames_per_s:.1f} | {quarters} |")
     return lines
@@ -171,7 +180,8 @@ def _paper_lines(spec: TableSpec) -> list[str]:
     return lines
 
 
-def _provenance_lines(rows: list[dict[str, Any]], profile: str, command: str, episodes_per_scene: int | None) -> list[str]:
+def _provenance_lines(rows: list[dict[str, Any]], training: dict[Path, _Run], profile: str, command: str,
+                      episodes_per_scene: int | None) -> list[str]:
     commit = git_commit()
     machine = machine_info()
     s0 = rows[0]["summary"]
@@ -189,8 +199,12 @@ def _provenance_lines(rows: list[dict[str, Any]], profile: str, command: str, ep
         res = r["result"]
         where = f"`{res.summary_path.parent}`"
         if res.run_dir is not None:
-            wall = f", {res.train_wall_s / 3600:.2f} h of training" if res.train_wall_s else ""
-            where += f", trained {res.frames} frames in `{res.run_dir}`{wall} (result: its last.pt, never picked on val)"
+            summary = training[res.run_dir].summary
+            wall = f", {summary.wall_s / 3600:.2f} h of training" if summary and summary.wall_s else ""
+            # Where it trained, as the evaluation recorded it (this machine's runs folder may be another).
+            checkpoint = evaluated_checkpoint(res.summary_path.parent)
+            trained_in = res.run_dir if checkpoint is None else checkpoint.parent
+            where += f", trained {res.frames} frames in `{trained_in}`{wall} (result: its last.pt, never picked on val)"
         lines.append(f"- {r['part'].label}: {where}")
     return lines
 
@@ -222,31 +236,25 @@ def _bar_chart(spec: TableSpec, rows: list[dict[str, Any]], path: Path, heading:
         fig.savefig(tmp, format="png")
 
 
-def _curves(spec: TableSpec, rows: list[dict[str, Any]], path: Path, heading: str) -> bool:
+def _curves(training: dict[Path, _Run], path: Path, heading: str) -> bool:
     """Val success / SPL (periodic evaluations) and training success of each learned row."""
     from matplotlib.figure import Figure
 
     from objnav.train.curve import frames_axis
-    from objnav.train.metrics_log import METRICS_FILE, read_metrics
 
-    runs = {}  # one curve per training run (a row evaluating another row's run adds none)
-    for r in rows:
-        if r["result"].run_dir is not None:
-            runs.setdefault(r["result"].run_dir, r)
-    learned = list(runs.values())
+    learned = [run for run in training.values() if run.metrics]  # one curve per training run
     if not learned:
         return False
     fig = Figure(figsize=CURVE_FIGURE_SIZE, dpi=DPI)
     axes = fig.subplots(1, 3)
-    for r in learned:
-        metrics = read_metrics(r["result"].run_dir / METRICS_FILE)
+    for run in learned:
         for ax, key, style in ((axes[0], "eval_success", "o-"), (axes[1], "eval_spl", "o-"),
                                (axes[2], "train_success", "-")):
-            pts = [(m["frames"], m[key]) for m in metrics if m.get(key) is not None]
+            pts = [(m["frames"], m[key]) for m in run.metrics if m.get(key) is not None]
             if pts:
                 ys = [float(p[1]) for p in pts]
                 ys = _trailing_mean(ys, TRAIN_SUCCESS_ROUNDS) if key == "train_success" else ys
-                ax.plot([p[0] for p in pts], ys, style, markersize=3, label=r["part"].label)
+                ax.plot([p[0] for p in pts], ys, style, markersize=3, label=run.label)
     titles = ("val success (periodic)", "val SPL (periodic)",
               f"training success (mean of {TRAIN_SUCCESS_ROUNDS} rounds)")
     for ax, title in zip(axes, titles):
@@ -299,7 +307,8 @@ def write_report(spec: TableSpec, results: Sequence[Any], out: Path, *, profile:
     title = spec.title + (f" ({len(rows)} of {len(rows) + len(pending)} rows so far)" if pending else "")
     bars, curves = out / f"{spec.name}_bars.png", out / f"{spec.name}_curves.png"
     _bar_chart(spec, rows, bars, title)
-    has_curves = _curves(spec, rows, curves, title)
+    training = _training_runs(rows)
+    has_curves = _curves(training, curves, title)
     budget = _budget_line(spec, frames_per_run)
     lines = [f"# {title}", "", f"Profile `{profile}`. Regenerate with `{command}`.", ""]
     lines += _pending_lines(len(rows), pending)
@@ -307,11 +316,10 @@ def write_report(spec: TableSpec, results: Sequence[Any], out: Path, *, profile:
     lines += _table_lines(spec, rows, average, partial=bool(pending))
     lines += _difference_lines(spec, rows)
     lines += _outcome_lines(rows)
-    training = _training_runs(rows)
     lines += _training_lines(training)
     lines += _paper_lines(spec)
     lines += ["", f"![bars]({bars.name})"] + ([f"![curves]({curves.name})"] if has_curves else [])
-    lines += _provenance_lines(rows, profile, command, episodes_per_scene)
+    lines += _provenance_lines(rows, training, profile, command, episodes_per_scene)
     md = out / f"{spec.name}.md"
     atomic_write_text(md, "\n".join(lines) + "\n")
     doc = {"table": spec.name, "profile": profile, "command": command, "frames_per_run": frames_per_run, **git_commit(),
@@ -319,8 +327,8 @@ def write_report(spec: TableSpec, results: Sequence[Any], out: Path, *, profile:
            "rows": [{"part": r["part"].name, "label": r["part"].label, "reference": r["part"].reference,
                      "summary": str(r["result"].summary_path), "frames": r["result"].frames,
                      **{m: r["summary"][m] for m, _ in METRICS}} for r in rows],
-           "training": [{"label": label, **dataclasses.asdict(t)} for label, t in training.values()
-                        if t is not None],
+           "training": [{"label": run.label, **dataclasses.asdict(run.summary)} for run in training.values()
+                        if run.summary is not None],
            "average": average}
     atomic_write_text(out / f"{spec.name}.json", json.dumps(doc, indent=1) + "\n")
     return md

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 import shlex
 import sys
 from collections.abc import Callable, Sequence
@@ -25,6 +26,7 @@ from typing import Any
 from objnav.checkpoints import TrainingCheckpoint
 from objnav.errors import UserError
 from objnav.eval.backend import LOCAL, Backend
+from objnav.eval.results import evaluated_checkpoint
 from objnav.experiments.specs import TABLES, Budget, Part, TableSpec
 from objnav.config import with_changes
 from objnav.fileio import atomic_write_bytes, atomic_write_text
@@ -53,7 +55,9 @@ class PartResult:
     summary_path: Path
     run_dir: Path | None = None  # the training run (learned parts)
     frames: int | None = None
-    train_wall_s: float | None = None
+    # The run's small files (metrics.csv) as copied beside the table: the report reads them
+    # there, so a finished table is rebuilt from the results alone, checkpoints gone or not.
+    training_files: Path | None = None
 
 
 def part_config(profile: str, part: Part, overrides: Sequence[str], frames: int | None,
@@ -114,6 +118,28 @@ def _last_checkpoint(run_dir: Path) -> TrainingCheckpoint | None:
     return read_checkpoint(path) if path.is_file() else None
 
 
+def training_copy(out: Path, run_dir: Path) -> Path:
+    """Where a run's small files are copied beside the tables: ``<out>/training/<run>``."""
+    return out / RUNS_COPY_DIR / run_dir.name
+
+
+def finished_evaluation(out: Path, part: Part, run_dir: Path, budget: int) -> int | None:
+    """Frames of the row's finished evaluation in ``out`` (its ``summary.json`` written) of
+    the checkpoint of ``run_dir``'s run (by profile and run folder, as its ``run.json``
+    names it, wherever the runs folder was) at ``budget`` frames or more; the latest if
+    several, None if none. Such a row is done: its table is rebuilt on a machine that never
+    held the checkpoint."""
+    pattern = re.compile(rf"{re.escape(part.name)}-(\d+)f")
+    found = []
+    for d in (out / EVALS_DIR).glob(f"{part.name}-*f"):
+        m = pattern.fullmatch(d.name)
+        checkpoint = evaluated_checkpoint(d)
+        if (m and int(m.group(1)) >= budget and (d / "summary.json").is_file() and checkpoint is not None
+                and checkpoint.parent.parts[-2:] == run_dir.parts[-2:]):
+            found.append(int(m.group(1)))
+    return max(found) if found else None
+
+
 def trained_frames(run_dir: Path) -> int | None:
     """Frames of the run's ``last.pt`` (None when it has none)."""
     ckpt = _last_checkpoint(run_dir)
@@ -151,14 +177,6 @@ def _copy_run_files(run_dir: Path, dest: Path) -> None:
         src = run_dir / name
         if src.is_file():
             atomic_write_bytes(dest / name, src.read_bytes())
-
-
-def train_wall_s(run_dir: Path) -> float | None:
-    """Wall seconds of the run's training so far (the last row of its metrics log)."""
-    from objnav.train.metrics_log import METRICS_FILE, read_metrics
-
-    rows = read_metrics(run_dir / METRICS_FILE)
-    return float(rows[-1]["wall_s"]) if rows and rows[-1].get("wall_s") is not None else None
 
 
 def experiment_identity(profile: str, frames: int | None, overrides: Sequence[str],
@@ -211,15 +229,21 @@ def run_part(spec: TableSpec, part: Part, profile: str, out: Path, *, runs_dir: 
         return PartResult(part, eval_dir / "summary.json")
     trainer = spec.trainer(part)
     run_dir = runs_dir / profile / run_folder(spec, part, frames, own_budget)
-    done = ensure_trained(trainer, part_config(profile, trainer, overrides, frames), run_dir, root=root,
+    train_cfg = part_config(profile, trainer, overrides, frames)
+    evaluated = finished_evaluation(out, part, run_dir, train_cfg.train.total_frames)
+    if evaluated is not None and trained_frames(run_dir) is None:
+        eval_dir = eval_folder(out, part, evaluated)
+        notice(f"{part.name}: done in {eval_dir} (its run's checkpoint is not in {run_dir}; nothing to train)")
+        return PartResult(part, eval_dir / "summary.json", run_dir, evaluated, training_copy(out, run_dir))
+    done = ensure_trained(trainer, train_cfg, run_dir, root=root,
                           train_split=train_split, eval_split=eval_split, progress=progress, notice=notice,
                           backend=backend)
-    _copy_run_files(run_dir, out / RUNS_COPY_DIR / run_dir.name)
+    _copy_run_files(run_dir, training_copy(out, run_dir))
     eval_dir = eval_folder(out, part, done)
     notice(f"{part.name}: evaluating {run_dir / LAST_CHECKPOINT} on {getattr(split, 'name', split)}")
     evaluate(part.agent, cfg, split, episodes_per_scene, workers, eval_dir, root=root,
              checkpoint=run_dir / LAST_CHECKPOINT, progress=progress, command=command, backend=backend)
-    return PartResult(part, eval_dir / "summary.json", run_dir, done, train_wall_s(run_dir))
+    return PartResult(part, eval_dir / "summary.json", run_dir, done, training_copy(out, run_dir))
 
 
 def run_table(

@@ -19,11 +19,12 @@ from objnav.eval.plan import episode_key, select_episodes
 from objnav.eval.results import EpisodeLog, record_key
 from objnav.fileio import lock_holder
 from objnav.experiments.runner import (DEFAULT_EPISODES_PER_SCENE, DEFAULT_RUNS, ExperimentError, PartResult,
-                                       check_experiment, eval_folder, experiment_identity, part_config, run_budget,
-                                       run_folder, table_spec, train_wall_s, trained_frames)
+                                       check_experiment, eval_folder, experiment_identity, finished_evaluation,
+                                       part_config, run_budget, run_folder, table_spec, trained_frames,
+                                       training_copy)
 from objnav.experiments.specs import Part
 from objnav.task.dataset import DEFAULT_ROOT, SplitSpec, load_split
-from objnav.train.metrics_log import METRICS_FILE, TrainingSummary, read_metrics, summarize_training
+from objnav.train.metrics_log import TrainingSummary, read_training
 
 SUMMARY_FILE = "summary.json"
 
@@ -123,8 +124,10 @@ def table_status(
             target = part_config(profile, trainer, overrides, budget).train.total_frames
             if run_dir not in run_progress:
                 ckpt_frames = trained_frames(run_dir)
+                if ckpt_frames is None:  # as the runner does: a row evaluated in the results is done
+                    ckpt_frames = finished_evaluation(out, part, run_dir, target)
                 trained = ckpt_frames is not None and ckpt_frames >= target
-                run_progress[run_dir] = (ckpt_frames, None if trained else summarize_training(read_metrics(run_dir / METRICS_FILE)))
+                run_progress[run_dir] = (ckpt_frames, None if trained else read_training(run_dir))
             done, logged = run_progress[run_dir]
             eval_dir = eval_folder(out, part, done) if done is not None and done >= target else None
         episodes = 0 if eval_dir is None else _evaluated(eval_dir, planned)
@@ -185,7 +188,7 @@ def write_so_far(
                               "says where each stands)")
     check_experiment(out, experiment_identity(profile, frames, overrides, eval_split))
     results = [PartResult(r.part, r.eval_dir / SUMMARY_FILE, r.run_dir, r.frames,
-                          None if r.run_dir is None else train_wall_s(r.run_dir)) for r in done]
+                          None if r.run_dir is None else training_copy(out, r.run_dir)) for r in done]
     pending = [(r.part.label, r.describe()) for r in rows if not r.finished]
     budget, full, _ = run_budget(spec, profile, overrides, frames)
     return write_report(spec, results, out, profile=profile, command=command, episodes_per_scene=per_scene,

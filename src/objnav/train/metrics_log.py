@@ -110,6 +110,12 @@ def summarize_training(rows: Sequence[Mapping[str, Any]], quarters: int = TRAINI
                            success_by_quarter=tuple(sum(v) / len(v) if v else None for v in per))
 
 
+def read_training(run_dir: Path) -> TrainingSummary | None:
+    """The :class:`TrainingSummary` of the run in ``run_dir`` (None before its first round):
+    the one place a table or ``--status`` reads a run's metrics log."""
+    return summarize_training(read_metrics(run_dir / METRICS_FILE))
+
+
 def _rows_text(rows: list[Mapping[str, Any]]) -> str:
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
