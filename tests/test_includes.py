@@ -35,9 +35,9 @@ def test_a_stale_block_is_rewritten_from_its_file_and_the_rest_is_kept(tmp_path:
                    '<!-- /include -->\n\n<!-- include res/t.md "Row | Success" -->\n<!-- /include -->\nEnd.\n')
     assert main(["--check", str(doc)]) == 1
     assert [b.line for b in sync(doc)] == [3, 9]
-    assert doc.read_text() == ('Intro.\n\n<!-- include res/t.md "Row | Frames" -->\n| Row | Frames |\n|---|---:|\n'
-                               '| A | 120 |\n<!-- /include -->\n\n<!-- include res/t.md "Row | Success" -->\n'
-                               '| Row | Success ↑ |\n|---|---|\n| A | 0.500 |\n<!-- /include -->\nEnd.\n')
+    assert doc.read_text() == ('Intro.\n\n<!-- include res/t.md "Row | Frames" -->\n\n| Row | Frames |\n|---|---:|\n'
+                               '| A | 120 |\n\n<!-- /include -->\n\n<!-- include res/t.md "Row | Success" -->\n\n'
+                               '| Row | Success ↑ |\n|---|---|\n| A | 0.500 |\n\n<!-- /include -->\nEnd.\n')
     assert sync(doc) == [] and main(["--check", str(doc)]) == 0  # in step now
 
 

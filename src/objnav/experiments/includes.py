@@ -40,7 +40,7 @@ class Block:
     header: str  # the start of the wanted table's header row
     line: int  # where the block starts in the document (1-based)
     current: str  # what the document holds now
-    wanted: str  # the table as the result file has it
+    wanted: str  # the table as the result file has it, a blank line either side
 
 
 def _header(line: str) -> str:
@@ -69,7 +69,9 @@ def _block(doc: Path, text: str, m: re.Match[str]) -> Block:
     source = doc.parent / m.group("path")
     if not source.is_file():
         raise IncludeError(f"{doc}:{line}: includes {m.group('path')}, which is not there", file=doc)
-    wanted = find_table(source.read_text(), m.group("header"), str(source))
+    # Blank lines around the table: a table right after an HTML comment line is not one to
+    # every Markdown renderer.
+    wanted = "\n" + find_table(source.read_text(), m.group("header"), str(source)) + "\n"
     return Block(m.group("path"), m.group("header"), line, m.group("body"), wanted)
 
 
