@@ -283,3 +283,17 @@ def test_a_training_rows_progress_counts_the_metrics_log_past_its_checkpoint() -
     assert row(120000, 120500).logged_progress() == ""  # trained: its evaluation is what is left
     table = status_markdown([row(40000, 60000)])
     assert "| 40000 / 120000 (60000 logged, about 20 min left at 50 frames/s) | 0 / 1000 | training, running now |" in table
+
+
+def test_an_evaluating_rows_time_left_is_its_episodes_mean_over_the_workers() -> None:
+    split2 = TABLES["table2"].parts[1]
+
+    def row(episodes: int, running: bool = True, episode_s: float | None = 4.8) -> PartStatus:
+        return PartStatus(split2, None, 120099, 120000, None, episodes, 1000, False, running, None, None, episode_s)
+
+    # 400 episodes left at 4.8 s each, two at a time: 16 minutes.
+    assert row(600).evaluation_left(2) == "about 16 min left with 2 workers"
+    assert row(600).evaluation_left(1) == "about 32 min left with 1 worker"
+    assert row(600, running=False).evaluation_left(2) == ""  # no process on it: no time
+    assert row(0, episode_s=None).evaluation_left(2) == ""  # no episode yet to time
+    assert "| 600 / 1000 (about 16 min left with 2 workers) | evaluating, running now |" in status_markdown([row(600)], 2)

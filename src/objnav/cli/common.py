@@ -13,7 +13,7 @@ import typer
 from typer.core import TyperGroup
 
 from objnav.errors import USER_ERROR_EXIT, UserError, os_error_line
-from objnav.eval.backend import BACKEND_HELP, RAY_ADDRESS_HELP, BackendKind
+from objnav.eval.backend import BACKEND_HELP, DEFAULT_EVAL_WORKERS, RAY_ADDRESS_HELP, BackendKind
 from objnav.sim.scene_frame import AUTO as UP_AXIS_AUTO
 from objnav.task.dataset import DEFAULT_ROOT as DATASET_ROOT
 from objnav.task.habitat_episodes import AUTO as SUCCESS_REGION_AUTO

@@ -12,8 +12,8 @@ from typing import Optional
 
 import typer
 
-from objnav.cli.common import (DATASET_ROOT, LOCAL_BACKEND, BackendOption, ProfileOption, RayAddressOption, RootOption,
-                               fail)
+from objnav.cli.common import (DATASET_ROOT, DEFAULT_EVAL_WORKERS, LOCAL_BACKEND, BackendOption, ProfileOption,
+                               RayAddressOption, RootOption, fail)
 
 
 def _show_table(md: Path) -> None:
@@ -36,7 +36,8 @@ def experiment_command(
     frames: Optional[int] = typer.Option(None, "--frames", help="Frame budget per run (default: the profile's)."),
     episodes_per_scene: Optional[int] = typer.Option(None, "--episodes-per-scene",
                                                      help="Val episodes per house (default 200: the paper's 1000 episodes)."),
-    workers: int = typer.Option(2, help="Evaluation worker processes."),
+    workers: int = typer.Option(DEFAULT_EVAL_WORKERS, help="Evaluation worker processes (with --status: "
+                                                           "those of the run, for its time left)."),
     overrides: Optional[list[str]] = typer.Argument(None, help="section.key=value overrides for every run."),
     root: RootOption = DATASET_ROOT,
     quiet: bool = typer.Option(False, help="No progress bars."),
@@ -67,7 +68,7 @@ def experiment_command(
 
         rows = table_status(table, profile, out, runs_dir=runs, parts=part or None, frames=frames,
                             episodes_per_scene=episodes_per_scene, overrides=overrides or [], root=root)
-        typer.echo(status_markdown(rows))
+        typer.echo(status_markdown(rows, workers))
         return
     where = Backend.parse(backend, ray_address)
     md = run_table(table, profile, out, runs_dir=runs, parts=part or None, frames=frames,

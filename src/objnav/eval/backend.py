@@ -34,6 +34,8 @@ import numpy as np
 from objnav.errors import UserError
 
 RAY_INSTALL_HINT = "pip install 'objnav[ray]'"
+# Evaluation worker processes of a table run, one per core of the 2-core machine it was sized for.
+DEFAULT_EVAL_WORKERS = 2
 # The help of the command line's --backend and --ray-address (train, eval, experiment).
 BACKEND_HELP = "Where the workers run: local (this machine's processes) or ray (Ray actors; pip install 'objnav[ray]')."
 RAY_ADDRESS_HELP = ("With --backend ray: auto (the cluster that `ray start` runs on this machine) or HOST:PORT of "

@@ -25,7 +25,7 @@ from typing import Any
 
 from objnav.checkpoints import TrainingCheckpoint
 from objnav.errors import UserError
-from objnav.eval.backend import LOCAL, Backend
+from objnav.eval.backend import DEFAULT_EVAL_WORKERS, LOCAL, Backend
 from objnav.eval.results import evaluated_checkpoint
 from objnav.experiments.specs import TABLES, Budget, Part, TableSpec
 from objnav.config import with_changes
@@ -255,7 +255,7 @@ def run_table(
     parts: Sequence[str] | None = None,
     frames: int | None = None,
     episodes_per_scene: int | None = None,
-    workers: int = 2,
+    workers: int = DEFAULT_EVAL_WORKERS,
     overrides: Sequence[str] = (),
     root: Path | str = DEFAULT_ROOT,
     train_split: str | SplitSpec | None = None,

@@ -15,6 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from objnav.errors import UserError
+from objnav.eval.backend import DEFAULT_EVAL_WORKERS
 from objnav.eval.plan import episode_key, select_episodes
 from objnav.eval.results import EpisodeLog, record_key
 from objnav.fileio import lock_holder
@@ -46,6 +47,8 @@ class PartStatus:
     # frames logged so far and the run's frames/s over its training time.
     logged_frames: int | None = None
     frames_per_s: float | None = None
+    # The evaluation's episodes so far: their mean wall seconds, each in its own worker.
+    episode_s: float | None = None
 
     @property
     def state(self) -> str:
@@ -67,6 +70,14 @@ class PartStatus:
             text += f", about {max(budget - logged, 0) / rate / 60:.0f} min left at {rate:.0f} frames/s"
         return text
 
+    def evaluation_left(self, workers: int) -> str:
+        """The time left of an evaluation a process runs now, at its episodes' mean so far
+        with ``workers`` in parallel (else ""), e.g. ``about 14 min left with 2 workers``."""
+        if self.state != "evaluating" or not self.running or self.episode_s is None or self.planned is None:
+            return ""
+        left = max(self.planned - self.episodes, 0) * self.episode_s / max(workers, 1)
+        return f"about {left / 60:.0f} min left with {workers} worker{'' if workers == 1 else 's'}"
+
     def describe(self) -> str:
         """The state with its counts, e.g. ``training, 80060 / 120000 frames; 90300 logged``
         (no time left: the ``--so-far`` banner that shows it is kept)."""
@@ -86,9 +97,13 @@ def _planned_keys(root: Path, split: str | SplitSpec, episodes_per_scene: int) -
         return None  # the split is not built (or not readable) here: episodes are still counted
 
 
-def _evaluated(eval_dir: Path, planned: set[tuple[str, str]] | None) -> int:
+def _evaluated(eval_dir: Path, planned: set[tuple[str, str]] | None) -> tuple[int, float | None]:
+    """Planned episodes evaluated so far and their mean wall seconds (None before the first)."""
     records = EpisodeLog(eval_dir / "episodes.jsonl").read()
-    return len(records) if planned is None else sum(record_key(r) in planned for r in records)
+    if planned is not None:
+        records = [r for r in records if record_key(r) in planned]
+    seconds = [float(r["seconds"]) for r in records]
+    return len(records), (sum(seconds) / len(seconds) if seconds else None)
 
 
 def table_status(
@@ -130,24 +145,27 @@ def table_status(
                 run_progress[run_dir] = (ckpt_frames, None if trained else read_training(run_dir))
             done, logged = run_progress[run_dir]
             eval_dir = eval_folder(out, part, done) if done is not None and done >= target else None
-        episodes = 0 if eval_dir is None else _evaluated(eval_dir, planned)
+        episodes, episode_s = (0, None) if eval_dir is None else _evaluated(eval_dir, planned)
         finished = eval_dir is not None and (eval_dir / SUMMARY_FILE).is_file()
         running = any(d is not None and lock_holder(d) is not None for d in (run_dir, eval_dir))
         rows.append(PartStatus(part, run_dir, done, target, eval_dir, episodes,
                                None if planned is None else len(planned), finished, running,
                                None if logged is None else logged.frames,
-                               None if logged is None else logged.frames_per_s))
+                               None if logged is None else logged.frames_per_s, episode_s))
     return rows
 
 
-def status_markdown(rows: Sequence[PartStatus]) -> str:
-    """The rows as a Markdown table: row, training frames, evaluated episodes, state."""
+def status_markdown(rows: Sequence[PartStatus], workers: int = DEFAULT_EVAL_WORKERS) -> str:
+    """The rows as a Markdown table: row, training frames, evaluated episodes, state; a row
+    in evaluation now says its time left with ``workers`` (the run's ``--workers``)."""
     lines = ["| Row | Training (frames) | Evaluation (episodes) | State |", "|---|---:|---:|---|"]
     for r in rows:
         training = "-" if r.budget is None else f"{r.frames or 0} / {r.budget}"
         ahead = r.logged_progress()
         training += f" ({ahead})" if ahead else ""
         planned = "?" if r.planned is None else str(r.planned)
+        left = r.evaluation_left(workers)
+        planned += f" ({left})" if left else ""
         now = ", running now" if r.running else ""
         lines.append(f"| {r.part.label} (`{r.part.name}`) | {training} | {r.episodes} / {planned} | {r.state}{now} |")
     done = sum(r.finished for r in rows)
