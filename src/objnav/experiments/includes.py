@@ -87,12 +87,11 @@ def blocks(doc: Path) -> list[Block]:
 
 def sync(doc: Path, write: bool = True) -> list[Block]:
     """The stale blocks of ``doc``; with ``write`` they are rewritten (atomically)."""
-    text = doc.read_text()
-    found = [_block(doc, text, m) for m in BLOCK.finditer(text)]
+    found = blocks(doc)
     stale = [b for b in found if b.current != b.wanted]
     if write and stale:
         rendered = iter(_render(b) for b in found)
-        atomic_write_text(doc, BLOCK.sub(lambda m: next(rendered), text))
+        atomic_write_text(doc, BLOCK.sub(lambda m: next(rendered), doc.read_text()))
     return stale
 
 
