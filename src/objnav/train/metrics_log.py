@@ -112,7 +112,7 @@ def summarize_training(rows: Sequence[Mapping[str, Any]], quarters: int = TRAINI
 
 def read_training(run_dir: Path) -> TrainingSummary | None:
     """The :class:`TrainingSummary` of the run in ``run_dir`` (None before its first round):
-    the one place a table or ``--status`` reads a run's metrics log."""
+    what ``--status`` shows of a run still training (a table reads its rows' copies instead)."""
     return summarize_training(read_metrics(run_dir / METRICS_FILE))
 
 
