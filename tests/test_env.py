@@ -243,6 +243,8 @@ def test_failure_split_from_ground_truth_view(scenes: Path) -> None:
     near = outcome([F] * 12, 12)  # timeout 2 m from the chair: seen, not reached
     assert near["target_seen"] and near["outcome"] == "seen_not_reached"
     early = outcome([STOP], 12)  # STOP 3 m from the success region: a false-positive stop
+    last = outcome([F] * 3 + [STOP], 4)  # the same kind of STOP as the last of 4 steps: the limit's
+    assert last["called_stop"] and not last["target_seen"] and last["outcome"] == "timeout_exploring"
     assert not early["target_seen"] and early["outcome"] == "false_positive_stop"
     short = outcome([F] * 13 + [STOP], 20)  # STOP 0.75 m short of the region: at the target, short of it
     assert short["dts"] == pytest.approx(0.75, abs=0.03) and short["outcome"] == "seen_not_reached"

@@ -141,6 +141,10 @@ def test_outcome_split_and_view_rule() -> None:
     assert episode_outcome(False, True, NEAR_TARGET_DTS_M, False) is Outcome.SEEN_NOT_REACHED
     assert episode_outcome(False, False, 5.0, True) is Outcome.SEEN_NOT_REACHED
     assert episode_outcome(False, False, 5.0, False) is Outcome.TIMEOUT_EXPLORING
+    # At the step limit a STOP (the modular agents' on their last step) is the limit's, not a choice.
+    assert episode_outcome(False, True, 5.0, False, used_every_step=True) is Outcome.TIMEOUT_EXPLORING
+    assert episode_outcome(False, True, 5.0, True, used_every_step=True) is Outcome.SEEN_NOT_REACHED
+    assert episode_outcome(True, True, 0.0, True, used_every_step=True) is Outcome.SUCCESS
     sem = np.zeros((10, 10), dtype=np.uint8)
     depth = np.full((10, 10), SEEN_RANGE_M, dtype=np.float32)
     sem.flat[:SEEN_MIN_PIXELS] = 3

@@ -79,15 +79,41 @@ def compare_command(
     differences: bool = typer.Option(False, "--differences", help="Add the paired per-episode differences, the "
                                      "first summary minus each other one (mean and 95% CI)."),
     categories: bool = typer.Option(False, "--categories", help="Add success per goal category, a column per summary."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Also write the tables to this Markdown file (atomically), "
+                                       "headed by the command that wrote it, for a document to include."),
 ) -> None:
     """Print the Markdown table Method | Success | SPL | DTS (means and 95% CIs)."""
     from objnav.eval.results import compare_table
+    from objnav.fileio import atomic_write_text
 
-    typer.echo(compare_table(summaries, labels=label or None, require_paired=not allow_unpaired, outcomes=outcomes,
-                               differences=differences, categories=categories))
+    table = compare_table(summaries, labels=label or None, require_paired=not allow_unpaired, outcomes=outcomes,
+                          differences=differences, categories=categories)
+    typer.echo(table)
+    if out is not None:
+        command = shlex.join(["objnav", *sys.argv[1:]])
+        atomic_write_text(out, f"Written by `{command}` from the evaluations it names (each summary.json records "
+                               f"its own command, commit and machine).\n\n{table}\n")
+        typer.echo(f"wrote {out}")
+
+
+def relabel_command(
+    folders: list[Path] = typer.Argument(..., help="Finished evaluation folders (run.json, episodes.jsonl, "
+                                         "summary.json)."),
+) -> None:
+    """Re-derive the failure split of finished evaluations from their episode logs (nothing runs).
+
+    An episode that used every step is a timeout whatever its last action was (the modular
+    agents STOP on their last step); logs labelled before that rule are rewritten in place,
+    and their summaries recomputed, keeping every other number and noting the relabelling."""
+    from objnav.eval.relabel import describe, relabel
+
+    command = shlex.join(["objnav", *sys.argv[1:]])
+    for folder in folders:
+        typer.echo(describe(relabel(folder, command)))
 
 
 def register_eval_commands(app: typer.Typer) -> None:
-    """Add ``eval`` and ``compare`` to the main app."""
+    """Add ``eval``, ``compare`` and ``relabel`` to the main app."""
     app.command("eval")(eval_command)
     app.command("compare")(compare_command)
+    app.command("relabel")(relabel_command)

@@ -127,9 +127,13 @@ class EpisodeLog:
 
     def append(self, record: Mapping[str, Any]) -> None:
         """Append one record as one line (one write on an O_APPEND descriptor)."""
-        fields = RECORD_FIELDS + tuple(k for k in OPTIONAL_RECORD_FIELDS if k in record)
-        line = (json.dumps({k: record[k] for k in fields}, allow_nan=False) + "\n").encode("utf-8")
-        append_bytes(self.path, line, "the episodes before it are kept; rerun the same command to continue")
+        append_bytes(self.path, record_line(record), "the episodes before it are kept; rerun the same command to continue")
+
+
+def record_line(record: Mapping[str, Any]) -> bytes:
+    """A record as its line of episodes.jsonl: the known fields in their order, then a newline."""
+    fields = RECORD_FIELDS + tuple(k for k in OPTIONAL_RECORD_FIELDS if k in record)
+    return (json.dumps({k: record[k] for k in fields}, allow_nan=False) + "\n").encode("utf-8")
 
 
 def _finite_or_none(value: float) -> float | None:
@@ -206,6 +210,8 @@ def summary_markdown(summary: Mapping[str, Any]) -> str:
            "instances: within the success distance of the labelled goal objects)"] if "success_region" in summary else []),
         f"- git commit: `{summary.get('git_commit')}`{' (with uncommitted changes)' if summary.get('git_dirty') else ''}"
         f"; wall time {summary.get('seconds')} s",
+        *([f"- failure split relabelled from the episode log by `{summary['relabelled']['command']}` at commit "
+           f"`{summary['relabelled'].get('git_commit')}`"] if "relabelled" in summary else []),
         "- intervals: 95% percentile-bootstrap confidence intervals of the mean (10000 resamples)",
         "",
         "| Metric | Mean [95% CI] |",

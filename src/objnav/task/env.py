@@ -210,7 +210,8 @@ class ObjectNavEnv(gymnasium.Env):
         if not math.isfinite(distance):
             raise EpisodeFileError(f"episode '{ep.episode_id}' of '{ep.scene_id}': field 'start_position': the "
                                    f"start is not connected to any {ep.object_category}", field="start_position")
-        self._metrics = EpisodeMetrics(start_distance_m=distance, protocol=self.task_cfg.success_protocol)
+        self._metrics = EpisodeMetrics(start_distance_m=distance, protocol=self.task_cfg.success_protocol,
+                                       max_steps=self.task_cfg.max_episode_steps)
         self._goal_semantic_id = goal_semantic_id(ep.goal_index)
         return self._observe(), self._info(collided=False)
 

@@ -19,7 +19,10 @@ Definitions, for one episode:
   a *false-positive stop* (STOP called more than :data:`NEAR_TARGET_DTS_M` from the success
   region: the agent stopped at something that is not the target), *target seen but not
   reached* (STOP called short of it, or the step limit after the target was in view), or a
-  *timeout while exploring* (the step limit, the target never in view). "In view" is
+  *timeout while exploring* (the step limit, the target never in view). An episode that used
+  every step ended by the limit, whatever its last action was: the modular agents STOP on
+  their last step (a formality under the ``"end"`` protocol, not a choice of where to stop),
+  and that STOP is not counted as a stop at a wrong place. "In view" is
   ground truth: some frame showed at least :data:`SEEN_MIN_PIXELS` pixels of the target
   category within :data:`SEEN_RANGE_M` (the segmenter quality floor's object view and range).
 
@@ -65,11 +68,15 @@ class Outcome(str, Enum):
     TIMEOUT_EXPLORING = "timeout_exploring"
 
 
-def episode_outcome(success: bool, called_stop: bool, dts_m: float, target_seen: bool) -> Outcome:
-    """The failure split: why an episode failed, from its end state and whether the target was in view."""
+def episode_outcome(success: bool, called_stop: bool, dts_m: float, target_seen: bool,
+                    used_every_step: bool = False) -> Outcome:
+    """The failure split: why an episode failed, from its end state and whether the target was in view.
+
+    ``used_every_step``: the episode reached the step limit; a STOP on its last step is then the
+    limit's, not a stop the agent chose (module docstring)."""
     if success:
         return Outcome.SUCCESS
-    if called_stop:
+    if called_stop and not used_every_step:
         return Outcome.FALSE_POSITIVE_STOP if dts_m > NEAR_TARGET_DTS_M else Outcome.SEEN_NOT_REACHED
     return Outcome.SEEN_NOT_REACHED if target_seen else Outcome.TIMEOUT_EXPLORING
 
@@ -131,6 +138,7 @@ class EpisodeMetrics:
 
     start_distance_m: float
     protocol: SuccessProtocol = SuccessProtocol.END
+    max_steps: int | None = None  # the episode's step limit, for the failure split (None: no limit)
     path_length_m: float = 0.0
     collisions: int = 0
     steps: int = 0
@@ -165,6 +173,11 @@ class EpisodeMetrics:
         self.done = True
 
     @property
+    def used_every_step(self) -> bool:
+        """Whether the episode reached its step limit (its end is the limit's, whatever the last action)."""
+        return self.max_steps is not None and self.steps >= self.max_steps
+
+    @property
     def success(self) -> bool:
         return is_success(self.distance_to_goal_m, self.called_stop, self.protocol)
 
@@ -194,7 +207,8 @@ class EpisodeMetrics:
             "called_stop": self.called_stop,
             "start_distance": self.start_distance_m,
             "target_seen": self.target_seen,
-            "outcome": episode_outcome(self.success, self.called_stop, self.dts, self.target_seen).value,
+            "outcome": episode_outcome(self.success, self.called_stop, self.dts, self.target_seen,
+                                       self.used_every_step).value,
         }
 
 
