@@ -28,6 +28,31 @@ ROWS = {
     "Nearest frontier": ROOT / "results/baselines/frontier",
     "Random long-term goal": ROOT / "results/baselines/random-goal",
 }
+# The split of failures into stops and step-limit endings, for Table I's learned-perception
+# rows and Table III's augmentations (all at 1000 paired val episodes).
+KIND_ROWS = {
+    "Table I": {
+        "Nearest frontier": ROOT / "results/baselines/frontier",
+        "SemExp (PPO)": ROOT / "results/paper/evals/semexp-240763f",
+        "DrQ (ours), 240k frames": ROOT / "results/paper/evals/drq-240159f",
+        "DrQ, plain": ROOT / "results/paper/evals/drq_plain-240132f",
+        "Random long-term goal": ROOT / "results/baselines/random-goal",
+    },
+    "Table III": {
+        "Flip": ROOT / "results/paper/evals/drq_flip-120500f",
+        "Grayscale": ROOT / "results/paper/evals/drq_grayscale-120023f",
+        "Random shift": ROOT / "results/paper/evals/drq-120102f",
+        "Rotate": ROOT / "results/paper/evals/drq_rotate-120031f",
+    },
+}
+# Bar segments of the picture: (label, colour), in the order of ending_kind's keys.
+KINDS = {
+    "success": ("success", "#4c9a2a"),
+    "wrong_place": ("stop at a wrong place (> 1 m from the target)", "#d1495b"),
+    "short": ("stop short of the target (<= 1 m)", "#edae49"),
+    "limit_seen": ("ran out of steps, target seen", "#00798c"),
+    "limit_unseen": ("ran out of steps, target never in view", "#30638e"),
+}
 
 
 def load(folder: Path) -> dict[str, dict]:
@@ -38,6 +63,58 @@ def load(folder: Path) -> dict[str, dict]:
 def step_limit(folder: Path) -> int:
     """The evaluation's step limit, from its run.json."""
     return int(json.loads((folder / "run.json").read_text())["config"]["task"]["max_episode_steps"])
+
+
+def ending_kind(e: dict, limit: int) -> str:
+    """How one episode ended: success, a stop (wrong place or short), or the step limit (seen or not)."""
+    if e["success"]:
+        return "success"
+    if e["steps"] >= limit:
+        return "limit_seen" if e["target_seen"] else "limit_unseen"
+    return "wrong_place" if e["outcome"] == "false_positive_stop" else "short"
+
+
+def kinds_section(group: str, rows: dict[str, Path]) -> tuple[list[str], dict[str, dict[str, int]]]:
+    """The stops-versus-step-limit table of one group of rows, and its counts for the picture."""
+    counts = {}
+    for name, folder in rows.items():
+        limit = step_limit(folder)
+        eps = load(folder).values()
+        counts[name] = {k: sum(ending_kind(e, limit) == k for e in eps) for k in KINDS}
+    first = "Method" if group == "Table I" else "Augmentation"
+    lines = [f"{group}'s rows: failures that are stops, and failures that ran out of steps:", "",
+             f"| {first} | failures | stops (wrong place, or short of the target) | "
+             "ran out of steps (target seen / never in view) |", "|---|---:|---:|---:|"]
+    for name, c in counts.items():
+        stops, limit_hits = c["wrong_place"] + c["short"], c["limit_seen"] + c["limit_unseen"]
+        lines.append(f"| {name} | {stops + limit_hits} | {stops} | {limit_hits} ({c['limit_seen']} / {c['limit_unseen']}) |")
+    return lines + [""], counts
+
+
+def picture(groups: dict[str, dict[str, dict[str, int]]], path: Path) -> None:
+    """Stacked bars: how each row's 1000 episodes end, one panel per table."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(groups), 1, figsize=(9, 1.2 + 0.45 * sum(map(len, groups.values()))),
+                             gridspec_kw={"height_ratios": [len(g) for g in groups.values()]})
+    for ax, (group, counts) in zip(axes, groups.items()):
+        names = list(counts)[::-1]
+        left = [0] * len(names)
+        for key, (label, colour) in KINDS.items():
+            widths = [counts[n][key] for n in names]
+            ax.barh(names, widths, left=left, color=colour, label=label)
+            left = [a + b for a, b in zip(left, widths)]
+        ax.set_xlim(0, max(left))
+        ax.set_title(group, loc="left", fontsize=10)
+    axes[-1].set_xlabel("episodes of 1000 (paired val episodes)")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
 
 
 def main() -> None:
@@ -73,7 +150,13 @@ def main() -> None:
         out.append(f"| {a} | " + " | ".join(str(c) for c in cells) + " |")
     both = sum(all(log[i]["success"] for log in logs.values()) for i in ids)
     none = sum(not any(log[i]["success"] for log in logs.values()) for i in ids)
-    out += ["", f"Won by all four: {both}; lost by all four: {none}."]
+    out += ["", f"Won by all four: {both}; lost by all four: {none}.", ""]
+    groups = {}
+    for group, rows in KIND_ROWS.items():
+        lines, groups[group] = kinds_section(group, rows)
+        out += lines
+    picture(groups, HERE / "failure_analysis.png")
+    out += ["![How the episodes end](failure_analysis.png)"]
     (HERE / "failure_analysis.md").write_text("\n".join(out) + "\n")
     print("\n".join(out))
 
