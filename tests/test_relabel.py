@@ -126,3 +126,19 @@ def test_relabel_command(fresh: Path, tmp_path: Path) -> None:
     row = next(line for line in text.splitlines() if line.startswith("| Stopper"))
     false_positive, seen, timeout = (float(c) for c in row.strip("|").split("|")[4:7])
     assert false_positive == 0.0 and seen + timeout == pytest.approx(1.0, abs=1e-3)  # every episode ran out of steps
+
+
+def test_resuming_an_old_log_relabels_it_first(root: Path, cfg: Config, fresh: Path, tmp_path: Path,
+                                               caplog: pytest.LogCaptureFixture) -> None:
+    old = as_labelled_before(fresh, tmp_path)
+    lines_before = (old / EPISODES_FILE).read_text().splitlines()
+    (old / EPISODES_FILE).write_text("\n".join(lines_before[:2]) + "\n")  # an old run stopped half-way
+    (old / "summary.json").unlink()
+    with caplog.at_level("WARNING", logger="objnav.eval"):
+        summary = evaluate("last-step-stop", cfg, TINY, out_dir=old, root=root, progress=False, episodes_per_scene=2,
+                           agent_factory=lambda cfg, seed: LastStepStop())
+    assert "2 episodes' failure split re-derived" in caplog.text
+    # The continued log and its summary follow one rule: as a fresh evaluation's.
+    strip = lambda rows: [{k: v for k, v in r.items() if k != "seconds"} for r in rows]  # noqa: E731
+    assert sorted(strip(lines(old)), key=str) == sorted(strip(lines(fresh)), key=str)
+    assert summary["outcomes"] == json.loads((fresh / "summary.json").read_text())["outcomes"]

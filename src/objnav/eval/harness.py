@@ -32,7 +32,9 @@ from objnav.config import ConfigError, differences, to_dict, upgrade_stored
 from objnav.eval.backend import LOCAL, Backend
 from objnav.eval.plan import EvalError, episode_key, plan_digest, select_episodes, split_for_workers
 from objnav.eval.provenance import git_commit, machine_info
-from objnav.eval.results import RUN_FILE, EpisodeLog, record_key, summarize_records, write_summary
+from objnav.eval.relabel import relabel_log
+from objnav.eval.results import (EPISODES_FILE, RUN_FILE, SUMMARY_FILE, EpisodeLog, record_key, summarize_records,
+                                 write_summary)
 from objnav.errors import WorkerLostError
 from objnav.fileio import LOCK_FILE, atomic_write_bytes, folder_lock
 from objnav.procs import raise_report
@@ -54,9 +56,8 @@ from objnav.task.episodes import Episode
 from objnav.eval import user_episodes
 
 LOG = logging.getLogger("objnav.eval")
-EPISODES_FILE = "episodes.jsonl"
 # (A user run's checked episodes, user_episodes.CHECKED_EPISODES, are rewritten by every run.)
-OUTPUT_FILES = (RUN_FILE, EPISODES_FILE, "summary.json", "summary.md")
+OUTPUT_FILES = (RUN_FILE, EPISODES_FILE, SUMMARY_FILE, "summary.md")
 VIDEO_DIR = "videos"
 POLL_SECONDS = 1.0  # how often the parent checks that its workers are alive
 START_METHOD = "spawn"
@@ -148,6 +149,10 @@ def evaluate(
             plan = select_episodes(load_split(root, split), episodes_per_scene)
             check_scene_files(root, split, plan, cfg.sim, cfg.embodiment)  # the inputs, before anything is written
         log = _start_out_dir(out, identity, overwrite)
+        stale = relabel_log(log, cfg.task.max_episode_steps)
+        if stale:
+            LOG.warning("%s: %d episodes' failure split re-derived by the step-limit rule (see objnav relabel)",
+                        log.path, stale)
         done = _finished(log, plan)
         todo = [i for i, ep in enumerate(plan) if episode_key(ep) not in done]
         video_spec = None

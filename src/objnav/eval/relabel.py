@@ -9,7 +9,9 @@ limit (``run.json``), so a finished folder is relabelled without running anythin
 line's ``outcome`` is rewritten, ``summary.json`` / ``summary.md`` are recomputed from the
 log, and the summary keeps the command, commit and machine of the evaluation, adding
 ``relabelled`` (the command and commit that rewrote the labels). Every other number of the
-summary must come out as it was, or nothing is written.
+summary must come out as it was, or nothing is written. An evaluation resumed on an
+old log re-derives its lines the same way before it appends (:func:`relabel_log`), so its
+log and summary follow one rule.
 
     objnav relabel results/baselines/frontier results/paper/evals/drq-240159f
 """
@@ -23,13 +25,11 @@ from typing import Any
 
 from objnav.eval.plan import EvalError
 from objnav.eval.provenance import git_commit
-from objnav.eval.results import (RUN_FILE, EpisodeLog, record_key, record_line, summarize_records,
-                                 write_summary)
+from objnav.eval.results import (EPISODES_FILE, RUN_FILE, SUMMARY_FILE, EpisodeLog, record_key, record_line,
+                                 summarize_records, write_summary)
 from objnav.fileio import atomic_write_bytes
 from objnav.task.metrics import episode_outcome
 
-EPISODES_FILE = "episodes.jsonl"
-SUMMARY_FILE = "summary.json"
 # Keys of summary.json the relabelling recomputes and must find unchanged (all but outcomes).
 KEPT_STATS = ("episodes", "success", "spl", "softspl", "dts", "path_length", "collisions", "steps",
               "per_category", "per_house", "episode_seconds")
@@ -66,6 +66,23 @@ def outcome_of(record: dict[str, Any], max_steps: int) -> str:
                            bool(record["target_seen"]), int(record["steps"]) >= max_steps).value
 
 
+def relabelled_records(records: list[dict[str, Any]], max_steps: int) -> tuple[list[dict[str, Any]], int]:
+    """The records with their outcomes re-derived (those without ``target_seen`` kept as they are),
+    and how many outcomes changed."""
+    new = [{**r, "outcome": outcome_of(r, max_steps)} if "target_seen" in r else r for r in records]
+    return new, sum(a.get("outcome") != b.get("outcome") for a, b in zip(records, new))
+
+
+def relabel_log(log: EpisodeLog, max_steps: int) -> int:
+    """Rewrite a log's stale outcomes in place (atomically) before a run appends to it, so a
+    resumed evaluation's lines and its summary follow one rule; returns how many changed."""
+    records = log.read()
+    new, changed = relabelled_records(records, max_steps)
+    if changed:
+        atomic_write_bytes(log.path, b"".join(record_line(r) for r in new))
+    return changed
+
+
 def relabel(folder: Path | str, command: str) -> Relabelled:
     """Relabel one finished evaluation folder in place (module docstring)."""
     folder = Path(folder)
@@ -83,8 +100,7 @@ def relabel(folder: Path | str, command: str) -> Relabelled:
     if lacking:
         raise EvalError(f"{folder / EPISODES_FILE}: episode '{lacking[0]}' has no field 'target_seen' (a log from "
                         "before the failure split): re-run the evaluation to get its outcomes")
-    new = [{**r, "outcome": outcome_of(r, max_steps)} for r in records]
-    changed = sum(a.get("outcome") != b["outcome"] for a, b in zip(records, new))
+    new, changed = relabelled_records(records, max_steps)
     # The plan's order (houses, then episodes, as the harness orders its summary): the bootstrap
     # intervals depend on it, so every other number must come out as the evaluation wrote it.
     stats = summarize_records(sorted(new, key=record_key))

@@ -177,7 +177,7 @@ def summarize_records(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
 
 def write_summary(out_dir: Path, summary: Mapping[str, Any]) -> None:
     """Write summary.json and summary.md atomically."""
-    atomic_write_bytes(out_dir / "summary.json", (json.dumps(summary, indent=1, allow_nan=False) + "\n").encode())
+    atomic_write_bytes(out_dir / SUMMARY_FILE, (json.dumps(summary, indent=1, allow_nan=False) + "\n").encode())
     atomic_write_bytes(out_dir / "summary.md", (summary_markdown(summary) + "\n").encode("utf-8"))
 
 
@@ -232,6 +232,8 @@ def summary_markdown(summary: Mapping[str, Any]) -> str:
 
 
 RUN_FILE = "run.json"  # an evaluation's identity: agent, split, profile, seed, checkpoint, config
+EPISODES_FILE = "episodes.jsonl"  # its episode log
+SUMMARY_FILE = "summary.json"
 
 
 def evaluated_checkpoint(eval_dir: Path) -> Path | None:
