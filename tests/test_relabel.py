@@ -142,3 +142,23 @@ def test_resuming_an_old_log_relabels_it_first(root: Path, cfg: Config, fresh: P
     strip = lambda rows: [{k: v for k, v in r.items() if k != "seconds"} for r in rows]  # noqa: E731
     assert sorted(strip(lines(old)), key=str) == sorted(strip(lines(fresh)), key=str)
     assert summary["outcomes"] == json.loads((fresh / "summary.json").read_text())["outcomes"]
+
+
+def test_committed_results_follow_the_step_limit_rule() -> None:
+    """Every committed evaluation's labels are the rule's, and its summary's shares are its log's."""
+    from objnav.eval.relabel import outcome_of, step_limit
+
+    repo = Path(__file__).resolve().parents[1]
+    checked = 0
+    for log in sorted((repo / "results").rglob(EPISODES_FILE)):
+        records = lines(log.parent)
+        if not records or "target_seen" not in records[0]:
+            continue  # v1 logs from before the failure split
+        limit = step_limit(log.parent)
+        stale = [r["episode_id"] for r in records if r["outcome"] != outcome_of(r, limit)]
+        assert not stale, f"{log}: {len(stale)} stale outcomes (first {stale[0]}); run objnav relabel {log.parent}"
+        shares = json.loads((log.parent / "summary.json").read_text())["outcomes"]
+        for kind, share in shares.items():
+            assert share == pytest.approx(sum(r["outcome"] == kind for r in records) / len(records)), log
+        checked += 1
+    assert checked >= 30  # the baselines, the robot rows, Tables I-III and the tuning runs
