@@ -73,13 +73,18 @@ def relabelled_records(records: list[dict[str, Any]], max_steps: int) -> tuple[l
     return new, sum(a.get("outcome") != b.get("outcome") for a, b in zip(records, new))
 
 
+def write_log(path: Path, records: list[dict[str, Any]]) -> None:
+    """Replace an episode log by ``records``, atomically."""
+    atomic_write_bytes(path, b"".join(record_line(r) for r in records))
+
+
 def relabel_log(log: EpisodeLog, max_steps: int) -> int:
     """Rewrite a log's stale outcomes in place (atomically) before a run appends to it, so a
-    resumed evaluation's lines and its summary follow one rule; returns how many changed."""
-    records = log.read()
-    new, changed = relabelled_records(records, max_steps)
+    resumed evaluation's lines and its summary follow one rule; returns how many changed.
+    A truncated last line is cut off first, as the run's own read would."""
+    new, changed = relabelled_records(log.read(repair=True), max_steps)
     if changed:
-        atomic_write_bytes(log.path, b"".join(record_line(r) for r in new))
+        write_log(log.path, new)
     return changed
 
 
@@ -110,7 +115,7 @@ def relabel(folder: Path | str, command: str) -> Relabelled:
                         "the log and the summary disagree: re-run the evaluation")
     before = dict(summary.get("outcomes") or {})
     if changed or stats.get("outcomes") != summary.get("outcomes"):
-        atomic_write_bytes(folder / EPISODES_FILE, b"".join(record_line(r) for r in new))
+        write_log(folder / EPISODES_FILE, new)
         write_summary(folder, {**summary, "outcomes": stats["outcomes"],
                                "relabelled": {"command": command, **git_commit()}})
     return Relabelled(folder, changed, len(new), before, stats["outcomes"])
