@@ -40,3 +40,15 @@ if [ -n "$EXTRA" ]; then
 else
   echo "no results/paper/evals/drq_480k-*f yet: the extra run's table is not written" >&2
 fi
+
+# Table I's DrQ checkpoint evaluated with the paper's cadence (a new goal exactly every 25
+# steps), no training: how much of its step-limit failures the `early` cadence's re-decisions cost.
+FIXED=results/paper/evals/drq_fixed_cadence-240159f
+if [ -f "$FIXED/summary.json" ]; then
+  write results/paper/drq_fixed_cadence.md "Table I's DrQ checkpoint evaluated with the paper's fixed cadence, beside itself and frontier" \
+    "$FIXED" results/paper/evals/drq-240159f results/baselines/frontier \
+    --label "DrQ, fixed cadence (evaluation only)" --label "DrQ, early cadence (Table I)" --label "Nearest frontier" \
+    --outcomes --differences
+else
+  echo "no $FIXED/summary.json yet: the fixed-cadence table is not written" >&2
+fi

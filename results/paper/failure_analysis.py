@@ -37,6 +37,7 @@ KIND_ROWS = {
         "DrQ (ours), 240k frames": ROOT / "results/paper/evals/drq-240159f",
         "DrQ, plain": ROOT / "results/paper/evals/drq_plain-240132f",
         "Random long-term goal": ROOT / "results/baselines/random-goal",
+        "DrQ, 240k frames, fixed cadence (evaluation only)": ROOT / "results/paper/evals/drq_fixed_cadence-240159f",
     },
     "Table III": {
         "Flip": ROOT / "results/paper/evals/drq_flip-120500f",
