@@ -182,7 +182,9 @@ def test_bounds_hold_at_their_edges_and_name_the_setting() -> None:
                               ("perception.train.crop_width=15", "perception.train.crop_width must be >= 16, got 15"),
                               ("perception.train.input_downsample=3", "input_downsample must be one of 1, 2, 4, got 3"),
                               ("perception.train.object_view_min_m=6", "object_view_min_m must be below object_view_max_m"),
-                              ("perception.maskrcnn_min_score=1.5", "perception.maskrcnn_min_score must be in [0, 1]")):
+                              ("perception.maskrcnn_min_score=1.5", "perception.maskrcnn_min_score must be in [0, 1]"),
+                              ("train.processes=3", "train.processes (3) must be <= train.workers (2)"),
+                              ("train.processes=-1", "train.processes must be >= 0, got -1")):
         with pytest.raises(ConfigError) as err:
             load_config("cpu", overrides=[override])
         assert message in str(err.value) and "\n" not in str(err.value), override

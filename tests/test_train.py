@@ -400,3 +400,18 @@ def test_exported_policy_is_small_and_acts_like_its_checkpoint(drq_run: Path, tm
     assert torch.equal(full.policy().agent.act(maps, goal, sample=False), small.policy().agent.act(maps, goal, sample=False))
     with pytest.raises(CheckpointError, match="not an objnav training checkpoint"):
         export_policy(out, tmp_path / "again.pt")  # a policy file is not a training checkpoint
+
+
+def test_two_streams_on_one_process_give_the_inline_run(root: Path, tmp_path: Path) -> None:
+    """``train.processes`` below the streams: units wait for the free process; same run bit for bit."""
+    lag = "drq.actor_lag_rounds=1"
+    runs = {"inline": (), "shared": ("train.pool=process", "train.processes=1")}
+    for name, extra in runs.items():
+        train("drq", drq_config(LAG_FRAMES, "train.eval_every_frames=0", lag, *extra), tmp_path / name, plot=False,
+              **train_kwargs(root))
+    rows = [read_metrics(tmp_path / name / "metrics.csv") for name in runs]
+    for key in ("frames", "decisions", "updates", "train_return", "critic_loss", "alpha"):
+        assert [r[key] for r in rows[0]] == [r[key] for r in rows[1]], key
+    a, b = (read_checkpoint(tmp_path / name / LAST_CHECKPOINT) for name in runs)
+    for key in ("learner", "learner_extra", "streams", "acting", "recent"):
+        assert_same(getattr(a, key), getattr(b, key), key)

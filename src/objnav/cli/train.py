@@ -42,7 +42,10 @@ def train_command(
     overrides: OverridesArgument = None,
     resume: bool = typer.Option(False, "--resume", help="Continue the run in --out from its last.pt."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Discard a run already in --out and start again."),
-    workers: Optional[int] = typer.Option(None, "--workers", help="Env worker processes (train.workers)."),
+    workers: Optional[int] = typer.Option(None, "--workers", help="Env streams, each a process unless "
+                                          "--processes is lower (train.workers; changes the run's numbers)."),
+    processes: Optional[int] = typer.Option(None, "--processes", help="Worker processes the streams share "
+                                            "(train.processes; 0: one per stream; never changes the numbers)."),
     frames: Optional[int] = typer.Option(None, "--frames", help="Frame budget (train.total_frames)."),
     root: RootOption = DATASET_ROOT,
     no_tensorboard: bool = typer.Option(False, "--no-tensorboard", help="Log to metrics.csv only."),
@@ -72,7 +75,8 @@ def train_command(
         cfg = _stored_config(out)
     else:
         cfg = load_config(profile or DEFAULT_PROFILE, config_file, overrides or [])
-    for key, flag, value in (("workers", "--workers", workers), ("total_frames", "--frames", frames)):
+    for key, flag, value in (("workers", "--workers", workers), ("processes", "--processes", processes),
+                             ("total_frames", "--frames", frames)):
         if value is not None:  # one at a time: an error names the option that brought it
             cfg = with_changes(cfg, "train", {key: value}, f"{flag} {value}")
     with user_errors():

@@ -43,8 +43,8 @@ CURVE_FILE = "learning_curve.png"
 RUN_FILES = (LAST_CHECKPOINT, METRICS_FILE, RUN_CONFIG, CURVE_FILE)
 RUN_DIRS = (TENSORBOARD_DIR, EVAL_DIR)
 # Settings a resumed run may change: none of them alters what the run computes.
-RESUMABLE_FIELDS = ("train.total_frames", "train.pool", "train.eval_workers", "train.checkpoint_every_frames",
-                    "train.learner_threads", "experiment.ablation_frames")
+RESUMABLE_FIELDS = ("train.total_frames", "train.pool", "train.processes", "train.eval_workers",
+                    "train.checkpoint_every_frames", "train.learner_threads", "experiment.ablation_frames")
 MAX_LISTED_DIFFERENCES = 5
 
 
@@ -264,7 +264,7 @@ def _run(agent: str, cfg: Config, run_dir: Path, root: Path, ckpt: TrainingCheck
                      tensorboard=tensorboard, notice=notice)
     data = {} if user is None else {"scene_settings": user.settings, "success_region": user.success_region}
     spec = WorkerSpec(cfg, agent, in_channels, user.scenes_dir if user else root / "scenes", per_stream, **data)
-    loop.pool = make_pool(spec, cfg.train.use_processes(), backend)
+    loop.pool = make_pool(spec, cfg.train.use_processes(), backend, cfg.train.processes)
     try:
         loop.run(log)
     except WorkerLostError as err:

@@ -63,9 +63,9 @@ class TrainConfig:
     """One training run: budget, episodes, reward, evaluation, checkpoints.
 
     ``workers``: env streams, each with its own share of the training houses and its own
-    episode sequence; with ``pool`` "process" (or "auto" and workers > 1) each stream runs
-    in its own spawned process, with "inline" all run in this process one after the other
-    (same results, bit for bit). ``houses``: "all" houses of ``train_split``, a number of
+    episode sequence; with ``pool`` "process" (or "auto" and workers > 1) the streams run
+    in spawned processes (``processes``, by default one per stream), with "inline" all run
+    in this process one after the other (same results, bit for bit). ``houses``: "all" houses of ``train_split``, a number of
     them drawn with ``houses_seed`` (the paper: 10, Table II repeats with five seeds), or
     an explicit list of house names (``house_100003``). ``eval_every_frames`` 0 disables
     the periodic evaluation; its numbers only draw the learning curve, the run's result is
@@ -76,6 +76,11 @@ class TrainConfig:
 
     total_frames: int = PAPER_FRAMES
     workers: int = DEFAULT_WORKERS
+    # Worker processes the streams share (0: one per stream). Fewer processes than streams
+    # keep the cores busy while episodes of uneven length make streams wait for each other
+    # (the schedule's lag bound): a free process takes the next stream's unit. Results
+    # depend on ``workers`` (the streams), never on ``processes``.
+    processes: int = 0
     pool: PoolMode = PoolMode.AUTO
     train_split: DatasetSplit = DatasetSplit.TRAIN
     houses: str | int | tuple[str, ...] = ALL_HOUSES
@@ -86,7 +91,7 @@ class TrainConfig:
     eval_split: DatasetSplit = DatasetSplit.VAL
     eval_every_frames: int = DEFAULT_EVAL_EVERY_FRAMES
     eval_episodes_per_scene: int = DEFAULT_EVAL_EPISODES_PER_SCENE
-    eval_workers: int = 0  # 0: as many as ``workers``
+    eval_workers: int = 0  # 0: as many as training's processes
     checkpoint_every_frames: int = DEFAULT_CHECKPOINT_EVERY_FRAMES
     save_replay: bool = True
     stats_window: int = TRAIN_STATS_WINDOW
@@ -107,9 +112,12 @@ class TrainConfig:
         for name in ("total_frames", "workers", "eval_episodes_per_scene", "stats_window", "learner_threads"):
             if getattr(self, name) < 1:
                 raise ValueError(f"train.{name} must be >= 1, got {getattr(self, name)}")
-        for name in ("eval_every_frames", "checkpoint_every_frames", "eval_workers", "round_frames"):
+        for name in ("eval_every_frames", "checkpoint_every_frames", "eval_workers", "round_frames", "processes"):
             if getattr(self, name) < 0:
                 raise ValueError(f"train.{name} must be >= 0, got {getattr(self, name)}")
+        if self.processes > self.workers:
+            raise ValueError(f"train.processes ({self.processes}) must be <= train.workers ({self.workers}), "
+                             "the number of streams: a process beyond one per stream would stay idle")
         if isinstance(self.houses, str) and self.houses != ALL_HOUSES:
             raise ValueError(f"train.houses must be '{ALL_HOUSES}', a number or a list of names, got '{self.houses}'")
         if isinstance(self.houses, int) and self.houses < 1:
@@ -125,8 +133,13 @@ class TrainConfig:
         """Whether the streams run in spawned worker processes."""
         return self.pool == PoolMode.PROCESS or (self.pool == PoolMode.AUTO and self.workers > 1)
 
+    def process_count(self) -> int:
+        """Worker processes (or Ray actors) the streams run on."""
+        return self.processes or self.workers
+
     def eval_worker_count(self) -> int:
-        return self.eval_workers or self.workers
+        """Processes of a periodic evaluation: ``eval_workers``, else as many as training's."""
+        return self.eval_workers or self.process_count()
 
 
 @dataclass

@@ -8,9 +8,10 @@ simulated and the time taken. Units hold only picklable values, and a worker hol
 state that changes results (each episode is seeded from its stream draw), so
 
 - :class:`InlinePool` runs units in this process one after the other (tests, one core);
-- :class:`LocalProcessPool` runs them in spawned processes, one per stream (stream s on
-  process s mod W, so a process keeps only its streams' houses loaded), each with one
-  torch thread (SPEC section 7);
+- :class:`LocalProcessPool` runs them in W spawned processes (``train.processes``, by
+  default one per stream), each with one torch thread (SPEC section 7); a unit goes to a
+  free process, preferring one that ran its stream before (its houses are loaded there),
+  and waits in the pool while every process is busy;
 
 and both give the same results, bit for bit. Another backend only has to implement
 :class:`WorkerPool`'s four methods: :class:`objnav.train.ray_pool.RayPool` runs the units
@@ -19,6 +20,7 @@ on Ray actors (``--backend ray``), with the same results too.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import multiprocessing as mp
 import queue as queue_mod
@@ -223,7 +225,13 @@ def _worker_main(tasks: Any, results: Any) -> None:
 
 
 class LocalProcessPool:
-    """One spawned process per worker; weights are sent to a process only when they changed."""
+    """W spawned processes taking units as they come free; weights go to a process only
+    when they changed there.
+
+    With fewer processes than streams a unit may wait here for a free process (the
+    backlog, handed out in submission order); which process runs it never changes its
+    result, only where its stream's houses get loaded.
+    """
 
     def __init__(self, spec: WorkerSpec, workers: int) -> None:
         if workers < 1:
@@ -241,18 +249,31 @@ class LocalProcessPool:
             proc.start()
             self.tasks[w].put(spec)
         self.sent_version = [-1] * workers
-        self.pending: dict[int, int] = {}  # unit index -> process
+        self.streams_seen: list[set[int]] = [set() for _ in range(workers)]
+        self.pending: dict[int, int] = {}  # unit index -> process running it
+        self.backlog: collections.deque[tuple[int, WorkUnit]] = collections.deque()  # waiting for a process
         self.count = 0
 
     def submit(self, work: WorkUnit) -> None:
-        w = work.stream % len(self.procs)
-        if work.policy_version == self.sent_version[w]:
-            work = dataclasses.replace(work, policy_state=None)
-        else:
-            self.sent_version[w] = work.policy_version
-        self.tasks[w].put((self.count, work))
-        self.pending[self.count] = w
+        self.backlog.append((self.count, work))
         self.count += 1
+        self._hand_out()
+
+    def _hand_out(self) -> None:
+        """Give waiting units to free processes, each to one that ran its stream if one is free."""
+        while self.backlog:
+            free = [w for w in range(len(self.procs)) if w not in self.pending.values()]
+            if not free:
+                return
+            index, work = self.backlog.popleft()
+            w = next((w for w in free if work.stream in self.streams_seen[w]), free[0])
+            if work.policy_version == self.sent_version[w]:
+                work = dataclasses.replace(work, policy_state=None)
+            else:
+                self.sent_version[w] = work.policy_version
+            self.streams_seen[w].add(work.stream)
+            self.tasks[w].put((index, work))
+            self.pending[index] = w
 
     def finished(self, wait: bool) -> list[WorkResult]:
         return [result for _, result in self._collect(wait, every=False)]
@@ -265,7 +286,7 @@ class LocalProcessPool:
         already in (at least one with ``wait``). After an error the pool is not used again."""
         done: list[tuple[int, WorkResult]] = []
         try:
-            while self.pending:
+            while self.pending or self.backlog:
                 block = (every or (wait and not done))
                 try:
                     kind, index, payload = self.results.get(timeout=POLL_SECONDS) if block \
@@ -282,8 +303,9 @@ class LocalProcessPool:
                     raise_report(kind, payload, f"training worker, unit {index}")
                 del self.pending[index]
                 done.append((index, payload))
+                self._hand_out()
         except BaseException:
-            self.pending = {}
+            self.pending, self.backlog = {}, collections.deque()
             raise
         return done
 
@@ -305,13 +327,14 @@ class LocalProcessPool:
             q.close()
 
 
-def make_pool(spec: WorkerSpec, use_processes: bool, backend: Backend = LOCAL) -> WorkerPool:
-    """The pool ``train.pool`` asks for: one process per stream, or inline; with the Ray
-    backend one Ray actor per stream."""
+def make_pool(spec: WorkerSpec, use_processes: bool, backend: Backend = LOCAL, processes: int = 0) -> WorkerPool:
+    """The pool ``train.pool`` asks for: ``processes`` worker processes (0: one per stream),
+    or inline; with the Ray backend that many Ray actors (stream s on actor s mod W)."""
+    count = processes or len(spec.stream_episodes)
     if backend.is_ray:
         from objnav.train.ray_pool import RayPool
 
-        return RayPool(spec, len(spec.stream_episodes), backend)
+        return RayPool(spec, count, backend)
     if use_processes:
-        return LocalProcessPool(spec, len(spec.stream_episodes))
+        return LocalProcessPool(spec, count)
     return InlinePool(spec)
