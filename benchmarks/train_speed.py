@@ -7,8 +7,12 @@ frames/s of the collection alone (time waiting for the workers), ms per learner 
 decisions per 1000 frames, and the 1-minute load average before and after (the VM is
 shared: other jobs slow every figure down).
 
-    python benchmarks/train_speed.py [--frames 8000] [--profile cpu] [--cases drq:2,drq:1,semexp:2,semexp:1]
+    python benchmarks/train_speed.py [--frames 8000] [--profile cpu] [--cases drq:2,drq:1,semexp:2,semexp:1,drq:10/2]
         [--set drq.seed_decisions=50] [--compare /tmp/objnav_old/src --repeats 3 --set-new drq.actor_lag_rounds=1]
+
+A case ``agent:streams/processes`` shares the streams among fewer worker processes
+(``train.processes``); for ``--compare`` give such settings with ``--set-new`` (an older
+commit lacks them).
 
 ``--compare SRC`` measures each case alternately with this checkout's code and with the
 package under ``SRC`` (another commit's ``src``, e.g. from ``git worktree add``), each in a
@@ -45,8 +49,17 @@ DEFAULT_REPEATS = 3
 SECONDS_PER_HOUR = 3600.0
 
 
-def measure(kind: str, workers: int, frames: int, profile: str, root: Path, overrides: list[str]) -> dict:
-    cfg = load_config(profile, None, [f"train.workers={workers}", f"train.total_frames={frames}",
+def parse_case(case: str) -> tuple[str, int, int | None]:
+    """``agent:streams`` or ``agent:streams/processes`` -> (agent, streams, processes or None)."""
+    kind, _, shape = case.partition(":")
+    streams, _, processes = shape.partition("/")
+    return kind, int(streams), int(processes) if processes else None
+
+
+def measure(kind: str, workers: int, frames: int, profile: str, root: Path, overrides: list[str],
+            processes: int | None = None) -> dict:
+    shape = [f"train.workers={workers}"] + ([] if processes is None else [f"train.processes={processes}"])
+    cfg = load_config(profile, None, [*shape, f"train.total_frames={frames}",
                                       "train.eval_every_frames=0", "train.checkpoint_every_frames=0", *overrides])
     load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="train_speed_") as out:
@@ -55,7 +68,9 @@ def measure(kind: str, workers: int, frames: int, profile: str, root: Path, over
         total = time.perf_counter() - start
     rounds_s = s["frames"] / s["train_frames_per_s"]
     return {
-        "agent": kind, "workers": workers, "frames": s["frames"], "episodes": s["episodes"],
+        "agent": kind, "workers": cfg.train.workers,
+        "processes": getattr(cfg.train, "processes", 0) or cfg.train.workers,  # older commits: one per stream
+        "frames": s["frames"], "episodes": s["episodes"],
         "decisions": s["decisions"], "updates": s["updates"],
         "frames_per_s": s["train_frames_per_s"], "collect_frames_per_s": s["frames"] / s["collect_seconds"],
         "ms_per_update": 1e3 * s["update_seconds"] / max(s["updates"], 1),
@@ -70,7 +85,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--frames", type=int, default=DEFAULT_FRAMES)
     parser.add_argument("--profile", default="cpu")
-    parser.add_argument("--cases", default=DEFAULT_CASES, help="agent:workers, comma separated")
+    parser.add_argument("--cases", default=DEFAULT_CASES,
+                        help="agent:streams or agent:streams/processes (train.processes), comma separated")
     parser.add_argument("--root", type=Path, default=Path("data/objnav_v2"))
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override (repeatable)")
@@ -84,12 +100,12 @@ def main() -> None:
         return
     results = []
     for case in args.cases.split(","):
-        kind, workers = case.split(":")
-        results.append(measure(kind, int(workers), args.frames, args.profile, args.root, args.set))
+        kind, workers, processes = parse_case(case)
+        results.append(measure(kind, workers, args.frames, args.profile, args.root, args.set, processes))
         if not args.json:
             r = results[-1]
-            print(f"{r['agent']:>6} x{r['workers']}: {r['frames_per_s']:.1f} frames/s ({r['collect_frames_per_s']:.1f} "
-                  f"collecting), {r['ms_per_update']:.0f} ms/update ({100 * r['update_share']:.0f}% of the rounds), "
+            print(f"{r['agent']:>6} x{r['workers']}/{r['processes']}: {r['frames_per_s']:.1f} frames/s "
+                  f"({r['collect_frames_per_s']:.1f} collecting), {r['ms_per_update']:.0f} ms/update ({100 * r['update_share']:.0f}% of the rounds), "
                   f"{r['decisions_per_1000_frames']:.0f} decisions/1000 frames, {r['episodes']} episodes, "
                   f"{r['frames']} frames; 2 h = {r['frames_in_2h'] / 1e3:.0f}k frames; load "
                   f"{r['load_before']:.1f} -> {r['load_after']:.1f}", flush=True)
@@ -122,7 +138,8 @@ def compare(args: argparse.Namespace) -> None:
             for label, src, extra in order if repeat % 2 == 0 else order[::-1]:
                 runs[label] = _run_case(src, case, args, extra)
                 r = runs[label]
-                print(f"{case} {label} ({r['commit']}): {r['frames_per_s']:.1f} frames/s "
+                print(f"{case} {label} ({r['commit']}, {r['workers']} streams on {r['processes']} processes): "
+                      f"{r['frames_per_s']:.1f} frames/s "
                       f"({r['collect_frames_per_s']:.1f} collecting), {r['ms_per_update']:.0f} ms/update, "
                       f"{r['updates']} updates, {r['frames']} frames, load {r['load_before']:.1f} -> "
                       f"{r['load_after']:.1f}", flush=True)
