@@ -52,3 +52,16 @@ if [ -f "$FIXED/summary.json" ]; then
 else
   echo "no $FIXED/summary.json yet: the fixed-cadence table is not written" >&2
 fi
+
+# Speed's check run (issue 11): Table II/III's 120k-frame DrQ run (split 1, random shift)
+# trained again with 10 streams sharing 2 worker processes instead of 2 streams on 2, all
+# else the same (README, "Training the long-term-goal policy"): does the faster run learn as well?
+STREAMS=$(ls -d results/paper/evals/drq_10streams-*f 2>/dev/null | tail -1 || true)
+if [ -n "$STREAMS" ] && [ -f "$STREAMS/summary.json" ]; then
+  write results/paper/drq_10streams.md "DrQ trained with 10 streams on 2 processes beside the same run with 2 streams (120k frames each)" \
+    "$STREAMS" results/paper/evals/drq-120102f results/baselines/frontier \
+    --label "DrQ, 10 streams on 2 processes" --label "DrQ, 2 streams (Tables II and III)" --label "Nearest frontier" \
+    --outcomes --differences
+else
+  echo "no results/paper/evals/drq_10streams-*f yet: the streams check's table is not written" >&2
+fi
