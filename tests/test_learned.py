@@ -237,6 +237,8 @@ def test_the_committed_policy_is_table_one_drq_run_and_acts_on_the_default_profi
     assert raw["source"]["frames"] == last_frames
     policy = read_policy(repo / "models" / "drq_cpu.pt")
     trained = upgrade_stored(yaml.safe_load((run / "config.yaml").read_text()), Config, "config.yaml")
-    assert policy.config == trained and policy.config["perception"]["kind"] == "learned"
+    # Both in today's layout (a setting added since, such as train.processes, takes its default).
+    assert upgrade_stored(policy.config, Config, "drq_cpu.pt") == trained
+    assert policy.config["perception"]["kind"] == "learned"
     agent = make_agent("drq", load_config("cpu"), 0, checkpoint=repo / "models" / "drq_cpu.pt")
     assert agent.mapping_cfg.goal_channel == trained["mapping"]["goal_channel"]
