@@ -65,13 +65,14 @@ class TrainConfig:
     ``workers``: env streams, each with its own share of the training houses and its own
     episode sequence; with ``pool`` "process" (or "auto" and workers > 1) the streams run
     in spawned processes (``processes``, by default one per stream), with "inline" all run
-    in this process one after the other (same results, bit for bit). ``houses``: "all" houses of ``train_split``, a number of
-    them drawn with ``houses_seed`` (the paper: 10, Table II repeats with five seeds), or
-    an explicit list of house names (``house_100003``). ``eval_every_frames`` 0 disables
-    the periodic evaluation; its numbers only draw the learning curve, the run's result is
-    its last checkpoint (``last.pt``), never one picked on val. ``save_replay``: also save
-    the DrQ replay buffer (``replay_<frames>.pt`` beside ``last.pt``) so ``--resume``
-    continues exactly; without it a resumed run starts from an empty buffer.
+    in this process one after the other (same results, bit for bit). ``houses``: "all"
+    houses of ``train_split``, a number of them drawn with ``houses_seed`` (the paper: 10,
+    Table II repeats with five seeds), or an explicit list of house names (``house_100003``).
+    ``eval_every_frames`` 0 disables the periodic evaluation; its numbers only draw the
+    learning curve, the run's result is its last checkpoint (``last.pt``), never one picked
+    on val. ``save_replay``: also save the DrQ replay buffer (``replay_<frames>.pt`` beside
+    ``last.pt``) so ``--resume`` continues exactly; without it a resumed run starts from an
+    empty buffer.
     """
 
     total_frames: int = PAPER_FRAMES
