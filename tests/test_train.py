@@ -415,3 +415,13 @@ def test_two_streams_on_one_process_give_the_inline_run(root: Path, tmp_path: Pa
     a, b = (read_checkpoint(tmp_path / name / LAST_CHECKPOINT) for name in runs)
     for key in ("learner", "learner_extra", "streams", "acting", "recent"):
         assert_same(getattr(a, key), getattr(b, key), key)
+
+
+def test_resume_may_change_the_processes_but_not_the_streams() -> None:
+    from objnav.config import to_dict
+    from objnav.train.api import config_differences
+
+    base = to_dict(tiny_config())
+    assert config_differences(base, to_dict(tiny_config("train.processes=1", "train.pool=process"))) == []
+    changed = config_differences(base, to_dict(tiny_config("train.workers=1")))
+    assert len(changed) == 1 and changed[0].startswith("train.workers")
