@@ -30,38 +30,39 @@ write results/paper/drq_vs_baselines.md "DrQ on v2 beside SemExp-PPO and the bas
   --label "Nearest frontier, learned" --label "Random long-term goal, learned" \
   --label "Nearest frontier, ground truth" --label Random --outcomes --differences --categories
 
+write_when() {  # write_when EVAL_DIR WHAT FILE TITLE ARGS...: write FILE once EVAL_DIR holds its summary
+  local dir=$1 what=$2
+  shift 2
+  if [ -n "$dir" ] && [ -f "$dir/summary.json" ]; then
+    write "$@"
+  else
+    echo "no evaluation summary in '${dir:-(none yet)}': $what is not written" >&2
+  fi
+}
+
 # The one extra run issue 11 allows: Table I's DrQ run continued to 480k frames (README, "Table I on v2").
 EXTRA=$(ls -d results/paper/evals/drq_480k-*f 2>/dev/null | tail -1 || true)
-if [ -n "$EXTRA" ]; then
-  write results/paper/drq_480k.md "DrQ at 480k frames (the one extra run) beside its 240k checkpoint, frontier and SemExp-PPO" \
-    "$EXTRA" results/paper/evals/drq-240159f results/baselines/frontier results/paper/evals/semexp-240763f \
-    --label "DrQ, 480k frames" --label "DrQ, 240k frames (Table I)" --label "Nearest frontier" \
-    --label "SemExp (PPO), 240k frames" --outcomes --differences --categories
-else
-  echo "no results/paper/evals/drq_480k-*f yet: the extra run's table is not written" >&2
-fi
+write_when "$EXTRA" "the extra run's table" \
+  results/paper/drq_480k.md "DrQ at 480k frames (the one extra run) beside its 240k checkpoint, frontier and SemExp-PPO" \
+  "$EXTRA" results/paper/evals/drq-240159f results/baselines/frontier results/paper/evals/semexp-240763f \
+  --label "DrQ, 480k frames" --label "DrQ, 240k frames (Table I)" --label "Nearest frontier" \
+  --label "SemExp (PPO), 240k frames" --outcomes --differences --categories
 
 # Table I's DrQ checkpoint evaluated with the paper's cadence (a new goal exactly every 25
 # steps), no training: how much of its step-limit failures the `early` cadence's re-decisions cost.
 FIXED=results/paper/evals/drq_fixed_cadence-240159f
-if [ -f "$FIXED/summary.json" ]; then
-  write results/paper/drq_fixed_cadence.md "Table I's DrQ checkpoint evaluated with the paper's fixed cadence, beside itself and frontier" \
-    "$FIXED" results/paper/evals/drq-240159f results/baselines/frontier \
-    --label "DrQ, fixed cadence (evaluation only)" --label "DrQ, early cadence (Table I)" --label "Nearest frontier" \
-    --outcomes --differences
-else
-  echo "no $FIXED/summary.json yet: the fixed-cadence table is not written" >&2
-fi
+write_when "$FIXED" "the fixed-cadence table" \
+  results/paper/drq_fixed_cadence.md "Table I's DrQ checkpoint evaluated with the paper's fixed cadence, beside itself and frontier" \
+  "$FIXED" results/paper/evals/drq-240159f results/baselines/frontier \
+  --label "DrQ, fixed cadence (evaluation only)" --label "DrQ, early cadence (Table I)" --label "Nearest frontier" \
+  --outcomes --differences
 
 # Speed's check run (issue 11): Table II/III's 120k-frame DrQ run (split 1, random shift)
 # trained again with 10 streams sharing 2 worker processes instead of 2 streams on 2, all
 # else the same (README, "Training the long-term-goal policy"): does the faster run learn as well?
 STREAMS=$(ls -d results/paper/evals/drq_10streams-*f 2>/dev/null | tail -1 || true)
-if [ -n "$STREAMS" ] && [ -f "$STREAMS/summary.json" ]; then
-  write results/paper/drq_10streams.md "DrQ trained with 10 streams on 2 processes beside the same run with 2 streams (120k frames each)" \
-    "$STREAMS" results/paper/evals/drq-120102f results/baselines/frontier \
-    --label "DrQ, 10 streams on 2 processes" --label "DrQ, 2 streams (Tables II and III)" --label "Nearest frontier" \
-    --outcomes --differences
-else
-  echo "no results/paper/evals/drq_10streams-*f yet: the streams check's table is not written" >&2
-fi
+write_when "$STREAMS" "the streams check's table" \
+  results/paper/drq_10streams.md "DrQ trained with 10 streams on 2 processes beside the same run with 2 streams (120k frames each)" \
+  "$STREAMS" results/paper/evals/drq-120102f results/baselines/frontier \
+  --label "DrQ, 10 streams on 2 processes" --label "DrQ, 2 streams (Tables II and III)" --label "Nearest frontier" \
+  --outcomes --differences
