@@ -349,6 +349,16 @@ def test_actor_lag_sets_the_weights_each_round_acts_with(root: Path, tmp_path: P
         assert_same(getattr(a, key), getattr(b, key), key)
 
 
+def assert_same_runs(a_dir: Path, b_dir: Path) -> None:
+    """Two run folders hold the same run: metrics rows and checkpoints, bit for bit (timings aside)."""
+    rows = [read_metrics(d / "metrics.csv") for d in (a_dir, b_dir)]
+    for key in ("frames", "decisions", "updates", "train_return", "critic_loss", "alpha"):
+        assert [r[key] for r in rows[0]] == [r[key] for r in rows[1]], key
+    a, b = (read_checkpoint(d / LAST_CHECKPOINT) for d in (a_dir, b_dir))
+    for key in ("learner", "learner_extra", "streams", "acting", "recent"):
+        assert_same(getattr(a, key), getattr(b, key), key)
+
+
 def test_lagged_run_does_not_depend_on_which_stream_finishes_first(root: Path, tmp_path: Path, monkeypatch) -> None:
     """Streams finishing out of order and running a round ahead (lag 1): the run is the in-order one."""
     lag = "drq.actor_lag_rounds=1"
@@ -358,12 +368,7 @@ def test_lagged_run_does_not_depend_on_which_stream_finishes_first(root: Path, t
     train("drq", drq_config(LAG_FRAMES, "train.eval_every_frames=0", lag), tmp_path / "shuffled", plot=False,
           **train_kwargs(root))
     assert pools and pools[0].rng.bit_generator.state != np.random.default_rng(5).bit_generator.state
-    rows = [read_metrics(tmp_path / name / "metrics.csv") for name in ("in_order", "shuffled")]
-    for key in ("frames", "decisions", "updates", "train_return", "critic_loss", "alpha"):
-        assert [r[key] for r in rows[0]] == [r[key] for r in rows[1]], key
-    a, b = (read_checkpoint(tmp_path / name / LAST_CHECKPOINT) for name in ("in_order", "shuffled"))
-    for key in ("learner", "learner_extra", "streams", "acting", "recent"):
-        assert_same(getattr(a, key), getattr(b, key), key)
+    assert_same_runs(tmp_path / "in_order", tmp_path / "shuffled")
 
 
 def test_cli_train_errors(tmp_path: Path) -> None:
@@ -409,12 +414,7 @@ def test_two_streams_on_one_process_give_the_inline_run(root: Path, tmp_path: Pa
     for name, extra in runs.items():
         train("drq", drq_config(LAG_FRAMES, "train.eval_every_frames=0", lag, *extra), tmp_path / name, plot=False,
               **train_kwargs(root))
-    rows = [read_metrics(tmp_path / name / "metrics.csv") for name in runs]
-    for key in ("frames", "decisions", "updates", "train_return", "critic_loss", "alpha"):
-        assert [r[key] for r in rows[0]] == [r[key] for r in rows[1]], key
-    a, b = (read_checkpoint(tmp_path / name / LAST_CHECKPOINT) for name in runs)
-    for key in ("learner", "learner_extra", "streams", "acting", "recent"):
-        assert_same(getattr(a, key), getattr(b, key), key)
+    assert_same_runs(*(tmp_path / name for name in runs))
 
 
 def test_resume_may_change_the_processes_but_not_the_streams() -> None:
