@@ -1,4 +1,7 @@
-"""Training pipeline on a tiny split: runs, logs, checkpoints, exact resume, rewards, PPO, pools."""
+"""Training pipeline on a tiny split: runs, logs, checkpoints, exact resume, rewards, PPO, export.
+
+Pools, the actor lag and streams sharing processes: test_train_schedule.py.
+"""
 
 from __future__ import annotations
 
@@ -11,7 +14,6 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
-from objnav.agents.drq import DrqAgent
 from objnav.agents.learned import build_policy
 from objnav.agents.modular import ModularAgent
 from objnav.config import from_dict, to_dict
@@ -23,26 +25,18 @@ from objnav.train.api import TrainError, resolve_config, train
 from objnav.checkpoints import CheckpointError, export_policy, read_checkpoint
 from objnav.train.checkpoint import LAST_CHECKPOINT, load_replay
 from objnav.train.drq_trainer import DrqLearner
-from objnav.train.episodes import StreamState, stream_episodes, stream_houses
 from objnav.train.metrics_log import COLUMNS, read_metrics
 from objnav.train.rollout import run_training_episode
-from objnav.train.workers import InlinePool, LocalProcessPool, WorkerSpec, WorkUnit
-from train_helpers import MAX_STEPS, TRAIN_SPLIT, VAL_SPLIT, RewardLog, tiny_config, train_kwargs
+from train_helpers import (
+    HALF, MAX_STEPS, SEED_DECISIONS, TRAIN_SPLIT, VAL_SPLIT, VOLATILE, RewardLog, assert_same, drq_config, tiny_config,
+    train_kwargs,
+)
 
 DATASET_SPLITS = [TRAIN_SPLIT, VAL_SPLIT]
 pytestmark = pytest.mark.usefixtures("one_thread")
 
 FRAMES = 160  # two rounds of two 40-step episodes (more when an episode STOPs early)
-HALF = 80
-LAG_FRAMES = 240  # three rounds or more
-STREAMS = 2  # train.workers of the tiny config
-SEED_DECISIONS = 4
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-VOLATILE = ("update_seconds", "seconds", "wall_s", "train_s", "collect_s")  # timings differ between runs
-
-
-def drq_config(frames: int, *extra: str):
-    return tiny_config(f"train.total_frames={frames}", f"drq.seed_decisions={SEED_DECISIONS}", *extra)
 
 
 @pytest.fixture(scope="module")
@@ -51,23 +45,6 @@ def drq_run(root: Path, tmp_path_factory) -> Path:
     cfg = drq_config(FRAMES, f"train.eval_every_frames={HALF}", f"train.checkpoint_every_frames={HALF}")
     train("drq", cfg, out, **train_kwargs(root))
     return out
-
-
-def assert_same(a, b, path: str = "") -> None:
-    """Equal nested checkpoint values, tensors bit for bit; timings skipped."""
-    if isinstance(a, dict):
-        assert set(a) == set(b), path
-        for key in a:
-            if key not in VOLATILE:
-                assert_same(a[key], b[key], f"{path}.{key}")
-    elif isinstance(a, (list, tuple)):
-        assert len(a) == len(b), path
-        for i, (x, y) in enumerate(zip(a, b)):
-            assert_same(x, y, f"{path}[{i}]")
-    elif isinstance(a, torch.Tensor):
-        assert a.dtype == b.dtype and torch.equal(a, b), path
-    else:
-        assert a == b, (path, a, b)
 
 
 def test_training_run_writes_metrics_checkpoint_and_curve(drq_run: Path) -> None:
@@ -211,166 +188,6 @@ def test_ppo_trains_end_to_end(root: Path, tmp_path: Path) -> None:
     assert (tmp_path / "learning_curve.png").read_bytes()[:8] == PNG_MAGIC
 
 
-def test_process_pool_gives_the_inline_results(root: Path) -> None:
-    cfg = resolve_config(tiny_config("task.max_episode_steps=15", "train.workers=1"), "drq")
-    channels = policy_channels(cfg.mapping)
-    houses = stream_houses([TRAIN_SPLIT.house_name(s) for s in TRAIN_SPLIT.house_seeds], 1)
-    spec = WorkerSpec(cfg, "drq", channels, root / "scenes", stream_episodes(load_split(root, TRAIN_SPLIT), houses))
-    weights = DrqAgent(cfg.drq, channels, seed=1)
-    state = {"encoder": weights.encoder.state_dict(), "actor": weights.actor.state_dict()}
-    unit = WorkUnit(0, StreamState.start(0, len(spec.stream_episodes[0]), 0), 1, state, random_decisions=1)
-    results = []
-    for pool in (InlinePool(spec), LocalProcessPool(spec, 1)):
-        try:
-            pool.submit(unit)
-            results.append(pool.gather())
-        finally:
-            pool.close()
-    (a,), (b,) = results
-    assert a.frames == b.frames and a.stream_state == b.stream_state and a.stream_state.draws == 1
-    for x, y in zip(a.episodes, b.episodes):
-        for name in ("obs", "actions", "rewards", "random", "decision_steps"):
-            np.testing.assert_array_equal(getattr(x, name), getattr(y, name))
-
-
-class RecordingPool:
-    """The real pool, keeping every unit it was handed."""
-
-    def __init__(self, pool) -> None:
-        self.pool, self.units = pool, []
-
-    def submit(self, work) -> None:
-        from objnav.train.schedule import frozen_state
-
-        # A copy of the weights as handed out (the learner updates its tensors in place).
-        self.units.append(dataclasses.replace(work, policy_state=frozen_state(work.policy_state)))
-        self.pool.submit(work)
-
-    def finished(self, wait: bool):
-        return self.pool.finished(wait)
-
-    def gather(self):
-        return self.pool.gather()
-
-    def close(self) -> None:
-        self.pool.close()
-
-
-class ShuffledPool:
-    """The real inline pool, finishing units out of order: each wait runs every pending unit
-    and hands back a seeded random non-empty subset of what it holds, as streams of uneven
-    speed would (one stream a round ahead of the other, or both done at once)."""
-
-    def __init__(self, pool, seed: int) -> None:
-        self.pool, self.done, self.rng = pool, [], np.random.default_rng(seed)
-
-    def submit(self, work) -> None:
-        self.pool.submit(work)
-
-    def finished(self, wait: bool):
-        self.done += self.pool.gather()
-        if not self.done or not wait:
-            return []
-        order = self.rng.permutation(len(self.done))
-        keep = order[: int(self.rng.integers(1, len(self.done) + 1))]
-        out = [self.done[i] for i in sorted(keep)]
-        self.done = [r for i, r in enumerate(self.done) if i not in set(keep)]
-        return out
-
-    def gather(self):
-        return self.pool.gather()
-
-    def close(self) -> None:
-        self.pool.close()
-
-
-def wrapped_pool(monkeypatch, wrap):
-    """Make every training run's pool ``wrap(real pool)``; returns the list of wrapped pools."""
-    import objnav.train.api as api
-
-    pools = []
-    real = api.make_pool
-
-    def make(*args):
-        pools.append(wrap(real(*args)))
-        return pools[-1]
-
-    monkeypatch.setattr(api, "make_pool", make)
-    return pools
-
-
-def rounds_of_units(root: Path, out: Path, monkeypatch, *extra: str) -> tuple[list, list]:
-    """Train LAG_FRAMES with a recording pool: (per stream its units in round order, metrics rows)."""
-    pools = wrapped_pool(monkeypatch, RecordingPool)
-    train("drq", drq_config(LAG_FRAMES, "train.eval_every_frames=0", *extra), out, plot=False, **train_kwargs(root))
-    units = pools[0].units
-    return [[u for u in units if u.stream == s] for s in range(STREAMS)], read_metrics(out / "metrics.csv")
-
-
-def test_actor_lag_sets_the_weights_each_round_acts_with(root: Path, tmp_path: Path, monkeypatch) -> None:
-    """Round k acts with the learner's weights after k rounds (lag 0) or k - 1 (lag 1)."""
-    runs = {lag: rounds_of_units(root, tmp_path / str(lag), monkeypatch, f"drq.actor_lag_rounds={lag}")
-            for lag in (0, 1)}
-    for lag, (per_stream, rows) in runs.items():
-        assert len(rows) >= 3
-        updates = [0] + [r["updates"] for r in rows]
-        # The learner's version after k rounds: one more for every round that ran updates.
-        version_after = np.cumsum([0] + [int(b > a) for a, b in zip(updates, updates[1:])])
-        for s, units in enumerate(per_stream):
-            # Each round's unit starts where the stream's last one ended, and at most one
-            # unit per stream goes out beyond the budget (lag 1: a stream runs ahead).
-            assert len(rows) <= len(units) <= len(rows) + lag, (lag, s)
-            assert [u.stream_state.draws for u in units] == sorted({u.stream_state.draws for u in units})
-            for k, unit in enumerate(units):
-                assert unit.policy_version == version_after[max(0, k - lag)], (lag, s, k)
-    # Both runs learn the same first round, so the lagged run's third round acts with the
-    # weights the in-step run's second round did (and its second with the initial ones).
-    (sync, sync_rows), (lagged, _) = runs[0], runs[1]
-    assert sync_rows[0]["updates"] > 0
-    changed = 0
-    for name, weights in sync[0][1].policy_state.items():
-        for key, value in weights.items():
-            assert torch.equal(lagged[0][2].policy_state[name][key], value), (name, key)
-            assert torch.equal(lagged[0][1].policy_state[name][key], sync[0][0].policy_state[name][key])
-            changed += not torch.equal(value, sync[0][0].policy_state[name][key])
-    assert changed  # round 1's updates did move the weights
-    # Lagged, stopped half-way and resumed: the same run (the next round's weights are saved).
-    out = tmp_path / "resumed"
-    lag = "drq.actor_lag_rounds=1"
-    train("drq", drq_config(HALF, "train.eval_every_frames=0", lag), out, plot=False, **train_kwargs(root))
-    train("drq", drq_config(LAG_FRAMES, "train.eval_every_frames=0", lag), out, resume=True, plot=False,
-          **train_kwargs(root))
-    rows, full = read_metrics(out / "metrics.csv"), runs[1][1]
-    for key in ("frames", "decisions", "updates", "train_return", "critic_loss"):
-        assert [r[key] for r in rows] == [r[key] for r in full], key
-    a, b = read_checkpoint(tmp_path / "1" / LAST_CHECKPOINT), read_checkpoint(out / LAST_CHECKPOINT)
-    assert a.acting is not None and a.acting["decisions"] < a.counters["decisions"]
-    for key in ("learner", "streams", "acting"):
-        assert_same(getattr(a, key), getattr(b, key), key)
-
-
-def assert_same_runs(a_dir: Path, b_dir: Path) -> None:
-    """Two run folders hold the same run: metrics rows and checkpoints, bit for bit (timings aside)."""
-    rows = [read_metrics(d / "metrics.csv") for d in (a_dir, b_dir)]
-    for key in ("frames", "decisions", "updates", "train_return", "critic_loss", "alpha"):
-        assert [r[key] for r in rows[0]] == [r[key] for r in rows[1]], key
-    a, b = (read_checkpoint(d / LAST_CHECKPOINT) for d in (a_dir, b_dir))
-    for key in ("learner", "learner_extra", "streams", "acting", "recent"):
-        assert_same(getattr(a, key), getattr(b, key), key)
-
-
-def test_lagged_run_does_not_depend_on_which_stream_finishes_first(root: Path, tmp_path: Path, monkeypatch) -> None:
-    """Streams finishing out of order and running a round ahead (lag 1): the run is the in-order one."""
-    lag = "drq.actor_lag_rounds=1"
-    train("drq", drq_config(LAG_FRAMES, "train.eval_every_frames=0", lag), tmp_path / "in_order", plot=False,
-          **train_kwargs(root))
-    pools = wrapped_pool(monkeypatch, lambda pool: ShuffledPool(pool, seed=5))
-    train("drq", drq_config(LAG_FRAMES, "train.eval_every_frames=0", lag), tmp_path / "shuffled", plot=False,
-          **train_kwargs(root))
-    assert pools and pools[0].rng.bit_generator.state != np.random.default_rng(5).bit_generator.state
-    assert_same_runs(tmp_path / "in_order", tmp_path / "shuffled")
-
-
 def test_cli_train_errors(tmp_path: Path) -> None:
     from objnav.cli import app
 
@@ -405,23 +222,3 @@ def test_exported_policy_is_small_and_acts_like_its_checkpoint(drq_run: Path, tm
     assert torch.equal(full.policy().agent.act(maps, goal, sample=False), small.policy().agent.act(maps, goal, sample=False))
     with pytest.raises(CheckpointError, match="not an objnav training checkpoint"):
         export_policy(out, tmp_path / "again.pt")  # a policy file is not a training checkpoint
-
-
-def test_two_streams_on_one_process_give_the_inline_run(root: Path, tmp_path: Path) -> None:
-    """``train.processes`` below the streams: units wait for the free process; same run bit for bit."""
-    lag = "drq.actor_lag_rounds=1"
-    runs = {"inline": (), "shared": ("train.pool=process", "train.processes=1")}
-    for name, extra in runs.items():
-        train("drq", drq_config(LAG_FRAMES, "train.eval_every_frames=0", lag, *extra), tmp_path / name, plot=False,
-              **train_kwargs(root))
-    assert_same_runs(*(tmp_path / name for name in runs))
-
-
-def test_resume_may_change_the_processes_but_not_the_streams() -> None:
-    from objnav.config import to_dict
-    from objnav.train.api import config_differences
-
-    base = to_dict(tiny_config())
-    assert config_differences(base, to_dict(tiny_config("train.processes=1", "train.pool=process"))) == []
-    changed = config_differences(base, to_dict(tiny_config("train.workers=1")))
-    assert len(changed) == 1 and changed[0].startswith("train.workers")

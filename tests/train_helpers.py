@@ -1,8 +1,10 @@
-"""Tiny training set-ups shared by test_train.py and test_learned.py (sizes only, no stubs)."""
+"""Tiny training set-ups shared by the training tests and test_learned.py (sizes only, no stubs)."""
 
 from __future__ import annotations
 
 from pathlib import Path
+
+import torch
 
 from objnav.train.config import Config, load_config
 from objnav.task.dataset import SplitSpec
@@ -26,6 +28,35 @@ TINY = [
 
 def tiny_config(*extra: str) -> Config:
     return load_config("cpu", None, TINY + list(extra))
+
+
+# Tiny DrQ runs (two streams of 40-step episodes).
+HALF = 80
+LAG_FRAMES = 240  # three rounds or more
+STREAMS = 2  # train.workers of the tiny config
+SEED_DECISIONS = 4
+VOLATILE = ("update_seconds", "seconds", "wall_s", "train_s", "collect_s")  # timings differ between runs
+
+
+def drq_config(frames: int, *extra: str) -> Config:
+    return tiny_config(f"train.total_frames={frames}", f"drq.seed_decisions={SEED_DECISIONS}", *extra)
+
+
+def assert_same(a, b, path: str = "") -> None:
+    """Equal nested checkpoint values, tensors bit for bit; timings skipped."""
+    if isinstance(a, dict):
+        assert set(a) == set(b), path
+        for key in a:
+            if key not in VOLATILE:
+                assert_same(a[key], b[key], f"{path}.{key}")
+    elif isinstance(a, (list, tuple)):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b)):
+            assert_same(x, y, f"{path}[{i}]")
+    elif isinstance(a, torch.Tensor):
+        assert a.dtype == b.dtype and torch.equal(a, b), path
+    else:
+        assert a == b, (path, a, b)
 
 
 def train_kwargs(root: Path) -> dict:
