@@ -42,8 +42,8 @@ UNCHANGED = "unchanged (same bytes)"
 IN_PROCESS_CASES = {
     "glb-truncated", "glb-random-bytes", "episodes-invalid-json", "start-inside-wall", "unknown-category",
     "out-read-only", "data-root-read-only", "eval-disk-full", "train-disk-full", "train-restart",
-    "train-workers-0", "train-frames-0", "experiment-frames-0", "checkpoint-random-bytes",
-    "checkpoint-missing", "export-random-bytes", "resume-random-bytes", "eval-folder-held",
+    "train-workers-0", "train-frames-0", "train-weights-missing", "experiment-frames-0",
+    "checkpoint-random-bytes", "checkpoint-missing", "export-random-bytes", "resume-random-bytes", "eval-folder-held",
     "train-folder-held", "stale-lock", "stale-temp-file", "demo-random-bytes", "scenes-truncated-glb",
     "data-stats-no-dataset",
 }
@@ -249,6 +249,10 @@ def test_bad_training_settings(root: Path, tmp_path: Path) -> None:
         flag = args.index(option[0])
         args[flag + 1] = option[1]
         expect(case, invoke(args), NOT_CREATED if digest(out) is None else "")
+    weights = tmp_path / "no_such_segmenter.pt"  # read before the worker processes start, not in each of them
+    outcome = invoke(train_args(root, out, "perception.kind=learned", f"perception.weights={weights}",
+                                "train.houses=all", workers=2))
+    expect("train-weights-missing", outcome, NOT_CREATED if digest(out) is None else "", weights=weights)
     results, runs = tmp_path / "results", tmp_path / "runs"
     outcome = invoke(["experiment", "table1", "--frames", "0", "--out", str(results), "--runs", str(runs),
                       "--root", str(root), "--quiet"])

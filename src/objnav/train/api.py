@@ -27,6 +27,8 @@ from objnav.eval.backend import LOCAL, Backend
 from objnav.eval.plan import plan_digest, select_episodes
 from objnav.fileio import atomic_write_text, folder_lock
 from objnav.mapping.policy_maps import policy_channels
+from objnav.perception.factory import make_segmenter
+from objnav.perception.learned import WeightsError
 from objnav.task.dataset import DEFAULT_ROOT, SplitSpec, check_scene_files, ensure_dataset, load_split, split_spec
 from objnav.sim.scene_source import DEFAULT_SETTINGS, SceneSettings
 from objnav.train.checkpoint import LAST_CHECKPOINT, REPLAY_PREFIX
@@ -196,6 +198,10 @@ def _train_held(agent: str, cfg: Config, run_dir: Path, root: Path, resume: bool
             raise TrainError(f"{run_dir / LAST_CHECKPOINT} was trained with another config "
                              f"({'; '.join(diff[:MAX_LISTED_DIFFERENCES])}); only "
                              f"{', '.join(RESUMABLE_FIELDS)} may change on --resume")
+    try:  # read here, or a missing file would first fail in every worker, after they started
+        make_segmenter(cfg.perception)
+    except WeightsError as err:
+        raise TrainError(f"perception.kind '{cfg.perception.kind}': {err}") from None
     train_spec = _split(train_split or cfg.train.train_split)
     eval_spec = _split(eval_split or cfg.train.eval_split)
     user = None
