@@ -35,8 +35,11 @@ def test_override_applies_and_is_typed() -> None:
 def test_unknown_key_in_user_file_names_file_and_key(tmp_path: Path) -> None:
     bad = tmp_path / "mine.yaml"
     bad.write_text("sim:\n  widht: 320\n")
-    with pytest.raises(ConfigError, match=r"mine\.yaml.*sim\.widht"):
+    with pytest.raises(ConfigError, match=r"mine\.yaml: unknown config key 'sim\.widht', did you mean 'width'\?"):
         load_config("cpu", config_file=bad)
+    with pytest.raises(ConfigError) as err:
+        load_config("cpu", overrides=["drq.zzz=3"])
+    assert "did you mean" not in str(err.value)  # nothing close: no guess
 
 
 def test_wrong_type_and_invalid_value_are_errors() -> None:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import difflib
 import enum
 import types
 import typing
@@ -114,9 +115,12 @@ def from_dict(cls: type[T], data: dict[str, Any], source: str = "<dict>", prefix
     unknown = sorted(set(data) - names)
     if unknown:
         where = f"{prefix}.{unknown[0]}" if prefix else unknown[0]
+        moved = _moved_hint(prefix, unknown[0])
+        close = [] if moved else difflib.get_close_matches(unknown[0], sorted(names), n=1)  # a typo's fix
+        guess = f", did you mean '{close[0]}'?" if close else ""
         raise ConfigError(
-            f"{source}: unknown config key '{where}' (known keys of "
-            f"'{prefix or 'top level'}': {', '.join(sorted(names))}){_moved_hint(prefix, unknown[0])}"
+            f"{source}: unknown config key '{where}'{guess} (known keys of "
+            f"'{prefix or 'top level'}': {', '.join(sorted(names))}){moved}"
         )
     kwargs = {
         key: _convert(value, hints[key], f"{prefix}.{key}" if prefix else key, source)
