@@ -21,7 +21,7 @@ from objnav.mapping.channels import EXPLORED
 from objnav.mapping.policy_maps import policy_channels
 from objnav.task.dataset import load_split
 from objnav.task.env import ObjectNavEnv
-from objnav.train.api import TrainError, resolve_config, train
+from objnav.train.api import TrainError, device_notice, resolve_config, train
 from objnav.checkpoints import CheckpointError, export_policy, read_checkpoint
 from objnav.train.checkpoint import LAST_CHECKPOINT, load_replay
 from objnav.train.drq_trainer import DrqLearner
@@ -222,3 +222,9 @@ def test_exported_policy_is_small_and_acts_like_its_checkpoint(drq_run: Path, tm
     assert torch.equal(full.policy().agent.act(maps, goal, sample=False), small.policy().agent.act(maps, goal, sample=False))
     with pytest.raises(CheckpointError, match="not an objnav training checkpoint"):
         export_policy(out, tmp_path / "again.pt")  # a policy file is not a training checkpoint
+
+
+def test_a_cpu_learner_beside_a_gpu_is_noted() -> None:
+    assert "train.device=cuda" in device_notice("cpu", cuda_available=True)
+    assert device_notice("cpu", cuda_available=False) is None
+    assert device_notice("cuda", cuda_available=True) is None

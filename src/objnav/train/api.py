@@ -54,6 +54,13 @@ class TrainError(UserError, ValueError):
     """Bad training input (agent, run folder, resume); the message says what and where."""
 
 
+def device_notice(device: str, cuda_available: bool) -> str | None:
+    """A note when a GPU sits idle beside a CPU learner (a paper-sized update takes ~5 s on a CPU)."""
+    if device == "cpu" and cuda_available:
+        return "note: a CUDA GPU is available but the learner runs on the CPU; train.device=cuda puts it on the GPU"
+    return None
+
+
 def resolve_config(cfg: Config, kind: str) -> Config:
     """The config a run of ``kind`` really uses (``drq.goal_map_channel`` -> the mapping)."""
     return dataclasses.replace(cfg, mapping=effective_mapping(cfg, kind))
@@ -198,6 +205,9 @@ def _train_held(agent: str, cfg: Config, run_dir: Path, root: Path, resume: bool
             raise TrainError(f"{run_dir / LAST_CHECKPOINT} was trained with another config "
                              f"({'; '.join(diff[:MAX_LISTED_DIFFERENCES])}); only "
                              f"{', '.join(RESUMABLE_FIELDS)} may change on --resume")
+    note = device_notice(cfg.train.device, torch.cuda.is_available())
+    if note:
+        notice(note)
     try:  # read here, or a missing file would first fail in every worker, after they started
         make_segmenter(cfg.perception)
     except WeightsError as err:
