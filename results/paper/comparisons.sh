@@ -66,3 +66,12 @@ write_when "$STREAMS" "the streams check's table" \
   "$STREAMS" results/paper/evals/drq-120102f results/baselines/frontier \
   --label "DrQ, 10 streams on 2 processes" --label "DrQ, 2 streams (Tables II and III)" --label "Nearest frontier" \
   --outcomes --differences
+
+# The seed replicate (README, "How much one run moves with its seed alone"): the random-shift
+# run of Tables II and III (split 1, seed 0) trained again with seed 1, all else the same.
+SEED=$(ls -d results/paper/evals/drq_seed1-*f 2>/dev/null | tail -1 || true)
+write_when "$SEED" "the seed replicate's table" \
+  results/paper/drq_seed1.md "The random-shift run of Tables II and III trained again with seed 1, beside seed 0 (120k frames each)" \
+  "$SEED" results/paper/evals/drq-120102f results/baselines/frontier \
+  --label "DrQ, seed 1" --label "DrQ, seed 0 (Tables II and III)" --label "Nearest frontier" \
+  --outcomes --differences
