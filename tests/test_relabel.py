@@ -11,6 +11,7 @@ from typer.testing import CliRunner
 
 from objnav.agents.base import Agent, EpisodeInfo
 from objnav.eval.harness import EPISODES_FILE, evaluate
+from objnav.eval.results import RUN_FILE, SUMMARY_FILE
 from objnav.eval.plan import EvalError
 from objnav.eval.relabel import relabel
 from objnav.eval.results import record_line
@@ -157,7 +158,13 @@ def test_committed_results_follow_the_step_limit_rule() -> None:
         limit = step_limit(log.parent)
         stale = [r["episode_id"] for r in records if r["outcome"] != outcome_of(r, limit)]
         assert not stale, f"{log}: {len(stale)} stale outcomes (first {stale[0]}); run objnav relabel {log.parent}"
-        shares = json.loads((log.parent / "summary.json").read_text())["outcomes"]
+        summary = log.parent / SUMMARY_FILE
+        if not summary.exists():
+            # An evaluation still under way (committed part-done so it resumes elsewhere)
+            # has labels to check but no shares yet; it must say what it is resuming.
+            assert (log.parent / RUN_FILE).exists(), f"{log}: neither {SUMMARY_FILE} nor {RUN_FILE}"
+            continue
+        shares = json.loads(summary.read_text())["outcomes"]
         for kind, share in shares.items():
             assert share == pytest.approx(sum(r["outcome"] == kind for r in records) / len(records)), log
         checked += 1
