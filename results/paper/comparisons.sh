@@ -72,6 +72,8 @@ write_when "$STREAMS" "the streams check's table" \
 SEED=$(ls -d results/paper/evals/drq_seed1-*f 2>/dev/null | tail -1 || true)
 write_when "$SEED" "the seed replicate's table" \
   results/paper/drq_seed1.md "The random-shift run of Tables II and III trained again with seed 1, beside seed 0 (120k frames each)" \
-  "$SEED" results/paper/evals/drq-120102f results/baselines/frontier \
-  --label "DrQ, seed 1" --label "DrQ, seed 0 (Tables II and III)" --label "Nearest frontier" \
+  "$SEED" results/paper/evals/drq-120102f results/paper/evals/drq_rotate-120031f \
+  results/paper/evals/drq-240159f results/paper/evals/semexp-240763f results/baselines/frontier \
+  --label "DrQ, seed 1" --label "DrQ, seed 0 (Tables II and III)" --label "DrQ, rotate (Table III's best)" \
+  --label "DrQ, seed 0, 240k frames (Table I)" --label "SemExp (PPO), 240k frames (Table I)" --label "Nearest frontier" \
   --outcomes --differences
