@@ -2,6 +2,7 @@
 
     python benchmarks/agent_speed.py [--json] [--agent NAME] [--episodes N] [--profile cpu]
                                      [--set section.key=value ...] [--compare-perception]
+                                     [--march-sizes]
 
 Runs ``NAME`` (default: frontier; any name of ``objnav.agents.registry``) on N episodes of
 the default dataset's val split (built by ``ensure_dataset`` if missing), spread evenly
@@ -12,12 +13,16 @@ of each stage in CPU time ("other": the loop, the observation adapter), and the 
 success as a sanity check (not a result). ``--compare-perception`` runs the agent with
 ``perception.kind`` gt and learned on the same episodes, alternating episode by episode
 (both see the same load), and reports learned / gt steps/s; goal (issue 10): at least 80
-steps/s with learned perception.
+steps/s with learned perception. ``--march-sizes`` also times every fast march
+(``skfmm.distance``, wrapped for the run; nothing in objnav changes) and splits the marches
+and their CPU time by the size of the field marched: windows round agent and goal, or the
+whole map when a goal is not reachable inside its window.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
@@ -35,6 +40,8 @@ STAGES = ("sim", "perception", "mapping", "policy", "planning")
 PERCEPTION_PAIR = ("gt", "learned")
 GOAL_LEARNED_STEPS_PER_S = 80.0  # issue 10: whole agent with learned perception, one process
 MS = 1e3
+# Field sizes (cells) the --march-sizes split is cut at; the last bin holds whole-map marches.
+MARCH_BINS = (0, 10_000, 40_000, 100_000, 200_000, float("inf"))
 
 
 def single_thread() -> None:
@@ -156,6 +163,50 @@ def compare_perception(agent_name: str, episodes: int, profile: str, overrides: 
     }
 
 
+class MarchTimer:
+    """Wraps ``skfmm.distance`` as the planner calls it, recording (cells, CPU seconds) per march."""
+
+    def __init__(self) -> None:
+        import objnav.planning.fmm as fmm
+
+        self.module, self.original = fmm.skfmm, fmm.skfmm.distance
+        self.marches: list[tuple[int, float]] = []
+
+    def __enter__(self) -> "MarchTimer":
+        def timed(phi: Any, *args: Any, **kwargs: Any) -> Any:
+            start = time.process_time()
+            out = self.original(phi, *args, **kwargs)
+            self.marches.append((int(phi.size), time.process_time() - start))
+            return out
+
+        self.module.distance = timed
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.module.distance = self.original
+
+    def split(self) -> list[dict[str, Any]]:
+        """Marches, their CPU seconds and mean size per bin of MARCH_BINS."""
+        total = sum(t for _, t in self.marches) or 1.0
+        rows = []
+        for lo, hi in zip(MARCH_BINS, MARCH_BINS[1:]):
+            inside = [(n, t) for n, t in self.marches if lo <= n < hi]
+            seconds = sum(t for _, t in inside)
+            rows.append({"cells_from": lo, "cells_to": None if hi == float("inf") else hi, "marches": len(inside), "cpu_s": seconds,
+                         "share_of_march_time": seconds / total,
+                         "mean_cells": sum(n for n, _ in inside) / len(inside) if inside else 0.0,
+                         "ms_per_march": MS * seconds / len(inside) if inside else 0.0})
+        return rows
+
+
+def print_marches(rows: list[dict[str, Any]]) -> None:
+    print("fast marches by field size: cells | marches | CPU s | share | mean cells | ms each")
+    for r in rows:
+        to = "up" if r["cells_to"] is None else f"{r['cells_to']:.0f}"
+        print(f"  {r['cells_from']:.0f}-{to} | {r['marches']} | {r['cpu_s']:.2f} | {r['share_of_march_time']:.0%} "
+              f"| {r['mean_cells']:.0f} | {r['ms_per_march']:.1f}")
+
+
 def print_table(r: dict[str, Any]) -> None:
     sets = f" {' '.join(r['overrides'])}" if r["overrides"] else ""
     print(f"agent {r['agent']} ({r['profile']}{sets}, {r['resolution']}), {r['episodes']} val episodes, "
@@ -176,12 +227,18 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                         help="config override, e.g. planner.fmm_order=1 (repeatable)")
     parser.add_argument("--compare-perception", action="store_true",
                         help="run with perception.kind gt and learned, alternating episodes; report the ratio")
+    parser.add_argument("--march-sizes", action="store_true",
+                        help="also split the fast marches' CPU time by the size of the field marched")
     args = parser.parse_args(argv)
     single_thread()
-    if args.compare_perception:
-        result = compare_perception(args.agent, args.episodes, args.profile, args.set)
-    else:
-        result = run(args.agent, args.episodes, args.profile, args.set)
+    timer = MarchTimer() if args.march_sizes else None
+    with timer or contextlib.nullcontext():
+        if args.compare_perception:
+            result = compare_perception(args.agent, args.episodes, args.profile, args.set)
+        else:
+            result = run(args.agent, args.episodes, args.profile, args.set)
+    if timer is not None:
+        result["marches"] = timer.split()
     if args.json:
         print(json.dumps(result, indent=2))
     elif args.compare_perception:
@@ -192,6 +249,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
               f"{GOAL_LEARNED_STEPS_PER_S:.0f}: {'met' if result['meets_goal_cpu'] else 'not met'}")
     else:
         print_table(result)
+    if timer is not None and not args.json:
+        print_marches(result["marches"])
     return result
 
 
