@@ -77,3 +77,11 @@ write_when "$SEED" "the seed replicate's table" \
   --label "DrQ, seed 1" --label "DrQ, seed 0 (Tables II and III)" --label "DrQ, rotate (Table III's best)" \
   --label "DrQ, seed 0, 240k frames (Table I)" --label "SemExp (PPO), 240k frames (Table I)" --label "Nearest frontier" \
   --outcomes --differences
+
+# The third seed (README, "A third seed"): the same config with seed 2, beside seeds 0 and 1.
+SEED2=$(ls -d results/paper/evals/drq_seed2-*f 2>/dev/null | tail -1 || true)
+write_when "$SEED2" "the three seeds' table" \
+  results/paper/drq_seeds.md "The random-shift run of Tables II and III with seeds 0, 1 and 2 (120k frames each, the same houses)" \
+  "$SEED2" "$SEED" results/paper/evals/drq-120102f results/baselines/frontier \
+  --label "DrQ, seed 2" --label "DrQ, seed 1" --label "DrQ, seed 0 (Tables II and III)" --label "Nearest frontier" \
+  --outcomes --differences
