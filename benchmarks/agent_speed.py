@@ -192,8 +192,8 @@ class MarchTimer:
         for lo, hi in zip(MARCH_BINS, MARCH_BINS[1:]):
             inside = [(n, t) for n, t in self.marches if lo <= n < hi]
             seconds = sum(t for _, t in inside)
-            rows.append({"cells_from": lo, "cells_to": None if hi == float("inf") else hi, "marches": len(inside), "cpu_s": seconds,
-                         "share_of_march_time": seconds / total,
+            rows.append({"cells_from": lo, "cells_to": None if hi == float("inf") else hi,
+                         "marches": len(inside), "cpu_s": seconds, "share_of_march_time": seconds / total,
                          "mean_cells": sum(n for n, _ in inside) / len(inside) if inside else 0.0,
                          "ms_per_march": MS * seconds / len(inside) if inside else 0.0})
         return rows

@@ -11,10 +11,9 @@ from typer.testing import CliRunner
 
 from objnav.agents.base import Agent, EpisodeInfo
 from objnav.eval.harness import EPISODES_FILE, evaluate
-from objnav.eval.results import RUN_FILE, SUMMARY_FILE
 from objnav.eval.plan import EvalError
 from objnav.eval.relabel import relabel
-from objnav.eval.results import record_line
+from objnav.eval.results import RUN_FILE, SUMMARY_FILE, record_line
 from objnav.task.dataset import SplitSpec
 from objnav.task.metrics import episode_outcome
 from objnav.train.config import Config, load_config
