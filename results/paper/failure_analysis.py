@@ -44,9 +44,10 @@ KIND_ROWS = {
         "Grayscale": ROOT / "results/paper/evals/drq_grayscale-120023f",
         "Random shift": ROOT / "results/paper/evals/drq-120102f",
         "Rotate": ROOT / "results/paper/evals/drq_rotate-120031f",
-        # Not a row of Table III: random shift again with seed 1 (README, "How much one run
-        # moves with its seed alone"), to read the rows' differences against.
+        # Not rows of Table III: random shift again with seeds 1 and 2 (README, "How much one
+        # run moves with its seed alone", "A third seed"), to read the rows' differences against.
         "Random shift, seed 1 (the seed replicate)": ROOT / "results/paper/evals/drq_seed1-120062f",
+        "Random shift, seed 2 (the third seed)": ROOT / "results/paper/evals/drq_seed2-120027f",
     },
 }
 # Bar segments of the picture: (label, colour), in the order of ending_kind's keys.
