@@ -89,7 +89,7 @@ def picture(rows: dict[str, dict], seed_names: list[str], frontier: dict, path: 
     fig, ax = plt.subplots(figsize=(8, 0.45 * len(names) + 1.4))
     seed_means = [rows[n]["success"]["mean"] for n in seed_names]
     ax.axvspan(min(seed_means), max(seed_means), color="#edae49", alpha=0.3,
-               label="range of the three seeds (same config)")
+               label=f"range of the {len(seed_names)} seeds (same config)")
     ax.axvline(frontier["success"]["mean"], color="#30638e", linestyle="--", label="nearest frontier")
     for y, name in enumerate(names):
         s = rows[name]["success"]
@@ -118,7 +118,7 @@ def main() -> None:
            "| Run | " + " | ".join(label for _, label in METRICS) + " |", "|---|" + "---|" * len(METRICS)]
     for name, s in rows.items():
         out.append(f"| {name} | " + " | ".join(cell(s[key]) for key, _ in METRICS) + " |")
-    out.append(f"| *Nearest frontier (not trained)* | " + " | ".join(cell(frontier[k]) for k, _ in METRICS) + " |")
+    out.append("| *Nearest frontier (not trained)* | " + " | ".join(cell(frontier[k]) for k, _ in METRICS) + " |")
 
     k = len(SEEDS)
     success = [rows[n]["success"]["mean"] for n in seed_names]
