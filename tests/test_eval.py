@@ -17,7 +17,9 @@ from typer.testing import CliRunner
 from objnav.agents.base import Agent, EpisodeInfo
 from objnav.train.config import Config, load_config
 from objnav.eval.harness import EPISODES_FILE, RUN_FILE, evaluate
-from objnav.eval.plan import EvalError, select_episodes, split_for_workers
+from objnav.eval.local_pool import spawned_records
+from objnav.eval.plan import EvalError, episode_key, select_episodes, share_bounds, split_for_workers, take_next
+from objnav.eval.rollout import WorkerJob
 from objnav.eval.results import OPTIONAL_RECORD_FIELDS, RECORD_FIELDS, EpisodeLog, compare_table
 from objnav.eval.video_maps import AGENT_RGB
 from objnav.task.dataset import SplitSpec, content_file
@@ -207,6 +209,36 @@ def test_two_workers_match_one(root: Path, cfg: Config, walker_run: Path, tmp_pa
     two = run(root, cfg, tmp_path / "two", workers=2)
     assert stable(lines(tmp_path / "two")) == stable(lines(walker_run))
     assert two["success"] == json.loads((walker_run / "summary.json").read_text())["success"]
+
+
+def test_an_idle_worker_takes_the_back_half_of_the_largest_share() -> None:
+    bounds = share_bounds(split_for_workers(list(range(10)), 3))
+    assert bounds == [0, 3, 3, 6, 6, 10]
+    order = [take_next(bounds, 0) for _ in range(4)]  # its own 0, 1, 2, then half of worker 2's 6..9
+    assert order == [0, 1, 2, 8] and bounds == [9, 10, 3, 6, 6, 8]
+    assert [take_next(bounds, 2) for _ in range(2)] == [6, 7]
+    assert take_next(bounds, 2) == 4  # worker 1 has 3 left (3..5), the most: the back half is 4..5
+    assert bounds == [9, 10, 3, 4, 5, 6]
+    rest = [take_next(bounds, w) for w in (0, 1, 2, 0, 1, 2)]
+    assert rest == [9, 3, 5, None, None, None]
+    lone = [0, 1]  # one worker, one position
+    assert take_next(lone, 0) == 0 and take_next(lone, 0) is None
+
+
+def test_workers_share_the_plan_exactly_once(root: Path, cfg: Config, walker_run: Path) -> None:
+    """Worker 1 starts with nothing, so everything it runs it took from worker 0's share."""
+    from objnav.task.dataset import load_split
+
+    plan = select_episodes(load_split(root, TINY), PER_SCENE)
+    keys = [episode_key(ep) for ep in plan]
+    jobs = [WorkerJob(cfg, root, TINY, keys, cfg.seed, walker, worker_id=w) for w in range(2)]
+    records = list(spawned_records(jobs, walker_run / EPISODES_FILE, bounds=[0, len(keys), len(keys), len(keys)]))
+    assert sorted(episode_key_of(r) for r in records) == sorted(keys)  # each once, none lost
+    assert stable(records) == stable(lines(walker_run))
+
+
+def episode_key_of(record: dict) -> tuple[str, str]:
+    return record["scene_id"], record["episode_id"]
 
 
 def test_video_frames_and_still(root: Path, cfg: Config, tmp_path: Path) -> None:

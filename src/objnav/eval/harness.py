@@ -9,16 +9,15 @@ folder holding another run is refused so results of different settings never mix
 Episodes come from the built-in dataset (``root``, ``split``) or from a user's Habitat
 episode file and scenes folder (``episodes``, ``scenes``; :mod:`objnav.eval.user_episodes`),
 which are only read.
-Workers are spawned (not forked: Embree scenes and torch threads do not survive a fork
-well); each builds its own env and agents and runs one contiguous share of the plan.
+Workers are spawned processes (:mod:`objnav.eval.local_pool`) or Ray actors; each builds its
+own env and agents, starts on one contiguous share of the plan and, locally, takes half of
+another worker's remaining share once its own is empty.
 """
 
 from __future__ import annotations
 
 import json
 import logging
-import multiprocessing as mp
-import queue as queue_mod
 import shlex
 import shutil
 import sys
@@ -30,14 +29,13 @@ import torch
 
 from objnav.config import ConfigError, differences, to_dict, upgrade_stored
 from objnav.eval.backend import LOCAL, Backend
-from objnav.eval.plan import EvalError, episode_key, plan_digest, select_episodes, split_for_workers
+from objnav.eval.local_pool import spawned_records
+from objnav.eval.plan import EvalError, episode_key, plan_digest, select_episodes, share_bounds, split_for_workers
 from objnav.eval.provenance import git_commit, machine_info
 from objnav.eval.relabel import relabel_log
 from objnav.eval.results import (EPISODES_FILE, RUN_FILE, SUMMARY_FILE, EpisodeLog, record_key, summarize_records,
                                  write_summary)
-from objnav.errors import WorkerLostError
 from objnav.fileio import LOCK_FILE, atomic_write_bytes, folder_lock
-from objnav.procs import raise_report
 from objnav.eval.rollout import (
     WORKER_THREADS,
     AgentFactory,
@@ -48,7 +46,6 @@ from objnav.eval.rollout import (
     global_rng_state,
     run_job,
     set_global_rng_state,
-    worker_main,
 )
 from objnav.task.dataset import DEFAULT_ROOT, SplitSpec, check_scene_files, ensure_dataset, load_split, split_spec
 from objnav.sim.scene_source import DEFAULT_SETTINGS, SceneSettings
@@ -59,8 +56,6 @@ LOG = logging.getLogger("objnav.eval")
 # (A user run's checked episodes, user_episodes.CHECKED_EPISODES, are rewritten by every run.)
 OUTPUT_FILES = (RUN_FILE, EPISODES_FILE, SUMMARY_FILE, "summary.md")
 VIDEO_DIR = "videos"
-POLL_SECONDS = 1.0  # how often the parent checks that its workers are alive
-START_METHOD = "spawn"
 RUN_IDENTITY = ("agent", "split", "profile", "seed", "checkpoint", "config")
 # A user run's inputs (scenes folder, episode file, scene settings, success region) are part
 # of its identity too; a built-in dataset run has no such key, so its run.json is unchanged.
@@ -160,11 +155,17 @@ def evaluate(
             video_spec = VideoSpec(frozenset(episode_key(ep) for ep in plan[:video]), out / VIDEO_DIR,
                                    video_format)
         shares = split_for_workers(todo, workers)
-        jobs = [WorkerJob(cfg, root, split, [episode_key(plan[i]) for i in share], seed, factory, video_spec, w,
-                          episodes=[plan[i] for i in share] if len(shares) == 1 or backend.is_ray else None,
-                          user=user)
-                for w, share in enumerate(shares)]
-        _run_jobs(jobs, log, done, len(plan), agent_name, progress, backend)
+        if len(shares) > 1 and not backend.is_ray:  # spawned workers share one queue (work stealing)
+            keys = [episode_key(plan[i]) for i in todo]
+            jobs = [WorkerJob(cfg, root, split, keys, seed, factory, video_spec, w, user=user)
+                    for w in range(len(shares))]
+            bounds: list[int] | None = share_bounds(shares)
+        else:
+            jobs = [WorkerJob(cfg, root, split, [episode_key(plan[i]) for i in share], seed, factory, video_spec, w,
+                              episodes=[plan[i] for i in share], user=user)
+                    for w, share in enumerate(shares)]
+            bounds = None
+        _run_jobs(jobs, log, done, len(plan), agent_name, progress, backend, bounds)
         records = _finished(log, plan)
         missing = [ep for ep in plan if episode_key(ep) not in records]
         if missing:
@@ -307,8 +308,10 @@ def _finished(log: EpisodeLog, plan: Sequence[Episode]) -> dict[tuple[str, str],
 
 
 def _run_jobs(jobs: list[WorkerJob], log: EpisodeLog, done: dict[tuple[str, str], dict[str, Any]],
-              total: int, agent_name: str, progress: bool, backend: Backend = LOCAL) -> None:
-    """Run the jobs (inline for one, spawned processes for more, or Ray actors), logging records as they come."""
+              total: int, agent_name: str, progress: bool, backend: Backend = LOCAL,
+              bounds: list[int] | None = None) -> None:
+    """Run the jobs (inline for one, spawned processes sharing ``bounds`` for more, or Ray
+    actors), logging records as they come."""
     from tqdm import tqdm
 
     successes = sum(bool(r["success"]) for r in done.values())
@@ -317,7 +320,7 @@ def _run_jobs(jobs: list[WorkerJob], log: EpisodeLog, done: dict[tuple[str, str]
               dynamic_ncols=True) as bar:
         if count:
             bar.set_postfix(success=f"{successes / count:.3f}")
-        for record in _records(jobs, log.path, backend):
+        for record in _records(jobs, log.path, backend, bounds):
             log.append(record)
             count += 1
             successes += bool(record["success"])
@@ -325,7 +328,8 @@ def _run_jobs(jobs: list[WorkerJob], log: EpisodeLog, done: dict[tuple[str, str]
             bar.set_postfix(success=f"{successes / count:.3f}")
 
 
-def _records(jobs: list[WorkerJob], log_path: Path, backend: Backend = LOCAL) -> Iterator[dict[str, Any]]:
+def _records(jobs: list[WorkerJob], log_path: Path, backend: Backend = LOCAL,
+             bounds: list[int] | None = None) -> Iterator[dict[str, Any]]:
     if not jobs:
         return
     if backend.is_ray:
@@ -342,48 +346,4 @@ def _records(jobs: list[WorkerJob], log_path: Path, backend: Backend = LOCAL) ->
             torch.set_num_threads(threads)
             set_global_rng_state(rng)
         return
-    yield from _spawned(jobs, log_path)
-
-
-def _spawned(jobs: list[WorkerJob], log_path: Path) -> Iterator[dict[str, Any]]:
-    """Records from one spawned process per job; a worker's error stops the run with its text
-    (a user error as itself); a worker that dies is a :class:`WorkerLostError` naming the log."""
-    ctx = mp.get_context(START_METHOD)
-    messages: Any = ctx.Queue()
-    inboxes = [ctx.Queue() for _ in jobs]
-    procs = [ctx.Process(target=worker_main, args=(job.worker_id, inbox, messages), daemon=True,
-                         name=f"objnav-eval-{job.worker_id}") for job, inbox in zip(jobs, inboxes)]
-    started: list[Any] = []
-    finished: set[int] = set()
-    try:
-        for p, inbox, job in zip(procs, inboxes, jobs):
-            inbox.cancel_join_thread()  # a worker that died before reading its job must not block our exit
-            p.start()
-            started.append(p)
-            inbox.put(job)
-        while len(finished) < len(procs):
-            try:
-                kind, wid, payload = messages.get(timeout=POLL_SECONDS)
-            except queue_mod.Empty:
-                dead = [i for i, p in enumerate(procs) if i not in finished and not p.is_alive()]
-                if dead:
-                    raise WorkerLostError(
-                        f"{log_path}: eval worker {dead[0]} died (exit code {procs[dead[0]].exitcode}) without "
-                        "reporting; the finished episodes are kept, rerun the same command to resume (a script "
-                        "that calls evaluate with workers > 1 needs an `if __name__ == \"__main__\":` guard)",
-                        file=log_path)
-                continue
-            if kind == "episode":
-                yield payload
-            elif kind == "done":
-                finished.add(wid)
-            else:
-                raise_report(kind, payload, f"eval worker {wid} (finished episodes are kept)")
-    finally:
-        for p in started:
-            if p.is_alive():
-                p.terminate()
-            p.join()
-        for q in (messages, *inboxes):
-            q.close()
-
+    yield from spawned_records(jobs, log_path, bounds)

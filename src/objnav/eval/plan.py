@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import re
-from typing import Sequence
+from typing import MutableSequence, Sequence
 
 from objnav.errors import UserError
 from objnav.task.episodes import Episode, episodes_by_scene
@@ -80,6 +80,40 @@ def split_for_workers(positions: Sequence[int], workers: int) -> list[list[int]]
     chunks = min(workers, n)
     out = [list(positions[(w * n) // chunks:((w + 1) * n) // chunks]) for w in range(chunks)]
     return [c for c in out if c]
+
+
+def take_next(bounds: MutableSequence[int], worker: int) -> int | None:
+    """The next plan position for ``worker``, or None when no worker has any left.
+
+    ``bounds`` holds ``[next, end)`` per worker, flattened (``2 * worker`` and ``2 * worker + 1``):
+    the contiguous shares of :func:`split_for_workers`, consumed from the front. A worker whose
+    share is empty takes the back half of the largest remaining share (work stealing), so no
+    worker idles while another still has a queue, and each keeps walking a contiguous run of
+    houses. The caller holds the lock of a shared ``bounds`` (``multiprocessing.Array``).
+    """
+    own = 2 * worker
+    if bounds[own] < bounds[own + 1]:
+        bounds[own] += 1
+        return bounds[own] - 1
+    left = [bounds[2 * w + 1] - bounds[2 * w] for w in range(len(bounds) // 2)]
+    victim = max(range(len(left)), key=left.__getitem__)
+    if left[victim] <= 0:
+        return None
+    v = 2 * victim
+    mid = bounds[v] + left[victim] // 2  # the victim keeps [next, mid), this worker takes [mid, end)
+    bounds[own], bounds[own + 1] = mid + 1, bounds[v + 1]
+    bounds[v + 1] = mid
+    return mid
+
+
+def share_bounds(shares: Sequence[Sequence[int]]) -> list[int]:
+    """Flattened ``[next, end)`` per share of consecutive positions 0..n-1, for :func:`take_next`."""
+    out: list[int] = []
+    start = 0
+    for share in shares:
+        out += [start, start + len(share)]
+        start += len(share)
+    return out
 
 
 def video_file_stem(episode_id: str) -> str:

@@ -1,7 +1,7 @@
 """Running planned episodes in one process: env, agent, seeds, optional video, records.
 
-A worker gets its share of the plan (a few houses), builds its own ``ObjectNavEnv`` (an
-Embree scene cannot be pickled) and, for every episode, a fresh agent seeded from the
+A worker gets its share of the plan (a few houses; an idle worker takes half of another's
+remaining share), builds its own ``ObjectNavEnv`` (an Embree scene cannot be pickled) and, for every episode, a fresh agent seeded from the
 episode's identity (:func:`objnav.eval.plan.episode_seed`): no state or random stream
 crosses episodes, so results do not depend on how the plan was cut into workers or on
 resuming. Video recording is a separate object that the loop touches only when asked.
@@ -22,7 +22,7 @@ import torch
 from objnav.agents.base import Agent
 from objnav.agents.config import AgentSections
 from objnav.agents.episode import run_episode as agent_episode
-from objnav.eval.plan import EpisodeKey, episode_key, episode_seed
+from objnav.eval.plan import EpisodeKey, episode_key, episode_seed, take_next
 from objnav.eval.results import make_record
 from objnav.eval.user_episodes import UserEpisodes
 from objnav.sim.gltf_labels import UnknownCategoryWarning
@@ -77,11 +77,13 @@ class VideoSpec:
 
 @dataclass
 class WorkerJob:
-    """One worker's share of the plan; a small picklable value.
+    """One worker's episodes; a small picklable value.
 
     Spawned workers get the episode keys and read the split's episode files themselves
     (a few hundred episodes with their goals are a large pickle, and a pipe write blocks
-    until the child reads it); the inline job of a one-worker run passes ``episodes``.
+    until the child reads it): the keys of every worker's episodes, which they share
+    (:mod:`objnav.eval.local_pool`). The inline job of a one-worker run and a Ray actor's
+    job pass their own share's ``episodes``.
     """
 
     cfg: EvalSections
@@ -185,20 +187,33 @@ def job_env(job: WorkerJob, scenes_dir: Path | None = None) -> Any:
                         max_cached_houses=WORKER_CACHED_HOUSES, **extra)
 
 
-def run_job(job: WorkerJob) -> Iterator[dict[str, Any]]:
-    """Records of the job's episodes, in its plan order."""
+def run_job(job: WorkerJob, board: Any = None) -> Iterator[dict[str, Any]]:
+    """Records of the job's episodes: all of them in plan order, or, with a shared ``board``
+    (a locked ``multiprocessing.Array`` of shares, see :func:`objnav.eval.plan.take_next`),
+    the positions this worker takes from it until every share is empty."""
     episodes = job.resolve_episodes()
     env = job_env(job)
     try:
-        for i in range(len(episodes)):
+        positions: Iterator[int] = iter(range(len(episodes))) if board is None else _taken(board, job.worker_id)
+        for i in positions:
             yield run_episode(env, i, job.cfg, job.seed, job.agent_factory, job.video)
     finally:
         env.close()
 
 
-def worker_main(worker_id: int, inbox: Any, queue: Any) -> None:
+def _taken(board: Any, worker: int) -> Iterator[int]:
+    while True:
+        with board.get_lock():
+            i = take_next(board, worker)
+        if i is None:
+            return
+        yield i
+
+
+def worker_main(worker_id: int, inbox: Any, queue: Any, board: Any = None) -> None:
     """Entry point of a spawned worker: its :class:`WorkerJob` from ``inbox``, then
-    ("episode", record) messages on ``queue``, then "done".
+    ("episode", record) messages on ``queue``, then "done". With a ``board``, the job holds
+    every worker's episodes and the worker takes its positions from the board.
 
     The job comes through a queue, not the start-up pipe (a learned agent's weights are
     megabytes, and multiprocessing waits for a child to read all of that pipe, forever if
@@ -210,7 +225,7 @@ def worker_main(worker_id: int, inbox: Any, queue: Any) -> None:
     try:
         torch.set_num_threads(WORKER_THREADS)
         warnings.simplefilter("ignore", UnknownCategoryWarning)  # the parent reported them when checking
-        for record in run_job(inbox.get()):
+        for record in run_job(inbox.get(), board):
             queue.put(("episode", worker_id, record))
         queue.put(("done", worker_id, None))
     except BaseException as err:  # noqa: BLE001 - reported to the parent, which raises
