@@ -23,7 +23,7 @@ from objnav.eval.backend import Backend, BackendError, BackendKind, DataMode, Wo
     require_ray, worker_seed
 from objnav.eval.harness import EPISODES_FILE, evaluate
 from objnav.eval.plan import episode_seed, select_episodes
-from objnav.eval.rollout import RegistryAgent
+from objnav.eval.rollout import RegistryAgent, WorkerJob
 from objnav.mapping.policy_maps import policy_channels
 from objnav.task.dataset import SplitSpec, load_split
 from objnav.train.api import resolve_config, train
@@ -147,6 +147,29 @@ def test_eval_on_ray_equals_the_local_backend_though_a_worker_is_killed(session,
     assert videos[0] == videos[1] and videos[0]
 
 
+@needs_ray
+def test_an_idle_ray_actor_takes_over_half_of_a_queue(session, root: Path, local_eval: Path) -> None:
+    """Worker 1 starts with no episodes: whatever it runs it took over from worker 0."""
+    from objnav.eval.ray_backend import RayEvaluation
+
+    cfg = eval_config()
+    plan = select_episodes(load_split(root, SPLIT), PER_SCENE)
+    keys = [(ep.scene_id, ep.episode_id) for ep in plan]
+    jobs = [WorkerJob(cfg, root, SPLIT, keys, cfg.seed, RegistryAgent("random-goal"), worker_id=0, episodes=plan),
+            WorkerJob(cfg, root, SPLIT, [], cfg.seed, RegistryAgent("random-goal"), worker_id=1, episodes=[])]
+    run = RayEvaluation(session, jobs, RAY)
+    try:
+        remote = list(run.records(None))
+    finally:
+        run.close()
+    taken = run.jobs[1].episodes or []
+    assert len(plan) // 2 - 1 <= len(taken) < len(plan)  # the back half of worker 0's queue, at least once
+    assert {(ep.scene_id, ep.episode_id) for ep in taken} <= set(keys[2:])  # worker 0 starts with 2 in flight
+    got = [(r["scene_id"], r["episode_id"]) for r in remote]
+    assert sorted(got) == sorted(keys)  # each once, none lost
+    assert by_key(remote) == by_key(records(local_eval))
+
+
 def unit_setup(root: Path):
     cfg = resolve_config(tiny_config("task.max_episode_steps=15"), "drq")
     channels = policy_channels(cfg.mapping)
@@ -215,6 +238,13 @@ def test_worker_data_ships_what_a_worker_does_not_see(root: Path, tmp_path: Path
         shipped.close()
     moved = [type(f)(str(tmp_path / "elsewhere.glb"), f.size, f.sha256) for f in files]
     assert WorkerData(tuple(moved), DataMode.AUTO).needs() == [f.path for f in moved]
+    # A worker that takes over another's houses: one that started with nothing decides then.
+    assert WorkerData((), DataMode.AUTO).add(files) == []
+    assert WorkerData((), DataMode.AUTO).add(moved) == [f.path for f in moved]
+    grown = WorkerData(files[:1], DataMode.OBJECT_STORE)
+    assert grown.add(files) == [f.path for f in files[1:]]  # only what it lacks
+    with pytest.raises(BackendError, match="reads its first files in place"):
+        WorkerData(files, DataMode.AUTO).add(moved)
     with pytest.raises(BackendError, match="not found on node"):
         WorkerData(tuple(moved), DataMode.SHARED)
 

@@ -27,7 +27,8 @@ def eval_command(
     overrides: OverridesArgument = None,
     episodes_per_scene: Optional[int] = typer.Option(None, "--episodes-per-scene",
                                                      help="First N episodes of each house (default: all)."),
-    workers: int = typer.Option(1, help="Worker processes (each loads only its share of the houses)."),
+    workers: int = typer.Option(1, help="Worker processes (each starts on its own share of the houses; one that "
+                                           "is done takes half of the largest share left)."),
     video: int = typer.Option(0, "--video", help="Record videos of the first K episodes."),
     video_format: str = typer.Option("gif", "--video-format", help="gif, or mp4 (needs imageio-ffmpeg)."),
     checkpoint: Optional[Path] = typer.Option(None, "--checkpoint", help="Checkpoint of a learned agent."),

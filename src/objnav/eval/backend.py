@@ -231,19 +231,36 @@ class WorkerData:
     def __init__(self, files: tuple[DataFile, ...], mode: DataMode) -> None:
         self.files, self.mode = files, mode
         self.staged: Path | None = None
-        if mode is DataMode.SHARED:
+        self.in_place = self._in_place(files)
+
+    def _in_place(self, files: Sequence[DataFile]) -> bool:
+        if self.mode is DataMode.SHARED:
             absent = [f.path for f in files if not f.present(check_hash=False)]
             if absent:
                 import socket
 
                 raise BackendError(f"{absent[0]}: not found on node {socket.gethostname()} (data mode 'shared'); "
                                    "put the dataset on a folder every node sees, or use data mode 'auto'")
-        self.in_place = mode is DataMode.SHARED or (
-            mode is DataMode.AUTO and all(f.present(check_hash=True) for f in files))
+        return self.mode is DataMode.SHARED or (
+            self.mode is DataMode.AUTO and all(f.present(check_hash=True) for f in files))
 
     def needs(self) -> list[str]:
         """Paths the driver must send (all of them unless the files are read in place)."""
         return [] if self.in_place else [f.path for f in self.files]
+
+    def add(self, files: Sequence[DataFile]) -> list[str]:
+        """More files (houses of a share taken over from another worker): the paths to send."""
+        new = tuple(f for f in files if f not in self.files)
+        if not self.files:  # a worker that started with nothing decides now
+            self.files, self.in_place = new, self._in_place(new)
+            return self.needs()
+        if self.in_place and not self._in_place(new):
+            import socket
+
+            raise BackendError(f"{new[0].path}: this node ({socket.gethostname()}) reads its first files in place "
+                               "but does not see these; use data mode 'object_store'")
+        self.files += new
+        return [] if self.in_place else [f.path for f in new]
 
     def receive(self, path: str, data: bytes) -> None:
         """Write one shipped file into the private folder, checking it arrived whole."""

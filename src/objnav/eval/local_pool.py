@@ -25,7 +25,8 @@ START_METHOD = "spawn"
 BOUND_TYPECODE = "q"  # plan positions, signed 64-bit
 
 
-def spawned_records(jobs: list[WorkerJob], log_path: Path, bounds: Sequence[int] | None = None) -> Iterator[dict[str, Any]]:
+def spawned_records(jobs: list[WorkerJob], log_path: Path,
+                    bounds: Sequence[int] | None = None) -> Iterator[dict[str, Any]]:
     """Records from one spawned process per job, as they finish.
 
     With ``bounds`` (``[next, end)`` per job, flattened, as :func:`objnav.eval.plan.share_bounds`

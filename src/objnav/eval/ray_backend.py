@@ -6,6 +6,10 @@ from the episode's identity), and returns the episode's log record. The driver k
 :data:`IN_FLIGHT` episodes queued per actor so an actor never waits for the network, and
 yields records as they arrive; the harness appends them to ``episodes.jsonl``.
 
+An actor whose own share is done and that has nothing in flight takes over the back half
+of the largest queue left (:meth:`RayEvaluation._take_over`): it gets those episodes and the
+files of their houses it lacks, so no actor idles while another has a queue.
+
 A lost actor (killed, its node gone) is replaced by a new one (a new incarnation, seeded
 by :func:`objnav.eval.backend.worker_seed`); the episodes it had not returned go to the
 new actor in plan order. A record is yielded only from a call of the live incarnation, so
@@ -42,6 +46,7 @@ from objnav.eval.backend import (
     worker_seed,
 )
 from objnav.eval.plan import episode_key
+from objnav.task.episodes import Episode
 from objnav.eval.rollout import WORKER_THREADS, RegistryAgent, VideoSpec, WorkerJob, job_env, \
     run_episode, seed_everything
 from objnav.fileio import atomic_write_bytes
@@ -65,6 +70,7 @@ class EvalActor:
         self.job, self.data = job, WorkerData(files, backend.data)
         self.env: Any = None
         self.factory = job.agent_factory
+        self.factory_ready = False
         self.video_dir: Path | None = None
 
     def needs(self) -> list[str]:
@@ -73,11 +79,21 @@ class EvalActor:
     def receive(self, path: str, data: bytes) -> None:
         self.data.receive(path, data)
 
+    def adopt(self, episodes: list[Episode], files: tuple[DataFile, ...]) -> list[str]:
+        """Take over ``episodes`` of another worker's share (they follow this job's own, by
+        position); returns the paths of the files this worker still needs sent."""
+        self.job = dataclasses.replace(self.job, episodes=[*(self.job.episodes or []), *episodes])
+        if self.env is not None:
+            self.env.close()
+            self.env = None  # rebuilt with every episode on the next run
+        return self.data.add(files)
+
     def _setup(self) -> None:
         job = self.job
-        if isinstance(self.factory, RegistryAgent) and self.factory.checkpoint:
+        if not self.factory_ready and isinstance(self.factory, RegistryAgent) and self.factory.checkpoint:
             local = self.data.local(Path(self.factory.checkpoint))
             self.factory = dataclasses.replace(self.factory, checkpoint=str(local))
+        self.factory_ready = True
         self.env = job_env(job, self.data.local(job.scenes_dir))
 
     def run(self, index: int) -> tuple[dict[str, Any], dict[str, bytes]]:
@@ -156,10 +172,39 @@ class RayEvaluation:
 
     def _feed(self, w: int) -> None:
         queued = sum(1 for worker, _ in self.pending.values() if worker == w)
+        if not queued and not self.todo[w]:
+            self._take_over(w)
+            queued = sum(1 for worker, _ in self.pending.values() if worker == w)  # a restart feeds it
         while queued < IN_FLIGHT and self.todo[w]:
             index = self.todo[w].popleft()
             self.pending[self.actors[w].run.remote(index)] = (w, index)
             queued += 1
+
+    def _take_over(self, w: int) -> None:
+        """Idle worker ``w`` takes the back half of the largest queue left (see take_next).
+
+        Only an idle actor is asked (its calls run in order, so the driver would otherwise
+        wait for its episodes in flight). The driver's copy of its job and files grows too,
+        so a new incarnation after a loss starts with everything it has taken over.
+        """
+        victim = max(range(len(self.todo)), key=lambda v: len(self.todo[v]))
+        left = len(self.todo[victim])
+        if victim == w or left == 0:
+            return
+        moved = [self.todo[victim].pop() for _ in range(left - left // 2)][::-1]
+        episodes = [self.jobs[victim].resolve_episodes()[i] for i in moved]
+        own = self.jobs[w].episodes or []
+        scenes = Path(self.jobs[w].scenes_dir).resolve()
+        new_paths = [p for p in house_files(scenes, [ep.scene_id for ep in episodes])
+                     if str(p) not in {f.path for f in self.files[w]}]
+        files = describe(new_paths)
+        self.jobs[w] = dataclasses.replace(self.jobs[w], episodes=[*own, *episodes])
+        self.files[w] = (*self.files[w], *files)
+        self.todo[w].extend(range(len(own), len(own) + len(episodes)))
+        try:
+            self.shipper.ship(self.actors[w], self.ray.get(self.actors[w].adopt.remote(episodes, files)))
+        except self.lost:
+            self._restart(w)  # the new incarnation starts with the extended job and is fed from it
 
     def _restart(self, w: int) -> None:
         """Worker ``w`` is gone: requeue what it had not returned, in plan order, and replace it."""

@@ -1,10 +1,11 @@
 """Running planned episodes in one process: env, agent, seeds, optional video, records.
 
 A worker gets its share of the plan (a few houses; an idle worker takes half of another's
-remaining share), builds its own ``ObjectNavEnv`` (an Embree scene cannot be pickled) and, for every episode, a fresh agent seeded from the
-episode's identity (:func:`objnav.eval.plan.episode_seed`): no state or random stream
-crosses episodes, so results do not depend on how the plan was cut into workers or on
-resuming. Video recording is a separate object that the loop touches only when asked.
+remaining share), builds its own ``ObjectNavEnv`` (an Embree scene cannot be pickled)
+and, for every episode, a fresh agent seeded from the episode's identity
+(:func:`objnav.eval.plan.episode_seed`): no state or random stream crosses episodes, so
+results do not depend on how the plan was cut into workers, on which worker ran an
+episode, or on resuming. Video recording is a separate object that the loop touches only when asked.
 """
 
 from __future__ import annotations
