@@ -235,6 +235,18 @@ def test_agents_use_the_perception_setting_and_the_oracle_keeps_ground_truth(tmp
         make_agent("frontier", bad, 0)
 
 
+def test_the_learner_checks_weights_without_keeping_them(tmp_path: Path) -> None:
+    from objnav.perception import factory
+    from objnav.train.config import load_config
+
+    bad = load_config("cpu", overrides=["perception.kind=learned", f"perception.weights={tmp_path / 'x.pt'}"])
+    with pytest.raises(WeightsError, match="x.pt: segmenter weights file not found"):
+        factory.check_segmenter(bad.perception)  # the same error as make_segmenter
+    factory._load.cache_clear()
+    factory.check_segmenter(load_config("cpu").perception)  # the committed weights load
+    assert factory._load.cache_info().currsize == 0  # and are not kept in this process
+
+
 def test_cli_reports_bad_weights_in_one_line(tmp_path: Path) -> None:
     from typer.testing import CliRunner
 

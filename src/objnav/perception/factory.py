@@ -41,3 +41,14 @@ def make_segmenter(cfg: PerceptionConfig) -> Segmenter:
     path = weights_path(cfg)
     mtime = path.stat().st_mtime_ns if path.is_file() else -1
     return _load(cfg.kind, str(path), mtime, cfg.maskrcnn_min_score)
+
+
+def check_segmenter(cfg: PerceptionConfig) -> None:
+    """Load ``cfg``'s weights once and drop them: the same errors as :func:`make_segmenter`,
+    without keeping the model in this process (a learner that only checks the file must
+    not hold a 170 MB Mask R-CNN that its workers load for themselves)."""
+    cfg.validate()
+    if cfg.kind != "gt":
+        path = weights_path(cfg)
+        _load.__wrapped__(cfg.kind, str(path), -1, cfg.maskrcnn_min_score)
+

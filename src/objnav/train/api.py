@@ -27,7 +27,7 @@ from objnav.eval.backend import LOCAL, Backend
 from objnav.eval.plan import plan_digest, select_episodes
 from objnav.fileio import atomic_write_text, folder_lock
 from objnav.mapping.policy_maps import policy_channels
-from objnav.perception.factory import make_segmenter
+from objnav.perception.factory import check_segmenter
 from objnav.perception.learned import WeightsError
 from objnav.task.dataset import DEFAULT_ROOT, SplitSpec, check_scene_files, ensure_dataset, load_split, split_spec
 from objnav.sim.scene_source import DEFAULT_SETTINGS, SceneSettings
@@ -209,7 +209,7 @@ def _train_held(agent: str, cfg: Config, run_dir: Path, root: Path, resume: bool
     if note:
         notice(note)
     try:  # read here, or a missing file would first fail in every worker, after they started
-        make_segmenter(cfg.perception)
+        check_segmenter(cfg.perception)
     except WeightsError as err:
         raise TrainError(f"perception.kind '{cfg.perception.kind}': {err}") from None
     train_spec = _split(train_split or cfg.train.train_split)
