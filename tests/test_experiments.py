@@ -15,7 +15,8 @@ from objnav.experiments import TABLES, ExperimentError, run_table
 from objnav.experiments.report import _average, _spread_lines
 from objnav.experiments.runner import finished_evaluation, part_config, run_folder, table_frames, trained_frames
 from objnav.experiments.status import PartStatus, status_markdown, table_status, write_so_far
-from objnav.experiments.specs import GT_DRQ, OURS, PLAIN_DRQ, TABLE2_SPLITS, Budget
+from objnav.experiments.seeds import minus_fixed, seed_lines, seed_mean, seed_summary, welch_difference
+from objnav.experiments.specs import GT_DRQ, OURS, PLAIN_DRQ, SEEDS_PER_ROW, TABLE2_SPLITS, Budget
 from objnav.train.config import load_config
 from train_helpers import TINY, TRAIN_SPLIT, VAL_SPLIT
 
@@ -101,6 +102,80 @@ def test_table2_splits_differ_in_seed_and_houses_and_share_split1_with_table1() 
     table3 = {p.label: p for p in TABLES["table3"].parts}
     assert table3["Random shift"].name == TABLES["table1"].ours
     assert table3["Flip"].overrides == ("drq.augmentation=flip",)
+
+
+def test_the_seeds_table_trains_table1s_learned_rows_with_only_the_seed_changed() -> None:
+    spec, table1 = TABLES["seeds"], {p.name: p for p in TABLES["table1"].parts}
+    assert spec.budget is Budget.FULL and spec.paper_table == "table1"  # Table I's budget and comparison
+    names = [p.name for p in spec.parts]
+    assert len(names) == len(set(names)) == 2 * SEEDS_PER_ROW + 1
+    for label, group in spec.seed_groups:
+        base = table1[group[0]]  # seed 0 is Table I's own run, reused where it exists
+        assert label == base.label and spec.parts[names.index(group[0])].overrides == base.overrides
+        for k, name in enumerate(group[1:], start=1):
+            part = spec.parts[names.index(name)]
+            assert part.agent == base.agent and part.overrides == (*base.overrides, f"seed={k}")
+    assert spec.fixed_rows == ("frontier",) and spec.parts[-1].reference
+
+
+def test_seed_statistics_against_hand_computed_intervals() -> None:
+    m = seed_mean([0.5, 0.6, 0.7])  # sd 0.1; t(0.975, 2) = 4.3027 (tables): half-width 4.3027 x 0.1 / sqrt(3)
+    assert (m["n"], m["mean"], m["sd"]) == (3, pytest.approx(0.6), pytest.approx(0.1))
+    assert m["ci95"] == pytest.approx([0.6 - 0.248414, 0.6 + 0.248414], abs=1e-5)
+    # Equal spreads and sizes: Welch's df is 2 (n - 1) = 4, t(0.975, 4) = 2.7764; se = sqrt(2 x 0.01 / 3).
+    w = welch_difference([0.5, 0.6, 0.7], [0.3, 0.4, 0.5])
+    assert w["mean"] == pytest.approx(0.2) and w["df"] == pytest.approx(4.0)
+    assert w["ci95"] == pytest.approx([0.2 - 0.226697, 0.2 + 0.226697], abs=1e-5)
+    f = minus_fixed([0.5, 0.6, 0.7], 0.55)
+    assert f["mean"] == pytest.approx(0.05) and f["ci95"] == pytest.approx([0.05 - 0.248414, 0.05 + 0.248414], abs=1e-5)
+    assert seed_mean([0.4])["ci95"] == [None, None] and welch_difference([0.4], [0.3, 0.5])["ci95"] == [None, None]
+
+
+def test_the_seeds_tables_summary_reads_each_rows_mean() -> None:
+    spec = TABLES["seeds"]
+    (ours_label, ours), (other_label, other) = spec.seed_groups
+    means = {**{n: 0.5 + 0.01 * k for k, n in enumerate(ours)}, **{n: 0.45 for n in other}, "frontier": 0.55}
+    parts = {p.name: p for p in spec.parts}
+    rows = [{"part": parts[n], "summary": {m: {"mean": v} for m in ("success", "spl", "dts")}} for n, v in means.items()]
+    summary = seed_summary(spec, rows)
+    assert summary["groups"][ours_label]["success"]["mean"] == pytest.approx(0.5 + 0.01 * (SEEDS_PER_ROW - 1) / 2)
+    assert summary["groups"][other_label]["success"]["sd"] == pytest.approx(0.0)
+    diff = summary["ours_minus"][other_label]["success"]
+    assert diff["mean"] == pytest.approx(0.05 + 0.01 * (SEEDS_PER_ROW - 1) / 2) and diff["ci95"][0] > 0
+    assert summary["minus_fixed"][f"{ours_label} minus Nearest frontier"]["success"]["mean"] == pytest.approx(
+        0.5 + 0.01 * (SEEDS_PER_ROW - 1) / 2 - 0.55)
+    text = "\n".join(seed_lines(summary))
+    assert f"| {ours_label} | {SEEDS_PER_ROW} | 0.540 [" in text and "Welch" in text
+    assert seed_lines(seed_summary(TABLES["table1"], rows)) == []  # a table without seed groups adds nothing
+
+
+def test_the_seeds_table_is_written_with_its_summary_over_seeds(tmp_path: Path) -> None:
+    from objnav.eval.results import record_line, summarize_records, write_summary
+    from objnav.experiments.report import write_report
+    from objnav.experiments.runner import PartResult
+
+    spec = TABLES["seeds"]
+    results = []
+    for i, part in enumerate(spec.parts):
+        folder = tmp_path / "evals" / part.name
+        folder.mkdir(parents=True)
+        wins = [True, i % 2 == 0, i % 3 == 0, False]  # a made-up pattern per row
+        records = [{"episode_id": f"e{k}", "scene_id": "val/h.glb", "category": "bed", "success": w,
+                    "spl": 0.5 * w, "softspl": 0.5, "dts": 0.0 if w else 2.0, "path_length": 4.0, "collisions": 0,
+                    "steps": 30, "start_distance": 2.0, "stop_called": True, "seconds": 1.0}
+                   for k, w in enumerate(wins)]
+        (folder / "episodes.jsonl").write_bytes(b"".join(record_line(r) for r in records))
+        write_summary(folder, {"agent": part.agent, "split": "val", "plan_digest": "same", **summarize_records(records)})
+        results.append(PartResult(part, folder / "summary.json"))
+    md = write_report(spec, results, tmp_path, profile="cpu", command="objnav experiment seeds",
+                      episodes_per_scene=4, frames_per_run=FRAMES)
+    text = md.read_text()
+    assert md.name == "seeds.md" and "Over the seeds" in text and "Welch" in text
+    assert "| SemExp | 0.579 | 0.280 | 2.050 |" in text  # the paper's Table I beside it
+    doc = json.loads((tmp_path / "seeds.json").read_text())
+    ours_label, ours = spec.seed_groups[0]
+    expected = sum(next(r for r in doc["rows"] if r["part"] == n)["success"]["mean"] for n in ours) / len(ours)
+    assert doc["seeds"]["groups"][ours_label]["success"]["mean"] == pytest.approx(expected)
 
 
 def test_average_row_is_the_per_episode_mean_of_the_splits() -> None:

@@ -1,4 +1,4 @@
-"""``objnav experiment table1|table2|table3``: a thin layer over :func:`objnav.experiments.run_table`.
+"""``objnav experiment table1|table2|table3|seeds``: a thin layer over :func:`objnav.experiments.run_table`.
 
 Mounted in :mod:`objnav.cli` with ``register_experiment_command(app)``.
 """
@@ -25,8 +25,9 @@ def _show_table(md: Path) -> None:
 
 
 def experiment_command(
-    table: str = typer.Argument(..., help="table1 (Random, SemExp, ours), table2 (five splits) or table3 "
-                                          "(augmentations)."),
+    table: str = typer.Argument(..., help="table1 (Random, SemExp, ours), table2 (five splits), table3 "
+                                          "(augmentations) or seeds (Table I's DrQ and SemExp, 9 seeds each, "
+                                          "against frontier)."),
     profile: ProfileOption = "cpu",
     out: Path = typer.Option(Path("results/paper"), help="Folder of the tables, charts and evaluations."),
     runs: Path = typer.Option(Path("runs/experiments"), help="Folder of the training runs (<runs>/<profile>/<part>)."),

@@ -20,11 +20,11 @@ from objnav.eval.plan import EvalError
 from objnav.eval.provenance import git_commit, machine_info
 from objnav.eval.results import (FAILURE_COLUMNS, episode_records, evaluated_checkpoint, format_stat, load_summary,
                                  metric_stat, paired_difference)
-from objnav.experiments.specs import PAPER_NUMBERS, Budget, TableSpec
+from objnav.experiments.seeds import seed_lines, seed_summary
+from objnav.experiments.specs import METRICS, PAPER_NUMBERS, Budget, TableSpec
 from objnav.fileio import atomic_path, atomic_write_text
 from objnav.train.metrics_log import METRICS_FILE, TrainingSummary, read_metrics, summarize_training
 
-METRICS = (("success", "Success ↑"), ("spl", "SPL ↑"), ("dts", "DTS (m) ↓"))
 BAR_FIGURE_SIZE = (11.0, 4.2)
 BAR_LABEL_CHARS = 30  # a bar's name is wrapped at this many characters a line
 CURVE_FIGURE_SIZE = (11.0, 4.2)
@@ -176,7 +176,7 @@ def _training_lines(training: dict[Path, _Run]) -> list[str]:
 def _paper_lines(spec: TableSpec) -> list[str]:
     lines = ["", "The paper's numbers (Gibson val, 1000 episodes; another simulator, so an ordering to "
              "compare, not a target):", "", f"| {spec.first_column} | Success | SPL | DTS (m) |", "|---|---|---|---|"]
-    lines += [f"| {n} | {s:.3f} | {p:.3f} | {d:.3f} |" for n, s, p, d in PAPER_NUMBERS[spec.name]]
+    lines += [f"| {n} | {s:.3f} | {p:.3f} | {d:.3f} |" for n, s, p, d in PAPER_NUMBERS[spec.paper_table or spec.name]]
     return lines
 
 
@@ -315,6 +315,8 @@ def write_report(spec: TableSpec, results: Sequence[Any], out: Path, *, profile:
     lines += [budget, ""] if budget else []
     lines += _table_lines(spec, rows, average, partial=bool(pending))
     lines += _difference_lines(spec, rows)
+    seeds = seed_summary(spec, rows)
+    lines += seed_lines(seeds)
     lines += _outcome_lines(rows)
     lines += _training_lines(training)
     lines += _paper_lines(spec)
@@ -329,6 +331,6 @@ def write_report(spec: TableSpec, results: Sequence[Any], out: Path, *, profile:
                      **{m: r["summary"][m] for m, _ in METRICS}} for r in rows],
            "training": [{"label": run.label, **dataclasses.asdict(run.summary)} for run in training.values()
                         if run.summary is not None],
-           "average": average}
+           "average": average, **({"seeds": seeds} if seeds else {})}
     atomic_write_text(out / f"{spec.name}.json", json.dumps(doc, indent=1) + "\n")
     return md

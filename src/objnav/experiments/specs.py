@@ -15,6 +15,12 @@ from dataclasses import dataclass
 
 LEARNED = ("drq", "semexp")
 TABLE2_SPLITS = 5  # the paper: five repetitions, each on 10 train houses drawn at random
+# Seeds per learned row of the seeds table, fixed before any of its runs: the number
+# results/paper/seed_spread.md gives for a gap of the paper's size (0.058 success) to show
+# at 95% in 80% of experiments, from three seeds' spread (sd 0.043) at the cpu profile.
+SEEDS_PER_ROW = 9
+# The tables' metrics, as (summary key, column heading).
+METRICS = (("success", "Success ↑"), ("spl", "SPL ↑"), ("dts", "DTS (m) ↓"))
 TABLE3_AUGMENTATIONS = (("flip", "Flip"), ("grayscale", "Grayscale"), ("rotate", "Rotate"))
 
 
@@ -54,6 +60,11 @@ class TableSpec:
     ours: str
     average_row: bool = False
     budget: Budget = Budget.FULL
+    # Rows that are seeds of one setting, summarised over the seeds: (label, part names);
+    # the first group is ours. ``fixed_rows`` are the untrained rows set against each group.
+    seed_groups: tuple[tuple[str, tuple[str, ...]], ...] = ()
+    fixed_rows: tuple[str, ...] = ()
+    paper_table: str | None = None  # whose numbers of the paper go beside it (default: its name)
 
     def trainer(self, part: Part) -> Part:
         """The part whose run ``part`` evaluates (itself unless ``part.run`` names another)."""
@@ -71,6 +82,21 @@ GT_DRQ = Part("drq_gt", "Our framework (DrQ), ground-truth perception", "drq", r
               eval_overrides=("perception.kind=gt",), run=OURS.name)
 
 
+SEMEXP = Part("semexp", "SemExp (PPO)", "semexp")
+FRONTIER = Part("frontier", "Nearest frontier", "frontier", reference=True)
+
+
+def _seed_part(base: Part, seed: int) -> Part:
+    """``base`` trained with another seed (nothing else changed); seed 0 is Table I's own run."""
+    name = base.name if seed == 0 else f"{base.name}_seed{seed}"
+    overrides = (*base.overrides, f"seed={seed}") if seed else base.overrides
+    return Part(name, f"{base.label}, seed {seed}", base.agent, overrides)
+
+
+def _seed_rows(base: Part) -> tuple[Part, ...]:
+    return tuple(_seed_part(base, s) for s in range(SEEDS_PER_ROW))
+
+
 def _split_part(index: int) -> Part:
     """Split ``index`` (1-based) of Table II: its own seed and its own draw of train houses."""
     if index == 1:
@@ -82,9 +108,8 @@ def _split_part(index: int) -> Part:
 TABLES: dict[str, TableSpec] = {
     "table1": TableSpec(
         "table1", "Table I: our framework against the baselines (val split)", "Method",
-        (Part("random", "Random", "random"), Part("semexp", "SemExp (PPO)", "semexp"), OURS, PLAIN_DRQ, GT_DRQ,
-         Part("random-goal", "Random long-term goal", "random-goal", reference=True),
-         Part("frontier", "Nearest frontier", "frontier", reference=True)),
+        (Part("random", "Random", "random"), SEMEXP, OURS, PLAIN_DRQ, GT_DRQ,
+         Part("random-goal", "Random long-term goal", "random-goal", reference=True), FRONTIER),
         ours=OURS.name),
     "table2": TableSpec(
         "table2", f"Table II: our framework on {TABLE2_SPLITS} draws of the train houses", "Split",
@@ -95,6 +120,12 @@ TABLES: dict[str, TableSpec] = {
         tuple(Part(f"drq_{aug}", label, "drq", (f"drq.augmentation={aug}",)) for aug, label in TABLE3_AUGMENTATIONS)
         + (Part(OURS.name, "Random shift", "drq"),),
         ours=OURS.name, budget=Budget.ABLATION),
+    "seeds": TableSpec(
+        "seeds", f"Table I's learned rows over {SEEDS_PER_ROW} seeds each (val split)", "Method",
+        _seed_rows(OURS) + _seed_rows(SEMEXP) + (FRONTIER,), ours=OURS.name,
+        seed_groups=((OURS.label, tuple(p.name for p in _seed_rows(OURS))),
+                     (SEMEXP.label, tuple(p.name for p in _seed_rows(SEMEXP)))),
+        fixed_rows=(FRONTIER.name,), paper_table="table1"),
 }
 
 # SPEC section 5: the paper's numbers (Gibson val), shown beside ours; not targets.

@@ -1,0 +1,120 @@
+"""Rows that are seeds of one setting, summarised over their seeds (the seeds table).
+
+One training run per row decides nothing when seeds of one config spread by more than the
+gaps between configs (results/paper/seed_spread.md: sd 0.043 of success over three DrQ
+seeds). Here each group's seeds are the sample: the mean over seeds with Student's t
+interval, and the difference of two groups with Welch's interval (seeds of different
+groups are independent runs). Each seed's value is its mean over the same paired val
+episodes, so the seed spread already holds one evaluation's episode noise. A fixed row
+(frontier) is one evaluation; its own episode noise (about 0.016 of success over 1000
+episodes) is left out of the group-minus-fixed interval, which is said beside it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+from scipy import stats as scipy_stats
+
+from objnav.experiments.specs import METRICS, TableSpec
+
+CONFIDENCE = 0.95
+
+
+def seed_mean(values: Sequence[float]) -> dict[str, Any]:
+    """Mean over seeds, its standard deviation (n - 1) and the t interval of the mean."""
+    n = len(values)
+    mean = sum(values) / n
+    if n < 2:
+        return {"n": n, "mean": mean, "sd": None, "ci95": [None, None]}
+    sd = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1))
+    half = float(scipy_stats.t.ppf(0.5 + CONFIDENCE / 2, n - 1)) * sd / math.sqrt(n)
+    return {"n": n, "mean": mean, "sd": sd, "ci95": [mean - half, mean + half]}
+
+
+def welch_difference(a: Sequence[float], b: Sequence[float]) -> dict[str, Any]:
+    """mean(a) - mean(b) with Welch's t interval (unequal spreads, Welch-Satterthwaite df)."""
+    diff = sum(a) / len(a) - sum(b) / len(b)
+    if len(a) < 2 or len(b) < 2:
+        return {"mean": diff, "ci95": [None, None], "df": None}
+    va, vb = seed_mean(a)["sd"] ** 2 / len(a), seed_mean(b)["sd"] ** 2 / len(b)
+    se = math.sqrt(va + vb)
+    if se == 0.0:
+        return {"mean": diff, "ci95": [diff, diff], "df": None}
+    df = (va + vb) ** 2 / (va ** 2 / (len(a) - 1) + vb ** 2 / (len(b) - 1))
+    half = float(scipy_stats.t.ppf(0.5 + CONFIDENCE / 2, df)) * se
+    return {"mean": diff, "ci95": [diff - half, diff + half], "df": df}
+
+
+def minus_fixed(a: Sequence[float], value: float) -> dict[str, Any]:
+    """mean(a) - ``value`` with the t interval of a's mean (``value`` taken as exact)."""
+    m = seed_mean(a)
+    lo, hi = m["ci95"]
+    return {"mean": m["mean"] - value, "ci95": [None if lo is None else lo - value, None if hi is None else hi - value]}
+
+
+def _cell(stat: dict[str, Any]) -> str:
+    lo, hi = stat["ci95"]
+    if lo is None:
+        return f"{stat['mean']:.3f}"
+    return f"{stat['mean']:.3f} [{lo:.3f}, {hi:.3f}]"
+
+
+def group_values(rows: Sequence[dict[str, Any]], names: Sequence[str], metric: str) -> list[float]:
+    by_name = {r["part"].name: r for r in rows}
+    return [float(by_name[n]["summary"][metric]["mean"]) for n in names if n in by_name]
+
+
+def seed_summary(spec: TableSpec, rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Each group over its seeds, ours minus each other group, each group minus each fixed row."""
+    if not spec.seed_groups:
+        return {}
+    by_name = {r["part"].name: r for r in rows}
+    groups = {label: {m: group_values(rows, names, m) for m, _ in METRICS} for label, names in spec.seed_groups}
+    ours_label = spec.seed_groups[0][0]
+    fixed = [by_name[n] for n in spec.fixed_rows if n in by_name]
+    return {
+        "groups": {label: {m: seed_mean(v) for m, v in values.items() if v} for label, values in groups.items()},
+        "ours_minus": {label: {m: welch_difference(groups[ours_label][m], groups[label][m]) for m, _ in METRICS
+                               if groups[ours_label][m] and groups[label][m]}
+                       for label in groups if label != ours_label},
+        "minus_fixed": {f"{label} minus {r['part'].label}": {
+            m: minus_fixed(groups[label][m], float(r["summary"][m]["mean"]))
+            for m, _ in METRICS if groups[label][m]} for label in groups for r in fixed},
+    }
+
+
+def seed_lines(summary: dict[str, Any]) -> list[str]:
+    """The Markdown of :func:`seed_summary` (nothing for a table without seed groups)."""
+    if not summary:
+        return []
+    head = " | ".join(name for _, name in METRICS)
+    lines = ["", f"Over the seeds: each group's seeds as the sample, mean [{CONFIDENCE:.0%} t interval of the mean] "
+             "(each seed's value is its mean over the paired val episodes):", "",
+             f"| Group | Seeds | {head} | sd of success |", "|---|---:|" + "---|" * len(METRICS) + "---:|"]
+    for label, by_metric in summary["groups"].items():
+        success = by_metric.get("success")
+        n = success["n"] if success else 0
+        sd = "n/a" if not success or success["sd"] is None else f"{success['sd']:.3f}"
+        lines.append(f"| {label} | {n} | " + " | ".join(_cell(by_metric[m]) if m in by_metric else "n/a"
+                                                       for m, _ in METRICS) + f" | {sd} |")
+    lines += _labelled_rows(f"Ours minus each other group over seeds (Welch's {CONFIDENCE:.0%} interval; one that "
+                            "excludes 0 is a difference these seeds resolve):", "Ours minus", summary["ours_minus"])
+    lines += _labelled_rows(f"Each group minus a fixed row ({CONFIDENCE:.0%} t interval of the group's mean; the "
+                            "fixed row's own episode noise, about 0.016 of success, is not in it):", "Difference",
+                            summary["minus_fixed"])
+    return lines
+
+
+def _labelled_rows(title: str, first_column: str, entries: dict[str, dict[str, Any]]) -> list[str]:
+    """A titled Markdown table of one labelled row per entry, a cell per metric."""
+    if not entries:
+        return []
+    lines = ["", title, "", f"| {first_column} | " + " | ".join(name for _, name in METRICS) + " |",
+             "|---|" + "---|" * len(METRICS)]
+    for label, by_metric in entries.items():
+        lines.append(f"| {label} | " + " | ".join(_cell(by_metric[m]) if m in by_metric else "n/a"
+                                                 for m, _ in METRICS) + " |")
+    return lines
