@@ -46,10 +46,10 @@ from objnav.eval.backend import (
     worker_seed,
 )
 from objnav.eval.plan import episode_key
-from objnav.task.episodes import Episode
 from objnav.eval.rollout import WORKER_THREADS, RegistryAgent, VideoSpec, WorkerJob, job_env, \
     run_episode, seed_everything
 from objnav.fileio import atomic_write_bytes
+from objnav.task.episodes import Episode
 
 IN_FLIGHT = 2  # episodes queued on each actor: the next starts while a record travels back
 VIDEO_PREFIX = "objnav-ray-video-"
@@ -140,8 +140,9 @@ class RayEvaluation:
                      for job in jobs]
         paths = [job_files(job) for job in self.jobs]
         unique = sorted({p for ps in paths for p in ps})
-        described = dict(zip(unique, describe(unique)))  # each file hashed once, whatever the jobs share
-        self.files = [tuple(described[p] for p in ps) for ps in paths]
+        # Each file hashed once, whatever the jobs share (and whoever takes a share over).
+        self.described = dict(zip(unique, describe(unique)))
+        self.files = [tuple(self.described[p] for p in ps) for ps in paths]
         self.actor_class = ray.remote(num_cpus=backend.worker_cpus)(EvalActor)
         self.lost = lost_worker_errors(ray)
         self.shipper = Shipper(ray)
@@ -195,9 +196,9 @@ class RayEvaluation:
         episodes = [self.jobs[victim].resolve_episodes()[i] for i in moved]
         own = self.jobs[w].episodes or []
         scenes = Path(self.jobs[w].scenes_dir).resolve()
-        new_paths = [p for p in house_files(scenes, [ep.scene_id for ep in episodes])
-                     if str(p) not in {f.path for f in self.files[w]}]
-        files = describe(new_paths)
+        held = {f.path for f in self.files[w]}
+        files = tuple(self.described[p] for p in house_files(scenes, [ep.scene_id for ep in episodes])
+                      if str(p) not in held)
         self.jobs[w] = dataclasses.replace(self.jobs[w], episodes=[*own, *episodes])
         self.files[w] = (*self.files[w], *files)
         self.todo[w].extend(range(len(own), len(own) + len(episodes)))
