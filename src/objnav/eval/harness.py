@@ -10,8 +10,8 @@ Episodes come from the built-in dataset (``root``, ``split``) or from a user's H
 episode file and scenes folder (``episodes``, ``scenes``; :mod:`objnav.eval.user_episodes`),
 which are only read.
 Workers are spawned processes (:mod:`objnav.eval.local_pool`) or Ray actors; each builds its
-own env and agents, starts on one contiguous share of the plan and, locally, takes half of
-another worker's remaining share once its own is empty.
+own env and agents, starts on one contiguous share of the plan and, once its own is empty,
+takes over half of the largest share left.
 """
 
 from __future__ import annotations
