@@ -6,6 +6,8 @@ differ from the profile. A row may evaluate another row's run with evaluation-on
 overrides (Table I's DrQ with ground-truth perception). Parts with the same name and
 budget are the same run: Table II's first split is Table III's random-shift row, and also
 Table I's DrQ when ``experiment.ablation_frames`` is unset, trained and evaluated once.
+The seeds table is not the paper's: Table I's two trained rows again with only the seed
+changed (its seed 0 is Table I's own run), so that one run per row is not all there is.
 """
 
 from __future__ import annotations
