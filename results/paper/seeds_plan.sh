@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# The seeds table's parts on one machine, one at a time, in the README's order ("Seeds per
+# row: the plan"): drq_seed1, semexp_seed1, drq_seed2, ... A finished part is skipped, a
+# stopped one resumes from its last.pt, so rerunning this after an interruption goes on
+# where it stopped. Commit each finished row's results/paper/training/<run> and
+# results/paper/evals/<row>-<frames>f as it lands. Argument: a checkout (a frozen worktree)
+# whose src/ is imported instead of this one's, so the code cannot change under a run.
+#
+#   bash results/paper/seeds_plan.sh /work/frozen4 > seeds.log 2>&1 &
+set -euo pipefail
+src="${1:?usage: seeds_plan.sh FROZEN_CHECKOUT}/src"
+[ -d "$src/objnav" ] || { echo "$src/objnav: not an objnav checkout" >&2; exit 2; }
+cd "$(git rev-parse --show-toplevel)"
+seeds=$(PYTHONPATH="$src" .venv/bin/python -c "from objnav.experiments.specs import SEEDS_PER_ROW; print(SEEDS_PER_ROW)")
+for seed in $(seq 1 $((seeds - 1))); do
+  for row in drq semexp; do
+    PYTHONPATH="$src" .venv/bin/python -m objnav.cli experiment seeds --profile cpu --out results/paper \
+      --part "${row}_seed${seed}" --quiet
+  done
+done
+PYTHONPATH="$src" .venv/bin/python -m objnav.cli experiment seeds --profile cpu --out results/paper --quiet
