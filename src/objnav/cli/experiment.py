@@ -14,6 +14,7 @@ import typer
 
 from objnav.cli.common import (DATASET_ROOT, DEFAULT_EVAL_WORKERS, LOCAL_BACKEND, BackendOption, ProfileOption,
                                RayAddressOption, RootOption, fail)
+from objnav.experiments.specs import SEEDS_PER_ROW
 
 
 def _show_table(md: Path) -> None:
@@ -26,8 +27,8 @@ def _show_table(md: Path) -> None:
 
 def experiment_command(
     table: str = typer.Argument(..., help="table1 (Random, SemExp, ours), table2 (five splits), table3 "
-                                          "(augmentations) or seeds (Table I's DrQ and SemExp, 9 seeds each, "
-                                          "against frontier)."),
+                                          f"(augmentations) or seeds (Table I's DrQ and SemExp, {SEEDS_PER_ROW} "
+                                          "seeds each, against frontier)."),
     profile: ProfileOption = "cpu",
     out: Path = typer.Option(Path("results/paper"), help="Folder of the tables, charts and evaluations."),
     runs: Path = typer.Option(Path("runs/experiments"), help="Folder of the training runs (<runs>/<profile>/<part>)."),
