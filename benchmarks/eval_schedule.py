@@ -26,7 +26,7 @@ from typing import Any, Sequence
 from objnav.eval.local_pool import spawned_records
 from objnav.eval.plan import episode_key, select_episodes, share_bounds, split_for_workers, take_next
 from objnav.eval.provenance import short_commit
-from objnav.eval.results import EPISODES_FILE
+from objnav.eval.results import EPISODES_FILE, record_key
 from objnav.eval.rollout import RegistryAgent, WorkerJob
 from objnav.task.dataset import DEFAULT_ROOT, ensure_dataset, load_split
 from objnav.train.config import load_config
@@ -60,7 +60,7 @@ def plan_ordered_seconds(log: Path) -> list[float] | None:
     records = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
     if len(records) != FULL_PLAN:
         return None
-    records.sort(key=lambda r: (r["scene_id"], r["episode_id"]))  # the plan: houses sorted, then file order
+    records.sort(key=record_key)  # the plan: houses sorted, then (numbered) file order
     return [float(r["seconds"]) for r in records]
 
 
@@ -94,7 +94,7 @@ def measured(agent: str, per_scene: int, repeats: int, root: Path) -> list[dict[
             start = time.perf_counter()
             records = list(spawned_records(jobs, Path(__file__), bounds))  # the path only names errors
             wall = time.perf_counter() - start
-            got = {episode_key_of(r): {k: v for k, v in r.items() if k not in VOLATILE} for r in records}
+            got = {record_key(r): {k: v for k, v in r.items() if k not in VOLATILE} for r in records}
             records_of.setdefault(case, got)
             rows.append({"case": case, "repeat": rep, "episodes": len(records), "wall_s": wall,
                          "episode_s": sum(r["seconds"] for r in records)})
@@ -102,10 +102,6 @@ def measured(agent: str, per_scene: int, repeats: int, root: Path) -> list[dict[
     for row in rows:
         row["same_records"] = same
     return rows
-
-
-def episode_key_of(record: dict[str, Any]) -> tuple[str, str]:
-    return record["scene_id"], record["episode_id"]
 
 
 def main() -> None:

@@ -20,7 +20,7 @@ from objnav.eval.harness import EPISODES_FILE, RUN_FILE, evaluate
 from objnav.eval.local_pool import spawned_records
 from objnav.eval.plan import EvalError, episode_key, select_episodes, share_bounds, split_for_workers, take_next
 from objnav.eval.rollout import WorkerJob
-from objnav.eval.results import OPTIONAL_RECORD_FIELDS, RECORD_FIELDS, EpisodeLog, compare_table
+from objnav.eval.results import OPTIONAL_RECORD_FIELDS, RECORD_FIELDS, EpisodeLog, compare_table, record_key
 from objnav.eval.video_maps import AGENT_RGB
 from objnav.task.dataset import SplitSpec, content_file
 from objnav.task.episodes import episodes_by_scene, load_episodes
@@ -233,12 +233,8 @@ def test_workers_share_the_plan_exactly_once(root: Path, cfg: Config, walker_run
     keys = [episode_key(ep) for ep in plan]
     jobs = [WorkerJob(cfg, root, TINY, keys, cfg.seed, walker, worker_id=w) for w in range(2)]
     records = list(spawned_records(jobs, walker_run / EPISODES_FILE, bounds=[0, len(keys), len(keys), len(keys)]))
-    assert sorted(episode_key_of(r) for r in records) == sorted(keys)  # each once, none lost
+    assert sorted(record_key(r) for r in records) == sorted(keys)  # each once, none lost
     assert stable(records) == stable(lines(walker_run))
-
-
-def episode_key_of(record: dict) -> tuple[str, str]:
-    return record["scene_id"], record["episode_id"]
 
 
 def test_video_frames_and_still(root: Path, cfg: Config, tmp_path: Path) -> None:
