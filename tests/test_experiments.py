@@ -14,7 +14,7 @@ from objnav.eval.results import EpisodeLog
 from objnav.experiments import TABLES, ExperimentError, run_table
 from objnav.experiments.report import _average, _spread_lines
 from objnav.experiments.runner import finished_evaluation, part_config, run_folder, table_frames, trained_frames
-from objnav.experiments.status import PartStatus, status_markdown, table_status, write_so_far
+from objnav.experiments.status import PartStatus, status_markdown, table_status, work_left, write_so_far
 from objnav.experiments.seeds import minus_fixed, seed_lines, seed_mean, seed_summary, welch_difference
 from objnav.experiments.specs import GT_DRQ, OURS, PLAIN_DRQ, SEEDS_PER_ROW, TABLE2_SPLITS, Budget
 from objnav.train.config import load_config
@@ -372,3 +372,33 @@ def test_an_evaluating_rows_time_left_is_its_episodes_mean_over_the_workers() ->
     assert row(600, running=False).evaluation_left(2) == ""  # no process on it: no time
     assert row(0, episode_s=None).evaluation_left(2) == ""  # no episode yet to time
     assert "| 600 / 1000 (about 16 min left with 2 workers) | evaluating, running now |" in status_markdown([row(600)], 2)
+
+
+def test_the_work_left_times_each_row_at_its_own_rate_else_at_its_kinds() -> None:
+    parts = {p.name: p for p in TABLES["seeds"].parts}
+    budget = 120000
+
+    def row(name: str, frames: int | None, *, logged: int | None = None, rate: float | None = None,
+            episodes: int = 0, episode_s: float | None = None, finished: bool = False,
+            running: bool = False) -> PartStatus:
+        trained = parts[name].trained
+        return PartStatus(parts[name], None, frames, budget if trained else None, None, episodes, 1000, finished,
+                          running, logged, rate, episode_s)
+
+    rows = [
+        row("drq", 120100, rate=40.0, episodes=1000, episode_s=6.0, finished=True),  # done: counts nothing
+        # 40000 frames left at its own 20 frames/s (2000 s), then 1000 episodes at drq's 6 s, 2 at a time (3000 s)
+        row("drq_seed1", 60000, logged=80000, rate=20.0, running=True),
+        # not started: at the rate of its kind running now (20, not the done run's 40): 6000 s + 3000 s
+        row("drq_seed2", None),
+        row("semexp_seed1", None),  # no SemExp row with a rate: not counted, and named
+        row("frontier", None, episodes=400, episode_s=3.0),  # 600 episodes at 3 s, 2 at a time: 900 s
+    ]
+    seconds, untimed = work_left(rows, workers=2)
+    assert seconds == pytest.approx(2000 + 3000 + 6000 + 3000 + 900)
+    assert untimed == ["semexp_seed1"]
+    assert work_left(rows, workers=1)[0] == pytest.approx(2000 + 6000 + 6000 + 6000 + 1800)
+    text = status_markdown(rows, 2)
+    assert "1 of 5 rows done." in text
+    assert "Left: about 4.1 h of this machine" in text and "not counted, no rate of their kind yet: semexp_seed1" in text
+    assert "Left:" not in status_markdown(rows[:1], 2)  # nothing left to time

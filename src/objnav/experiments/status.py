@@ -11,7 +11,7 @@ process works on a row now (its folder's lock is held); it never starts or locks
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from objnav.errors import UserError
@@ -44,11 +44,22 @@ class PartStatus:
     finished: bool  # the evaluation's summary is written
     running: bool = False  # a process holds the run's or the evaluation's folder now
     # The run's metrics.csv, which runs ahead of last.pt (checkpoints come every 20k frames):
-    # frames logged so far and the run's frames/s over its training time.
+    # frames logged so far (a run in training) and the run's frames/s over its wall time
+    # (any run whose log is in its folder or copied beside the tables).
     logged_frames: int | None = None
     frames_per_s: float | None = None
     # The evaluation's episodes so far: their mean wall seconds, each in its own worker.
     episode_s: float | None = None
+
+    @property
+    def train_kind(self) -> tuple[str, int | None]:
+        """Rows whose runs cost alike per frame: the agent trained and the frames per run."""
+        return self.part.agent, self.budget
+
+    @property
+    def eval_kind(self) -> tuple[str, tuple[str, ...]]:
+        """Rows whose evaluations cost alike per episode: the agent and its evaluation overrides."""
+        return self.part.agent, self.part.eval_overrides
 
     @property
     def state(self) -> str:
@@ -90,6 +101,44 @@ class PartStatus:
         return state
 
 
+def _rate_of_kind(rows: Sequence[PartStatus], value: Callable[[PartStatus], float | None],
+                  kind: Callable[[PartStatus], object]) -> dict[object, float]:
+    """Per kind, the figure a row without its own goes by: the mean over the rows of that kind
+    running now (this machine, today) if any has one, else over all that have one."""
+    out: dict[object, float] = {}
+    for k in {kind(r) for r in rows}:
+        same = [r for r in rows if kind(r) == k and value(r) is not None]
+        now = [r for r in same if r.running] or same
+        if now:
+            out[k] = sum(value(r) or 0.0 for r in now) / len(now)
+    return out
+
+
+def work_left(rows: Sequence[PartStatus], workers: int = DEFAULT_EVAL_WORKERS) -> tuple[float, list[str]]:
+    """Seconds of machine time the unfinished rows still need, one part at a time, and the
+    rows it cannot time (no row of their kind has a rate yet).
+
+    A run's frames left go at its own frames/s so far, else at its kind's
+    (:func:`_rate_of_kind`: same agent and budget); an evaluation's episodes left at its
+    own mean episode time, else its kind's (same agent and evaluation overrides), ``workers``
+    at a time. A plan of days says how many, before its first sitting ends."""
+    rates = _rate_of_kind(rows, lambda r: r.frames_per_s, lambda r: r.train_kind)
+    episode_s = _rate_of_kind(rows, lambda r: r.episode_s if r.episodes else None, lambda r: r.eval_kind)
+    seconds, untimed = 0.0, []
+    for r in rows:
+        if r.finished:
+            continue
+        rate = r.frames_per_s if r.frames_per_s else rates.get(r.train_kind)
+        per_episode = r.episode_s if r.episodes and r.episode_s else episode_s.get(r.eval_kind)
+        frames_left = 0 if r.budget is None else max(r.budget - max(r.frames or 0, r.logged_frames or 0), 0)
+        if (frames_left and not rate) or per_episode is None or r.planned is None:
+            untimed.append(r.part.name)
+            continue
+        seconds += frames_left / rate if frames_left and rate else 0.0
+        seconds += max(r.planned - r.episodes, 0) * per_episode / max(workers, 1)
+    return seconds, untimed
+
+
 def _planned_keys(root: Path, split: str | SplitSpec, episodes_per_scene: int) -> set[tuple[str, str]] | None:
     try:
         return {episode_key(ep) for ep in select_episodes(load_split(root, split), episodes_per_scene)}
@@ -129,9 +178,9 @@ def table_status(
     rows = []
     # A run evaluated by two rows (Table I's drq_gt) is read once: its checkpoint's frames and,
     # while it trains, its metrics log.
-    run_progress: dict[Path, tuple[int | None, TrainingSummary | None]] = {}
+    run_progress: dict[Path, tuple[int | None, TrainingSummary | None, float | None]] = {}
     for part in [p for p in spec.parts if not parts or p.name in parts]:
-        run_dir = done = target = logged = None
+        run_dir = done = target = logged = rate = None
         eval_dir: Path | None = eval_folder(out, part, None)
         if part.trained:
             trainer = spec.trainer(part)
@@ -142,16 +191,18 @@ def table_status(
                 if ckpt_frames is None:  # as the runner does: a row evaluated in the results is done
                     ckpt_frames = finished_evaluation(out, part, run_dir, target)
                 trained = ckpt_frames is not None and ckpt_frames >= target
-                run_progress[run_dir] = (ckpt_frames, None if trained else read_training(run_dir))
-            done, logged = run_progress[run_dir]
+                # the whole run's frames/s: what its kind's rows still to train go by
+                whole = read_training(run_dir) or read_training(training_copy(out, run_dir))
+                run_progress[run_dir] = (ckpt_frames, None if trained else whole,
+                                         None if whole is None else whole.frames_per_s)
+            done, logged, rate = run_progress[run_dir]
             eval_dir = eval_folder(out, part, done) if done is not None and done >= target else None
         episodes, episode_s = (0, None) if eval_dir is None else _evaluated(eval_dir, planned)
         finished = eval_dir is not None and (eval_dir / SUMMARY_FILE).is_file()
         running = any(d is not None and lock_holder(d) is not None for d in (run_dir, eval_dir))
         rows.append(PartStatus(part, run_dir, done, target, eval_dir, episodes,
                                None if planned is None else len(planned), finished, running,
-                               None if logged is None else logged.frames,
-                               None if logged is None else logged.frames_per_s, episode_s))
+                               None if logged is None else logged.frames, rate, episode_s))
     return rows
 
 
@@ -171,6 +222,13 @@ def status_markdown(rows: Sequence[PartStatus], workers: int = DEFAULT_EVAL_WORK
     done = sum(r.finished for r in rows)
     lines.append("")
     lines.append(f"{done} of {len(rows)} rows done.")
+    if done < len(rows):
+        seconds, untimed = work_left(rows, workers)
+        text = (f"Left: about {seconds / 3600:.1f} h of this machine, one part at a time with {workers} evaluation "
+                "worker" + ("" if workers == 1 else "s") + " (each row at its own rate so far, else at its kind's)")
+        if untimed:
+            text += f"; not counted, no rate of their kind yet: {', '.join(untimed)}"
+        lines.append(text + ".")
     return "\n".join(lines)
 
 
