@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import shutil
 from pathlib import Path
@@ -402,3 +403,7 @@ def test_the_work_left_times_each_row_at_its_own_rate_else_at_its_kinds() -> Non
     assert "1 of 5 rows done." in text
     assert "Left: about 4.1 h of this machine" in text and "not counted, no rate of their kind yet: semexp_seed1" in text
     assert "Left:" not in status_markdown(rows[:1], 2)  # nothing left to time
+    # Two rows of one run (Table I's DrQ and its ground-truth evaluation): its frames count once.
+    run = Path("runs/experiments/cpu/drq_seed1")
+    shared = [rows[0]] + [dataclasses.replace(rows[1], run_dir=run)] * 2
+    assert work_left(shared, workers=2)[0] == pytest.approx(2000 + 3000 + 3000)

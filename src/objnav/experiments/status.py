@@ -125,12 +125,16 @@ def work_left(rows: Sequence[PartStatus], workers: int = DEFAULT_EVAL_WORKERS) -
     rates = _rate_of_kind(rows, lambda r: r.frames_per_s, lambda r: r.train_kind)
     episode_s = _rate_of_kind(rows, lambda r: r.episode_s if r.episodes else None, lambda r: r.eval_kind)
     seconds, untimed = 0.0, []
+    counted: set[Path] = set()  # runs already timed: two rows may evaluate one run (Table I's drq_gt)
     for r in rows:
         if r.finished:
             continue
         rate = r.frames_per_s if r.frames_per_s else rates.get(r.train_kind)
         per_episode = r.episode_s if r.episodes and r.episode_s else episode_s.get(r.eval_kind)
         frames_left = 0 if r.budget is None else max(r.budget - max(r.frames or 0, r.logged_frames or 0), 0)
+        if r.run_dir is not None:
+            frames_left = 0 if r.run_dir in counted else frames_left
+            counted.add(r.run_dir)
         if (frames_left and not rate) or per_episode is None or r.planned is None:
             untimed.append(r.part.name)
             continue
