@@ -83,9 +83,10 @@ def run_cli(args: list[str], timeout: float = 600.0) -> Outcome:
     return Outcome(proc.returncode, proc.stderr, proc.stdout + proc.stderr)
 
 
-def start_cli(args: list[str]) -> subprocess.Popen:
+def start_cli(args: list[str], own_group: bool = False) -> subprocess.Popen:
+    """``own_group``: in a process group of its own, as a terminal's job (for signals to the group)."""
     return subprocess.Popen([sys.executable, "-m", "objnav.cli", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=os.environ.copy())
+                            stderr=subprocess.PIPE, text=True, env=os.environ.copy(), start_new_session=own_group)
 
 
 def digest(folder: Path) -> dict[str, str] | None:
@@ -143,6 +144,23 @@ def wait_for_workers(proc: subprocess.Popen, count: int) -> list[int]:
             raise AssertionError(f"the command ended before its workers started: {proc.communicate()}")
         time.sleep(0.2)
     raise AssertionError(f"{count} workers did not start within {PROCESS_START_S} s")
+
+
+def signal_set(pid: int, field: str) -> set[int]:
+    """The signals in ``/proc/<pid>/status``'s ``field`` (SigIgn: ignored, SigCgt: handled)."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith(field + ":"):
+            mask = int(line.split()[1], 16)
+            return {s for s in range(1, 65) if mask >> (s - 1) & 1}
+    raise AssertionError(f"/proc/{pid}/status has no {field}")
+
+
+def wait_for(condition, what: str, seconds: float = PROCESS_START_S) -> None:
+    deadline = time.monotonic() + seconds
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"{what}: not within {seconds} s")
+        time.sleep(0.1)
 
 
 def alive(pid: int) -> bool:

@@ -17,21 +17,30 @@ from failure_helpers import (
     digest,
     eval_args,
     expect,
+    invoke,
     run_cli,
+    signal_set,
     start_cli,
     train_args,
     val_root,
+    wait_for,
     wait_for_workers,
     wait_gone,
     Outcome,
 )
+from objnav.checkpoints import read_checkpoint
 from objnav.embodiment import AGENT_RADIUS_M
+from objnav.train.checkpoint import LAST_CHECKPOINT
+from objnav.train.metrics_log import read_metrics
 from test_failures import put_start_in_wall
+from train_helpers import VOLATILE, assert_same
 
 PROCESS_CASES = {"worker-user-error", "eval-worker-killed", "train-worker-killed", "eval-parent-killed",
-                 "train-parent-killed"}
+                 "train-parent-killed", "train-stopped", "train-terminated"}
 LONG_EVAL = ["task.max_episode_steps=400"]  # later overrides win: episodes long enough to be caught running
 TRAIN_PROCESSES = ["train.pool=process", "train.houses=2"]
+STOP_FRAMES = 400  # many rounds: a run stopped in its first has more to do
+STOPPED = "config.yaml, last.pt, metrics.csv: last.pt holds the state after the last row's round"
 RADIUS_STEP_M = 0.05  # a larger robot: the dataset's cached grids do not apply, each worker builds its own
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads processes from /proc")
@@ -93,3 +102,46 @@ def test_workers_exit_when_their_parent_is_killed(case: str, command, root: Path
     for pid in left:  # do not leave them behind if the test fails (they hold its output pipes too)
         os.kill(pid, signal.SIGKILL)
     expect(case, finish(proc), "the workers are gone" if not left else f"still running: {left}")
+
+
+@pytest.mark.parametrize("case, sig", [("train-stopped", signal.SIGINT), ("train-terminated", signal.SIGTERM)])
+def test_a_stop_signal_to_the_group_finishes_the_round_and_saves_it(case: str, sig: signal.Signals, root: Path,
+                                                                    tmp_path: Path) -> None:
+    """Ctrl-C (SIGINT) or a scheduler's SIGTERM to the whole process group, workers included,
+    in the first round: that round is learnt, logged and saved, and for SIGINT the saved
+    state is checked against a run given exactly those frames (with the existing resume
+    test, --resume then repeats the uninterrupted run)."""
+    out = tmp_path / "run"
+    proc = start_cli(train_args(root, out, *TRAIN_PROCESSES, frames=STOP_FRAMES, workers=2), own_group=True)
+    workers = wait_for_workers(proc, 2)
+    wait_for(lambda: all({signal.SIGINT, signal.SIGTERM} <= signal_set(w, "SigIgn") for w in workers),
+             "the workers ignore SIGINT and SIGTERM")
+    wait_for(lambda: signal.SIGTERM in signal_set(proc.pid, "SigCgt"), "the trainer handles SIGTERM")
+    os.killpg(proc.pid, sig)
+    outcome = finish(proc)
+    assert f"{sig.name}: stopping after the round in progress" in outcome.stderr, outcome.output
+    files = sorted(digest(out) or {})
+    rows = read_metrics(out / "metrics.csv") if "metrics.csv" in files else []
+    ckpt = read_checkpoint(out / LAST_CHECKPOINT) if "last.pt" in files else None
+    at_last_row = ckpt is not None and rows and ckpt.frames == rows[-1]["frames"] < STOP_FRAMES
+    expect(case, outcome, STOPPED if files == ["config.yaml", "last.pt", "metrics.csv"] and at_last_row
+           else f"{files}, rows {[r['frames'] for r in rows]}, last.pt at {ckpt and ckpt.frames}", out=out)
+    assert f"{sig.name}: saved {out / LAST_CHECKPOINT} at {ckpt.frames} frames (continue with --resume)" \
+        in outcome.output, outcome.output
+    if sig != signal.SIGINT:
+        return
+    # The same state as a run given exactly those frames that ended there by itself (inline:
+    # results do not depend on the pool). The trainer's global generators are left out: with
+    # processes nothing seeds or draws from them there (each episode seeds its worker's).
+    ref = tmp_path / "ref"
+    assert invoke(train_args(root, ref, "train.pool=inline", "train.houses=2", frames=ckpt.frames,
+                             workers=2)).exit_code == 0
+    whole = read_checkpoint(ref / LAST_CHECKPOINT)
+    for key in ("learner", "learner_extra", "streams", "recent", "acting"):
+        assert_same(getattr(whole, key), getattr(ckpt, key), key)
+    ref_rows = read_metrics(ref / "metrics.csv")
+    for key in ("frames", "decisions", "episodes", "updates", "train_return", "critic_loss", "alpha"):
+        assert [r[key] for r in ref_rows] == [r[key] for r in rows], key
+    schedule = VOLATILE + ("next_eval", "next_checkpoint")
+    assert {k: v for k, v in whole.counters.items() if k not in schedule} == \
+        {k: v for k, v in ckpt.counters.items() if k not in schedule}

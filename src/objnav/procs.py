@@ -6,7 +6,10 @@ would end it: it blocks on its queue or keeps computing, holding its memory), an
 error a worker hits reaches the user as what it is: a :class:`~objnav.errors.UserError`
 crosses the queue as the exception itself and is raised again in the parent, so the
 command line prints the same one line as for an error in the parent; anything else (a
-bug) crosses as its traceback text.
+bug) crosses as its traceback text. A worker ignores SIGINT and SIGTERM: a terminal's
+Ctrl-C and a batch scheduler's SIGTERM reach every process of the group, and the parent
+decides what they mean (a training run finishes its round and saves, see
+:mod:`objnav.train.stop`); a parent ends a worker it no longer needs with SIGKILL.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import pickle
+import signal
 import threading
 import traceback
 from typing import Any
@@ -46,6 +50,12 @@ def watch_parent(poll_s: float = PARENT_POLL_S) -> threading.Thread | None:
     thread = threading.Thread(target=watch, name="objnav-parent-watch", daemon=True)
     thread.start()
     return thread
+
+
+def leave_signals_to_parent() -> None:
+    """Ignore SIGINT and SIGTERM in this worker, so that only its parent reacts to them."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
 
 
 def error_report(err: BaseException) -> tuple[str, Any]:

@@ -70,7 +70,7 @@ def spawned_records(jobs: list[WorkerJob], log_path: Path,
     finally:
         for p in started:
             if p.is_alive():
-                p.terminate()
+                p.kill()  # workers ignore SIGTERM (objnav.procs.leave_signals_to_parent)
             p.join()
         for q in (messages, *inboxes):
             q.close()

@@ -27,7 +27,7 @@ from objnav.eval.plan import EpisodeKey, episode_key, episode_seed, take_next
 from objnav.eval.results import make_record
 from objnav.eval.user_episodes import UserEpisodes
 from objnav.sim.gltf_labels import UnknownCategoryWarning
-from objnav.procs import error_report, watch_parent
+from objnav.procs import error_report, leave_signals_to_parent, watch_parent
 from objnav.sim.config import SimConfig
 from objnav.task.config import TaskConfig
 from objnav.task.dataset import SplitSpec
@@ -223,6 +223,7 @@ def worker_main(worker_id: int, inbox: Any, queue: Any, board: Any = None) -> No
     with the worker's own error; the worker exits by itself once its parent is gone.
     """
     watch_parent()
+    leave_signals_to_parent()
     try:
         torch.set_num_threads(WORKER_THREADS)
         warnings.simplefilter("ignore", UnknownCategoryWarning)  # the parent reported them when checking

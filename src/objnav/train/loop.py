@@ -21,7 +21,9 @@ Exact resume: all state lives here between rounds (the workers keep none that ch
 results), ``last.pt`` captures it (see :mod:`objnav.train.checkpoint`), and a resumed run
 repeats what the uninterrupted one does round for round, bit for bit with the same
 number of streams, whether they ran inline or in processes. Evaluations never touch the
-training state. ``Ctrl-C`` between rounds saves a checkpoint of the last finished round.
+training state. The first Ctrl-C (or SIGTERM) lets the round in progress finish, saves
+``last.pt`` and stops (:mod:`objnav.train.stop`); a second one stops at once, saving only
+if it came between rounds.
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ from objnav.train.learner import Learner
 from objnav.train.metrics_log import MetricsLog
 from objnav.train.rollout import EpisodeStats
 from objnav.train.schedule import RoundSchedule, Snapshot, frozen_state
+from objnav.train.stop import RunStopped, stop_on_signals
 from objnav.train.workers import WorkerPool
 
 EVAL_DIR = "eval"
@@ -221,33 +224,33 @@ class TrainingLoop:
                    desc=f"train {self.learner.kind}", disable=not self.progress, dynamic_ncols=True)
         saved_frames = c.frames
         try:
-            while c.frames < tc.total_frames:
-                _, metrics, frames, seconds = self.run_round()
-                session_frames, session_s = session_frames + frames, session_s + seconds
-                final = c.frames >= tc.total_frames
-                row = self.row(metrics, frames, seconds)
-                if self.evaluate is not None and (final or (c.next_eval and c.frames >= c.next_eval)):
-                    start = time.perf_counter()
-                    try:
-                        row.update(self.evaluate(c.frames))
-                        self.last_eval_frames = c.frames
-                    except Exception as err:  # noqa: BLE001 - a curve point is not worth the run
-                        bar.write(f"warning: evaluation at {c.frames} frames failed, training goes on: "
-                                  f"{type(err).__name__}: {err}")
-                    c.wall_s += time.perf_counter() - start
-                    c.next_eval = _next_threshold(c.frames, tc.eval_every_frames)
-                    row["wall_s"] = c.wall_s
-                log.append(row)
-                self.logged_frames = c.frames
-                if final or (c.next_checkpoint and c.frames >= c.next_checkpoint):
-                    c.next_checkpoint = _next_threshold(c.frames, tc.checkpoint_every_frames)
-                    self.checkpoint()
-                    saved_frames = c.frames
-                bar.update(min(c.frames, tc.total_frames) - bar.n)
-                bar.set_postfix(fps=f"{session_frames / max(session_s, 1e-9):.1f}",
-                                success=_fmt(row.get("train_success")), val=_fmt(row.get("eval_success")))
+            with stop_on_signals() as stop:
+                while c.frames < tc.total_frames:
+                    _, metrics, frames, seconds = self.run_round()
+                    session_frames, session_s = session_frames + frames, session_s + seconds
+                    final = c.frames >= tc.total_frames
+                    row = self.row(metrics, frames, seconds)
+                    if self.evaluate is not None and (final or (c.next_eval and c.frames >= c.next_eval)):
+                        self._evaluate(row, bar)
+                    log.append(row)
+                    self.logged_frames = c.frames
+                    if final or (c.next_checkpoint and c.frames >= c.next_checkpoint):
+                        c.next_checkpoint = _next_threshold(c.frames, tc.checkpoint_every_frames)
+                        self.checkpoint()
+                        saved_frames = c.frames
+                    bar.update(min(c.frames, tc.total_frames) - bar.n)
+                    bar.set_postfix(fps=f"{session_frames / max(session_s, 1e-9):.1f}",
+                                    success=_fmt(row.get("train_success")), val=_fmt(row.get("eval_success")))
+                    if stop.signal_name is not None and not final:
+                        if c.frames > saved_frames:
+                            self.checkpoint()
+                            saved_frames = c.frames
+                        bar.write(f"{stop.signal_name}: saved {self.run_dir / LAST_CHECKPOINT} at {c.frames} "
+                                  "frames (continue with --resume)")
+                        raise RunStopped(f"stopped on {stop.signal_name} at {c.frames} frames")
         except KeyboardInterrupt:
-            # Consistent only between rounds whose row is written; otherwise keep the last checkpoint.
+            # A second signal: consistent only between rounds whose row is written; otherwise
+            # keep the last checkpoint.
             if c.frames > saved_frames and not self.learning and self.logged_frames == c.frames:
                 self.checkpoint()
                 bar.write(f"interrupted: saved {self.run_dir / LAST_CHECKPOINT} at {c.frames} frames "
@@ -255,6 +258,19 @@ class TrainingLoop:
             raise
         finally:
             bar.close()
+
+    def _evaluate(self, row: dict[str, Any], bar: Any) -> None:
+        """The periodic evaluation into ``row`` (a failure costs the curve a point, not the run)."""
+        c, start = self.counters, time.perf_counter()
+        try:
+            row.update(self.evaluate(c.frames))
+            self.last_eval_frames = c.frames
+        except Exception as err:  # noqa: BLE001 - a curve point is not worth the run
+            bar.write(f"warning: evaluation at {c.frames} frames failed, training goes on: "
+                      f"{type(err).__name__}: {err}")
+        c.wall_s += time.perf_counter() - start
+        c.next_eval = _next_threshold(c.frames, self.cfg.train.eval_every_frames)
+        row["wall_s"] = c.wall_s
 
 
 def _fmt(value: float | None) -> str:

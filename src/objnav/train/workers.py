@@ -38,7 +38,7 @@ from objnav.sim.scene_source import DEFAULT_SETTINGS, SceneSettings
 from objnav.task.habitat_episodes import INSTANCES
 from objnav.errors import WorkerLostError
 from objnav.eval.backend import LOCAL, Backend
-from objnav.procs import error_report, raise_report, watch_parent
+from objnav.procs import error_report, leave_signals_to_parent, raise_report, watch_parent
 from objnav.task.episodes import Episode
 from objnav.train.config import Config
 from objnav.train.episodes import StreamState
@@ -204,6 +204,7 @@ def _worker_main(tasks: Any, results: Any) -> None:
     its parent is gone (it would otherwise wait on ``tasks`` forever, holding its houses and
     network)."""
     watch_parent()
+    leave_signals_to_parent()
     warnings.simplefilter("ignore", UnknownCategoryWarning)  # the trainer reported them when checking
     torch.set_num_threads(WORKER_THREADS)
     worker = None
@@ -316,12 +317,12 @@ class LocalProcessPool:
                 q.put(None)
             except (OSError, ValueError):
                 pass
-        for w, proc in enumerate(self.procs):
+        for w, proc in enumerate(self.procs):  # SIGKILL: workers ignore SIGTERM (objnav.procs)
             if w in busy:
-                proc.terminate()
+                proc.kill()
             proc.join(JOIN_SECONDS)
             if proc.is_alive():
-                proc.terminate()
+                proc.kill()
                 proc.join()
         for q in (*self.tasks, self.results):
             q.close()
