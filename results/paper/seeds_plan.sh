@@ -7,6 +7,11 @@
 # whose src/ is imported instead of this one's, so the code cannot change under a run.
 #
 #   bash results/paper/seeds_plan.sh /work/frozen4 > seeds.log 2>&1 &
+#
+# To stop it without losing the training round in progress: `kill -TERM -- -<its process
+# group>`. The checkout's trainer finishes the round, saves last.pt and exits (objnav.train.stop,
+# from f6d3800 on; an older checkout stops at once), an evaluation keeps its finished episodes,
+# and this script ends with it, so no next part starts.
 set -euo pipefail
 src="${1:?usage: seeds_plan.sh FROZEN_CHECKOUT}/src"
 [ -d "$src/objnav" ] || { echo "$src/objnav: not an objnav checkout" >&2; exit 2; }
