@@ -6,6 +6,7 @@ check the outcome against the README's failure table like ``test_failures.py``.
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import os
 import signal
 from pathlib import Path
@@ -13,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from failure_helpers import (
+    PROCESS_START_S,
     copy_root,
     digest,
     eval_args,
@@ -30,6 +32,7 @@ from failure_helpers import (
 )
 from objnav.checkpoints import read_checkpoint
 from objnav.embodiment import AGENT_RADIUS_M
+from objnav.procs import leave_signals_to_parent, start_worker
 from objnav.train.checkpoint import LAST_CHECKPOINT
 from objnav.train.metrics_log import read_metrics
 from test_failures import put_start_in_wall
@@ -145,3 +148,33 @@ def test_a_stop_signal_to_the_group_finishes_the_round_and_saves_it(case: str, s
     schedule = VOLATILE + ("next_eval", "next_checkpoint")
     assert {k: v for k, v in whole.counters.items() if k not in schedule} == \
         {k: v for k, v in ckpt.counters.items() if k not in schedule}
+
+
+PARENTS = {signal.SIGINT, signal.SIGTERM}
+
+
+def _report_signal_masks(report) -> None:
+    """A worker's start (spawned by :func:`start_worker`): its masks before and after it
+    leaves the signals to its parent."""
+    own = os.getpid()
+    report.put({field: signal_set(own, field) for field in ("SigBlk", "ShdPnd")})
+    leave_signals_to_parent()
+    report.put({field: signal_set(own, field) for field in ("SigBlk", "ShdPnd", "SigIgn")})
+
+
+def test_a_signal_while_a_worker_starts_waits_and_is_then_dropped() -> None:
+    """Ctrl-C in a pool's first seconds, while its workers still import torch: before, it
+    killed them (the run then ended with a lost-worker error); now each is born with both
+    signals blocked, holds them pending and drops them once it ignores them."""
+    ctx = mp.get_context("spawn")
+    report = ctx.Queue()
+    proc = ctx.Process(target=_report_signal_masks, args=(report,), daemon=True)
+    start_worker(proc)
+    assert not PARENTS & set(signal.pthread_sigmask(signal.SIG_BLOCK, [])), "the parent's mask is restored"
+    for sig in PARENTS:
+        os.kill(proc.pid, sig)  # the child is still starting Python
+    born, settled = report.get(timeout=PROCESS_START_S), report.get(timeout=PROCESS_START_S)
+    proc.join(PROCESS_START_S)
+    assert PARENTS <= born["SigBlk"] and PARENTS <= born["ShdPnd"], born  # blocked, and waiting
+    assert PARENTS <= settled["SigIgn"] and not PARENTS & (settled["SigBlk"] | settled["ShdPnd"]), settled
+    assert proc.exitcode == 0

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import shlex
 import shutil
+import sys
 from pathlib import Path
 
 import pytest
@@ -108,7 +110,7 @@ def test_relabel_refuses_a_log_its_summary_does_not_match(fresh: Path, tmp_path:
         relabel(old, "x")
 
 
-def test_relabel_command(fresh: Path, tmp_path: Path) -> None:
+def test_relabel_command(fresh: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from objnav.cli import app
 
     old = as_labelled_before(fresh, tmp_path)
@@ -119,10 +121,13 @@ def test_relabel_command(fresh: Path, tmp_path: Path) -> None:
     assert missing.exit_code == 2 and "run.json" in missing.output
     # The relabelled table, written to a file a document includes (`objnav compare --out`).
     table = tmp_path / "table.md"
-    shown = CliRunner().invoke(app, ["compare", "--outcomes", str(old), "--label", "Stopper", "--out", str(table)])
+    args = ["compare", "--outcomes", str(old), "--label", "Stopper", "--out", str(table)]
+    monkeypatch.setattr(sys, "argv", ["objnav", *args])  # what a shell gives the console script
+    shown = CliRunner().invoke(app, args)
     assert shown.exit_code == 0, shown.output
     text = table.read_text()
-    assert text.startswith("Written by `objnav ") and "| Stopper | 0.000 [0.000, 0.000] |" in text
+    assert text.startswith(f"Written by `{shlex.join(['objnav', *args])}` from the evaluations it names")
+    assert "| Stopper | 0.000 [0.000, 0.000] |" in text
     row = next(line for line in text.splitlines() if line.startswith("| Stopper"))
     false_positive, seen, timeout = (float(c) for c in row.strip("|").split("|")[4:7])
     assert false_positive == 0.0 and seen + timeout == pytest.approx(1.0, abs=1e-3)  # every episode ran out of steps

@@ -9,7 +9,10 @@ command line prints the same one line as for an error in the parent; anything el
 bug) crosses as its traceback text. A worker ignores SIGINT and SIGTERM: a terminal's
 Ctrl-C and a batch scheduler's SIGTERM reach every process of the group, and the parent
 decides what they mean (a training run finishes its round and saves, see
-:mod:`objnav.train.stop`); a parent ends a worker it no longer needs with SIGKILL.
+:mod:`objnav.train.stop`); a parent ends a worker it no longer needs with SIGKILL. A worker
+is born with both signals blocked (:func:`start_worker`), so one that reaches it while it
+still imports its modules (seconds, for torch) waits, and is dropped once the worker ignores
+it, instead of killing the worker before it could.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ import pickle
 import signal
 import threading
 import traceback
-from typing import Any
+from typing import Any, Protocol
 
 from objnav.errors import UserError
 
@@ -28,6 +31,11 @@ PARENT_POLL_S = 1.0  # how often a worker looks for its parent
 PARENT_GONE_EXIT = 3  # exit status of a worker that outlived its parent
 USER_ERROR = "user_error"
 BUG = "error"
+PARENTS_SIGNALS = (signal.SIGINT, signal.SIGTERM)  # what the parent decides on, never a worker
+
+
+class Startable(Protocol):
+    def start(self) -> None: ...
 
 
 def watch_parent(poll_s: float = PARENT_POLL_S) -> threading.Thread | None:
@@ -52,10 +60,28 @@ def watch_parent(poll_s: float = PARENT_POLL_S) -> threading.Thread | None:
     return thread
 
 
+def start_worker(proc: Startable) -> None:
+    """Start ``proc`` with SIGINT and SIGTERM blocked in it from its first instruction.
+
+    A spawned child inherits the signal mask of the thread that starts it (across fork and
+    exec), so blocking the two here, in this thread only and only for the call, covers the
+    child's start-up, before it can run :func:`leave_signals_to_parent`. This process still
+    receives them: the kernel hands a process-directed signal to a thread that does not
+    block it, and this thread takes any left pending as soon as the mask is restored.
+    """
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, PARENTS_SIGNALS)
+    try:
+        proc.start()
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
 def leave_signals_to_parent() -> None:
-    """Ignore SIGINT and SIGTERM in this worker, so that only its parent reacts to them."""
-    for sig in (signal.SIGINT, signal.SIGTERM):
+    """Ignore SIGINT and SIGTERM in this worker, so that only its parent reacts to them, then
+    unblock them (:func:`start_worker` blocked them): one that came meanwhile is dropped."""
+    for sig in PARENTS_SIGNALS:
         signal.signal(sig, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, PARENTS_SIGNALS)
 
 
 def error_report(err: BaseException) -> tuple[str, Any]:

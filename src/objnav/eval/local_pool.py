@@ -18,7 +18,7 @@ from typing import Any, Iterator, Sequence
 
 from objnav.errors import WorkerLostError
 from objnav.eval.rollout import WorkerJob, worker_main
-from objnav.procs import raise_report
+from objnav.procs import raise_report, start_worker
 
 POLL_SECONDS = 1.0  # how often the parent checks that its workers are alive
 START_METHOD = "spawn"
@@ -46,7 +46,7 @@ def spawned_records(jobs: list[WorkerJob], log_path: Path,
     try:
         for p, inbox, job in zip(procs, inboxes, jobs):
             inbox.cancel_join_thread()  # a worker that died before reading its job must not block our exit
-            p.start()
+            start_worker(p)
             started.append(p)
             inbox.put(job)
         while len(finished) < len(procs):

@@ -38,7 +38,7 @@ from objnav.sim.scene_source import DEFAULT_SETTINGS, SceneSettings
 from objnav.task.habitat_episodes import INSTANCES
 from objnav.errors import WorkerLostError
 from objnav.eval.backend import LOCAL, Backend
-from objnav.procs import error_report, leave_signals_to_parent, raise_report, watch_parent
+from objnav.procs import error_report, leave_signals_to_parent, raise_report, start_worker, watch_parent
 from objnav.task.episodes import Episode
 from objnav.train.config import Config
 from objnav.train.episodes import StreamState
@@ -247,7 +247,7 @@ class LocalProcessPool:
             # thread, not the start-up pipe: multiprocessing writes that pipe from this thread
             # and waits for the child to read it all, forever if the child dies meanwhile.
             self.tasks[w].cancel_join_thread()  # nor may a dead worker's queue block our exit
-            proc.start()
+            start_worker(proc)
             self.tasks[w].put(spec)
         self.sent_version = [-1] * workers
         self.streams_seen: list[set[int]] = [set() for _ in range(workers)]
