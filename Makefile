@@ -5,6 +5,8 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.objnav-installed
 TORCH_SPEC ?= torch==2.13.0
+# Test processes (pytest-xdist): one per core; `make test TEST_WORKERS=0` runs in this one.
+TEST_WORKERS ?= auto
 
 .PHONY: demo test install bench readme clean
 
@@ -23,7 +25,7 @@ demo: $(STAMP)
 # The layers contract first (pyproject.toml, [tool.importlinter]): a stage never imports a later one.
 test: $(STAMP)
 	$(VENV)/bin/lint-imports --no-logo
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder
 
 bench: $(STAMP)
 	$(PY) benchmarks/sim_speed.py

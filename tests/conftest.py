@@ -5,6 +5,11 @@
 splits, so modules that ask for the same splits share one (tests only read it).
 ``one_thread``: one torch thread per test, as the trainer's learner and workers use (a
 shared 2-core machine); a module opts in with ``pytestmark = pytest.mark.usefixtures("one_thread")``.
+
+``make test`` runs the modules on one process per core (pytest-xdist, ``--dist loadfile``:
+a module's tests stay on one process, so its fixtures are built once). The slowest modules
+are collected first, so that the processes take them at the start and finish together
+instead of one waiting alone for a long module picked up last.
 """
 
 from __future__ import annotations
@@ -18,6 +23,17 @@ import torch
 from objnav.task.dataset import SplitSpec, build_dataset
 
 _DATASETS: dict[tuple[SplitSpec, ...], Path] = {}
+# Slowest first (their summed test time, `pytest --durations=0`, 2026-12-24: 134, 124, 84,
+# 74, 57, 41, 36 s of a 735 s suite). A scheduling hint only: an outdated list costs time,
+# never a result.
+SLOWEST_MODULES = ("test_ray", "test_failures_procs", "test_train_schedule", "test_experiments",
+                   "test_user_cli", "test_user_scenes", "test_train")
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Move the :data:`SLOWEST_MODULES`' tests to the front (a stable sort: every other order kept)."""
+    rank = {name: i for i, name in enumerate(SLOWEST_MODULES)}
+    items.sort(key=lambda item: rank.get(item.module.__name__ if item.module else "", len(rank)))
 
 
 @pytest.fixture(scope="module")
