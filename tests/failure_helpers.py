@@ -124,6 +124,19 @@ def workers_of(pid: int) -> list[int]:
     return sorted(out)
 
 
+def children(pid: int) -> dict[int, str]:
+    """The child processes of ``pid``, with their names (``/proc/<child>/comm``)."""
+    found = {}
+    for entry in Path("/proc").iterdir():
+        stat = _stat(int(entry.name)) if entry.name.isdigit() else None
+        if stat is not None and int(stat[1]) == pid:
+            try:
+                found[int(entry.name)] = (entry / "comm").read_text().strip()
+            except OSError:
+                continue
+    return found
+
+
 def _started(pid: int) -> bool:
     """Whether a spawned worker has loaded torch: by then it has read its start-up data from
     the parent's pipe, so killing the parent can no longer cut that read short (an

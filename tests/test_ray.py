@@ -8,6 +8,8 @@ reason, when Ray is not installed.
 from __future__ import annotations
 
 import json
+import os
+import signal
 import sys
 import time
 from dataclasses import dataclass
@@ -20,7 +22,7 @@ import torch
 from objnav.agents.drq import DrqAgent
 from objnav.checkpoints import read_checkpoint
 from objnav.eval.backend import Backend, BackendError, BackendKind, DataMode, WorkerData, describe, house_files, \
-    require_ray, worker_seed
+    init_ray, require_ray, worker_seed
 from objnav.eval.harness import EPISODES_FILE, evaluate
 from objnav.eval.plan import episode_seed, select_episodes
 from objnav.eval.rollout import RegistryAgent, WorkerJob
@@ -31,6 +33,7 @@ from objnav.train.config import Config, load_config
 from objnav.train.episodes import StreamState, stream_episodes, stream_houses
 from objnav.train.metrics_log import read_metrics
 from objnav.train.workers import InlinePool, WorkerSpec, WorkUnit
+from failure_helpers import alive, children, signal_set
 from train_helpers import tiny_config, train_kwargs
 
 try:
@@ -58,7 +61,7 @@ def session():
         pytest.skip("Ray is not installed (pip install 'objnav[ray]')")
     for attempt in range(INIT_ATTEMPTS):
         try:
-            ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+            init_ray(ray, None, num_cpus=2, log_to_driver=False)  # as the CLI starts a local Ray
             break
         except Exception:  # noqa: BLE001 - "node timed out during startup": Ray waits 30 s at most
             ray.shutdown()
@@ -282,3 +285,34 @@ def test_cli_backend_options_give_one_line_errors(command: str, tmp_path: Path) 
     stray = runner.invoke(app, base + ["--ray-address", "auto"])
     assert stray.exit_code == 2 and "--ray-address needs --backend ray" in stray.output
     assert not (tmp_path / "out").exists()  # refused before anything was written
+
+
+PARENTS = {signal.SIGINT, signal.SIGTERM}
+RAY_HEAD = {"gcs_server", "raylet"}  # the head processes every Ray task goes through
+SIGNAL_SETTLE_S = 2.0  # long enough for a process to die of a signal it does not block
+
+
+@needs_ray
+def test_a_stop_signal_to_the_group_leaves_a_ray_started_here_running(session) -> None:
+    """A terminal's Ctrl-C or a scheduler's SIGTERM reaches the whole process group, and a Ray
+    that the run started has its head there: unblocked, the GCS died of SIGTERM (the run then
+    saved its round but waited 60 s on the dead GCS and exited 1, not 130). Blocked, Ray
+    still runs tasks after both."""
+    head = {pid: name for pid, name in children(os.getpid()).items() if name in RAY_HEAD}
+    assert set(head.values()) == RAY_HEAD, children(os.getpid())
+    # Checked first: unblocked, the signals below end this process too (a driver whose
+    # raylet dies exits at once), with no assertion to read.
+    blocked = {head[pid]: sorted(signal.Signals(s).name for s in signal_set(pid, "SigBlk") & PARENTS)
+               for pid in head}
+    assert blocked == {name: ["SIGINT", "SIGTERM"] for name in RAY_HEAD}, blocked
+    for pid in head:
+        os.kill(pid, signal.SIGTERM)
+        os.kill(pid, signal.SIGINT)
+    time.sleep(SIGNAL_SETTLE_S)
+    assert all(alive(pid) for pid in head), {head[p]: alive(p) for p in head}
+
+    @ray.remote
+    def one() -> int:
+        return 1
+
+    assert ray.get(one.remote(), timeout=KILL_WAIT_S) == 1

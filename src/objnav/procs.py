@@ -23,6 +23,8 @@ import pickle
 import signal
 import threading
 import traceback
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any, Protocol
 
 from objnav.errors import UserError
@@ -60,20 +62,26 @@ def watch_parent(poll_s: float = PARENT_POLL_S) -> threading.Thread | None:
     return thread
 
 
-def start_worker(proc: Startable) -> None:
-    """Start ``proc`` with SIGINT and SIGTERM blocked in it from its first instruction.
+@contextmanager
+def parents_signals_blocked() -> Iterator[None]:
+    """SIGINT and SIGTERM blocked in this thread for the block: what it starts is born with them
+    blocked (a child inherits the mask of the thread that starts it, across fork and exec).
 
-    A spawned child inherits the signal mask of the thread that starts it (across fork and
-    exec), so blocking the two here, in this thread only and only for the call, covers the
-    child's start-up, before it can run :func:`leave_signals_to_parent`. This process still
-    receives them: the kernel hands a process-directed signal to a thread that does not
-    block it, and this thread takes any left pending as soon as the mask is restored.
+    This process still receives them: the kernel hands a process-directed signal to a thread
+    that does not block it, and this thread takes any left pending once the mask is restored.
     """
     previous = signal.pthread_sigmask(signal.SIG_BLOCK, PARENTS_SIGNALS)
     try:
-        proc.start()
+        yield
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+def start_worker(proc: Startable) -> None:
+    """Start ``proc`` with SIGINT and SIGTERM blocked in it from its first instruction, so that
+    they wait through its start-up until it runs :func:`leave_signals_to_parent`."""
+    with parents_signals_blocked():
+        proc.start()
 
 
 def leave_signals_to_parent() -> None:

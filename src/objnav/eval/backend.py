@@ -24,7 +24,7 @@ import enum
 import hashlib
 import shutil
 import tempfile
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator, Sequence
@@ -32,6 +32,7 @@ from typing import Any, Iterator, Sequence
 import numpy as np
 
 from objnav.errors import UserError
+from objnav.procs import parents_signals_blocked
 
 RAY_INSTALL_HINT = "pip install 'objnav[ray]'"
 # Evaluation worker processes of a table run, one per core of the 2-core machine it was sized for.
@@ -116,6 +117,16 @@ def require_ray() -> Any:
     return ray
 
 
+def init_ray(ray: Any, address: str | None, **options: Any) -> None:
+    """``ray.init``. A Ray started here (``address`` None) runs its head processes (GCS,
+    raylet, ...) in this process's group, where a terminal's Ctrl-C and a scheduler's SIGTERM
+    reach them too: they are born with both blocked, so they outlive such a signal and a
+    training run can finish its round on them (:mod:`objnav.train.stop`). ``ray.shutdown``
+    then ends them with SIGKILL a second after its SIGTERM (about 4 s more)."""
+    with parents_signals_blocked() if address is None else nullcontext():
+        ray.init(address=address, include_dashboard=False, **options)
+
+
 @contextmanager
 def ray_session(backend: Backend) -> Iterator[Any]:
     """Ray, connected: joins a session this process already holds (left open), or starts or
@@ -125,7 +136,7 @@ def ray_session(backend: Backend) -> Iterator[Any]:
         yield ray
         return
     try:
-        ray.init(address=backend.address, include_dashboard=False, log_to_driver=True)
+        init_ray(ray, backend.address, log_to_driver=True)
     except Exception as err:  # noqa: BLE001 - Ray raises plain Exception when its node does not start
         ray.shutdown()
         where = f"--ray-address {backend.address}: cannot connect to Ray" if backend.address else "cannot start Ray"
