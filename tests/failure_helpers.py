@@ -106,24 +106,6 @@ def _stat(pid: int) -> list[str] | None:
     return text[text.rindex(")") + 2:].split()  # fields after the command name: state, ppid, ...
 
 
-def workers_of(pid: int) -> list[int]:
-    """Worker processes (spawned by multiprocessing, its resource tracker left out) of ``pid``."""
-    out = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        stat = _stat(int(entry.name))
-        if stat is None or int(stat[1]) != pid:
-            continue
-        try:
-            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ")
-        except OSError:
-            continue
-        if b"multiprocessing" in cmdline and b"resource_tracker" not in cmdline:
-            out.append(int(entry.name))
-    return sorted(out)
-
-
 def children(pid: int) -> dict[int, str]:
     """The child processes of ``pid``, with their names (``/proc/<child>/comm``)."""
     found = {}
@@ -135,6 +117,19 @@ def children(pid: int) -> dict[int, str]:
             except OSError:
                 continue
     return found
+
+
+def workers_of(pid: int) -> list[int]:
+    """Worker processes (spawned by multiprocessing, its resource tracker left out) of ``pid``."""
+    out = []
+    for child in children(pid):
+        try:
+            cmdline = Path(f"/proc/{child}/cmdline").read_bytes().replace(b"\0", b" ")
+        except OSError:
+            continue
+        if b"multiprocessing" in cmdline and b"resource_tracker" not in cmdline:
+            out.append(child)
+    return sorted(out)
 
 
 def _started(pid: int) -> bool:
