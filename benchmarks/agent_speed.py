@@ -1,13 +1,15 @@
 """Whole-agent speed in one process: env (sim) + perception + mapping + policy + planning.
 
-    python benchmarks/agent_speed.py [--json] [--agent NAME] [--episodes N] [--profile cpu]
-                                     [--set section.key=value ...] [--compare-perception]
-                                     [--march-sizes]
+    python benchmarks/agent_speed.py [--json] [--agent NAME] [--checkpoint PATH] [--episodes N]
+                                     [--profile cpu] [--set section.key=value ...]
+                                     [--compare-perception] [--march-sizes]
 
 Runs ``NAME`` (default: frontier; any name of ``objnav.agents.registry``) on N episodes of
 the default dataset's val split (built by ``ensure_dataset`` if missing), spread evenly
 over its 1000 episodes, at the profile's resolution (cpu: 160x120), one thread, full
-episodes (STOP or the step limit). Reports steps/s by wall clock and by this process's
+episodes (STOP or the step limit). A learned agent (``drq``, ``semexp``) needs
+``--checkpoint`` (e.g. ``models/drq_cpu.pt``): its planner works harder than frontier's,
+since its long-term goals lie anywhere in the local window. Reports steps/s by wall clock and by this process's
 CPU time (the CI VM is shared, so the CPU figure is the steadier one), the time per step
 of each stage in CPU time ("other": the loop, the observation adapter), and the episodes'
 success as a sanity check (not a result). ``--compare-perception`` runs the agent with
@@ -59,7 +61,7 @@ def episode_indices(count: int) -> list[int]:
 class AgentRun:
     """One agent in its own env, accumulating steps, times and results over episodes."""
 
-    def __init__(self, agent_name: str, profile: str, overrides: list[str]) -> None:
+    def __init__(self, agent_name: str, profile: str, overrides: list[str], checkpoint: str | None = None) -> None:
         from objnav.agents.adapters import ObservationAdapter
         from objnav.agents.registry import make_agent
         from objnav.train.config import load_config
@@ -68,7 +70,8 @@ class AgentRun:
         self.agent_name, self.profile, self.overrides = agent_name, profile, list(overrides)
         self.cfg = cfg = load_config(profile, overrides=self.overrides)
         self.env = ObjectNavEnv(split="val", sim_cfg=cfg.sim, task_cfg=cfg.task, body=cfg.embodiment)
-        self.agent = make_agent(agent_name, cfg, cfg.seed)
+        self.checkpoint = checkpoint
+        self.agent = make_agent(agent_name, cfg, cfg.seed, **({"checkpoint": checkpoint} if checkpoint else {}))
         self.adapt = ObservationAdapter.from_env(self.env)
         self.timings = getattr(self.agent, "timings", None)
         if self.timings is not None:
@@ -108,6 +111,7 @@ class AgentRun:
         per_step["other"] = self.cpu / steps * MS - sum(per_step.values())
         return {
             "agent": self.agent_name,
+            "checkpoint": self.checkpoint,
             "profile": self.profile,
             "overrides": self.overrides,
             "perception": cfg.perception.kind,
@@ -125,18 +129,19 @@ class AgentRun:
         }
 
 
-def run(agent_name: str, episodes: int, profile: str, overrides: list[str] | None = None) -> dict[str, Any]:
+def run(agent_name: str, episodes: int, profile: str, overrides: list[str] | None = None,
+        checkpoint: str | None = None) -> dict[str, Any]:
     import torch
 
     torch.set_num_threads(1)
-    runner = AgentRun(agent_name, profile, list(overrides or []))
+    runner = AgentRun(agent_name, profile, list(overrides or []), checkpoint)
     for index in episode_indices(episodes):
         runner.episode(index)
     return runner.result()
 
 
-def compare_perception(agent_name: str, episodes: int, profile: str, overrides: list[str] | None = None
-                       ) -> dict[str, Any]:
+def compare_perception(agent_name: str, episodes: int, profile: str, overrides: list[str] | None = None,
+                       checkpoint: str | None = None) -> dict[str, Any]:
     """The agent with ground-truth and with learned perception on the same episodes.
 
     The two alternate episode by episode, so both see the same load on a shared machine;
@@ -145,7 +150,7 @@ def compare_perception(agent_name: str, episodes: int, profile: str, overrides: 
     import torch
 
     torch.set_num_threads(1)
-    runs = {kind: AgentRun(agent_name, profile, list(overrides or []) + [f"perception.kind={kind}"])
+    runs = {kind: AgentRun(agent_name, profile, list(overrides or []) + [f"perception.kind={kind}"], checkpoint)
             for kind in PERCEPTION_PAIR}
     for index in episode_indices(episodes):
         for runner in runs.values():
@@ -209,7 +214,8 @@ def print_marches(rows: list[dict[str, Any]]) -> None:
 
 def print_table(r: dict[str, Any]) -> None:
     sets = f" {' '.join(r['overrides'])}" if r["overrides"] else ""
-    print(f"agent {r['agent']} ({r['profile']}{sets}, {r['resolution']}), {r['episodes']} val episodes, "
+    ckpt = f" {r['checkpoint']}" if r.get("checkpoint") else ""
+    print(f"agent {r['agent']}{ckpt} ({r['profile']}{sets}, {r['resolution']}), {r['episodes']} val episodes, "
           f"{r['steps']} steps, commit {r['commit']}, {r['machine']}")
     print(f"  steps/s: {r['steps_per_s_wall']:.1f} (wall)  {r['steps_per_s_cpu']:.1f} (CPU time)")
     split = "  ".join(f"{k} {v:.2f}" for k, v in r["ms_per_step"].items())
@@ -221,6 +227,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     parser.add_argument("--agent", default=DEFAULT_AGENT, help="agent name (objnav.agents.registry)")
+    parser.add_argument("--checkpoint", default=None, metavar="PATH",
+                        help="checkpoint of a learned agent (drq, semexp), e.g. models/drq_cpu.pt")
     parser.add_argument("--episodes", type=int, default=DEFAULT_EPISODES, help="val episodes to run")
     parser.add_argument("--profile", default="cpu", help="config profile (cpu: 160x120)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -231,12 +239,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                         help="also split the fast marches' CPU time by the size of the field marched")
     args = parser.parse_args(argv)
     single_thread()
+    from objnav.agents.registry import LAZY_FACTORIES
+
+    if args.agent in LAZY_FACTORIES and not args.checkpoint:
+        parser.error(f"--agent {args.agent} needs --checkpoint PATH (e.g. models/drq_cpu.pt for drq)")
     timer = MarchTimer() if args.march_sizes else None
     with timer or contextlib.nullcontext():
         if args.compare_perception:
-            result = compare_perception(args.agent, args.episodes, args.profile, args.set)
+            result = compare_perception(args.agent, args.episodes, args.profile, args.set, args.checkpoint)
         else:
-            result = run(args.agent, args.episodes, args.profile, args.set)
+            result = run(args.agent, args.episodes, args.profile, args.set, args.checkpoint)
     if timer is not None:
         result["marches"] = timer.split()
     if args.json:
