@@ -20,7 +20,9 @@ split into window and whole-map marches:
 * ``estimated band``: B = 1.5 x the straight-line distance from the agent to the goal + 1 m,
   known before marching, plus a whole march each time B falls short of the needed band.
 
-Prints the ratios to ``full`` (below 1: cheaper). Not a test: CPU time on a shared VM.
+It also counts marches whose inputs equal one of the previous few marches' (what memoising
+fields could skip). Prints the ratios to ``full`` (below 1: cheaper). Not a test: CPU time
+on a shared VM.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ ESTIMATE_FACTOR = 1.5  # estimated band: this x the straight-line distance ...
 ESTIMATE_EXTRA_M = 1.0  # ... plus this
 EXTRA_CELLS = 2  # needed band: the largest value read + one step + this many cells
 CROP_MARGIN_CELLS = 3  # cells beyond the band's radius kept by the crop (the order-2 stencil)
+REPEAT_LOOKBACK = 5  # a march repeats when its inputs equal one of this many before it
 
 
 @dataclass
@@ -128,12 +131,15 @@ def replay(marches: list[March], cell_m: float, step_m: float, order: int) -> di
     import numpy.ma as ma
 
     out: dict[str, dict[str, Any]] = {}
-    for march in marches:
+    for i, march in enumerate(marches):
         if march.agent_rc is None or not march.goal.any():
             continue  # a field no candidate read (replaced at once), or no goal
         row = out.setdefault("whole map" if march.whole_map else "window", dict(
-            marches=0, full_s=0.0, needed_s=0.0, estimated_s=0.0, estimate_short=0, bands_differing=0))
+            marches=0, full_s=0.0, needed_s=0.0, estimated_s=0.0, estimate_short=0, bands_differing=0, repeats=0))
         row["marches"] += 1
+        row["repeats"] += any(m.goal.shape == march.goal.shape and np.array_equal(m.goal, march.goal)
+                              and np.array_equal(m.traversable, march.traversable)
+                              for m in marches[max(0, i - REPEAT_LOOKBACK):i])
         full_s, full = timed_march(march, cell_m, order)
         needed_m = march.largest_read_m + step_m + EXTRA_CELLS * cell_m
         crop = goal_crop(march.goal, needed_m, cell_m)
@@ -182,10 +188,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         print(json.dumps(result, indent=2))
         return result
     print(f"{args.agent} on {runner.episodes} val episodes, {runner.steps} steps, commit {result['commit']}")
-    print("marches | count | full CPU s | needed band / full | estimated band / full (short) | bands differing")
+    print("marches | count | full CPU s | needed band / full | estimated band / full (short) | bands differing "
+          "| inputs repeated")
     for name, r in rows.items():
         print(f"  {name} | {r['marches']} | {r['full_s']:.2f} | {r['needed_ratio']:.2f} | "
-              f"{r['estimated_ratio']:.2f} ({r['estimate_short']}) | {r['bands_differing']}")
+              f"{r['estimated_ratio']:.2f} ({r['estimate_short']}) | {r['bands_differing']} | {r['repeats']}")
     return result
 
 
