@@ -198,8 +198,10 @@ def test_yaw_plus_90_degrees_looks_along_plus_y():
 
 
 def floor_z_depth(row: int, col: int, tilt_deg: float, intrinsics: CameraIntrinsics) -> float:
-    """z-depth of the floor at a pixel, from the pinhole model and a hand-built pitched camera."""
-    xn = (col + 0.5 - intrinsics.cx) / intrinsics.fx
+    """z-depth of the floor at a pixel, from the pinhole model and a hand-built pitched camera.
+
+    The camera pitches about its horizontal axis, so a pixel's column does not change it.
+    """
     yn = (row + 0.5 - intrinsics.cy) / intrinsics.fy
     t = math.radians(tilt_deg)
     # Camera down axis has world z -cos(t), forward -sin(t); right is horizontal.
