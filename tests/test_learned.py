@@ -185,7 +185,7 @@ def test_bad_checkpoints_are_clear_errors_naming_the_file(tmp_path: Path) -> Non
     missing = tmp_path / "runs" / "nope" / "last.pt"
     with pytest.raises(FileNotFoundError, match=str(missing)):
         make_agent("drq", cfg, 0, checkpoint=missing)
-    with pytest.raises(ValueError, match="needs checkpoint=PATH"):
+    with pytest.raises(ValueError, match=r"^agent 'drq' needs a checkpoint \(`--checkpoint PATH` on the command line"):
         make_agent("drq", cfg, 0)
     corrupt = tmp_path / "corrupt.pt"
     corrupt.write_bytes(b"not a checkpoint at all")

@@ -304,7 +304,8 @@ def factory_from_checkpoint(kind: str, checkpoint: str | Path | None) -> Learned
     network built) once per process and version of the file, then reused.
     """
     if checkpoint is None:
-        raise ValueError(f"agent '{kind}' needs checkpoint=PATH ({TRAIN_HINT.format(kind=kind)})")
+        raise ValueError(f"agent '{kind}' needs a checkpoint (`--checkpoint PATH` on the command line, "
+                         f"checkpoint=PATH in Python; {TRAIN_HINT.format(kind=kind)})")
     path = Path(checkpoint)
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint not found: {path} ({TRAIN_HINT.format(kind=kind)})")

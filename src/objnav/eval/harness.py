@@ -241,7 +241,8 @@ def _probe_agent(name: str, factory: AgentFactory, cfg: EvalSections, seed: int)
     try:
         factory(cfg, seed)
     except (TypeError, ValueError, FileNotFoundError, KeyError) as err:
-        raise EvalError(f"agent '{name}': {err}") from err
+        text = str(err)
+        raise EvalError(text if text.startswith(f"agent '{name}'") else f"agent '{name}': {text}") from err
 
 
 def _check_out_dir(out: Path, identity: dict[str, Any], config_cls: type[Any]) -> None:
