@@ -43,7 +43,7 @@ IN_PROCESS_CASES = {
     "glb-truncated", "glb-random-bytes", "episodes-invalid-json", "start-inside-wall", "unknown-category",
     "out-read-only", "data-root-read-only", "eval-disk-full", "train-disk-full", "train-restart",
     "train-workers-0", "train-frames-0", "train-weights-missing", "experiment-frames-0",
-    "checkpoint-random-bytes", "checkpoint-missing", "export-random-bytes", "resume-random-bytes", "eval-folder-held",
+    "checkpoint-random-bytes", "checkpoint-missing", "checkpoint-none", "export-random-bytes", "resume-random-bytes", "eval-folder-held",
     "train-folder-held", "stale-lock", "stale-temp-file", "demo-random-bytes", "scenes-truncated-glb",
     "data-stats-no-dataset",
 }
@@ -260,13 +260,14 @@ def test_bad_training_settings(root: Path, tmp_path: Path) -> None:
 
 
 # ---------------------------------------------------------------- checkpoints
-def test_random_bytes_and_missing_checkpoints(root: Path, tmp_path: Path) -> None:
+def test_random_bytes_and_missing_or_no_checkpoints(root: Path, tmp_path: Path) -> None:
     bad, missing, out = junk(tmp_path / "junk.pt"), tmp_path / "missing.pt", tmp_path / "out"
     drq = ["--agent", "drq"]
     expect("checkpoint-random-bytes", invoke(eval_args(root, out, *drq, "--checkpoint", str(bad))),
            NOT_CREATED if digest(out) is None else "", ckpt=bad)
     expect("checkpoint-missing", invoke(eval_args(root, out, *drq, "--checkpoint", str(missing))),
            NOT_CREATED if digest(out) is None else "", ckpt=missing)
+    expect("checkpoint-none", invoke(eval_args(root, out, *drq)), NOT_CREATED if digest(out) is None else "")
     policy = tmp_path / "policy.pt"
     expect("export-random-bytes", invoke(["export", "--checkpoint", str(bad), "--out", str(policy)]),
            NOT_CREATED if not policy.exists() else "", ckpt=bad)
