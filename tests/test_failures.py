@@ -42,8 +42,9 @@ UNCHANGED = "unchanged (same bytes)"
 IN_PROCESS_CASES = {
     "glb-truncated", "glb-random-bytes", "episodes-invalid-json", "start-inside-wall", "unknown-category",
     "out-read-only", "data-root-read-only", "eval-disk-full", "train-disk-full", "train-restart",
-    "train-workers-0", "train-frames-0", "train-weights-missing", "experiment-frames-0",
-    "checkpoint-random-bytes", "checkpoint-missing", "checkpoint-none", "export-random-bytes", "resume-random-bytes", "eval-folder-held",
+    "train-workers-0", "train-frames-0", "eval-episodes-0", "train-weights-missing", "experiment-frames-0",
+    "checkpoint-random-bytes", "checkpoint-missing", "checkpoint-none", "export-random-bytes", "resume-random-bytes",
+    "eval-folder-held",
     "train-folder-held", "stale-lock", "stale-temp-file", "demo-random-bytes", "scenes-truncated-glb",
     "data-stats-no-dataset",
 }
@@ -242,13 +243,16 @@ def test_a_disk_full_before_the_first_checkpoint_then_the_same_command(root: Pat
     assert "starting again" in again.output
 
 
-def test_bad_training_settings(root: Path, tmp_path: Path) -> None:
+def test_bad_training_and_evaluation_settings(root: Path, tmp_path: Path) -> None:
     out = tmp_path / "run"
     for case, option in (("train-workers-0", ["--workers", "0"]), ("train-frames-0", ["--frames", "0"])):
         args = train_args(root, out)
         flag = args.index(option[0])
         args[flag + 1] = option[1]
         expect(case, invoke(args), NOT_CREATED if digest(out) is None else "")
+    evaluation = tmp_path / "eval"
+    expect("eval-episodes-0", invoke(eval_args(root, evaluation, episodes=0)),
+           NOT_CREATED if digest(evaluation) is None else "")
     weights = tmp_path / "no_such_segmenter.pt"  # read before the worker processes start, not in each of them
     outcome = invoke(train_args(root, out, "perception.kind=learned", f"perception.weights={weights}",
                                 "train.houses=all", workers=2))

@@ -47,6 +47,13 @@ def fail(message: str) -> NoReturn:
     raise typer.Exit(code=USER_ERROR_EXIT)
 
 
+def require_positive(*options: tuple[str, int | None]) -> None:
+    """Fail on the first (flag, value) below 1, naming the flag as the user typed it (None: not given)."""
+    for flag, value in options:
+        if value is not None and value < 1:
+            fail(f"{flag} {value}: must be >= 1")
+
+
 class UserErrorGroup(TyperGroup):
     """The top command group: a :class:`~objnav.errors.UserError` or an ``OSError`` (missing
     file, no permission, full disk) from any sub-command becomes one ``error:`` line and

@@ -16,7 +16,7 @@ from typing import Optional
 import typer
 
 from objnav.cli.common import (DATASET_ROOT, UP_AXIS_AUTO, CategoryMapOption, EpisodesOption, ScenesOption,
-                               UpAxisOption, fail)
+                               UpAxisOption, fail, require_positive)
 from objnav.cli.scenes_user import check_pair, scene_settings, user_errors
 from objnav.config import ConfigError
 from objnav.train.config import load_config
@@ -81,6 +81,7 @@ def register_demo_command(app: typer.Typer) -> None:
     ) -> None:
         """Run a handful of val episodes and print Success / SPL / DTS beside the baselines."""
         check_pair(scenes, episodes)
+        require_positive(("--episodes-per-scene", episodes_per_scene), ("--workers", workers))
         with user_errors():
             user = None if episodes is None else {"episodes": episodes, "scenes": scenes,
                                                   "scene_settings": scene_settings(up_axis, category_map)}

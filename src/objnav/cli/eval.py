@@ -14,7 +14,8 @@ import typer
 
 from objnav.cli.common import (DATASET_ROOT, LOCAL_BACKEND, SUCCESS_REGION_AUTO, UP_AXIS_AUTO, BackendOption,
                                CategoryMapOption, ConfigFileOption, EpisodesOption, OverridesArgument, ProfileOption,
-                               QuietOption, RayAddressOption, RootOption, ScenesOption, SuccessRegionOption, UpAxisOption)
+                               QuietOption, RayAddressOption, RootOption, ScenesOption, SuccessRegionOption,
+                               UpAxisOption, require_positive)
 from objnav.cli.scenes_user import check_pair, scene_settings, user_errors
 
 
@@ -54,6 +55,7 @@ def eval_command(
     from objnav.eval.results import format_stat
 
     check_pair(scenes, episodes)
+    require_positive(("--episodes-per-scene", episodes_per_scene), ("--workers", workers))
     with user_errors():
         user = {} if episodes is None else {"episodes": episodes, "scenes": scenes, "success_region": success_region,
                                              "scene_settings": scene_settings(up_axis, category_map)}

@@ -13,7 +13,7 @@ from typing import Optional
 import typer
 
 from objnav.cli.common import (DATASET_ROOT, DEFAULT_EVAL_WORKERS, LOCAL_BACKEND, BackendOption, ProfileOption,
-                               RayAddressOption, RootOption, fail)
+                               RayAddressOption, RootOption, fail, require_positive)
 from objnav.experiments.specs import SEEDS_PER_ROW
 
 
@@ -56,6 +56,7 @@ def experiment_command(
 
     if status and so_far:
         fail("--status and --so-far: choose one")
+    require_positive(("--episodes-per-scene", episodes_per_scene), ("--workers", workers))
     if so_far:
         from objnav.experiments.status import write_so_far
 

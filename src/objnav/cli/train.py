@@ -14,7 +14,8 @@ import typer
 
 from objnav.cli.common import (DATASET_ROOT, EPISODES_HELP, LOCAL_BACKEND, SUCCESS_REGION_AUTO, UP_AXIS_AUTO,
                                BackendOption, CategoryMapOption, ConfigFileOption, OverridesArgument, QuietOption,
-                               RayAddressOption, RootOption, ScenesOption, SuccessRegionOption, UpAxisOption)
+                               RayAddressOption, RootOption, ScenesOption, SuccessRegionOption, UpAxisOption,
+                               require_positive)
 from objnav.cli.scenes_user import check_pair, scene_settings, user_errors
 
 DEFAULT_PROFILE = "cpu"
@@ -113,8 +114,7 @@ def critic_check_command(
     """Do the critic's Q-values track the returns the policy gets? Runs the actor, compares Q with G."""
     from objnav.train.critic_check import run_critic_check
 
-    if episodes_per_scene < 1:
-        raise typer.BadParameter(f"must be >= 1, got {episodes_per_scene}", param_hint="--episodes-per-scene")
+    require_positive(("--episodes-per-scene", episodes_per_scene))
     run_critic_check(run, root=root, split=split, episodes_per_scene=episodes_per_scene, out=out,
                      progress=not quiet, notice=typer.echo)
 
