@@ -90,7 +90,8 @@ def split_spec(split: str | SplitSpec) -> SplitSpec:
     if isinstance(split, SplitSpec):
         return split
     if split not in DEFAULT_SPLITS:
-        raise ValueError(f"unknown split '{split}' (default splits: {', '.join(SPLITS)}; or pass a SplitSpec)")
+        raise ValueError(f"unknown split '{split}' (the dataset's splits: {', '.join(SPLITS)}; your own scenes: "
+                         "--scenes and --episodes, or a SplitSpec in Python)")
     return DEFAULT_SPLITS[split]
 
 
