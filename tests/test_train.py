@@ -220,8 +220,8 @@ def test_exported_policy_is_small_and_acts_like_its_checkpoint(drq_run: Path, tm
     maps = (torch.rand(3, full.in_channels, cells, cells, generator=torch.Generator().manual_seed(1)) > 0.7).float()
     goal = torch.tensor([0, 2, 5])
     assert torch.equal(full.policy().agent.act(maps, goal, sample=False), small.policy().agent.act(maps, goal, sample=False))
-    with pytest.raises(CheckpointError, match="not an objnav training checkpoint"):
-        export_policy(out, tmp_path / "again.pt")  # a policy file is not a training checkpoint
+    with pytest.raises(CheckpointError, match=f"^{out}: a policy file .* not a training checkpoint"):
+        export_policy(out, tmp_path / "again.pt")  # exported already
 
 
 def test_a_cpu_learner_beside_a_gpu_is_noted() -> None:

@@ -114,6 +114,9 @@ class TrainingCheckpoint:
     @classmethod
     def from_payload(cls, data: dict[str, Any], path: Path) -> "TrainingCheckpoint":
         """Check a loaded file's format, version and fields (``path`` names it in errors)."""
+        if data.get("format") == POLICY_FORMAT:
+            raise CheckpointError(f"{path}: a policy file (acting weights only, already exported), not a training "
+                                  "checkpoint; eval and demo read it as it is")
         if data.get("format") != CHECKPOINT_FORMAT:
             raise CheckpointError(f"{path}: not an objnav training checkpoint (field 'format')")
         if data.get("version") != CHECKPOINT_VERSION:
