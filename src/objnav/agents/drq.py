@@ -26,6 +26,7 @@ the Q heads by tau_Q. The action is the long-term goal, a point of the local map
 from __future__ import annotations
 
 import copy
+import functools
 import math
 from typing import Any
 
@@ -174,12 +175,6 @@ class DrqAgent:
         self.critic_target = copy.deepcopy(self.critic)
         self.log_alpha = torch.tensor(math.log(cfg.init_temperature), device=self.device, requires_grad=True)
         self.target_entropy = cfg.entropy_target
-        # Only the critic's optimiser holds the conv weights. Fused Adam: same update, ~3x
-        # faster on 2 cores than the default (benchmarks/drq_update.py).
-        critic_params = [*self.encoder.parameters(), *self.critic.parameters()]
-        self.critic_opt = torch.optim.Adam(critic_params, lr=cfg.lr_critic, fused=True)
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr_actor, fused=True)
-        self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=cfg.lr_alpha)
         self.augmentation = make_augmentation(cfg.augmentation, cfg)
         self.critic_updates = 0
         self.actor_updates = 0
@@ -187,6 +182,23 @@ class DrqAgent:
     @property
     def alpha(self) -> Tensor:
         return self.log_alpha.exp()
+
+    # The optimisers are built on first use (an update, a checkpoint): an agent that only
+    # acts (evaluation, the demo, training's workers) never needs them, and a process's
+    # first Adam imports torch._dynamo, 2-4 s. Only the critic's optimiser holds the conv
+    # weights. Fused Adam: same update, ~3x faster on 2 cores (benchmarks/drq_update.py).
+    @functools.cached_property
+    def critic_opt(self) -> torch.optim.Adam:
+        critic_params = [*self.encoder.parameters(), *self.critic.parameters()]
+        return torch.optim.Adam(critic_params, lr=self.cfg.lr_critic, fused=True)
+
+    @functools.cached_property
+    def actor_opt(self) -> torch.optim.Adam:
+        return torch.optim.Adam(self.actor.parameters(), lr=self.cfg.lr_actor, fused=True)
+
+    @functools.cached_property
+    def alpha_opt(self) -> torch.optim.Adam:
+        return torch.optim.Adam([self.log_alpha], lr=self.cfg.lr_alpha)
 
     def _onehot(self, goal: Tensor) -> Tensor:
         return F.one_hot(goal.long(), self.num_goals).float()
