@@ -21,6 +21,7 @@ from failure_helpers import (
     CLI_SPLIT,
     copy_root,
     digest,
+    error_line,
     eval_args,
     expect,
     invoke,
@@ -263,7 +264,24 @@ def test_bad_training_and_evaluation_settings(root: Path, tmp_path: Path) -> Non
     expect("experiment-frames-0", outcome, NOT_CREATED if digest(results) is None and digest(runs) is None else "")
 
 
+@pytest.mark.parametrize("args", [
+    ["experiment", "table1", "--episodes-per-scene", "0"],
+    ["experiment", "table1", "--workers", "0"],
+    ["demo", "--workers", "0"],
+    ["demo", "--episodes-per-scene", "-1"],
+    ["critic-check", "runs/none", "--episodes-per-scene", "0"],
+])
+def test_a_count_below_one_names_its_flag_in_every_command(args: list[str], tmp_path: Path) -> None:
+    """The eval-episodes-0 row's message, from the other commands that take these counts."""
+    out = tmp_path / "out"
+    outcome = invoke([*args, "--out", str(out)])
+    assert outcome.exit_code == 2
+    assert error_line(outcome) == f"error: {args[-2]} {args[-1]}: must be >= 1"
+    assert not out.exists()
+
+
 # ---------------------------------------------------------------- checkpoints
+
 def test_random_bytes_and_missing_or_no_checkpoints(root: Path, tmp_path: Path) -> None:
     bad, missing, out = junk(tmp_path / "junk.pt"), tmp_path / "missing.pt", tmp_path / "out"
     drq = ["--agent", "drq"]
