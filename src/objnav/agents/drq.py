@@ -1,6 +1,6 @@
 """DrQ long-term-goal agent (paper Sec. III-C, equations (1)-(2), Algorithm 1).
 
-Read top to bottom: the action <-> cell mapping, networks, then :class:`DrqAgent` with ``act``,
+Read top to bottom: networks, then :class:`DrqAgent` with ``act``,
 ``update_critic`` (equations (1) and (2)), ``update_actor`` (SAC actor and temperature
 losses) and ``update`` (one step of Algorithm 1 on a replay batch).
 
@@ -14,7 +14,7 @@ category enters both heads as a one-hot vector concatenated to the 50-d features
 Targets: a target conv trunk and a target critic (FC + LayerNorm head, Q heads). After
 each critic step (every ``critic_target_update_freq``) trunk and head move by tau_enc,
 the Q heads by tau_Q. The action is the long-term goal, a point of the local map in
-[-1, 1]^2 (:func:`action_to_cell`, :func:`cell_to_action`). Use::
+[-1, 1]^2 (:func:`action_to_cell`, :func:`cell_to_action`, in :mod:`.drq_cells`). Use::
 
     agent = DrqAgent(cfg.drq, in_channels=C_in, seed=cfg.seed)
     obs = agent.preprocess(maps)                       # (B, C_in, input_size^2): store this
@@ -30,12 +30,12 @@ import functools
 import math
 from typing import Any
 
-import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
 from objnav.agents.augment import centre_crop, make_augmentation
+from objnav.agents.drq_cells import action_to_cell, cell_to_action  # noqa: F401  (re-exported: the action space)
 from objnav.agents.nn_utils import eval_mode, frozen, mlp, orthogonal_init, soft_update
 from objnav.agents.drq_config import ACTION_DIM, DrqConfig
 from objnav.agents.replay import ReplayBatch
@@ -43,27 +43,6 @@ from objnav.sim.categories import NUM_GOALS
 
 CONV_KERNEL = 3
 HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
-
-
-# ---------------------------------------------------------------- action <-> map cell
-def action_to_cell(action: Tensor | np.ndarray, size: int) -> tuple[Tensor | np.ndarray, Tensor | np.ndarray]:
-    """Map actions (..., 2) in [-1, 1] to (row, col) cells of a size x size local map.
-
-    ``action[..., 0]`` is the row (-1 = top, row 0), ``action[..., 1]`` the column (-1 =
-    left). [-1, 1] is cut into ``size`` equal bins; +1 falls into the last cell.
-    """
-    if isinstance(action, Tensor):
-        cells = ((action + 1.0) * 0.5 * size).floor().long().clamp(0, size - 1)
-    else:
-        cells = np.clip(np.floor((np.asarray(action) + 1.0) * 0.5 * size), 0, size - 1).astype(np.int64)
-    return cells[..., 0], cells[..., 1]
-
-
-def cell_to_action(row: Any, col: Any, size: int) -> Tensor | np.ndarray:
-    """Inverse of :func:`action_to_cell`: the action at the centre of cell (row, col)."""
-    if isinstance(row, Tensor):
-        return torch.stack([row, col], -1).float().add(0.5).mul(2.0 / size).sub(1.0)
-    return (np.stack([np.asarray(row), np.asarray(col)], -1) + 0.5) * (2.0 / size) - 1.0
 
 
 # ---------------------------------------------------------------- networks
