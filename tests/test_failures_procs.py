@@ -32,14 +32,16 @@ from failure_helpers import (
 )
 from objnav.checkpoints import read_checkpoint
 from objnav.embodiment import AGENT_RADIUS_M
+from objnav.eval.plan import select_episodes
 from objnav.procs import leave_signals_to_parent, start_worker
+from objnav.task.dataset import load_split
 from objnav.train.checkpoint import LAST_CHECKPOINT
 from objnav.train.metrics_log import read_metrics
 from test_failures import put_start_in_wall
 from train_helpers import VOLATILE, assert_same
 
 PROCESS_CASES = {"worker-user-error", "eval-worker-killed", "train-worker-killed", "eval-parent-killed",
-                 "train-parent-killed", "train-stopped", "train-terminated"}
+                 "train-parent-killed", "train-stopped", "train-terminated", "eval-stopped", "eval-terminated"}
 LONG_EVAL = ["task.max_episode_steps=400"]  # later overrides win: episodes long enough to be caught running
 TRAIN_PROCESSES = ["train.pool=process", "train.houses=2"]
 STOP_FRAMES = 400  # many rounds: a run stopped in its first has more to do
@@ -105,6 +107,34 @@ def test_workers_exit_when_their_parent_is_killed(case: str, command, root: Path
     for pid in left:  # do not leave them behind if the test fails (they hold its output pipes too)
         os.kill(pid, signal.SIGKILL)
     expect(case, finish(proc), "the workers are gone" if not left else f"still running: {left}")
+
+
+@pytest.mark.parametrize("case, sig", [("eval-stopped", signal.SIGINT), ("eval-terminated", signal.SIGTERM)])
+def test_a_stop_signal_to_the_group_ends_an_evaluation_keeping_its_episodes(case: str, sig: signal.Signals,
+                                                                           root: Path, tmp_path: Path) -> None:
+    """Ctrl-C or SIGTERM to the whole group while episodes run: the parent ends its workers,
+    says how many episodes are kept, and exits 130; the same command then finishes the
+    plan (checked for SIGTERM; both signals take the same path)."""
+    out = tmp_path / "out"
+    args = eval_args(root, out, "--workers", "2", episodes=2) + LONG_EVAL
+    proc = start_cli(args, own_group=True)
+    workers = wait_for_workers(proc, 2)
+    wait_for(lambda: all({signal.SIGINT, signal.SIGTERM} <= signal_set(w, "SigIgn") for w in workers),
+             "the workers ignore SIGINT and SIGTERM")
+    wait_for(lambda: signal.SIGTERM in signal_set(proc.pid, "SigCgt"), "the evaluation handles SIGTERM")
+    os.killpg(proc.pid, sig)
+    outcome = finish(proc)
+    line = next((x for x in outcome.stderr.splitlines() if x.startswith("interrupted: ")), None)
+    kept = len((out / "episodes.jsonl").read_text().splitlines()) if (out / "episodes.jsonl").exists() else 0
+    planned = len(select_episodes(load_split(root, "val"), 2))
+    assert line == (f"interrupted: {kept} of {planned} episodes "
+                    f"are in {out / 'episodes.jsonl'}; run the same command again to continue"), outcome.output
+    files = digest(out) or {}
+    expect(case, outcome, "run.json and the finished episodes; the same command resumes"
+           if "run.json" in files and "summary.json" not in files else str(files), out=out)
+    assert wait_gone(workers) == [], "the workers are gone"
+    if sig == signal.SIGTERM:
+        assert run_cli(args).exit_code == 0 and (out / "summary.json").is_file()
 
 
 @pytest.mark.parametrize("case, sig", [("train-stopped", signal.SIGINT), ("train-terminated", signal.SIGTERM)])

@@ -92,6 +92,30 @@ def leave_signals_to_parent() -> None:
     signal.pthread_sigmask(signal.SIG_UNBLOCK, PARENTS_SIGNALS)
 
 
+@contextmanager
+def terminate_as_interrupt() -> Iterator[None]:
+    """While inside, a SIGTERM raises ``KeyboardInterrupt`` as a Ctrl-C does, so a batch
+    scheduler's stop runs the same clean-up and message as a terminal's (a process killed by
+    SIGTERM's default action would say nothing). A SIGTERM that was ignored when this began
+    stays ignored; outside the main thread, where Python takes no signals, nothing changes."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.getsignal(signal.SIGTERM)
+    if previous is signal.SIG_IGN:
+        yield
+        return
+
+    def handler(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)
+
+
 def error_report(err: BaseException) -> tuple[str, Any]:
     """What a worker sends for ``err``: ``(USER_ERROR, the exception)`` or ``(BUG, traceback text)``."""
     if isinstance(err, UserError):

@@ -36,6 +36,7 @@ from objnav.eval.relabel import relabel_log
 from objnav.eval.results import (EPISODES_FILE, RUN_FILE, SUMMARY_FILE, EpisodeLog, record_key, summarize_records,
                                  write_summary)
 from objnav.fileio import LOCK_FILE, atomic_write_bytes, folder_lock
+from objnav.procs import terminate_as_interrupt
 from objnav.eval.rollout import (
     WORKER_THREADS,
     AgentFactory,
@@ -318,15 +319,20 @@ def _run_jobs(jobs: list[WorkerJob], log: EpisodeLog, done: dict[tuple[str, str]
     successes = sum(bool(r["success"]) for r in done.values())
     count = len(done)
     with tqdm(total=total, initial=count, desc=f"eval {agent_name}", unit="ep", disable=not progress,
-              dynamic_ncols=True) as bar:
+              dynamic_ncols=True) as bar, terminate_as_interrupt():
         if count:
             bar.set_postfix(success=f"{successes / count:.3f}")
-        for record in _records(jobs, log.path, backend, bounds):
-            log.append(record)
-            count += 1
-            successes += bool(record["success"])
-            bar.update(1)
-            bar.set_postfix(success=f"{successes / count:.3f}")
+        try:
+            for record in _records(jobs, log.path, backend, bounds):
+                log.append(record)
+                count += 1
+                successes += bool(record["success"])
+                bar.update(1)
+                bar.set_postfix(success=f"{successes / count:.3f}")
+        except KeyboardInterrupt:  # Ctrl-C or SIGTERM: every finished episode is in the log already
+            bar.write(f"interrupted: {count} of {total} episodes are in {log.path}; "
+                      "run the same command again to continue", file=sys.stderr)
+            raise
 
 
 def _records(jobs: list[WorkerJob], log_path: Path, backend: Backend = LOCAL,
