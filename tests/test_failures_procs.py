@@ -164,13 +164,13 @@ def test_a_stop_signal_to_the_group_finishes_the_round_and_saves_it(case: str, s
     if sig != signal.SIGINT:
         return
     # The same state as a run given exactly those frames that ended there by itself (inline:
-    # results do not depend on the pool). The trainer's global generators are left out: with
-    # processes nothing seeds or draws from them there (each episode seeds its worker's).
+    # results do not depend on the pool), the trainer's global generators included (seeded
+    # from the run's seed; the inline pool leaves them as its episodes found them).
     ref = tmp_path / "ref"
     assert invoke(train_args(root, ref, "train.pool=inline", "train.houses=2", frames=ckpt.frames,
                              workers=2)).exit_code == 0
     whole = read_checkpoint(ref / LAST_CHECKPOINT)
-    for key in ("learner", "learner_extra", "streams", "recent", "acting"):
+    for key in ("learner", "learner_extra", "streams", "recent", "acting", "rng"):
         assert_same(getattr(whole, key), getattr(ckpt, key), key)
     ref_rows = read_metrics(ref / "metrics.csv")
     for key in ("frames", "decisions", "episodes", "updates", "train_return", "critic_loss", "alpha"):

@@ -175,7 +175,7 @@ def assert_same_runs(a_dir: Path, b_dir: Path) -> None:
     for key in ("frames", "decisions", "updates", "train_return", "critic_loss", "alpha"):
         assert [r[key] for r in rows[0]] == [r[key] for r in rows[1]], key
     a, b = (read_checkpoint(d / LAST_CHECKPOINT) for d in (a_dir, b_dir))
-    for key in ("learner", "learner_extra", "streams", "acting", "recent"):
+    for key in ("learner", "learner_extra", "streams", "acting", "recent", "rng"):
         assert_same(getattr(a, key), getattr(b, key), key)
 
 

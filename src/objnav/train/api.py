@@ -25,6 +25,7 @@ from objnav.config import differences, to_dict, upgrade_stored
 from objnav.errors import UserError, WorkerLostError
 from objnav.eval.backend import LOCAL, Backend
 from objnav.eval.plan import plan_digest, select_episodes
+from objnav.eval.rollout import seed_everything
 from objnav.fileio import atomic_write_text, folder_lock
 from objnav.mapping.policy_maps import policy_channels
 from objnav.perception.factory import check_segmenter
@@ -274,6 +275,8 @@ def _run(agent: str, cfg: Config, run_dir: Path, root: Path, ckpt: TrainingCheck
     loop.episode_digests = digests
     if ckpt is not None:
         loop.restore(ckpt, notice)
+    else:  # the learner process's global generators, which its checkpoints store, from the run's seed
+        seed_everything(cfg.seed)
     run_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_text(run_dir / RUN_CONFIG, yaml.safe_dump(to_dict(cfg), sort_keys=False))
     log = MetricsLog(run_dir, resume_frames=None if ckpt is None else loop.counters.frames,

@@ -38,6 +38,7 @@ from objnav.sim.scene_source import DEFAULT_SETTINGS, SceneSettings
 from objnav.task.habitat_episodes import INSTANCES
 from objnav.errors import WorkerLostError
 from objnav.eval.backend import LOCAL, Backend
+from objnav.eval.rollout import global_rng_state, set_global_rng_state
 from objnav.procs import error_report, leave_signals_to_parent, raise_report, start_worker, watch_parent
 from objnav.task.episodes import Episode
 from objnav.train.config import Config
@@ -187,12 +188,16 @@ class InlinePool:
             self.pending = []
 
     def _run(self, work: WorkUnit) -> WorkResult:
-        threads = torch.get_num_threads()
+        """One unit, leaving this process's thread count and global generators as they were
+        (its episodes seed those afresh, as a worker process's do), so a run's checkpoint holds
+        the same learner state whichever pool ran its episodes."""
+        threads, rng = torch.get_num_threads(), global_rng_state()
         torch.set_num_threads(WORKER_THREADS)
         try:
             return self.worker.run(work)
         finally:
             torch.set_num_threads(threads)
+            set_global_rng_state(rng)
 
     def close(self) -> None:
         self.worker.close()
