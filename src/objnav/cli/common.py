@@ -15,8 +15,8 @@ from typer.core import TyperGroup
 from objnav.errors import USER_ERROR_EXIT, UserError, os_error_line
 from objnav.eval.backend import BACKEND_HELP, DEFAULT_EVAL_WORKERS, RAY_ADDRESS_HELP, BackendKind
 from objnav.sim.scene_frame import AUTO as UP_AXIS_AUTO
-from objnav.task.dataset import DEFAULT_ROOT as DATASET_ROOT
-from objnav.task.habitat_episodes import AUTO as SUCCESS_REGION_AUTO
+from objnav.task.config import AUTO as SUCCESS_REGION_AUTO
+from objnav.task.config import DEFAULT_DATASET_ROOT as DATASET_ROOT
 
 ROOT_HELP = "Dataset folder (built there when missing)."
 SCENES_HELP = "Folder of your scenes (.glb, HM3D-Semantics); episode scene_ids are relative to it. Only read."

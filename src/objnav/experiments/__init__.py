@@ -6,17 +6,9 @@ that are missing (resuming stopped ones) and evaluates every row on the same val
 where a table stands, and writes the table of the rows done so far, without running anything.
 """
 
-from typing import Any
+from objnav.lazy import lazy_exports
 
 __all__ = ["ExperimentError", "Part", "TABLES", "TableSpec", "run_table"]
-# name -> module, imported on first use: the runner brings torch, and the command line
-# reads only the specs to build its help.
-_LAZY = {"ExperimentError": "runner", "run_table": "runner", "TABLES": "specs", "Part": "specs", "TableSpec": "specs"}
-
-
-def __getattr__(name: str) -> Any:
-    if name not in _LAZY:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    import importlib
-
-    return getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
+# The runner brings torch, and the command line reads only the specs to build its help.
+__getattr__ = lazy_exports(__name__, {"ExperimentError": "runner", "run_table": "runner", "TABLES": "specs",
+                                      "Part": "specs", "TableSpec": "specs"})

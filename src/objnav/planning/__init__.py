@@ -1,11 +1,6 @@
 """objnav.planning: the Fast Marching local policy, collision map, frontiers, goal denoising."""
 
-from objnav.planning.collision import CollisionMap
-from objnav.planning.config import PlannerConfig
-from objnav.planning.fmm import dilate, dilation_radius_cells, disk, distance_field
-from objnav.planning.frontier import frontier_mask
-from objnav.planning.planner import FMMPlanner, PlanAttempt, PlanReason, PlanResult
-from objnav.planning.targets import TargetTracker, choose_goal
+from objnav.lazy import lazy_exports
 
 __all__ = [
     "CollisionMap",
@@ -22,3 +17,11 @@ __all__ = [
     "distance_field",
     "frontier_mask",
 ]
+# Imported on first use: the fast marching brings scipy and scikit-fmm, and the config (read
+# by every profile, the command line's help included) needs neither.
+__getattr__ = lazy_exports(__name__, {
+    "CollisionMap": "collision", "PlannerConfig": "config", "dilate": "fmm", "dilation_radius_cells": "fmm",
+    "disk": "fmm", "distance_field": "fmm", "frontier_mask": "frontier", "FMMPlanner": "planner",
+    "PlanAttempt": "planner", "PlanReason": "planner", "PlanResult": "planner", "TargetTracker": "targets",
+    "choose_goal": "targets",
+})

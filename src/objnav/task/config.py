@@ -7,8 +7,16 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
+from pathlib import Path
 
 MAX_EPISODE_STEPS = 500
+# Where the built-in dataset is built and read (:mod:`objnav.task.dataset`); here, in a module
+# that imports nothing heavy, so the command line can name it in its help without the dataset code.
+DEFAULT_DATASET_ROOT = Path("data/objnav_v2")
+# Where a user episode's success is scored (:mod:`objnav.task.habitat_episodes`): around the goal
+# instances, near Habitat's view points, or view points where the goals have them.
+INSTANCES, VIEW_POINTS, AUTO = "instances", "view_points", "auto"
+SUCCESS_REGIONS = (INSTANCES, VIEW_POINTS, AUTO)
 
 
 class SuccessProtocol(enum.StrEnum):

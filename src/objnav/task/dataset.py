@@ -27,7 +27,7 @@ import numpy as np
 from objnav.embodiment import Embodiment
 from objnav.errors import UserError
 from objnav.sim.config import SimConfig
-from objnav.task.config import DatasetSplit
+from objnav.task.config import DEFAULT_DATASET_ROOT, DatasetSplit
 from objnav.sim.gltf_io import load_scene, save_scene
 from objnav.task.episodes import (
     CONTENT_DIR,
@@ -44,7 +44,7 @@ from objnav.task.goals import GOAL_REGION_VERSION, GoalIndex
 from objnav.task.houses import load_cached_navgrid, navgrid_for, navgrid_path
 from objnav.task import sampling
 
-DEFAULT_ROOT = Path("data/objnav_v2")
+DEFAULT_ROOT = DEFAULT_DATASET_ROOT
 DATASET_FORMAT = "objnav-objectnav-dataset"
 DATASET_VERSION = 2  # 2: cluttered, textured houses with goal shape variants (generator version 2)
 MANIFEST = "manifest.json"

@@ -35,6 +35,7 @@ from objnav.sim.navgrid import NavGrid
 from objnav.sim.scene import Scene, SceneObject
 from objnav.sim.scene_source import SceneSettings
 from objnav.sim.glb import SceneFileError
+from objnav.task.config import AUTO, INSTANCES, SUCCESS_REGIONS, VIEW_POINTS
 from objnav.task.episode_types import Episode, GoalObject
 from objnav.task.episodes import EpisodeFileError
 from objnav.task.goals import GoalRegion
@@ -46,8 +47,6 @@ START_SNAP_M = 0.1
 START_HEIGHT_TOL_M = 0.5
 # habitat-lab strips this prefix from scene_ids before joining its scenes_dir (pointnav_dataset.py).
 HABITAT_SCENE_PREFIX = "data/scene_datasets/"
-INSTANCES, VIEW_POINTS, AUTO = "instances", "view_points", "auto"
-SUCCESS_REGIONS = (INSTANCES, VIEW_POINTS, AUTO)
 
 
 def region_kind(ep: Episode, mode: str) -> str:
