@@ -45,6 +45,7 @@ PROCESS_CASES = {"worker-user-error", "eval-worker-killed", "train-worker-killed
 LONG_EVAL = ["task.max_episode_steps=400"]  # later overrides win: episodes long enough to be caught running
 TRAIN_PROCESSES = ["train.pool=process", "train.houses=2"]
 STOP_FRAMES = 400  # many rounds: a run stopped in its first has more to do
+STOP_EPISODES = 4  # per house: 20 episodes of up to 400 steps, still running when the signal comes
 STOPPED = "config.yaml, last.pt, metrics.csv: last.pt holds the state after the last row's round"
 RADIUS_STEP_M = 0.05  # a larger robot: the dataset's cached grids do not apply, each worker builds its own
 
@@ -116,7 +117,7 @@ def test_a_stop_signal_to_the_group_ends_an_evaluation_keeping_its_episodes(case
     says how many episodes are kept, and exits 130; the same command then finishes the
     plan (checked for SIGTERM; both signals take the same path)."""
     out = tmp_path / "out"
-    args = eval_args(root, out, "--workers", "2", episodes=2) + LONG_EVAL
+    args = eval_args(root, out, "--workers", "2", episodes=STOP_EPISODES) + LONG_EVAL
     proc = start_cli(args, own_group=True)
     workers = wait_for_workers(proc, 2)
     wait_for(lambda: all({signal.SIGINT, signal.SIGTERM} <= signal_set(w, "SigIgn") for w in workers),
@@ -126,7 +127,7 @@ def test_a_stop_signal_to_the_group_ends_an_evaluation_keeping_its_episodes(case
     outcome = finish(proc)
     line = next((x for x in outcome.stderr.splitlines() if x.startswith("interrupted: ")), None)
     kept = len((out / "episodes.jsonl").read_text().splitlines()) if (out / "episodes.jsonl").exists() else 0
-    planned = len(select_episodes(load_split(root, "val"), 2))
+    planned = len(select_episodes(load_split(root, "val"), STOP_EPISODES))
     assert line == (f"interrupted: {kept} of {planned} episodes "
                     f"are in {out / 'episodes.jsonl'}; run the same command again to continue"), outcome.output
     files = digest(out) or {}
