@@ -187,7 +187,9 @@ def test_bounds_hold_at_their_edges_and_name_the_setting() -> None:
                               ("perception.train.object_view_min_m=6", "object_view_min_m must be below object_view_max_m"),
                               ("perception.maskrcnn_min_score=1.5", "perception.maskrcnn_min_score must be in [0, 1]"),
                               ("train.processes=3", "train.processes (3) must be <= train.workers (2)"),
-                              ("train.processes=-1", "train.processes must be >= 0, got -1")):
+                              ("train.processes=-1", "train.processes must be >= 0, got -1"),
+                              ("perception.train.device=gpu",
+                               "perception.train.device must be cpu, cuda, cuda:N or mps, got 'gpu'")):
         with pytest.raises(ConfigError) as err:
             load_config("cpu", overrides=[override])
         assert message in str(err.value) and "\n" not in str(err.value), override

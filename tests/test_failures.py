@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from failure_helpers import (
     CLI_SPLIT,
@@ -47,7 +48,7 @@ IN_PROCESS_CASES = {
     "checkpoint-random-bytes", "checkpoint-missing", "checkpoint-none", "export-random-bytes", "resume-random-bytes",
     "eval-folder-held",
     "train-folder-held", "stale-lock", "stale-temp-file", "demo-random-bytes", "scenes-truncated-glb",
-    "data-stats-no-dataset",
+    "data-stats-no-dataset", "train-device-unavailable", "perception-device-unavailable",
 }
 
 
@@ -262,6 +263,20 @@ def test_bad_training_and_evaluation_settings(root: Path, tmp_path: Path) -> Non
     outcome = invoke(["experiment", "table1", "--frames", "0", "--out", str(results), "--runs", str(runs),
                       "--root", str(root), "--quiet"])
     expect("experiment-frames-0", outcome, NOT_CREATED if digest(results) is None and digest(runs) is None else "")
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="this machine's torch has a CUDA GPU, so cuda is no bad input")
+def test_a_gpu_this_torch_cannot_use_is_one_line_before_anything_runs(root: Path, tmp_path: Path) -> None:
+    """train.device / perception.train.device = cuda with a CPU-only torch (or no GPU): refused
+    before the output folder, the dataset or an hour of renders (not a traceback later)."""
+    out = tmp_path / "run"
+    expect("train-device-unavailable", invoke(train_args(root, out, "train.device=cuda")),
+           NOT_CREATED if digest(out) is None else "")
+    weights = tmp_path / "models" / "segmenter.pt"
+    outcome = invoke(["perception", "train", "--out", str(weights), "--data", str(tmp_path / "no_dataset"), "--quiet",
+                      "perception.train.device=cuda"])
+    expect("perception-device-unavailable", outcome,
+           NOT_CREATED if digest(weights.parent) is None and digest(tmp_path / "no_dataset") is None else "")
 
 
 @pytest.mark.parametrize("args", [

@@ -150,6 +150,23 @@ def test_training_is_deterministic_and_resumes_exactly(tmp_path: Path, monkeypat
     assert all(torch.equal(sa[k], sb[k]) for k in sa)
 
 
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA GPU here: the segmenter's GPU training is checked "
+                    "where there is one")
+def test_training_on_a_gpu_learns_what_the_cpu_run_learns(tmp_path: Path) -> None:
+    """perception.train.device=cuda: the same initialisation and draws (made on the CPU), so
+    the curve follows the CPU run's up to the GPU's float arithmetic (TF32 convolutions), and
+    the weights file loads on the CPU."""
+    tcfg = replace(SegmenterTrainConfig(), width=0.5, epochs=2, batch_size=4, crop_height=32, crop_width=48)
+    train, val = _frames(8, 0), _frames(4, 1)
+    cpu = train_segmenter(train, val, tcfg, tmp_path / "cpu.pt", seed=5, record={}, progress=False)
+    gpu = train_segmenter(train, val, replace(tcfg, device="cuda"), tmp_path / "gpu.pt", seed=5, record={},
+                          progress=False)
+    assert gpu["device"] == "cuda" and gpu["train"] == cpu["train"]
+    assert [r["val_loss"] for r in gpu["history"]] == pytest.approx([r["val_loss"] for r in cpu["history"]], rel=0.05)
+    state = load_weights(tmp_path / "gpu.pt")["state_dict"]
+    assert all(t.device.type == "cpu" for t in state.values())
+
+
 def test_class_weights_and_loss() -> None:
     labels = np.zeros((1, 10, 10), np.uint8)
     labels[0, :1, :4] = 1  # 4% chair

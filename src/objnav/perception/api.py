@@ -10,6 +10,7 @@ from typing import Any, Protocol
 
 import torch
 
+from objnav.devices import require_device
 from objnav.embodiment import Embodiment
 from objnav.perception.config import PerceptionConfig
 from objnav.sim.config import SimConfig
@@ -56,6 +57,7 @@ def train(cfg: PerceptionSections, out: Path, root: Path, seed: int, progress: b
     from objnav.perception.training import train_segmenter
 
     tcfg = cfg.perception.train
+    require_device("perception.train.device", tcfg.device)  # before an hour of rendering
     torch.set_num_threads(tcfg.threads)
     train_set = render_split(root, TRAIN_SPLIT, cfg.sim, cfg.embodiment, tcfg, tcfg.frames_per_house, seed, progress=progress)
     val_set = val_frames(cfg, root, seed, progress)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from objnav.devices import check_device_name
 from objnav.config import AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, UNIT_INTERVAL, Bounds, check_bounds
 
 SECTION, TRAIN_SECTION = "perception", "perception.train"
@@ -61,7 +62,10 @@ class SegmenterTrainConfig:
     soft Dice loss of the goal classes (both for small tvs and toilets). Augmentation:
     random ``crop_height`` x ``crop_width`` crops (training cost), horizontal ``flip``,
     brightness/contrast ``color_jitter``. ``threads``: torch threads while training (1: on a loaded 2-core machine a second
-    OpenMP thread spin-waits, and a training step cost 5 s of CPU instead of 0.3 s).
+    OpenMP thread spin-waits, and a training step cost 5 s of CPU instead of 0.3 s). ``device``:
+    where the network trains (``cuda`` on a GPU; the renders and augmentation stay on the CPU).
+    Not a setting of the result: a run may resume on another device, and the weights always
+    load on the CPU.
     """
 
     frames_per_house: int = 240
@@ -84,9 +88,11 @@ class SegmenterTrainConfig:
     flip: bool = True
     color_jitter: float = 0.2
     threads: int = 1
+    device: str = "cpu"
 
     def validate(self) -> None:
         check_bounds(self, TRAIN_SECTION, TRAIN_BOUNDS)
+        check_device_name(f"{TRAIN_SECTION}.device", self.device)
         if not self.object_view_min_m < self.object_view_max_m:
             raise ValueError(f"{TRAIN_SECTION}.object_view_min_m must be below object_view_max_m")
         if self.input_downsample not in INPUT_DOWNSAMPLES:

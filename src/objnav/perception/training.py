@@ -112,11 +112,12 @@ def evaluate_loss(net: MobileNetV3LRASPP, frames: FrameSet, weights: torch.Tenso
         for start in range(0, len(frames), EVAL_BATCH):
             index = np.arange(start, min(len(frames), start + EVAL_BATCH))
             x, y = _batch(frames, index, net.arch.in_depth)
+            x, y = x.to(weights.device), y.to(weights.device)
             logits = net(x)
             total += float(segmentation_loss(logits, y, weights, tcfg.dice_weight)) * len(index)
             n += len(index)
             pred = logits.argmax(1)
-            conf += torch.bincount(y.ravel() * NUM_CLASSES + pred.ravel(), minlength=NUM_CLASSES ** 2).view(
+            conf += torch.bincount((y.ravel() * NUM_CLASSES + pred.ravel()).cpu(), minlength=NUM_CLASSES ** 2).view(
                 NUM_CLASSES, NUM_CLASSES)
     tp = conf.diag().double()
     iou = tp / (conf.sum(0) + conf.sum(1) - tp).double().clamp(min=1)
@@ -176,12 +177,15 @@ def train_segmenter(
     """Train to ``tcfg.epochs``, resuming from ``<out>.partial.pt`` when it matches; returns the record."""
     out = Path(out)
     partial = out.with_name(out.name + PARTIAL_SUFFIX)
-    settings = {"train": asdict(tcfg), "seed": seed, "houses": list(train.houses), "frames": len(train)}
-    torch.manual_seed(seed)
+    # The device is where it runs, not what it learns: a run may resume on another one.
+    settings = {"train": {k: v for k, v in asdict(tcfg).items() if k != "device"}, "seed": seed,
+                "houses": list(train.houses), "frames": len(train)}
+    device = torch.device(tcfg.device)
+    torch.manual_seed(seed)  # the initialisation, on the CPU whatever the device
     net = MobileNetV3LRASPP(SegmenterArch(num_classes=NUM_CLASSES, in_depth=tcfg.in_depth, width=tcfg.width,
-                                           input_downsample=tcfg.input_downsample))
+                                           input_downsample=tcfg.input_downsample)).to(device)
     opt = torch.optim.AdamW(net.parameters(), lr=tcfg.lr, weight_decay=tcfg.weight_decay)
-    weights = class_weights(train.labels, tcfg.class_weight_power, tcfg.max_class_weight)
+    weights = class_weights(train.labels, tcfg.class_weight_power, tcfg.max_class_weight).to(device)
     history: list[dict[str, float]] = []
     start_epoch = 0
     if partial.is_file():
@@ -205,7 +209,8 @@ def train_segmenter(
                    disable=not progress, leave=False)
         for i in bar:
             index = np.sort(order[i * tcfg.batch_size:(i + 1) * tcfg.batch_size])
-            x, y = augment(*_batch(train, index, tcfg.in_depth), tcfg, gen)
+            x, y = augment(*_batch(train, index, tcfg.in_depth), tcfg, gen)  # on the CPU: the generator's draws
+            x, y = x.to(device), y.to(device)
             for group in opt.param_groups:
                 group["lr"] = _lr_at(epoch * steps_per_epoch + i, total_steps, WARMUP_EPOCHS * steps_per_epoch, tcfg.lr)
             loss = segmentation_loss(net(x), y, weights, tcfg.dice_weight)
@@ -225,7 +230,7 @@ def train_segmenter(
             torch.save({"settings": settings, "model": net.state_dict(), "optimizer": opt.state_dict(),
                         "history": history, "epoch": epoch + 1}, tmp)
         write_curve(history, csv_path, png_path)
-    record = {**record, **settings, "history": history, "class_weights": weights.tolist()}
-    save_weights(out, net.eval(), train.depth_max_m, record)
+    record = {**record, **settings, "history": history, "class_weights": weights.tolist(), "device": tcfg.device}
+    save_weights(out, net.eval().cpu(), train.depth_max_m, record)
     partial.unlink(missing_ok=True)
     return record

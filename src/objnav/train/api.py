@@ -22,6 +22,7 @@ import yaml
 from objnav.agents.learned import LearnedAgentFactory, effective_mapping
 from objnav.checkpoints import KINDS, TrainingCheckpoint, read_checkpoint
 from objnav.config import differences, to_dict, upgrade_stored
+from objnav.devices import require_device
 from objnav.errors import UserError, WorkerLostError
 from objnav.eval.backend import LOCAL, Backend
 from objnav.eval.plan import plan_digest, select_episodes
@@ -185,6 +186,10 @@ def train(
     if agent not in KINDS:
         raise TrainError(f"unknown agent '{agent}' for training (choose one of {', '.join(KINDS)})")
     cfg = resolve_config(cfg, agent)
+    try:  # here, or a CPU-only torch asked for cuda fails as a traceback in the first network built
+        require_device("train.device", cfg.train.device)
+    except ValueError as err:
+        raise TrainError(str(err)) from None
     run_dir, root = Path(out_dir), Path(root)
     with folder_lock(run_dir):
         return _train_held(agent, cfg, run_dir, root, resume, overwrite, train_split, eval_split, progress,

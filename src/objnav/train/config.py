@@ -21,7 +21,6 @@ SemExp: 0.1, 0.02 and no success bonus (0). DrQ applies ``drq.reward_scale`` and
 from __future__ import annotations
 
 import enum
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -29,6 +28,7 @@ from objnav.agents.config import AgentConfig
 from objnav.agents.drq_config import DrqConfig
 from objnav.agents.semexp_config import SemExpConfig
 from objnav.config import load_profile
+from objnav.devices import check_device_name
 from objnav.embodiment import Embodiment
 from objnav.mapping.config import MappingConfig
 from objnav.perception.config import PerceptionConfig
@@ -45,9 +45,8 @@ SEMEXP_EXPLORED_COEF = 0.02  # SemExp's intrinsic_rew_coeff (per square metre)
 DEFAULT_EVAL_EVERY_FRAMES = 100_000
 DEFAULT_EVAL_EPISODES_PER_SCENE = 10
 DEFAULT_CHECKPOINT_EVERY_FRAMES = 50_000
-TRAIN_STATS_WINDOW = 20
+TRAIN_STATS_WINDOW = 20  # training success/SPL in metrics.csv: mean over the last N episodes
 LEARNER_THREADS = 1
-DEVICE_PATTERN = re.compile(r"cpu|cuda(:\d+)?|mps")  # training success/SPL in metrics.csv: mean over the last N episodes
 
 
 class PoolMode(enum.StrEnum):
@@ -125,8 +124,7 @@ class TrainConfig:
             raise ValueError(f"train.houses must be >= 1, got {self.houses}")
         if isinstance(self.houses, tuple) and (not self.houses or len(set(self.houses)) != len(self.houses)):
             raise ValueError("train.houses: a list of house names must be non-empty and without repeats")
-        if not DEVICE_PATTERN.fullmatch(self.device):
-            raise ValueError(f"train.device must be cpu, cuda, cuda:N or mps, got '{self.device}'")
+        check_device_name("train.device", self.device)
         if self.reward_distance_coef < 0 or self.reward_explored_coef < 0:
             raise ValueError("train.reward_distance_coef and train.reward_explored_coef must be >= 0")
 
