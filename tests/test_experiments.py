@@ -177,6 +177,12 @@ def test_the_seeds_table_is_written_with_its_summary_over_seeds(tmp_path: Path) 
     ours_label, ours = spec.seed_groups[0]
     expected = sum(next(r for r in doc["rows"] if r["part"] == n)["success"]["mean"] for n in ours) / len(ours)
     assert doc["seeds"]["groups"][ours_label]["success"]["mean"] == pytest.approx(expected)
+    assert doc["seeds"]["values"][ours_label]["success"] == [
+        next(r for r in doc["rows"] if r["part"] == n)["success"]["mean"] for n in ours]
+    assert doc["seeds"]["fixed"] == {"Nearest frontier": {m: next(r for r in doc["rows"] if r["part"] == "frontier")[m]["mean"]
+                                                          for m in ("success", "spl", "dts")}}
+    assert "![seeds of each group](seeds_groups.png)" in text
+    assert (tmp_path / "seeds_groups.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_average_row_is_the_per_episode_mean_of_the_splits() -> None:

@@ -20,7 +20,7 @@ from objnav.eval.plan import EvalError
 from objnav.eval.provenance import git_commit, machine_info
 from objnav.eval.results import (FAILURE_COLUMNS, episode_records, evaluated_checkpoint, format_stat, load_summary,
                                  metric_stat, paired_difference)
-from objnav.experiments.seeds import seed_lines, seed_summary
+from objnav.experiments.seeds import seed_chart, seed_lines, seed_summary
 from objnav.experiments.specs import METRICS, PAPER_NUMBERS, Budget, TableSpec
 from objnav.fileio import atomic_path, atomic_write_text
 from objnav.train.metrics_log import METRICS_FILE, TrainingSummary, read_metrics, summarize_training
@@ -297,7 +297,8 @@ def _pending_lines(done: int, pending: Sequence[tuple[str, str]]) -> list[str]:
 def write_report(spec: TableSpec, results: Sequence[Any], out: Path, *, profile: str, command: str,
                  episodes_per_scene: int | None, frames_per_run: int | None = None,
                  pending: Sequence[tuple[str, str]] = ()) -> Path:
-    """Write ``<out>/<table>.md``, ``.json``, ``_bars.png`` and ``_curves.png``; returns the .md path.
+    """Write ``<out>/<table>.md``, ``.json``, ``_bars.png`` and ``_curves.png`` (and ``_groups.png``
+    for a table of seed groups); returns the .md path.
 
     ``pending``: (label, state) of rows not done yet, for a table written with the rows that
     are (``objnav experiment --so-far``); an average row then averages those rows only.
@@ -317,6 +318,10 @@ def write_report(spec: TableSpec, results: Sequence[Any], out: Path, *, profile:
     lines += _difference_lines(spec, rows)
     seeds = seed_summary(spec, rows)
     lines += seed_lines(seeds)
+    if seeds:
+        groups_png = out / f"{spec.name}_groups.png"
+        seed_chart(seeds, groups_png, title, BAR_FIGURE_SIZE, DPI)
+        lines += ["", f"![seeds of each group]({groups_png.name})"]
     lines += _outcome_lines(rows)
     lines += _training_lines(training)
     lines += _paper_lines(spec)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from scipy import stats as scipy_stats
@@ -21,6 +22,9 @@ from scipy import stats as scipy_stats
 from objnav.experiments.specs import METRICS, TableSpec
 
 CONFIDENCE = 0.95
+OURS_COLOUR, OTHER_COLOUR = "tab:orange", "tab:blue"  # the bar chart's colours
+SEED_SPREAD_Y = 0.4  # a group's seeds spread over this much of its row, so equal values stay visible
+FIXED_STYLES = ("--", ":", "-.")
 
 
 def seed_mean(values: Sequence[float]) -> dict[str, Any]:
@@ -76,6 +80,8 @@ def seed_summary(spec: TableSpec, rows: Sequence[dict[str, Any]]) -> dict[str, A
     ours_label = spec.seed_groups[0][0]
     fixed = [by_name[n] for n in spec.fixed_rows if n in by_name]
     return {
+        "values": groups,  # each group's per-seed means, in seed order (for the picture)
+        "fixed": {r["part"].label: {m: float(r["summary"][m]["mean"]) for m, _ in METRICS} for r in fixed},
         "groups": {label: {m: seed_mean(v) for m, v in values.items() if v} for label, values in groups.items()},
         "ours_minus": {label: {m: welch_difference(groups[ours_label][m], groups[label][m]) for m, _ in METRICS
                                if groups[ours_label][m] and groups[label][m]}
@@ -118,3 +124,40 @@ def _labelled_rows(title: str, first_column: str, entries: dict[str, dict[str, A
         lines.append(f"| {label} | " + " | ".join(_cell(by_metric[m]) if m in by_metric else "n/a"
                                                  for m, _ in METRICS) + " |")
     return lines
+
+
+def seed_chart(summary: dict[str, Any], path: Path, heading: str, figsize: tuple[float, float], dpi: int) -> None:
+    """Every seed of each group as a dot, the group's mean with its t interval as a bar, and
+    each fixed row as a dashed line: the picture that says whether the groups are told apart."""
+    from matplotlib.figure import Figure
+
+    from objnav.fileio import atomic_path
+
+    groups = list(summary["values"])
+    fig = Figure(figsize=figsize, dpi=dpi)
+    axes = fig.subplots(1, len(METRICS), sharey=True)
+    for ax, (metric, name) in zip(axes, METRICS):
+        for i, label in enumerate(groups):
+            values = summary["values"][label][metric]
+            if not values:
+                continue
+            colour = OURS_COLOUR if i == 0 else OTHER_COLOUR
+            offsets = [SEED_SPREAD_Y * (k / max(1, len(values) - 1) - 0.5) for k in range(len(values))]
+            ax.plot(values, [i + o for o in offsets], "o", color=colour, alpha=0.6, markersize=4)
+            stat = summary["groups"][label][metric]
+            lo, hi = stat["ci95"]
+            err = None if lo is None else [[stat["mean"] - lo], [hi - stat["mean"]]]
+            ax.errorbar([stat["mean"]], [i], xerr=err, fmt="D", color="black", capsize=4, markersize=5)
+        for k, (label, by_metric) in enumerate(summary["fixed"].items()):
+            ax.axvline(by_metric[metric], color="tab:gray", linestyle=FIXED_STYLES[k % len(FIXED_STYLES)],
+                       label=label)
+        ax.set_title(name)
+        ax.grid(axis="x", alpha=0.3)
+    axes[0].set_yticks(range(len(groups)), groups)
+    axes[0].set_ylim(len(groups) - 0.5, -0.5)  # the first group on top, each row its seeds' height
+    if summary["fixed"]:
+        axes[-1].legend(fontsize="small", loc="best")
+    fig.suptitle(f"{heading}: dots are seeds, diamonds their mean ({CONFIDENCE:.0%} t interval)")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
