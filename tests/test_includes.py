@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -52,3 +53,19 @@ def test_a_missing_file_or_an_ambiguous_header_is_named(tmp_path: Path, capsys: 
     err = capsys.readouterr().err
     assert "t.md: 2 tables have a header starting 'Row'" in err and "Row | Frames" in err
     assert doc.read_text() == '<!-- include t.md "Row" -->\n<!-- /include -->\n'  # nothing written
+
+
+def test_the_readme_contents_list_every_section_in_order() -> None:
+    """The **Contents** list names each ## and ### heading (outside code) with GitHub's anchor."""
+    text = README.read_text()
+    headings, fenced = [], False
+    for line in text.splitlines():
+        if line.startswith("```"):
+            fenced = not fenced
+        elif not fenced and line.startswith(("## ", "### ")):
+            title = line.lstrip("#").strip()
+            anchor = re.sub(r"[^\w\- ]", "", title.lower()).replace(" ", "-")
+            headings.append(("  " if line.startswith("### ") else "") + f"- [{title}](#{anchor})")
+    start = text.index("**Contents**\n\n") + len("**Contents**\n\n")
+    listed = text[start:text.index("\n\n", start)].splitlines()
+    assert listed == headings, "update the README's Contents list to its headings"
