@@ -9,13 +9,18 @@ import importlib
 from typing import Any, Callable, Mapping
 
 
-def lazy_exports(package: str, names: Mapping[str, str]) -> Callable[[str], Any]:
-    """A module ``__getattr__`` for ``package`` giving each of ``names`` (name -> submodule)
-    from its submodule, imported when the name is first read."""
+def lazy_exports(package: str, names: Mapping[str, str],
+                 module_globals: Mapping[str, Any]) -> tuple[Callable[[str], Any], Callable[[], list[str]]]:
+    """A module's ``__getattr__`` and ``__dir__`` for ``package``: each of ``names`` (name ->
+    submodule) comes from its submodule, imported when the name is first read, and is listed
+    by ``dir()`` (tab completion) beside the module's own ``module_globals``."""
 
     def __getattr__(name: str) -> Any:
         if name not in names:
             raise AttributeError(f"module {package!r} has no attribute {name!r}")
         return getattr(importlib.import_module(f"{package}.{names[name]}"), name)
 
-    return __getattr__
+    def __dir__() -> list[str]:
+        return sorted({*module_globals, *names})
+
+    return __getattr__, __dir__

@@ -10,5 +10,5 @@ from objnav.lazy import lazy_exports
 
 __all__ = ["ExperimentError", "Part", "TABLES", "TableSpec", "run_table"]
 # The runner brings torch, and the command line reads only the specs to build its help.
-__getattr__ = lazy_exports(__name__, {"ExperimentError": "runner", "run_table": "runner", "TABLES": "specs",
-                                      "Part": "specs", "TableSpec": "specs"})
+__getattr__, __dir__ = lazy_exports(__name__, {"ExperimentError": "runner", "run_table": "runner", "TABLES": "specs",
+                                               "Part": "specs", "TableSpec": "specs"}, globals())

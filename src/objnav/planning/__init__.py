@@ -19,9 +19,9 @@ __all__ = [
 ]
 # Imported on first use: the fast marching brings scipy and scikit-fmm, and the config (read
 # by every profile, the command line's help included) needs neither.
-__getattr__ = lazy_exports(__name__, {
+__getattr__, __dir__ = lazy_exports(__name__, {
     "CollisionMap": "collision", "PlannerConfig": "config", "dilate": "fmm", "dilation_radius_cells": "fmm",
     "disk": "fmm", "distance_field": "fmm", "frontier_mask": "frontier", "FMMPlanner": "planner",
     "PlanAttempt": "planner", "PlanReason": "planner", "PlanResult": "planner", "TargetTracker": "targets",
     "choose_goal": "targets",
-})
+}, globals())
