@@ -381,6 +381,26 @@ def test_an_evaluating_rows_time_left_is_its_episodes_mean_over_the_workers() ->
     assert "| 600 / 1000 (about 16 min left with 2 workers) | evaluating, running now |" in status_markdown([row(600)], 2)
 
 
+def test_an_evaluations_time_left_goes_by_the_same_episodes_in_finished_evaluations() -> None:
+    """The plan runs the houses in order and a later house's episodes take longer: the time
+    left is those episodes' times in finished evaluations of the kind, at this row's pace."""
+    from objnav.experiments.status import _seconds_left
+
+    planned = {("h1", f"e{i}") for i in range(4)} | {("h2", f"e{i}") for i in range(4)}
+    peer_a = {**{("h1", f"e{i}"): 2.0 for i in range(4)}, **{("h2", f"e{i}"): 10.0 for i in range(4)}}
+    peer_b = {**{("h1", f"e{i}"): 4.0 for i in range(4)}, **{("h2", f"e{i}"): 14.0 for i in range(4)}}
+    own = {("h1", f"e{i}"): 4.5 for i in range(4)}  # 1.5x the peers' mean (3 s) on the first house
+    # The second house at 1.5 x its peers' mean (12 s): 4 x 18 s, where the mean so far says 4 x 4.5 s.
+    assert _seconds_left(own, [peer_a, peer_b], planned) == pytest.approx(4 * 18.0)
+    assert _seconds_left(own, [], planned) is None and _seconds_left(own, [peer_a], None) is None
+    # An episode no finished evaluation has goes at this row's own mean.
+    assert _seconds_left(own, [peer_a], planned | {("h3", "e0")}) == pytest.approx(4 * 10.0 * 2.25 + 4.5)
+    split2 = TABLES["table2"].parts[1]
+    row = PartStatus(split2, None, 120099, 120000, None, 600, 1000, False, True, None, None, 4.8, left_s=2400.0)
+    assert row.evaluation_left(2) == "about 20 min left with 2 workers"  # 2400 s of one worker, two at a time
+    assert work_left([row], workers=2)[0] == pytest.approx(1200.0)
+
+
 def test_the_work_left_times_each_row_at_its_own_rate_else_at_its_kinds() -> None:
     parts = {p.name: p for p in TABLES["seeds"].parts}
     budget = 120000

@@ -50,6 +50,11 @@ class PartStatus:
     frames_per_s: float | None = None
     # The evaluation's episodes so far: their mean wall seconds, each in its own worker.
     episode_s: float | None = None
+    # One worker's seconds for the planned episodes still to evaluate, from the same episodes'
+    # times in finished evaluations of its kind, scaled by this row's pace on the episodes both
+    # have (None: no such evaluation; the mean so far is used). Episodes differ by house and
+    # the plan runs the houses in order, so the mean so far misjudges what is left.
+    left_s: float | None = None
 
     @property
     def train_kind(self) -> tuple[str, int | None]:
@@ -86,8 +91,16 @@ class PartStatus:
         with ``workers`` in parallel (else ""), e.g. ``about 14 min left with 2 workers``."""
         if self.state != "evaluating" or not self.running or self.episode_s is None or self.planned is None:
             return ""
-        left = max(self.planned - self.episodes, 0) * self.episode_s / max(workers, 1)
+        left = self.worker_seconds_left() / max(workers, 1)
         return f"about {left / 60:.0f} min left with {workers} worker{'' if workers == 1 else 's'}"
+
+    def worker_seconds_left(self, per_episode: float | None = None) -> float:
+        """One worker's seconds for the episodes left: :attr:`left_s`, else each at
+        ``per_episode`` (default: this row's mean so far)."""
+        if self.left_s is not None:
+            return self.left_s
+        per_episode = self.episode_s if per_episode is None else per_episode
+        return max((self.planned or 0) - self.episodes, 0) * (per_episode or 0.0)
 
     def describe(self) -> str:
         """The state with its counts, e.g. ``training, 80060 / 120000 frames; 90300 logged``
@@ -119,8 +132,9 @@ def work_left(rows: Sequence[PartStatus], workers: int = DEFAULT_EVAL_WORKERS) -
     rows it cannot time (no row of their kind has a rate yet).
 
     A run's frames left go at its own frames/s so far, else at its kind's
-    (:func:`_rate_of_kind`: same agent and budget); an evaluation's episodes left at its
-    own mean episode time, else its kind's (same agent and evaluation overrides), ``workers``
+    (:func:`_rate_of_kind`: same agent and budget); an evaluation's episodes left at their
+    times in finished evaluations of its kind (:attr:`PartStatus.left_s`), else at its own
+    mean episode time, else its kind's (same agent and evaluation overrides), ``workers``
     at a time. A plan of days says how many, before its first sitting ends."""
     rates = _rate_of_kind(rows, lambda r: r.frames_per_s, lambda r: r.train_kind)
     episode_s = _rate_of_kind(rows, lambda r: r.episode_s if r.episodes else None, lambda r: r.eval_kind)
@@ -139,7 +153,7 @@ def work_left(rows: Sequence[PartStatus], workers: int = DEFAULT_EVAL_WORKERS) -
             untimed.append(r.part.name)
             continue
         seconds += frames_left / rate if frames_left and rate else 0.0
-        seconds += max(r.planned - r.episodes, 0) * per_episode / max(workers, 1)
+        seconds += r.worker_seconds_left(per_episode) / max(workers, 1)
     return seconds, untimed
 
 
@@ -150,13 +164,30 @@ def _planned_keys(root: Path, split: str | SplitSpec, episodes_per_scene: int) -
         return None  # the split is not built (or not readable) here: episodes are still counted
 
 
-def _evaluated(eval_dir: Path, planned: set[tuple[str, str]] | None) -> tuple[int, float | None]:
-    """Planned episodes evaluated so far and their mean wall seconds (None before the first)."""
-    records = EpisodeLog(eval_dir / "episodes.jsonl").read()
-    if planned is not None:
-        records = [r for r in records if record_key(r) in planned]
-    seconds = [float(r["seconds"]) for r in records]
-    return len(records), (sum(seconds) / len(seconds) if seconds else None)
+def _evaluated(eval_dir: Path, planned: set[tuple[str, str]] | None) -> dict[tuple[str, str], float]:
+    """Wall seconds of each planned episode evaluated so far (the first record of each)."""
+    seconds: dict[tuple[str, str], float] = {}
+    for r in EpisodeLog(eval_dir / "episodes.jsonl").read():
+        key = record_key(r)
+        if (planned is None or key in planned) and key not in seconds:
+            seconds[key] = float(r["seconds"])
+    return seconds
+
+
+def _seconds_left(own: dict[tuple[str, str], float], peers: Sequence[dict[tuple[str, str], float]],
+                  planned: set[tuple[str, str]] | None) -> float | None:
+    """One worker's seconds for ``planned`` episodes not in ``own``: each at its mean over the
+    finished ``peers`` (same kind), times ``own``'s pace against them on the episodes both ran;
+    an episode no peer has goes at ``own``'s mean. None without peers or a plan."""
+    if not peers or planned is None:
+        return None
+    mean = {k: sum(p[k] for p in peers if k in p) / n for k in planned
+            if (n := sum(k in p for p in peers))}
+    shared = [k for k in own if k in mean]
+    pace = sum(own[k] for k in shared) / sum(mean[k] for k in shared) if shared and sum(
+        mean[k] for k in shared) > 0 else 1.0
+    own_mean = sum(own.values()) / len(own) if own else pace * sum(mean.values()) / max(len(mean), 1)
+    return sum(pace * mean[k] if k in mean else own_mean for k in planned if k not in own)
 
 
 def table_status(
@@ -183,6 +214,7 @@ def table_status(
     # A run evaluated by two rows (Table I's drq_gt) is read once: its checkpoint's frames and,
     # while it trains, its metrics log.
     run_progress: dict[Path, tuple[int | None, TrainingSummary | None, float | None]] = {}
+    seconds: dict[str, dict[tuple[str, str], float]] = {}  # each row's evaluated episodes' wall seconds
     for part in [p for p in spec.parts if not parts or p.name in parts]:
         run_dir = done = target = logged = rate = None
         eval_dir: Path | None = eval_folder(out, part, None)
@@ -201,13 +233,17 @@ def table_status(
                                          None if whole is None else whole.frames_per_s)
             done, logged, rate = run_progress[run_dir]
             eval_dir = eval_folder(out, part, done) if done is not None and done >= target else None
-        episodes, episode_s = (0, None) if eval_dir is None else _evaluated(eval_dir, planned)
+        seconds[part.name] = {} if eval_dir is None else _evaluated(eval_dir, planned)
+        times = seconds[part.name]
         finished = eval_dir is not None and (eval_dir / SUMMARY_FILE).is_file()
         running = any(d is not None and lock_holder(d) is not None for d in (run_dir, eval_dir))
-        rows.append(PartStatus(part, run_dir, done, target, eval_dir, episodes,
+        rows.append(PartStatus(part, run_dir, done, target, eval_dir, len(times),
                                None if planned is None else len(planned), finished, running,
-                               None if logged is None else logged.frames, rate, episode_s))
-    return rows
+                               None if logged is None else logged.frames, rate,
+                               sum(times.values()) / len(times) if times else None))
+    return [r if r.finished or not r.episodes else dataclasses.replace(r, left_s=_seconds_left(
+        seconds[r.part.name], [seconds[o.part.name] for o in rows if o.finished and o.eval_kind == r.eval_kind],
+        planned)) for r in rows]
 
 
 def status_markdown(rows: Sequence[PartStatus], workers: int = DEFAULT_EVAL_WORKERS) -> str:
@@ -229,7 +265,8 @@ def status_markdown(rows: Sequence[PartStatus], workers: int = DEFAULT_EVAL_WORK
     if done < len(rows):
         seconds, untimed = work_left(rows, workers)
         text = (f"Left: about {seconds / 3600:.1f} h of this machine, one part at a time with {workers} evaluation "
-                "worker" + ("" if workers == 1 else "s") + " (each row at its own rate so far, else at its kind's)")
+                "worker" + ("" if workers == 1 else "s") + " (each row at its own rate so far, else at its kind's; "
+                "an evaluation's episodes left at their times in finished ones of its kind, at its pace)")
         if untimed:
             text += f"; not counted, no rate of their kind yet: {', '.join(untimed)}"
         lines.append(text + ".")
