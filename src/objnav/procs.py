@@ -96,13 +96,15 @@ def leave_signals_to_parent() -> None:
 def terminate_as_interrupt() -> Iterator[None]:
     """While inside, a SIGTERM raises ``KeyboardInterrupt`` as a Ctrl-C does, so a batch
     scheduler's stop runs the same clean-up and message as a terminal's (a process killed by
-    SIGTERM's default action would say nothing). A SIGTERM that was ignored when this began
-    stays ignored; outside the main thread, where Python takes no signals, nothing changes."""
+    SIGTERM's default action would say nothing). Only over SIGTERM's default action: one
+    ignored stays ignored, and one already handled keeps its handler (a training run's
+    periodic evaluation: the trainer's stop after the round, :mod:`objnav.train.stop`, must
+    hold through it). Outside the main thread, where Python takes no signals, nothing changes."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     previous = signal.getsignal(signal.SIGTERM)
-    if previous is signal.SIG_IGN:
+    if previous is not signal.SIG_DFL:
         yield
         return
 
@@ -113,7 +115,7 @@ def terminate_as_interrupt() -> Iterator[None]:
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)
+        signal.signal(signal.SIGTERM, previous)
 
 
 def error_report(err: BaseException) -> tuple[str, Any]:
