@@ -20,6 +20,7 @@ from typing import Any
 from scipy import stats as scipy_stats
 
 from objnav.experiments.specs import METRICS, TableSpec
+from objnav.fileio import atomic_path
 
 CONFIDENCE = 0.95
 OURS_COLOUR, OTHER_COLOUR = "tab:orange", "tab:blue"  # the bar chart's colours
@@ -130,8 +131,6 @@ def seed_chart(summary: dict[str, Any], path: Path, heading: str, figsize: tuple
     """Every seed of each group as a dot, the group's mean with its t interval as a bar, and
     each fixed row as a dashed line: the picture that says whether the groups are told apart."""
     from matplotlib.figure import Figure
-
-    from objnav.fileio import atomic_path
 
     groups = list(summary["values"])
     fig = Figure(figsize=figsize, dpi=dpi)
