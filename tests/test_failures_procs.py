@@ -62,6 +62,19 @@ def finish(proc) -> Outcome:
     return Outcome(proc.returncode, stderr, stdout + stderr)
 
 
+def signal_the_group(args: list[str], sig: signal.Signals, parent: str) -> tuple[Outcome, list[int]]:
+    """Run the CLI as a terminal's job, and once both workers ignore the stop signals and the
+    parent handles SIGTERM, send ``sig`` to the whole group (a Ctrl-C, a scheduler's stop);
+    the outcome and the workers' pids."""
+    proc = start_cli(args, own_group=True)
+    workers = wait_for_workers(proc, 2)
+    wait_for(lambda: all({signal.SIGINT, signal.SIGTERM} <= signal_set(w, "SigIgn") for w in workers),
+             "the workers ignore SIGINT and SIGTERM")
+    wait_for(lambda: signal.SIGTERM in signal_set(proc.pid, "SigCgt"), f"{parent} handles SIGTERM")
+    os.killpg(proc.pid, sig)
+    return finish(proc), workers
+
+
 def test_a_user_error_in_a_worker_arrives_as_its_line(root: Path, tmp_path: Path) -> None:
     own = copy_root(root, tmp_path / "data")
     put_start_in_wall(own)
@@ -118,13 +131,7 @@ def test_a_stop_signal_to_the_group_ends_an_evaluation_keeping_its_episodes(case
     plan (checked for SIGTERM; both signals take the same path)."""
     out = tmp_path / "out"
     args = eval_args(root, out, "--workers", "2", episodes=STOP_EPISODES) + LONG_EVAL
-    proc = start_cli(args, own_group=True)
-    workers = wait_for_workers(proc, 2)
-    wait_for(lambda: all({signal.SIGINT, signal.SIGTERM} <= signal_set(w, "SigIgn") for w in workers),
-             "the workers ignore SIGINT and SIGTERM")
-    wait_for(lambda: signal.SIGTERM in signal_set(proc.pid, "SigCgt"), "the evaluation handles SIGTERM")
-    os.killpg(proc.pid, sig)
-    outcome = finish(proc)
+    outcome, workers = signal_the_group(args, sig, "the evaluation")
     line = next((x for x in outcome.stderr.splitlines() if x.startswith("interrupted: ")), None)
     kept = len((out / "episodes.jsonl").read_text().splitlines()) if (out / "episodes.jsonl").exists() else 0
     planned = len(select_episodes(load_split(root, "val"), STOP_EPISODES))
@@ -146,13 +153,8 @@ def test_a_stop_signal_to_the_group_finishes_the_round_and_saves_it(case: str, s
     state is checked against a run given exactly those frames (with the existing resume
     test, --resume then repeats the uninterrupted run)."""
     out = tmp_path / "run"
-    proc = start_cli(train_args(root, out, *TRAIN_PROCESSES, frames=STOP_FRAMES, workers=2), own_group=True)
-    workers = wait_for_workers(proc, 2)
-    wait_for(lambda: all({signal.SIGINT, signal.SIGTERM} <= signal_set(w, "SigIgn") for w in workers),
-             "the workers ignore SIGINT and SIGTERM")
-    wait_for(lambda: signal.SIGTERM in signal_set(proc.pid, "SigCgt"), "the trainer handles SIGTERM")
-    os.killpg(proc.pid, sig)
-    outcome = finish(proc)
+    outcome, _ = signal_the_group(train_args(root, out, *TRAIN_PROCESSES, frames=STOP_FRAMES, workers=2), sig,
+                                  "the trainer")
     assert f"{sig.name}: stopping after the round in progress" in outcome.stderr, outcome.output
     files = sorted(digest(out) or {})
     rows = read_metrics(out / "metrics.csv") if "metrics.csv" in files else []
