@@ -178,15 +178,13 @@ def _seconds_left(own: dict[tuple[str, str], float], peers: Sequence[dict[tuple[
                   planned: set[tuple[str, str]] | None) -> float | None:
     """One worker's seconds for ``planned`` episodes not in ``own``: each at its mean over the
     finished ``peers`` (same kind), times ``own``'s pace against them on the episodes both ran;
-    an episode no peer has goes at ``own``'s mean. None without peers or a plan."""
-    if not peers or planned is None:
+    an episode no peer has goes at ``own``'s mean. None without peers, a plan or an episode of its own."""
+    if not peers or planned is None or not own:
         return None
-    mean = {k: sum(p[k] for p in peers if k in p) / n for k in planned
-            if (n := sum(k in p for p in peers))}
-    shared = [k for k in own if k in mean]
-    pace = sum(own[k] for k in shared) / sum(mean[k] for k in shared) if shared and sum(
-        mean[k] for k in shared) > 0 else 1.0
-    own_mean = sum(own.values()) / len(own) if own else pace * sum(mean.values()) / max(len(mean), 1)
+    mean = {k: sum(p[k] for p in peers if k in p) / n for k in planned if (n := sum(k in p for p in peers))}
+    peer_time = sum(mean[k] for k in own if k in mean)
+    pace = sum(own[k] for k in own if k in mean) / peer_time if peer_time > 0 else 1.0
+    own_mean = sum(own.values()) / len(own)
     return sum(pace * mean[k] if k in mean else own_mean for k in planned if k not in own)
 
 
