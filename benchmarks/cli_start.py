@@ -6,7 +6,7 @@ Every command starts by building the whole command line (typer reads each comman
 options), so what ``--help`` costs, every command pays before it does anything; a user
 who mistypes a flag waits that long for the error. Each run is a fresh interpreter
 (``python -c`` running the ``objnav`` app with ``--help``); its user + system CPU time comes
-from the kernel's accounting of the finished child (``os.wait4``), steadier than wall
+from the kernel's accounting of finished children (``getrusage(RUSAGE_CHILDREN)``), steadier than wall
 clock on a shared machine, and the child reports which of the heavy libraries (torch,
 scipy, skfmm, trimesh, matplotlib, ray) it imported. ``--against PATH`` times another
 checkout's ``src/`` (put first on ``PYTHONPATH``; e.g. ``git worktree add /tmp/old HEAD~3``)
@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -25,8 +26,11 @@ from pathlib import Path
 
 HEAVY = ("torch", "scipy", "skfmm", "trimesh", "matplotlib", "ray")
 DEFAULT_RUNS = 3
+# The child builds the command line as the console script does, prints its help, then names
+# the heavy libraries (given as its arguments) it imported.
 CHILD = """
 import sys
+heavy = sys.argv[1:]
 sys.argv = ["objnav", "--help"]
 from objnav.cli import app
 try:
@@ -34,8 +38,7 @@ try:
 except SystemExit:
     pass
 import objnav
-heavy = sorted(m for m in {HEAVY!r} if m in sys.modules)
-sys.stderr.write("OBJNAV_FROM " + objnav.__file__ + "\\n" + "HEAVY " + ",".join(heavy) + "\\n")
+sys.stderr.write("OBJNAV_FROM " + objnav.__file__ + "\\n" + "HEAVY " + ",".join(m for m in heavy if m in sys.modules) + "\\n")
 """
 
 
@@ -44,16 +47,15 @@ def one_run(src: Path | None) -> dict[str, object]:
     env = os.environ.copy()
     if src is not None:
         env["PYTHONPATH"] = os.pathsep.join([str(src), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
-    proc = subprocess.Popen([sys.executable, "-c", CHILD.replace("{HEAVY!r}", repr(HEAVY))], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    _, status, usage = os.wait4(proc.pid, 0)
-    stderr = proc.stderr.read() if proc.stderr else ""
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    lines = dict(line.split(" ", 1) for line in stderr.splitlines() if line.startswith(("OBJNAV_FROM ", "HEAVY ")))
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)  # children run one at a time: the delta is this one's
+    proc = subprocess.run([sys.executable, "-c", CHILD, *HEAVY], env=env, stdout=subprocess.DEVNULL,
+                          stderr=subprocess.PIPE, text=True)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    lines = dict(line.split(" ", 1) for line in proc.stderr.splitlines() if line.startswith(("OBJNAV_FROM ", "HEAVY ")))
     if proc.returncode != 0 or "HEAVY" not in lines:
-        raise SystemExit(f"objnav --help failed (exit {proc.returncode}):\n{stderr}")
-    return {"cpu_s": usage.ru_utime + usage.ru_stime, "heavy": [m for m in lines["HEAVY"].split(",") if m],
-            "objnav": lines["OBJNAV_FROM"]}
+        raise SystemExit(f"objnav --help failed (exit {proc.returncode}):\n{proc.stderr}")
+    return {"cpu_s": (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime),
+            "heavy": [m for m in lines["HEAVY"].split(",") if m], "objnav": lines["OBJNAV_FROM"]}
 
 
 def main() -> None:
