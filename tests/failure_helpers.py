@@ -119,6 +119,16 @@ def children(pid: int) -> dict[int, str]:
     return found
 
 
+def descendants(pid: int) -> list[int]:
+    """Every process started by ``pid``, its children's children included."""
+    found, todo = [], [pid]
+    while todo:
+        kids = list(children(todo.pop()))
+        found += kids
+        todo += kids
+    return sorted(found)
+
+
 def workers_of(pid: int) -> list[int]:
     """Worker processes (spawned by multiprocessing, its resource tracker left out) of ``pid``."""
     out = []

@@ -6,6 +6,7 @@ check the outcome against the README's failure table like ``test_failures.py``.
 
 from __future__ import annotations
 
+import importlib.util
 import multiprocessing as mp
 import os
 import signal
@@ -16,6 +17,7 @@ import pytest
 from failure_helpers import (
     PROCESS_START_S,
     copy_root,
+    descendants,
     digest,
     eval_args,
     expect,
@@ -41,13 +43,17 @@ from test_failures import put_start_in_wall
 from train_helpers import VOLATILE, assert_same
 
 PROCESS_CASES = {"worker-user-error", "eval-worker-killed", "train-worker-killed", "eval-parent-killed",
-                 "train-parent-killed", "train-stopped", "train-terminated", "eval-stopped", "eval-terminated"}
+                 "train-parent-killed", "train-stopped", "train-terminated", "eval-stopped", "eval-terminated",
+                 "eval-terminated-ray", "train-terminated-ray"}
 LONG_EVAL = ["task.max_episode_steps=400"]  # later overrides win: episodes long enough to be caught running
 TRAIN_PROCESSES = ["train.pool=process", "train.houses=2"]
 STOP_FRAMES = 400  # many rounds: a run stopped in its first has more to do
 STOP_EPISODES = 4  # per house: 20 episodes of up to 400 steps, still running when the signal comes
 STOPPED = "config.yaml, last.pt, metrics.csv: last.pt holds the state after the last row's round"
 RADIUS_STEP_M = 0.05  # a larger robot: the dataset's cached grids do not apply, each worker builds its own
+
+needs_ray = pytest.mark.skipif(importlib.util.find_spec("ray") is None,
+                               reason="Ray is not installed (pip install 'objnav[ray]')")
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads processes from /proc")
 
@@ -132,6 +138,14 @@ def test_a_stop_signal_to_the_group_ends_an_evaluation_keeping_its_episodes(case
     out = tmp_path / "out"
     args = eval_args(root, out, "--workers", "2", episodes=STOP_EPISODES) + LONG_EVAL
     outcome, workers = signal_the_group(args, sig, "the evaluation")
+    expect_stopped_eval(case, outcome, root, out)
+    assert wait_gone(workers) == [], "the workers are gone"
+    if sig == signal.SIGTERM:
+        assert run_cli(args).exit_code == 0 and (out / "summary.json").is_file()
+
+
+def expect_stopped_eval(case: str, outcome: Outcome, root: Path, out: Path) -> None:
+    """The line that says how many of the planned episodes are kept, and the README's row."""
     line = next((x for x in outcome.stderr.splitlines() if x.startswith("interrupted: ")), None)
     kept = len((out / "episodes.jsonl").read_text().splitlines()) if (out / "episodes.jsonl").exists() else 0
     planned = len(select_episodes(load_split(root, "val"), STOP_EPISODES))
@@ -140,9 +154,43 @@ def test_a_stop_signal_to_the_group_ends_an_evaluation_keeping_its_episodes(case
     files = digest(out) or {}
     expect(case, outcome, "run.json and the finished episodes; the same command resumes"
            if "run.json" in files and "summary.json" not in files else str(files), out=out)
-    assert wait_gone(workers) == [], "the workers are gone"
-    if sig == signal.SIGTERM:
-        assert run_cli(args).exit_code == 0 and (out / "summary.json").is_file()
+
+
+@needs_ray
+def test_a_scheduler_sigterm_ends_an_evaluation_on_ray_as_without_it(root: Path, tmp_path: Path) -> None:
+    """``ray.init`` replaces the driver's SIGTERM handler with its own, which ended the run at
+    once: no line, exit 1, and Ray's dashboard and runtime-env agents left running. The run's
+    handler is put back, so the evaluation says what it kept, and nothing it started stays."""
+    out = tmp_path / "out"
+    log = out / "episodes.jsonl"
+    proc = start_cli(eval_args(root, out, "--workers", "2", "--backend", "ray", episodes=STOP_EPISODES) + LONG_EVAL,
+                     own_group=True)
+    wait_for(lambda: proc.poll() is not None or (log.is_file() and log.read_text().count("\n") >= 1),
+             "a first episode logged")
+    started = descendants(proc.pid)  # Ray's head processes, its agents, the actors
+    os.killpg(proc.pid, signal.SIGTERM)
+    outcome = finish(proc)
+    assert "SIGTERM received" not in outcome.stderr, outcome.stderr  # Ray's handler's report
+    expect_stopped_eval("eval-terminated-ray", outcome, root, out)
+    left = wait_gone(started)
+    for pid in left:
+        os.kill(pid, signal.SIGKILL)
+    assert left == [], f"still running: {left}"
+
+
+def expect_stopped_training(case: str, sig: signal.Signals, outcome: Outcome, out: Path):
+    """The stop's two lines, and the README's row: last.pt holds the last row's round. The
+    checkpoint and the rows."""
+    assert f"{sig.name}: stopping after the round in progress" in outcome.stderr, outcome.output
+    files = sorted(digest(out) or {})
+    rows = read_metrics(out / "metrics.csv") if "metrics.csv" in files else []
+    ckpt = read_checkpoint(out / LAST_CHECKPOINT) if "last.pt" in files else None
+    at_last_row = ckpt is not None and rows and ckpt.frames == rows[-1]["frames"] < STOP_FRAMES
+    expect(case, outcome, STOPPED if files == ["config.yaml", "last.pt", "metrics.csv"] and at_last_row
+           else f"{files}, rows {[r['frames'] for r in rows]}, last.pt at {ckpt and ckpt.frames}", out=out)
+    assert f"{sig.name}: saved {out / LAST_CHECKPOINT} at {ckpt.frames} frames (continue with --resume)" \
+        in outcome.output, outcome.output
+    return ckpt, rows
 
 
 @pytest.mark.parametrize("case, sig", [("train-stopped", signal.SIGINT), ("train-terminated", signal.SIGTERM)])
@@ -155,15 +203,7 @@ def test_a_stop_signal_to_the_group_finishes_the_round_and_saves_it(case: str, s
     out = tmp_path / "run"
     outcome, _ = signal_the_group(train_args(root, out, *TRAIN_PROCESSES, frames=STOP_FRAMES, workers=2), sig,
                                   "the trainer")
-    assert f"{sig.name}: stopping after the round in progress" in outcome.stderr, outcome.output
-    files = sorted(digest(out) or {})
-    rows = read_metrics(out / "metrics.csv") if "metrics.csv" in files else []
-    ckpt = read_checkpoint(out / LAST_CHECKPOINT) if "last.pt" in files else None
-    at_last_row = ckpt is not None and rows and ckpt.frames == rows[-1]["frames"] < STOP_FRAMES
-    expect(case, outcome, STOPPED if files == ["config.yaml", "last.pt", "metrics.csv"] and at_last_row
-           else f"{files}, rows {[r['frames'] for r in rows]}, last.pt at {ckpt and ckpt.frames}", out=out)
-    assert f"{sig.name}: saved {out / LAST_CHECKPOINT} at {ckpt.frames} frames (continue with --resume)" \
-        in outcome.output, outcome.output
+    ckpt, rows = expect_stopped_training(case, sig, outcome, out)
     if sig != signal.SIGINT:
         return
     # The same state as a run given exactly those frames that ended there by itself (inline:
@@ -181,6 +221,27 @@ def test_a_stop_signal_to_the_group_finishes_the_round_and_saves_it(case: str, s
     schedule = VOLATILE + ("next_eval", "next_checkpoint")
     assert {k: v for k, v in whole.counters.items() if k not in schedule} == \
         {k: v for k, v in ckpt.counters.items() if k not in schedule}
+
+
+@needs_ray
+def test_a_scheduler_sigterm_finishes_a_round_on_ray_and_saves_it(root: Path, tmp_path: Path) -> None:
+    """The same stop on Ray's actors: the round in progress still finishes on them (Ray's
+    head processes hold the signal blocked), last.pt is saved, and no Ray process stays."""
+    out = tmp_path / "run"
+    proc = start_cli(train_args(root, out, "train.houses=2", "--backend", "ray", frames=STOP_FRAMES, workers=2),
+                     own_group=True)
+    # A first row: the loop runs, with its stop handler in place of Ray's.
+    wait_for(lambda: proc.poll() is not None or (out / "metrics.csv").is_file()
+             and len(read_metrics(out / "metrics.csv")) >= 1, "a first round logged")
+    started = descendants(proc.pid)
+    os.killpg(proc.pid, signal.SIGTERM)
+    outcome = finish(proc)
+    assert "SIGTERM received" not in outcome.stderr, outcome.stderr
+    expect_stopped_training("train-terminated-ray", signal.SIGTERM, outcome, out)
+    left = wait_gone(started)
+    for pid in left:
+        os.kill(pid, signal.SIGKILL)
+    assert left == [], f"still running: {left}"
 
 
 PARENTS = {signal.SIGINT, signal.SIGTERM}

@@ -77,6 +77,25 @@ def parents_signals_blocked() -> Iterator[None]:
         signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
+@contextmanager
+def signal_handlers_kept() -> Iterator[None]:
+    """SIGINT's and SIGTERM's handlers in this process put back after the block as they were
+    before it, for a library that installs its own: ``ray.init`` replaces SIGTERM's with one
+    that exits at once (no word of what was kept, and Ray's agents left running), over the
+    handler of the command that called it. Outside the main thread, where Python takes no
+    signals and cannot set handlers, nothing changes."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {sig: signal.getsignal(sig) for sig in PARENTS_SIGNALS}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            if handler is not None:  # None: set outside Python, which cannot put it back
+                signal.signal(sig, handler)
+
+
 def start_worker(proc: Startable) -> None:
     """Start ``proc`` with SIGINT and SIGTERM blocked in it from its first instruction, so that
     they wait through its start-up until it runs :func:`leave_signals_to_parent`."""

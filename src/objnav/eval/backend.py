@@ -32,7 +32,7 @@ from typing import Any, Iterator, Sequence
 import numpy as np
 
 from objnav.errors import UserError
-from objnav.procs import parents_signals_blocked
+from objnav.procs import parents_signals_blocked, signal_handlers_kept
 
 RAY_INSTALL_HINT = "pip install 'objnav[ray]'"
 # Evaluation worker processes of a table run, one per core of the 2-core machine it was sized for.
@@ -122,8 +122,11 @@ def init_ray(ray: Any, address: str | None, **options: Any) -> None:
     raylet, ...) in this process's group, where a terminal's Ctrl-C and a scheduler's SIGTERM
     reach them too: they are born with both blocked, so they outlive such a signal and a
     training run can finish its round on them (:mod:`objnav.train.stop`). ``ray.shutdown``
-    then ends them with SIGKILL a second after its SIGTERM (about 4 s more)."""
-    with parents_signals_blocked() if address is None else nullcontext():
+    then ends them with SIGKILL a second after its SIGTERM (about 4 s more). The driver's
+    own SIGTERM handler, which ``ray.init`` replaces, is put back (before a signal that came
+    meanwhile is taken): an evaluation stopped by a scheduler then says what it kept, as
+    without Ray, and shuts its Ray down."""
+    with parents_signals_blocked() if address is None else nullcontext(), signal_handlers_kept():
         ray.init(address=address, include_dashboard=False, **options)
 
 

@@ -322,8 +322,9 @@ def _run_jobs(jobs: list[WorkerJob], log: EpisodeLog, done: dict[tuple[str, str]
               dynamic_ncols=True) as bar, terminate_as_interrupt():
         if count:
             bar.set_postfix(success=f"{successes / count:.3f}")
+        records = _records(jobs, log.path, backend, bounds)
         try:
-            for record in _records(jobs, log.path, backend, bounds):
+            for record in records:
                 log.append(record)
                 count += 1
                 successes += bool(record["success"])
@@ -333,6 +334,8 @@ def _run_jobs(jobs: list[WorkerJob], log: EpisodeLog, done: dict[tuple[str, str]
             bar.write(f"interrupted: {count} of {total} episodes are in {log.path}; "
                       "run the same command again to continue", file=sys.stderr)
             raise
+        finally:
+            records.close()  # the workers end now, not whenever the generator is collected
 
 
 def _records(jobs: list[WorkerJob], log_path: Path, backend: Backend = LOCAL,

@@ -240,13 +240,18 @@ class RayEvaluation:
             yield record
 
     def close(self) -> None:
-        for actor in self.actors:
+        """Close every actor; one with episodes still queued (a Ctrl-C, a scheduler's SIGTERM,
+        an error elsewhere) is killed at once, as a local worker is: its close would wait
+        behind episodes no one will read (a staged copy of its files stays on its node)."""
+        busy = {w for w, _ in self.pending.values()}
+        for w, actor in enumerate(self.actors):
             if actor is None:
                 continue
-            try:
-                self.ray.get(actor.close.remote())
-            except Exception:  # noqa: BLE001 - closing a lost actor
-                pass
+            if w not in busy:
+                try:
+                    self.ray.get(actor.close.remote())
+                except Exception:  # noqa: BLE001 - closing a lost actor
+                    pass
             self.ray.kill(actor, no_restart=True)
 
 

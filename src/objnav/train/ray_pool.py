@@ -187,11 +187,16 @@ class RayPool:
         return result
 
     def close(self) -> None:
-        for actor in getattr(self, "actors", []):
-            try:
-                self.ray.get(actor.close.remote())
-            except Exception:  # noqa: BLE001 - closing a lost actor
-                pass
+        actors = getattr(self, "actors", [])
+        # Units no one will read: an actor running one is killed without waiting, as a local
+        # worker is (a staged copy of its files stays on its node).
+        busy = {unit.stream % len(actors) for unit, _, _ in getattr(self, "pending", [])} if actors else set()
+        for w, actor in enumerate(actors):
+            if w not in busy:
+                try:
+                    self.ray.get(actor.close.remote())
+                except Exception:  # noqa: BLE001 - closing a lost actor
+                    pass
             self.ray.kill(actor, no_restart=True)
         self.actors = []
         self.session.__exit__(None, None, None)
