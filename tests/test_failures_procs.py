@@ -10,6 +10,7 @@ import importlib.util
 import multiprocessing as mp
 import os
 import signal
+import time
 from pathlib import Path
 
 import pytest
@@ -50,6 +51,7 @@ TRAIN_PROCESSES = ["train.pool=process", "train.houses=2"]
 STOP_FRAMES = 400  # many rounds: a run stopped in its first has more to do
 STOP_EPISODES = 4  # per house: 20 episodes of up to 400 steps, still running when the signal comes
 STOPPED = "config.yaml, last.pt, metrics.csv: last.pt holds the state after the last row's round"
+SECOND_SIGNAL_S = 1.0  # two signals at once would be taken as one: the first is handled before the second
 RADIUS_STEP_M = 0.05  # a larger robot: the dataset's cached grids do not apply, each worker builds its own
 
 needs_ray = pytest.mark.skipif(importlib.util.find_spec("ray") is None,
@@ -242,6 +244,31 @@ def test_a_scheduler_sigterm_finishes_a_round_on_ray_and_saves_it(root: Path, tm
     for pid in left:
         os.kill(pid, signal.SIGKILL)
     assert left == [], f"still running: {left}"
+
+
+def test_a_second_signal_in_a_periodic_evaluation_says_what_last_pt_holds(root: Path, tmp_path: Path) -> None:
+    """Ctrl-C twice while a training run evaluates: the round in progress is lost (the README:
+    a second signal stops at once), and the run's own line says so and what last.pt holds,
+    not the evaluation's (that line tells to rerun the same command, which would not
+    continue this evaluation)."""
+    out = tmp_path / "run"
+    args = train_args(root, out, "train.houses=2", frames=STOP_FRAMES * 10, workers=2) + [
+        "task.max_episode_steps=100",  # short rounds; the evaluation's workers still take seconds to start
+        "train.eval_every_frames=1", "train.checkpoint_every_frames=1", "train.eval_episodes_per_scene=1"]
+    proc = start_cli(args, own_group=True)
+    # The second evaluation: the first round's checkpoint is written (after its evaluation).
+    wait_for(lambda: proc.poll() is not None or (out / "eval").is_dir() and len(list((out / "eval").iterdir())) >= 2,
+             "a second periodic evaluation")
+    for _ in range(2):
+        os.killpg(proc.pid, signal.SIGINT)
+        time.sleep(SECOND_SIGNAL_S)
+    outcome = finish(proc)
+    assert outcome.exit_code == 130, outcome.output
+    saved = read_checkpoint(out / LAST_CHECKPOINT).frames
+    lines = [x for x in outcome.stderr.splitlines() if x.startswith("interrupted")]
+    assert lines == [f"interrupted: the round in progress is lost; {out / LAST_CHECKPOINT} holds {saved} frames "
+                     "(continue with --resume)"], outcome.output
+    assert [r["frames"] for r in read_metrics(out / "metrics.csv")] == [saved]
 
 
 PARENTS = {signal.SIGINT, signal.SIGTERM}

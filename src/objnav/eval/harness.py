@@ -89,6 +89,7 @@ def evaluate(
     scene_settings: SceneSettings = DEFAULT_SETTINGS,
     success_region: str = "auto",
     backend: Backend = LOCAL,
+    say_interrupted: bool = True,
 ) -> dict[str, Any]:
     """Evaluate ``agent_name`` on the first ``episodes_per_scene`` episodes of each house.
 
@@ -109,7 +110,9 @@ def evaluate(
     ``scenes`` (the folder their ``scene_id`` are relative to) replace ``root``/``split``:
     nothing is built and nothing is written there. ``scene_settings`` say how the scenes are
     read; ``success_region`` (auto, view_points, instances) where success is scored; the
-    summary says which applied.
+    summary says which applied. ``say_interrupted=False``: a Ctrl-C or SIGTERM passes without
+    this call's line (which tells to rerun the same command), for a caller whose command does
+    not continue this evaluation (a training run's periodic one) to say what it kept.
     """
     started = time.perf_counter()
     seed = cfg.seed if seed is None else int(seed)
@@ -166,7 +169,7 @@ def evaluate(
                               episodes=[plan[i] for i in share], user=user)
                     for w, share in enumerate(shares)]
             bounds = None
-        _run_jobs(jobs, log, done, len(plan), agent_name, progress, backend, bounds)
+        _run_jobs(jobs, log, done, len(plan), agent_name, progress, backend, bounds, say_interrupted)
         records = _finished(log, plan)
         missing = [ep for ep in plan if episode_key(ep) not in records]
         if missing:
@@ -311,7 +314,7 @@ def _finished(log: EpisodeLog, plan: Sequence[Episode]) -> dict[tuple[str, str],
 
 def _run_jobs(jobs: list[WorkerJob], log: EpisodeLog, done: dict[tuple[str, str], dict[str, Any]],
               total: int, agent_name: str, progress: bool, backend: Backend = LOCAL,
-              bounds: list[int] | None = None) -> None:
+              bounds: list[int] | None = None, say_interrupted: bool = True) -> None:
     """Run the jobs (inline for one, spawned processes sharing ``bounds`` for more, or Ray
     actors), logging records as they come."""
     from tqdm import tqdm
@@ -331,8 +334,9 @@ def _run_jobs(jobs: list[WorkerJob], log: EpisodeLog, done: dict[tuple[str, str]
                 bar.update(1)
                 bar.set_postfix(success=f"{successes / count:.3f}")
         except KeyboardInterrupt:  # Ctrl-C or SIGTERM: every finished episode is in the log already
-            bar.write(f"interrupted: {count} of {total} episodes are in {log.path}; "
-                      "run the same command again to continue", file=sys.stderr)
+            if say_interrupted:
+                bar.write(f"interrupted: {count} of {total} episodes are in {log.path}; "
+                          "run the same command again to continue", file=sys.stderr)
             raise
         finally:
             records.close()  # the workers end now, not whenever the generator is collected

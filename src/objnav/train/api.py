@@ -146,7 +146,8 @@ class PeriodicEval:
         summary = evaluate(self.kind, self.cfg, self.split, tc.eval_episodes_per_scene, tc.eval_worker_count(),
                            self.run_dir / EVAL_DIR / f"frames_{frames:012d}", root=self.root, seed=self.cfg.seed,
                            overwrite=True, progress=False, agent_factory=factory,
-                           command=f"objnav train (periodic evaluation at {frames} frames)", backend=self.backend)
+                           command=f"objnav train (periodic evaluation at {frames} frames)", backend=self.backend,
+                           say_interrupted=False)  # the trainer says what a stop kept
         return {"eval_success": summary["success"]["mean"], "eval_spl": summary["spl"]["mean"],
                 "eval_dts": summary["dts"]["mean"], "eval_episodes": summary["episodes"]}
 

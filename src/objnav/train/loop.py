@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -246,15 +247,23 @@ class TrainingLoop:
                             self.checkpoint()
                             saved_frames = c.frames
                         bar.write(f"{stop.signal_name}: saved {self.run_dir / LAST_CHECKPOINT} at {c.frames} "
-                                  "frames (continue with --resume)")
+                                  "frames (continue with --resume)", file=sys.stderr)
                         raise RunStopped(f"stopped on {stop.signal_name} at {c.frames} frames")
+        except RunStopped:  # a KeyboardInterrupt too, already said and saved
+            raise
         except KeyboardInterrupt:
             # A second signal: consistent only between rounds whose row is written; otherwise
             # keep the last checkpoint.
+            last = self.run_dir / LAST_CHECKPOINT
             if c.frames > saved_frames and not self.learning and self.logged_frames == c.frames:
                 self.checkpoint()
-                bar.write(f"interrupted: saved {self.run_dir / LAST_CHECKPOINT} at {c.frames} frames "
-                          "(continue with --resume)")
+                bar.write(f"interrupted: saved {last} at {c.frames} frames (continue with --resume)", file=sys.stderr)
+            elif last.is_file():
+                bar.write(f"interrupted: the round in progress is lost; {last} holds {saved_frames} frames "
+                          "(continue with --resume)", file=sys.stderr)
+            else:
+                bar.write("interrupted before the first checkpoint: nothing to resume, the same command starts "
+                          "the run again", file=sys.stderr)
             raise
         finally:
             bar.close()
