@@ -14,7 +14,9 @@ from objnav.config import to_dict
 from objnav.eval.results import EpisodeLog
 from objnav.experiments import TABLES, ExperimentError, run_table
 from objnav.experiments.report import _average, _spread_lines
-from objnav.experiments.runner import finished_evaluation, part_config, run_folder, table_frames, trained_frames
+from objnav.eval.harness import evaluate
+from objnav.experiments.runner import (POLICY_FILE, finished_evaluation, part_config, run_folder, table_frames,
+                                       trained_frames)
 from objnav.experiments.status import PartStatus, status_markdown, table_status, work_left, write_so_far
 from objnav.experiments.seeds import minus_fixed, seed_lines, seed_mean, seed_summary, welch_difference
 from objnav.experiments.specs import GT_DRQ, OURS, PLAIN_DRQ, SEEDS_PER_ROW, TABLE2_SPLITS, Budget
@@ -25,6 +27,10 @@ DATASET_SPLITS = [TRAIN_SPLIT, VAL_SPLIT]
 pytestmark = pytest.mark.usefixtures("one_thread")
 
 FRAMES = 80  # one round of two 40-step episodes
+
+
+def without(record: dict) -> dict:
+    return {k: v for k, v in record.items() if k != "seconds"}  # an episode's wall time differs between runs
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
@@ -324,6 +330,25 @@ def test_ablation_run_trains_its_own_budget_beside_table1s(root: Path, tmp_path:
                          overrides=extra["overrides"], root=root, eval_split=VAL_SPLIT)
     assert [(r.part.name, r.state) for r in again] == [("drq", "evaluating")]
     assert "0 of 1 rows done." in status_markdown(again)
+    # The evaluation unfinished on a machine without the run's last.pt (a new one): it goes on
+    # from the acting weights kept beside the results, trains nothing, and those act as
+    # last.pt does (the same records as an evaluation of last.pt itself).
+    policy = out / "training" / f"drq-{FRAMES}f" / POLICY_FILE
+    assert json.loads((shared.eval_dir / "run.json").read_text())["checkpoint"] == str(policy.resolve())
+    last = tmp_path / "runs_elsewhere" / "cpu" / f"drq-{FRAMES}f" / "last.pt"
+    shutil.move(tmp_path / "runs", last.parents[1].parent)
+    (shared.eval_dir / "episodes.jsonl").unlink()
+    moved = table_status("table3", "cpu", out, runs_dir=tmp_path / "runs", parts=["drq"], episodes_per_scene=1,
+                         overrides=extra["overrides"], root=root, eval_split=VAL_SPLIT)
+    assert [(r.part.name, r.state, r.frames) for r in moved] == [("drq", "evaluation not started", shared.frames)]
+    notices = []
+    assert run_table("table3", "cpu", out, parts=["drq"], **{**extra, "notice": notices.append}) is None
+    assert any(f"its acting weights are in {policy.parent}" in n for n in notices), notices
+    assert not (tmp_path / "runs").exists()
+    cfg = part_config("cpu", shared.part, extra["overrides"], FRAMES, evaluation=True)
+    evaluate("drq", cfg, VAL_SPLIT, 1, 1, tmp_path / "from_last", root=root, checkpoint=last, progress=False)
+    from_policy, from_last = (EpisodeLog(d / "episodes.jsonl").read() for d in (shared.eval_dir, tmp_path / "from_last"))
+    assert [without(r) for r in from_policy] == [without(r) for r in from_last] and len(from_last) == 1
     with pytest.raises(ExperimentError, match="table2: no row is done yet"):
         write_so_far("table2", "cpu", tmp_path / "empty", runs_dir=tmp_path / "runs", episodes_per_scene=1,
                      overrides=extra["overrides"], root=root, eval_split=VAL_SPLIT)

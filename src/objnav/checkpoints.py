@@ -157,6 +157,7 @@ class PolicyFile:
     config: dict[str, Any]
     in_channels: int
     policy_state: dict[str, Any]
+    frames: int | None = None  # the training frames behind the weights (None: a file that does not say)
 
     @classmethod
     def of_checkpoint(cls, ckpt: TrainingCheckpoint, path: Path) -> "PolicyFile":
@@ -165,7 +166,7 @@ class PolicyFile:
             state = policy_state_of(kind, ckpt.learner)
         except KeyError as err:
             raise CheckpointError(f"{path}: learner state lacks {err}") from err
-        return cls(kind, ckpt.config, ckpt.in_channels, state)
+        return cls(kind, ckpt.config, ckpt.in_channels, state, ckpt.frames)
 
 
 def read_policy(path: Path) -> PolicyFile:
@@ -176,7 +177,10 @@ def read_policy(path: Path) -> PolicyFile:
         missing = [k for k in POLICY_KEYS if k not in raw]
         if missing:
             raise CheckpointError(f"{path}: policy file lacks field '{missing[0]}'")
-        return PolicyFile(_kind(raw["kind"], path), _config(raw, path), int(raw["in_channels"]), raw["policy_state"])
+        source = raw.get("source")
+        frames = source.get("frames") if isinstance(source, dict) else None
+        return PolicyFile(_kind(raw["kind"], path), _config(raw, path), int(raw["in_channels"]), raw["policy_state"],
+                          int(frames) if isinstance(frames, int) else None)
     return PolicyFile.of_checkpoint(TrainingCheckpoint.from_payload(raw, path), path)
 
 

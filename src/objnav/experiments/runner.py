@@ -4,9 +4,13 @@ Folders: each learned part trains in ``<runs>/<profile>/<name>`` (checkpoints, r
 run's own periodic evaluations; ``<name>-<frames>f`` for a run at Tables II and III's own
 budget, ``experiment.ablation_frames``); every row is evaluated into
 ``<out>/evals/<name>[-<frames>f]`` on the same val episodes (paired trials), and the table
-files go to ``<out>``. A finished run's small files go to ``<out>/runs/<run folder>`` and its
-evaluation to ``<out>/evals`` as soon as each is done, before the next part starts. Everything resumes: a finished run is not trained again, a stopped
-one continues from its ``last.pt``, an evaluation continues its ``episodes.jsonl``. Parts
+files go to ``<out>``. A finished run's small files go to ``<out>/training/<run folder>`` and
+its evaluation to ``<out>/evals`` as soon as each is done, before the next part starts; its
+acting weights go there too (``policy.pt``, :func:`objnav.checkpoints.export_policy`), and
+the row is evaluated from them, so a machine without the run's ``last.pt`` (65 MB, not kept
+with the results) continues the evaluation instead of training the run again. Everything
+resumes: a finished run is not trained again, a stopped one continues from its ``last.pt``,
+an evaluation continues its ``episodes.jsonl``. Parts
 can run in parallel, one process each (``parts=["semexp"]``); the lock every training run and
 evaluation holds on its folder (:func:`objnav.fileio.folder_lock`) keeps two processes from
 writing the same one, and the table is written once every part is done.
@@ -37,6 +41,7 @@ DEFAULT_RUNS = Path("runs/experiments")
 EVALS_DIR = "evals"
 RUNS_COPY_DIR = "training"  # small files of each training run, copied beside the table
 COPIED_RUN_FILES = ("config.yaml", "metrics.csv", "learning_curve.png")
+POLICY_FILE = "policy.pt"  # the run's acting weights, beside its small files: what its rows are evaluated with
 EXPERIMENT_FILE = "experiment.json"
 # Val episodes per house for the tables: the paper's 200 per house, its 1000 episodes
 # (SPEC section 4), at both profiles (about 12 min per row with 2 workers on 2 cores).
@@ -135,7 +140,7 @@ def finished_evaluation(out: Path, part: Part, run_dir: Path, budget: int) -> in
         m = pattern.fullmatch(d.name)
         checkpoint = evaluated_checkpoint(d)
         if (m and int(m.group(1)) >= budget and (d / "summary.json").is_file() and checkpoint is not None
-                and checkpoint.parent.parts[-2:] == run_dir.parts[-2:]):
+                and checkpoint.parent.parts[-2:] in (run_dir.parts[-2:], training_copy(out, run_dir).parts[-2:])):
             found.append(int(m.group(1)))
     return max(found) if found else None
 
@@ -144,6 +149,43 @@ def trained_frames(run_dir: Path) -> int | None:
     """Frames of the run's ``last.pt`` (None when it has none)."""
     ckpt = _last_checkpoint(run_dir)
     return None if ckpt is None else ckpt.frames
+
+
+def kept_policy_frames(out: Path, part: Part, cfg: Config, run_dir: Path) -> int | None:
+    """Frames of the run's acting weights kept beside the tables (None: none kept); refused
+    when they were trained with another config than the part asks for."""
+    from objnav.checkpoints import read_policy
+    from objnav.config import to_dict
+    from objnav.train.api import config_differences, resolve_config
+
+    path = training_copy(out, run_dir) / POLICY_FILE
+    if not path.is_file():
+        return None
+    policy = read_policy(path)
+    diff = config_differences(policy.config, to_dict(resolve_config(cfg, part.agent)))
+    if diff:
+        raise ExperimentError(f"{path} was trained with another config than part '{part.name}' asks for "
+                              f"({'; '.join(diff[:5])})", file=path)
+    return policy.frames
+
+
+def _keep_policy(run_dir: Path, dest: Path, frames: int) -> Path:
+    """The run's acting weights at ``frames`` in ``dest`` (exported unless already there)."""
+    from objnav.checkpoints import export_policy, read_policy
+    from objnav.train.checkpoint import LAST_CHECKPOINT
+
+    path = dest / POLICY_FILE
+    if not path.is_file() or read_policy(path).frames != frames:
+        export_policy(run_dir / LAST_CHECKPOINT, path)
+    return path
+
+
+def _evaluation_checkpoint(eval_dir: Path, policy: Path) -> Path:
+    """``policy``, unless the row's evaluation began with another file that is still there
+    (a row evaluated from the run's ``last.pt`` before policies were kept): an evaluation
+    continues with the file its ``run.json`` names."""
+    began = evaluated_checkpoint(eval_dir)
+    return began if began is not None and began.is_file() else policy
 
 
 def ensure_trained(part: Part, cfg: Config, run_dir: Path, *, root: Path, train_split: str | SplitSpec | None,
@@ -217,7 +259,6 @@ def run_part(spec: TableSpec, part: Part, profile: str, out: Path, *, runs_dir: 
     (and the caller's) in both, never fixed here.
     """
     from objnav.eval.harness import evaluate
-    from objnav.train.checkpoint import LAST_CHECKPOINT
 
     cfg = part_config(profile, part, overrides, frames, evaluation=True)
     split = eval_split or cfg.train.eval_split
@@ -229,21 +270,31 @@ def run_part(spec: TableSpec, part: Part, profile: str, out: Path, *, runs_dir: 
         return PartResult(part, eval_dir / "summary.json")
     trainer = spec.trainer(part)
     run_dir = runs_dir / profile / run_folder(spec, part, frames, own_budget)
+    copy = training_copy(out, run_dir)
     train_cfg = part_config(profile, trainer, overrides, frames)
-    evaluated = finished_evaluation(out, part, run_dir, train_cfg.train.total_frames)
+    budget = train_cfg.train.total_frames
+    evaluated = finished_evaluation(out, part, run_dir, budget)
     if evaluated is not None and trained_frames(run_dir) is None:
         eval_dir = eval_folder(out, part, evaluated)
         notice(f"{part.name}: done in {eval_dir} (its run's checkpoint is not in {run_dir}; nothing to train)")
-        return PartResult(part, eval_dir / "summary.json", run_dir, evaluated, training_copy(out, run_dir))
-    done = ensure_trained(trainer, train_cfg, run_dir, root=root,
-                          train_split=train_split, eval_split=eval_split, progress=progress, notice=notice,
-                          backend=backend)
-    _copy_run_files(run_dir, training_copy(out, run_dir))
+        return PartResult(part, eval_dir / "summary.json", run_dir, evaluated, copy)
+    kept = kept_policy_frames(out, trainer, train_cfg, run_dir) if trained_frames(run_dir) is None else None
+    if kept is not None and kept >= budget:
+        done, policy = kept, copy / POLICY_FILE
+        notice(f"{part.name}: trained ({done} frames; its acting weights are in {copy}, its checkpoint is not "
+               f"in {run_dir})")
+    else:
+        done = ensure_trained(trainer, train_cfg, run_dir, root=root,
+                              train_split=train_split, eval_split=eval_split, progress=progress, notice=notice,
+                              backend=backend)
+        _copy_run_files(run_dir, copy)
+        policy = _keep_policy(run_dir, copy, done)
     eval_dir = eval_folder(out, part, done)
-    notice(f"{part.name}: evaluating {run_dir / LAST_CHECKPOINT} on {getattr(split, 'name', split)}")
+    checkpoint = _evaluation_checkpoint(eval_dir, policy)
+    notice(f"{part.name}: evaluating {checkpoint} on {getattr(split, 'name', split)}")
     evaluate(part.agent, cfg, split, episodes_per_scene, workers, eval_dir, root=root,
-             checkpoint=run_dir / LAST_CHECKPOINT, progress=progress, command=command, backend=backend)
-    return PartResult(part, eval_dir / "summary.json", run_dir, done, training_copy(out, run_dir))
+             checkpoint=checkpoint, progress=progress, command=command, backend=backend)
+    return PartResult(part, eval_dir / "summary.json", run_dir, done, copy)
 
 
 def run_table(

@@ -21,8 +21,8 @@ from objnav.eval.results import EpisodeLog, record_key
 from objnav.fileio import lock_holder
 from objnav.experiments.runner import (DEFAULT_EPISODES_PER_SCENE, DEFAULT_RUNS, ExperimentError, PartResult,
                                        check_experiment, eval_folder, experiment_identity, finished_evaluation,
-                                       part_config, run_budget, run_folder, table_spec, trained_frames,
-                                       training_copy)
+                                       kept_policy_frames, part_config, run_budget, run_folder, table_spec,
+                                       trained_frames, training_copy)
 from objnav.experiments.specs import Part
 from objnav.task.dataset import DEFAULT_ROOT, SplitSpec, load_split
 from objnav.train.metrics_log import TrainingSummary, read_training
@@ -36,7 +36,7 @@ class PartStatus:
 
     part: Part
     run_dir: Path | None
-    frames: int | None  # frames in the run's last.pt (None: not started, or nothing to train)
+    frames: int | None  # frames in the run's last.pt or kept policy (None: not started, or nothing to train)
     budget: int | None  # frames the run trains to
     eval_dir: Path | None  # None until its training is done (the folder is named by its frames)
     episodes: int  # planned episodes evaluated so far
@@ -219,11 +219,14 @@ def table_status(
         if part.trained:
             trainer = spec.trainer(part)
             run_dir = runs_dir / profile / run_folder(spec, part, budget, own_budget)
-            target = part_config(profile, trainer, overrides, budget).train.total_frames
+            train_cfg = part_config(profile, trainer, overrides, budget)
+            target = train_cfg.train.total_frames
             if run_dir not in run_progress:
                 ckpt_frames = trained_frames(run_dir)
-                if ckpt_frames is None:  # as the runner does: a row evaluated in the results is done
-                    ckpt_frames = finished_evaluation(out, part, run_dir, target)
+                if ckpt_frames is None:  # as the runner does: a row evaluated in the results is done,
+                    # and one whose acting weights are kept beside them is trained
+                    ckpt_frames = (finished_evaluation(out, part, run_dir, target)
+                                   or kept_policy_frames(out, trainer, train_cfg, run_dir))
                 trained = ckpt_frames is not None and ckpt_frames >= target
                 # the whole run's frames/s: what its kind's rows still to train go by
                 whole = read_training(run_dir) or read_training(training_copy(out, run_dir))
