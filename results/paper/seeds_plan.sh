@@ -2,11 +2,12 @@
 # The seeds table's parts on one machine, one at a time, in the README's order ("Seeds per
 # row: the plan"): drq_seed1, semexp_seed1, drq_seed2, ... A finished part is skipped, a
 # stopped one resumes from its last.pt, so rerunning this after an interruption goes on
-# where it stopped. Commit each finished row's results/paper/training/<run> and
-# results/paper/evals/<row>-<frames>f as it lands. Argument: a checkout (a frozen worktree)
+# where it stopped; a trained one whose last.pt is gone is evaluated from its policy.pt.
+# Commit each finished run's results/paper/training/<run> (policy.pt included) and each
+# row's results/paper/evals/<row>-<frames>f as it lands. Argument: a checkout (a frozen worktree)
 # whose src/ is imported instead of this one's, so the code cannot change under a run.
 #
-#   bash results/paper/seeds_plan.sh /work/frozen4 > seeds.log 2>&1 &
+#   bash results/paper/seeds_plan.sh /work/frozen5 > seeds.log 2>&1 &
 #
 # To stop it without losing the training round in progress: `kill -TERM -- -<its process
 # group>`. The checkout's trainer finishes the round, saves last.pt and exits (objnav.train.stop,
@@ -17,6 +18,20 @@ src="${1:?usage: seeds_plan.sh FROZEN_CHECKOUT}/src"
 [ -d "$src/objnav" ] || { echo "$src/objnav: not an objnav checkout" >&2; exit 2; }
 cd "$(git rev-parse --show-toplevel)"
 seeds=$(PYTHONPATH="$src" .venv/bin/python -c "from objnav.experiments.specs import SEEDS_PER_ROW; print(SEEDS_PER_ROW)")
+# First the first part whose run is not trained yet (no last.pt, kept policy.pt or finished
+# evaluation of its budget), while the sitting is young: a run stopped by the machine's end
+# starts again where runs/ is gone (a new machine), an evaluation never does (its episodes
+# and the run's policy.pt are committed). Earlier parts' evaluations follow in the loop.
+first=$(PYTHONPATH="$src" .venv/bin/python -c "
+from objnav.experiments.specs import SEEDS_PER_ROW
+from objnav.experiments.status import table_status
+rows = {r.part.name: r for r in table_status('seeds', 'cpu', 'results/paper')}
+order = [f'{row}_seed{seed}' for seed in range(1, SEEDS_PER_ROW) for row in ('drq', 'semexp')]
+print(next((n for n in order if (rows[n].frames or 0) < rows[n].budget), ''))")
+if [ -n "$first" ]; then
+  PYTHONPATH="$src" .venv/bin/python -m objnav.cli experiment seeds --profile cpu --out results/paper \
+    --part "$first" --quiet
+fi
 for seed in $(seq 1 $((seeds - 1))); do
   for row in drq semexp; do
     PYTHONPATH="$src" .venv/bin/python -m objnav.cli experiment seeds --profile cpu --out results/paper \
