@@ -224,6 +224,33 @@ def test_exported_policy_is_small_and_acts_like_its_checkpoint(drq_run: Path, tm
         export_policy(out, tmp_path / "again.pt")  # exported already
 
 
+def test_an_evaluation_goes_on_with_the_same_weights_wherever_they_lie(root: Path, drq_run: Path,
+                                                                        tmp_path: Path) -> None:
+    """An evaluation begun from last.pt continues from the policy file exported from it in
+    another folder (a new checkout, a committed policy.pt): run.json names the weights, not
+    only the path. Other weights are another evaluation."""
+    from objnav.checkpoints import atomic_save, load_file
+    from objnav.eval.harness import EvalError, evaluate
+    from objnav.eval.results import EpisodeLog
+
+    cfg, out = drq_config(FRAMES), tmp_path / "eval"
+    first = evaluate("drq", cfg, VAL_SPLIT, 1, 1, out, root=root, checkpoint=drq_run / LAST_CHECKPOINT, progress=False)
+    records = EpisodeLog(out / "episodes.jsonl").read()
+    (out / "summary.json").unlink()  # as an evaluation stopped before its summary
+    moved = tmp_path / "elsewhere" / "policy.pt"
+    export_policy(drq_run / LAST_CHECKPOINT, moved)
+    again = evaluate("drq", cfg, VAL_SPLIT, 1, 1, out, root=root, checkpoint=moved, progress=False)
+    assert EpisodeLog(out / "episodes.jsonl").read() == records  # kept, nothing run again
+    assert again["success"] == first["success"]
+    doc = load_file(moved)
+    name = sorted(doc["policy_state"]["actor"])[0]
+    doc["policy_state"]["actor"][name] = doc["policy_state"]["actor"][name] + 1.0
+    other = tmp_path / "other.pt"
+    atomic_save(doc, other)
+    with pytest.raises(EvalError, match=r"holds another evaluation \(weights: "):
+        evaluate("drq", cfg, VAL_SPLIT, 1, 1, out, root=root, checkpoint=other, progress=False)
+
+
 def test_a_cpu_learner_beside_a_gpu_is_noted() -> None:
     assert "train.device=cuda" in device_notice("cpu", cuda_available=True)
     assert device_notice("cpu", cuda_available=False) is None

@@ -10,6 +10,7 @@ is the run config as a plain dict; files of older objnav versions (before the
 
 from __future__ import annotations
 
+import hashlib
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -167,6 +168,27 @@ class PolicyFile:
         except KeyError as err:
             raise CheckpointError(f"{path}: learner state lacks {err}") from err
         return cls(kind, ckpt.config, ckpt.in_channels, state, ckpt.frames)
+
+
+def weights_digest(policy: PolicyFile) -> str:
+    """SHA-256 of the acting weights (kind, input channels, every tensor's name, dtype, shape
+    and bytes): the same for a ``last.pt`` and the policy file exported from it, wherever
+    either lies, and different for any other weights."""
+    h = hashlib.sha256(f"{policy.kind}:{policy.in_channels}".encode())
+
+    def walk(prefix: str, value: Any) -> None:
+        if isinstance(value, dict):
+            for key in sorted(value, key=str):
+                walk(f"{prefix}.{key}", value[key])
+        elif torch.is_tensor(value):
+            t = value.detach().cpu().contiguous().reshape(-1)
+            h.update(f"{prefix}:{t.dtype}:{tuple(value.shape)}".encode())
+            h.update(t.view(torch.uint8).numpy().tobytes() if t.numel() else b"")
+        else:
+            h.update(f"{prefix}={value!r}".encode())
+
+    walk("", policy.policy_state)
+    return h.hexdigest()
 
 
 def read_policy(path: Path) -> PolicyFile:

@@ -61,6 +61,10 @@ RUN_IDENTITY = ("agent", "split", "profile", "seed", "checkpoint", "config")
 # A user run's inputs (scenes folder, episode file, scene settings, success region) are part
 # of its identity too; a built-in dataset run has no such key, so its run.json is unchanged.
 USER_INPUTS = "scenes"
+# A checkpoint's acting weights (objnav.checkpoints.weights_digest): where both run.json files
+# have them, they stand for the checkpoint instead of its path, so an evaluation continues
+# in a moved or new checkout, or from the policy file exported from the same last.pt.
+WEIGHTS = "weights"
 # Config sections no evaluation reads (a learned agent's networks and policy input come from
 # its checkpoint's stored drq / semexp sections): changing them, e.g. a longer
 # train.total_frames, the tables' experiment budgets or a learner's rate, keeps a folder resumable.
@@ -134,6 +138,7 @@ def evaluate(
         spec_name, scenes_identity = _check_split(split), None
     identity = {"agent": agent_name, "split": spec_name, "profile": cfg.profile, "seed": seed,
                 "checkpoint": checkpoint, "config": to_dict(cfg),
+                **({} if checkpoint is None else {WEIGHTS: _weights(checkpoint)}),
                 **({} if scenes_identity is None else {USER_INPUTS: scenes_identity})}
     with folder_lock(out):
         if not overwrite:
@@ -224,6 +229,12 @@ def _check_checkpoint(checkpoint: Path | str | None) -> str | None:
     return str(path.resolve())
 
 
+def _weights(checkpoint: str) -> str:
+    from objnav.checkpoints import read_policy, weights_digest
+
+    return weights_digest(read_policy(Path(checkpoint)))
+
+
 def _check_split(split: str | SplitSpec) -> str:
     try:
         return split_spec(split).name
@@ -283,6 +294,12 @@ def _differences(old: Any, new: dict[str, Any], config_cls: type[Any]) -> list[s
     if not isinstance(old, dict):
         return [f"{RUN_FILE} is not an object"]
     stored = {k: old.get(k) for k in RUN_IDENTITY}
+    if old.get(WEIGHTS) is not None and new.get(WEIGHTS) is not None:  # the weights, wherever the file lies
+        stored[WEIGHTS] = old[WEIGHTS]
+        del stored["checkpoint"]
+        new = {k: v for k, v in new.items() if k != "checkpoint"}
+    else:  # a run.json of before weights were recorded: its checkpoint's path
+        new = {k: v for k, v in new.items() if k != WEIGHTS}
     if USER_INPUTS in old or USER_INPUTS in new:
         stored[USER_INPUTS], new = old.get(USER_INPUTS), {**new, USER_INPUTS: new.get(USER_INPUTS)}
     if isinstance(stored["config"], dict):

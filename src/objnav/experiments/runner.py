@@ -181,9 +181,9 @@ def _keep_policy(run_dir: Path, dest: Path, frames: int) -> Path:
 
 
 def _evaluation_checkpoint(eval_dir: Path, policy: Path) -> Path:
-    """``policy``, unless the row's evaluation began with another file that is still there
-    (a row evaluated from the run's ``last.pt`` before policies were kept): an evaluation
-    continues with the file its ``run.json`` names."""
+    """``policy``, unless the row's evaluation began with another file that is still there (a
+    row evaluated from the run's ``last.pt`` before policies were kept, whose ``run.json``
+    names that file by its path alone): it continues with that file."""
     began = evaluated_checkpoint(eval_dir)
     return began if began is not None and began.is_file() else policy
 
