@@ -22,6 +22,7 @@ import shlex
 import shutil
 import sys
 import time
+from contextlib import ExitStack
 from pathlib import Path
 from typing import Any, Iterator, Sequence
 
@@ -339,10 +340,10 @@ def _run_jobs(jobs: list[WorkerJob], log: EpisodeLog, done: dict[tuple[str, str]
     successes = sum(bool(r["success"]) for r in done.values())
     count = len(done)
     with tqdm(total=total, initial=count, desc=f"eval {agent_name}", unit="ep", disable=not progress,
-              dynamic_ncols=True) as bar, terminate_as_interrupt():
+              dynamic_ncols=True) as bar, terminate_as_interrupt(), ExitStack() as cleanup:
         if count:
             bar.set_postfix(success=f"{successes / count:.3f}")
-        records = _records(jobs, log.path, backend, bounds)
+        records = _records(jobs, log.path, backend, bounds, cleanup)
         try:
             for record in records:
                 log.append(record)
@@ -359,14 +360,16 @@ def _run_jobs(jobs: list[WorkerJob], log: EpisodeLog, done: dict[tuple[str, str]
             records.close()  # the workers end now, not whenever the generator is collected
 
 
-def _records(jobs: list[WorkerJob], log_path: Path, backend: Backend = LOCAL,
-             bounds: list[int] | None = None) -> Iterator[dict[str, Any]]:
+def _records(jobs: list[WorkerJob], log_path: Path, backend: Backend, bounds: list[int] | None,
+             cleanup: ExitStack) -> Iterator[dict[str, Any]]:
+    """The jobs' records as they finish; what must be closed after them goes on ``cleanup``
+    (a Ray session) or is closed with this generator (local workers)."""
     if not jobs:
         return
     if backend.is_ray:
         from objnav.eval.ray_backend import ray_records
 
-        yield from ray_records(jobs, backend)
+        yield from ray_records(jobs, backend, cleanup)
         return
     if len(jobs) == 1:  # in this process: leave its thread count and random streams as they were
         threads, rng = torch.get_num_threads(), global_rng_state()

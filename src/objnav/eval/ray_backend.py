@@ -28,6 +28,7 @@ import dataclasses
 import shutil
 import tempfile
 from collections import deque
+from contextlib import ExitStack
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -255,13 +256,13 @@ class RayEvaluation:
             self.ray.kill(actor, no_restart=True)
 
 
-def ray_records(jobs: list[WorkerJob], backend: Backend) -> Iterator[dict[str, Any]]:
-    """The jobs' records from Ray actors, as they finish (see the module docstring)."""
+def ray_records(jobs: list[WorkerJob], backend: Backend, cleanup: ExitStack) -> Iterator[dict[str, Any]]:
+    """The jobs' records from Ray actors, as they finish (see the module docstring). The Ray
+    session and the actors are closed by ``cleanup``, the caller's: an interrupt then reaches
+    the caller, which says what it kept, before ``ray.shutdown``'s seconds, not after."""
     if not jobs:
-        return
-    with ray_session(backend) as ray:
-        run = RayEvaluation(ray, jobs, backend)
-        try:
-            yield from run.records(jobs[0].video)
-        finally:
-            run.close()
+        return iter(())
+    ray = cleanup.enter_context(ray_session(backend))
+    run = RayEvaluation(ray, jobs, backend)
+    cleanup.callback(run.close)
+    return run.records(jobs[0].video)
