@@ -8,7 +8,7 @@ import threading
 
 import pytest
 
-from objnav.procs import terminate_as_interrupt
+from objnav.procs import signal_handlers_kept, terminate_as_interrupt
 from objnav.train.stop import stop_on_signals
 
 pytestmark = pytest.mark.skipif(threading.current_thread() is not threading.main_thread(),
@@ -44,3 +44,22 @@ def test_an_ignored_or_handled_sigterm_is_left_as_it_is(default_sigterm) -> None
             os.kill(os.getpid(), signal.SIGTERM)
         assert request.signal_name == "SIGTERM"  # asked to stop after the round, not interrupted
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+
+
+def test_a_librarys_handlers_are_replaced_by_the_callers_again(default_sigterm) -> None:
+    """``ray.init`` installs SIGTERM and SIGINT handlers of its own; inside
+    :func:`signal_handlers_kept` a library may, and after it the caller's are back in place
+    (here a SIGTERM then reaches the caller's, a KeyboardInterrupt, not the library's)."""
+    def library(signum, frame) -> None:
+        raise AssertionError("the library's handler ran")
+
+    before_int = signal.getsignal(signal.SIGINT)
+    with terminate_as_interrupt(), signal_handlers_kept():
+        signal.signal(signal.SIGTERM, library)
+        signal.signal(signal.SIGINT, library)
+    assert signal.getsignal(signal.SIGINT) is before_int
+    with terminate_as_interrupt():
+        with signal_handlers_kept():
+            signal.signal(signal.SIGTERM, library)
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGTERM)
