@@ -107,8 +107,13 @@ def test_the_work_left_times_each_row_at_its_own_rate_else_at_its_kinds() -> Non
     assert work_left(rows, workers=1)[0] == pytest.approx(2000 + 6000 + 6000 + 6000 + 1800)
     text = status_markdown(rows, 2)
     assert "1 of 5 rows done." in text
-    assert "Left: about 4.1 h of this machine" in text and "not counted, no rate of their kind yet: semexp_seed1" in text
+    assert "Left: about 4.1 h of this machine" in text and "not counted, no rate of their kind or no count of its episodes yet: semexp_seed1" in text
     assert "Left:" not in status_markdown(rows[:1], 2)  # nothing left to time
+    # A new machine whose val episodes are not built yet: nothing can be timed, and it says why
+    # instead of "about 0.0 h".
+    unbuilt = status_markdown([dataclasses.replace(r, planned=None) for r in rows], 2)
+    assert "Left: not known yet" in unbuilt and "about 0.0 h" not in unbuilt
+    assert "The val episodes are not built here" in unbuilt and "`objnav data build`" in unbuilt
     # Two rows of one run (Table I's DrQ and its ground-truth evaluation): its frames count once.
     run = Path("runs/experiments/cpu/drq_seed1")
     shared = [rows[0]] + [dataclasses.replace(rows[1], run_dir=run)] * 2

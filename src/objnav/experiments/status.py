@@ -265,11 +265,20 @@ def status_markdown(rows: Sequence[PartStatus], workers: int = DEFAULT_EVAL_WORK
     lines.append(f"{done} of {len(rows)} rows done.")
     if done < len(rows):
         seconds, untimed = work_left(rows, workers)
-        text = (f"Left: about {seconds / 3600:.1f} h of this machine, one part at a time with {workers} evaluation "
-                "worker" + ("" if workers == 1 else "s") + " (each row at its own rate so far, else at its kind's; "
-                "an evaluation's episodes left at their times in finished ones of its kind, at its pace)")
-        if untimed:
-            text += f"; not counted, no rate of their kind yet: {', '.join(untimed)}"
+        if any(r.planned is None for r in rows):
+            # a new machine before its first training has built the data: the episodes an
+            # evaluation plays are not known here, so no evaluation can be timed
+            lines.append("The val episodes are not built here, so no evaluation's episodes can be counted "
+                         "(`objnav data build` builds them; a training builds them first).")
+        unfinished = [r for r in rows if not r.finished]
+        if len(untimed) == len(unfinished):
+            text = "Left: not known yet (no row left has a rate of its kind or a count of its episodes)"
+        else:
+            text = (f"Left: about {seconds / 3600:.1f} h of this machine, one part at a time with {workers} evaluation "
+                    "worker" + ("" if workers == 1 else "s") + " (each row at its own rate so far, else at its kind's; "
+                    "an evaluation's episodes left at their times in finished ones of its kind, at its pace)")
+            if untimed:
+                text += f"; not counted, no rate of their kind or no count of its episodes yet: {', '.join(untimed)}"
         lines.append(text + ".")
     return "\n".join(lines)
 
