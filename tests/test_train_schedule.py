@@ -22,7 +22,9 @@ from objnav.train.api import resolve_config, train
 from objnav.train.checkpoint import LAST_CHECKPOINT
 from objnav.train.episodes import StreamState, stream_episodes, stream_houses
 from objnav.train.metrics_log import read_metrics
-from objnav.train.workers import InlinePool, LocalProcessPool, WorkerSpec, WorkUnit
+from objnav.train.workers import (
+    InlinePool, LocalProcessPool, WorkerSpec, WorkUnit, weights_by_value, weights_from_value,
+)
 from train_helpers import (
     HALF, LAG_FRAMES, STREAMS, TRAIN_SPLIT, VAL_SPLIT, assert_same, drq_config, tiny_config, train_kwargs,
 )
@@ -51,6 +53,26 @@ def test_process_pool_gives_the_inline_results(root: Path) -> None:
     for x, y in zip(a.episodes, b.episodes):
         for name in ("obs", "actions", "rewards", "random", "decision_steps"):
             np.testing.assert_array_equal(getattr(x, name), getattr(y, name))
+
+
+def test_weights_cross_the_process_queue_by_value() -> None:
+    """A tensor on a multiprocessing queue would go by a shared-memory file descriptor that the
+    receiver fetches from the sender's resource-sharer thread (a worker killed meanwhile leaves
+    a traceback in the log); the pool's units carry bytes instead, which load to the same bits."""
+    from multiprocessing.reduction import ForkingPickler
+
+    agent = DrqAgent(tiny_config().drq, 4, seed=3)
+    state = {"encoder": agent.encoder.state_dict(), "actor": agent.actor.state_dict()}
+    assert b"rebuild_storage_fd" in bytes(ForkingPickler.dumps(state))  # what the bytes avoid
+    unit = WorkUnit(0, StreamState.start(0, 3, 0), 2, weights_by_value(state))
+    sent = bytes(ForkingPickler.dumps(unit))
+    assert b"rebuild_storage_fd" not in sent and b"resource_sharer" not in sent
+    back = weights_from_value(ForkingPickler.loads(sent)).policy_state
+    for part in state:
+        assert back[part].keys() == state[part].keys()
+        for name, tensor in state[part].items():
+            assert torch.equal(back[part][name], tensor) and back[part][name].dtype == tensor.dtype
+    assert weights_by_value(None) is None and weights_from_value(dataclasses.replace(unit, policy_state=None)).policy_state is None
 
 
 class RecordingPool:

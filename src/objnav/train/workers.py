@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import io
 import multiprocessing as mp
 import queue as queue_mod
 import time
@@ -203,6 +204,28 @@ class InlinePool:
         self.worker.close()
 
 
+def weights_by_value(state: dict[str, Any] | None) -> bytes | None:
+    """``state`` as ``torch.save`` bytes, so the weights cross a process queue by value.
+
+    A tensor put on a multiprocessing queue goes by shared memory: the receiver fetches its
+    file descriptor from the sender's resource-sharer thread, and a worker killed while it
+    does so (a stop signal's close) leaves a ConnectionResetError traceback in the log.
+    """
+    if state is None:
+        return None
+    buffer = io.BytesIO()
+    torch.save(state, buffer)
+    return buffer.getvalue()
+
+
+def weights_from_value(work: WorkUnit) -> WorkUnit:
+    """``work`` with its :func:`weights_by_value` bytes loaded back into tensors (same bits)."""
+    if not isinstance(work.policy_state, bytes):
+        return work
+    state = torch.load(io.BytesIO(work.policy_state), map_location="cpu", weights_only=True)
+    return dataclasses.replace(work, policy_state=state)
+
+
 def _worker_main(tasks: Any, results: Any) -> None:
     """Spawned process: the :class:`WorkerSpec` first, then units from ``tasks`` until None;
     errors go back as :func:`objnav.procs.error_report` makes them. It exits by itself once
@@ -221,7 +244,7 @@ def _worker_main(tasks: Any, results: Any) -> None:
             if message is None:
                 break
             index, work = message
-            results.put(("ok", index, worker.run(work)))
+            results.put(("ok", index, worker.run(weights_from_value(work))))
     except BaseException as err:  # noqa: BLE001 - reported to the parent, which raises
         kind, payload = error_report(err)
         results.put((kind, index, payload))
@@ -277,6 +300,7 @@ class LocalProcessPool:
                 work = dataclasses.replace(work, policy_state=None)
             else:
                 self.sent_version[w] = work.policy_version
+                work = dataclasses.replace(work, policy_state=weights_by_value(work.policy_state))
             self.streams_seen[w].add(work.stream)
             self.tasks[w].put((index, work))
             self.pending[index] = w
