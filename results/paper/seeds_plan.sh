@@ -8,6 +8,7 @@
 # whose src/ is imported instead of this one's, so the code cannot change under a run.
 #
 #   bash results/paper/seeds_plan.sh /work/frozen5 > seeds.log 2>&1 &
+#   bash results/paper/seeds_plan.sh /work/frozen5 semexp_seed3   # start with that part
 #
 # To stop it without losing the training round in progress: `kill -TERM -- -<its process
 # group>`. The checkout's trainer finishes the round, saves last.pt and exits (objnav.train.stop,
@@ -18,16 +19,19 @@ src="${1:?usage: seeds_plan.sh FROZEN_CHECKOUT}/src"
 [ -d "$src/objnav" ] || { echo "$src/objnav: not an objnav checkout" >&2; exit 2; }
 cd "$(git rev-parse --show-toplevel)"
 seeds=$(PYTHONPATH="$src" .venv/bin/python -c "from objnav.experiments.specs import SEEDS_PER_ROW; print(SEEDS_PER_ROW)")
-# First the first part whose run is not trained yet (no last.pt, kept policy.pt or finished
-# evaluation of its budget), while the sitting is young: a run stopped by the machine's end
-# starts again where runs/ is gone (a new machine), an evaluation never does (its episodes
-# and the run's policy.pt are committed). Earlier parts' evaluations follow in the loop.
-first=$(PYTHONPATH="$src" .venv/bin/python -c "
+# First the part named as the second argument, else the first DrQ part whose run is not
+# trained yet (no last.pt, kept policy.pt or finished evaluation of its budget), else the first
+# SemExp one, while the sitting is young: a run stopped by the machine's end starts again where
+# runs/ is gone (a new machine), an evaluation never does (its episodes and the run's policy.pt
+# are committed). DrQ goes first because its training is the longest (1-3.3 h by machine),
+# and a SemExp run (0.9-2.7 h) or an evaluation fits in what is left of a sitting. Earlier
+# parts' evaluations follow in the loop.
+first=${2:-$(PYTHONPATH="$src" .venv/bin/python -c "
 from objnav.experiments.specs import SEEDS_PER_ROW
 from objnav.experiments.status import table_status
 rows = {r.part.name: r for r in table_status('seeds', 'cpu', 'results/paper')}
-order = [f'{row}_seed{seed}' for seed in range(1, SEEDS_PER_ROW) for row in ('drq', 'semexp')]
-print(next((n for n in order if (rows[n].frames or 0) < rows[n].budget), ''))")
+order = [f'{row}_seed{seed}' for row in ('drq', 'semexp') for seed in range(1, SEEDS_PER_ROW)]
+print(next((n for n in order if (rows[n].frames or 0) < rows[n].budget), ''))")}
 if [ -n "$first" ]; then
   PYTHONPATH="$src" .venv/bin/python -m objnav.cli experiment seeds --profile cpu --out results/paper \
     --part "$first" --quiet
