@@ -16,6 +16,11 @@ with 25 frames per decision (one long-term goal every 25 steps). It excludes sim
 mapping and planning time, so it is a ceiling, not a training speed.
 
     python benchmarks/drq_update.py [--json] [--channels N] [--cpu-reps N] [--paper-reps N] [--only cpu]
+        [--device cuda]
+
+With ``--device cuda`` the networks and batches live on the GPU and each timed call ends
+with ``torch.cuda.synchronize()``; the one-thread figure is then the host thread's CPU time
+per update (kernel launches and the Python around them), not the update's compute.
 
 The profiles' ``drq`` blocks come from ``load_config`` once the top-level Config has a
 ``drq`` section; until then from :data:`PROFILE_DRQ` (the same blocks as the YAML).
@@ -37,6 +42,7 @@ from objnav.agents.drq import DrqAgent
 from objnav.agents.drq_config import DrqConfig
 from objnav.agents.replay import ReplayBuffer
 from objnav.config import from_dict
+from objnav.devices import check_device_name, device_unavailable
 from objnav.train.config import load_config
 
 THREADS = 2
@@ -71,17 +77,26 @@ def _filled_replay(drq: DrqConfig, channels: int, transitions: int) -> ReplayBuf
     return buf
 
 
-def measure(profile: str, channels: int | None, reps: int, warmup: int) -> dict:
+def _synchronize(device: torch.device) -> None:
+    """Wait for the device's queued kernels, so that a wall-clock time covers them."""
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+def measure(profile: str, channels: int | None, reps: int, warmup: int, device: str = "cpu") -> dict:
     drq, default_channels = profile_drq(profile)
     channels = channels or default_channels
-    agent = DrqAgent(drq, channels)
+    agent = DrqAgent(drq, channels, device=device)
+    dev = agent.device
     buf = _filled_replay(drq, channels, 4 * drq.batch_size)
     for _ in range(warmup):
         agent.update(buf.sample(drq.batch_size))
+    _synchronize(dev)
     times = []
     for _ in range(reps):
         t0 = time.perf_counter()
         agent.update(buf.sample(drq.batch_size))
+        _synchronize(dev)
         times.append(time.perf_counter() - t0)
     update_s, update_min_s = statistics.median(times), min(times)
     # One thread, CPU time of this thread: the compute cost, robust to other jobs' load.
@@ -90,6 +105,7 @@ def measure(profile: str, channels: int | None, reps: int, warmup: int) -> dict:
     for _ in range(max(1, reps // 2)):
         t0 = time.thread_time()
         agent.update(buf.sample(drq.batch_size))
+        _synchronize(dev)
         cpu_times.append(time.thread_time() - t0)
     torch.set_num_threads(THREADS)
     t0 = time.perf_counter()
@@ -98,9 +114,11 @@ def measure(profile: str, channels: int | None, reps: int, warmup: int) -> dict:
     sample_s = (time.perf_counter() - t0) / reps
     obs = (torch.rand(1, channels, MAP_CELLS, MAP_CELLS) < MAP_DENSITY).float()
     agent.act(obs, torch.zeros(1, dtype=torch.long), sample=True)
+    _synchronize(dev)
     t0 = time.perf_counter()
     for _ in range(reps):
         agent.act(obs, torch.zeros(1, dtype=torch.long), sample=True)
+    _synchronize(dev)
     act_s = (time.perf_counter() - t0) / reps
     shape = (channels, drq.input_size, drq.input_size)
     replay_bytes = ReplayBuffer.estimate_nbytes(
@@ -110,6 +128,7 @@ def measure(profile: str, channels: int | None, reps: int, warmup: int) -> dict:
     params = sum(p.numel() for m in (agent.encoder, agent.critic, agent.actor) for p in m.parameters())
     return {
         "profile": profile,
+        "device": str(dev),
         "channels": channels,
         "input_size": drq.input_size,
         "crop_size": drq.crop_size,
@@ -138,21 +157,27 @@ def main() -> None:
     parser.add_argument("--cpu-reps", type=int, default=20)
     parser.add_argument("--paper-reps", type=int, default=2, help="the paper's encoder costs seconds per update")
     parser.add_argument("--only", choices=tuple(PROFILE_DRQ), default=None, help="measure one profile")
+    parser.add_argument("--device", default="cpu", help="the learner's torch device: cpu or cuda")
     args = parser.parse_args()
+    check_device_name("--device", args.device)
+    if (why := device_unavailable(args.device)) is not None:
+        parser.error(f"--device {args.device}: {why}")
     torch.set_num_threads(THREADS)
     runs = {"cpu": (args.cpu_reps, 3), "paper": (args.paper_reps, 1)}
     results = [
-        measure(name, args.channels, reps, warmup)
+        measure(name, args.channels, reps, warmup, args.device)
         for name, (reps, warmup) in runs.items()
         if args.only in (None, name)
     ]
     meta = {"load_average_1min": os.getloadavg()[0], "commit": short_commit(), "torch": torch.__version__, "threads": THREADS, "machine": platform.processor()
-            or platform.machine(), "frames_per_decision": FRAMES_PER_DECISION}
+            or platform.machine(), "frames_per_decision": FRAMES_PER_DECISION, "device": args.device,
+            "gpu": torch.cuda.get_device_name() if args.device.startswith("cuda") else None}
     if args.json:
         print(json.dumps({"meta": meta, "results": results}, indent=2))
         return
-    print(f"DrQ update, batch 8, K = M = 2, {THREADS} threads, torch {meta['torch']}, commit {meta['commit']}, "
-          f"load average {meta['load_average_1min']:.1f}")
+    print(f"DrQ update, batch 8, K = M = 2, {THREADS} threads, device {args.device}"
+          + (f" ({meta['gpu']})" if meta["gpu"] else "")
+          + f", torch {meta['torch']}, commit {meta['commit']}, load average {meta['load_average_1min']:.1f}")
     for r in results:
         print(
             f"{r['profile']:>5}: {r['channels']} x {r['input_size']} -> crop {r['crop_size']}, stride "
