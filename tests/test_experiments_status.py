@@ -45,6 +45,10 @@ def test_a_training_rows_progress_counts_the_metrics_log_past_its_checkpoint() -
     assert row(120000, 120500).logged_progress() == ""  # trained: its evaluation is what is left
     table = status_markdown([row(40000, 60000)])
     assert "| 40000 / 120000 (60000 logged, about 20 min left at 50 frames/s) | 0 / 1000 | training, running now |" in table
+    # A trained run says the speed it trained at (its machine's, beside the one training now).
+    assert "| 120100 / 120000 (at 50 frames/s) | 0 / 1000 | evaluation not started |" in status_markdown(
+        [row(120100, 120100, running=False)])
+    assert "| 120100 / 120000 | 0 / 1000 |" in status_markdown([row(120100, None, running=False, rate=None)])
 
 
 def test_an_evaluating_rows_time_left_is_its_episodes_mean_over_the_workers() -> None:

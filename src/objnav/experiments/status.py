@@ -254,6 +254,10 @@ def status_markdown(rows: Sequence[PartStatus], workers: int = DEFAULT_EVAL_WORK
     for r in rows:
         training = "-" if r.budget is None else f"{r.frames or 0} / {r.budget}"
         ahead = r.logged_progress()
+        if not ahead and r.budget is not None and (r.frames or 0) >= r.budget and r.frames_per_s:
+            # a trained run's speed over its wall time: machines differ 2x, so the rate of the
+            # run training now reads against these
+            ahead = f"at {r.frames_per_s:.0f} frames/s"
         training += f" ({ahead})" if ahead else ""
         planned = "?" if r.planned is None else str(r.planned)
         left = r.evaluation_left(workers)
