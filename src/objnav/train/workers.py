@@ -75,7 +75,7 @@ class WorkUnit:
     stream: int
     stream_state: StreamState
     policy_version: int
-    policy_state: dict[str, Any] | None
+    policy_state: dict[str, Any] | bytes | None  # bytes: weights_by_value's, on a process queue
     min_decisions: int = 1
     min_frames: int = 0
     random_decisions: int = 0
@@ -278,6 +278,7 @@ class LocalProcessPool:
             start_worker(proc)
             self.tasks[w].put(spec)
         self.sent_version = [-1] * workers
+        self.encoded: tuple[int, bytes | None] = (-1, None)  # the last version's weights, as sent
         self.streams_seen: list[set[int]] = [set() for _ in range(workers)]
         self.pending: dict[int, int] = {}  # unit index -> process running it
         self.backlog: collections.deque[tuple[int, WorkUnit]] = collections.deque()  # waiting for a process
@@ -300,7 +301,9 @@ class LocalProcessPool:
                 work = dataclasses.replace(work, policy_state=None)
             else:
                 self.sent_version[w] = work.policy_version
-                work = dataclasses.replace(work, policy_state=weights_by_value(work.policy_state))
+                if self.encoded[0] != work.policy_version:  # once per version, whichever process
+                    self.encoded = (work.policy_version, weights_by_value(work.policy_state))
+                work = dataclasses.replace(work, policy_state=self.encoded[1])
             self.streams_seen[w].add(work.stream)
             self.tasks[w].put((index, work))
             self.pending[index] = w
