@@ -274,11 +274,12 @@ def run_part(spec: TableSpec, part: Part, profile: str, out: Path, *, runs_dir: 
     train_cfg = part_config(profile, trainer, overrides, frames)
     budget = train_cfg.train.total_frames
     evaluated = finished_evaluation(out, part, run_dir, budget)
-    if evaluated is not None and trained_frames(run_dir) is None:
+    in_runs = trained_frames(run_dir)  # reads last.pt (65 MB): once
+    if evaluated is not None and in_runs is None:
         eval_dir = eval_folder(out, part, evaluated)
         notice(f"{part.name}: done in {eval_dir} (its run's checkpoint is not in {run_dir}; nothing to train)")
         return PartResult(part, eval_dir / "summary.json", run_dir, evaluated, copy)
-    kept = kept_policy_frames(out, trainer, train_cfg, run_dir) if trained_frames(run_dir) is None else None
+    kept = kept_policy_frames(out, trainer, train_cfg, run_dir) if in_runs is None else None
     if kept is not None and kept >= budget:
         done, policy = kept, copy / POLICY_FILE
         notice(f"{part.name}: trained ({done} frames; its acting weights are in {copy}, its checkpoint is not "
