@@ -12,7 +12,10 @@ episodes (STOP or the step limit). A learned agent (``drq``, ``semexp``) needs
 since its long-term goals lie anywhere in the local window. Reports steps/s by wall clock and by this process's
 CPU time (the CI VM is shared, so the CPU figure is the steadier one), the time per step
 of each stage in CPU time ("other": the loop, the observation adapter), and the episodes'
-success as a sanity check (not a result). ``--compare-perception`` runs the agent with
+success as a sanity check (not a result). A segmenter's one-off start (the learned one traces
+and freezes its graph on its first frame, 0.4-1.4 s) is timed apart as ``startup_cpu_s``, on
+the first episode's first frame before its steps are timed: it is paid once per process,
+not per step, and spread over a few hundred steps it would read as 1-2 ms a step. ``--compare-perception`` runs the agent with
 ``perception.kind`` gt and learned on the same episodes, alternating episode by episode
 (both see the same load), and reports learned / gt steps/s; goal (issue 10): at least 80
 steps/s with learned perception. ``--march-sizes`` also times every fast march
@@ -79,6 +82,21 @@ class AgentRun:
         self.totals = {k: 0.0 for k in STAGES}
         self.steps = self.episodes = 0
         self.successes = self.spl = self.wall = self.cpu = 0.0
+        self.startup_cpu = 0.0
+        self._started = False
+
+    def start(self, obs: Any) -> None:
+        """The segmenter's first frame, untimed by the steps: its graph is built once a process.
+
+        ``predict`` keeps no state between frames (a graph cache only), so the episode that
+        follows takes the same steps as without this call.
+        """
+        segmenter = getattr(self.agent, "segmenter", None)
+        if segmenter is not None:
+            c0 = time.process_time()
+            segmenter.predict(self.adapt(obs))
+            self.startup_cpu = time.process_time() - c0
+        self._started = True
 
     def episode(self, index: int) -> None:
         from objnav.agents.adapters import episode_info
@@ -86,6 +104,8 @@ class AgentRun:
         env, agent, timings = self.env, self.agent, self.timings
         obs, _ = env.reset(options={"episode_index": index})
         agent.reset(episode_info(env, self.cfg.mapping, privileged=agent.needs_privileged))  # ground truth: not timed
+        if not self._started:
+            self.start(obs)
         before = dict(timings) if timings is not None else {}
         w0, c0 = time.perf_counter(), time.process_time()
         done, info = False, {}
@@ -121,6 +141,7 @@ class AgentRun:
             "steps_per_s_wall": steps / self.wall,
             "steps_per_s_cpu": steps / self.cpu,
             "ms_per_step": per_step,
+            "startup_cpu_s": self.startup_cpu,
             "success": self.successes / self.episodes,
             "spl": self.spl / self.episodes,
             "threads": 1,
@@ -220,6 +241,7 @@ def print_table(r: dict[str, Any]) -> None:
     print(f"  steps/s: {r['steps_per_s_wall']:.1f} (wall)  {r['steps_per_s_cpu']:.1f} (CPU time)")
     split = "  ".join(f"{k} {v:.2f}" for k, v in r["ms_per_step"].items())
     print(f"  ms/step: {split}")
+    print(f"  start-up (segmenter's first frame, once a process): {r['startup_cpu_s']:.2f} s CPU")
     print(f"  sanity: success {r['success']:.2f}  SPL {r['spl']:.2f}")
 
 
