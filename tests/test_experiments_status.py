@@ -122,3 +122,21 @@ def test_the_work_left_times_each_row_at_its_own_rate_else_at_its_kinds() -> Non
     run = Path("runs/experiments/cpu/drq_seed1")
     shared = [rows[0]] + [dataclasses.replace(rows[1], run_dir=run)] * 2
     assert work_left(shared, workers=2)[0] == pytest.approx(2000 + 3000 + 3000)
+
+
+def test_first_untrained_takes_the_agents_in_order_then_the_tables_rows() -> None:
+    from objnav.experiments.status import first_untrained
+
+    parts = {p.name: p for p in TABLES["seeds"].parts}
+
+    def row(name: str, frames: int | None) -> PartStatus:
+        budget = None if not parts[name].trained else 240000
+        return PartStatus(parts[name], None, frames, budget, None, 0, 1000, False)
+
+    rows = [row("drq", 240159), row("drq_seed1", 240011), row("drq_seed2", 120000), row("drq_seed3", None),
+            row("semexp", 240763), row("semexp_seed1", None), row("frontier", None)]
+    assert first_untrained(rows, ("drq", "semexp")) == "drq_seed2"  # stopped half-way: resumes first
+    assert first_untrained(rows, ("semexp", "drq")) == "semexp_seed1"
+    done = [dataclasses.replace(r, frames=r.budget) for r in rows]
+    assert first_untrained(done[:3] + rows[3:], ("drq", "semexp")) == "drq_seed3"
+    assert first_untrained(done, ("drq", "semexp")) is None  # frontier has nothing to train

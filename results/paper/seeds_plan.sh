@@ -26,12 +26,10 @@ seeds=$(PYTHONPATH="$src" .venv/bin/python -c "from objnav.experiments.specs imp
 # are committed). DrQ goes first because its training is the longest (1-3.3 h by machine),
 # and a SemExp run (0.9-2.7 h) or an evaluation fits in what is left of a sitting. Earlier
 # parts' evaluations follow in the loop.
-first=${2:-$(PYTHONPATH="$src" .venv/bin/python -c "
-from objnav.experiments.specs import SEEDS_PER_ROW
-from objnav.experiments.status import table_status
-rows = {r.part.name: r for r in table_status('seeds', 'cpu', 'results/paper')}
-order = [f'{row}_seed{seed}' for row in ('drq', 'semexp') for seed in range(1, SEEDS_PER_ROW)]
-print(next((n for n in order if (rows[n].frames or 0) < rows[n].budget), ''))")}
+# (objnav.experiments.status.first_untrained, tested; this checkout's, which only reads.)
+first=${2:-$(.venv/bin/python -c "
+from objnav.experiments.status import first_untrained, table_status
+print(first_untrained(table_status('seeds', 'cpu', 'results/paper'), ('drq', 'semexp')) or '')")}
 if [ -n "$first" ]; then
   PYTHONPATH="$src" .venv/bin/python -m objnav.cli experiment seeds --profile cpu --out results/paper \
     --part "$first" --quiet

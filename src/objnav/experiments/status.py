@@ -248,6 +248,18 @@ def table_status(
         planned)) for r in rows]
 
 
+def first_untrained(rows: Sequence[PartStatus], agents: Sequence[str]) -> str | None:
+    """The first row, taking ``agents`` in their order and each agent's rows in the table's,
+    whose run is not trained to its budget (None: all are). A sitting that may end before a
+    long run does starts it first: the seeds plan passes ("drq", "semexp"), DrQ's run being
+    the longer, and a run stopped by a machine's end starts again where runs/ is gone."""
+    for agent in agents:
+        for r in rows:
+            if r.part.agent == agent and r.budget is not None and (r.frames or 0) < r.budget:
+                return r.part.name
+    return None
+
+
 def status_markdown(rows: Sequence[PartStatus], workers: int = DEFAULT_EVAL_WORKERS) -> str:
     """The rows as a Markdown table: row, training frames, evaluated episodes, state; a row
     in evaluation now says its time left with ``workers`` (the run's ``--workers``)."""
