@@ -166,20 +166,3 @@ def test_training_summary_by_quarter_of_frames() -> None:
     assert t.success_by_quarter == pytest.approx((0.5, 0.5, 0.3, 1.0))
     assert summarize_training(rows[:1]).success_by_quarter == (None, None, None, 0.0)
     assert summarize_training([]) is None
-
-
-def test_training_rate_leaves_out_pauses() -> None:
-    from objnav.train.metrics_log import PAUSE_MIN_GAP_S, paused_seconds, summarize_training
-
-    # 10 rounds of 100 frames, 2 s each, but the 6th row comes 302 s after the 5th: the
-    # process was stopped for 300 s (SIGSTOP while a sitting ran its tests).
-    walls = [2.0 * (i + 1) + (300.0 if i >= 5 else 0.0) for i in range(10)]
-    rows = [{"frames": 100 * (i + 1), "updates": i, "wall_s": w} for i, w in enumerate(walls)]
-    t = summarize_training(rows)
-    assert t.wall_s == 320.0 and t.paused_s == 300.0
-    assert t.frames_per_s == pytest.approx(1000 / 320.0)
-    assert t.active_frames_per_s == pytest.approx(50.0)
-    # rounds slow but steady are no pause, nor one gap under the floor of PAUSE_MIN_GAP_S
-    assert paused_seconds([30.0 * i for i in range(8)]) == 0.0
-    assert paused_seconds([0.0, 1.0, 2.0, 3.0, 3.0 + PAUSE_MIN_GAP_S - 1.0]) == 0.0
-    assert paused_seconds([5.0]) == 0.0 and summarize_training(rows[:1]).active_frames_per_s == 50.0

@@ -44,8 +44,8 @@ class PartStatus:
     finished: bool  # the evaluation's summary is written
     running: bool = False  # a process holds the run's or the evaluation's folder now
     # The run's metrics.csv, which runs ahead of last.pt (checkpoints come every 20k frames):
-    # frames logged so far (a run in training) and the run's frames/s over its wall time less
-    # its pauses (any run whose log is in its folder or copied beside the tables).
+    # frames logged so far (a run in training) and the run's frames/s over its wall time
+    # (any run whose log is in its folder or copied beside the tables).
     logged_frames: int | None = None
     frames_per_s: float | None = None
     # The evaluation's episodes so far: their mean wall seconds, each in its own worker.
@@ -228,11 +228,10 @@ def table_status(
                     ckpt_frames = (finished_evaluation(out, part, run_dir, target)
                                    or kept_policy_frames(out, trainer, train_cfg, run_dir))
                 trained = ckpt_frames is not None and ckpt_frames >= target
-                # the whole run's frames/s less its pauses (a sitting stops a run for its
-                # tests): what it and its kind's rows still to train go by
+                # the whole run's frames/s: what its kind's rows still to train go by
                 whole = read_training(run_dir) or read_training(training_copy(out, run_dir))
                 run_progress[run_dir] = (ckpt_frames, None if trained else whole,
-                                         None if whole is None else whole.active_frames_per_s)
+                                         None if whole is None else whole.frames_per_s)
             done, logged, rate = run_progress[run_dir]
             eval_dir = eval_folder(out, part, done) if done is not None and done >= target else None
         seconds[part.name] = {} if eval_dir is None else _evaluated(eval_dir, planned)

@@ -34,11 +34,6 @@ COUNTER_COLUMNS = ("frames", "decisions", "episodes", "updates", "rounds", "eval
 PROGRESS_COLUMNS = ("decisions", "episodes", "updates", "rounds", "wall_s", "frames_per_s")
 FLOAT_DIGITS = 6
 TRAINING_QUARTERS = 4  # a run's training success is summarised per quarter of its frames
-# A gap between two rows' wall_s this many times the run's median gap, and at least
-# PAUSE_MIN_GAP_S, is a pause (the process stopped with SIGSTOP, a laptop asleep), not a
-# round: a training round on the slowest machines measured takes well under a minute.
-PAUSE_GAP_FACTOR = 10.0
-PAUSE_MIN_GAP_S = 60.0
 TB_NOTICE = "note: tensorboard is not installed (pip install tensorboard); logging to metrics.csv only"
 
 
@@ -93,29 +88,10 @@ class TrainingSummary:
     updates: int
     wall_s: float
     success_by_quarter: tuple[float | None, ...]
-    paused_s: float = 0.0  # of wall_s, the pauses (:func:`paused_seconds`)
 
     @property
     def frames_per_s(self) -> float:
-        """Over the whole wall time, pauses included: what the run took."""
         return self.frames / self.wall_s if self.wall_s > 0 else float("nan")
-
-    @property
-    def active_frames_per_s(self) -> float:
-        """Over the wall time less its pauses: the pace a run still to train goes at."""
-        active = self.wall_s - self.paused_s
-        return self.frames / active if active > 0 else self.frames_per_s
-
-
-def paused_seconds(walls: Sequence[float]) -> float:
-    """Seconds of pauses in a run's row times: each gap past max(PAUSE_GAP_FACTOR x the median
-    gap, PAUSE_MIN_GAP_S) counts beyond one median gap (the round that ended in it ran too)."""
-    gaps = sorted(b - a for a, b in zip(walls, walls[1:]) if b > a)
-    if not gaps:
-        return 0.0
-    median = gaps[len(gaps) // 2] if len(gaps) % 2 else 0.5 * (gaps[len(gaps) // 2 - 1] + gaps[len(gaps) // 2])
-    cut = max(PAUSE_GAP_FACTOR * median, PAUSE_MIN_GAP_S)
-    return sum(g - median for g in gaps if g > cut)
 
 
 def summarize_training(rows: Sequence[Mapping[str, Any]], quarters: int = TRAINING_QUARTERS) -> TrainingSummary | None:
@@ -130,10 +106,8 @@ def summarize_training(rows: Sequence[Mapping[str, Any]], quarters: int = TRAINI
             continue
         q = min(max(math.ceil(quarters * int(row["frames"]) / total) - 1, 0), quarters - 1)
         per[q].append(float(row["train_success"]))
-    walls = [float(row["wall_s"]) for row in rows if row.get("wall_s") is not None]
     return TrainingSummary(frames=total, updates=int(last.get("updates") or 0), wall_s=float(last.get("wall_s") or 0.0),
-                           success_by_quarter=tuple(sum(v) / len(v) if v else None for v in per),
-                           paused_s=paused_seconds(walls))
+                           success_by_quarter=tuple(sum(v) / len(v) if v else None for v in per))
 
 
 def read_training(run_dir: Path) -> TrainingSummary | None:
