@@ -13,10 +13,10 @@ since its long-term goals lie anywhere in the local window. Reports steps/s by w
 CPU time (the CI VM is shared, so the CPU figure is the steadier one), the time per step
 of each stage in CPU time ("other": the loop, the observation adapter), and the episodes'
 success as a sanity check (not a result). A segmenter's one-off start (the learned one traces
-and freezes its graph on its first frame, 0.4-1.4 s) is timed apart as ``startup_cpu_s``, on
-the first episode's first frame before its steps are timed: it is paid once per process,
-not per step, and spread over a few hundred steps it would read as 1-2 ms a step. ``--compare-perception`` runs the agent with
-``perception.kind`` gt and learned on the same episodes, alternating episode by episode
+and freezes its graph on its first frame, 0.2-1.4 s by machine) is timed apart as
+``startup_cpu_s``, on the first episode's first frame before its steps are timed: it is paid
+once per process, not per step, and spread over a few hundred steps it would read as 0.3-2
+ms a step. ``--compare-perception`` runs the agent with ``perception.kind`` gt and learned on the same episodes, alternating episode by episode
 (both see the same load), and reports learned / gt steps/s; goal (issue 10): at least 80
 steps/s with learned perception. ``--march-sizes`` also times every fast march
 (``skfmm.distance``, wrapped for the run; nothing in objnav changes) and splits the marches
