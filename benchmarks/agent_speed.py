@@ -16,8 +16,8 @@ success as a sanity check (not a result). A segmenter's one-off start (the learn
 and freezes its graph on its first frame, 0.2-1.4 s by machine) is timed apart as
 ``startup_cpu_s``, on the first episode's first frame before its steps are timed: it is paid
 once per process, not per step, and spread over a few hundred steps it would read as 0.3-2
-ms a step. ``--compare-perception`` runs the agent with ``perception.kind`` gt and learned on the same episodes, alternating episode by episode
-(both see the same load), and reports learned / gt steps/s; goal (issue 10): at least 80
+ms a step. ``--compare-perception`` runs the agent with ``perception.kind`` gt and learned
+on the same episodes, alternating episode by episode (both see the same load), and reports learned / gt steps/s; goal (issue 10): at least 80
 steps/s with learned perception. ``--march-sizes`` also times every fast march
 (``skfmm.distance``, wrapped for the run; nothing in objnav changes) and splits the marches
 and their CPU time by the size of the field marched: windows round agent and goal, or the
