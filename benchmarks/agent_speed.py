@@ -83,7 +83,6 @@ class AgentRun:
         self.steps = self.episodes = 0
         self.successes = self.spl = self.wall = self.cpu = 0.0
         self.startup_cpu = 0.0
-        self._started = False
 
     def start(self, obs: Any) -> None:
         """The segmenter's first frame, untimed by the steps: its graph is built once a process.
@@ -96,7 +95,6 @@ class AgentRun:
             c0 = time.process_time()
             segmenter.predict(self.adapt(obs))
             self.startup_cpu = time.process_time() - c0
-        self._started = True
 
     def episode(self, index: int) -> None:
         from objnav.agents.adapters import episode_info
@@ -104,7 +102,7 @@ class AgentRun:
         env, agent, timings = self.env, self.agent, self.timings
         obs, _ = env.reset(options={"episode_index": index})
         agent.reset(episode_info(env, self.cfg.mapping, privileged=agent.needs_privileged))  # ground truth: not timed
-        if not self._started:
+        if self.episodes == 0:
             self.start(obs)
         before = dict(timings) if timings is not None else {}
         w0, c0 = time.perf_counter(), time.process_time()

@@ -67,10 +67,15 @@ class PartStatus:
         return self.part.agent, self.part.eval_overrides
 
     @property
+    def untrained(self) -> bool:
+        """A row that trains whose run has not reached its budget yet."""
+        return self.budget is not None and (self.frames or 0) < self.budget
+
+    @property
     def state(self) -> str:
         if self.finished:
             return "done"
-        if self.budget is not None and (self.frames is None or self.frames < self.budget):
+        if self.untrained:
             return "not started" if self.frames is None and not self.running else "training"
         return "evaluating" if self.episodes or self.running else "evaluation not started"
 
@@ -254,7 +259,7 @@ def first_untrained(rows: Sequence[PartStatus], agents: Sequence[str]) -> str | 
     the longer, and a run stopped by a machine's end starts again where runs/ is gone."""
     for agent in agents:
         for r in rows:
-            if r.part.agent == agent and r.budget is not None and (r.frames or 0) < r.budget:
+            if r.part.agent == agent and r.untrained:
                 return r.part.name
     return None
 
