@@ -35,7 +35,7 @@ HALF = 80
 LAG_FRAMES = 240  # three rounds or more
 STREAMS = 2  # train.workers of the tiny config
 SEED_DECISIONS = 4
-VOLATILE = ("update_seconds", "seconds", "wall_s", "train_s", "collect_s")  # timings differ between runs
+VOLATILE = ("update_seconds", "seconds", "wall_s", "paused_s", "train_s", "collect_s")  # timings differ between runs
 
 
 def drq_config(frames: int, *extra: str) -> Config:

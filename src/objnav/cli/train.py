@@ -86,6 +86,7 @@ def train_command(
     rate = summary["train_frames_per_s"]
     typer.echo(f"{agent}: {summary['frames']} frames, {summary['episodes']} episodes, {summary['decisions']} "
                f"decisions, {summary['updates']} updates in {summary['wall_s'] / 60:.1f} min"
+               + (f", {summary['paused_s'] / 60:.1f} of them stopped" if summary["paused_s"] else "")
                + (f" ({rate:.1f} frames/s while training)" if rate else ""))
     typer.echo(f"wrote {summary['checkpoint']} (the run's result), {out / 'metrics.csv'}"
                + (f", {summary['learning_curve']}" if summary["learning_curve"] else ""))

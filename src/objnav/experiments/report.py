@@ -169,7 +169,8 @@ def _training_lines(training: dict[Path, _Run]) -> list[str]:
              "|---|---:|---:|---:|---:|---|"]
     for label, t in runs:
         quarters = " / ".join("n/a" if q is None else f"{q:.2f}" for q in t.success_by_quarter)
-        lines.append(f"| {label} | {t.frames} | {t.updates} | {t.wall_s / 60:.1f} | {t.frames_per_s:.1f} | {quarters} |")
+        minutes = t.running_s / 60
+        lines.append(f"| {label} | {t.frames} | {t.updates} | {minutes:.1f} | {t.frames_per_s:.1f} | {quarters} |")
     return lines
 
 
@@ -200,7 +201,7 @@ def _provenance_lines(rows: list[dict[str, Any]], training: dict[Path, _Run], pr
         where = f"`{res.summary_path.parent}`"
         if res.run_dir is not None:
             summary = training[res.run_dir].summary
-            wall = f", {summary.wall_s / 3600:.2f} h of training" if summary and summary.wall_s else ""
+            wall = f", {summary.running_s / 3600:.2f} h of training" if summary and summary.running_s else ""
             # Where it trained, as the evaluation recorded it (this machine's runs folder may be another).
             checkpoint = evaluated_checkpoint(res.summary_path.parent)
             trained_in = res.run_dir if checkpoint is None else checkpoint.parent

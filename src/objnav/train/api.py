@@ -304,6 +304,7 @@ def _run(agent: str, cfg: Config, run_dir: Path, root: Path, ckpt: TrainingCheck
     return {
         "agent": agent, "run_dir": str(run_dir), "frames": c.frames, "decisions": c.decisions,
         "episodes": c.episodes, "updates": learner.updates, "rounds": c.rounds, "wall_s": c.wall_s,
+        "paused_s": c.paused_s,
         "train_frames_per_s": c.frames / c.train_s if c.train_s > 0 else None,
         "collect_seconds": c.collect_s, "update_seconds": learner.update_seconds,
         "checkpoint": str(run_dir / LAST_CHECKPOINT),

@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from objnav.checkpoints import TrainingCheckpoint, atomic_save
+from objnav.clock import StopWatch
 from objnav.config import to_dict
 from objnav.train.checkpoint import (
     LAST_CHECKPOINT,
@@ -67,8 +68,9 @@ class Counters:
     decisions: int = 0
     episodes: int = 0
     rounds: int = 0
-    wall_s: float = 0.0
-    train_s: float = 0.0  # wall time of the rounds alone (frames/s), without evaluations
+    wall_s: float = 0.0  # wall time of the rounds and evaluations, stops included
+    paused_s: float = 0.0  # ... of which the process was stopped (:mod:`objnav.clock`)
+    train_s: float = 0.0  # running time of the rounds alone (frames/s): no evaluations, no stops
     collect_s: float = 0.0  # ... of which waiting for the workers' episodes
     next_eval: int = 0
     next_checkpoint: int = 0
@@ -104,6 +106,7 @@ class TrainingLoop:
         # (None without a lag: the learner's current weights); part of the checkpoint.
         self.acting: Snapshot | None = None
         self.schedule: RoundSchedule | None = None  # built at the first round (after a resume)
+        self.watch: StopWatch | None = None  # while :meth:`run` runs: the time the process was stopped
 
     # ------------------------------------------------------------ checkpoints
     def checkpoint(self) -> Path:
@@ -150,10 +153,11 @@ class TrainingLoop:
     # ------------------------------------------------------------ one round
     def run_round(self) -> tuple[list[EpisodeStats], dict[str, float], int, float]:
         """Wait for the next round's episodes and learn them; returns (episode stats, learner
-        metrics, frames, seconds). Units go out as soon as their weights exist (module docstring)."""
+        metrics, frames, seconds running: a stop of the process left out). Units go out as soon as
+        their weights exist (module docstring)."""
         if self.pool is None:
             raise RuntimeError("TrainingLoop.run_round needs a worker pool (set loop.pool)")
-        start = time.perf_counter()
+        start, stopped = time.perf_counter(), self._stopped_s()
         c = self.counters
         if self.schedule is None:
             self.schedule = self._new_schedule()
@@ -162,7 +166,7 @@ class TrainingLoop:
         while not self.schedule.complete(n):
             self.schedule.file(self.pool.finished(wait=True))
             self.schedule.dispatch(self.pool, c.frames)
-        collected = time.perf_counter()
+        collected = time.perf_counter() - (self._stopped_s() - stopped)
         results = self.schedule.take(n)
         episodes = [ep for res in results for ep in res.episodes]
         before = c.decisions
@@ -178,14 +182,19 @@ class TrainingLoop:
         self.schedule.learnt(c.rounds, self._snapshot())
         self.acting = self.schedule.snapshots[c.rounds - 1] if self.learner.actor_lag_rounds else None
         self.schedule.dispatch(self.pool, c.frames)  # the new weights' units go out before evaluating
-        seconds = time.perf_counter() - start
+        seconds, paused = time.perf_counter() - start, self._stopped_s() - stopped
         c.wall_s += seconds
+        c.paused_s += paused
+        seconds -= paused
         c.train_s += seconds
         c.collect_s += collected - start
         stats = [ep.stats for ep in episodes]
         self.recent.extend(stats)
         self.learning = False
         return stats, metrics, frames, seconds
+
+    def _stopped_s(self) -> float:
+        return 0.0 if self.watch is None else self.watch.stopped_s
 
     def _snapshot(self) -> Snapshot:
         """The learner now, as later rounds act with it (a copy: updates change it in place)."""
@@ -209,7 +218,8 @@ class TrainingLoop:
 
         return {
             "frames": c.frames, "decisions": c.decisions, "episodes": c.episodes, "updates": self.learner.updates,
-            "rounds": c.rounds, "wall_s": c.wall_s, "frames_per_s": frames / seconds if seconds > 0 else None,
+            "rounds": c.rounds, "wall_s": c.wall_s, "paused_s": c.paused_s,
+            "frames_per_s": frames / seconds if seconds > 0 else None,
             "train_success": mean([float(s.success) for s in recent]), "train_spl": mean([s.spl for s in recent]),
             "train_dts": mean([s.dts for s in recent]), "train_return": mean([s.episode_return for s in recent]),
             **metrics,
@@ -225,7 +235,7 @@ class TrainingLoop:
                    desc=f"train {self.learner.kind}", disable=not self.progress, dynamic_ncols=True)
         saved_frames = c.frames
         try:
-            with stop_on_signals() as stop:
+            with stop_on_signals() as stop, StopWatch() as self.watch:
                 while c.frames < tc.total_frames:
                     _, metrics, frames, seconds = self.run_round()
                     session_frames, session_s = session_frames + frames, session_s + seconds
@@ -266,11 +276,12 @@ class TrainingLoop:
                           "the run again", file=sys.stderr)
             raise
         finally:
+            self.watch = None
             bar.close()
 
     def _evaluate(self, row: dict[str, Any], bar: Any) -> None:
         """The periodic evaluation into ``row`` (a failure costs the curve a point, not the run)."""
-        c, start = self.counters, time.perf_counter()
+        c, start, stopped = self.counters, time.perf_counter(), self._stopped_s()
         try:
             row.update(self.evaluate(c.frames))
             self.last_eval_frames = c.frames
@@ -278,8 +289,9 @@ class TrainingLoop:
             bar.write(f"warning: evaluation at {c.frames} frames failed, training goes on: "
                       f"{type(err).__name__}: {err}")
         c.wall_s += time.perf_counter() - start
+        c.paused_s += self._stopped_s() - stopped
         c.next_eval = _next_threshold(c.frames, self.cfg.train.eval_every_frames)
-        row["wall_s"] = c.wall_s
+        row["wall_s"], row["paused_s"] = c.wall_s, c.paused_s
 
 
 def _fmt(value: float | None) -> str:

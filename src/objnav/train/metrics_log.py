@@ -24,14 +24,17 @@ from objnav.fileio import append_bytes, atomic_write_text
 METRICS_FILE = "metrics.csv"
 TENSORBOARD_DIR = "tb"
 COLUMNS = (
-    "frames", "decisions", "episodes", "updates", "rounds", "wall_s", "frames_per_s",
+    "frames", "decisions", "episodes", "updates", "rounds", "wall_s", "paused_s", "frames_per_s",
     "train_success", "train_spl", "train_dts", "train_return",
     "critic_loss", "actor_loss", "alpha", "actor_entropy", "critic_q",
     "value_loss", "action_loss", "entropy", "approx_kl",
     "eval_success", "eval_spl", "eval_dts", "eval_episodes",
 )
+# Logs written before ``paused_s`` (the time the run was stopped, within ``wall_s``) read as
+# logs of runs never stopped: their rows' paused_s is blank.
+LEGACY_COLUMNS = tuple(c for c in COLUMNS if c != "paused_s")
 COUNTER_COLUMNS = ("frames", "decisions", "episodes", "updates", "rounds", "eval_episodes")
-PROGRESS_COLUMNS = ("decisions", "episodes", "updates", "rounds", "wall_s", "frames_per_s")
+PROGRESS_COLUMNS = ("decisions", "episodes", "updates", "rounds", "wall_s", "paused_s", "frames_per_s")
 FLOAT_DIGITS = 6
 TRAINING_QUARTERS = 4  # a run's training success is summarised per quarter of its frames
 TB_NOTICE = "note: tensorboard is not installed (pip install tensorboard); logging to metrics.csv only"
@@ -58,19 +61,21 @@ def _tb_group(column: str) -> str:
 
 
 def read_metrics(path: Path) -> list[dict[str, float | None]]:
-    """Rows of a metrics.csv as numbers (None where blank); counters as ints."""
+    """Rows of a metrics.csv as numbers (None where blank); counters as ints. A log in the
+    :data:`LEGACY_COLUMNS` reads with ``paused_s`` blank."""
     path = Path(path)
     if not path.is_file():
         return []
     with path.open(newline="") as fh:
         reader = csv.DictReader(fh)
-        if reader.fieldnames is None or tuple(reader.fieldnames) != COLUMNS:
+        if reader.fieldnames is None or tuple(reader.fieldnames) not in (COLUMNS, LEGACY_COLUMNS):
             raise UserError(f"{path}: header is not the expected columns {', '.join(COLUMNS)}", file=path)
         rows = []
         for line, raw in enumerate(reader, start=2):
             try:
-                rows.append({k: (None if v in ("", None) else (int(v) if k in COUNTER_COLUMNS else float(v)))
-                             for k, v in raw.items()})
+                rows.append({k: (None if raw.get(k) in ("", None) else
+                                 (int(raw[k]) if k in COUNTER_COLUMNS else float(raw[k])))
+                             for k in COLUMNS})
             except ValueError as err:
                 raise UserError(f"{path}: line {line} is not a metrics row ({err})", file=path) from err
         return rows
@@ -80,6 +85,9 @@ def read_metrics(path: Path) -> list[dict[str, float | None]]:
 class TrainingSummary:
     """A run's totals from its last metrics row, and its training success per quarter.
 
+    ``wall_s`` counts the time the run was stopped (``paused_s``); its speed and the time it
+    took (``running_s``) do not.
+
     ``success_by_quarter[q]``: the mean of ``train_success`` over the rounds that end in
     quarter ``q`` of the run's frames (None where no round of it logged one).
     """
@@ -88,10 +96,15 @@ class TrainingSummary:
     updates: int
     wall_s: float
     success_by_quarter: tuple[float | None, ...]
+    paused_s: float = 0.0
+
+    @property
+    def running_s(self) -> float:
+        return self.wall_s - self.paused_s
 
     @property
     def frames_per_s(self) -> float:
-        return self.frames / self.wall_s if self.wall_s > 0 else float("nan")
+        return self.frames / self.running_s if self.running_s > 0 else float("nan")
 
 
 def summarize_training(rows: Sequence[Mapping[str, Any]], quarters: int = TRAINING_QUARTERS) -> TrainingSummary | None:
@@ -107,7 +120,8 @@ def summarize_training(rows: Sequence[Mapping[str, Any]], quarters: int = TRAINI
         q = min(max(math.ceil(quarters * int(row["frames"]) / total) - 1, 0), quarters - 1)
         per[q].append(float(row["train_success"]))
     return TrainingSummary(frames=total, updates=int(last.get("updates") or 0), wall_s=float(last.get("wall_s") or 0.0),
-                           success_by_quarter=tuple(sum(v) / len(v) if v else None for v in per))
+                           success_by_quarter=tuple(sum(v) / len(v) if v else None for v in per),
+                           paused_s=float(last.get("paused_s") or 0.0))
 
 
 def read_training(run_dir: Path) -> TrainingSummary | None:

@@ -1,0 +1,121 @@
+"""The time a process was stopped (SIGSTOP, a suspended machine): counted by the stop watch,
+and left out of a training run's frames/s, from the clock up to the metrics log."""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from failure_helpers import start_cli, train_args, val_root, wait_for
+from objnav.clock import StopWatch
+from objnav.train.metrics_log import COLUMNS, LEGACY_COLUMNS, MetricsLog, read_metrics, summarize_training
+
+STOP_S = 6.0  # longer than the default gap (5 s) that tells a stop from a late wake
+
+needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="stops processes by their pid")
+
+
+class FakeClock:
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def test_a_gap_longer_than_the_limit_counts_less_its_tick() -> None:
+    clock = FakeClock()
+    watch = StopWatch(tick_s=0.5, gap_s=5.0, clock=clock)
+    for now, seen in ((0.5, 0.0), (1.0, 0.0), (5.9, 0.0),  # 4.9 s: a late wake, not a stop
+                      (15.9, 9.5), (16.4, 9.5)):  # 10 s: a stop of 9.5 s besides the tick slept
+        clock.now = now
+        watch.look()
+        assert watch.stopped_s == seen, now
+    clock.now = 26.4  # a stop the heartbeat has not looked at yet reads at once
+    assert watch.stopped_s == 19.0
+    watch.look()
+    assert watch.stopped_s == 19.0
+    with pytest.raises(ValueError, match="tick_s"):
+        StopWatch(tick_s=5.0, gap_s=5.0)
+
+
+WATCHED = """
+import sys
+from objnav.clock import StopWatch
+with StopWatch(tick_s=0.05, gap_s=0.5) as watch:
+    print("ready", flush=True)
+    sys.stdin.readline()
+    print(watch.stopped_s, flush=True)
+"""
+
+
+@needs_proc
+def test_a_process_stopped_with_sigstop_reads_the_stop() -> None:
+    proc = subprocess.Popen([sys.executable, "-c", WATCHED], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "ready"
+        time.sleep(0.3)
+        os.kill(proc.pid, signal.SIGSTOP)
+        time.sleep(1.5)
+        os.kill(proc.pid, signal.SIGCONT)
+        out, _ = proc.communicate("\n", timeout=30)
+    finally:
+        proc.kill()
+    assert 1.3 < float(out) < 1.7  # 1.5 s less one tick, give or take the signals' delivery
+
+
+def test_a_log_from_before_paused_s_reads_as_never_stopped_and_resumes_into_the_new_columns(tmp_path: Path) -> None:
+    path = tmp_path / "metrics.csv"
+    with path.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=LEGACY_COLUMNS, lineterminator="\n")
+        writer.writeheader()
+        for i in (1, 2):
+            writer.writerow({"frames": 100 * i, "updates": i, "wall_s": 4.0 * i})
+    rows = read_metrics(path)
+    assert [r["paused_s"] for r in rows] == [None, None] and [r["wall_s"] for r in rows] == [4.0, 8.0]
+    assert summarize_training(rows).frames_per_s == 25.0
+    MetricsLog(path.parent, resume_frames=100, tensorboard=False).append({"frames": 200, "wall_s": 9.0,
+                                                                          "paused_s": 1.0})
+    assert next(csv.reader(path.open())) == list(COLUMNS)
+    rows = read_metrics(path)
+    assert [(r["frames"], r["paused_s"]) for r in rows] == [(100, None), (200, 1.0)]
+    t = summarize_training(rows)
+    assert (t.wall_s, t.running_s, t.frames_per_s) == (9.0, 8.0, 25.0)
+
+
+@needs_proc
+def test_a_training_run_stopped_for_seconds_keeps_its_frames_per_s(tmp_path_factory, tmp_path: Path) -> None:
+    """SIGSTOP to the whole group (trainer and workers) in a round, then SIGCONT: the round's
+    row counts the stop in ``paused_s`` (within ``wall_s``), not in its frames/s."""
+    root = val_root(tmp_path_factory)
+    out = tmp_path / "run"
+    proc = start_cli(train_args(root, out, "train.pool=process", "train.houses=2", frames=10_000, workers=2),
+                     own_group=True)
+    try:
+        wait_for(lambda: proc.poll() is not None or (out / "metrics.csv").is_file()
+                 and len(read_metrics(out / "metrics.csv")) >= 1, "a first round logged")
+        os.killpg(proc.pid, signal.SIGSTOP)
+        time.sleep(STOP_S)
+        os.killpg(proc.pid, signal.SIGCONT)
+        os.killpg(proc.pid, signal.SIGTERM)  # stop after the round in progress, the stopped one
+        proc.communicate(timeout=600)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    rows = read_metrics(out / "metrics.csv")
+    assert rows[0]["paused_s"] == 0.0 and len(rows) >= 2, rows
+    stopped = [r for r in rows if r["paused_s"] > 0]
+    assert stopped, rows
+    first = stopped[0]
+    assert STOP_S - 1.0 < first["paused_s"] < STOP_S + 0.5, first  # the stop less a tick of 0.5 s
+    before = rows[rows.index(first) - 1]
+    assert first["wall_s"] - before["wall_s"] > first["paused_s"]
+    round_s = first["wall_s"] - before["wall_s"] - (first["paused_s"] - before["paused_s"])
+    assert first["frames_per_s"] == pytest.approx((first["frames"] - before["frames"]) / round_s, rel=1e-3)
