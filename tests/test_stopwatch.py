@@ -4,6 +4,7 @@ and left out of a training run's frames/s, from the clock up to the metrics log.
 from __future__ import annotations
 
 import csv
+import json
 import os
 import signal
 import subprocess
@@ -13,12 +14,13 @@ from pathlib import Path
 
 import pytest
 
-from failure_helpers import start_cli, train_args, val_root, wait_for
+from failure_helpers import eval_args, start_cli, train_args, val_root, wait_for
 from objnav.clock import StopWatch
 from objnav.train.metrics_log import COLUMNS, LEGACY_COLUMNS, MetricsLog, read_metrics, summarize_training
 
 STOP_S = 6.0  # longer than the default gap (5 s) that tells a stop from a late wake
 
+EVAL_STEPS = ["task.max_episode_steps=60"]  # episodes of well under a second, the stop in one of them
 needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="stops processes by their pid")
 
 
@@ -99,11 +101,8 @@ def test_a_training_run_stopped_for_seconds_keeps_its_frames_per_s(tmp_path_fact
     proc = start_cli(train_args(root, out, "train.pool=process", "train.houses=2", frames=10_000, workers=2),
                      own_group=True)
     try:
-        wait_for(lambda: proc.poll() is not None or (out / "metrics.csv").is_file()
-                 and len(read_metrics(out / "metrics.csv")) >= 1, "a first round logged")
-        os.killpg(proc.pid, signal.SIGSTOP)
-        time.sleep(STOP_S)
-        os.killpg(proc.pid, signal.SIGCONT)
+        logged = out / "metrics.csv"
+        stop_the_group_once(proc, lambda: logged.is_file() and len(read_metrics(logged)) >= 1, "a first round logged")
         os.killpg(proc.pid, signal.SIGTERM)  # stop after the round in progress, the stopped one
         proc.communicate(timeout=600)
     finally:
@@ -119,3 +118,32 @@ def test_a_training_run_stopped_for_seconds_keeps_its_frames_per_s(tmp_path_fact
     assert first["wall_s"] - before["wall_s"] > first["paused_s"]
     round_s = first["wall_s"] - before["wall_s"] - (first["paused_s"] - before["paused_s"])
     assert first["frames_per_s"] == pytest.approx((first["frames"] - before["frames"]) / round_s, rel=1e-3)
+
+
+def stop_the_group_once(proc: subprocess.Popen, ready, what: str) -> None:
+    """Once ``ready()``, SIGSTOP to the command's whole group (workers too) for STOP_S, then SIGCONT."""
+    wait_for(lambda: proc.poll() is not None or ready(), what)
+    os.killpg(proc.pid, signal.SIGSTOP)
+    time.sleep(STOP_S)
+    os.killpg(proc.pid, signal.SIGCONT)
+
+
+@needs_proc
+def test_an_evaluation_stopped_for_seconds_times_its_episodes_without_the_stop(tmp_path_factory,
+                                                                               tmp_path: Path) -> None:
+    """The episodes' seconds (what ``--status`` times the episodes left by) leave a stop out;
+    the summary's, the command's wall time, keeps it."""
+    root = val_root(tmp_path_factory)
+    out = tmp_path / "eval"
+    log = out / "episodes.jsonl"
+    proc = start_cli(eval_args(root, out, "--workers", "1", episodes=4) + EVAL_STEPS, own_group=True)
+    try:
+        stop_the_group_once(proc, lambda: log.is_file() and log.read_text().count("\n") >= 1, "a first episode")
+        proc.communicate(timeout=600)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 0
+    seconds = [json.loads(line)["seconds"] for line in log.read_text().splitlines()]
+    assert len(seconds) == 20 and max(seconds) < STOP_S - 1.0, seconds
+    assert json.loads((out / "summary.json").read_text())["seconds"] > STOP_S

@@ -34,6 +34,7 @@ from typing import Any, Iterator
 
 import torch
 
+from objnav.clock import StopWatch
 from objnav.errors import WorkerLostError
 from objnav.eval.backend import (
     Backend,
@@ -73,6 +74,7 @@ class EvalActor:
         self.factory = job.agent_factory
         self.factory_ready = False
         self.video_dir: Path | None = None
+        self.watch = StopWatch().start()  # for the actor's life: episodes' seconds leave its stops out
 
     def needs(self) -> list[str]:
         return self.data.needs()
@@ -105,7 +107,7 @@ class EvalActor:
         if video is not None:
             self.video_dir = self.video_dir or Path(tempfile.mkdtemp(prefix=VIDEO_PREFIX))
             video = dataclasses.replace(video, out_dir=self.video_dir)
-        record = run_episode(self.env, index, self.job.cfg, self.job.seed, self.factory, video)
+        record = run_episode(self.env, index, self.job.cfg, self.job.seed, self.factory, video, self.watch)
         files: dict[str, bytes] = {}
         if self.video_dir is not None:
             for path in sorted(self.video_dir.iterdir()):

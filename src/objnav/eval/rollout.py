@@ -23,6 +23,7 @@ import torch
 from objnav.agents.base import Agent
 from objnav.agents.config import AgentSections
 from objnav.agents.episode import run_episode as agent_episode
+from objnav.clock import StopWatch
 from objnav.eval.plan import EpisodeKey, episode_key, episode_seed, take_next
 from objnav.eval.results import make_record
 from objnav.eval.user_episodes import UserEpisodes
@@ -157,9 +158,10 @@ class VideoObserver:
 
 
 def run_episode(env: Any, index: int, cfg: EvalSections, seed: int, agent_factory: AgentFactory,
-                video: VideoSpec | None = None) -> dict[str, Any]:
-    """Run episode ``index`` of ``env`` to its end; returns its log record."""
-    start = time.perf_counter()
+                video: VideoSpec | None = None, watch: StopWatch | None = None) -> dict[str, Any]:
+    """Run episode ``index`` of ``env`` to its end; returns its log record, whose seconds
+    leave out the time ``watch`` saw the process stopped (``--status`` times episodes by them)."""
+    start, stopped = time.perf_counter(), 0.0 if watch is None else watch.stopped_s
     ep = env.episodes[index]
     s = episode_seed(seed, ep)
     seed_everything(s)
@@ -173,7 +175,8 @@ def run_episode(env: Any, index: int, cfg: EvalSections, seed: int, agent_factor
         raise
     if observer.recorder is not None:
         observer.recorder.close()
-    return make_record(info, time.perf_counter() - start)
+    seconds = time.perf_counter() - start
+    return make_record(info, seconds if watch is None else seconds - (watch.stopped_s - stopped))
 
 
 def job_env(job: WorkerJob, scenes_dir: Path | None = None) -> Any:
@@ -195,9 +198,10 @@ def run_job(job: WorkerJob, board: Any = None) -> Iterator[dict[str, Any]]:
     episodes = job.resolve_episodes()
     env = job_env(job)
     try:
-        positions: Iterator[int] = iter(range(len(episodes))) if board is None else _taken(board, job.worker_id)
-        for i in positions:
-            yield run_episode(env, i, job.cfg, job.seed, job.agent_factory, job.video)
+        with StopWatch() as watch:
+            positions: Iterator[int] = iter(range(len(episodes))) if board is None else _taken(board, job.worker_id)
+            for i in positions:
+                yield run_episode(env, i, job.cfg, job.seed, job.agent_factory, job.video, watch)
     finally:
         env.close()
 
