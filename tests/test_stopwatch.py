@@ -24,6 +24,14 @@ EVAL_STEPS = ["task.max_episode_steps=60"]  # episodes of well under a second, t
 needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="stops processes by their pid")
 
 
+def stop_the_group_once(proc: subprocess.Popen, ready, what: str) -> None:
+    """Once ``ready()``, SIGSTOP to the command's whole group (workers too) for STOP_S, then SIGCONT."""
+    wait_for(lambda: proc.poll() is not None or ready(), what)
+    os.killpg(proc.pid, signal.SIGSTOP)
+    time.sleep(STOP_S)
+    os.killpg(proc.pid, signal.SIGCONT)
+
+
 class FakeClock:
     def __init__(self) -> None:
         self.now = 0.0
@@ -118,14 +126,6 @@ def test_a_training_run_stopped_for_seconds_keeps_its_frames_per_s(tmp_path_fact
     assert first["wall_s"] - before["wall_s"] > first["paused_s"]
     round_s = first["wall_s"] - before["wall_s"] - (first["paused_s"] - before["paused_s"])
     assert first["frames_per_s"] == pytest.approx((first["frames"] - before["frames"]) / round_s, rel=1e-3)
-
-
-def stop_the_group_once(proc: subprocess.Popen, ready, what: str) -> None:
-    """Once ``ready()``, SIGSTOP to the command's whole group (workers too) for STOP_S, then SIGCONT."""
-    wait_for(lambda: proc.poll() is not None or ready(), what)
-    os.killpg(proc.pid, signal.SIGSTOP)
-    time.sleep(STOP_S)
-    os.killpg(proc.pid, signal.SIGCONT)
 
 
 @needs_proc
