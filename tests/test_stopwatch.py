@@ -1,4 +1,4 @@
-"""The time a process was stopped (SIGSTOP, a suspended machine): counted by the stop watch,
+"""The time a process was stopped (SIGSTOP, Ctrl-Z): counted by the stop watch,
 and left out of a training run's frames/s, from the clock up to the metrics log."""
 
 from __future__ import annotations

@@ -1,9 +1,9 @@
 """Time a process was stopped, so that rates read from its logs leave it out.
 
-A run paused with SIGSTOP (``kill -STOP``: to free the cores for a while), a laptop's
-suspend or a virtual machine held by its host all stop the process while the monotonic
-clock goes on, so a training run's ``wall_s`` grows by the pause and the frames/s that a
-status line or a report derives from it falls. No clock of the process stops with it
+A run paused with SIGSTOP (``kill -STOP``: to free the cores for a while) or with a
+terminal's Ctrl-Z stops while the monotonic clock goes on, so a training run's ``wall_s``
+grows by the pause and the frames/s that a status line or a report derives from it falls.
+(A machine's own suspend stops Linux's monotonic clock too, so it never reaches ``wall_s``.) No clock of the process stops with it
 (CPU time does, but it also stops whenever the process waits for its workers), so a
 heartbeat thread looks at the clock every ``tick_s`` and counts a gap of more than
 ``gap_s`` between two looks as a stop, less the tick it meant to sleep. Python threads
