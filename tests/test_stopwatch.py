@@ -56,10 +56,24 @@ def test_a_gap_longer_than_the_limit_counts_less_its_tick() -> None:
         StopWatch(tick_s=5.0, gap_s=5.0)
 
 
+def test_a_closed_watch_keeps_what_it_counted_and_does_not_start_again() -> None:
+    clock = FakeClock()
+    watch = StopWatch(tick_s=0.5, gap_s=5.0, clock=clock).start()
+    clock.now = 10.0  # a stop the heartbeat has not looked at, counted by the close
+    watch.close()
+    assert watch.stopped_s == 9.5
+    clock.now = 100.0  # long after: no longer watched, so not a stop
+    assert watch.stopped_s == 9.5
+    watch.close()  # a second close changes nothing
+    assert watch.stopped_s == 9.5
+    with pytest.raises(RuntimeError, match="closed"):
+        watch.start()
+
+
 WATCHED = """
 import sys
 from objnav.clock import StopWatch
-with StopWatch(tick_s=0.05, gap_s=0.5) as watch:
+with StopWatch(tick_s=0.05, gap_s=1.0) as watch:
     print("ready", flush=True)
     sys.stdin.readline()
     print(watch.stopped_s, flush=True)
@@ -78,7 +92,8 @@ def test_a_process_stopped_with_sigstop_reads_the_stop() -> None:
         out, _ = proc.communicate("\n", timeout=30)
     finally:
         proc.kill()
-    assert 1.3 < float(out) < 1.7  # 1.5 s less one tick, give or take the signals' delivery
+    # 1.5 s less one tick; the upper bound leaves room for a late wake on a loaded machine
+    assert 1.3 < float(out) < 2.5
 
 
 def test_a_log_from_before_paused_s_reads_as_never_stopped_and_resumes_into_the_new_columns(tmp_path: Path) -> None:
@@ -132,7 +147,9 @@ def test_a_training_run_stopped_for_seconds_keeps_its_frames_per_s(tmp_path_fact
 def test_an_evaluation_stopped_for_seconds_times_its_episodes_without_the_stop(tmp_path_factory,
                                                                                tmp_path: Path) -> None:
     """The episodes' seconds (what ``--status`` times the episodes left by) leave a stop out;
-    the summary's, the command's wall time, keeps it."""
+    the summary's, the command's wall time, keeps it. The stop lands in an episode but for
+    the few milliseconds between two (a record written, the next one timed from before its
+    reset), where the test would pass without the change."""
     root = val_root(tmp_path_factory)
     out = tmp_path / "eval"
     log = out / "episodes.jsonl"

@@ -1,15 +1,18 @@
 """Time a process was stopped, so that rates read from its logs leave it out.
 
-A run paused with SIGSTOP (``kill -STOP``: to free the cores for a while) or with a
-terminal's Ctrl-Z stops while the monotonic clock goes on, so a training run's ``wall_s``
-grows by the pause and the frames/s that a status line or a report derives from it falls.
-(A machine's own suspend stops Linux's monotonic clock too, so it never reaches ``wall_s``.) No clock of the process stops with it
-(CPU time does, but it also stops whenever the process waits for its workers), so a
-heartbeat thread looks at the clock every ``tick_s`` and counts a gap of more than
-``gap_s`` between two looks as a stop, less the tick it meant to sleep. Python threads
-wake within milliseconds of their time even on a loaded machine (the interpreter hands
-the GIL over every 5 ms, and the numerical libraries release it), so a gap of seconds is
-a stop; a stop shorter than ``gap_s`` goes uncounted, which a rate does not notice.
+A run paused with SIGSTOP to its process group (``kill -STOP -- -PGID``: to free the cores
+for a while) or with a terminal's Ctrl-Z stops while the monotonic clock goes on, so a
+training run's ``wall_s`` grows by the pause and the frames/s that a status line or a
+report derives from it falls. (A machine's own suspend stops Linux's monotonic clock too,
+so it never reaches ``wall_s``.) No clock of the process stops with it (CPU time does, but
+it also stops whenever the process waits for its workers), so a heartbeat thread looks at
+the clock every ``tick_s`` and counts a gap of more than ``gap_s`` between two looks as a
+stop, less the tick it meant to sleep (so a stop reads up to one tick short). Python
+threads wake within milliseconds of their time even on a loaded machine (the interpreter
+hands the GIL over every 5 ms between bytecodes, and torch and numpy release it in their
+long calls), so a gap of seconds is a stop; a stop shorter than ``gap_s`` goes uncounted,
+which a rate does not notice. Callers clamp what they subtract to the interval they timed,
+so a rare misreading cannot make a time negative.
 """
 
 from __future__ import annotations
@@ -57,6 +60,8 @@ class StopWatch:
     @property
     def stopped_s(self) -> float:
         with self._lock:
+            if self._done.is_set():  # closed: what it counted while it watched
+                return self._counted
             return self._counted + self._stop_since(self._last, self.clock())
 
     def _beat(self) -> None:
@@ -64,6 +69,8 @@ class StopWatch:
             self.look()
 
     def start(self) -> StopWatch:
+        if self._done.is_set():
+            raise RuntimeError("a closed StopWatch does not start again: make a new one")
         if self._thread is None:
             self.look()  # a watch made earlier counts from now
             self._counted = 0.0
@@ -72,6 +79,10 @@ class StopWatch:
         return self
 
     def close(self) -> None:
+        """Stop watching; ``stopped_s`` keeps what was counted until now."""
+        if self._done.is_set():
+            return
+        self.look()
         self._done.set()
         if self._thread is not None:
             self._thread.join()

@@ -176,7 +176,7 @@ def run_episode(env: Any, index: int, cfg: EvalSections, seed: int, agent_factor
     if observer.recorder is not None:
         observer.recorder.close()
     seconds = time.perf_counter() - start
-    return make_record(info, seconds if watch is None else seconds - (watch.stopped_s - stopped))
+    return make_record(info, seconds if watch is None else max(seconds - (watch.stopped_s - stopped), 0.0))
 
 
 def job_env(job: WorkerJob, scenes_dir: Path | None = None) -> Any:

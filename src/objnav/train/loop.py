@@ -166,7 +166,8 @@ class TrainingLoop:
         while not self.schedule.complete(n):
             self.schedule.file(self.pool.finished(wait=True))
             self.schedule.dispatch(self.pool, c.frames)
-        collected = time.perf_counter() - (self._stopped_s() - stopped)
+        collected = time.perf_counter()
+        collected -= min(self._stopped_s() - stopped, collected - start)
         results = self.schedule.take(n)
         episodes = [ep for res in results for ep in res.episodes]
         before = c.decisions
@@ -182,7 +183,8 @@ class TrainingLoop:
         self.schedule.learnt(c.rounds, self._snapshot())
         self.acting = self.schedule.snapshots[c.rounds - 1] if self.learner.actor_lag_rounds else None
         self.schedule.dispatch(self.pool, c.frames)  # the new weights' units go out before evaluating
-        seconds, paused = time.perf_counter() - start, self._stopped_s() - stopped
+        seconds = time.perf_counter() - start
+        paused = min(self._stopped_s() - stopped, seconds)
         c.wall_s += seconds
         c.paused_s += paused
         seconds -= paused
@@ -288,8 +290,9 @@ class TrainingLoop:
         except Exception as err:  # noqa: BLE001 - a curve point is not worth the run
             bar.write(f"warning: evaluation at {c.frames} frames failed, training goes on: "
                       f"{type(err).__name__}: {err}")
-        c.wall_s += time.perf_counter() - start
-        c.paused_s += self._stopped_s() - stopped
+        seconds = time.perf_counter() - start
+        c.wall_s += seconds
+        c.paused_s += min(self._stopped_s() - stopped, seconds)
         c.next_eval = _next_threshold(c.frames, self.cfg.train.eval_every_frames)
         row["wall_s"], row["paused_s"] = c.wall_s, c.paused_s
 
