@@ -1,5 +1,6 @@
 """The time a process was stopped (SIGSTOP, Ctrl-Z): counted by the stop watch,
-and left out of a training run's frames/s, from the clock up to the metrics log."""
+and left out of every running time: a training run's frames/s from the clock up to the
+metrics log, a worker's units and episodes, a learner's updates, an evaluation's episodes."""
 
 from __future__ import annotations
 
@@ -15,8 +16,11 @@ from pathlib import Path
 import pytest
 
 from failure_helpers import eval_args, start_cli, train_args, val_root, wait_for
-from objnav.clock import StopWatch
+from objnav.clock import Span, StopWatch
 from objnav.train.metrics_log import COLUMNS, LEGACY_COLUMNS, MetricsLog, read_metrics, summarize_training
+from train_helpers import TRAIN_SPLIT
+
+DATASET_SPLITS = [TRAIN_SPLIT]  # the worker and learner test's houses
 
 STOP_S = 6.0  # longer than the default gap (5 s) that tells a stop from a late wake
 
@@ -68,6 +72,23 @@ def test_a_closed_watch_keeps_what_it_counted_and_does_not_start_again() -> None
     assert watch.stopped_s == 9.5
     with pytest.raises(RuntimeError, match="closed"):
         watch.start()
+
+
+def test_a_span_leaves_out_the_stops_within_it_and_never_goes_negative() -> None:
+    clock = FakeClock()
+    watch = StopWatch(tick_s=0.5, gap_s=5.0, clock=clock)
+    clock.now = 20.0
+    watch.look()  # a stop of 19.5 s before the span: not its own
+    span = Span(watch)
+    assert span.read()[1] == 0.0
+    clock.now = 30.0  # 9.5 s stopped within it
+    wall, stopped = span.read()
+    assert stopped == min(9.5, wall)  # clamped to the span's own wall time, which is tiny here
+    assert span.running_s() >= 0.0
+    plain = Span()
+    time.sleep(0.01)
+    wall, stopped = plain.read()
+    assert stopped == 0.0 and wall >= 0.01 and plain.running_s() == pytest.approx(wall, abs=1e-3)
 
 
 WATCHED = """
@@ -164,3 +185,68 @@ def test_an_evaluation_stopped_for_seconds_times_its_episodes_without_the_stop(t
     seconds = [json.loads(line)["seconds"] for line in log.read_text().splitlines()]
     assert len(seconds) == 20 and max(seconds) < STOP_S - 1.0, seconds
     assert json.loads((out / "summary.json").read_text())["seconds"] > STOP_S
+
+
+WORKER_AND_LEARNER = """
+import json, sys, time
+from pathlib import Path
+sys.path.insert(0, sys.argv[2])
+import torch
+from train_helpers import TRAIN_SPLIT, drq_config
+from objnav.clock import StopWatch
+from objnav.mapping.policy_maps import policy_channels
+from objnav.task.dataset import load_split
+from objnav.train.api import make_learner, resolve_config
+from objnav.train.episodes import StreamState, stream_episodes, stream_houses
+from objnav.train.workers import RolloutWorker, WorkerSpec, WorkUnit
+
+torch.set_num_threads(1)
+root = Path(sys.argv[1])
+cfg = resolve_config(drq_config(10_000), "drq")
+channels = policy_channels(cfg.mapping)
+houses = stream_houses([TRAIN_SPLIT.house_name(s) for s in TRAIN_SPLIT.house_seeds], 1)
+spec = WorkerSpec(cfg, "drq", channels, root / "scenes", stream_episodes(load_split(root, TRAIN_SPLIT), houses))
+learner = make_learner("drq", cfg, channels)
+worker = RolloutWorker(spec)
+unit = WorkUnit(0, StreamState.start(0, len(spec.stream_episodes[0]), 0), 1, learner.policy_state(), min_frames=400)
+out = {}
+print("collecting", flush=True)
+start = time.perf_counter()
+result = worker.run(unit)
+out["unit_wall"], out["unit"] = time.perf_counter() - start, result.seconds
+out["episodes"] = [ep.stats.seconds for ep in result.episodes]
+learner.watch = StopWatch().start()
+print("learning", flush=True)
+start = time.perf_counter()
+while time.perf_counter() - start < 2.0:
+    learner.learn(result.episodes, 10**6)
+out["learn_wall"], out["updates"] = time.perf_counter() - start, learner.update_seconds
+worker.close()
+print(json.dumps(out), flush=True)
+"""
+
+
+@needs_proc
+def test_a_workers_units_and_episodes_and_a_learners_updates_leave_a_stop_out(root: Path) -> None:
+    """A worker's process (the worker watches itself) and a learner's (the training loop
+    hands it its watch), each stopped 6 s in the middle of its work: the unit's, its
+    episodes' and the updates' seconds stay well under the wall time, which holds the stop."""
+    tests = str(Path(__file__).parent)
+    proc = subprocess.Popen([sys.executable, "-c", WORKER_AND_LEARNER, str(root), tests],
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        for phase in ("collecting", "learning"):
+            assert proc.stdout.readline().strip() == phase
+            time.sleep(0.3)
+            os.kill(proc.pid, signal.SIGSTOP)
+            time.sleep(STOP_S)
+            os.kill(proc.pid, signal.SIGCONT)
+        out, _ = proc.communicate(timeout=300)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0
+    times = json.loads(out.strip().splitlines()[-1])
+    assert times["unit_wall"] > STOP_S and times["learn_wall"] > STOP_S, times
+    assert times["unit"] < times["unit_wall"] - (STOP_S - 1.0), times
+    assert max(times["episodes"]) <= times["unit"], times
+    assert 0.0 < times["updates"] < times["learn_wall"] - (STOP_S - 1.0), times

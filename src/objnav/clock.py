@@ -11,8 +11,8 @@ stop, less the tick it meant to sleep (so a stop reads up to one tick short). Py
 threads wake within milliseconds of their time even on a loaded machine (the interpreter
 hands the GIL over every 5 ms between bytecodes, and torch and numpy release it in their
 long calls), so a gap of seconds is a stop; a stop shorter than ``gap_s`` goes uncounted,
-which a rate does not notice. Callers clamp what they subtract to the interval they timed,
-so a rare misreading cannot make a time negative.
+which a rate does not notice. A :class:`Span` times an interval with a watch and clamps
+the stop it subtracts to the interval, so a rare misreading cannot make a time negative.
 """
 
 from __future__ import annotations
@@ -93,3 +93,30 @@ class StopWatch:
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
         self.close()
+
+
+class Span:
+    """An interval timed from its making, and how much of it ``watch`` saw the process stopped.
+
+    Without a watch nothing counts as stopped. Every time this project reports as running
+    time (a training round, a DrQ or PPO update, a training or evaluation episode) is a span
+    read against the watch of the process it runs in.
+    """
+
+    def __init__(self, watch: StopWatch | None = None) -> None:
+        self.watch = watch
+        self.start = time.perf_counter()
+        self.stopped_at_start = self._stopped()
+
+    def _stopped(self) -> float:
+        return 0.0 if self.watch is None else self.watch.stopped_s
+
+    def read(self) -> tuple[float, float]:
+        """(wall seconds so far, seconds of them stopped): the second within [0, the first]."""
+        wall = time.perf_counter() - self.start
+        return wall, min(max(self._stopped() - self.stopped_at_start, 0.0), wall)
+
+    def running_s(self) -> float:
+        """Wall seconds so far less the stops in them."""
+        wall, stopped = self.read()
+        return wall - stopped

@@ -11,7 +11,6 @@ episode, or on resuming. Video recording is a separate object that the loop touc
 from __future__ import annotations
 
 import random
-import time
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,7 +22,7 @@ import torch
 from objnav.agents.base import Agent
 from objnav.agents.config import AgentSections
 from objnav.agents.episode import run_episode as agent_episode
-from objnav.clock import StopWatch
+from objnav.clock import Span, StopWatch
 from objnav.eval.plan import EpisodeKey, episode_key, episode_seed, take_next
 from objnav.eval.results import make_record
 from objnav.eval.user_episodes import UserEpisodes
@@ -161,7 +160,7 @@ def run_episode(env: Any, index: int, cfg: EvalSections, seed: int, agent_factor
                 video: VideoSpec | None = None, watch: StopWatch | None = None) -> dict[str, Any]:
     """Run episode ``index`` of ``env`` to its end; returns its log record, whose seconds
     leave out the time ``watch`` saw the process stopped (``--status`` times episodes by them)."""
-    start, stopped = time.perf_counter(), 0.0 if watch is None else watch.stopped_s
+    span = Span(watch)
     ep = env.episodes[index]
     s = episode_seed(seed, ep)
     seed_everything(s)
@@ -175,8 +174,7 @@ def run_episode(env: Any, index: int, cfg: EvalSections, seed: int, agent_factor
         raise
     if observer.recorder is not None:
         observer.recorder.close()
-    seconds = time.perf_counter() - start
-    return make_record(info, seconds if watch is None else max(seconds - (watch.stopped_s - stopped), 0.0))
+    return make_record(info, span.running_s())
 
 
 def job_env(job: WorkerJob, scenes_dir: Path | None = None) -> Any:

@@ -21,7 +21,6 @@ The replay stores the reward unscaled (``train`` section); ``drq.reward_scale`` 
 from __future__ import annotations
 
 import math
-import time
 from collections import defaultdict
 from typing import Any
 
@@ -89,14 +88,14 @@ class DrqLearner(LearnerCounters):
             return {}
         sums: dict[str, float] = defaultdict(float)
         seen: dict[str, int] = defaultdict(int)
-        start = time.perf_counter()
+        span = self.update_span()
         for _ in range(count):
             metrics = self.agent.update(self.replay.sample(self.cfg.drq.batch_size))
             for key, column in METRIC_NAMES.items():
                 if key in metrics:
                     sums[column] += metrics[key]
                     seen[column] += 1
-        self.count_update(count, time.perf_counter() - start)
+        self.count_update(count, span)
         return {column: sums[column] / seen[column] for column in sums}
 
     # ------------------------------------------------------------ checkpoints

@@ -6,6 +6,7 @@ from __future__ import annotations
 from typing import Any, Protocol
 
 from objnav.agents.replay import ReplayBuffer
+from objnav.clock import Span, StopWatch
 from objnav.train.rollout import EpisodeRollout
 
 
@@ -21,7 +22,8 @@ class Learner(Protocol):
     actor_lag_rounds: int  # 0: each round acts with the latest weights; 1: one round older (see the loop)
     version: int
     updates: int
-    update_seconds: float
+    update_seconds: float  # running time of the updates: stops of the process left out
+    watch: StopWatch | None  # set by the training loop while it runs
 
     def round_settings(self, decisions_done: int, streams: int) -> list[dict[str, Any]]:
         """Per stream, the work unit's settings (min_decisions, min_frames, random_decisions, sample)."""
@@ -49,15 +51,21 @@ def cpu_state(state: dict[str, Any]) -> dict[str, Any]:
 
 class LearnerCounters:
     """``version`` (bumped whenever the acting weights change, so workers know to reload),
-    ``updates`` and ``update_seconds``; saved beside the networks and restored on resume."""
+    ``updates`` and ``update_seconds``; saved beside the networks and restored on resume.
+    An update times itself with :meth:`update_span`, which leaves out the stops ``watch``
+    sees (the training loop's, while it runs)."""
 
     def __init__(self) -> None:
         self.version = 0
         self.updates = 0
         self.update_seconds = 0.0
+        self.watch: StopWatch | None = None
 
-    def count_update(self, updates: int, seconds: float) -> None:
-        self.update_seconds += seconds
+    def update_span(self) -> Span:
+        return Span(self.watch)
+
+    def count_update(self, updates: int, span: Span) -> None:
+        self.update_seconds += span.running_s()
         self.updates += updates
         self.version += 1
 

@@ -31,14 +31,13 @@ from __future__ import annotations
 import dataclasses
 import math
 import sys
-import time
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
 from objnav.checkpoints import TrainingCheckpoint, atomic_save
-from objnav.clock import StopWatch
+from objnav.clock import Span, StopWatch
 from objnav.config import to_dict
 from objnav.train.checkpoint import (
     LAST_CHECKPOINT,
@@ -157,7 +156,7 @@ class TrainingLoop:
         their weights exist (module docstring)."""
         if self.pool is None:
             raise RuntimeError("TrainingLoop.run_round needs a worker pool (set loop.pool)")
-        start, stopped = time.perf_counter(), self._stopped_s()
+        span = Span(self.watch)
         c = self.counters
         if self.schedule is None:
             self.schedule = self._new_schedule()
@@ -166,8 +165,7 @@ class TrainingLoop:
         while not self.schedule.complete(n):
             self.schedule.file(self.pool.finished(wait=True))
             self.schedule.dispatch(self.pool, c.frames)
-        collected = time.perf_counter()
-        collected -= min(self._stopped_s() - stopped, collected - start)
+        collect_s = span.running_s()
         results = self.schedule.take(n)
         episodes = [ep for res in results for ep in res.episodes]
         before = c.decisions
@@ -183,20 +181,16 @@ class TrainingLoop:
         self.schedule.learnt(c.rounds, self._snapshot())
         self.acting = self.schedule.snapshots[c.rounds - 1] if self.learner.actor_lag_rounds else None
         self.schedule.dispatch(self.pool, c.frames)  # the new weights' units go out before evaluating
-        seconds = time.perf_counter() - start
-        paused = min(self._stopped_s() - stopped, seconds)
+        seconds, paused = span.read()
         c.wall_s += seconds
         c.paused_s += paused
         seconds -= paused
         c.train_s += seconds
-        c.collect_s += collected - start
+        c.collect_s += collect_s
         stats = [ep.stats for ep in episodes]
         self.recent.extend(stats)
         self.learning = False
         return stats, metrics, frames, seconds
-
-    def _stopped_s(self) -> float:
-        return 0.0 if self.watch is None else self.watch.stopped_s
 
     def _snapshot(self) -> Snapshot:
         """The learner now, as later rounds act with it (a copy: updates change it in place)."""
@@ -238,6 +232,7 @@ class TrainingLoop:
         saved_frames = c.frames
         try:
             with stop_on_signals() as stop, StopWatch() as self.watch:
+                self.learner.watch = self.watch  # its updates' seconds leave stops out too
                 while c.frames < tc.total_frames:
                     _, metrics, frames, seconds = self.run_round()
                     session_frames, session_s = session_frames + frames, session_s + seconds
@@ -278,21 +273,21 @@ class TrainingLoop:
                           "the run again", file=sys.stderr)
             raise
         finally:
-            self.watch = None
+            self.watch = self.learner.watch = None
             bar.close()
 
     def _evaluate(self, row: dict[str, Any], bar: Any) -> None:
         """The periodic evaluation into ``row`` (a failure costs the curve a point, not the run)."""
-        c, start, stopped = self.counters, time.perf_counter(), self._stopped_s()
+        c, span = self.counters, Span(self.watch)
         try:
             row.update(self.evaluate(c.frames))
             self.last_eval_frames = c.frames
         except Exception as err:  # noqa: BLE001 - a curve point is not worth the run
             bar.write(f"warning: evaluation at {c.frames} frames failed, training goes on: "
                       f"{type(err).__name__}: {err}")
-        seconds = time.perf_counter() - start
+        seconds, paused = span.read()
         c.wall_s += seconds
-        c.paused_s += min(self._stopped_s() - stopped, seconds)
+        c.paused_s += paused
         c.next_eval = _next_threshold(c.frames, self.cfg.train.eval_every_frames)
         row["wall_s"], row["paused_s"] = c.wall_s, c.paused_s
 

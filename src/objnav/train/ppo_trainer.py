@@ -18,7 +18,6 @@ every stream were one of SemExp's parallel envs.
 from __future__ import annotations
 
 import dataclasses
-import time
 from typing import Any
 
 import torch
@@ -98,13 +97,13 @@ class PpoLearner(LearnerCounters):
         if not episodes:
             return {}
         s = self.cfg.semexp
-        start = time.perf_counter()
+        span = self.update_span()
         device = self.cfg.train.device
         storage = fill_storage(episodes, s.obs_dtype, s.gamma, device)
         # Every sequence ends with mask 0, so the bootstrap value is never used.
         storage.compute_returns(torch.zeros(ROLLOUT_ENVS, device=device), s.gamma, s.gae_lambda, s.use_gae)
         metrics = self.ppo.update(storage)
-        self.count_update(1, time.perf_counter() - start)
+        self.count_update(1, span)
         return {column: float(metrics[key]) for key, column in METRIC_NAMES.items() if key in metrics}
 
     def state_dict(self) -> dict[str, Any]:

@@ -23,7 +23,6 @@ episode's explored area beyond the first decision's.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 from typing import Any, Iterator
 
@@ -34,6 +33,7 @@ from objnav.agents.base import Agent
 from objnav.agents.episode import run_episode
 from objnav.agents.learned import DecisionRecord, TrainablePolicy
 from objnav.agents.modular import MAP_THRESHOLD, ModularAgent
+from objnav.clock import Span, StopWatch
 from objnav.eval.rollout import seed_everything
 from objnav.mapping.channels import EXPLORED
 from objnav.mapping.policy_maps import policy_input
@@ -54,7 +54,7 @@ class EpisodeStats:
     decisions: int
     episode_return: float
     terminal: bool
-    seconds: float
+    seconds: float  # running time: stops of the worker's process left out
 
 
 @dataclass
@@ -169,9 +169,11 @@ def run_training_episode(
     cfg: TrainConfig,
     sample: bool,
     random_decisions: int = 0,
+    watch: StopWatch | None = None,
 ) -> EpisodeRollout:
-    """Run episode ``index`` of ``env`` with ``agent`` (whose policy is ``policy``)."""
-    start = time.perf_counter()
+    """Run episode ``index`` of ``env`` with ``agent`` (whose policy is ``policy``); its
+    seconds leave out the stops ``watch`` sees."""
+    span = Span(watch)
     seed_everything(seed)
     log = DecisionLog(policy, sample, seed, random_decisions)
     info = run_episode(env, agent, agent.mapping_cfg, options={"episode_index": index}, seed=seed, observer=log)
@@ -193,7 +195,7 @@ def run_training_episode(
     stats = EpisodeStats(
         episode_id=str(info["episode_id"]), scene_id=str(info["scene_id"]), success=success,
         spl=float(info["spl"]), dts=float(info["dts"]), steps=steps, decisions=len(records),
-        episode_return=float(rewards.sum()), terminal=terminal, seconds=time.perf_counter() - start,
+        episode_return=float(rewards.sum()), terminal=terminal, seconds=span.running_s(),
     )
     return EpisodeRollout(
         goal=goal,

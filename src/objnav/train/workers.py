@@ -34,6 +34,7 @@ from typing import Any, Protocol
 import torch
 
 from objnav.agents.learned import build_policy
+from objnav.clock import Span, StopWatch
 from objnav.sim.gltf_labels import UnknownCategoryWarning
 from objnav.sim.scene_source import DEFAULT_SETTINGS, SceneSettings
 from objnav.task.habitat_episodes import INSTANCES
@@ -88,7 +89,7 @@ class WorkResult:
     episodes: list[EpisodeRollout]
     stream_state: StreamState
     frames: int
-    seconds: float
+    seconds: float  # running time: stops of the worker's process left out
     cpu_seconds: float
     decisions: int = field(default=0)
 
@@ -112,10 +113,12 @@ class WorkerPool(Protocol):
 
 
 class RolloutWorker:
-    """Runs work units: one env per stream it has seen, one policy network, fresh agents."""
+    """Runs work units: one env per stream it has seen, one policy network, fresh agents.
+    Its stop watch, for its life, leaves stops of its process out of the seconds it reports."""
 
     def __init__(self, spec: WorkerSpec) -> None:
         self.spec = spec
+        self.watch = StopWatch().start()
         self.policy = build_policy(spec.kind, spec.cfg, spec.in_channels)
         self.version = -1
         self.envs: dict[int, Any] = {}
@@ -136,7 +139,7 @@ class RolloutWorker:
     def run(self, work: WorkUnit) -> WorkResult:
         from objnav.agents.registry import modular_agent
 
-        wall, cpu = time.perf_counter(), time.process_time()
+        span, cpu = Span(self.watch), time.process_time()
         if work.policy_state is not None and work.policy_version != self.version:
             self.policy.load_policy_state(work.policy_state)
             self.version = work.policy_version
@@ -152,18 +155,19 @@ class RolloutWorker:
             index, seed = state.next_episode()
             agent = modular_agent(self.spec.cfg, self.policy)
             episode = run_training_episode(env, index, seed, agent, self.policy, self.spec.cfg.train,
-                                           work.sample, random_left)
+                                           work.sample, random_left, self.watch)
             random_left = max(0, random_left - episode.num_decisions)
             decisions += episode.num_decisions
             frames += episode.stats.steps
             episodes.append(episode)
-        return WorkResult(work.stream, episodes, state, frames, time.perf_counter() - wall,
+        return WorkResult(work.stream, episodes, state, frames, span.running_s(),
                           time.process_time() - cpu, decisions)
 
     def close(self) -> None:
         for env in self.envs.values():
             env.close()
         self.envs.clear()
+        self.watch.close()
 
 
 class InlinePool:
