@@ -18,9 +18,10 @@ import pytest
 from failure_helpers import eval_args, start_cli, train_args, val_root, wait_for
 from objnav.clock import Span, StopWatch
 from objnav.train.metrics_log import COLUMNS, LEGACY_COLUMNS, MetricsLog, read_metrics, summarize_training
-from train_helpers import TRAIN_SPLIT
+from objnav.train.api import train
+from train_helpers import HALF, TRAIN_SPLIT, VAL_SPLIT, drq_config, train_kwargs
 
-DATASET_SPLITS = [TRAIN_SPLIT]  # the worker and learner test's houses
+DATASET_SPLITS = [TRAIN_SPLIT, VAL_SPLIT]  # the worker, learner and loop tests' houses
 
 STOP_S = 6.0  # longer than the default gap (5 s) that tells a stop from a late wake
 
@@ -88,7 +89,7 @@ def test_a_span_leaves_out_the_stops_within_it_and_never_goes_negative() -> None
     plain = Span()
     time.sleep(0.01)
     wall, stopped = plain.read()
-    assert stopped == 0.0 and wall >= 0.01 and plain.running_s() == pytest.approx(wall, abs=1e-3)
+    assert stopped == 0.0 and wall >= 0.01 and plain.running_s() >= wall  # read later, nothing stopped
 
 
 WATCHED = """
@@ -228,9 +229,11 @@ print(json.dumps(out), flush=True)
 
 @needs_proc
 def test_a_workers_units_and_episodes_and_a_learners_updates_leave_a_stop_out(root: Path) -> None:
-    """A worker's process (the worker watches itself) and a learner's (the training loop
-    hands it its watch), each stopped 6 s in the middle of its work: the unit's, its
-    episodes' and the updates' seconds stay well under the wall time, which holds the stop."""
+    """A worker's process (the worker watches itself) and a learner's (given a watch, as the
+    training loop gives it its own: next test), each stopped 6 s in the middle of its work:
+    the unit's, its episodes' and the updates' seconds stay well under the wall time, which
+    holds the stop. The stop lands in an episode (loading the weights takes milliseconds)
+    and in an update (about 40 a call, a push between calls)."""
     tests = str(Path(__file__).parent)
     proc = subprocess.Popen([sys.executable, "-c", WORKER_AND_LEARNER, str(root), tests],
                             stdout=subprocess.PIPE, text=True)
@@ -248,5 +251,22 @@ def test_a_workers_units_and_episodes_and_a_learners_updates_leave_a_stop_out(ro
     times = json.loads(out.strip().splitlines()[-1])
     assert times["unit_wall"] > STOP_S and times["learn_wall"] > STOP_S, times
     assert times["unit"] < times["unit_wall"] - (STOP_S - 1.0), times
-    assert max(times["episodes"]) <= times["unit"], times
+    assert sum(times["episodes"]) <= times["unit"] + 0.05, times  # the episodes, stop or not, lie within the unit
     assert 0.0 < times["updates"] < times["learn_wall"] - (STOP_S - 1.0), times
+
+
+def test_the_training_loop_hands_its_stop_watch_to_the_learner(root: Path, tmp_path: Path, monkeypatch) -> None:
+    """What lets ``update_seconds`` leave out stops in a run: every round's updates see the
+    one watch of the loop's run."""
+    from objnav.train.drq_trainer import DrqLearner
+
+    seen: list = []
+    original = DrqLearner.learn
+
+    def learn(self, episodes, decisions_before):
+        seen.append(self.watch)
+        return original(self, episodes, decisions_before)
+
+    monkeypatch.setattr(DrqLearner, "learn", learn)
+    train("drq", drq_config(HALF, "train.eval_every_frames=0"), tmp_path, plot=False, **train_kwargs(root))
+    assert seen and all(isinstance(w, StopWatch) for w in seen) and len({id(w) for w in seen}) == 1, seen

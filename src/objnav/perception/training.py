@@ -25,7 +25,6 @@ from __future__ import annotations
 import csv
 import io
 import math
-import time
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -35,6 +34,7 @@ import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
+from objnav.clock import Span, StopWatch
 from objnav.fileio import atomic_path, atomic_write_text
 from objnav.perception.config import SegmenterTrainConfig
 from objnav.perception.learned import network_input, save_weights
@@ -199,37 +199,39 @@ def train_segmenter(
     steps_per_epoch = math.ceil(len(train) / tcfg.batch_size)
     total_steps = steps_per_epoch * tcfg.epochs
     csv_path, png_path = curve_paths(out)
-    for epoch in range(start_epoch, tcfg.epochs):
-        t0 = time.perf_counter()
-        gen = torch.Generator().manual_seed(seed * EPOCH_SEED_STRIDE + epoch)
-        order = torch.randperm(len(train), generator=gen).numpy()
-        net.train()
-        running, seen = 0.0, 0
-        bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch + 1}/{tcfg.epochs}", unit="batch",
-                   disable=not progress, leave=False)
-        for i in bar:
-            index = np.sort(order[i * tcfg.batch_size:(i + 1) * tcfg.batch_size])
-            x, y = augment(*_batch(train, index, tcfg.in_depth), tcfg, gen)  # on the CPU: the generator's draws
-            x, y = x.to(device), y.to(device)
-            for group in opt.param_groups:
-                group["lr"] = _lr_at(epoch * steps_per_epoch + i, total_steps, WARMUP_EPOCHS * steps_per_epoch, tcfg.lr)
-            loss = segmentation_loss(net(x), y, weights, tcfg.dice_weight)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            running += float(loss.detach()) * len(index)
-            seen += len(index)
-            bar.set_postfix(loss=f"{running / seen:.3f}")
-        val_loss, miou = evaluate_loss(net, val, weights, tcfg)
-        history.append({"epoch": epoch + 1, "train_loss": running / seen, "val_loss": val_loss,
-                        "val_goal_miou": miou, "seconds": time.perf_counter() - t0})
-        if progress:
-            tqdm.write(f"epoch {epoch + 1}: train loss {running / seen:.4f}, val loss {val_loss:.4f}, "
-                       f"val goal mIoU {miou:.3f} ({history[-1]['seconds']:.0f} s)")
-        with atomic_path(partial) as tmp:
-            torch.save({"settings": settings, "model": net.state_dict(), "optimizer": opt.state_dict(),
-                        "history": history, "epoch": epoch + 1}, tmp)
-        write_curve(history, csv_path, png_path)
+    with StopWatch() as watch:
+        for epoch in range(start_epoch, tcfg.epochs):
+            span = Span(watch)  # an epoch's seconds leave out stops of the process
+            gen = torch.Generator().manual_seed(seed * EPOCH_SEED_STRIDE + epoch)
+            order = torch.randperm(len(train), generator=gen).numpy()
+            net.train()
+            running, seen = 0.0, 0
+            bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch + 1}/{tcfg.epochs}", unit="batch",
+                       disable=not progress, leave=False)
+            for i in bar:
+                index = np.sort(order[i * tcfg.batch_size:(i + 1) * tcfg.batch_size])
+                x, y = augment(*_batch(train, index, tcfg.in_depth), tcfg, gen)  # on the CPU: the generator's draws
+                x, y = x.to(device), y.to(device)
+                lr = _lr_at(epoch * steps_per_epoch + i, total_steps, WARMUP_EPOCHS * steps_per_epoch, tcfg.lr)
+                for group in opt.param_groups:
+                    group["lr"] = lr
+                loss = segmentation_loss(net(x), y, weights, tcfg.dice_weight)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+                running += float(loss.detach()) * len(index)
+                seen += len(index)
+                bar.set_postfix(loss=f"{running / seen:.3f}")
+            val_loss, miou = evaluate_loss(net, val, weights, tcfg)
+            history.append({"epoch": epoch + 1, "train_loss": running / seen, "val_loss": val_loss,
+                            "val_goal_miou": miou, "seconds": span.running_s()})
+            if progress:
+                tqdm.write(f"epoch {epoch + 1}: train loss {running / seen:.4f}, val loss {val_loss:.4f}, "
+                           f"val goal mIoU {miou:.3f} ({history[-1]['seconds']:.0f} s)")
+            with atomic_path(partial) as tmp:
+                torch.save({"settings": settings, "model": net.state_dict(), "optimizer": opt.state_dict(),
+                            "history": history, "epoch": epoch + 1}, tmp)
+            write_curve(history, csv_path, png_path)
     record = {**record, **settings, "history": history, "class_weights": weights.tolist(), "device": tcfg.device}
     save_weights(out, net.eval().cpu(), train.depth_max_m, record)
     partial.unlink(missing_ok=True)

@@ -118,10 +118,10 @@ class RolloutWorker:
 
     def __init__(self, spec: WorkerSpec) -> None:
         self.spec = spec
-        self.watch = StopWatch().start()
         self.policy = build_policy(spec.kind, spec.cfg, spec.in_channels)
         self.version = -1
         self.envs: dict[int, Any] = {}
+        self.watch = StopWatch().start()  # last: nothing above can fail and leave its thread running
 
     def _env(self, stream: int) -> Any:
         if stream not in self.envs:
