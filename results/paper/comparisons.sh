@@ -69,7 +69,8 @@ write_when "$STREAMS" "the streams check's table" \
 
 # The seed replicate (README, "How much one run moves with its seed alone"): the random-shift
 # run of Tables II and III (split 1, seed 0) trained again with seed 1, all else the same.
-SEED=$(ls -d results/paper/evals/drq_seed1-*f 2>/dev/null | tail -1 || true)
+# The 120k-frame runs (the ablation budget), not the seeds plan's 240k ones of the same name.
+SEED=$(ls -d results/paper/evals/drq_seed1-12[0-9][0-9][0-9][0-9]f 2>/dev/null | tail -1 || true)
 write_when "$SEED" "the seed replicate's table" \
   results/paper/drq_seed1.md "The random-shift run of Tables II and III trained again with seed 1, beside seed 0 (120k frames each)" \
   "$SEED" results/paper/evals/drq-120102f results/paper/evals/drq_rotate-120031f \
@@ -79,7 +80,7 @@ write_when "$SEED" "the seed replicate's table" \
   --outcomes --differences
 
 # The third seed (README, "A third seed"): the same config with seed 2, beside seeds 0 and 1.
-SEED2=$(ls -d results/paper/evals/drq_seed2-*f 2>/dev/null | tail -1 || true)
+SEED2=$(ls -d results/paper/evals/drq_seed2-12[0-9][0-9][0-9][0-9]f 2>/dev/null | tail -1 || true)
 write_when "$SEED2" "the three seeds' table" \
   results/paper/drq_seeds.md "The random-shift run of Tables II and III with seeds 0, 1 and 2 (120k frames each, the same houses)" \
   "$SEED2" "$SEED" results/paper/evals/drq-120102f results/baselines/frontier \
