@@ -45,7 +45,7 @@ def run_demo(out: Path, episodes_per_scene: int, checkpoint: Optional[Path], wor
     if not learned:
         where = checkpoint or DEMO_CHECKPOINT
         typer.secho(f"No trained DrQ checkpoint at {where}. Train one with\n    {TRAIN_HINT}\n"
-                    f"(about 70 minutes on 2 CPU cores) and run `objnav demo --checkpoint runs/drq/last.pt`.\n"
+                    f"(1 to 3 hours on 2 CPU cores, by the machine) and run `objnav demo --checkpoint runs/drq/last.pt`.\n"
                     f"Showing the classical agents on the same episodes meanwhile.", fg=typer.colors.YELLOW)
     agents = (["drq"] if learned else []) + list(DEMO_BASELINES)
     main = agents[0] if learned else "frontier"
