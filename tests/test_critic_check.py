@@ -49,8 +49,20 @@ def test_fit_of_a_calibrated_and_an_overestimating_critic() -> None:
     assert len(over.decile_q) == 10 and over.decile_q == sorted(over.decile_q)
 
 
-def test_whole_check_of_a_real_checkpoint(root: Path, tmp_path: Path) -> None:
+def test_whole_check_of_a_real_checkpoint(root: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The fit's numbers follow from the stored decisions, and a stored Q is the checkpoint's
+    own min(Q1, Q2) of what was done (not the max, a target critic or a shifted crop)."""
+    import objnav.train.critic_check as critic_check
+
     run = checkpoint_of("drq", tmp_path / "run").parent
+    seen: list[tuple[np.ndarray, np.ndarray, int]] = []  # each episode's (obs, actions, goal), in order
+    real_evaluate = critic_check.evaluate_decisions
+
+    def recording(agent, obs, actions, goal):
+        seen.append((np.array(obs), np.array(actions), int(goal)))
+        return real_evaluate(agent, obs, actions, goal)
+
+    monkeypatch.setattr(critic_check, "evaluate_decisions", recording)
     check = run_critic_check(run, root=root, split=VAL_SPLIT, episodes_per_scene=2, out=tmp_path / "out",
                              progress=False, notice=lambda s: None)
     stored = json.loads((tmp_path / "out" / DECISIONS_FILE).read_text())
@@ -58,6 +70,39 @@ def test_whole_check_of_a_real_checkpoint(root: Path, tmp_path: Path) -> None:
     assert all(math.isfinite(r["q"]) and math.isfinite(r["return"]) for r in stored["decisions"])
     assert (tmp_path / "out" / PLOT_FILE).stat().st_size > 0
     assert "Pearson r" in (tmp_path / "out" / REPORT_FILE).read_text()
+    q = np.array([r["q"] for r in stored["decisions"]])
+    g = np.array([r["return"] for r in stored["decisions"]])
+    assert q.std() > 0 and g.std() > 0  # a defined correlation: the check below is not nan == nan
+    # Pearson r of the stored (Q, G) pairs by numpy, not by the check's fit.
+    assert check.all.pearson_r == pytest.approx(float(np.corrcoef(q, g)[0, 1]), rel=1e-9)
+    # Mean error Q - G over the stored decisions; the means of Q and G likewise.
+    assert check.all.mean_error == pytest.approx(float(np.mean(q - g)), rel=1e-9, abs=1e-12)
+    assert check.all.mean_q == pytest.approx(float(q.mean()), rel=1e-9, abs=1e-12)
+    assert check.all.mean_return == pytest.approx(float(g.mean()), rel=1e-9, abs=1e-12)
+    assert stored["check"]["all"]["pearson_r"] == pytest.approx(check.all.pearson_r, rel=1e-12)  # the file agrees
+
+    from objnav.agents.drq import DrqAgent
+    from objnav.checkpoints import read_checkpoint
+    from objnav.config import from_dict
+    from objnav.sim.categories import NUM_GOALS
+    from objnav.train.checkpoint import LAST_CHECKPOINT
+    from objnav.train.config import Config
+
+    ckpt = read_checkpoint(run / LAST_CHECKPOINT)
+    cfg = from_dict(Config, ckpt.config)
+    agent = DrqAgent(cfg.drq, ckpt.in_channels, seed=cfg.seed + 1)  # another init: only the loaded weights count
+    agent.load_state_dict(ckpt.learner)
+    obs, actions, goal = seen[0]  # the first episode holds the first stored decision
+    assert obs.dtype == np.uint8 and obs.shape[-1] == cfg.drq.input_size  # stored at the learner's input size
+    lo = (cfg.drq.input_size - cfg.drq.crop_size) // 2  # the centre crop, by hand
+    x = torch.from_numpy(obs[:1, :, lo:lo + cfg.drq.crop_size, lo:lo + cfg.drq.crop_size].astype(np.float32) / 255.0)
+    onehot = torch.zeros(1, NUM_GOALS)
+    onehot[0, goal] = 1.0
+    with torch.no_grad():
+        q1, q2 = agent.critic(agent.encoder(x), onehot, torch.as_tensor(actions[:1], dtype=torch.float32))
+    assert q1.item() != pytest.approx(q2.item(), abs=1e-4)  # untrained heads differ: min and max are told apart
+    # The first stored Q is min(Q1, Q2) of the online critic on that observation and action.
+    assert stored["decisions"][0]["q"] == pytest.approx(min(q1.item(), q2.item()), rel=1e-5, abs=1e-6)
 
 
 def test_a_missing_checkpoint_is_a_clear_error(tmp_path: Path) -> None:

@@ -235,3 +235,78 @@ def test_config_is_strict_and_validated() -> None:
         from_dict(DrqConfig, {"augmentation": "blur"})
     with pytest.raises(ConfigError, match="crop_size"):
         from_dict(DrqConfig, {"crop_size": 250})
+
+
+SHAPED = dataclasses.replace(SMALL, reward_scale=10.0, reward_clip=1.0)
+TERMINAL_REWARDS = (0.05, -0.5, 0.2, 0.3)
+SHAPED_TARGET_MEAN = 0.375  # 10 r clipped to [-1, 1]: 0.5, -1, 1, 1 -> 1.5 / 4
+RAW_REWARD_MEAN = 0.0125  # (0.05 - 0.5 + 0.2 + 0.3) / 4
+
+
+def test_terminal_targets_are_the_shaped_reward_whatever_the_weights() -> None:
+    """not_done = 0 zeroes gamma * not_done, so update()'s critic target is the shaped reward
+    alone, before and after the weights move; not_done = 1 adds the bootstrapped soft value."""
+    agent = DrqAgent(SHAPED, C)
+    b = len(TERMINAL_REWARDS)
+    terminal = dataclasses.replace(
+        _batch(b=b, seed=11), reward=torch.tensor(TERMINAL_REWARDS), not_done=torch.zeros(b)
+    )
+    for _ in range(3):  # each update moves critic, actor and targets; the target stays put
+        metrics = agent.update(terminal)
+        assert metrics["critic_target_q"] == pytest.approx(SHAPED_TARGET_MEAN, abs=1e-6)  # 1.5 / 4
+        assert metrics["batch_reward"] == pytest.approx(RAW_REWARD_MEAN, abs=1e-7)  # unshaped mean
+    ongoing = agent.update(dataclasses.replace(terminal, not_done=torch.ones(b)))
+    assert abs(ongoing["critic_target_q"] - SHAPED_TARGET_MEAN) > 1e-3
+
+
+def test_actor_steps_only_every_actor_update_freq_critic_steps() -> None:
+    """update() counts critic steps: with actor_update_freq 2 the first (1 % 2 != 0) leaves the
+    actor and the temperature alone, the second (2 % 2 == 0) steps both."""
+    agent = DrqAgent(dataclasses.replace(SMALL, actor_update_freq=2), C)
+    actor_before, log_alpha_before = _params(agent.actor), agent.log_alpha.item()
+    first = agent.update(_batch(seed=1))
+    assert not {"actor_loss", "actor_entropy", "alpha", "alpha_loss"} & set(first)
+    assert (agent.critic_updates, agent.actor_updates) == (1, 0)
+    assert all(torch.equal(p, q) for p, q in zip(agent.actor.parameters(), actor_before))
+    assert agent.log_alpha.item() == log_alpha_before
+    second = agent.update(_batch(seed=2))
+    assert {"actor_loss", "actor_entropy", "alpha", "alpha_loss"} <= set(second)
+    assert (agent.critic_updates, agent.actor_updates) == (2, 1)
+    assert any(not torch.equal(p, q) for p, q in zip(agent.actor.parameters(), actor_before))
+    assert agent.log_alpha.item() != log_alpha_before
+
+
+def test_actor_and_temperature_losses_equal_a_per_sample_loop() -> None:
+    """SAC's losses on a fresh agent, recomputed sample by sample in float64 with the agent's
+    own noise draw: J_pi = mean(alpha log pi - min(Q1, Q2)), J_alpha = alpha (H - target
+    entropy) with H = -mean(log pi); Adam's first step moves log alpha by -lr sign(dJ_alpha)."""
+    agent = DrqAgent(SMALL, C)
+    b = 4
+    g = torch.Generator().manual_seed(6)
+    obs = (torch.rand((b, C, 20, 20), generator=g) > 0.7).float()
+    goal = torch.tensor([0, 1, 3, 5])
+    noise = torch.randn((b, 2), generator=torch.Generator().set_state(agent.generator.get_state()))
+    alpha, log_alpha = agent.alpha.item(), agent.log_alpha.item()
+    log_pis, terms = [], []
+    with torch.no_grad():
+        for i in range(b):
+            onehot = F.one_hot(goal[i : i + 1], 6).float()
+            conv = agent.encoder(obs[i : i + 1])
+            mu, log_std = (t.double() for t in agent.actor(conv, onehot))
+            u = mu + log_std.exp() * noise[i].double()
+            a = torch.tanh(u)
+            log_pi = (Normal(mu, log_std.exp()).log_prob(u).sum() - torch.log(1 - a.pow(2)).sum()).item()
+            q1, q2 = agent.critic(conv, onehot, a.float())
+            log_pis.append(log_pi)
+            terms.append(alpha * log_pi - min(q1.item(), q2.item()))
+    entropy = -sum(log_pis) / b
+    assert abs(entropy - agent.target_entropy) > 0.1  # the sign of dJ_alpha is well defined
+    metrics = agent.update_actor(obs, goal)
+    assert metrics["actor_loss"] == pytest.approx(sum(terms) / b, rel=1e-5, abs=1e-5)  # mean over the loop
+    assert metrics["actor_entropy"] == pytest.approx(entropy, rel=1e-5)  # -mean log pi of the loop
+    # J_alpha = 0.1 * (H - (-2)); dJ_alpha/dlog alpha = alpha (H + 2) = J_alpha itself
+    alpha_loss = alpha * (entropy - agent.target_entropy)
+    assert metrics["alpha_loss"] == pytest.approx(alpha_loss, rel=1e-5)
+    step = -SMALL.lr_alpha * math.copysign(1.0, alpha_loss)  # Adam's first step: lr |g| / (|g| + 1e-8)
+    assert agent.log_alpha.item() - log_alpha == pytest.approx(step, rel=1e-3)
+    assert metrics["alpha"] == pytest.approx(alpha * math.exp(step), rel=1e-5)  # reported after the step

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from objnav.task.metrics import summarize
+from objnav.task.metrics import Outcome, summarize
 import pytest
 from PIL import Image
 from typer.testing import CliRunner
@@ -106,6 +106,9 @@ def test_summary_is_the_mean_of_the_log(walker_run: Path) -> None:
     assert all(list(r) == list(RECORD_FIELDS + OPTIONAL_RECORD_FIELDS) for r in rows)
     outcomes = summary["outcomes"]  # the failure split: shares of every outcome, summing to 1
     assert sum(outcomes.values()) == pytest.approx(1.0)
+    assert set(outcomes) == {o.value for o in Outcome}
+    for o in Outcome:  # each share, by hand: the fraction of the log's lines that ended this way
+        assert outcomes[o.value] == pytest.approx(np.mean([r["outcome"] == o.value for r in rows]), abs=1e-12)
     assert outcomes["success"] == pytest.approx(summary["success"]["mean"])
     for key in ("success", "spl", "softspl", "dts", "path_length", "collisions", "steps"):
         values = np.array([float(r[key]) for r in rows])
@@ -168,6 +171,51 @@ def test_paired_episodes_for_every_agent(root: Path, cfg: Config, walker_run: Pa
         mine = [r["success"] for r in lines(walker_run) if r["category"] == name]
         assert int(n) == len(mine) and walker.startswith(f"{np.mean(mine):.3f}")
     assert len(cats) - head - 2 == len({r["category"] for r in lines(walker_run)})
+
+
+# Two hand-made paired evaluations of 4 episodes (test_compare_differences_are_paired_per_episode).
+PAIRED_IDS = ("e0", "e1", "e2", "e3")
+PAIRED_SUCCESS = ((1, 1, 0, 0), (0, 1, 0, 0))  # first minus second, per episode: 1, 0, 0, 0
+PAIRED_DTS = ((1.0, 2.0, 3.0, 4.0), (0.5, 1.5, 2.5, 3.5))  # every episode 0.5 m apart
+
+
+def write_eval_folder(folder: Path, agent: str, success: tuple[int, ...], dts: tuple[float, ...],
+                      reverse_log: bool = False) -> None:
+    """An evaluation folder as the harness leaves it: episodes.jsonl, then the summary made from it."""
+    from objnav.eval.results import record_line, summarize_records, write_summary
+
+    records = [{"episode_id": e, "scene_id": "val/h.glb", "category": "bed", "success": float(w), "spl": 0.5 * w,
+                "softspl": 0.5 * w, "dts": d, "path_length": 4.0, "collisions": 0, "steps": 30,
+                "start_distance": 2.0, "stop_called": True, "seconds": 1.0}
+               for e, w, d in zip(PAIRED_IDS, success, dts)]
+    folder.mkdir(parents=True)
+    ordered = records[::-1] if reverse_log else records
+    (folder / EPISODES_FILE).write_bytes(b"".join(record_line(r) for r in ordered))
+    write_summary(folder, {"agent": agent, "split": "val", "plan_digest": "same", **summarize_records(records)})
+
+
+def test_compare_differences_are_paired_per_episode(tmp_path: Path) -> None:
+    """The paired interval of constant differences has no width; an unpaired one would be about +-1 m."""
+    from objnav.cli import app
+
+    for name, success, dts in zip("ab", PAIRED_SUCCESS, PAIRED_DTS):
+        # b's log in reverse: the pairing must go by episode, not by line.
+        write_eval_folder(tmp_path / name, name, success, dts, reverse_log=name == "b")
+    res = CliRunner().invoke(app, ["compare", str(tmp_path / "a"), str(tmp_path / "b"), "--differences",
+                                   "--label", "A", "--label", "B"])
+    assert res.exit_code == 0, res.output
+    lines = res.output.splitlines()
+    assert lines[lines.index("| A minus | Success | SPL | DTS (m) |") + 1] == "|---|---|---|---|"
+    row = [line for line in lines if line.startswith("| B | ")]
+    assert len(row) == 2  # the B row of the means table, then its row of differences
+    success, spl, dts = (c.strip() for c in row[1].strip("|").split("|")[1:])
+    # DTS: every episode differs by exactly 0.5, so every resample's mean is 0.5.
+    assert dts == "0.500 [0.500, 0.500]"
+    # Success: differences 1, 0, 0, 0; resampled mean k/4, k ~ Bin(4, 1/4): P(k = 0) = 0.316 > 0.025,
+    # P(k <= 2) = 0.949 < 0.975 < P(k <= 3) = 0.996, so the percentile bounds are 0 and 3/4.
+    assert success == "0.250 [0.000, 0.750]"
+    # SPL = success / 2: differences 0.5, 0, 0, 0, the same bounds halved.
+    assert spl == "0.125 [0.000, 0.375]"
 
 
 def test_resume_after_losing_half_the_log(root: Path, cfg: Config, walker_run: Path, tmp_path: Path,

@@ -200,13 +200,20 @@ def test_average_row_is_the_per_episode_mean_of_the_splits() -> None:
     assert avg["dts"]["mean"] == pytest.approx(1.0 - 5 / 8)
     lo, hi = avg["success"]["ci95"]
     assert 0.0 <= lo <= avg["success"]["mean"] <= hi <= 1.0
+    # Per-episode success means 0.5, 0, 1, 1: a resample's mean is T/8, T the sum of 4 draws of 0, 1, 2 (in
+    # halves; probabilities 1/4, 1/4, 1/2). P(T <= 1) = 5/256 = 0.020 < 0.025 < P(T <= 2) = 19/256 = 0.074:
+    # 2.5% point 2/8; P(T = 8) = 1/16 > 0.025: 97.5% point 1. (0.020 is near 0.025: ~4 sd at 10000 resamples.)
+    assert (lo, hi) == pytest.approx((0.25, 1.0), abs=1e-12)
     # Table II's spread: split 1 lies half their per-episode difference above the mean.
     for row, label, success in zip(rows, ("Split 1", "Split 2"), (0.75, 0.5)):
         row["part"] = TABLES["table2"].parts[0 if label == "Split 1" else 1]
         row["summary"] = {m: {"mean": v} for m, v in (("success", success), ("spl", success / 2), ("dts", 1 - success))}
     lines = _spread_lines(TABLES["table2"], rows)
     cells = {line.split(" | ")[0].strip("| "): line.split(" | ")[1] for line in lines if line.startswith("| Split ")}
-    assert cells["Split 1"].startswith("0.125 [") and cells["Split 2"].startswith("-0.125 [")
+    # Split 1 minus the mean, per episode: 0.5, 0, 0, 0; resampled mean 0.5 k/4, k ~ Bin(4, 1/4):
+    # P(k = 0) = 0.316 > 0.025, P(k <= 2) = 0.949 < 0.975 < P(k <= 3) = 0.996, so bounds 0 and 0.375.
+    assert cells["Split 1"] == "0.125 [0.000, 0.375]"
+    assert cells["Split 2"] == "-0.125 [-0.375, 0.000]"  # -0.5, 0, 0, 0: the mirror image
     assert "Success 0.250 (0.500 to 0.750)" in lines[-1]
 
 

@@ -56,6 +56,17 @@ def test_failed_episode_scores_zero_spl_and_partial_softspl() -> None:
     assert m.softspl == pytest.approx(1.0 / 3.0)
 
 
+def test_softspl_multiplies_progress_by_efficiency_when_both_are_below_one() -> None:
+    """Both factors < 1: a min(progress, efficiency) or progress-only SoftSPL would score 0.5."""
+    # Start 4 m away, walk 6 m (24 moves of 0.25 m), end 2 m from the region at the step limit.
+    m = run(4.0, [(F, 0.25, False, 4.0 - (i + 1) / 12.0) for i in range(24)])
+    assert m.path_length_m == pytest.approx(6.0) and m.distance_to_goal_m == pytest.approx(2.0)
+    assert not m.success and m.spl == 0.0  # failed: S = 0
+    assert m.dts == pytest.approx(2.0)  # 2 m from the region
+    assert m.softspl == pytest.approx(1.0 / 3.0)  # (1 - 2/4) * 4 / max(6, 4) = 1/2 * 2/3 = 1/3
+    assert soft_spl(2.0, 4.0, 6.0) == pytest.approx(1.0 / 3.0)  # the same by the pure function
+
+
 def test_stop_outside_fails_under_both_protocols() -> None:
     for protocol in ("end", "stop"):
         m = run(2.0, [(F, 0.25, False, 1.75), (S, 0.0, False, 1.75)], protocol)
@@ -111,6 +122,19 @@ def test_default_interval_stays_in_the_possible_range() -> None:
     s = summarize(values)
     assert 0.0 <= s.ci_low <= s.mean <= s.ci_high <= 1.0
     assert summarize([2.0, 2.0, 2.0]).ci_low == 2.0  # no spread, no interval width
+
+
+def test_bootstrap_interval_of_four_successes_in_five_by_hand() -> None:
+    """Pins the percentile bootstrap's bounds: a clipped normal interval would give 0.408 below."""
+    s = summarize([1.0, 1.0, 1.0, 1.0, 0.0])
+    # Resampled mean k/5, k ~ Bin(5, 0.8): P(k <= 1) = 0.0067 < 0.025 < P(k <= 2) = 0.058, so the 2.5% point is 2/5.
+    assert s.ci_low == pytest.approx(0.4, abs=1e-12)
+    # P(k <= 4) = 1 - 0.8^5 = 0.672 < 0.975, so the 97.5% point is k = 5: 1.0.
+    assert s.ci_high == pytest.approx(1.0, abs=1e-12)
+    assert s.mean == pytest.approx(0.8) and s.n == 5
+    # Normal: 0.8 - 1.96 sqrt(0.2 / 5) = 0.408 (s = sqrt(0.2)); the bootstrap does not give that.
+    assert summarize([1.0, 1.0, 1.0, 1.0, 0.0], method="normal").ci_low == pytest.approx(
+        0.8 - 1.959963984540054 * math.sqrt(0.2 / 5.0))
 
 
 def test_bootstrap_ci_brackets_mean_and_is_deterministic() -> None:

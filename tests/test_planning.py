@@ -128,6 +128,44 @@ def test_point_robot_reaches_target_behind_wall_and_stops_within_1m(steering: st
     assert planner.stats["reused"] > 0  # turning in place re-used fields
 
 
+# Success is judged within 1 m; the planner STOPs 0.1 m (stop_margin_m) inside that.
+STOP_M = 0.9
+PATH_SLACK = 1.25  # forward travel allowed over the geodesic still to go
+# Turns of the hand path from heading 0: to the wall's end, (30.5, 20.5) -> (84, 60.5), is
+# atan2(53.5, 40) = 53 deg, 2 turns left (60 deg); from there to the target, (84, 60.5) ->
+# (31.5, 96.5), atan2(-52.5, 36) = -56 deg, 4 turns right (-60 deg).
+HAND_TURNS = 6
+BAND_CELLS = 4  # the agent's 0.18 m radius in 5 cm cells, rounded up: where it may stand by the target
+
+
+@pytest.mark.parametrize("steering", ["angle", "lookahead"])
+def test_point_robot_on_a_known_map_drives_near_the_geodesic(steering: str) -> None:
+    """With nothing to discover, the forward moves are the path length: a detour, a loop or
+    dithering shows as moves beyond the geodesic that no unseen wall can excuse."""
+    occ, target = wall_world()
+    robot = PointRobot(occ, (30.5, 20.5), 0.0)
+    planner = FMMPlanner(PlannerConfig(steering=steering))
+    results = drive(planner, robot, occ.copy(), target, 300)  # the whole map known from the first step
+    assert results[-1].action == Action.STOP and results[-1].reason == "target_reached"
+    assert robot.collisions == 0  # the known walls, dilated, are what the robot cannot enter
+    # Reference: Dijkstra (tests' own) over the robot's navigable cells (scipy clearance, not
+    # the planner's dilation) plus the cells within 4 cells of the target, where it may finish.
+    band = ndimage.distance_transform_edt(~target) <= BAND_CELLS
+    geo = geodesic_cells(robot.navigable | band, target)
+    start_m = geo[30, 20] * CELL
+    # The two straight legs of the hand path, to the target's centre: 6.52 m; the reference ends
+    # at the band (0.2 m, plus a diagonal's rounding, sooner) and its 8-connected steps add up to 8%.
+    hand_m = (math.hypot(53.5, 40.0) + math.hypot(52.5, 36.0)) * CELL
+    assert hand_m - 0.25 < start_m < 1.08 * hand_m, (start_m, hand_m)
+    to_go_m = start_m - STOP_M  # no stop point is nearer the start than this (triangle inequality)
+    forwards = sum(r.action == Action.MOVE_FORWARD for r in results)
+    assert forwards * STEP <= PATH_SLACK * to_go_m, (forwards, to_go_m)  # 30 moves at most (7.5 m)
+    # Forward moves within the slack, twice the hand path's turns (the angle rule zigzags) and the STOP.
+    assert len(results) <= math.floor(PATH_SLACK * to_go_m / STEP) + 2 * HAND_TURNS + 1  # 43
+    r, c = np.floor(robot.rc).astype(int)
+    assert geo[r, c] * CELL <= 1.0
+
+
 @pytest.mark.parametrize("steering", ["angle", "lookahead"])
 def test_point_robot_bumps_into_unmapped_obstacle_and_goes_round(steering: str) -> None:
     occ = np.zeros((100, 100), dtype=bool)
@@ -197,6 +235,18 @@ def test_unreachable_goal_runs_fallbacks_in_order_then_frontier_then_stop() -> N
     assert planner.collisions.mask.any()  # clearing did not open the way: the evidence is kept
     stg_r, stg_c = result.short_term_goal_rc
     assert max(stg_r, stg_c) > 20  # towards the frontier at row/col 39
+    # The frontier by hand: explored cells next to unexplored ones, row 39 and column 39 of the
+    # 40 x 40 explored square (the map's edge counts as explored; no obstacle there).
+    frontier = [(39, c) for c in range(40)] + [(r, 39) for r in range(40)]
+
+    def to_frontier(rc: tuple[float, float]) -> float:
+        return min(math.hypot(rc[0] - (r + 0.5), rc[1] - (c + 0.5)) for r, c in frontier)
+
+    agent_gap = to_frontier((20.5, 20.5))
+    assert agent_gap == pytest.approx(19.0)  # 39.5 - 20.5, straight down (or right)
+    # Within one 5-cell step the frontier is at best 5 cells nearer: (25, 20), straight down,
+    # since (20, 25), to the right, is one of the collision cells (rows 17..23, columns 24..26).
+    assert to_frontier((stg_r + 0.5, stg_c + 0.5)) == pytest.approx(agent_gap - STEP / CELL)
     everything = np.ones_like(obstacle)
     result = planner.plan(obstacle, goal, (20.5, 20.5), 0.0, True, explored=everything, last_action=Action.TURN_LEFT)
     assert result.attempt_labels[-3:] == ("frontier", "frontier_dilation_1", "nothing_left")

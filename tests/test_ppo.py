@@ -3,10 +3,12 @@ gradient clipping, storage encoding, learning direction and exact resume."""
 
 import io
 
+import numpy as np
 import pytest
 import torch
 
 from objnav.agents.ppo import (
+    ADVANTAGE_EPS,
     PPO,
     RolloutStorage,
     clipped_policy_loss,
@@ -95,6 +97,19 @@ def test_discounted_returns_on_three_steps_with_terminal_by_hand() -> None:
     assert torch.allclose(storage.returns[:, 0], torch.tensor([2.8, 2.0, 6.6, 4.0]))
 
 
+def test_normalised_advantages_on_three_steps_by_hand() -> None:
+    """Standardised with torch's default (unbiased, n - 1) std plus ADVANTAGE_EPS, as SemExp."""
+    storage = three_step_storage()
+    storage.compute_returns(torch.tensor([4.0]), gamma=0.9, gae_lambda=0.8, use_gae=True)
+    raw = np.array([2.12, 1.0, 4.6])  # A0, A1, A2 of the GAE test above
+    # mean 7.72 / 3 = 2.57333; std sqrt((0.45333^2 + 1.57333^2 + 2.02667^2) / 2) = 1.84232
+    expected = (raw - raw.mean()) / (raw.std(ddof=1) + ADVANTAGE_EPS)
+    # (A - 2.57333) / (1.84232 + 1e-5): the reviewer's hand values
+    assert expected == pytest.approx([-0.24607, -0.85399, 1.10006], abs=1e-5)
+    normalised = storage.advantages(normalize=True)[:, 0]
+    assert normalised.tolist() == pytest.approx(expected.tolist(), abs=1e-6)
+
+
 @pytest.mark.parametrize("use_gae", [True, False])
 def test_better_than_expected_reward_gives_positive_advantage(use_gae: bool) -> None:
     storage = RolloutStorage(1, 2, (1, 2, 2), obs_dtype="float32")
@@ -155,6 +170,84 @@ def test_updates_raise_probability_of_high_advantage_action() -> None:
     after = log_probs()
     assert after[0] > before[0] + 0.05
     assert after[0] - after[1] > before[0] - before[1] + 0.1
+
+
+TIED_STEPS, TIED_ENVS = 2, 2
+TIED_VALUE = 0.25  # stored value; a power of two so that reward - value is exact
+ENTROPY_STEP_LR = 1e-3
+ENTROPY_STEP_COEF = 0.1
+ENTROPY_STEP_EPOCHS = 4
+
+
+def one_decision_rollout(policy: SemExpPolicy, advantage: float) -> RolloutStorage:
+    """Every decision ends its episode (mask 0) with reward = value + ``advantage``, so every
+    plain-return advantage is exactly ``advantage``."""
+    storage = RolloutStorage(TIED_STEPS, TIED_ENVS, (CHANNELS, SMALL, SMALL), obs_dtype="float32")
+    gen = torch.Generator().manual_seed(3)
+    shape, ids = (TIED_ENVS, CHANNELS, SMALL, SMALL), torch.zeros(TIED_ENVS, dtype=torch.long)
+    storage.set_initial(torch.rand(shape, generator=gen), ids, ids)
+    value = torch.full((TIED_ENVS,), TIED_VALUE)
+    with torch.no_grad():
+        for t in range(TIED_STEPS):
+            _, action, log_prob = policy.act(decode_obs(storage.obs[t]), ids, ids, generator=gen)
+            storage.insert(torch.rand(shape, generator=gen), ids, ids, action, log_prob, value,
+                           value + advantage, torch.zeros(TIED_ENVS))
+    storage.compute_returns(torch.zeros(TIED_ENVS), 0.99, 0.95, use_gae=False)
+    return storage
+
+
+@pytest.mark.parametrize(("advantage", "normalize"), [(0.0, False), (1.0, True)])
+def test_entropy_bonus_alone_raises_log_std_by_lr_per_step(advantage: float, normalize: bool) -> None:
+    """With every advantage 0 (raw, or a constant standardised to 0) and no value loss, the only
+    gradient is d(-entropy_coef * entropy)/dlog_std = -entropy_coef per dimension (entropy =
+    sum(log_std) + const): Adam then raises log_std by lr per step. A flipped sign lowers it,
+    an ignored coefficient or an unnormalised advantage moves it by another amount."""
+    policy, cfg = small_policy(lr=ENTROPY_STEP_LR, entropy_coef=ENTROPY_STEP_COEF, value_loss_coef=0.0,
+                               ppo_epochs=ENTROPY_STEP_EPOCHS, num_minibatches=1, use_gae=False,
+                               normalize_advantages=normalize)
+    storage = one_decision_rollout(policy, advantage)
+    assert torch.equal(storage.advantages(normalize=False), torch.full((TIED_STEPS, TIED_ENVS), advantage))
+    start = policy.log_std.detach().clone()
+    metrics = PPO(policy, cfg).update(storage)
+    # |grad| = 0.1 * sqrt(2) < max_grad_norm 0.5: no clipping; Adam's step on a constant
+    # gradient g is lr * |g| / (|g| + adam_eps) = 1e-3 * 0.1 / (0.1 + 1e-5), 4 steps.
+    step = cfg.lr * ENTROPY_STEP_COEF / (ENTROPY_STEP_COEF + cfg.adam_eps)
+    assert metrics["grad_norm"] == pytest.approx(ENTROPY_STEP_COEF * 2**0.5, rel=1e-5)
+    assert metrics["action_loss"] == 0.0
+    moved = (policy.log_std.detach() - start).tolist()
+    assert moved == pytest.approx([ENTROPY_STEP_EPOCHS * step] * 2, rel=1e-3)  # +4e-3 per dimension
+
+
+def test_unnormalised_constant_advantage_moves_log_std_otherwise() -> None:
+    """The control of the test above: the same constant advantage 1 left raw gives log_std a
+    policy-loss gradient too, so the flag really reaches the update."""
+    policy, cfg = small_policy(lr=ENTROPY_STEP_LR, entropy_coef=ENTROPY_STEP_COEF, value_loss_coef=0.0,
+                               ppo_epochs=ENTROPY_STEP_EPOCHS, num_minibatches=1, use_gae=False,
+                               normalize_advantages=False)
+    storage = one_decision_rollout(policy, 1.0)
+    start = policy.log_std.detach().clone()
+    PPO(policy, cfg).update(storage)
+    step = cfg.lr * ENTROPY_STEP_COEF / (ENTROPY_STEP_COEF + cfg.adam_eps)
+    moved = (policy.log_std.detach() - start).tolist()
+    assert moved != pytest.approx([ENTROPY_STEP_EPOCHS * step] * 2, rel=1e-2)
+
+
+@pytest.mark.parametrize("value_loss_coef", [0.0, 0.5])
+def test_only_the_value_loss_reaches_the_critic_head(value_loss_coef: float) -> None:
+    """``policy.critic`` (the last linear layer to V) is fed only by the value loss; with
+    value_loss_coef 0 (and no entropy bonus) its gradient is exactly 0, and Adam's step on a
+    zero gradient is 0: bit-identical weights, while the shared trunk and actor still move."""
+    policy, cfg = small_policy(lr=1e-3, value_loss_coef=value_loss_coef, entropy_coef=0.0, num_minibatches=2)
+    storage = RolloutStorage(4, 2, (CHANNELS, SMALL, SMALL))
+    fill_rollout(policy, storage, torch.Generator().manual_seed(2))
+    critic = [p.detach().clone() for p in policy.critic.parameters()]
+    trunk = policy.fc[0].weight.detach().clone()
+    actor = policy.actor_mean.weight.detach().clone()
+    PPO(policy, cfg).update(storage)
+    unchanged = [torch.equal(p, q) for p, q in zip(policy.critic.parameters(), critic)]
+    # coef 0: 0 * dJ_V = 0 everywhere on the head; coef 0.5: the head learns
+    assert unchanged == ([True, True] if value_loss_coef == 0.0 else [False, False])
+    assert not torch.equal(policy.fc[0].weight, trunk) and not torch.equal(policy.actor_mean.weight, actor)
 
 
 def test_state_dict_round_trip_resumes_exactly() -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from pathlib import Path
 
@@ -10,7 +11,7 @@ import pytest
 import torch
 
 from objnav.perception.config import PerceptionConfig, SegmenterTrainConfig
-from objnav.perception.evaluation import MIN_BLOB_PIXELS, CategoryStats, frame_stats, has_false_blob
+from objnav.perception.evaluation import MIN_BLOB_PIXELS, CategoryStats, evaluate, frame_stats, has_false_blob
 from objnav.perception.factory import make_segmenter
 from objnav.perception.learned import LearnedSegmenter, WeightsError, load_weights, save_weights
 from objnav.perception.network import MobileNetV3LRASPP, SegmenterArch
@@ -18,7 +19,7 @@ from objnav.perception.renders import FrameSet, goal_labels
 from objnav.perception.segmenter import GroundTruthSegmenter
 from objnav.perception.training import class_weights, segmentation_loss, train_segmenter
 from objnav.sim.categories import GOAL_CATEGORIES, NUM_GOALS, category_id
-from objnav.types import CameraIntrinsics
+from objnav.types import CameraIntrinsics, Observations
 from segmenter_helpers import H, W, random_frame
 
 pytestmark = pytest.mark.usefixtures("one_thread")
@@ -181,6 +182,17 @@ def test_goal_labels_follow_goal_order() -> None:
     assert goal_labels(sem).tolist() == [[1, 6, 0, 0]]
 
 
+class _FixedMasks(GroundTruthSegmenter):
+    """Returns the same hand-made masks for every frame, so ``evaluate`` scores known pixels."""
+
+    def __init__(self, masks: np.ndarray) -> None:
+        super().__init__()
+        self.masks = masks
+
+    def predict(self, obs: Observations) -> np.ndarray:
+        return self.masks.astype(np.float32)
+
+
 def test_metrics_on_hand_made_frames() -> None:
     labels = np.zeros((30, 40), np.uint8)
     instance = np.zeros((30, 40), np.int32)
@@ -204,6 +216,24 @@ def test_metrics_on_hand_made_frames() -> None:
     assert chair["near_views"] == 1 and chair["near_recall"] == 1.0
     assert chair["views_by_distance"] == [0, 0, 1, 0, 1, 0] and chair["recall_by_distance"][4] == 0.0
     assert tv["fp_frame_share"] == 1.0 and not tv["passes"] and chair["fp_frame_share"] == 0.0
+    # The ratios the report prints, from the counts above: chair 52 tp, 0 fp, 73 fn of 100 + 25 true pixels.
+    assert chair["iou"] == pytest.approx(52 / 125)  # tp / (tp + fp + fn) = 52 / (52 + 0 + 73)
+    assert chair["precision"] == 1.0  # tp / (tp + fp) = 52 / 52: every predicted chair pixel is a chair
+    assert chair["recall"] == pytest.approx(52 / 125)  # tp / (tp + fn) = 52 / 125
+    # Instance 7 (2.5 m, bin [2, 3)): 50 of 100 pixels >= 30%, detected; instance 8 (4.5 m, bin [4, 5)): 2 of 25.
+    assert chair["recall_by_distance"] == [None, None, 1.0, None, 0.0, None]
+    assert chair["passes"]  # near recall 1 of 1 >= 0.7 and 0 of 1 frames with a false blob <= 10%
+    assert stats[5].tp == 0 and stats[5].fp == 24 and stats[5].fn == 0  # 4 x 6 tv pixels, no true tv
+    assert tv["iou"] == 0.0 and tv["precision"] == 0.0  # 0 / (0 + 24 + 0) and 0 / (0 + 24)
+    assert tv["near_views"] == 0 and math.isnan(tv["near_recall"])  # no tv to see: recall undefined, not 1
+    # Pooled over the goal categories: sum tp / sum (tp + fp + fn) = 52 / (125 + 24), only chair
+    # and tv have pixels; the mean of the six per-category IoUs, (52 / 125 + 5 * 0) / 6, differs.
+    frames = FrameSet(np.zeros((1, 30, 40, 3), np.uint8), depth[None].astype(np.float16), labels[None], instance[None],
+                      np.zeros(1, np.int32), ("hand",), 5.0, semantic[None])  # 5 m depth limit: far_m = 4.999 as above
+    metrics = evaluate(_FixedMasks(pred), frames, CameraIntrinsics.from_hfov(40, 30, 79.0), min_score=0.5)
+    assert metrics["pooled_iou"] == pytest.approx(52 / 149)
+    assert metrics["mean_iou"] == pytest.approx(52 / 125 / 6)
+    assert metrics["categories"]["chair"]["iou"] == pytest.approx(52 / 125) and not metrics["all_pass"]
     small = np.zeros((MIN_BLOB_PIXELS, MIN_BLOB_PIXELS), bool)
     small[0, : MIN_BLOB_PIXELS - 1] = True  # one pixel short of a blob
     assert not has_false_blob(small, np.zeros_like(small))
