@@ -186,6 +186,18 @@ def test_ppo_trains_end_to_end(root: Path, tmp_path: Path) -> None:
     assert ckpt.kind == "semexp" and ckpt.replay_file is None and "policy" in ckpt.learner
     assert ckpt.learner["num_updates"] == len(rows)
     assert (tmp_path / "learning_curve.png").read_bytes()[:8] == PNG_MAGIC
+    # It learnt: Adam took ppo_epochs x minibatches steps an update (the run's config says how
+    # many minibatches its streams give), and the weights left the seeded initialisation.
+    from objnav.train.ppo_trainer import PpoLearner
+
+    run_cfg = resolve_config(cfg, "semexp")
+    fresh = PpoLearner(run_cfg, policy_channels(run_cfg.mapping))
+    steps_per_update = run_cfg.semexp.ppo_epochs * run_cfg.semexp.minibatches_for(run_cfg.train.workers)
+    adam_steps = {int(v["step"]) for v in ckpt.learner["optimizer"]["state"].values()}
+    assert adam_steps == {steps_per_update * len(rows)}, adam_steps
+    moved = [name for name, w in fresh.policy.state_dict().items()
+             if w.is_floating_point() and not torch.equal(w, ckpt.learner["policy"][name].to(w.dtype))]
+    assert "critic.weight" in moved and "actor_mean.weight" in moved and "log_std" in moved, moved
 
 
 def test_cli_train_errors(tmp_path: Path) -> None:
