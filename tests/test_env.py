@@ -159,6 +159,26 @@ def test_twelve_left_turns_return_heading_and_pose_frame(scenes: Path) -> None:
     assert env.agent_pose.x == pytest.approx(wx)
 
 
+def test_right_turns_are_clockwise_in_the_pose_frame(scenes: Path) -> None:
+    """TURN_RIGHT is its own action: -30 deg (CW) in the start frame, not a left turn."""
+    heading = 0.7
+    env = make_env(scenes, [ep("r0", "room.glb", (2.525, 2.525, 0.0), heading)])
+    env.reset()
+    thetas = [run(env, [R])[1] and env._observe()["pose"][2] for _ in range(3)]
+    assert thetas[0] == pytest.approx(-math.pi / 6, abs=1e-5)
+    assert thetas[2] == pytest.approx(-math.pi / 2, abs=1e-5)
+    assert env.agent_pose.theta == pytest.approx(heading - math.pi / 2, abs=1e-9)  # the world heading too
+    # A right turn then a step: (0.25 cos 30, -0.25 sin 30) = (0.2165, -0.125) in the start frame.
+    env.reset()
+    env.step(R)
+    obs, *_ = env.step(F)
+    c, s = math.cos(math.radians(30)), math.sin(math.radians(30))
+    np.testing.assert_allclose(obs["pose"], [0.25 * c, -0.25 * s, -math.radians(30)], atol=1e-5)
+    world = heading - math.radians(30)  # in the world the step runs along heading 0.7 - 30 deg
+    assert env.agent_pose.x == pytest.approx(2.525 + 0.25 * math.cos(world), abs=1e-9)
+    assert env.agent_pose.y == pytest.approx(2.525 + 0.25 * math.sin(world), abs=1e-9)
+
+
 def test_observations_match_spaces_and_sensors(scenes: Path) -> None:
     env = make_env(scenes, [ep("c0")])
     obs, _ = env.reset()

@@ -140,7 +140,17 @@ def test_unreadable_and_missing_files(tmp_path: Path) -> None:
 from objnav.sim.navgrid import NavGrid  # noqa: E402
 from objnav.task.goals import GoalIndex  # noqa: E402
 from objnav.task.sampling import category_quota, sample_episodes  # noqa: E402
+from scipy.spatial import cKDTree  # noqa: E402
 from scenes_helpers import make_room_scene  # noqa: E402
+
+# The documented start rules (README "The dataset", objnav.task.sampling): geodesic start
+# distance in [1.5, 30] m; a start with geodesic/Euclidean < 1.05 is kept with probability
+# 0.5, else re-drawn; the 50th draw is kept whatever it is.
+MIN_START_M, MAX_START_M = 1.5, 30.0
+STRAIGHT_RATIO = 1.05
+STRAIGHT_KEEP_PROB = 0.5
+MAX_DRAWS = 50
+STRAIGHT_SAMPLE_EPISODES = 2000  # a tenth of a second; 4 standard errors are then 0.041
 
 
 @pytest.fixture(scope="module")
@@ -198,6 +208,50 @@ def test_sampled_episodes_obey_the_rules(house, tmp_path: Path) -> None:
     save_episodes(path, eps)
     back = load_episodes(path, navgrids={"val/two_rooms.glb": grid})
     assert [e.episode_id for e in back] == [e.episode_id for e in eps]
+
+
+def _expected_straight_share(p: float, q: float, max_draws: int) -> float:
+    """Share of straight episodes when each draw is straight with probability p.
+
+    A draw is kept if it is not straight (1 - p) or, being straight, with probability q;
+    a straight draw dropped (r = p (1 - q)) leads to the next draw, and draw ``max_draws``
+    is kept as it comes: P = p q (1 + r + ... + r^(max_draws - 2)) + r^(max_draws - 1) p.
+    Without the cap this is p q / (p q + 1 - p) (p / (2 - p) for q = 1/2).
+    """
+    r = p * (1.0 - q)
+    return p * q * (1.0 - r ** (max_draws - 1)) / (1.0 - r) + r ** (max_draws - 1) * p
+
+
+def test_straight_starts_are_kept_half_the_time(house) -> None:
+    """The tv's starts mix straight and detour cells; only the rejection rule gives ~0.31."""
+    scene, grid = house
+    reg = GoalIndex(scene, grid).region("tv")
+    geo = reg.field_m
+    cand = grid.navigable & np.isfinite(geo) & (geo >= MIN_START_M) & (geo <= MAX_START_M)
+    # Euclidean start distance by hand: cell centre to the nearest region cell centre.
+    euc, _ = cKDTree(grid.cell_to_world(np.argwhere(reg.region))).query(grid.cell_to_world(np.argwhere(cand)))
+    np.testing.assert_allclose(reg.euclidean_field()[cand], euc, atol=1e-5)
+    p = float(np.mean(geo[cand] / euc < STRAIGHT_RATIO))
+    assert 0.3 < p < 0.7  # a real mix (0.473 here): rejection or none differ by 0.16
+    expected = _expected_straight_share(p, STRAIGHT_KEEP_PROB, MAX_DRAWS)
+    assert expected == pytest.approx(p / (2.0 - p), abs=1e-12)  # the cap (r^49 ~ 1e-31) is moot here
+    eps = sample_episodes(scene, grid, STRAIGHT_SAMPLE_EPISODES, np.random.default_rng(0), categories=["tv"])
+    share = float(np.mean([e.geodesic_distance / e.euclidean_distance < STRAIGHT_RATIO for e in eps]))
+    bound = 4.0 * math.sqrt(expected * (1.0 - expected) / len(eps))
+    assert abs(share - expected) < bound, (share, expected, p)
+
+
+def test_a_house_of_only_straight_starts_still_yields_episodes(house) -> None:
+    """Every chair start is straight (p = 1): each draw is re-drawn half the time, the 50th kept."""
+    scene, grid = house
+    reg = GoalIndex(scene, grid).region("chair")
+    geo = reg.field_m
+    cand = grid.navigable & np.isfinite(geo) & (geo >= MIN_START_M) & (geo <= MAX_START_M)
+    euc, _ = cKDTree(grid.cell_to_world(np.argwhere(reg.region))).query(grid.cell_to_world(np.argwhere(cand)))
+    assert np.all(geo[cand] / euc < STRAIGHT_RATIO)
+    assert _expected_straight_share(1.0, STRAIGHT_KEEP_PROB, MAX_DRAWS) == pytest.approx(1.0)
+    eps = sample_episodes(scene, grid, 20, np.random.default_rng(0), categories=["chair"])
+    assert len(eps) == 20 and all(e.geodesic_distance / e.euclidean_distance < STRAIGHT_RATIO for e in eps)
 
 
 def test_start_off_navigable_area_is_an_error(house, tmp_path: Path) -> None:

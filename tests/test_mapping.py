@@ -69,6 +69,25 @@ def test_single_pixel_lands_in_hand_computed_cell(pose, depth, u, cell) -> None:
     assert float(state.maps[0, FIRST_CATEGORY:].sum()) == 0.0
 
 
+# The body's obstacle band is floor + 0.1 m <= z <= 0.88 m (Embodiment: obstacle_min_height_m,
+# agent_height_m), inclusive at both ends (SemanticMapper._band). Heights 2 cm either side of each
+# edge: a band shifted or widened by more than that flips one of them.
+BAND_PROBES = [(0.08, False), (0.12, True), (0.86, True), (0.92, False)]
+
+
+@pytest.mark.parametrize("height, obstacle", BAND_PROBES)
+def test_obstacle_band_edges_at_hand_chosen_heights(height: float, obstacle: bool) -> None:
+    """A point exactly at camera height (a level ray) is an obstacle only inside the body's band."""
+    # SMALL's centre row has ray y = 0 and the camera is level, so the point's z is the camera height
+    assert SMALL.pixel_rays()[1, 1].tolist() == pytest.approx([0.0, 0.0, 1.0])
+    mapper = SemanticMapper(hand_cfg())
+    state = _update(mapper, mapper.new_state(1), _one_pixel(2.0, v=1, u=1), (0.01, 0.01, 0.0),
+                    camera=CameraPose(height_m=height))
+    cell = (240, 280)  # (2.01, 0.01)
+    assert _cells(state.maps[0, EXPLORED]) == {cell}  # seen at every height: explored
+    assert _cells(state.maps[0, OBSTACLE]) == ({cell} if obstacle else set())
+
+
 def _wall_and_floor_depth(wall_x: float, intr: CameraIntrinsics, height: float) -> np.ndarray:
     """z-depth of a fronto-parallel wall ``wall_x`` ahead above a floor ``height`` below the camera."""
     ry = intr.pixel_rays()[..., 1]

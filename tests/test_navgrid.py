@@ -57,6 +57,38 @@ def test_obstacle_band_and_floor_height() -> None:
     assert raised.area_m2 == pytest.approx(grid.area_m2)
 
 
+# Thin boxes 1-2 cm either side of the band's edges (floor + 0.1 m, floor + 0.88 m; geometry
+# touching [lo, hi] blocks, raster.band_cells): (z range, blocks). Footprints 0.4 m square.
+THIN_BOXES = [
+    ((0.08, 0.09), False),  # below the floor clearance: stepped over
+    ((0.89, 0.95), False),  # above the agent's height: walked under
+    ((0.11, 0.13), True),
+    ((0.85, 0.87), True),
+]
+THIN_BOX_CORNERS = [(0.8, 1.0), (2.8, 1.0), (0.8, 3.5), (2.8, 3.5)]  # (x, y) of each lower-left corner
+THIN_BOX_SIDE = 0.4
+
+
+@pytest.mark.parametrize("floor_height", [0.0, 1.0])
+def test_thin_boxes_at_the_band_edges_block_or_not(floor_height: float) -> None:
+    """The band is measured from the floor: 1-2 cm outside it is free, 1-2 cm inside blocks."""
+    objects = [("rug", (x, y, z0), (x + THIN_BOX_SIDE, y + THIN_BOX_SIDE, z1))
+               for ((z0, z1), _), (x, y) in zip(THIN_BOXES, THIN_BOX_CORNERS)]
+    scene = make_room_scene(4.0, 6.0, objects=objects)
+    grid = NavGrid.from_scene(_shift_up(scene, floor_height) if floor_height else scene)
+    assert grid.floor_height == floor_height
+    at = lambda x, y: bool(grid.is_navigable(np.array([x, y])))  # noqa: E731
+    m = 1.6 * CELL  # as in test_obstacle_band_and_floor_height
+    for (_, blocks), (x, y) in zip(THIN_BOXES, THIN_BOX_CORNERS):
+        cx, top = x + THIN_BOX_SIDE / 2, y + THIN_BOX_SIDE
+        centre = tuple(grid.world_to_cell(np.array([cx, y + THIN_BOX_SIDE / 2])))
+        assert bool(grid.obstacle[centre]) == blocks, (x, y)
+        assert at(cx, y + THIN_BOX_SIDE / 2) != blocks, (x, y)
+        # within the agent radius of the box's far edge: blocked only by a blocking box
+        assert at(cx, top + R - m) != blocks, (x, y)
+        assert at(cx, top + R + m), (x, y)
+
+
 def _shift_up(scene, dz: float):
     from dataclasses import replace
 

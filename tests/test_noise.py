@@ -23,7 +23,7 @@ from objnav.sim.gltf_io import save_scene
 from objnav.task.env import ObjectNavEnv
 from objnav.task.episodes import Episode
 from objnav.task.motion import Pose2D
-from objnav.task.noise import ActuationNoise, DepthNoise, PoseSensor, truncated_normal
+from objnav.task.noise import ActuationNoise, DepthNoise, PoseSensor, episode_streams, truncated_normal
 from objnav.task.robot_config import (
     ActuationNoiseConfig,
     DepthNoiseConfig,
@@ -39,6 +39,8 @@ DRAWS = 20000
 SE_TOLERANCE = 4.5  # standard errors allowed between an empirical moment and its expectation
 STEP_M, TURN_RAD = 0.25, math.radians(30.0)
 NEAR, FAR = 0.5, 5.0
+SMALL_SIM = dataclasses.replace(CFG.sim, width=32, height=24)  # env tests of motion and pose, not of images
+EDGE_SIDE_PX, EDGE_LENGTH_PX = 8, 20000  # a depth edge between two 8-pixel bands, 20000 pixels long
 
 
 def truncnorm_moments(mean: float, var: float, low: float | None = None) -> tuple[float, float]:
@@ -166,6 +168,48 @@ def test_pixel_jitter_reads_across_an_edge_as_often_as_set() -> None:
     assert set(np.unique(out)) == {1.0, 2.0}
 
 
+def edge_crossings(cfg: DepthNoiseConfig, axis: int) -> np.ndarray:
+    """Whether each pixel beside a 1 m | 2 m edge across ``axis`` reads the other side's depth.
+
+    The edge lies between indices EDGE_SIDE_PX - 1 and EDGE_SIDE_PX of ``axis``; the depth is
+    constant along the other axis, so only the jitter along ``axis`` can cross it.
+    """
+    bands = np.where(np.arange(2 * EDGE_SIDE_PX) < EDGE_SIDE_PX, 1.0, 2.0).astype(np.float32)
+    depth = np.repeat(bands[:, None], EDGE_LENGTH_PX, axis=1)  # the edge across rows
+    if axis == 1:
+        depth = np.ascontiguousarray(depth.T)
+    out = DepthNoise(cfg, (NEAR, FAR)).apply(depth, np.random.default_rng(6 + axis))
+    assert set(np.unique(out)) == {1.0, 2.0}
+    if axis == 1:
+        out = out.T
+    return np.concatenate([out[EDGE_SIDE_PX - 1] == 2.0, out[EDGE_SIDE_PX] == 1.0])
+
+
+@pytest.mark.parametrize("axis, multiplier", [(0, 1.0), (0, 2.0), (1, 2.0)])
+def test_pixel_jitter_moves_rows_too_and_scales_with_the_multiplier(axis: int, multiplier: float) -> None:
+    """Each axis has its own jitter of pixel_jitter_std_px * multiplier (std 0.25 px here).
+
+    A pixel next to the edge reads the other side when its shift rounds past it, shift > 0.5
+    px (towards the edge): P = norm.sf(0.5 / (0.25 m)) = 0.0228 at m = 1, 0.159 at m = 2.
+    """
+    plain = DepthNoiseConfig(enabled=True, multiplier=multiplier, disparity_std=0.0, disparity_step=0.0,
+                             dropout_border=(0, 0, 0, 0))
+    crossed = edge_crossings(plain, axis)
+    expected = stats.norm.sf(0.5 / (multiplier * plain.pixel_jitter_std_px))
+    assert expected == pytest.approx({1.0: 0.02275, 2.0: 0.15866}[multiplier], abs=1e-5)
+    se = math.sqrt(expected * (1.0 - expected) / crossed.size)  # Bernoulli pixels, independent shifts
+    assert crossed.mean() == pytest.approx(expected, abs=SE_TOLERANCE * se)
+
+
+def test_depth_multiplier_scales_the_disparity_noise() -> None:
+    """Multiplier 2 doubles the disparity error: std 2 * 0.027778 = 0.055556 at any depth."""
+    doubled = DepthNoiseConfig(enabled=True, multiplier=2.0, disparity_step=0.0, pixel_jitter_std_px=0.0,
+                               dropout_border=(0, 0, 0, 0))
+    z, k = 2.5, doubled.disparity_constant
+    out = DepthNoise(doubled, (NEAR, FAR)).apply(flat(z), np.random.default_rng(8)).astype(np.float64)
+    assert_moments((k / out - k / z).ravel(), 0.0, 2.0 * doubled.disparity_std)
+
+
 # ------------------------------------------------------------------ pose sensor
 def test_odometry_drift_is_a_random_walk_of_the_set_errors() -> None:
     cfg = PoseNoiseConfig(enabled=True, multiplier=2.0, forward_std=(0.003, 0.002, 0.0))
@@ -184,6 +228,40 @@ def test_odometry_drift_is_a_random_walk_of_the_set_errors() -> None:
     stopped.update(Action.STOP, (0.0, 0.0, 0.0), np.random.default_rng(0))
     assert (stopped.estimate == 0).all()
     assert not PoseSensor(dataclasses.replace(cfg, multiplier=0.0)).active
+
+
+def test_odometry_error_is_added_in_the_body_frame() -> None:
+    """Facing world +y, the forward axis's error is a random walk along world y, none along x."""
+    sigma, runs, steps = 0.003, 1000, 16
+    cfg = PoseNoiseConfig(enabled=True, forward_std=(sigma, 0.0, 0.0), turn_left_std=(0.0, 0.0, 0.0))
+    errors = np.empty((runs, steps, 3))
+    for r in range(runs):
+        sensor, rng = PoseSensor(cfg), np.random.default_rng(200 + r)
+        for _ in range(3):  # exact turns to heading pi/2
+            sensor.update(Action.TURN_LEFT, (0.0, 0.0, TURN_RAD), rng)
+        for t in range(steps):
+            sensor.update(Action.MOVE_FORWARD, (STEP_M, 0.0, 0.0), rng)
+            errors[r, t] = sensor.estimate - (0.0, STEP_M * (t + 1), math.pi / 2)
+    assert np.abs(errors[:, :, 0]).max() < 1e-9  # world x: cos(pi/2) of the along error
+    assert np.abs(errors[:, :, 2]).max() < 1e-12
+    for n in (1, 4, 16):
+        assert_moments(errors[:, n - 1, 1], 0.0, sigma * math.sqrt(n))
+
+
+def test_turn_yaw_errors_follow_the_left_and_right_settings() -> None:
+    """Left and right turns have their own yaw stds: n turns drift by sigma_turn * sqrt(n)."""
+    s_left, s_right, runs, turns = 0.001, 0.003, 2000, 12
+    cfg = PoseNoiseConfig(enabled=True, forward_std=(0.0, 0.0, 0.0), turn_left_std=(0.0, 0.0, s_left),
+                          turn_right_std=(0.0, 0.0, s_right))
+    for action, turn, sigma in ((Action.TURN_LEFT, TURN_RAD, s_left), (Action.TURN_RIGHT, -TURN_RAD, s_right)):
+        yaw = np.empty(runs)
+        for r in range(runs):
+            sensor, rng = PoseSensor(cfg), np.random.default_rng(300 + r)
+            for _ in range(turns):
+                sensor.update(action, (0.0, 0.0, turn), rng)
+            assert (sensor.estimate[:2] == 0).all()
+            yaw[r] = math.remainder(sensor.estimate[2] - turns * turn, 2 * math.pi)  # 12 turns: a full circle
+        assert_moments(yaw, 0.0, sigma * math.sqrt(turns))
 
 
 # ------------------------------------------------------------------ the env
@@ -281,6 +359,52 @@ def test_noisy_motion_still_collides_and_pose_drift_grows(scenes: Path) -> None:
                 drift[seed, 0 if t + 1 == 10 else 1] = err
     assert collisions > 0
     assert drift[:, 1].mean() > 1.5 * drift[:, 0].mean() > 0
+
+
+def test_odometry_integrates_the_clipped_move_not_the_command(scenes: Path) -> None:
+    """Into a wall the sensor reads where the robot went (near-zero sensor error), not 0.25 m a step."""
+    tiny = (1e-12, 1e-12, 1e-12)
+    robot = RobotConfig(pose=PoseNoiseConfig(enabled=True, forward_std=tiny, turn_left_std=tiny, turn_right_std=tiny))
+    assert PoseSensor(robot.pose).active  # the observation is odometry, not the true pose
+    start = (1.025, 1.025)
+    env = make_env(scenes, robot, [episode(start=start, heading=math.pi)], sim=SMALL_SIM)  # facing the x = 0 wall
+    env.reset(seed=0, options={"episode_index": 0})
+    collided = []
+    for t in range(6):  # 1.025 -> 0.775 -> 0.525 -> 0.275 -> clipped about a radius from the wall
+        obs, _, _, _, info = env.step(Action.MOVE_FORWARD)
+        collided.append(info["collided"])
+        p = env.agent_pose
+        # Start frame facing world -x: x = 1.025 - world x, y = 1.025 - world y.
+        true = (start[0] - p.x, start[1] - p.y, 0.0)
+        np.testing.assert_allclose(obs["pose"], true, atol=1e-6)
+    assert collided == [False] * 3 + [True] * 3
+    grid = env.houses.get(env.episodes[0].scene_id).navgrid
+    sample = grid.cell_m / 4  # the segment sampling of objnav.task.motion
+    assert grid.is_navigable(np.array([p.x, p.y])) and not grid.is_navigable(np.array([p.x - sample, p.y]))
+    assert 0.18 - grid.cell_m <= p.x < 0.275 - sample and p.y == pytest.approx(start[1], abs=1e-9)
+    assert obs["pose"][0] <= start[0] - (0.18 - grid.cell_m) < 6 * STEP_M - 0.6  # the commands would read 1.5 m
+
+
+def test_env_moves_by_the_executed_actuation_in_the_body_frame(scenes: Path) -> None:
+    """The true pose follows the episode's own actuation draws: along, leftward and yaw, signs included."""
+    robot = RobotConfig(seed=11, actuation=LOCOBOT.actuation)  # depth and pose exact
+    env = make_env(scenes, robot, sim=SMALL_SIM)
+    ep, seed = env.episodes[0], 5
+    env.reset(seed=seed, options={"episode_index": 0})
+    rng = episode_streams(robot.seed, ep.scene_id, ep.episode_id, seed, 0).actuation  # the env's first reset
+    model = ActuationNoise(robot.actuation)
+    x, y, h = ep.start_position[0], ep.start_position[1], ep.start_heading
+    plan = [(Action.MOVE_FORWARD, STEP_M, 0.0), (Action.TURN_LEFT, 0.0, TURN_RAD),
+            (Action.MOVE_FORWARD, STEP_M, 0.0), (Action.TURN_RIGHT, 0.0, -TURN_RAD)]
+    for action, forward, turn in plan:  # in the open: nothing clips the motion
+        a, l, w = model.executed(forward, turn, rng)
+        assert abs(l) > 1e-3 and abs(w - turn) > 1e-3  # the draws exercise the sideways and yaw errors
+        x, y, h = x + math.cos(h) * a - math.sin(h) * l, y + math.sin(h) * a + math.cos(h) * l, h + w
+        _, _, _, _, info = env.step(action)
+        p = env.agent_pose
+        assert not info["collided"]
+        assert (p.x, p.y) == pytest.approx((x, y), abs=1e-9)
+        assert math.remainder(p.theta - h, 2 * math.pi) == pytest.approx(0.0, abs=1e-9)
 
 
 def test_profiles_keep_the_robot_exact_and_the_overlay_turns_it_on() -> None:

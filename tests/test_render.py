@@ -28,6 +28,9 @@ EYE = 0.88  # camera height above the floor
 SMALL = CameraIntrinsics.from_hfov(160, 120, HFOV)
 LARGE = CameraIntrinsics.from_hfov(640, 480, HFOV)
 GREY = (200, 200, 200)
+TEXTURE_NOISE = 0.03  # the renderer's default rgb_noise
+TEXTURE_GAIN_STEP = 0.025  # gains 0.55 .. 1.3 in 31 levels
+NEAR_WALL_M = 1.0
 
 _BOX_CORNERS = np.array(
     [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], dtype=float
@@ -154,6 +157,21 @@ def test_texture_noise_is_small_deterministic_and_seeded():
     np.testing.assert_array_equal(noisy, again)
     other_seed = Renderer(scene, SMALL, rgb_noise=0.03, seed=1).render(0.0, 0.0, 0.0, EYE).rgb
     assert not np.array_equal(other_seed, noisy)
+    # The noise level itself, not only its bound: a plain face's gain is 1 + 0.03 N(0, 1) (clipped
+    # at +-1 sd), rounded to levels 0.025 apart with 1.0 a level, so a pixel reads brighter than
+    # clean when the noise exceeds half a step, 0.0125 / 0.03 = 0.417 sd (darker likewise).
+    near = wall_scene(NEAR_WALL_M)
+    clean = Renderer(near, SMALL, rgb_noise=0.0).render(0.0, 0.0, 0.0, EYE).rgb.astype(float)
+    noisy = Renderer(near, SMALL, rgb_noise=TEXTURE_NOISE).render(0.0, 0.0, 0.0, EYE).rgb.astype(float)
+    assert float(clean.min()) * TEXTURE_GAIN_STEP > 1.0  # one level apart is a different uint8
+    share = 0.5 * math.erfc(TEXTURE_GAIN_STEP / 2 / TEXTURE_NOISE / math.sqrt(2))  # normal tail
+    assert share == pytest.approx(0.3385, abs=1e-4)
+    # at 1 m a pixel spans 1.03 cm (> a 1 cm texel) and the view 1.64 x 1.23 m, under 2 x 1 periods
+    # of the 1.28 m pattern: no texel is seen by more than 2 pixels, so n_eff >= pixels / 2
+    n_eff = SMALL.width * SMALL.height / 2
+    tol = 4 * math.sqrt(share * (1 - share) / n_eff)  # 4 standard errors: 0.019
+    assert abs(float((noisy > clean).mean()) - share) <= tol
+    assert abs(float((noisy < clean).mean()) - share) <= tol
 
 
 def test_miss_is_void_zero_far_and_background():

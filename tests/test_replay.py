@@ -23,16 +23,27 @@ def _frame_id(obs: torch.Tensor) -> int:
     return int((bits << np.arange(32)).sum())
 
 
-def _fill(buf: ReplayBuffer, episodes: list[int], first_id: int = 0, stream: int = 0) -> dict[int, tuple]:
-    """Episodes of the given lengths; frame ids count up; returns id -> (next id, terminal)."""
+NUM_GOALS = 6
+
+
+def _changing_goal(frame_id: int) -> int:
+    """A goal that differs between consecutive frames (a relabelled or switched target)."""
+    return frame_id % NUM_GOALS
+
+
+def _fill(buf: ReplayBuffer, episodes: list[int], first_id: int = 0, stream: int = 0,
+          goal_changes: bool = False) -> dict[int, tuple]:
+    """Episodes of the given lengths; frame ids count up; returns id -> (next id, terminal, goal,
+    next goal). The goal is the episode's, or with ``goal_changes`` the frame's ``_changing_goal``."""
     expected = {}
     fid = first_id
     for ep, length in enumerate(episodes):
-        buf.start_episode(_frame(fid), goal=ep % 6, stream=stream)
+        goal_of = _changing_goal if goal_changes else (lambda _, g=ep % NUM_GOALS: g)
+        buf.start_episode(_frame(fid), goal=goal_of(fid), stream=stream)
         for t in range(length):
             terminal = t == length - 1 and ep % 2 == 0  # odd episodes end by the step limit
-            buf.add([fid / 1e4, -fid / 1e4], float(fid), _frame(fid + 1), ep % 6, terminal, stream=stream)
-            expected[fid] = (fid + 1, terminal, ep % 6)
+            buf.add([fid / 1e4, -fid / 1e4], float(fid), _frame(fid + 1), goal_of(fid + 1), terminal, stream=stream)
+            expected[fid] = (fid + 1, terminal, goal_of(fid), goal_of(fid + 1))
             fid += 1
         fid += 1  # the final observation starts no transition
     return expected
@@ -43,12 +54,12 @@ def _check_pairs(buf: ReplayBuffer, expected: dict[int, tuple], draws: int = 400
     seen = set()
     for i in range(draws):
         fid = _frame_id(batch.obs[i])
-        nxt, terminal, goal = expected[fid]
+        nxt, terminal, goal, next_goal = expected[fid]
         assert _frame_id(batch.next_obs[i]) == nxt
         assert batch.not_done[i].item() == (0.0 if terminal else 1.0)
         assert batch.reward[i].item() == float(fid)
         np.testing.assert_allclose(batch.action[i].numpy(), [fid / 1e4, -fid / 1e4], rtol=1e-6)
-        assert batch.goal[i].item() == goal == batch.next_goal[i].item()
+        assert batch.goal[i].item() == goal and batch.next_goal[i].item() == next_goal
         seen.add(fid)
     return seen
 
@@ -71,20 +82,34 @@ def test_wrap_around_drops_broken_pairs_and_keeps_the_rest() -> None:
     assert set(newest) <= seen and min(expected) not in seen
 
 
+def test_next_goal_is_the_goal_stored_with_the_next_observation() -> None:
+    """g' belongs to s', not to s: with the goal changing every step the two always differ."""
+    buf = ReplayBuffer(100, SHAPE, verbose=False)
+    expected = _fill(buf, [5, 3, 7, 1], goal_changes=True)
+    assert all(goal != next_goal for _, _, goal, next_goal in expected.values())
+    assert _check_pairs(buf, expected) == set(expected)
+    wrapped = ReplayBuffer(20, SHAPE, extra_frames=3, verbose=False)
+    expected = _fill(wrapped, [6, 4, 9, 5, 7, 3, 8], goal_changes=True)
+    assert len(_check_pairs(wrapped, expected, draws=600)) >= 15
+
+
 def test_interleaved_streams_keep_their_own_successors() -> None:
     buf = ReplayBuffer(200, SHAPE, verbose=False)
     buf.start_episode(_frame(1000), 0, stream=0)
-    buf.start_episode(_frame(2000), 1, stream=1)
+    buf.start_episode(_frame(2000), 3, stream=1)
     expected = {}
     for t in range(10):
         for stream, base in ((0, 1000), (1, 2000)):
-            buf.add([0.0, 0.0], float(base + t), _frame(base + t + 1), stream, False, stream=stream)
-            expected[base + t] = (base + t + 1, False, stream)
+            goal = 3 * stream + t % 3  # per stream 0, 1, 2, 0, ... or 3, 4, 5, 3, ...
+            next_goal = 3 * stream + (t + 1) % 3
+            buf.add([0.0, 0.0], float(base + t), _frame(base + t + 1), next_goal, False, stream=stream)
+            expected[base + t] = (base + t + 1, goal, next_goal)
     batch = buf.sample(200)
     for i in range(200):
         fid = _frame_id(batch.obs[i])
-        assert _frame_id(batch.next_obs[i]) == expected[fid][0]
-        assert batch.goal[i].item() == expected[fid][2]
+        nxt, goal, next_goal = expected[fid]
+        assert _frame_id(batch.next_obs[i]) == nxt
+        assert batch.goal[i].item() == goal and batch.next_goal[i].item() == next_goal
 
 
 def test_binary_channels_round_trip_exactly_and_fractional_ones_to_a_255th() -> None:
