@@ -19,7 +19,8 @@ Distances are between cell centres: target cells read 0, an edge neighbour one c
 The zero level set is placed on the edge neighbours of the targets (phi = Euclidean
 distance to the nearest target centre minus one cell), which keeps the first-order start
 error small: against straight-line distances in the open, mean +0.7 cm, worst +1.6 cm /
--0.7 cm, at most 2.5 % beyond 0.5 m (Dijkstra on an 8-connected grid errs up to 8 %).
+-0.7 cm, at most 2.5 % beyond 0.5 m (Dijkstra on an 8-connected grid errs up to 8 %); a
+target of a few cells (a 0.1 m view-point disc) can read about 0.8 cm short at 0.9 m.
 Around an eroded wall end (3-5 m paths, vs the taut-string length by hand) the grid path
 is 1.2 to 4.6 cm longer (at most 1.3 %); the eroded edge itself is exact to half a cell.
 Unreachable or non-navigable cells read ``np.inf``.
