@@ -28,8 +28,30 @@ def test_profiles_load_with_their_resolutions() -> None:
 
 
 def test_override_applies_and_is_typed() -> None:
+    from objnav.config import flatten, to_dict
+
     cfg = load_config("cpu", overrides=["sim.width=320", "task.allow_sliding=true"])
     assert cfg.sim.width == 320 and cfg.task.allow_sliding is True
+    # Every other setting keeps the profile's value (a section is merged key by key, not replaced):
+    # by hand, the keys the two overrides name and nothing else.
+    mine, profile = flatten(to_dict(cfg)), flatten(to_dict(load_config("cpu")))
+    assert sorted(k for k in profile if mine[k] != profile[k]) == ["sim.width", "task.allow_sliding"]
+    assert set(mine) == set(profile)
+
+
+def test_layers_profile_then_user_file_then_overrides(tmp_path: Path) -> None:
+    from objnav.config import flatten, to_dict
+
+    mine = tmp_path / "mine.yaml"
+    mine.write_text("sim:\n  width: 200\n")
+    profile = flatten(to_dict(load_config("cpu")))
+    assert profile["sim.width"] == 160  # cpu.yaml's sim.width
+    from_file = flatten(to_dict(load_config("cpu", config_file=mine)))
+    assert from_file["sim.width"] == 200  # the file's value over the profile's
+    assert sorted(k for k in profile if from_file[k] != profile[k]) == ["sim.width"]  # the file's one key only
+    both = flatten(to_dict(load_config("cpu", config_file=mine, overrides=["sim.width=320"])))
+    assert both["sim.width"] == 320  # the override is applied after the file: it wins
+    assert sorted(k for k in profile if both[k] != profile[k]) == ["sim.width"]
 
 
 def test_unknown_key_in_user_file_names_file_and_key(tmp_path: Path) -> None:

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import shutil
+import subprocess
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from objnav.task.metrics import Outcome, summarize
 import pytest
@@ -130,6 +133,20 @@ def test_summary_is_the_mean_of_the_log(walker_run: Path) -> None:
     assert f"| DTS (m, geodesic) | {summary['dts']['mean']:.3f} [" in md
     assert summary["agent"] == "walker" and summary["split"] == TINY.name and summary["profile"] == "cpu"
     assert summary["machine"]["cpus"] >= 1 and "command" in summary and "git_commit" in summary
+    assert summary["machine"]["cpus"] == os.cpu_count()  # this process's core count
+    assert summary["machine"]["torch"] == torch.__version__  # the torch this process imported
+    repo = Path(__file__).resolve().parents[1]
+    try:
+        head = subprocess.run(["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True, text=True)
+    except OSError:  # no git on this machine
+        head = None
+    if head is None or head.returncode != 0:
+        pytest.skip(f"{repo} is not a git checkout: git_commit has no HEAD to compare with")
+    assert summary["git_commit"] == head.stdout.strip()  # HEAD of the checkout the package runs from
+    # Dirty: tracked files under src/objnav changed since HEAD (untracked files and tests/ do not count).
+    status = subprocess.run(["git", "-C", str(repo), "status", "--porcelain", "--untracked-files=no", "--",
+                             "src/objnav"], capture_output=True, text=True, check=True)
+    assert summary["git_dirty"] is bool(status.stdout.strip())
 
 
 def test_paired_episodes_for_every_agent(root: Path, cfg: Config, walker_run: Path, tmp_path: Path) -> None:

@@ -12,20 +12,23 @@ import pytest
 from objnav.config import to_dict
 from objnav.eval.results import EpisodeLog
 from objnav.experiments import TABLES, ExperimentError, run_table
-from objnav.experiments.report import _average, _spread_lines
+from objnav.experiments.report import _average, _bar_chart, _Run, _spread_lines, _trailing_mean, _training_lines
 from objnav.eval.harness import evaluate
 from objnav.experiments.runner import (POLICY_FILE, finished_evaluation, part_config, run_folder, table_frames,
                                        trained_frames)
 from objnav.experiments.status import status_markdown, table_status, write_so_far
 from objnav.experiments.seeds import minus_fixed, seed_lines, seed_mean, seed_summary, welch_difference
-from objnav.experiments.specs import GT_DRQ, OURS, PLAIN_DRQ, SEEDS_PER_ROW, TABLE2_SPLITS, Budget
+from objnav.experiments.specs import GT_DRQ, METRICS, OURS, PLAIN_DRQ, SEEDS_PER_ROW, TABLE2_SPLITS, Budget
 from objnav.train.config import load_config
+from objnav.train.metrics_log import TrainingSummary
 from train_helpers import TINY, TRAIN_SPLIT, VAL_SPLIT
 
 DATASET_SPLITS = [TRAIN_SPLIT, VAL_SPLIT]
 pytestmark = pytest.mark.usefixtures("one_thread")
 
 FRAMES = 80  # one round of two 40-step episodes
+# Student's t at 0.975 from printed tables: Welch's df of 98/19 = 5.16 lies between them.
+T_975_DF5, T_975_DF6 = 2.5706, 2.4469
 
 
 def without(record: dict) -> dict:
@@ -137,6 +140,23 @@ def test_seed_statistics_against_hand_computed_intervals() -> None:
     assert seed_mean([0.4])["ci95"] == [None, None] and welch_difference([0.4], [0.3, 0.5])["ci95"] == [None, None]
 
 
+def test_welchs_interval_takes_each_groups_own_spread_and_the_welch_satterthwaite_df() -> None:
+    """Unequal sizes and spreads, where Welch's interval and the pooled Student-t one differ:
+    the pooled variance (0.07) and df 6 would give 0.1 +- 0.473 instead."""
+    from scipy import stats as scipy_stats
+
+    w = welch_difference([0.5, 0.6, 0.7], [0.1, 0.3, 0.5, 0.7, 0.9])
+    assert w["mean"] == pytest.approx(0.1)  # 0.6 - 0.5
+    # Variances of the means: 0.01 / 3 = 1/300 and (0.16 + 0.04 + 0 + 0.04 + 0.16) / 4 / 5 = 1/50; se^2 = 7/300.
+    # df = (7/300)^2 / ((1/300)^2 / 2 + (1/50)^2 / 4) = (49/90000) / (19/180000) = 98/19.
+    assert w["df"] == pytest.approx(98 / 19)
+    t = float(scipy_stats.t.ppf(0.975, 98 / 19))  # the reference quantile, cross-checked against the tables
+    assert T_975_DF6 < t < T_975_DF5 and t == pytest.approx(2.54709, abs=1e-5)
+    half = t * (7 / 300) ** 0.5  # 2.54709 x 0.152753 = 0.389075
+    assert w["ci95"] == pytest.approx([0.1 - half, 0.1 + half], abs=1e-9)
+    assert w["ci95"] == pytest.approx([-0.289075, 0.489075], abs=1e-6)  # the hand values
+
+
 def test_the_seeds_tables_summary_reads_each_rows_mean() -> None:
     spec = TABLES["seeds"]
     (ours_label, ours), (other_label, other) = spec.seed_groups
@@ -178,6 +198,12 @@ def test_the_seeds_table_is_written_with_its_summary_over_seeds(tmp_path: Path) 
     text = md.read_text()
     assert md.name == "seeds.md" and "Over the seeds" in text and "Welch" in text
     assert "| SemExp | 0.579 | 0.280 | 2.050 |" in text  # the paper's Table I beside it
+    # Ours (row 0) wins [T, T, T, F], seed 1 (row 1) [T, F, F, F]; ours minus it per episode: success 0, 1, 1, 0,
+    # a resampled mean k/4, k ~ Bin(4, 1/2): P(k = 0) = 1/16 > 0.025, P(k <= 3) = 15/16 < 0.975: [0, 1].
+    # SPL (0.5 a win): 0, 0.5, 0.5, 0 -> 0.25 [0, 0.5]; DTS (2 m a loss): 0, -2, -2, 0 -> -1 [-2, 0].
+    differences = text.split("Paired differences")[1].split("Over the seeds")[0]
+    assert ("| Our framework (DrQ), seed 1 | 0.500 [0.000, 1.000] | 0.250 [0.000, 0.500] | -1.000 [-2.000, 0.000] |"
+            in differences.splitlines())
     doc = json.loads((tmp_path / "seeds.json").read_text())
     ours_label, ours = spec.seed_groups[0]
     expected = sum(next(r for r in doc["rows"] if r["part"] == n)["success"]["mean"] for n in ours) / len(ours)
@@ -188,6 +214,48 @@ def test_the_seeds_table_is_written_with_its_summary_over_seeds(tmp_path: Path) 
                                                           for m in ("success", "spl", "dts")}}
     assert "![seeds of each group](seeds_groups.png)" in text
     assert (tmp_path / "seeds_groups.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_training_table_times_a_run_by_its_running_seconds() -> None:
+    """A run stopped for a while (paused_s) took its wall time less the pause: its minutes and
+    frames/s from its wall time would halve its speed."""
+    run = _Run("DrQ", [], TrainingSummary(800, 24, 960.0, (0.5, None, 0.3, 1.0), paused_s=480.0))
+    lines = _training_lines({Path("r"): run})
+    # 960 - 480 = 480 s running: 8.0 min, 800 / 480 = 1.67 frames/s; a quarter without a round is n/a.
+    assert lines[-1] == "| DrQ | 800 | 24 | 8.0 | 1.7 | 0.50 / n/a / 0.30 / 1.00 |"
+    assert lines[-3] == "| Row | Frames | Updates | Minutes | Frames/s | Train success by quarter |"
+    assert _training_lines({Path("r"): _Run("Random", [], None)}) == []  # no metrics log: no training table
+
+
+def test_the_training_success_curve_is_a_trailing_mean_from_the_first_round() -> None:
+    """Each point averages itself and up to n - 1 rounds before it, so the curve starts at the first round."""
+    # Windows by hand: [1], [1, 0], [1, 0, 0], [0, 0, 1], [0, 1, 1], [1, 1, 1].
+    assert _trailing_mean([1, 0, 0, 1, 1, 1], 3) == pytest.approx([1, 1 / 2, 1 / 3, 1 / 3, 2 / 3, 1])
+    assert _trailing_mean([0.2, 0.4], 1) == pytest.approx([0.2, 0.4])  # a window of one is the values
+
+
+def test_the_bar_charts_error_bars_are_the_intervals_offsets_from_the_mean(tmp_path: Path,
+                                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    """matplotlib's xerr is the length below and above each bar: the interval's bounds passed
+    as they are would draw a whisker from 0.6 - 0.4 to 0.6 + 0.9."""
+    from matplotlib.axes import Axes
+
+    calls: list[tuple[list[int], list[float], list[list[float]]]] = []
+    barh = Axes.barh
+    monkeypatch.setattr(Axes, "barh", lambda ax, y, width, **kw: (calls.append((list(y), list(width), kw["xerr"])),
+                                                                   barh(ax, y, width, **kw))[1])
+    parts = {p.name: p for p in TABLES["table1"].parts}
+    with_interval = {"mean": 0.6, "ci95": [0.4, 0.9]}
+    without_interval = {"mean": 0.3, "ci95": [None, None]}  # under 2 episodes: no bounds
+    rows = [{"part": parts["drq"], "summary": {m: with_interval for m, _ in METRICS}},
+            {"part": parts["random"], "summary": {m: without_interval for m, _ in METRICS}}]
+    _bar_chart(TABLES["table1"], rows, tmp_path / "bars.png", "Table I")
+    assert len(calls) == len(METRICS)  # one panel a metric
+    for y, width, (below, above) in calls:
+        assert y == [0, 1] and width == pytest.approx([0.6, 0.3])
+        assert below == pytest.approx([0.2, 0.0])  # 0.6 - 0.4; no interval: no bar below
+        assert above == pytest.approx([0.3, 0.0])  # 0.9 - 0.6; no interval: none above
+    assert (tmp_path / "bars.png").read_bytes()[:8] == PNG_MAGIC
 
 
 def test_average_row_is_the_per_episode_mean_of_the_splits() -> None:

@@ -1,14 +1,21 @@
-"""``objnav experiment --status``: a row's state, its time left and the work left, from hand-made rows."""
+"""``objnav experiment --status``: a row's state, its time left and the work left, from hand-made rows
+(and hand-written evaluation folders where the choice of rows to time one by is the point)."""
 
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 
 import pytest
 
 from objnav.experiments import TABLES
 from objnav.experiments.status import PartStatus, status_markdown, work_left
+from train_helpers import VAL_SPLIT
+
+DATASET_SPLITS = [VAL_SPLIT]  # the plan an evaluation's episodes are counted against
+PLANNED = VAL_SPLIT.episodes_per_house  # its one house's 2 episodes
+FRAMES = 80  # the runs' budget (--frames): an evaluation folder of 80 frames or more is of a trained run
 
 
 def test_a_rows_state_follows_its_training_then_its_evaluation() -> None:
@@ -83,6 +90,42 @@ def test_an_evaluations_time_left_goes_by_the_same_episodes_in_finished_evaluati
     row = PartStatus(split2, None, 120099, 120000, None, 600, 1000, False, True, None, None, 4.8, left_s=2400.0)
     assert row.evaluation_left(2) == "about 20 min left with 2 workers"  # 2400 s of one worker, two at a time
     assert work_left([row], workers=2)[0] == pytest.approx(1200.0)
+
+
+def test_an_evaluations_time_left_goes_only_by_finished_evaluations_of_its_kind(root: Path, tmp_path: Path) -> None:
+    """DrQ with ground-truth perception evaluates DrQ's own run, but its episodes cost otherwise
+    (no segmenter): DrQ's finished times, at its pace, would say 3 s left where its own say 1 s."""
+    from objnav.eval.plan import episode_key, select_episodes
+    from objnav.eval.results import record_line
+    from objnav.experiments.status import table_status
+    from objnav.task.dataset import load_split
+
+    out, runs = tmp_path / "paper", tmp_path / "runs"
+    first, second = (episode_key(ep) for ep in select_episodes(load_split(root, VAL_SPLIT), PLANNED))
+
+    def evaluation(folder: str, seconds: dict[tuple[str, str], float], finished: bool) -> None:
+        """An evaluation folder of DrQ's run with these episodes' wall seconds (and its summary when finished)."""
+        path = out / "evals" / folder
+        path.mkdir(parents=True)
+        records = [{"episode_id": episode, "scene_id": scene, "category": "bed", "success": False, "spl": 0.0,
+                    "softspl": 0.0, "dts": 2.0, "path_length": 4.0, "collisions": 0, "steps": 40,
+                    "start_distance": 2.0, "stop_called": False, "seconds": s}
+                   for (scene, episode), s in seconds.items()]
+        (path / "episodes.jsonl").write_bytes(b"".join(record_line(r) for r in records))
+        (path / "run.json").write_text(json.dumps({"checkpoint": str(runs / "cpu" / "drq" / "last.pt")}))
+        if finished:
+            (path / "summary.json").write_text("{}")  # the status reads only that it is written
+
+    evaluation(f"drq-{FRAMES}f", {first: 10.0, second: 30.0}, finished=True)
+    evaluation(f"drq_gt-{FRAMES}f", {first: 1.0}, finished=False)
+    rows = table_status("table1", "cpu", out, runs_dir=runs, parts=["drq", "drq_gt"], frames=FRAMES,
+                        episodes_per_scene=PLANNED, root=root, eval_split=VAL_SPLIT)
+    drq, gt = rows
+    assert (drq.state, gt.state) == ("done", "evaluating") and drq.eval_kind != gt.eval_kind
+    assert (gt.episodes, gt.planned, gt.episode_s) == (1, PLANNED, 1.0)
+    assert gt.left_s is None  # no finished evaluation of its own kind to go by
+    # Its second episode at its own mean so far, 1 s, one worker: 1 s. (DrQ's as its peer: pace 1 / 10, x 30 s = 3 s.)
+    assert work_left(rows, 1) == (pytest.approx(1.0), [])
 
 
 def test_the_work_left_times_each_row_at_its_own_rate_else_at_its_kinds() -> None:

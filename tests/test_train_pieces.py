@@ -166,3 +166,12 @@ def test_training_summary_by_quarter_of_frames() -> None:
     assert t.success_by_quarter == pytest.approx((0.5, 0.5, 0.3, 1.0))
     assert summarize_training(rows[:1]).success_by_quarter == (None, None, None, 0.0)
     assert summarize_training([]) is None
+    # Uneven rounds: a row goes to quarter ceil(4 * frames / 800) - 1 (ends 200/400/600/800 frames, an end inclusive)
+    # and a quarter reads the mean of its rows, not its last row nor the rows split into four by count.
+    uneven = [{"frames": f, "train_success": s} for f, s in ((100, 0.0), (150, 1.0), (200, 1.0), (300, 0.0),
+                                                              (700, 1.0), (800, 0.5))]
+    u = summarize_training(uneven)
+    assert (u.frames, u.updates, u.wall_s) == (800, 0, 0.0)  # the last row's frames; no updates or wall_s logged
+    # q1: 100, 150, 200 -> (0 + 1 + 1) / 3; q2: 300 -> 0; q3: no row in (400, 600]; q4: 700, 800 -> (1 + 0.5) / 2
+    assert u.success_by_quarter[2] is None
+    assert u.success_by_quarter == pytest.approx((2 / 3, 0.0, None, 0.75))
