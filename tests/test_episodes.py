@@ -222,16 +222,21 @@ def _expected_straight_share(p: float, q: float, max_draws: int) -> float:
     return p * q * (1.0 - r ** (max_draws - 1)) / (1.0 - r) + r ** (max_draws - 1) * p
 
 
+def _candidate_ratios(scene, grid, category: str) -> np.ndarray:
+    """Geodesic / Euclidean start distance of every candidate start cell of ``category``,
+    the Euclidean one by hand: cell centre to the nearest region cell centre."""
+    reg = GoalIndex(scene, grid).region(category)
+    geo = reg.field_m
+    cand = grid.navigable & np.isfinite(geo) & (geo >= MIN_START_M) & (geo <= MAX_START_M)
+    euc, _ = cKDTree(grid.cell_to_world(np.argwhere(reg.region))).query(grid.cell_to_world(np.argwhere(cand)))
+    np.testing.assert_allclose(reg.euclidean_field()[cand], euc, atol=1e-5)
+    return geo[cand] / euc
+
+
 def test_straight_starts_are_kept_half_the_time(house) -> None:
     """The tv's starts mix straight and detour cells; only the rejection rule gives ~0.31."""
     scene, grid = house
-    reg = GoalIndex(scene, grid).region("tv")
-    geo = reg.field_m
-    cand = grid.navigable & np.isfinite(geo) & (geo >= MIN_START_M) & (geo <= MAX_START_M)
-    # Euclidean start distance by hand: cell centre to the nearest region cell centre.
-    euc, _ = cKDTree(grid.cell_to_world(np.argwhere(reg.region))).query(grid.cell_to_world(np.argwhere(cand)))
-    np.testing.assert_allclose(reg.euclidean_field()[cand], euc, atol=1e-5)
-    p = float(np.mean(geo[cand] / euc < STRAIGHT_RATIO))
+    p = float(np.mean(_candidate_ratios(scene, grid, "tv") < STRAIGHT_RATIO))
     assert 0.3 < p < 0.7  # a real mix (0.473 here): rejection or none differ by 0.16
     expected = _expected_straight_share(p, STRAIGHT_KEEP_PROB, MAX_DRAWS)
     assert expected == pytest.approx(p / (2.0 - p), abs=1e-12)  # the cap (r^49 ~ 1e-31) is moot here
@@ -244,11 +249,7 @@ def test_straight_starts_are_kept_half_the_time(house) -> None:
 def test_a_house_of_only_straight_starts_still_yields_episodes(house) -> None:
     """Every chair start is straight (p = 1): each draw is re-drawn half the time, the 50th kept."""
     scene, grid = house
-    reg = GoalIndex(scene, grid).region("chair")
-    geo = reg.field_m
-    cand = grid.navigable & np.isfinite(geo) & (geo >= MIN_START_M) & (geo <= MAX_START_M)
-    euc, _ = cKDTree(grid.cell_to_world(np.argwhere(reg.region))).query(grid.cell_to_world(np.argwhere(cand)))
-    assert np.all(geo[cand] / euc < STRAIGHT_RATIO)
+    assert np.all(_candidate_ratios(scene, grid, "chair") < STRAIGHT_RATIO)
     assert _expected_straight_share(1.0, STRAIGHT_KEEP_PROB, MAX_DRAWS) == pytest.approx(1.0)
     eps = sample_episodes(scene, grid, 20, np.random.default_rng(0), categories=["chair"])
     assert len(eps) == 20 and all(e.geodesic_distance / e.euclidean_distance < STRAIGHT_RATIO for e in eps)
