@@ -112,6 +112,8 @@ def test_planner_records_collision_only_after_a_blocked_forward() -> None:
 
 
 # ----------------------------------------------------------------------------- driving
+KNOWN_MAP_MAX_STEPS = 43  # the wall world's known-map bound (test_point_robot_on_a_known_map_...)
+FULL_TURN_STEPS = 12  # 360 deg in 30 deg turns
 @pytest.mark.parametrize("steering", ["angle", "lookahead"])
 def test_point_robot_reaches_target_behind_wall_and_stops_within_1m(steering: str) -> None:
     occ, target = wall_world()
@@ -124,7 +126,9 @@ def test_point_robot_reaches_target_behind_wall_and_stops_within_1m(steering: st
     r, c = np.floor(robot.rc).astype(int)
     assert geo[r, c] * CELL <= 1.0
     assert robot.rc[1] > 60  # it went round the wall: the target is on the other side
-    assert len(results) < 150
+    # The known-map bound of the next test (43 steps) plus one full turn (12 turns of 30 deg)
+    # for re-planning when the wall comes into view (33-35 steps measured).
+    assert len(results) <= KNOWN_MAP_MAX_STEPS + FULL_TURN_STEPS
     assert planner.stats["reused"] > 0  # turning in place re-used fields
 
 
@@ -161,7 +165,8 @@ def test_point_robot_on_a_known_map_drives_near_the_geodesic(steering: str) -> N
     forwards = sum(r.action == Action.MOVE_FORWARD for r in results)
     assert forwards * STEP <= PATH_SLACK * to_go_m, (forwards, to_go_m)  # 30 moves at most (7.5 m)
     # Forward moves within the slack, twice the hand path's turns (the angle rule zigzags) and the STOP.
-    assert len(results) <= math.floor(PATH_SLACK * to_go_m / STEP) + 2 * HAND_TURNS + 1  # 43
+    bound = math.floor(PATH_SLACK * to_go_m / STEP) + 2 * HAND_TURNS + 1
+    assert bound == KNOWN_MAP_MAX_STEPS and len(results) <= bound
     r, c = np.floor(robot.rc).astype(int)
     assert geo[r, c] * CELL <= 1.0
 
