@@ -18,6 +18,7 @@ from typing import Any
 import pytest
 import torch
 
+import objnav.train.checkpoint as train_checkpoint
 import objnav.train.loop as train_loop
 from objnav.checkpoints import atomic_save, read_checkpoint
 from objnav.config import from_dict
@@ -145,4 +146,30 @@ def test_a_failed_last_checkpoint_keeps_the_previous_one_and_its_replay(root: Pa
     assert ckpt.replay_file == first["replay_file"] and (tmp_path / ckpt.replay_file).is_file()
     learner = DrqLearner(from_dict(type(cfg), ckpt.config), ckpt.in_channels)
     load_replay(learner.replay, tmp_path / ckpt.replay_file, ckpt.frames)
+    assert learner.replay.writes > 0
+
+
+def test_a_failed_replay_save_keeps_the_previous_checkpoint_and_its_replay(root: Path, tmp_path: Path,
+                                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    """The run's second replay file fails to write: last.pt must still be the first checkpoint,
+    naming the first replay (a checkpoint written before its replay would name a missing file)."""
+    cfg = drq_config(FRAMES, "train.eval_every_frames=0", f"train.checkpoint_every_frames={EVERY_ROUND}",
+                     "train.save_replay=true")
+    replays: list[Path] = []
+
+    def second_replay_fails(obj: dict[str, Any], path: Path) -> None:
+        replays.append(Path(path))
+        if len(replays) == 2:
+            raise enospc()
+        atomic_save(obj, path)
+
+    monkeypatch.setattr(train_checkpoint, "atomic_save", second_replay_fails)
+    with pytest.raises(OSError):
+        train("drq", cfg, tmp_path, plot=False, **train_kwargs(root))
+    monkeypatch.undo()
+    assert len(replays) == 2 and not replays[1].exists()
+    ckpt = read_checkpoint(tmp_path / LAST_CHECKPOINT)
+    assert tmp_path / ckpt.replay_file == replays[0] and replays[0].is_file()
+    learner = DrqLearner(from_dict(type(cfg), ckpt.config), ckpt.in_channels)
+    load_replay(learner.replay, replays[0], ckpt.frames)
     assert learner.replay.writes > 0
