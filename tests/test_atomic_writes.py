@@ -121,55 +121,52 @@ def test_a_checkpoint_save_that_fails_keeps_the_old_file(tmp_path: Path, monkeyp
     assert sorted(tmp_path.iterdir()) == [target]
 
 
-def test_a_failed_last_checkpoint_keeps_the_previous_one_and_its_replay(root: Path, tmp_path: Path,
-                                                                        monkeypatch: pytest.MonkeyPatch) -> None:
-    """The run's second last.pt fails: the first one and the replay file it names must survive."""
+def run_with_second_save_failing(module: Any, root: Path, run_dir: Path,
+                                 monkeypatch: pytest.MonkeyPatch) -> tuple[list[tuple[Any, Path]], Any]:
+    """A tiny DrQ run, a checkpoint (and replay file) every round, whose second call of
+    ``module.atomic_save`` fails with ENOSPC; returns the calls (object, path) and the config."""
     cfg = drq_config(FRAMES, "train.eval_every_frames=0", f"train.checkpoint_every_frames={EVERY_ROUND}",
                      "train.save_replay=true")
-    payloads: list[dict[str, Any]] = []
+    calls: list[tuple[Any, Path]] = []
 
-    def second_save_fails(obj: dict[str, Any], path: Path) -> None:
-        payloads.append(obj)
-        if len(payloads) == 2:
+    def second_save_fails(obj: Any, path: Path) -> None:
+        calls.append((obj, Path(path)))
+        if len(calls) == 2:
             raise enospc()
         atomic_save(obj, path)
 
-    monkeypatch.setattr(train_loop, "atomic_save", second_save_fails)
+    monkeypatch.setattr(module, "atomic_save", second_save_fails)
     with pytest.raises(OSError):
-        train("drq", cfg, tmp_path, plot=False, **train_kwargs(root))
+        train("drq", cfg, run_dir, plot=False, **train_kwargs(root))
     monkeypatch.undo()
-    assert len(payloads) == 2
-    first = payloads[0]
-    assert first["replay_file"] is not None and payloads[1]["replay_file"] != first["replay_file"]
-    ckpt = read_checkpoint(tmp_path / LAST_CHECKPOINT)
-    assert ckpt.frames == first["counters"]["frames"] < payloads[1]["counters"]["frames"]
-    assert ckpt.replay_file == first["replay_file"] and (tmp_path / ckpt.replay_file).is_file()
+    assert len(calls) == 2
+    return calls, cfg
+
+
+def assert_resumable_from_first_replay(run_dir: Path, cfg: Any, replay: Path) -> None:
+    """last.pt names ``replay``, which exists and loads into a fresh learner's buffer."""
+    ckpt = read_checkpoint(run_dir / LAST_CHECKPOINT)
+    assert run_dir / ckpt.replay_file == replay and replay.is_file()
     learner = DrqLearner(from_dict(type(cfg), ckpt.config), ckpt.in_channels)
-    load_replay(learner.replay, tmp_path / ckpt.replay_file, ckpt.frames)
+    load_replay(learner.replay, replay, ckpt.frames)
     assert learner.replay.writes > 0
+
+
+def test_a_failed_last_checkpoint_keeps_the_previous_one_and_its_replay(root: Path, tmp_path: Path,
+                                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The run's second last.pt fails: the first one and the replay file it names must survive."""
+    calls, cfg = run_with_second_save_failing(train_loop, root, tmp_path, monkeypatch)
+    (first, _), (second, _) = calls
+    assert first["replay_file"] is not None and second["replay_file"] != first["replay_file"]
+    assert read_checkpoint(tmp_path / LAST_CHECKPOINT).frames == first["counters"]["frames"] < second["counters"]["frames"]
+    assert_resumable_from_first_replay(tmp_path, cfg, tmp_path / first["replay_file"])
 
 
 def test_a_failed_replay_save_keeps_the_previous_checkpoint_and_its_replay(root: Path, tmp_path: Path,
                                                                           monkeypatch: pytest.MonkeyPatch) -> None:
     """The run's second replay file fails to write: last.pt must still be the first checkpoint,
     naming the first replay (a checkpoint written before its replay would name a missing file)."""
-    cfg = drq_config(FRAMES, "train.eval_every_frames=0", f"train.checkpoint_every_frames={EVERY_ROUND}",
-                     "train.save_replay=true")
-    replays: list[Path] = []
-
-    def second_replay_fails(obj: dict[str, Any], path: Path) -> None:
-        replays.append(Path(path))
-        if len(replays) == 2:
-            raise enospc()
-        atomic_save(obj, path)
-
-    monkeypatch.setattr(train_checkpoint, "atomic_save", second_replay_fails)
-    with pytest.raises(OSError):
-        train("drq", cfg, tmp_path, plot=False, **train_kwargs(root))
-    monkeypatch.undo()
-    assert len(replays) == 2 and not replays[1].exists()
-    ckpt = read_checkpoint(tmp_path / LAST_CHECKPOINT)
-    assert tmp_path / ckpt.replay_file == replays[0] and replays[0].is_file()
-    learner = DrqLearner(from_dict(type(cfg), ckpt.config), ckpt.in_channels)
-    load_replay(learner.replay, replays[0], ckpt.frames)
-    assert learner.replay.writes > 0
+    calls, cfg = run_with_second_save_failing(train_checkpoint, root, tmp_path, monkeypatch)
+    (_, first_replay), (_, second_replay) = calls
+    assert not second_replay.exists()
+    assert_resumable_from_first_replay(tmp_path, cfg, first_replay)
