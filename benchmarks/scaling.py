@@ -80,9 +80,9 @@ def train_case(backend: Backend, workers: int, frames: int, max_steps: int, root
     with tempfile.TemporaryDirectory(prefix="scaling_train_") as out:
         s = train("drq", cfg, out, root=root, train_split="val", progress=False, tensorboard=False, plot=False,
                   notice=lambda m: None, backend=backend)
-    return {"case": "train", "backend": backend.kind.value, "workers": workers, "frames": s["frames"],
-            "episodes": s["episodes"], "decisions": s["decisions"], "frames_per_s": s["train_frames_per_s"],
-            "collect_frames_per_s": s["frames"] / s["collect_seconds"]}
+    return {"case": "train", "backend": backend.kind.value, "workers": workers, "frames": s.frames,
+            "episodes": s.episodes, "decisions": s.decisions, "frames_per_s": s.train_frames_per_s,
+            "collect_frames_per_s": s.frames / s.collect_seconds}
 
 
 def eval_overhead(backend: Backend, per_scene: int, max_steps: int, root: Path) -> dict[str, Any]:

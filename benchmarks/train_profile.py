@@ -34,10 +34,13 @@ import tempfile
 import time
 from collections import defaultdict
 from pathlib import Path
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import objnav.train.workers as workers_mod
 from objnav.eval.provenance import short_commit
+
+if TYPE_CHECKING:  # the package is imported in main(), after the timers are set
+    from objnav.train.api import TrainResult
 
 TOP_FUNCTIONS = 25
 
@@ -235,15 +238,15 @@ def main() -> None:
             print(_top_functions([prof_dir / "main.prof"], "learner process"))
             print(_top_functions(sorted(prof_dir.glob("worker_*.prof")), "worker processes (summed)"))
         if args.json:
-            args.json.write_text(json.dumps({"summary": summary, "main": main_timers.as_dict(),
+            args.json.write_text(json.dumps({"summary": summary.as_dict(), "main": main_timers.as_dict(),
                                              "workers": worker_numbers}, indent=1))
 
 
-def _report(summary: dict[str, Any], main: dict[str, Any], workers: list[dict[str, Any]], args: Any) -> str:
-    frames = summary["frames"]
-    lines = [f"{args.agent} x{args.workers}, {frames} frames, {summary['episodes']} episodes, "
-             f"{summary['decisions']} decisions, {summary['updates']} updates, {summary['rounds']} rounds; "
-             f"{summary['train_frames_per_s']:.1f} frames/s over the rounds",
+def _report(summary: TrainResult, main: dict[str, Any], workers: list[dict[str, Any]], args: Any) -> str:
+    frames = summary.frames
+    lines = [f"{args.agent} x{args.workers}, {frames} frames, {summary.episodes} episodes, "
+             f"{summary.decisions} decisions, {summary.updates} updates, {summary.rounds} rounds; "
+             f"{summary.train_frames_per_s:.1f} frames/s over the rounds",
              "", "| process | stage | calls | ms total / frame | ms per call |", "|---|---|---:|---:|---:|"]
     for name in sorted(main["seconds"]):
         s, n = main["seconds"][name], main["calls"].get(name, 0)

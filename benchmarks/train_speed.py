@@ -56,6 +56,12 @@ def parse_case(case: str) -> tuple[str, int, int | None]:
     return kind, int(streams), int(processes) if processes else None
 
 
+def _fields(result: object) -> dict:
+    """A ``train()`` result's figures by name: a ``TrainResult`` here, a dict from commits
+    before it (``--compare`` runs an older ``src`` through this same function)."""
+    return result if isinstance(result, dict) else result.as_dict()  # type: ignore[attr-defined]
+
+
 def measure(kind: str, workers: int, frames: int, profile: str, root: Path, overrides: list[str],
             processes: int | None = None) -> dict:
     shape = [f"train.workers={workers}"] + ([] if processes is None else [f"train.processes={processes}"])
@@ -64,7 +70,8 @@ def measure(kind: str, workers: int, frames: int, profile: str, root: Path, over
     load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="train_speed_") as out:
         start = time.perf_counter()
-        s = train(kind, cfg, out, root=root, progress=False, tensorboard=False, plot=False, notice=lambda m: None)
+        s = _fields(train(kind, cfg, out, root=root, progress=False, tensorboard=False, plot=False,
+                          notice=lambda m: None))
         total = time.perf_counter() - start
     rounds_s = s["frames"] / s["train_frames_per_s"]
     return {

@@ -258,7 +258,7 @@ def test_training_on_ray_equals_the_local_backend(session, root: Path, tmp_path:
     kwargs = {**train_kwargs(root), "train_split": SPLIT}
     local = train("drq", cfg, tmp_path / "local", **kwargs)
     remote = train("drq", cfg, tmp_path / "ray", backend=RAY, **kwargs)
-    assert local["frames"] == remote["frames"] >= TRAIN_FRAMES and local["updates"] == remote["updates"] > 0
+    assert local.frames == remote.frames >= TRAIN_FRAMES and local.updates == remote.updates > 0
     rows = [[without(r) for r in read_metrics(tmp_path / name / "metrics.csv")] for name in ("local", "ray")]
     assert rows[0] == rows[1]
     a, b = (read_checkpoint(tmp_path / name / "last.pt").learner for name in ("local", "ray"))

@@ -178,9 +178,14 @@ def test_seed_decisions_take_uniform_random_goals(root: Path) -> None:
 
 def test_ppo_trains_end_to_end(root: Path, tmp_path: Path) -> None:
     cfg = tiny_config("train.total_frames=80", "train.eval_every_frames=0")
-    summary = train("semexp", cfg, tmp_path, **train_kwargs(root))
+    result = train("semexp", cfg, tmp_path, **train_kwargs(root))
     rows = read_metrics(tmp_path / "metrics.csv")
-    assert summary["updates"] == rows[-1]["updates"] == len(rows) >= 1
+    assert result.updates == rows[-1]["updates"] == len(rows) >= 1
+    # The result's counters are the last row's, its files where the run wrote them.
+    assert (result.frames, result.episodes, result.rounds) == (rows[-1]["frames"], rows[-1]["episodes"], rows[-1]["rounds"])
+    assert result.frames >= 80 and result.paused_s == 0.0 and result.last_eval_frames == -1  # no periodic evaluation
+    assert result.checkpoint == tmp_path / LAST_CHECKPOINT and result.learning_curve == tmp_path / "learning_curve.png"
+    assert result.as_dict()["checkpoint"] == str(tmp_path / LAST_CHECKPOINT)  # JSON-ready
     assert all(r["value_loss"] is not None and r["critic_loss"] is None for r in rows)
     ckpt = read_checkpoint(tmp_path / LAST_CHECKPOINT)
     assert ckpt.kind == "semexp" and ckpt.replay_file is None and "policy" in ckpt.learner

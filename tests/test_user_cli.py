@@ -215,19 +215,27 @@ def test_gymnasium_make_passes_check_env_and_runs_a_frontier_episode(tmp_path: P
 
 
 def test_train_on_a_users_scenes_and_episodes(tmp_path: Path) -> None:
-    from objnav.train.api import train
-    from train_helpers import tiny_config
+    """``objnav train --scenes --episodes`` end to end: the run is written, its printed totals are
+    its metrics log's last row, and the user's folder is left byte for byte."""
+    from objnav.train.metrics_log import read_metrics
+    from train_helpers import TINY
 
     data, scenes, split = _user_folder(tmp_path)
     before = _tree_digest(data)
-    cfg = tiny_config("train.total_frames=120", "train.eval_every_frames=0", "train.workers=1",
-                      "drq.seed_decisions=4")
+    run = tmp_path / "run"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UnknownCategoryWarning)
-        summary = train("drq", cfg, tmp_path / "run", episodes=split, scenes=scenes, progress=False,
-                        tensorboard=False, plot=False, notice=lambda s: None)
-    assert summary["frames"] >= 120 and summary["episodes"] >= 1
-    assert (tmp_path / "run" / "last.pt").is_file() and (tmp_path / "run" / "episodes.checked.json.gz").is_file()
+        result = runner.invoke(app, ["train", "--agent", "drq", "--out", str(run), "--scenes", str(scenes),
+                                     "--episodes", str(split), "--quiet", "--no-tensorboard", *TINY,
+                                     "train.total_frames=120", "train.eval_every_frames=0", "train.workers=1",
+                                     "drq.seed_decisions=4"])
+    assert result.exit_code == 0, result.output
+    last = read_metrics(run / "metrics.csv")[-1]
+    assert last["frames"] >= 120 and last["episodes"] >= 1
+    assert (f"drq: {last['frames']} frames, {last['episodes']} episodes, {last['decisions']} decisions, "
+            f"{last['updates']} updates in ") in result.output
+    assert f"wrote {run / 'last.pt'} (the run's result), {run / 'metrics.csv'}, {run / 'learning_curve.png'}" in result.output
+    assert (run / "last.pt").is_file() and (run / "episodes.checked.json.gz").is_file()
     assert _tree_digest(data) == before
 
 

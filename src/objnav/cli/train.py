@@ -81,15 +81,15 @@ def train_command(
         if value is not None:  # one at a time: an error names the option that brought it
             cfg = with_changes(cfg, "train", {key: value}, f"{flag} {value}")
     with user_errors():
-        summary = train(agent, cfg, out, root=root, resume=resume, overwrite=overwrite, progress=not quiet,
-                        tensorboard=not no_tensorboard, notice=typer.echo, backend=where, **user)
-    rate = summary["train_frames_per_s"]
-    typer.echo(f"{agent}: {summary['frames']} frames, {summary['episodes']} episodes, {summary['decisions']} "
-               f"decisions, {summary['updates']} updates in {summary['wall_s'] / 60:.1f} min"
-               + (f", {summary['paused_s'] / 60:.1f} of them stopped" if summary["paused_s"] else "")
+        result = train(agent, cfg, out, root=root, resume=resume, overwrite=overwrite, progress=not quiet,
+                       tensorboard=not no_tensorboard, notice=typer.echo, backend=where, **user)
+    rate = result.train_frames_per_s
+    typer.echo(f"{agent}: {result.frames} frames, {result.episodes} episodes, {result.decisions} "
+               f"decisions, {result.updates} updates in {result.wall_s / 60:.1f} min"
+               + (f", {result.paused_s / 60:.1f} of them stopped" if result.paused_s else "")
                + (f" ({rate:.1f} frames/s while training)" if rate else ""))
-    typer.echo(f"wrote {summary['checkpoint']} (the run's result), {out / 'metrics.csv'}"
-               + (f", {summary['learning_curve']}" if summary["learning_curve"] else ""))
+    typer.echo(f"wrote {result.checkpoint} (the run's result), {out / 'metrics.csv'}"
+               + (f", {result.learning_curve}" if result.learning_curve else ""))
 
 
 def export_command(

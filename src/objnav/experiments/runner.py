@@ -209,9 +209,9 @@ def ensure_trained(part: Part, cfg: Config, run_dir: Path, *, root: Path, train_
     notice(f"{part.name}: {'resuming' if done is not None else 'training'} {part.agent} in {run_dir} "
            f"to {cfg.train.total_frames} frames")
     # train() holds run_dir's lock: a second process on the same part is refused with our pid.
-    summary = train(part.agent, cfg, run_dir, root=root, resume=done is not None, train_split=train_split,
-                    eval_split=eval_split, progress=progress, notice=notice, backend=backend)
-    return int(summary["frames"])
+    result = train(part.agent, cfg, run_dir, root=root, resume=done is not None, train_split=train_split,
+                   eval_split=eval_split, progress=progress, notice=notice, backend=backend)
+    return result.frames
 
 
 def _copy_run_files(run_dir: Path, dest: Path) -> None:

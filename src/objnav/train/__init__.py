@@ -12,10 +12,11 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["TrainError", "plot_learning_curve", "train"]
+__all__ = ["TrainError", "TrainResult", "plot_learning_curve", "train"]
 
 _WHERE = {
     "TrainError": "objnav.train.api",
+    "TrainResult": "objnav.train.api",
     "train": "objnav.train.api",
     "plot_learning_curve": "objnav.train.curve",
 }

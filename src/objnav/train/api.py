@@ -56,6 +56,37 @@ class TrainError(UserError, ValueError):
     """Bad training input (agent, run folder, resume); the message says what and where."""
 
 
+@dataclasses.dataclass(frozen=True)
+class TrainResult:
+    """What a finished (or stopped) :func:`train` call did: its counters, its speed and its files.
+
+    ``wall_s`` counts the time the run was stopped (``paused_s``, SIGSTOP);
+    ``train_frames_per_s`` is over the training rounds only (periodic evaluations and
+    pauses left out), the rate ``train.total_frames`` is sized from. ``collect_seconds``:
+    the learner's wait for the workers; ``update_seconds``: its updates.
+    """
+
+    agent: str
+    run_dir: Path
+    frames: int
+    decisions: int
+    episodes: int
+    updates: int
+    rounds: int
+    wall_s: float
+    paused_s: float
+    train_frames_per_s: float | None
+    collect_seconds: float
+    update_seconds: float
+    checkpoint: Path  # last.pt: the run's result
+    learning_curve: Path | None
+    last_eval_frames: int  # frames at the last periodic evaluation (-1: none ran)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The fields for JSON (paths as strings): benchmark printouts keep a run's figures."""
+        return {k: str(v) if isinstance(v, Path) else v for k, v in dataclasses.asdict(self).items()}
+
+
 def device_notice(device: str, cuda_available: bool) -> str | None:
     """A note when a GPU sits idle beside a CPU learner (a paper-sized update takes ~5 s on a CPU)."""
     if device == "cpu" and cuda_available:
@@ -171,16 +202,15 @@ def train(
     scene_settings: SceneSettings = DEFAULT_SETTINGS,
     success_region: str = "auto",
     backend: Backend = LOCAL,
-) -> dict[str, Any]:
-    """Train ``agent`` ("drq" or "semexp") under ``cfg`` into ``out_dir``; returns a summary.
+) -> TrainResult:
+    """Train ``agent`` ("drq" or "semexp") under ``cfg`` into ``out_dir``; returns its :class:`TrainResult`.
 
     ``episodes`` (a Habitat episode file or split) with ``scenes`` (their scenes folder)
     replace the built-in train split: ``train.houses`` then picks among their scenes, by
     file stem. Periodic evaluation stays on the built-in ``eval_split`` under ``root``.
 
     ``train_split`` / ``eval_split`` (default: ``cfg.train``'s split names) may be a
-    :class:`SplitSpec` of one's own (tests). The returned dict holds the counters, the
-    training frames/s (rounds only), and the paths of ``last.pt`` and the curve.
+    :class:`SplitSpec` of one's own (tests).
     ``backend``: where the rollouts and periodic evaluations run (local processes or Ray
     actors); the run's results do not depend on it.
     """
@@ -301,12 +331,10 @@ def _run(agent: str, cfg: Config, run_dir: Path, root: Path, ckpt: TrainingCheck
         log.close()
     curve = plot_learning_curve(run_dir, run_dir / CURVE_FILE) if plot else None
     c = loop.counters
-    return {
-        "agent": agent, "run_dir": str(run_dir), "frames": c.frames, "decisions": c.decisions,
-        "episodes": c.episodes, "updates": learner.updates, "rounds": c.rounds, "wall_s": c.wall_s,
-        "paused_s": c.paused_s,
-        "train_frames_per_s": c.frames / c.train_s if c.train_s > 0 else None,
-        "collect_seconds": c.collect_s, "update_seconds": learner.update_seconds,
-        "checkpoint": str(run_dir / LAST_CHECKPOINT),
-        "learning_curve": None if curve is None else str(curve), "last_eval_frames": loop.last_eval_frames,
-    }
+    return TrainResult(
+        agent=agent, run_dir=run_dir, frames=c.frames, decisions=c.decisions, episodes=c.episodes,
+        updates=learner.updates, rounds=c.rounds, wall_s=c.wall_s, paused_s=c.paused_s,
+        train_frames_per_s=c.frames / c.train_s if c.train_s > 0 else None,
+        collect_seconds=c.collect_s, update_seconds=learner.update_seconds, checkpoint=run_dir / LAST_CHECKPOINT,
+        learning_curve=curve, last_eval_frames=loop.last_eval_frames,
+    )
