@@ -49,7 +49,7 @@ from objnav.sim.navgrid import NavGrid
 from objnav.sim.raster import Grid, band_cells
 from objnav.sim.render import Renderer, camera_to_world
 from objnav.sim.scene import Scene
-from objnav.types import CameraIntrinsics, CameraPose, Observations
+from objnav.types import FAR_TOLERANCE_M, CameraIntrinsics, CameraPose, Observations
 
 STEP_M = 0.25
 TURN_RAD = math.radians(30.0)
@@ -58,7 +58,6 @@ WARMUP_FRAMES = 5
 POLICY_REPEATS = 20
 REFERENCE_SCALE = 4  # the explored reference renders this many times more rows and columns
 GOALS = {"obstacle_iou": 0.8, "category_iou": 0.7, "ms_per_frame": 10.0}
-FAR_TOLERANCE_M = 1e-3
 
 
 # -- the tour ---------------------------------------------------------------------------

@@ -108,3 +108,16 @@ def test_whole_check_of_a_real_checkpoint(root: Path, tmp_path: Path, monkeypatc
 def test_a_missing_checkpoint_is_a_clear_error(tmp_path: Path) -> None:
     with pytest.raises(CriticCheckError, match="no checkpoint"):
         run_critic_check(tmp_path, root=tmp_path, progress=False)
+
+
+def test_the_command_lines_default_is_the_checks() -> None:
+    """The CLI states its default as a literal (importing the check would load torch at the
+    command line's start), so this keeps the two in step."""
+    import inspect
+
+    from objnav.cli.train import critic_check_command
+    from objnav.train.critic_check import CRITIC_CHECK_EPISODES_PER_SCENE, run_critic_check
+
+    option = inspect.signature(critic_check_command).parameters["episodes_per_scene"].default
+    assert option.default == CRITIC_CHECK_EPISODES_PER_SCENE
+    assert inspect.signature(run_critic_check).parameters["episodes_per_scene"].default == CRITIC_CHECK_EPISODES_PER_SCENE

@@ -248,3 +248,15 @@ def test_demo_on_a_users_folder(tmp_path: Path) -> None:
     assert "| random" in result.output and "| frontier" in result.output
     assert json.loads((tmp_path / "d" / "frontier" / "summary.json").read_text())["episodes"] == 1
     assert _tree_digest(data) == before
+
+
+def test_episodes_makes_default_is_the_samplers() -> None:
+    """The CLI states ``--per-scene``'s default as a literal (the sampler's module loads the
+    simulator, which the command line's start does without), so this keeps the two in step."""
+    import inspect
+
+    from objnav.cli.scenes_user import episodes_make
+    from objnav.task.episode_sampling import DEFAULT_EPISODES_PER_SCENE, make_episodes
+
+    assert inspect.signature(episodes_make).parameters["per_scene"].default.default == DEFAULT_EPISODES_PER_SCENE
+    assert inspect.signature(make_episodes).parameters["episodes_per_scene"].default == DEFAULT_EPISODES_PER_SCENE

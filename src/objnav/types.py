@@ -14,6 +14,13 @@ import numpy as np
 
 from objnav.embodiment import CAMERA_HEIGHT_M
 
+# The depth sensor's range (the paper's and SemExp's 0.5-5 m); readings are clipped to it.
+DEPTH_MIN_M = 0.5
+DEPTH_MAX_M = 5.0
+# Depth within this of the far limit counts as "no return": nothing was seen along that ray
+# (the mapper marks no obstacle there, perception scores no object).
+FAR_TOLERANCE_M = 1e-3
+
 
 class Action(enum.IntEnum):
     """The four ObjectNav actions, numbered as in Habitat."""
@@ -87,4 +94,4 @@ class Observations:
     intrinsics: CameraIntrinsics
     camera: CameraPose = CameraPose()
     semantic: np.ndarray | None = None  # (H, W) uint8 category ids
-    depth_range: tuple[float, float] = (0.5, 5.0)
+    depth_range: tuple[float, float] = (DEPTH_MIN_M, DEPTH_MAX_M)

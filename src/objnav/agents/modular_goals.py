@@ -13,9 +13,8 @@ import numpy as np
 from scipy import ndimage
 
 from objnav.mapping.config import MappingConfig
-from objnav.mapping.mapper import FAR_TOLERANCE_M
 from objnav.mapping.projection import agent_frame_directions
-from objnav.types import CameraIntrinsics, CameraPose, Observations
+from objnav.types import FAR_TOLERANCE_M, CameraIntrinsics, CameraPose, Observations
 
 NO_CELLS = np.zeros(0, dtype=np.int64)
 SEEN_STRIDE = 2  # pixel stride of the cells a frame sees (at 3 m a pixel spans ~3 cm, a cell 5 cm)

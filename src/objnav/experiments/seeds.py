@@ -21,8 +21,8 @@ from scipy import stats as scipy_stats
 
 from objnav.experiments.specs import METRICS, TableSpec
 from objnav.fileio import atomic_path
+from objnav.task.metrics import CONFIDENCE
 
-CONFIDENCE = 0.95
 OURS_COLOUR, OTHER_COLOUR = "tab:orange", "tab:blue"  # the bar chart's colours
 SEED_SPREAD_Y = 0.4  # a group's seeds spread over this much of its row, so equal values stay visible
 FIXED_STYLES = ("--", ":", "-.")

@@ -42,9 +42,8 @@ from objnav.mapping.config import MappingConfig
 from objnav.mapping.projection import DirectionCache, fill_gaps, points_in_start_frame
 from objnav.mapping.state import MapState
 from objnav.perception.segmenter import Segmenter
-from objnav.types import CameraIntrinsics, CameraPose, Observations
+from objnav.types import FAR_TOLERANCE_M, CameraIntrinsics, CameraPose, Observations
 
-FAR_TOLERANCE_M = 1e-3  # depth within this of the far limit counts as "no return"
 FILL_SPACING_CELLS = 1.0  # interpolated points one cell apart: at most a corner is skipped
 PATH_SPACING_CELLS = 0.5  # trajectory samples per cell moved
 BAND_FLOOR, BAND_OBSTACLE, BAND_ABOVE = 0, 1, 2

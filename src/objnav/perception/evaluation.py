@@ -32,7 +32,7 @@ from scipy import ndimage
 from objnav.perception.renders import FrameSet
 from objnav.perception.segmenter import Segmenter
 from objnav.sim.categories import CATEGORIES, GOAL_CATEGORIES
-from objnav.types import CameraIntrinsics, Observations
+from objnav.types import FAR_TOLERANCE_M, CameraIntrinsics, Observations
 
 MIN_VISIBLE_PIXELS = 20
 DETECTED_SHARE = 0.3
@@ -158,7 +158,7 @@ def evaluate(segmenter: Segmenter, frames: FrameSet, intrinsics: CameraIntrinsic
     if frames.instance is None:
         raise ValueError("evaluate: frames were rendered without instance ids (with_instance=True)")
     stats = [CategoryStats() for _ in GOAL_CATEGORIES]
-    far = frames.depth_max_m - 1e-3
+    far = frames.depth_max_m - FAR_TOLERANCE_M  # a ray that saw nothing holds no object
     for start in range(0, len(frames), EVAL_BATCH):
         index = np.arange(start, min(len(frames), start + EVAL_BATCH))
         pred = predict_scores(segmenter, frames, index, intrinsics) >= min_score

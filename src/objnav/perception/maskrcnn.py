@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from objnav.perception.learned import WeightsError
+from objnav.perception.learned import RGB_SCALE, WeightsError
 from objnav.perception.segmenter import CategoryMap, Segmenter
 from objnav.sim.categories import GOAL_CATEGORIES
 from objnav.types import Observations
@@ -127,7 +127,7 @@ class MaskRCNNSegmenter(Segmenter):
         return cls(model, min_score)
 
     def predict_batch(self, observations: Sequence[Observations]) -> torch.Tensor:
-        images = [torch.as_tensor(np.asarray(o.rgb)).permute(2, 0, 1).float() / 255.0 for o in observations]
+        images = [torch.as_tensor(np.asarray(o.rgb)).permute(2, 0, 1).float() / RGB_SCALE for o in observations]
         with torch.inference_mode():
             outputs = self.model(images)
         return torch.stack([detections_to_channels(p, self.category_map, tuple(img.shape[-2:]), self.min_score)

@@ -46,7 +46,9 @@ from objnav.config import choice
 from objnav.task.config import SuccessProtocol
 from objnav.types import Action
 
-Z_95 = 1.959963984540054  # two-sided 95% quantile of the standard normal
+CONFIDENCE = 0.95  # every interval objnav reports is a two-sided 95% one
+CI_QUANTILES = (0.025, 0.975)  # its bounds, (1 - CONFIDENCE) / 2 and (1 + CONFIDENCE) / 2, written exactly
+Z_95 = 1.959963984540054  # the standard normal's quantile at CI_QUANTILES[1]
 BOOTSTRAP_RESAMPLES = 10000
 BOOTSTRAP_SEED = 0
 CI_METHODS = ("normal", "bootstrap")
@@ -249,7 +251,7 @@ def summarize(values: Sequence[float], method: str = "bootstrap") -> MetricSumma
         return MetricSummary(mean, mean - half, mean + half, n, std)
     rng = np.random.default_rng(BOOTSTRAP_SEED)
     means = x[rng.integers(0, n, size=(BOOTSTRAP_RESAMPLES, n))].mean(axis=1)
-    low, high = np.quantile(means, [0.025, 0.975])
+    low, high = np.quantile(means, CI_QUANTILES)
     return MetricSummary(mean, float(low), float(high), n, std)
 
 

@@ -38,6 +38,7 @@ if TYPE_CHECKING:
 
 VALUE_SAMPLES = 8  # actions drawn at s_T for the soft value of a cut episode
 Q_DECILES = 10
+CRITIC_CHECK_EPISODES_PER_SCENE = 8  # the default: 40 episodes over the 5 val houses
 REPORT_FILE, DECISIONS_FILE, PLOT_FILE = "critic_check.md", "critic_check.json", "critic_check.png"
 
 
@@ -114,7 +115,8 @@ def evaluate_decisions(agent: Any, obs: np.ndarray, actions: np.ndarray, goal: i
     return q.cpu().numpy(), log_pi.cpu().numpy(), float(value[0])
 
 
-def run_critic_check(run_dir: Path | str, *, root: Path | str, split: "str | SplitSpec" = "val", episodes_per_scene: int = 8,
+def run_critic_check(run_dir: Path | str, *, root: Path | str, split: "str | SplitSpec" = "val",
+                     episodes_per_scene: int = CRITIC_CHECK_EPISODES_PER_SCENE,
                      out: Path | str | None = None, progress: bool = True,
                      notice: Callable[[str], None] = print) -> CriticCheck:
     """Run the check on ``run_dir``'s ``last.pt`` over ``episodes_per_scene`` episodes of each
