@@ -8,10 +8,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from objnav.types import DEPTH_MAX_M, DEPTH_MIN_M  # the sensor's range, shared by every stage
+
 HFOV_DEG = 79.0
-DEPTH_MIN_M = 0.5
-DEPTH_MAX_M = 5.0
 NAV_CELL_M = 0.05
+RGB_NOISE_STD = 0.03  # relative brightness noise of a texel (a gain std): sensor grain on plain surfaces
 
 
 @dataclass
@@ -25,7 +26,7 @@ class SimConfig:
     depth_min_m: float = DEPTH_MIN_M
     depth_max_m: float = DEPTH_MAX_M
     nav_cell_m: float = NAV_CELL_M
-    rgb_noise: float = 0.03
+    rgb_noise: float = RGB_NOISE_STD
     textures: bool = True  # procedural surface textures (objnav.sim.textures); False: flat colours
     semantic_sensor: bool = True
 

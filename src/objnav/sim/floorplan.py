@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from objnav.sim.plan_doors import place_doors
-from objnav.sim.plan_geometry import FloorPlan, PlanDoor, Rect
+from objnav.sim.plan_geometry import PLAN_EPS_M, FloorPlan, PlanDoor, Rect
 from objnav.sim.plan_layout import LayoutFailed, layout_rooms
 
 if TYPE_CHECKING:
@@ -57,13 +57,17 @@ ROOM_COUNT_MODE = 5.5  # room counts are drawn around this (ProcTHOR houses are 
 ROOM_COUNT_SPREAD = 2.2
 LAYOUT_ATTEMPTS = 200
 ATTEMPTS_PER_ROOM_COUNT = 40  # after this many failures, drop one extra room
+# A home this small is sometimes a studio-ish flat: living room, kitchen and bathroom, no bedroom.
+STUDIO_ROOMS = 3
+STUDIO_PROBABILITY = 0.3
+HALLWAY_MIN_ROOMS = 6  # only homes of this many rooms or more get a corridor; smaller ones open room to room
 
 
 def choose_room_types(rng: np.random.Generator, n: int) -> list[str]:
     """Core rooms first (living room, bedroom, bathroom, kitchen), then weighted extras."""
     core = ["living room", "bedroom", "bathroom", "kitchen"]
     types = core[: max(1, min(n, len(core)))]
-    if n == 3 and rng.random() < 0.3:  # a studio-ish flat: kitchen instead of the bedroom
+    if n == STUDIO_ROOMS and rng.random() < STUDIO_PROBABILITY:  # kitchen instead of the bedroom
         types = ["living room", "kitchen", "bathroom"]
     names = [e[0] for e in EXTRA_ROOMS]
     weights = np.array([e[1] for e in EXTRA_ROOMS])
@@ -84,7 +88,7 @@ def sample_room_count(rng: np.random.Generator, cfg: HouseConfig) -> int:
 def _rooms_ok(types: list[str], rects: list[Rect]) -> bool:
     for t, r in zip(types, rects):
         short, long = min(r.width, r.depth), max(r.width, r.depth)
-        if short < ROOM_MIN_SIDE_M[t] - 1e-6:
+        if short < ROOM_MIN_SIDE_M[t] - PLAN_EPS_M:
             return False
         if t != "hallway" and long / short > MAX_ASPECT:
             return False
@@ -116,13 +120,13 @@ def generate_floorplan(rng: np.random.Generator, cfg: HouseConfig) -> FloorPlan:
     large = rng.random() < cfg.large_home_probability  # large homes have more rooms, not only bigger ones
     n = int(rng.integers(min(LARGE_HOME_MIN_ROOMS, cfg.max_rooms), cfg.max_rooms + 1)) if large else sample_room_count(rng, cfg)
     types = choose_room_types(rng, n)
-    if n >= 6 and rng.random() < cfg.hallway_probability:
+    if n >= HALLWAY_MIN_ROOMS and rng.random() < cfg.hallway_probability:
         types[-1] = "hallway"
     for attempt in range(LAYOUT_ATTEMPTS):
         if attempt and attempt % ATTEMPTS_PER_ROOM_COUNT == 0:
             if len(types) > cfg.min_rooms:
                 types = types[:-1]
-            elif len(types) >= 6 and "hallway" not in types:  # a fixed count: a corridor helps
+            elif len(types) >= HALLWAY_MIN_ROOMS and "hallway" not in types:  # a fixed count: a corridor helps
                 types[-1] = "hallway"
         areas = _sample_areas(rng, types, cfg, large)
         try:

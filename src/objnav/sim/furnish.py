@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from objnav.sim.plan_geometry import FloorPlan, Rect
+from objnav.sim.plan_geometry import PLAN_EPS_M, FloorPlan, Rect
 from objnav.sim.materials import HouseMaterials
 from objnav.sim.placement import Placed, RoomLayout
 from objnav.sim.recipes import RECIPES, HouseShapes, RoomContext, on_floor, on_surface, picture
@@ -122,10 +122,10 @@ def room_layout(room_id: int, rect: Rect, plan: FloorPlan, cfg: HouseConfig) -> 
         if room_id in door.rooms:
             inside = min(c / 2, (interior.depth if door.axis == "x" else interior.width) / 2)
             if door.axis == "x":
-                sign = 1.0 if abs(cy - rect.y0) < 1e-6 else -1.0
+                sign = 1.0 if abs(cy - rect.y0) < PLAN_EPS_M else -1.0
                 points.append((cx, cy + sign * inside))
             else:
-                sign = 1.0 if abs(cx - rect.x0) < 1e-6 else -1.0
+                sign = 1.0 if abs(cx - rect.x0) < PLAN_EPS_M else -1.0
                 points.append((cx + sign * inside, cy))
     return RoomLayout(room_id, interior, zones, points)
 

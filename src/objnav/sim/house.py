@@ -22,6 +22,7 @@ from objnav.sim.floorplan import FloorPlan, PlanDoor, generate_floorplan
 from objnav.sim.furnish import furnish
 from objnav.sim.recipes import HouseShapes
 from objnav.sim.materials import HouseMaterials, choose_materials
+from objnav.sim.plan_geometry import PLAN_EPS_M, PLAN_ROUND_DIGITS
 from objnav.sim.scene import Door, Room, Scene, SceneBuilder
 from objnav.sim.lighting import METADATA_KEY as LIGHTING_KEY
 from objnav.sim.lighting import draw_lighting
@@ -35,7 +36,15 @@ FRAME_PROTRUSION_M = 0.015  # door jambs stand this far proud of the wall faces
 HEAD_CASING_M = 0.05  # height of the frame head under the lintel
 FRAME_RGB_CHOICES = ((238, 236, 230), (120, 86, 60), (60, 60, 62), (182, 150, 110))
 STRUCTURE_JITTER = 2.0
+MIN_ROOMS = 1  # a house has at least one room
 MAX_ROOMS = 12  # the room-type caps in objnav.sim.floorplan allow no more
+# What HouseConfig.validate accepts: the span of real homes, wider than the defaults.
+WALL_THICKNESS_LIMITS_M = (0.02, 0.5)  # a thin partition to a thick masonry wall
+WALL_HEIGHT_LIMITS_M = (2.0, 5.0)  # below 2 m nobody stands up; above 5 m is a double-height hall
+DOOR_WIDTH_LIMITS_M = (0.5, 2.0)  # a closet door to a pair of double doors (clear opening)
+DOOR_HEIGHT_LIMITS_M = (1.5, 3.0)  # a low cellar door to a tall period doorway
+AREA_LIMITS_M2 = (10.0, 2000.0)  # interior area: a tiny studio to a mansion (both area ranges)
+CLUTTER_PER_ROOM_LIMITS = (0, 10)  # extra clutter pieces per room; more no longer fits a room
 
 
 @dataclass
@@ -53,34 +62,37 @@ class HouseConfig:
     door_clearance_m: float = 1.0  # kept free of objects in front of a door, both sides
     extra_loop_probability: float = 0.3  # chance that a non-tree shared wall gets a door
     l_shape_probability: float = 0.3
-    hallway_probability: float = 0.35  # for houses of 6+ rooms
+    hallway_probability: float = 0.35  # for houses of HALLWAY_MIN_ROOMS (6) rooms or more (floorplan)
     interior_area_range_m2: tuple[float, float] = (95.0, 360.0)  # navigable is about half (with clutter)
     large_home_probability: float = 0.1  # a house is drawn from the larger range instead
     large_home_area_range_m2: tuple[float, float] = (280.0, 380.0)  # navigable up to about 250 m2
     clutter_per_room_range: tuple[int, int] = (0, 2)  # extra plants, cabinets, shelves, chairs
 
     def validate(self) -> None:
-        def ordered(name: str, lo: float, hi: float, low_limit: float) -> None:
+        def ordered(name: str, limits: tuple[float, float], low_limit: float) -> None:
+            lo, hi = limits
             value = getattr(self, name)
             if len(value) != 2 or not low_limit <= value[0] <= value[1]:
                 raise ValueError(f"house.{name} must be [low, high] with {low_limit} <= low <= high, got {value}")
             if value[1] > hi or value[0] < lo:
                 raise ValueError(f"house.{name} must lie within [{lo}, {hi}], got {value}")
 
-        if not 1 <= self.min_rooms <= self.max_rooms:
+        if not MIN_ROOMS <= self.min_rooms <= self.max_rooms:
             raise ValueError(
-                f"house.min_rooms and house.max_rooms need 1 <= min <= max, got {self.min_rooms}, {self.max_rooms}"
+                f"house.min_rooms and house.max_rooms need {MIN_ROOMS} <= min <= max, got {self.min_rooms}, "
+                f"{self.max_rooms}"
             )
         if self.max_rooms > MAX_ROOMS:
             raise ValueError(f"house.max_rooms must be at most {MAX_ROOMS}, got {self.max_rooms}")
-        if not 0.02 <= self.wall_thickness_m <= 0.5:
-            raise ValueError(f"house.wall_thickness_m must be in [0.02, 0.5], got {self.wall_thickness_m}")
-        ordered("wall_height_range_m", 2.0, 5.0, 0.0)
-        ordered("door_width_range_m", 0.5, 2.0, 0.0)
-        ordered("door_height_range_m", 1.5, 3.0, 0.0)
-        ordered("interior_area_range_m2", 10.0, 2000.0, 0.0)
-        ordered("large_home_area_range_m2", 10.0, 2000.0, 0.0)
-        ordered("clutter_per_room_range", 0, 10, 0)
+        t_lo, t_hi = WALL_THICKNESS_LIMITS_M
+        if not t_lo <= self.wall_thickness_m <= t_hi:
+            raise ValueError(f"house.wall_thickness_m must be in [{t_lo}, {t_hi}], got {self.wall_thickness_m}")
+        ordered("wall_height_range_m", WALL_HEIGHT_LIMITS_M, 0.0)
+        ordered("door_width_range_m", DOOR_WIDTH_LIMITS_M, 0.0)
+        ordered("door_height_range_m", DOOR_HEIGHT_LIMITS_M, 0.0)
+        ordered("interior_area_range_m2", AREA_LIMITS_M2, 0.0)
+        ordered("large_home_area_range_m2", AREA_LIMITS_M2, 0.0)
+        ordered("clutter_per_room_range", CLUTTER_PER_ROOM_LIMITS, 0)
         if self.door_height_range_m[1] + HEAD_CASING_M >= self.wall_height_range_m[0]:
             raise ValueError(
                 "house.door_height_range_m must stay below house.wall_height_range_m (room for the lintel)"
@@ -99,12 +111,19 @@ def _quad(x0: float, y0: float, x1: float, y1: float, z: float, up: bool) -> tup
     return verts, faces
 
 
+def _key(v: float) -> float:
+    """A plan coordinate as a set or dict key: rounded, so float noise does not split one line."""
+    return round(v, PLAN_ROUND_DIGITS)
+
+
 def _room_at(plan: FloorPlan, axis: str, coord: float, t: float, side: int) -> int | None:
     """Room on the ``side`` (-1 / +1) of the wall line ``coord`` at position ``t`` along it."""
     for i, r in enumerate(plan.rects):
-        if axis == "x" and r.x0 - 1e-6 <= t <= r.x1 + 1e-6 and abs((r.y1 if side < 0 else r.y0) - coord) < 1e-6:
+        if (axis == "x" and r.x0 - PLAN_EPS_M <= t <= r.x1 + PLAN_EPS_M
+                and abs((r.y1 if side < 0 else r.y0) - coord) < PLAN_EPS_M):
             return i
-        if axis == "y" and r.y0 - 1e-6 <= t <= r.y1 + 1e-6 and abs((r.x1 if side < 0 else r.x0) - coord) < 1e-6:
+        if (axis == "y" and r.y0 - PLAN_EPS_M <= t <= r.y1 + PLAN_EPS_M
+                and abs((r.x1 if side < 0 else r.x0) - coord) < PLAN_EPS_M):
             return i
     return None
 
@@ -113,17 +132,17 @@ def _wall_runs(plan: FloorPlan) -> list[tuple[str, float, float, float]]:
     """Elementary wall intervals (axis, line coordinate, start, end) where a room changes."""
     runs = []
     for axis in ("x", "y"):
-        lines = sorted({round(v, 6) for r in plan.rects for v in ((r.y0, r.y1) if axis == "x" else (r.x0, r.x1))})
+        lines = sorted({_key(v) for r in plan.rects for v in ((r.y0, r.y1) if axis == "x" else (r.x0, r.x1))})
         for coord in lines:
             cuts = set()
             for r in plan.rects:
                 on_line = (
-                    (abs(r.y0 - coord) < 1e-6 or abs(r.y1 - coord) < 1e-6)
+                    (abs(r.y0 - coord) < PLAN_EPS_M or abs(r.y1 - coord) < PLAN_EPS_M)
                     if axis == "x"
-                    else (abs(r.x0 - coord) < 1e-6 or abs(r.x1 - coord) < 1e-6)
+                    else (abs(r.x0 - coord) < PLAN_EPS_M or abs(r.x1 - coord) < PLAN_EPS_M)
                 )
                 if on_line:
-                    cuts.update((round(r.x0, 6), round(r.x1, 6)) if axis == "x" else (round(r.y0, 6), round(r.y1, 6)))
+                    cuts.update((_key(r.x0), _key(r.x1)) if axis == "x" else (_key(r.y0), _key(r.y1)))
             cuts_sorted = sorted(cuts)
             for a, b in zip(cuts_sorted[:-1], cuts_sorted[1:]):
                 mid = (a + b) / 2
@@ -179,25 +198,25 @@ def _build_structure(
     for d in plan.doors:
         c_along, coord = (d.center[0], d.center[1]) if d.axis == "x" else (d.center[1], d.center[0])
         half_gap = d.width / 2 + cfg.door_frame_width_m
-        gaps.setdefault((d.axis, round(coord, 6)), []).append((c_along - half_gap, c_along + half_gap))
+        gaps.setdefault((d.axis, _key(coord)), []).append((c_along - half_gap, c_along + half_gap))
     pieces = []
     for axis, coord, a, b in _wall_runs(plan):
         segs = [(a, b)]
         for g0, g1 in gaps.get((axis, coord), []):
-            segs = [s for lo, hi in segs for s in ((lo, min(hi, g0)), (max(lo, g1), hi)) if s[1] - s[0] > 1e-6]
+            segs = [s for lo, hi in segs for s in ((lo, min(hi, g0)), (max(lo, g1), hi)) if s[1] - s[0] > PLAN_EPS_M]
         mid = (a + b) / 2
         for lo, hi in segs:
             pieces.append(
                 (axis, coord, lo, hi, _room_at(plan, axis, coord, mid, -1), _room_at(plan, axis, coord, mid, +1))
             )
-    door_ends = {(ax, c, round(e, 6)) for (ax, c), gl in gaps.items() for g in gl for e in g}
+    door_ends = {(ax, c, _key(e)) for (ax, c), gl in gaps.items() for g in gl for e in g}
     for axis, coord, lo, hi, minus, plus in pieces:
         if axis == "x":  # x walls close the corners: extend ends that meet no other x wall or door
-            line = [p for p in pieces if p[0] == "x" and abs(p[1] - coord) < 1e-6]
-            key = round(coord, 6)
-            if not any(abs(p[3] - lo) < 1e-6 for p in line) and (axis, key, round(lo, 6)) not in door_ends:
+            line = [p for p in pieces if p[0] == "x" and abs(p[1] - coord) < PLAN_EPS_M]
+            key = _key(coord)
+            if not any(abs(p[3] - lo) < PLAN_EPS_M for p in line) and (axis, key, _key(lo)) not in door_ends:
                 lo -= t / 2
-            if not any(abs(p[2] - hi) < 1e-6 for p in line) and (axis, key, round(hi, 6)) not in door_ends:
+            if not any(abs(p[2] - hi) < PLAN_EPS_M for p in line) and (axis, key, _key(hi)) not in door_ends:
                 hi += t / 2
         iid = builder.new_instance("wall", minus if minus is not None else plus)
         p0, p1 = _along_box(axis, coord, lo, hi, t / 2, 0.0, height)

@@ -133,6 +133,8 @@ FLOOR_TEXTURE: dict[str, str] = {
 WALLPAPER_PROBABILITY = 0.2  # a room's walls are papered rather than painted
 ACCENT_WALL_PROBABILITY = 0.25  # a room gets its own paint instead of the house paint
 STYLE_DEVIATION_PROBABILITY = 0.3  # an object ignores the house style for one material
+FLOOR_REDRAW_PROBABILITY = 0.3  # a room draws a new floor (later rooms of its kind share that one)
+MATERIAL_TINT_STD = 6.0  # RGB jitter (0-255) of each colour drawn: no two pieces of one wood quite match
 
 
 def _pick(rng: np.random.Generator, names: tuple[str, ...] | list[str]) -> str:
@@ -172,7 +174,7 @@ class HouseMaterials:
         name = self.style[kind]
         if rng.random() < STYLE_DEVIATION_PROBABILITY:
             name = _pick(rng, names)
-        tint = rng.normal(0.0, 6.0, size=3)
+        tint = rng.normal(0.0, MATERIAL_TINT_STD, size=3)
         rgb = np.clip(np.asarray(FURNITURE[kind][name], dtype=np.float64) + tint, 0, 255)
         return Tinted(rgb, TEXTURE_ID[MATERIAL_TEXTURE[kind]])
 
@@ -204,7 +206,8 @@ def choose_materials(rng: np.random.Generator, room_types: list[str]) -> HouseMa
         # Rooms of one kind of floor (the dry rooms, the wet rooms) usually share it.
         wet = room_type in ("bathroom", "kitchen")
         key = "wet" if wet else "dry"
-        if key not in shared_floor or shared_floor[key] not in options or rng.random() < 0.3:
+        redraw = key not in shared_floor or shared_floor[key] not in options
+        if redraw or rng.random() < FLOOR_REDRAW_PROBABILITY:
             shared_floor[key] = _pick(rng, options)
         mats.floors[room_id] = shared_floor[key]
     return mats

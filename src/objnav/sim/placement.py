@@ -25,9 +25,10 @@ from objnav.sim.shapes import moved, turned_aabb
 SIDE_TURN = {"S": 0, "E": 1, "N": 2, "W": 3}
 SIDES = ("S", "E", "N", "W")
 WALL_GAP_M = 0.01  # furniture stands this far off the wall face
+GROUP_SPACING_M = 0.05  # free margin a group keeps to other objects unless its recipe says otherwise
 MAIN_COMPONENT_FRACTION = 0.9  # free floor outside the doorways' component must stay below 10 %
 MAX_BLOCKED_FRACTION = 0.55  # never fill more of a room's floor than this
-EPS = 1e-6
+EPS = 1e-6  # float slack of box tests (metres) and of raster cell rounding (cells); not plan_geometry.PLAN_EPS_M
 SURFACE_MARGIN_M = 0.02  # small things stand this far inside the edge of a table or shelf
 SURFACE_SPACING_M = 0.02
 WINDOW_ATTEMPTS = 6  # poses tried inside each wall's longest free stretch
@@ -50,10 +51,10 @@ class Group:
     """Items placed together; ``spacing`` is the free margin kept to other objects."""
 
     members: list[Member]
-    spacing: float = 0.05
+    spacing: float = GROUP_SPACING_M
 
     @classmethod
-    def of(cls, item: Item, spacing: float = 0.05) -> "Group":
+    def of(cls, item: Item, spacing: float = GROUP_SPACING_M) -> "Group":
         return cls([Member(item)], spacing)
 
     def member_aabbs(self) -> list[np.ndarray]:

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from objnav.sim.plan_geometry import GRID_M, PlanDoor, Rect, snap
+from objnav.sim.plan_geometry import GRID_M, PLAN_EPS_M, PlanDoor, Rect, snap
 
 if TYPE_CHECKING:
     from objnav.sim.house import HouseConfig
@@ -35,7 +35,7 @@ _PAIR_PENALTY = {
 
 def shared_walls(rects: list[Rect], min_length: float) -> list[tuple[int, int, str, float, float, float]]:
     """Pairs of rooms sharing at least ``min_length`` of wall: (i, j, axis, coord, lo, hi)."""
-    eps = 1e-6
+    eps = PLAN_EPS_M
     edges = []
     for i in range(len(rects)):
         for j in range(i + 1, len(rects)):

@@ -10,6 +10,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 GRID_M = 0.05
+# Plan coordinates are sums of grid steps, so float error leaves them a hair off the grid:
+# two walls or room edges closer than PLAN_EPS_M are the same line, and coordinates used as
+# keys (wall lines, door gaps) are rounded to PLAN_ROUND_DIGITS decimals (1 um) first.
+PLAN_EPS_M = 1e-6
+PLAN_ROUND_DIGITS = 6
 
 
 @dataclass(frozen=True)

@@ -13,13 +13,20 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from objnav.sim.plan_geometry import GRID_M, Rect, snap
+from objnav.sim.plan_geometry import GRID_M, PLAN_ROUND_DIGITS, Rect, snap
 
 if TYPE_CHECKING:
     from objnav.sim.house import HouseConfig
 
 HALLWAY_WIDTH_RANGE_M = (1.1, 1.5)
 ALIGN_M = 0.3  # walls closer than this are merged into one
+SPLIT_ASPECT = 1.1  # a rectangle longer than this times its other side is cut across it; squarer: either way
+MIN_OUTLINE_SIDE_M = GRID_M * 20  # 1.0 m (exactly): the main block's sides, however small its area
+OUTLINE_ASPECT_RANGE = (1.0, 1.6)  # width / depth of a plan without a hallway: homes are squarish
+HALLWAY_OUTLINE_ASPECT_RANGE = (1.4, 2.2)  # with a hallway: longer, rooms on both sides of the corridor
+L_WING_AREA_FRACTION_RANGE = (0.25, 0.45)  # share of the room area that goes into an L's wing
+L_WING_WIDTH_FRACTION_RANGE = (0.4, 0.7)  # an L's wing spans this share of the main block's width
+MIN_L_WING_DEPTH_M = 2.0  # a shallower wing cannot hold a room; the draw is redone
 
 
 class LayoutFailed(Exception):
@@ -36,7 +43,8 @@ def _subdivide(rng: np.random.Generator, rect: Rect, items: list[tuple[int, floa
     order = np.argsort(np.abs(prefix - 0.5), kind="stable")
     k = int(order[int(rng.integers(min(2, len(order))))]) + 1
     frac = float(prefix[k - 1])
-    along_x = rect.width > rect.depth * 1.1 or (rect.width * 1.1 >= rect.depth and rng.random() < 0.5)
+    wide, squarish = rect.width > rect.depth * SPLIT_ASPECT, rect.width * SPLIT_ASPECT >= rect.depth
+    along_x = wide or (squarish and rng.random() < 0.5)
     if along_x:
         cut = rect.x0 + snap(frac * rect.width)
         first, second = Rect(rect.x0, rect.y0, cut, rect.y1), Rect(cut, rect.y0, rect.x1, rect.y1)
@@ -51,8 +59,8 @@ def _subdivide(rng: np.random.Generator, rect: Rect, items: list[tuple[int, floa
 
 def _rect_for_area(rng: np.random.Generator, area: float, aspect_range: tuple[float, float]) -> tuple[float, float]:
     r = rng.uniform(*aspect_range)
-    w = max(snap(np.sqrt(area * r)), GRID_M * 20)
-    return w, max(snap(area / w), GRID_M * 20)
+    w = max(snap(np.sqrt(area * r)), MIN_OUTLINE_SIDE_M)
+    return w, max(snap(area / w), MIN_OUTLINE_SIDE_M)
 
 
 def layout_rooms(rng: np.random.Generator, types: list[str], areas: list[float],
@@ -69,17 +77,17 @@ def layout_rooms(rng: np.random.Generator, types: list[str], areas: list[float],
     shape = "L" if len(rest) >= 4 and rng.random() < cfg.l_shape_probability else "rectangle"
     wing: list[int] = []
     if shape == "L":
-        target = sum(areas[i] for i in rest) * rng.uniform(0.25, 0.45)
+        target = sum(areas[i] for i in rest) * rng.uniform(*L_WING_AREA_FRACTION_RANGE)
         while rest and sum(areas[i] for i in wing) < target and len(rest) > 2:
             wing.append(rest.pop())
     out: dict[int, Rect] = {}
     main_area = sum(areas[i] for i in rest)
     if hall is None:
-        w, h = _rect_for_area(rng, main_area, (1.0, 1.6))
+        w, h = _rect_for_area(rng, main_area, OUTLINE_ASPECT_RANGE)
         _subdivide(rng, Rect(0.0, 0.0, w, h), [(i, areas[i]) for i in rest], out)
     else:
         hw = snap(rng.uniform(*HALLWAY_WIDTH_RANGE_M))
-        w, _ = _rect_for_area(rng, main_area, (1.4, 2.2))
+        w, _ = _rect_for_area(rng, main_area, HALLWAY_OUTLINE_ASPECT_RANGE)
         split = max(1, len(rest) // 2)
         rows = [rest[:split], rest[split:]]
         y = 0.0
@@ -94,9 +102,9 @@ def layout_rooms(rng: np.random.Generator, types: list[str], areas: list[float],
                 y += hw
         h = y
     if wing:
-        ww = snap(w * rng.uniform(0.4, 0.7))
+        ww = snap(w * rng.uniform(*L_WING_WIDTH_FRACTION_RANGE))
         wh = snap(sum(areas[i] for i in wing) / ww)
-        if wh < 2.0:
+        if wh < MIN_L_WING_DEPTH_M:
             raise LayoutFailed
         _subdivide(rng, Rect(0.0, h, ww, h + wh), [(i, areas[i]) for i in wing], out)
     rects = [out[i] for i in range(n)]
@@ -114,7 +122,7 @@ def _symmetry(rng: np.random.Generator, rects: list[Rect]) -> list[Rect]:
         y0, y1 = (ymax - r.y1, ymax - r.y0) if flip_y else (r.y0, r.y1)
         if transpose:
             x0, y0, x1, y1 = y0, x0, y1, x1
-        res.append(Rect(round(x0, 6), round(y0, 6), round(x1, 6), round(y1, 6)))
+        res.append(Rect(*(round(v, PLAN_ROUND_DIGITS) for v in (x0, y0, x1, y1))))
     return res
 
 

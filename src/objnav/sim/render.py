@@ -30,7 +30,7 @@ import numpy as np
 from numpy.lib.stride_tricks import as_strided
 from embreex import mesh_construction, rtcore_scene
 
-from objnav.sim.config import SimConfig
+from objnav.sim.config import DEPTH_MAX_M, DEPTH_MIN_M, RGB_NOISE_STD, SimConfig
 from objnav.sim.lighting import AMBIENT, LIGHT_DIRECTION, Lighting
 from objnav.sim.scene import Scene
 from objnav.sim.textures import COORD_OFFSET_M, HORIZONTAL_FLAG, PATTERN_BITS, PATTERN_CELLS, TEXELS_PER_M, TextureMap
@@ -171,8 +171,8 @@ class Renderer:
         self,
         scene: Scene,
         intrinsics: CameraIntrinsics,
-        depth_range: tuple[float, float] = (0.5, 5.0),
-        rgb_noise: float = 0.03,
+        depth_range: tuple[float, float] = (DEPTH_MIN_M, DEPTH_MAX_M),
+        rgb_noise: float = RGB_NOISE_STD,
         seed: int = 0,
         textures: bool = True,
     ) -> None:
