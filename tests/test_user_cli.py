@@ -240,14 +240,41 @@ def test_train_on_a_users_scenes_and_episodes(tmp_path: Path) -> None:
 
 
 def test_demo_on_a_users_folder(tmp_path: Path) -> None:
+    """The committed DrQ policy and the baselines on a user's scene; a second demo into the same
+    --out replaces its own folders, and the user's folder is left byte for byte."""
+    from objnav.cli.demo import _check_own_folder
+
     data, scenes, split = _user_folder(tmp_path)
     before = _tree_digest(data)
+
     result = runner.invoke(app, ["demo", "--scenes", str(scenes), "--episodes", str(split), "--out", str(tmp_path / "d"),
-                                 "--workers", "1", "--checkpoint", str(tmp_path / "no_checkpoint.pt")])
+                                 "--workers", "1"])
     assert result.exit_code == 0, result.output
-    assert "| random" in result.output and "| frontier" in result.output
-    assert json.loads((tmp_path / "d" / "frontier" / "summary.json").read_text())["episodes"] == 1
+    assert "| drq" in result.output and "| random" in result.output and "| frontier" in result.output
+    for agent in ("drq", "random", "frontier"):
+        summary = json.loads((tmp_path / "d" / agent / "summary.json").read_text())
+        assert summary["episodes"] == 1 and summary["command"].split()[:2] == ["objnav", "demo"]
+        _check_own_folder(tmp_path / "d" / agent)  # its own folders: a second demo may replace them
     assert _tree_digest(data) == before
+
+
+def test_demo_refuses_a_missing_checkpoint_and_another_commands_evaluation(tmp_path: Path) -> None:
+    """A --checkpoint the user named must exist (only the committed one may be missing), and the
+    demo never replaces an evaluation it did not make; both are refused before anything runs."""
+    data, scenes, split = _user_folder(tmp_path)
+    user = ["--scenes", str(scenes), "--episodes", str(split), "--workers", "1"]
+    out = tmp_path / "d"
+    missing = runner.invoke(app, ["demo", *user, "--out", str(out), "--checkpoint", str(tmp_path / "typo.pt")])
+    assert missing.exit_code == 2 and not out.exists(), missing.output
+    assert missing.output.startswith("error: --checkpoint ") and "typo.pt: not found" in missing.output
+    assert len(missing.output.strip().splitlines()) == 1
+    evaluation = runner.invoke(app, ["eval", "--agent", "random", *user, "--out", str(out / "random")])
+    assert evaluation.exit_code == 0, evaluation.output
+    kept = _tree_digest(out)
+    refused = runner.invoke(app, ["demo", *user, "--out", str(out)])
+    assert refused.exit_code == 2, refused.output
+    assert f"{out / 'random'} holds an evaluation that objnav demo did not make" in " ".join(refused.output.split())
+    assert _tree_digest(out) == kept and sorted(p.name for p in out.iterdir()) == ["random"]  # nothing ran
 
 
 def test_episodes_makes_default_is_the_samplers() -> None:

@@ -27,6 +27,7 @@ DEMO_EPISODES_PER_SCENE = 1  # 5 val houses -> 5 episodes
 DEMO_BASELINES = ("random", "frontier")
 DEMO_WORKERS = 2
 TRAIN_HINT = "objnav train --agent drq --profile cpu --out runs/drq"
+DEMO_COMMAND = "demo"  # the command word after the program's: what marks an evaluation as the demo's
 
 
 def run_demo(out: Path, episodes_per_scene: int, checkpoint: Optional[Path], workers: int, root: Path,
@@ -37,19 +38,32 @@ def run_demo(out: Path, episodes_per_scene: int, checkpoint: Optional[Path], wor
     """
     from objnav.eval.harness import evaluate
     from objnav.eval.results import compare_table
+    from objnav.perception.factory import check_segmenter
 
     # The committed policy is Table I's DrQ run (dataset v2, learned perception, the cpu
     # profile's defaults), so every agent runs on the profile as it is.
     cfg = load_config("cpu")
     learned = checkpoint is not None and checkpoint.is_file()
+    if checkpoint is not None and not learned and checkpoint != DEMO_CHECKPOINT:
+        # only the committed policy may be missing (an install without models/): a path the
+        # user named is a typo or a run not trained yet, which eval refuses too
+        what = "a folder, not a checkpoint file" if checkpoint.is_dir() else "not found"
+        raise FileNotFoundError(f"--checkpoint {checkpoint}: {what} (leave --checkpoint out to show "
+                                f"the committed {DEMO_CHECKPOINT})")
+    agents = (["drq"] if learned else []) + list(DEMO_BASELINES)
+    for name in agents:  # before anything runs: a failed demo leaves every folder as it was
+        _check_own_folder(out / name)
+    check_segmenter(cfg.perception)  # the learned agents' weights, read before the first episode
     if not learned:
         where = checkpoint or DEMO_CHECKPOINT
         typer.secho(f"No trained DrQ checkpoint at {where}. Train one with\n    {TRAIN_HINT}\n"
                     f"(1 to 3 hours on 2 CPU cores, by the machine) and run `objnav demo --checkpoint runs/drq/last.pt`.\n"
                     f"Showing the classical agents on the same episodes meanwhile.", fg=typer.colors.YELLOW)
-    agents = (["drq"] if learned else []) + list(DEMO_BASELINES)
     main = agents[0] if learned else "frontier"
-    command = shlex.join(sys.argv)
+    # recorded in each summary; it names the demo even when called from Python (a later demo
+    # into the same --out then knows the folders for its own)
+    here = shlex.join(sys.argv)
+    command = here if sys.argv[1:2] == [DEMO_COMMAND] else f"objnav {DEMO_COMMAND} (called from: {here})"
     paths = []
     for name in agents:
         typer.echo(f"-- {name}")
@@ -63,6 +77,24 @@ def run_demo(out: Path, episodes_per_scene: int, checkpoint: Optional[Path], wor
     for v in videos:
         typer.echo(f"wrote {v}")
     return table
+
+
+def _check_own_folder(folder: Path) -> None:
+    """Refuse an evaluation folder that holds another command's evaluation: the demo replaces
+    only its own earlier runs (its summaries record an ``objnav demo`` command line)."""
+    import json
+
+    summary = folder / "summary.json"
+    if not summary.is_file():
+        return
+    try:
+        command = json.loads(summary.read_text(encoding="utf-8")).get("command") or ""
+        words = shlex.split(command)
+    except (OSError, ValueError, AttributeError):
+        words = []
+    if words[1:2] != [DEMO_COMMAND]:  # the program, then its command: objnav demo ...
+        raise FileExistsError(f"{folder} holds an evaluation that objnav demo did not make ({summary}); "
+                              "choose another --out")
 
 
 def register_demo_command(app: typer.Typer) -> None:
@@ -87,5 +119,5 @@ def register_demo_command(app: typer.Typer) -> None:
                                                   "scene_settings": scene_settings(up_axis, category_map)}
             try:
                 run_demo(out, episodes_per_scene, checkpoint, workers, root, user=user)
-            except (ConfigError, ValueError, FileNotFoundError) as err:
+            except (ConfigError, ValueError, FileNotFoundError, FileExistsError) as err:
                 fail(str(err))
