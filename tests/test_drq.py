@@ -12,10 +12,15 @@ import torch.nn.functional as F
 from torch.distributions import Normal, TanhTransform, TransformedDistribution
 
 from objnav.agents.augment import centre_crop
-from objnav.agents.drq import Actor, ConvTrunk, Critic, DrqAgent, action_to_cell, cell_to_action, squashed_sample
+from objnav.agents.drq import (
+    Actor, ActorUpdate, ConvTrunk, Critic, CriticUpdate, DrqAgent, DrqUpdate, action_to_cell, cell_to_action,
+    squashed_sample,
+)
 from objnav.agents.drq_config import DrqConfig
 from objnav.agents.replay import ReplayBatch
 from objnav.config import ConfigError, from_dict
+from objnav.train.drq_trainer import metric_columns
+from objnav.train.metrics_log import COLUMNS
 
 C = 3
 SMALL = DrqConfig(input_size=24, crop_size=20, shift_pad=2, hidden_dim=32, feature_dim=8, first_stride=2)
@@ -170,9 +175,9 @@ def test_equations_1_and_2_equal_a_per_sample_loop() -> None:
     target = agent.compute_target(nxt, reward, discount, next_goal)
     torch.testing.assert_close(target.view(-1), y, rtol=1e-5, atol=1e-5)
     agent.generator.set_state(state)
-    metrics = agent.update_critic(obs, action, reward, discount, nxt, goal, next_goal)
-    assert metrics["critic_loss"] == pytest.approx(loss, rel=1e-5)
-    assert metrics["critic_target_q"] == pytest.approx(y.mean().item(), rel=1e-5, abs=1e-5)
+    report = agent.update_critic(obs, action, reward, discount, nxt, goal, next_goal)
+    assert report.loss == pytest.approx(loss, rel=1e-5)
+    assert report.target == pytest.approx(y.mean().item(), rel=1e-5, abs=1e-5)
 
 
 def test_squashed_gaussian_log_prob_and_log_std_bounds() -> None:
@@ -197,7 +202,7 @@ def test_temperature_starts_at_0_1_with_target_entropy_minus_2() -> None:
 def test_critic_loss_falls_on_a_fixed_batch() -> None:
     agent = DrqAgent(dataclasses.replace(SMALL, hidden_dim=64), C)
     batch = _batch(seed=5)
-    losses = [agent.update(batch)["critic_loss"] for _ in range(50)]
+    losses = [agent.update(batch).critic.loss for _ in range(50)]
     assert np.mean(losses[-5:]) < 0.5 * np.mean(losses[:5]), losses
 
 
@@ -252,11 +257,11 @@ def test_terminal_targets_are_the_shaped_reward_whatever_the_weights() -> None:
         _batch(b=b, seed=11), reward=torch.tensor(TERMINAL_REWARDS), not_done=torch.zeros(b)
     )
     for _ in range(3):  # each update moves critic, actor and targets; the target stays put
-        metrics = agent.update(terminal)
-        assert metrics["critic_target_q"] == pytest.approx(SHAPED_TARGET_MEAN, abs=1e-6)  # 1.5 / 4
-        assert metrics["batch_reward"] == pytest.approx(RAW_REWARD_MEAN, abs=1e-7)  # unshaped mean
+        report = agent.update(terminal)
+        assert report.critic.target == pytest.approx(SHAPED_TARGET_MEAN, abs=1e-6)  # 1.5 / 4
+        assert report.batch_reward == pytest.approx(RAW_REWARD_MEAN, abs=1e-7)  # unshaped mean
     ongoing = agent.update(dataclasses.replace(terminal, not_done=torch.ones(b)))
-    assert abs(ongoing["critic_target_q"] - SHAPED_TARGET_MEAN) > 1e-3
+    assert abs(ongoing.critic.target - SHAPED_TARGET_MEAN) > 1e-3
 
 
 def test_actor_steps_only_every_actor_update_freq_critic_steps() -> None:
@@ -265,12 +270,12 @@ def test_actor_steps_only_every_actor_update_freq_critic_steps() -> None:
     agent = DrqAgent(dataclasses.replace(SMALL, actor_update_freq=2), C)
     actor_before, log_alpha_before = _params(agent.actor), agent.log_alpha.item()
     first = agent.update(_batch(seed=1))
-    assert not {"actor_loss", "actor_entropy", "alpha", "alpha_loss"} & set(first)
+    assert first.actor is None  # no actor step, so no actor or temperature numbers
     assert (agent.critic_updates, agent.actor_updates) == (1, 0)
     assert all(torch.equal(p, q) for p, q in zip(agent.actor.parameters(), actor_before))
     assert agent.log_alpha.item() == log_alpha_before
     second = agent.update(_batch(seed=2))
-    assert {"actor_loss", "actor_entropy", "alpha", "alpha_loss"} <= set(second)
+    assert second.actor is not None and second.actor.alpha == agent.alpha.item()
     assert (agent.critic_updates, agent.actor_updates) == (2, 1)
     assert any(not torch.equal(p, q) for p, q in zip(agent.actor.parameters(), actor_before))
     assert agent.log_alpha.item() != log_alpha_before
@@ -301,12 +306,24 @@ def test_actor_and_temperature_losses_equal_a_per_sample_loop() -> None:
             terms.append(alpha * log_pi - min(q1.item(), q2.item()))
     entropy = -sum(log_pis) / b
     assert abs(entropy - agent.target_entropy) > 0.1  # the sign of dJ_alpha is well defined
-    metrics = agent.update_actor(obs, goal)
-    assert metrics["actor_loss"] == pytest.approx(sum(terms) / b, rel=1e-5, abs=1e-5)  # mean over the loop
-    assert metrics["actor_entropy"] == pytest.approx(entropy, rel=1e-5)  # -mean log pi of the loop
+    report = agent.update_actor(obs, goal)
+    assert report.loss == pytest.approx(sum(terms) / b, rel=1e-5, abs=1e-5)  # mean over the loop
+    assert report.entropy == pytest.approx(entropy, rel=1e-5)  # -mean log pi of the loop
     # J_alpha = 0.1 * (H - (-2)); dJ_alpha/dlog alpha = alpha (H + 2) = J_alpha itself
     alpha_loss = alpha * (entropy - agent.target_entropy)
-    assert metrics["alpha_loss"] == pytest.approx(alpha_loss, rel=1e-5)
+    assert report.alpha_loss == pytest.approx(alpha_loss, rel=1e-5)
     step = -SMALL.lr_alpha * math.copysign(1.0, alpha_loss)  # Adam's first step: lr |g| / (|g| + 1e-8)
     assert agent.log_alpha.item() - log_alpha == pytest.approx(step, rel=1e-3)
-    assert metrics["alpha"] == pytest.approx(alpha * math.exp(step), rel=1e-5)  # reported after the step
+    assert report.alpha == pytest.approx(alpha * math.exp(step), rel=1e-5)  # reported after the step
+
+
+def test_the_trainer_logs_an_update_field_by_field() -> None:
+    """metrics.csv's DrQ columns of one update: critic_q is Q_1's mean; the actor's columns only
+    when the update stepped the actor; alpha_loss, Q_2, y and the batch reward are not logged."""
+    critic = CriticUpdate(loss=1.0, q1=2.0, q2=3.0, target=4.0)
+    actor = ActorUpdate(loss=5.0, entropy=6.0, alpha_loss=7.0, alpha=0.125)
+    critic_only = {"critic_loss": 1.0, "critic_q": 2.0}
+    assert metric_columns(DrqUpdate(batch_reward=0.5, critic=critic, actor=None)) == critic_only
+    both = metric_columns(DrqUpdate(batch_reward=0.5, critic=critic, actor=actor))
+    assert both == {**critic_only, "actor_loss": 5.0, "alpha": 0.125, "actor_entropy": 6.0}
+    assert set(both) <= set(COLUMNS)

@@ -10,6 +10,7 @@ import torch
 from objnav.agents.ppo import (
     ADVANTAGE_EPS,
     PPO,
+    PpoUpdate,
     RolloutStorage,
     clipped_policy_loss,
     decode_obs,
@@ -19,6 +20,8 @@ from objnav.agents.ppo import (
 from objnav.agents.semexp import SemExpPolicy
 from objnav.agents.semexp_config import SemExpConfig
 from objnav.config import ConfigError, from_dict
+from objnav.train.metrics_log import COLUMNS
+from objnav.train.ppo_trainer import metric_columns
 
 SMALL = 16  # smallest map the four 2x pools accept
 CHANNELS = 3
@@ -208,12 +211,14 @@ def test_entropy_bonus_alone_raises_log_std_by_lr_per_step(advantage: float, nor
     storage = one_decision_rollout(policy, advantage)
     assert torch.equal(storage.advantages(normalize=False), torch.full((TIED_STEPS, TIED_ENVS), advantage))
     start = policy.log_std.detach().clone()
-    metrics = PPO(policy, cfg).update(storage)
+    report = PPO(policy, cfg).update(storage)
     # |grad| = 0.1 * sqrt(2) < max_grad_norm 0.5: no clipping; Adam's step on a constant
     # gradient g is lr * |g| / (|g| + adam_eps) = 1e-3 * 0.1 / (0.1 + 1e-5), 4 steps.
     step = cfg.lr * ENTROPY_STEP_COEF / (ENTROPY_STEP_COEF + cfg.adam_eps)
-    assert metrics["grad_norm"] == pytest.approx(ENTROPY_STEP_COEF * 2**0.5, rel=1e-5)
-    assert metrics["action_loss"] == 0.0
+    assert report.grad_norm == pytest.approx(ENTROPY_STEP_COEF * 2**0.5, rel=1e-5)
+    assert report.policy_loss == 0.0
+    assert report.num_updates == 1
+    assert report.explained_variance == 0.0  # every return is value + advantage, a constant: Var(R) = 0
     moved = (policy.log_std.detach() - start).tolist()
     assert moved == pytest.approx([ENTROPY_STEP_EPOCHS * step] * 2, rel=1e-3)  # +4e-3 per dimension
 
@@ -336,3 +341,13 @@ def test_rollout_keeps_data_not_the_acting_graph() -> None:
     assert value.requires_grad
     storage.insert(obs, ids, ids, action, log_prob, value, torch.zeros(2), torch.ones(2))
     assert not any(t.requires_grad for t in (storage.actions, storage.log_probs, storage.values))
+
+
+def test_the_trainer_logs_an_update_field_by_field() -> None:
+    """metrics.csv's PPO columns of one update (the policy loss under SemExp's name action_loss);
+    clip fraction, gradient norm, explained variance and the count are not logged."""
+    report = PpoUpdate(value_loss=1.0, policy_loss=2.0, entropy=3.0, approx_kl=4.0, clip_fraction=0.5,
+                       grad_norm=6.0, explained_variance=0.25, num_updates=8)
+    columns = metric_columns(report)
+    assert columns == {"value_loss": 1.0, "action_loss": 2.0, "entropy": 3.0, "approx_kl": 4.0}
+    assert set(columns) <= set(COLUMNS)

@@ -1,6 +1,7 @@
 """DrQ long-term-goal agent (paper Sec. III-C, equations (1)-(2), Algorithm 1).
 
-Read top to bottom: networks, then :class:`DrqAgent` with ``act``,
+Read top to bottom: networks, what an update reports (:class:`CriticUpdate`,
+:class:`ActorUpdate`, :class:`DrqUpdate`), then :class:`DrqAgent` with ``act``,
 ``update_critic`` (equations (1) and (2)), ``update_actor`` (SAC actor and temperature
 losses) and ``update`` (one step of Algorithm 1 on a replay batch).
 
@@ -20,7 +21,7 @@ the Q heads by tau_Q. The action is the long-term goal, a point of the local map
     obs = agent.preprocess(maps)                       # (B, C_in, input_size^2): store this
     action = agent.act(maps, goal, sample=True)        # (B, 2); maps at any size >= input_size
     row, col = action_to_cell(action, local_cells)     # the goal cell of the local map
-    metrics = agent.update(replay.sample(cfg.drq.batch_size))
+    step = agent.update(replay.sample(cfg.drq.batch_size))  # a DrqUpdate
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from __future__ import annotations
 import copy
 import functools
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import torch
@@ -125,6 +127,36 @@ def squashed_log_prob(mu: Tensor, log_std: Tensor, action: Tensor) -> Tensor:
     (the same change-of-variables term)."""
     u = torch.atanh(action.clamp(-ATANH_LIMIT, ATANH_LIMIT))
     return squashed_sample(mu, log_std, (u - mu) / log_std.exp())[1]
+
+
+# ---------------------------------------------------------------- what an update reports
+@dataclass(frozen=True)
+class CriticUpdate:
+    """One critic step (equations (1) and (2)): means over the batch and its M views."""
+
+    loss: float  # J_Q of equation (2): the two heads' mean squared errors, added
+    q1: float  # Q_1(f(s_i, v_im), a_i, g_i)
+    q2: float  # Q_2(f(s_i, v_im), a_i, g_i)
+    target: float  # y_i of equation (1), with the shaped reward
+
+
+@dataclass(frozen=True)
+class ActorUpdate:
+    """One SAC actor and temperature step: means over the batch."""
+
+    loss: float  # J_pi = alpha log pi(a | s) - min_j Q_j(s, a)
+    entropy: float  # -log pi(a | s), a ~ pi: the policy's entropy estimate
+    alpha_loss: float  # J_alpha = alpha (-log pi(a | s) - target_entropy)
+    alpha: float  # the temperature after the step
+
+
+@dataclass(frozen=True)
+class DrqUpdate:
+    """One step of Algorithm 1: a critic step, and an actor step every ``actor_update_freq``."""
+
+    batch_reward: float  # mean unshaped reward of the replay batch
+    critic: CriticUpdate
+    actor: ActorUpdate | None  # None on the critic steps in between
 
 
 # ---------------------------------------------------------------- the agent
@@ -270,16 +302,8 @@ class DrqAgent:
         value = (torch.min(q1, q2) - self.alpha * log_prob).view(k, b, 1).mean(0)
         return reward.view(b, 1) + discount.view(b, 1) * value
 
-    def update_critic(
-        self,
-        obs: Tensor,
-        action: Tensor,
-        reward: Tensor,
-        discount: Tensor,
-        next_obs: Tensor,
-        goal: Tensor,
-        next_goal: Tensor,
-    ) -> dict[str, float]:
+    def update_critic(self, obs: Tensor, action: Tensor, reward: Tensor, discount: Tensor, next_obs: Tensor,
+                      goal: Tensor, next_goal: Tensor) -> CriticUpdate:
         """One critic step on augmented views: ``obs`` (M, B, C, crop, crop), ``next_obs`` (K, ...).
 
         Equation (2), for both Q heads: J_Q = 1/(N M) sum_{i,m} sum_j (Q_j(f(s_i, v_im),
@@ -298,12 +322,7 @@ class DrqAgent:
         self.critic_updates += 1
         if self.critic_updates % self.cfg.critic_target_update_freq == 0:
             self.update_targets()
-        return {
-            "critic_loss": loss.item(),
-            "critic_q1": q1.mean().item(),
-            "critic_q2": q2.mean().item(),
-            "critic_target_q": target.mean().item(),
-        }
+        return CriticUpdate(loss=loss.item(), q1=q1.mean().item(), q2=q2.mean().item(), target=target.mean().item())
 
     def update_targets(self) -> None:
         soft_update(self.encoder_target, self.encoder, self.cfg.tau_enc)
@@ -312,7 +331,7 @@ class DrqAgent:
         soft_update(self.critic_target.q2, self.critic.q2, self.cfg.tau_q)
 
     # ------------------------------------------------------------ actor and temperature
-    def update_actor(self, obs: Tensor, goal: Tensor) -> dict[str, float]:
+    def update_actor(self, obs: Tensor, goal: Tensor) -> ActorUpdate:
         """SAC actor loss E[alpha log pi(a|s) - min_j Q_j(s, a)] and temperature loss
         E[alpha (-log pi - target_entropy)] on one view ``obs`` (B, C, crop, crop)."""
         with torch.no_grad():  # the stop-gradient: actor gradients never reach the convs
@@ -332,12 +351,8 @@ class DrqAgent:
         alpha_loss.backward()
         self.alpha_opt.step()
         self.actor_updates += 1
-        return {
-            "actor_loss": actor_loss.item(),
-            "actor_entropy": -log_prob.mean().item(),
-            "alpha": self.alpha.item(),
-            "alpha_loss": alpha_loss.item(),
-        }
+        return ActorUpdate(loss=actor_loss.item(), entropy=-log_prob.mean().item(), alpha_loss=alpha_loss.item(),
+                           alpha=self.alpha.item())
 
     # ------------------------------------------------------------ one step of Algorithm 1
     def shape_reward(self, reward: Tensor) -> Tensor:
@@ -346,19 +361,18 @@ class DrqAgent:
         clip = self.cfg.reward_clip
         return reward if clip is None else reward.clamp(-clip, clip)
 
-    def update(self, batch: ReplayBatch) -> dict[str, float]:
+    def update(self, batch: ReplayBatch) -> DrqUpdate:
         """Augment (M views of s, K of s'), update the critic, then the actor on view 1."""
         batch = batch.to(self.device)
         obs = self.augment_views(self.preprocess(batch.obs), self.cfg.num_q_augs)
         next_obs = self.augment_views(self.preprocess(batch.next_obs), self.cfg.num_target_augs)
         discount = self.cfg.gamma * batch.not_done
-        metrics = {"batch_reward": batch.reward.mean().item()}
-        metrics |= self.update_critic(
+        batch_reward = batch.reward.mean().item()
+        critic = self.update_critic(
             obs, batch.action, self.shape_reward(batch.reward), discount, next_obs, batch.goal, batch.next_goal
         )
-        if self.critic_updates % self.cfg.actor_update_freq == 0:
-            metrics |= self.update_actor(obs[0], batch.goal)
-        return metrics
+        actor = self.update_actor(obs[0], batch.goal) if self.critic_updates % self.cfg.actor_update_freq == 0 else None
+        return DrqUpdate(batch_reward=batch_reward, critic=critic, actor=actor)
 
     # ------------------------------------------------------------ checkpoints
     _MODULES = ("encoder", "encoder_target", "critic", "critic_target", "actor")

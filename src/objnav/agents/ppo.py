@@ -10,11 +10,13 @@ that decision earned; ``masks[t + 1]`` is 0 when the episode ended during decisi
 from __future__ import annotations
 
 from collections.abc import Iterator
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import torch
 from torch import nn
 
+from objnav.agents.semexp import ACTION_DIM
 from objnav.agents.semexp_config import ObsDtype, SemExpConfig
 from objnav.config import choice
 
@@ -114,7 +116,7 @@ class RolloutStorage:
         num_envs: int,
         obs_shape: tuple[int, ...],
         obs_dtype: ObsDtype | str = ObsDtype.UINT8,
-        action_dim: int = 2,
+        action_dim: int = ACTION_DIM,
         device: str | torch.device = "cpu",
     ) -> None:
         if num_steps <= 0 or num_envs <= 0:
@@ -235,6 +237,21 @@ class RolloutStorage:
             }
 
 
+@dataclass(frozen=True)
+class PpoUpdate:
+    """One :meth:`PPO.update`: means over its ``ppo_epochs`` x minibatches gradient steps,
+    and how well the rollout's values fit its returns."""
+
+    value_loss: float  # :func:`value_loss`, before value_loss_coef
+    policy_loss: float  # :func:`clipped_policy_loss` (SemExp's "action loss")
+    entropy: float  # of the policy's Gaussian, before entropy_coef
+    approx_kl: float  # E[r - 1 - log r], r = pi(a | s) / pi_old(a | s): KL(pi_old || pi) estimated
+    clip_fraction: float  # share of decisions with |r - 1| > clip_param
+    grad_norm: float  # total gradient norm before clipping to max_grad_norm
+    explained_variance: float  # 1 - Var(R - V) / Var(R) over the rollout (V: the stored values); 0 if Var(R) = 0
+    num_updates: int  # PPO updates so far, this one included
+
+
 class PPO:
     """Clipped-surrogate PPO with an entropy bonus and global gradient-norm clipping."""
 
@@ -255,41 +272,41 @@ class PPO:
         self.optimizer.step()
         return float(norm)
 
-    def update(self, storage: RolloutStorage) -> dict[str, float]:
-        """``ppo_epochs`` passes over a full rollout with computed returns; mean metrics."""
+    def update(self, storage: RolloutStorage) -> PpoUpdate:
+        """``ppo_epochs`` passes over a full rollout with computed returns."""
         if not storage.returns_ready:
             raise RuntimeError("call storage.compute_returns(...) on a full rollout before PPO.update")
         cfg = self.cfg
         advantages = storage.advantages(cfg.normalize_advantages)
         num_minibatches = cfg.minibatches_for(storage.num_envs)
-        sums = dict.fromkeys(("value_loss", "action_loss", "entropy", "approx_kl", "clip_fraction", "grad_norm"), 0.0)
+        value_sum = policy_sum = entropy_sum = kl_sum = clip_sum = norm_sum = 0.0
         count = 0
         for _ in range(cfg.ppo_epochs):
             for batch in storage.minibatches(advantages, num_minibatches, self.generator):
                 values, log_probs, entropy = self.policy.evaluate_actions(
                     batch["obs"], batch["orientation"], batch["goal"], batch["action"]
                 )
-                action_loss = clipped_policy_loss(log_probs, batch["old_log_prob"], batch["advantage"], cfg.clip_param)
+                policy_loss = clipped_policy_loss(log_probs, batch["old_log_prob"], batch["advantage"], cfg.clip_param)
                 v_loss = value_loss(values, batch["old_value"], batch["return"], cfg.clip_param,
                                     cfg.use_clipped_value_loss)
                 entropy = entropy.mean()
-                loss = cfg.value_loss_coef * v_loss + action_loss - cfg.entropy_coef * entropy
-                sums["grad_norm"] += self.apply_gradients(loss)
+                loss = cfg.value_loss_coef * v_loss + policy_loss - cfg.entropy_coef * entropy
+                norm_sum += self.apply_gradients(loss)
                 with torch.no_grad():
                     log_ratio = log_probs - batch["old_log_prob"]
-                    sums["approx_kl"] += float((torch.exp(log_ratio) - 1.0 - log_ratio).mean())
-                    sums["clip_fraction"] += float(((log_ratio.exp() - 1.0).abs() > cfg.clip_param).float().mean())
-                sums["value_loss"] += v_loss.item()
-                sums["action_loss"] += action_loss.item()
-                sums["entropy"] += entropy.item()
+                    kl_sum += float((torch.exp(log_ratio) - 1.0 - log_ratio).mean())
+                    clip_sum += float(((log_ratio.exp() - 1.0).abs() > cfg.clip_param).float().mean())
+                value_sum += v_loss.item()
+                policy_sum += policy_loss.item()
+                entropy_sum += entropy.item()
                 count += 1
         self.num_updates += 1
-        metrics = {key: value / count for key, value in sums.items()}
         returns, values = storage.returns[:-1], storage.values[:-1]
         variance = float(returns.var())
-        metrics["explained_variance"] = 1.0 - float((returns - values).var()) / variance if variance > 0 else 0.0
-        metrics["num_updates"] = float(self.num_updates)
-        return metrics
+        explained = 1.0 - float((returns - values).var()) / variance if variance > 0 else 0.0
+        return PpoUpdate(value_loss=value_sum / count, policy_loss=policy_sum / count, entropy=entropy_sum / count,
+                         approx_kl=kl_sum / count, clip_fraction=clip_sum / count, grad_norm=norm_sum / count,
+                         explained_variance=explained, num_updates=self.num_updates)
 
     def state_dict(self) -> dict[str, Any]:
         """Everything an exact resume needs: weights, Adam moments, shuffling RNG, counter."""

@@ -24,7 +24,7 @@ import time
 import torch
 from torch import nn
 
-from objnav.agents.semexp_config import SemExpConfig
+from objnav.agents.semexp_config import ORIENTATION_BINS, SemExpConfig
 
 CONV_CHANNELS = (32, 64, 128, 64, 32)
 POOL_BEFORE = (True, True, True, True, False)  # a 2x max-pool precedes each of the first four
@@ -50,7 +50,7 @@ def conv_output_side(input_size: int) -> int:
     return side
 
 
-def orientation_bin(heading_rad: torch.Tensor, bins: int = 72) -> torch.Tensor:
+def orientation_bin(heading_rad: torch.Tensor, bins: int = ORIENTATION_BINS) -> torch.Tensor:
     """Heading (radians, CCW from +x) -> bin index in [0, bins).
 
     Bins are *centred* on multiples of 5 degrees (bin k covers [5k - 2.5, 5k + 2.5)), not

@@ -24,7 +24,7 @@ import math
 from collections import defaultdict
 from typing import Any
 
-from objnav.agents.drq import DrqAgent
+from objnav.agents.drq import DrqAgent, DrqUpdate
 from objnav.agents.learned import decode_map
 from objnav.agents.replay import ReplayBuffer
 from objnav.train.config import Config
@@ -32,13 +32,16 @@ from objnav.train.learner import LearnerCounters, cpu_state
 from objnav.train.rollout import EpisodeRollout
 
 MIN_DECISIONS = 1  # one decision, i.e. one whole episode per stream and round
-METRIC_NAMES = {  # DrqAgent.update's metric -> metrics.csv column
-    "critic_loss": "critic_loss",
-    "actor_loss": "actor_loss",
-    "alpha": "alpha",
-    "actor_entropy": "actor_entropy",
-    "critic_q1": "critic_q",
-}
+
+
+def metric_columns(update: DrqUpdate) -> dict[str, float]:
+    """The metrics.csv columns of one :meth:`DrqAgent.update`; the actor's only when it stepped
+    the actor (``critic_q`` is Q_1's mean)."""
+    columns = {"critic_loss": update.critic.loss, "critic_q": update.critic.q1}
+    if update.actor is not None:
+        columns |= {"actor_loss": update.actor.loss, "alpha": update.actor.alpha,
+                    "actor_entropy": update.actor.entropy}
+    return columns
 
 
 class DrqLearner(LearnerCounters):
@@ -89,12 +92,11 @@ class DrqLearner(LearnerCounters):
         sums: dict[str, float] = defaultdict(float)
         seen: dict[str, int] = defaultdict(int)
         span = self.update_span()
-        for _ in range(count):
-            metrics = self.agent.update(self.replay.sample(self.cfg.drq.batch_size))
-            for key, column in METRIC_NAMES.items():
-                if key in metrics:
-                    sums[column] += metrics[key]
-                    seen[column] += 1
+        for _ in range(count):  # each column is the mean over the updates that report it
+            update = self.agent.update(self.replay.sample(self.cfg.drq.batch_size))
+            for column, value in metric_columns(update).items():
+                sums[column] += value
+                seen[column] += 1
         self.count_update(count, span)
         return {column: sums[column] / seen[column] for column in sums}
 

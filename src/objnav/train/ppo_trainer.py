@@ -23,7 +23,7 @@ from typing import Any
 import torch
 
 from objnav.agents.learned import decode_map
-from objnav.agents.ppo import PPO, RolloutStorage
+from objnav.agents.ppo import PPO, PpoUpdate, RolloutStorage
 from objnav.agents.semexp import SemExpPolicy
 from objnav.agents.semexp_config import ObsDtype
 from objnav.train.config import Config
@@ -31,8 +31,12 @@ from objnav.train.learner import LearnerCounters, cpu_state
 from objnav.train.rollout import EpisodeRollout
 
 ROLLOUT_ENVS = 1  # the round's episodes form one sequence in the storage
-METRIC_NAMES = {"value_loss": "value_loss", "action_loss": "action_loss", "entropy": "entropy",
-                "approx_kl": "approx_kl"}
+
+
+def metric_columns(update: PpoUpdate) -> dict[str, float]:
+    """The metrics.csv columns of one :meth:`PPO.update`."""
+    return {"value_loss": update.value_loss, "action_loss": update.policy_loss, "entropy": update.entropy,
+            "approx_kl": update.approx_kl}
 
 
 def fill_storage(episodes: list[EpisodeRollout], obs_dtype: ObsDtype, gamma: float,
@@ -102,9 +106,9 @@ class PpoLearner(LearnerCounters):
         storage = fill_storage(episodes, s.obs_dtype, s.gamma, device)
         # Every sequence ends with mask 0, so the bootstrap value is never used.
         storage.compute_returns(torch.zeros(ROLLOUT_ENVS, device=device), s.gamma, s.gae_lambda, s.use_gae)
-        metrics = self.ppo.update(storage)
+        update = self.ppo.update(storage)
         self.count_update(1, span)
-        return {column: float(metrics[key]) for key, column in METRIC_NAMES.items() if key in metrics}
+        return metric_columns(update)
 
     def state_dict(self) -> dict[str, Any]:
         return self.ppo.state_dict()
