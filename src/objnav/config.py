@@ -152,22 +152,50 @@ def parse_override(text: str) -> dict[str, Any]:
     if "=" not in text:
         raise ConfigError(f"override '{text}' must look like section.key=value")
     key, raw = text.split("=", 1)
-    value: Any = yaml.safe_load(raw)
+    try:
+        value: Any = yaml.safe_load(raw)
+    except yaml.YAMLError as err:
+        raise ConfigError(f"override '{text}': the value '{raw}' is not valid YAML: {yaml_reason(err)}",
+                          field=key.strip()) from None
     for part in reversed(key.strip().split(".")):
         value = {part: value}
     return value
 
 
+def yaml_reason(err: yaml.YAMLError) -> str:
+    """A YAML error in one line, positions as 'line L, column C' (not the parser's
+    ``"<unicode string>"``): the caller names the file or the override."""
+    if isinstance(err, yaml.MarkedYAMLError):
+        parts = []
+        if err.problem_mark is not None:
+            parts.append(f"line {err.problem_mark.line + 1}, column {err.problem_mark.column + 1}: ")
+        parts.append(err.problem or "invalid")
+        if err.context:
+            where = err.context_mark
+            since = f" from line {where.line + 1}, column {where.column + 1}" if where is not None else ""
+            parts.append(f" ({err.context}{since})")
+        return "".join(parts)
+    if isinstance(err, yaml.reader.ReaderError):
+        char = f"#x{err.character:04x}" if isinstance(err.character, int) else repr(err.character)
+        return f"character {err.position + 1}: {err.reason} ({char})"
+    return " ".join(str(err).split())
+
+
 def read_yaml(path: Path) -> dict[str, Any]:
     """Read a YAML mapping, with an error naming the file when it is not one."""
     try:
-        data = yaml.safe_load(path.read_text()) or {}
+        text = path.read_bytes().decode("utf-8-sig")
     except FileNotFoundError as err:
-        raise ConfigError(f"{path}: config file not found") from err
+        raise ConfigError(f"{path}: config file not found", file=path) from err
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{path}: not a UTF-8 text file (byte {err.start} is 0x{err.object[err.start]:02x}); "
+                          "a config file is YAML text", file=path) from None
+    try:
+        data = yaml.safe_load(text) or {}
     except yaml.YAMLError as err:
-        raise ConfigError(f"{path}: not valid YAML: {err}") from err
+        raise ConfigError(f"{path}: not valid YAML: {yaml_reason(err)}", file=path) from None
     if not isinstance(data, dict):
-        raise ConfigError(f"{path}: top level must be a mapping")
+        raise ConfigError(f"{path}: top level must be a mapping", file=path)
     return data
 
 

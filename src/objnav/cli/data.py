@@ -95,6 +95,8 @@ def dataset_table(stats: dict) -> str:
 
 def _resolve_scene(scene: str, root: Path) -> Path:
     path = Path(scene)
+    if path.is_dir():
+        fail(f"{path}: a folder, not a scene (give a .glb file, SPLIT/HOUSE, or a scene_id with --scenes FOLDER)")
     if path.suffix == ".glb":
         if not path.is_file():
             fail(f"{path}: scene file not found")
@@ -133,6 +135,7 @@ def scenes_show(
     from objnav.task.houses import build_navgrid
 
     check_pair(scenes, episodes, scenes_alone=True)
+    given = _parse_start(start) if start else None  # before any work: a typo fails at once
     with user_errors():
         cfg = load_config(profile)
         settings = scene_settings(up_axis, category_map)
@@ -143,12 +146,9 @@ def scenes_show(
         pose = _episode_start(episodes, scene) if episodes is not None else None
     grid = build_navgrid(loaded, cfg.sim, cfg.embodiment)
     renderer = Renderer.from_config(loaded, cfg.sim, seed=texture_seed(loaded))
-    if start:
-        try:
-            x, y, yaw_deg = (float(v) for v in start.split(","))
-        except ValueError:
-            fail(f"--start '{start}': expected three numbers x,y,yaw_deg")
-        pose = (x, y, float(np.radians(yaw_deg)))
+    if given is not None:
+        _check_start(start, given, grid)
+        pose = given
     elif pose is None:
         pose = best_view(renderer, grid, np.random.default_rng(seed), cfg.embodiment.camera_height_m)
     frame = renderer.render(pose[0], pose[1], pose[2], cfg.embodiment.camera_height_m, cfg.sim.camera_tilt_deg)
@@ -156,6 +156,29 @@ def scenes_show(
                        depth_range=(cfg.sim.depth_min_m, cfg.sim.depth_max_m))
     typer.echo(f"wrote {out} ({loaded.name}: {loaded.num_triangles} triangles, "
                f"{len(loaded.rooms)} rooms, {len(loaded.objects)} objects, navigable {grid.area_m2:.1f} m2)")
+
+
+def _parse_start(start: str) -> tuple[float, float, float]:
+    """``--start 'x,y,yaw_deg'`` as (x, y, yaw in radians); finite numbers only."""
+    try:
+        x, y, yaw_deg = (float(v) for v in start.split(","))
+    except ValueError:
+        fail(f"--start '{start}': expected three numbers x,y,yaw_deg")
+    if not all(np.isfinite((x, y, yaw_deg))):
+        fail(f"--start '{start}': x, y and yaw_deg must be finite numbers")
+    return (x, y, float(np.radians(yaw_deg)))
+
+
+def _check_start(start: str, pose: tuple[float, float, float], grid) -> None:  # grid: NavGrid
+    """The view is rendered from where the robot could stand: inside the house, on the navigable area."""
+    xy = np.array(pose[:2])
+    if not grid.in_bounds(grid.world_to_cell(xy)):
+        (x0, y0), (rows, cols) = grid.origin, grid.shape
+        fail(f"--start '{start}': ({xy[0]:g}, {xy[1]:g}) is outside the house (x {x0:.2f} to "
+             f"{x0 + cols * grid.cell_m:.2f} m, y {y0:.2f} to {y0 + rows * grid.cell_m:.2f} m)")
+    if not grid.is_navigable(xy):
+        fail(f"--start '{start}': ({xy[0]:g}, {xy[1]:g}) is off the navigable area (inside a wall or furniture, "
+             "or too close to one for the robot)")
 
 
 def _episode_start(episodes: Path, scene_id: str) -> tuple[float, float, float]:

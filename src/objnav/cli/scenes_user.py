@@ -18,6 +18,7 @@ from typing import Iterator, Optional
 import typer
 
 from objnav.cli.common import SCENES_HELP, UP_AXIS_AUTO, CategoryMapOption, UpAxisOption, fail
+from objnav.errors import UserError
 
 episodes_app = typer.Typer(help="ObjectNav episode files for your own scenes.", no_args_is_help=True)
 
@@ -46,7 +47,10 @@ def user_errors() -> Iterator[None]:
     try:
         yield
     except _user_error_types() as err:
-        fail(str(err).splitlines()[0] if str(err) else type(err).__name__)
+        # The whole message as one line: a nested reason after a line break (a state dict's
+        # mismatching tensor, a YAML position) is the part that says what to fix.
+        line = err.line() if isinstance(err, UserError) else " ".join(str(err).split())
+        fail(line or type(err).__name__)
     finally:
         warnings.showwarning = old
 

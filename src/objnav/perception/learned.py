@@ -23,6 +23,7 @@ first use, neither of which changes an output beyond float rounding:
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections import OrderedDict
 from pathlib import Path
@@ -33,6 +34,7 @@ import torch
 from torch import nn
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
+from objnav.errors import UserError
 from objnav.perception.network import ConvBNAct, MobileNetV3LRASPP, SegmenterArch
 from objnav.perception.segmenter import Segmenter, semantic_category_map
 from objnav.types import Observations
@@ -47,7 +49,7 @@ GRAPH_CACHE_SIZE = 4  # input shapes (batch, height, width, dtypes) with a graph
 GRAPH_WARMUP_CALLS = 2  # TorchScript's profiling executor optimises a graph after these runs
 
 
-class WeightsError(ValueError):
+class WeightsError(UserError, ValueError):
     """A weights file that is missing, unreadable or not a segmenter of this format."""
 
 
@@ -92,6 +94,41 @@ def load_weights(path: Path | str) -> dict[str, Any]:
     if payload.get("version") != WEIGHTS_VERSION:
         raise WeightsError(f"{path}: segmenter weights version {payload.get('version')}, expected {WEIGHTS_VERSION}")
     return payload
+
+
+HISTORY_KEYS = ("epoch", "train_loss", "val_loss", "val_goal_miou")  # what a report plots of each epoch
+
+
+def _number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def stored_fields(path: Path | str, payload: dict[str, Any]) -> tuple[float, dict[str, Any]]:
+    """The depth scale and training record of a weights payload, each field checked: a
+    malformed one is a :class:`WeightsError` naming the file and the field."""
+    def bad(field: str, what: str, value: Any) -> WeightsError:
+        shown = repr(value) if len(repr(value)) <= 60 else f"a {type(value).__name__}"
+        return WeightsError(f"{path}: field '{field}' must be {what}, got {shown}", file=path, field=field)
+
+    for field in ("arch", "state_dict"):
+        if not isinstance(payload.get(field), dict):
+            raise bad(field, "a mapping", payload.get(field))
+    depth = payload.get("depth_max_m")
+    if not _number(depth) or not 0.0 < depth < math.inf:
+        raise bad("depth_max_m", "a finite number of metres > 0", depth)
+    record = payload.get("record")
+    record = {} if record is None else record
+    if not isinstance(record, dict):
+        raise bad("record", "a mapping", record)
+    if not isinstance(record.get("houses", []), list):
+        raise bad("record.houses", "a list", record["houses"])
+    history = record.get("history", [])
+    if not isinstance(history, list):
+        raise bad("record.history", "a list", history)
+    for i, row in enumerate(history):
+        if not isinstance(row, dict) or not all(_number(row.get(k)) for k in HISTORY_KEYS):
+            raise bad(f"record.history[{i}]", f"a mapping of numbers {', '.join(HISTORY_KEYS)}", row)
+    return float(depth), record
 
 
 def build_network(payload: dict[str, Any]) -> MobileNetV3LRASPP:
@@ -212,10 +249,11 @@ class LearnedSegmenter(Segmenter):
     @classmethod
     def from_file(cls, path: Path | str) -> "LearnedSegmenter":
         payload = load_weights(path)
+        depth_max_m, record = stored_fields(path, payload)
         try:
-            return cls(build_network(payload), float(payload["depth_max_m"]), payload.get("record"))
+            return cls(build_network(payload), depth_max_m, record)
         except WeightsError as err:
-            raise WeightsError(f"{path}: {err}") from None
+            raise WeightsError(f"{path}: {err}", file=path) from None
 
     def scores(self, rgb: np.ndarray | torch.Tensor, depth: np.ndarray | torch.Tensor | None) -> torch.Tensor:
         """(B, C, H, W) goal scores for a batch of (B, H, W, 3) uint8 frames and (B, H, W) depths.

@@ -6,6 +6,7 @@ The body it simulates (radius, height, camera height, obstacle band) is the run'
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from objnav.types import DEPTH_MAX_M, DEPTH_MIN_M  # the sensor's range, shared by every stage
@@ -31,11 +32,21 @@ class SimConfig:
     semantic_sensor: bool = True
 
     def validate(self) -> None:
+        # Every comparison is written so that NaN fails it (NaN compares false), and each
+        # field is checked alone first, so a message names the field that is wrong.
         if self.width <= 0 or self.height <= 0:
             raise ValueError(f"sim.width and sim.height must be positive, got {self.width}x{self.height}")
         if not 0.0 < self.hfov_deg < 180.0:
             raise ValueError(f"sim.hfov_deg must be in (0, 180), got {self.hfov_deg}")
-        if not 0.0 <= self.depth_min_m < self.depth_max_m:
-            raise ValueError("sim.depth_min_m must be >= 0 and below sim.depth_max_m")
-        if self.nav_cell_m <= 0:
-            raise ValueError("sim.nav_cell_m must be positive")
+        if not -90.0 < self.camera_tilt_deg < 90.0:
+            raise ValueError(f"sim.camera_tilt_deg must be in (-90, 90), got {self.camera_tilt_deg}")
+        if not 0.0 <= self.depth_min_m < math.inf:
+            raise ValueError(f"sim.depth_min_m must be a finite number >= 0, got {self.depth_min_m}")
+        if not 0.0 < self.depth_max_m < math.inf:
+            raise ValueError(f"sim.depth_max_m must be a finite number > 0, got {self.depth_max_m}")
+        if not self.depth_min_m < self.depth_max_m:
+            raise ValueError(f"sim.depth_min_m ({self.depth_min_m}) must be below sim.depth_max_m ({self.depth_max_m})")
+        if not 0.0 < self.nav_cell_m < math.inf:
+            raise ValueError(f"sim.nav_cell_m must be a finite number > 0, got {self.nav_cell_m}")
+        if not 0.0 <= self.rgb_noise < 1.0:  # the renderer's range
+            raise ValueError(f"sim.rgb_noise must be in [0, 1), got {self.rgb_noise}")

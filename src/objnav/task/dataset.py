@@ -61,6 +61,10 @@ class DatasetError(UserError, RuntimeError):
     """A dataset folder that does not match what was asked for."""
 
 
+class UnknownSplitError(DatasetError, ValueError):
+    """A split name the dataset does not have (a ValueError too, as callers catch it)."""
+
+
 @dataclass(frozen=True)
 class SplitSpec:
     """What one split holds: its houses (by generator seed) and episodes per house."""
@@ -90,8 +94,8 @@ def split_spec(split: str | SplitSpec) -> SplitSpec:
     if isinstance(split, SplitSpec):
         return split
     if split not in DEFAULT_SPLITS:
-        raise ValueError(f"unknown split '{split}' (the dataset's splits: {', '.join(SPLITS)}; your own scenes: "
-                         "--scenes and --episodes, or a SplitSpec in Python)")
+        raise UnknownSplitError(f"unknown split '{split}' (the dataset's splits: {', '.join(SPLITS)}; your own scenes: "
+                                "--scenes and --episodes, or a SplitSpec in Python)", field="split")
     return DEFAULT_SPLITS[split]
 
 

@@ -21,6 +21,7 @@ with the values below. Every default is a published LoCoBot figure:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 # Habitat's PyRobot table, LoCoBot / Proportional: (along, rightward) m, yaw rad.
@@ -51,12 +52,15 @@ ANS_TURN_LEFT_STD = (0.00144, 0.00156, 1.459e-3)
 ANS_TURN_RIGHT_STD = (0.00149, 0.00153, 1.456e-3)
 
 
-def _check(cfg: object, name: str, length: int | None = None) -> None:
-    """``cfg.name`` is a non-negative number, or ``length`` of them."""
+def _check(cfg: object, name: str, length: int | None = None, signed: bool = False) -> None:
+    """``cfg.name`` is a finite non-negative number, or ``length`` of them (``signed``: any
+    finite number, as a mean may be; NaN or infinity is never a setting)."""
     value = getattr(cfg, name)
     values = (value,) if length is None else tuple(value)
-    if (length is not None and len(values) != length) or any(v < 0 for v in values):
-        what = "a non-negative number" if length is None else f"{length} non-negative numbers"
+    if (length is not None and len(values) != length) or any(
+            not math.isfinite(v) or (v < 0 and not signed) for v in values):
+        kind = "finite" if signed else "finite non-negative"
+        what = f"a {kind} number" if length is None else f"{length} {kind} numbers"
         raise ValueError(f"{name} must be {what}, got {value!r}")
 
 
@@ -79,6 +83,9 @@ class ActuationNoiseConfig:
         for name in ("forward_translation_mean_m", "turn_translation_mean_m"):
             if len(getattr(self, name)) != 2:
                 raise ValueError(f"{name} must be [along, rightward], got {getattr(self, name)!r}")
+            _check(self, name, 2, signed=True)
+        for name in ("forward_rotation_mean_rad", "turn_rotation_mean_rad"):
+            _check(self, name, signed=True)
         for name in ("multiplier", "forward_rotation_var_rad2", "turn_rotation_var_rad2"):
             _check(self, name)
         _check(self, "forward_translation_var_m2", 2)
@@ -98,8 +105,8 @@ class DepthNoiseConfig:
     dropout_border: tuple[float, float, float, float] = REDWOOD_DROPOUT_BORDER
 
     def validate(self) -> None:
-        if self.disparity_constant <= 0:
-            raise ValueError(f"disparity_constant must be positive, got {self.disparity_constant}")
+        if not 0 < self.disparity_constant < math.inf:
+            raise ValueError(f"disparity_constant must be a finite positive number, got {self.disparity_constant}")
         for name in ("multiplier", "disparity_std", "disparity_step", "pixel_jitter_std_px"):
             _check(self, name)
         _check(self, "dropout_border", 4)
