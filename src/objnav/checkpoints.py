@@ -6,11 +6,14 @@ a :class:`PolicyFile`, and ``objnav export`` turns the one into the other. Only 
 values and tensors go in, so reading never unpickles arbitrary objects. The stored config
 is the run config as a plain dict; files of older objnav versions (before the
 ``embodiment`` section) are read in today's layout (:func:`objnav.config.upgrade_legacy`).
+Every field read is checked for its type (a :class:`CheckpointError` naming the file and the
+field), and ``export`` never writes over a training checkpoint.
 """
 
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,6 +33,21 @@ KINDS = ("drq", "semexp")
 ACTING_NETWORKS = {"drq": ("encoder", "actor"), "semexp": ("policy",)}
 REQUIRED_KEYS = ("format", "version", "kind", "config", "in_channels", "learner", "counters", "streams")
 POLICY_KEYS = ("kind", "config", "in_channels", "policy_state")
+# The loop's counters (:class:`objnav.train.loop.Counters`) as ``last.pt`` stores them, with
+# their types. Every checkpoint has those of the first format; LATER_COUNTERS were added
+# since and read as 0.0 from the files of before (a run never stopped, no collect time).
+COUNTER_TYPES: dict[str, type] = {
+    "frames": int, "decisions": int, "episodes": int, "rounds": int, "wall_s": float, "paused_s": float,
+    "train_s": float, "collect_s": float, "next_eval": int, "next_checkpoint": int,
+}
+LATER_COUNTERS = ("paused_s", "collect_s")
+# One env stream's position (:meth:`objnav.train.episodes.StreamState.as_dict`).
+STREAM_TYPES: dict[str, type] = {"stream": int, "num_episodes": int, "run_seed": int, "order": list, "cursor": int,
+                                 "draws": int, "rng": dict}
+# The learner's own counters (:meth:`objnav.train.learner.LearnerCounters.extra_state`).
+LEARNER_EXTRA_TYPES: dict[str, type] = {"version": int, "updates": int, "update_seconds": float}
+TYPE_WORDS = {int: "an integer", float: "a number", str: "a string", list: "a list", dict: "a mapping"}
+SHOWN_CHARS = 40  # of a wrong value, in a message
 
 
 class CheckpointError(UserError, ValueError):
@@ -45,11 +63,19 @@ def atomic_save(obj: Any, path: Path) -> None:
             os.fsync(fh.fileno())
 
 
-def load_file(path: Path) -> dict[str, Any]:
-    """``torch.load(weights_only=True)`` with errors that name the file."""
+def check_checkpoint_path(path: Path | str) -> Path:
+    """``path`` if it is a file; a :class:`CheckpointError` for a folder or nothing there."""
     path = Path(path)
+    if path.is_dir():
+        raise CheckpointError(f"{path}: a folder, not a checkpoint file", file=path)
     if not path.is_file():
         raise CheckpointError(f"checkpoint not found: {path}", file=path)
+    return path
+
+
+def load_file(path: Path) -> dict[str, Any]:
+    """``torch.load(weights_only=True)`` with errors that name the file."""
+    path = check_checkpoint_path(path)
     try:
         data = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # noqa: BLE001 - any unreadable file is the same error to the user
@@ -62,17 +88,117 @@ def load_file(path: Path) -> dict[str, Any]:
     return data
 
 
+# ---------------------------------------------------------------- checking fields
+def shown(value: Any) -> str:
+    """A wrong value, short, for a message: a tensor by its shape, text cut."""
+    if torch.is_tensor(value) or isinstance(value, (dict, list, tuple)):
+        return f"a tensor of shape {tuple(value.shape)}" if torch.is_tensor(value) else f"a {type(value).__name__}"
+    text = repr(value)
+    return text if len(text) <= SHOWN_CHARS else text[:SHOWN_CHARS] + "..."
+
+
+def field_error(path: Path, field: str, problem: str) -> CheckpointError:
+    """``<path>: field '<field>' <problem>``, with the file and field on the error."""
+    return CheckpointError(f"{path}: field '{field}' {problem}", file=path, field=field)
+
+
+def _checked(value: Any, kind: type, path: Path, field: str, minimum: float | None = None) -> Any:
+    """``value`` if it is of ``kind`` (int: not a bool; float: any finite real number) and not
+    below ``minimum``; else a :func:`field_error`."""
+    if kind is int:
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif kind is float:
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    else:
+        ok = isinstance(value, kind)
+    if not ok:
+        raise field_error(path, field, f"is {shown(value)}, not {TYPE_WORDS.get(kind, kind.__name__)}")
+    if minimum is not None and value < minimum:
+        raise field_error(path, field, f"is {value}, below {minimum}")
+    return value
+
+
 def _config(data: dict[str, Any], path: Path) -> dict[str, Any]:
+    _checked(data["config"], dict, path, "config")
     try:
         return upgrade_legacy(data["config"], source=str(path))
     except ConfigError as err:
-        raise CheckpointError(str(err)) from err
+        raise CheckpointError(str(err), file=path, field="config") from err
 
 
 def _kind(kind: Any, path: Path) -> str:
     if kind not in KINDS:
-        raise CheckpointError(f"{path}: unknown agent kind '{kind}'")
+        raise CheckpointError(f"{path}: unknown agent kind {shown(kind)} (field 'kind'; known: {', '.join(KINDS)})",
+                              file=path, field="kind")
     return str(kind)
+
+
+def _channels(value: Any, path: Path) -> int:
+    return int(_checked(value, int, path, "in_channels", minimum=1))
+
+
+def _networks(value: Any, kind: str, path: Path, field: str) -> dict[str, Any]:
+    """A state holding each acting network of ``kind`` as a mapping of tensor names to tensors."""
+    _checked(value, dict, path, field)
+    for net in ACTING_NETWORKS[kind]:
+        if net not in value:
+            raise field_error(path, f"{field}.{net}", f"is missing (a {kind} state holds "
+                              f"{', '.join(ACTING_NETWORKS[kind])})")
+        _checked(value[net], dict, path, f"{field}.{net}")
+        for name, tensor in value[net].items():
+            if not torch.is_tensor(tensor):
+                raise field_error(path, f"{field}.{net}.{name}", f"is {shown(tensor)}, not a tensor")
+    return value
+
+
+def _record(value: Any, types: dict[str, type], path: Path, field: str, minimum: dict[str, float] | None = None,
+            later: tuple[str, ...] = ()) -> dict[str, Any]:
+    """A mapping with each key of ``types`` of its type (``later`` ones may be missing)."""
+    _checked(value, dict, path, field)
+    for key, kind in types.items():
+        if key in value:
+            _checked(value[key], kind, path, f"{field}.{key}", minimum=(minimum or {}).get(key))
+        elif key not in later:
+            raise field_error(path, f"{field}.{key}", "is missing")
+    return value
+
+
+def _counters(value: Any, path: Path) -> dict[str, Any]:
+    _record(value, COUNTER_TYPES, path, "counters", dict.fromkeys(COUNTER_TYPES, 0), LATER_COUNTERS)
+    unknown = sorted(set(value) - set(COUNTER_TYPES), key=str)
+    if unknown:
+        raise field_error(path, f"counters.{unknown[0]}", "is not a counter this objnav knows (known: "
+                          f"{', '.join(COUNTER_TYPES)})")
+    return {key: value.get(key, 0.0) for key in COUNTER_TYPES}  # LATER_COUNTERS: 0.0 in files of before
+
+
+def _streams(value: Any, path: Path) -> list[dict[str, Any]]:
+    _checked(value, list, path, "streams")
+    if not value:
+        raise field_error(path, "streams", "is empty (a run has one env stream or more)")
+    floors = {key: 0 for key, kind in STREAM_TYPES.items() if kind is int and key != "run_seed"}
+    for i, stream in enumerate(value):
+        _record(stream, STREAM_TYPES, path, f"streams[{i}]", floors)
+        for j, index in enumerate(stream["order"]):
+            _checked(index, int, path, f"streams[{i}].order[{j}]", minimum=0)
+    return list(value)
+
+
+def _list_of(value: Any, kind: type, path: Path, field: str) -> list[Any]:
+    _checked(value, list, path, field)
+    for i, item in enumerate(value):
+        _checked(item, kind, path, f"{field}[{i}]")
+    return list(value)
+
+
+def _acting(value: Any, kind: str, path: Path) -> dict[str, Any] | None:
+    if value is None:
+        return None
+    # "decisions": saved since the next round's random-goal share needed it
+    _record(value, {"version": int, "state": dict, "decisions": int}, path, "acting",
+            {"version": 0, "decisions": 0}, later=("decisions",))
+    _networks(value["state"], kind, path, "acting.state")
+    return value
 
 
 @dataclass
@@ -125,14 +251,22 @@ class TrainingCheckpoint:
                                   f"this objnav reads {CHECKPOINT_VERSION}")
         missing = [k for k in REQUIRED_KEYS if k not in data]
         if missing:
-            raise CheckpointError(f"{path}: checkpoint lacks field '{missing[0]}'")
+            raise CheckpointError(f"{path}: checkpoint lacks field '{missing[0]}'", file=path, field=missing[0])
+        kind = _kind(data["kind"], path)
+        replay_file = data.get("replay_file")
+        if replay_file is not None:
+            _checked(replay_file, str, path, "replay_file")
         return cls(
-            kind=str(data["kind"]), config=_config(data, path), in_channels=int(data["in_channels"]),
-            learner=data["learner"], counters=data["counters"], streams=data["streams"],
-            houses=list(data.get("houses", [])), episode_digests=list(data.get("episode_digests", [])),
-            learner_extra=data.get("learner_extra", {}), recent=list(data.get("recent", [])),
-            last_eval_frames=int(data.get("last_eval_frames", -1)), rng=data.get("rng", {}),
-            replay_file=data.get("replay_file"), acting=data.get("acting"),
+            kind=kind, config=_config(data, path), in_channels=_channels(data["in_channels"], path),
+            learner=_networks(data["learner"], kind, path, "learner"), counters=_counters(data["counters"], path),
+            streams=_streams(data["streams"], path), houses=_list_of(data.get("houses", []), str, path, "houses"),
+            episode_digests=_list_of(data.get("episode_digests", []), str, path, "episode_digests"),
+            learner_extra=_record(data.get("learner_extra", {}), LEARNER_EXTRA_TYPES, path, "learner_extra",
+                                  dict.fromkeys(LEARNER_EXTRA_TYPES, 0)),
+            recent=_list_of(data.get("recent", []), dict, path, "recent"),
+            last_eval_frames=int(_checked(data.get("last_eval_frames", -1), int, path, "last_eval_frames", minimum=-1)),
+            rng=_checked(data.get("rng", {}), dict, path, "rng"), replay_file=replay_file,
+            acting=_acting(data.get("acting"), kind, path),
         )
 
     @property
@@ -201,9 +335,53 @@ def read_policy(path: Path) -> PolicyFile:
             raise CheckpointError(f"{path}: policy file lacks field '{missing[0]}'")
         source = raw.get("source")
         frames = source.get("frames") if isinstance(source, dict) else None
-        return PolicyFile(_kind(raw["kind"], path), _config(raw, path), int(raw["in_channels"]), raw["policy_state"],
+        kind = _kind(raw["kind"], path)
+        return PolicyFile(kind, _config(raw, path), _channels(raw["in_channels"], path),
+                          _networks(raw["policy_state"], kind, path, "policy_state"),
                           int(frames) if isinstance(frames, int) else None)
     return PolicyFile.of_checkpoint(TrainingCheckpoint.from_payload(raw, path), path)
+
+
+# ---------------------------------------------------------------- weights that do not fit
+def first_mismatch(expected: Any, given: Any, prefix: str) -> tuple[str, str] | None:
+    """(field, what differs) where the state ``given`` (read from a file) first differs from
+    ``expected`` (what the stored config builds) in a tensor's place or shape, e.g.
+    ("learner.actor.trunk.0.weight", "has shape (32, 16) in the file, the stored config builds
+    (48, 16)"); None where every tensor of ``expected`` has its match. Keys that only
+    ``given`` has are left to ``load_state_dict``."""
+    if isinstance(expected, dict):
+        if not isinstance(given, dict):
+            return prefix, f"is {shown(given)}, not a mapping"
+        for key, value in expected.items():
+            if key in given:
+                found = first_mismatch(value, given[key], f"{prefix}.{key}")
+                if found:
+                    return found
+            elif torch.is_tensor(value) or (isinstance(value, dict) and value):
+                return f"{prefix}.{key}", "is missing"
+    elif torch.is_tensor(expected):
+        if not torch.is_tensor(given):
+            return prefix, f"is {shown(given)}, not a tensor"
+        if tuple(given.shape) != tuple(expected.shape):
+            return prefix, (f"has shape {tuple(given.shape)} in the file, the stored config builds "
+                            f"{tuple(expected.shape)}")
+    return None
+
+
+def mismatch_error(path: Path | str, expected: Any, given: Any, prefix: str) -> CheckpointError | None:
+    """:func:`first_mismatch` as the error to raise (None: the tensors fit)."""
+    found = first_mismatch(expected, given, prefix)
+    if found is None:
+        return None
+    where, problem = found
+    return CheckpointError(f"{path}: the weights do not fit the stored config: field '{where}' {problem}",
+                           file=path, field=where)
+
+
+def load_error_line(err: BaseException) -> str:
+    """The first line of a ``load_state_dict`` error (torch's lists every tensor, one a line)."""
+    lines = [line.strip().rstrip(":") for line in str(err).splitlines() if line.strip()] or ["(no message)"]
+    return f"{type(err).__name__}: {': '.join(lines[:2] if lines[0].startswith('Error(s) in loading') else lines[:1])}"
 
 
 def export_policy(checkpoint: Path, out: Path) -> dict[str, Any]:
@@ -213,10 +391,29 @@ def export_policy(checkpoint: Path, out: Path) -> dict[str, Any]:
     at the cpu profile); the exported file holds the encoder and actor only, and records
     where it came from (checkpoint, frames, config). Evaluation reads either file.
     """
-    ckpt = read_checkpoint(Path(checkpoint))
-    policy = PolicyFile.of_checkpoint(ckpt, Path(checkpoint))
+    checkpoint, out = Path(checkpoint), Path(out)
+    ckpt = read_checkpoint(checkpoint)
+    policy = PolicyFile.of_checkpoint(ckpt, checkpoint)
+    _check_export_target(checkpoint, out)
     doc = {"format": POLICY_FORMAT, "version": CHECKPOINT_VERSION, "kind": policy.kind, "config": policy.config,
            "in_channels": policy.in_channels, "policy_state": policy.policy_state,
            "source": {"checkpoint": str(checkpoint), "frames": ckpt.frames}}
-    atomic_save(doc, Path(out))
+    atomic_save(doc, out)
     return doc
+
+
+def _check_export_target(checkpoint: Path, out: Path) -> None:
+    """Refuse an ``out`` that is the checkpoint read (by any name: a link, a relative path) or
+    another training checkpoint: the policy file would replace the state a run resumes from."""
+    if out.exists() and os.path.samefile(checkpoint, out):
+        raise CheckpointError(f"{out}: is the checkpoint read (--checkpoint {checkpoint}); the policy file would "
+                              "replace the training state it resumes from: choose another --out",
+                              file=out, field="--out")
+    if out.is_file():
+        try:
+            existing = load_file(out)
+        except CheckpointError:
+            return  # not an objnav file: nothing a run needs
+        if existing.get("format") == CHECKPOINT_FORMAT:
+            raise CheckpointError(f"{out}: holds a training checkpoint, which the policy file would replace (a run "
+                                  "resumes from it): choose another --out, or remove it first", file=out, field="--out")

@@ -34,7 +34,8 @@ from objnav.agents.drq_config import DrqConfig
 from objnav.agents.semexp import SemExpPolicy, orientation_bin
 from objnav.agents.semexp import action_to_cell as semexp_action_to_cell
 from objnav.agents.semexp_config import SemExpConfig
-from objnav.checkpoints import KINDS, CheckpointError, read_policy
+from objnav.checkpoints import (KINDS, CheckpointError, check_checkpoint_path, load_error_line, mismatch_error,
+                                read_policy)
 from objnav.config import from_dict, upgrade_legacy
 from objnav.mapping.config import GoalChannel, MappingConfig
 from objnav.mapping.policy_maps import policy_channels
@@ -87,10 +88,17 @@ class TrainedSections:
 
     @classmethod
     def from_stored(cls, config: dict[str, Any], source: str) -> "TrainedSections":
+        if not isinstance(config, dict):
+            raise CheckpointError(f"{source}: field 'config' is a {type(config).__name__}, not a mapping",
+                                  file=source, field="config")
         config = upgrade_legacy(config, source)  # a config an earlier objnav stored
         sections = {}
         for name, section_cls in (("mapping", MappingConfig), ("drq", DrqConfig), ("semexp", SemExpConfig)):
-            sections[name] = from_dict(section_cls, config.get(name, {}), source=source, prefix=name)
+            section = config.get(name, {})
+            if not isinstance(section, dict):
+                raise CheckpointError(f"{source}: field 'config.{name}' is a {type(section).__name__}, not a mapping",
+                                      file=source, field=f"config.{name}")
+            sections[name] = from_dict(section_cls, section, source=source, prefix=name)
         return cls(**sections)
 
 
@@ -150,6 +158,10 @@ class TrainablePolicy(LongTermGoalPolicy):
     def load_policy_state(self, state: dict[str, Any]) -> None:
         """Load acting weights (:func:`objnav.checkpoints.policy_state_of`'s layout)."""
 
+    @abstractmethod
+    def policy_state(self) -> dict[str, Any]:
+        """The acting weights, in the layout :meth:`load_policy_state` loads."""
+
 
 class DrqGoalPolicy(TrainablePolicy):
     """The DrQ actor as a long-term-goal policy: a point of [-1, 1]^2 -> a local cell."""
@@ -182,6 +194,9 @@ class DrqGoalPolicy(TrainablePolicy):
     def load_policy_state(self, state: dict[str, Any]) -> None:
         self.agent.encoder.load_state_dict(state["encoder"])
         self.agent.actor.load_state_dict(state["actor"])
+
+    def policy_state(self) -> dict[str, Any]:
+        return {"encoder": self.agent.encoder.state_dict(), "actor": self.agent.actor.state_dict()}
 
 
 class SemExpGoalPolicy(TrainablePolicy):
@@ -225,6 +240,9 @@ class SemExpGoalPolicy(TrainablePolicy):
 
     def load_policy_state(self, state: dict[str, Any]) -> None:
         self.policy.load_state_dict(state["policy"])
+
+    def policy_state(self) -> dict[str, Any]:
+        return {"policy": self.policy.state_dict()}
 
 
 def build_policy(kind: str, cfg: PolicySections, in_channels: int, seed: int = 0) -> TrainablePolicy:
@@ -281,10 +299,14 @@ class LearnedAgentFactory:
     def policy(self) -> TrainablePolicy:
         if self._policy is None:
             policy = build_policy(self.kind, self.training_config(), self.in_channels)
+            unfit = mismatch_error(self.source, policy.policy_state(), self.policy_state, "policy_state")
+            if unfit is not None:
+                raise unfit
             try:
                 policy.load_policy_state(self.policy_state)
-            except (KeyError, RuntimeError) as err:
-                raise ValueError(f"{self.source}: weights do not fit the stored config: {err}") from err
+            except (KeyError, IndexError, TypeError, AttributeError, RuntimeError, ValueError) as err:
+                raise CheckpointError(f"{self.source}: the weights do not fit the stored config "
+                                      f"({load_error_line(err)})", file=self.source, field="policy_state") from err
             self._policy = policy
         return self._policy
 
@@ -307,8 +329,9 @@ def factory_from_checkpoint(kind: str, checkpoint: str | Path | None) -> Learned
         raise ValueError(f"agent '{kind}' needs a checkpoint (`--checkpoint PATH` on the command line, "
                          f"checkpoint=PATH in Python; {TRAIN_HINT.format(kind=kind)})")
     path = Path(checkpoint)
-    if not path.is_file():
+    if not path.exists():
         raise FileNotFoundError(f"checkpoint not found: {path} ({TRAIN_HINT.format(kind=kind)})")
+    check_checkpoint_path(path)  # a folder, say
     stat = path.stat()
     return _cached_factory(kind, str(path.resolve()), stat.st_mtime_ns, stat.st_size)
 

@@ -29,7 +29,7 @@ def _stored_config(out: Path):  # -> Config
     from objnav.train.config import Config
 
     path = out / LAST_CHECKPOINT
-    if not path.is_file():
+    if not path.exists():  # a folder there is read_checkpoint's error: "a folder, not a checkpoint file"
         raise TrainError(f"nothing to resume: {path} not found (run without --resume to start the run)",
                          file=path)
     return from_dict(Config, read_checkpoint(path).config, source=str(path))

@@ -225,6 +225,8 @@ def _check_checkpoint(checkpoint: Path | str | None) -> str | None:
     if checkpoint is None:
         return None
     path = Path(checkpoint)
+    if path.is_dir():
+        raise EvalError(f"{path}: a folder, not a checkpoint file", file=path)
     if not path.is_file():
         raise EvalError(f"checkpoint not found: {path}")
     return str(path.resolve())

@@ -39,7 +39,7 @@ from objnav.train.curve import plot_learning_curve
 from objnav.train.episodes import StreamState, select_houses, select_scene_houses, stream_episodes, stream_houses
 from objnav.train.learner import Learner
 from objnav.train.loop import EVAL_DIR, TrainingLoop, frozen_state
-from objnav.train.metrics_log import METRICS_FILE, TENSORBOARD_DIR, MetricsLog
+from objnav.train.metrics_log import METRICS_FILE, TENSORBOARD_DIR, MetricsLog, read_metrics
 from objnav.train.workers import WorkerSpec, make_pool
 
 RUN_CONFIG = "config.yaml"
@@ -129,7 +129,7 @@ def _resume_point(run_dir: Path, resume: bool, overwrite: bool) -> TrainingCheck
     """
     last = run_dir / LAST_CHECKPOINT
     if resume:
-        if not last.is_file():
+        if not last.exists():  # a folder there is read_checkpoint's error: "a folder, not a checkpoint file"
             raise TrainError(f"nothing to resume: {last} not found (run without --resume to start the run)",
                              file=last)
         return read_checkpoint(last)
@@ -242,6 +242,12 @@ def _train_held(agent: str, cfg: Config, run_dir: Path, root: Path, resume: bool
             raise TrainError(f"{run_dir / LAST_CHECKPOINT} was trained with another config "
                              f"({'; '.join(diff[:MAX_LISTED_DIFFERENCES])}); only "
                              f"{', '.join(RESUMABLE_FIELDS)} may change on --resume")
+        if len(ckpt.streams) != cfg.train.workers:
+            raise TrainError(f"{run_dir / LAST_CHECKPOINT}: field 'streams' holds {len(ckpt.streams)} env streams, "
+                             f"its config's train.workers is {cfg.train.workers}", file=run_dir / LAST_CHECKPOINT,
+                             field="streams")
+    # The log the resumed run keeps, read now: a damaged one fails before anything is written.
+    metrics = None if ckpt is None else read_metrics(run_dir / METRICS_FILE)
     note = device_notice(cfg.train.device, torch.cuda.is_available())
     if note:
         notice(note)
@@ -283,7 +289,7 @@ def _train_held(agent: str, cfg: Config, run_dir: Path, root: Path, resume: bool
     torch.set_num_threads(cfg.train.learner_threads)
     try:
         return _run(agent, cfg, run_dir, root, ckpt, houses, per_stream, digests, in_channels, eval_spec,
-                    progress, tensorboard, plot, notice, backend, user)
+                    progress, tensorboard, plot, notice, backend, user, metrics)
     finally:
         torch.set_num_threads(threads)
 
@@ -301,7 +307,7 @@ def _user_episodes(episodes: Path | str, scenes: Path | str | None, settings: Sc
 def _run(agent: str, cfg: Config, run_dir: Path, root: Path, ckpt: TrainingCheckpoint | None, houses: list[str],
          per_stream: list, digests: list[str], in_channels: int, eval_spec: SplitSpec, progress: bool,
          tensorboard: bool, plot: bool, notice: Callable[[str], None], backend: Backend,
-         user: Any = None) -> dict[str, Any]:
+         user: Any = None, metrics: list[dict[str, Any]] | None = None) -> dict[str, Any]:
     learner = make_learner(agent, cfg, in_channels)
     streams = [StreamState.start(s, len(eps), cfg.seed) for s, eps in enumerate(per_stream)]
     evaluator = None
@@ -316,7 +322,7 @@ def _run(agent: str, cfg: Config, run_dir: Path, root: Path, ckpt: TrainingCheck
     run_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_text(run_dir / RUN_CONFIG, yaml.safe_dump(to_dict(cfg), sort_keys=False))
     log = MetricsLog(run_dir, resume_frames=None if ckpt is None else loop.counters.frames,
-                     tensorboard=tensorboard, notice=notice)
+                     tensorboard=tensorboard, notice=notice, rows=metrics)
     data = {} if user is None else {"scene_settings": user.settings, "success_region": user.success_region}
     spec = WorkerSpec(cfg, agent, in_channels, user.scenes_dir if user else root / "scenes", per_stream, **data)
     loop.pool = make_pool(spec, cfg.train.use_processes(), backend, cfg.train.processes)

@@ -36,9 +36,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from objnav.checkpoints import TrainingCheckpoint, atomic_save
+from objnav.checkpoints import CheckpointError, TrainingCheckpoint, atomic_save, load_error_line, mismatch_error
 from objnav.clock import Span, StopWatch
 from objnav.config import to_dict
+from objnav.errors import UserError
 from objnav.train.checkpoint import (
     LAST_CHECKPOINT,
     load_replay,
@@ -73,6 +74,17 @@ class Counters:
     collect_s: float = 0.0  # ... of which waiting for the workers' episodes
     next_eval: int = 0
     next_checkpoint: int = 0
+
+
+def _restoring(path: Path, field: str, restore: Callable[..., Any], *args: Any) -> Any:
+    """``restore(*args)``, its failure on a value of ``last.pt``'s ``field`` as a :class:`CheckpointError`."""
+    try:
+        return restore(*args)
+    except UserError:
+        raise
+    except (KeyError, IndexError, TypeError, ValueError, RuntimeError, AttributeError) as err:
+        raise CheckpointError(f"{path}: field '{field}' does not fit this run ({load_error_line(err)})",
+                              file=path, field=field) from err
 
 
 def _next_threshold(current: int, every: int) -> int:
@@ -128,11 +140,20 @@ class TrainingLoop:
         return path
 
     def restore(self, ckpt: TrainingCheckpoint, notice: Callable[[str], None]) -> None:
-        """Continue from a checkpoint read by :func:`objnav.checkpoints.read_checkpoint`."""
-        self.learner.load_state_dict(ckpt.learner, ckpt.learner_extra)
+        """Continue from a checkpoint read by :func:`objnav.checkpoints.read_checkpoint` (its
+        fields' types checked there); state that does not fit this run's learner is a
+        :class:`CheckpointError` naming ``last.pt`` and the first tensor or field that differs."""
+        path = self.run_dir / LAST_CHECKPOINT
+        unfit = mismatch_error(path, self.learner.state_dict(), ckpt.learner, "learner")
+        if unfit is None and ckpt.acting is not None:
+            unfit = mismatch_error(path, self.learner.policy_state(), ckpt.acting["state"], "acting.state")
+        if unfit is not None:
+            raise unfit
+        _restoring(path, "learner", self.learner.load_state_dict, ckpt.learner, ckpt.learner_extra)
         self.counters = Counters(**ckpt.counters)
-        self.streams = [StreamState.from_dict(s) for s in ckpt.streams]
-        self.recent.extend(EpisodeStats(**s) for s in ckpt.recent)
+        self.streams = [_restoring(path, f"streams[{i}]", StreamState.from_dict, s) for i, s in enumerate(ckpt.streams)]
+        self.recent.extend(_restoring(path, f"recent[{i}]", lambda s=s: EpisodeStats(**s))
+                           for i, s in enumerate(ckpt.recent))
         self.last_eval_frames = ckpt.last_eval_frames
         self.logged_frames = self.counters.frames
         acting = ckpt.acting
@@ -147,7 +168,7 @@ class TrainingLoop:
             else:
                 notice("note: the checkpoint holds no replay buffer (train.save_replay was off): "
                        "resuming with an empty one, so the run will not repeat the uninterrupted one")
-        restore_rng_states(ckpt.rng)
+        _restoring(path, "rng", restore_rng_states, ckpt.rng)
 
     # ------------------------------------------------------------ one round
     def run_round(self) -> tuple[list[EpisodeStats], dict[str, float], int, float]:

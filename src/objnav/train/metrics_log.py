@@ -62,12 +62,21 @@ def _tb_group(column: str) -> str:
 
 def read_metrics(path: Path) -> list[dict[str, float | None]]:
     """Rows of a metrics.csv as numbers (None where blank); counters as ints. A log in the
-    :data:`LEGACY_COLUMNS` reads with ``paused_s`` blank."""
+    :data:`LEGACY_COLUMNS` reads with ``paused_s`` blank. A file that is no such log (not
+    UTF-8, not CSV, other columns, a value that is no number) is a :class:`UserError` naming
+    it and the line."""
     path = Path(path)
     if not path.is_file():
         return []
-    with path.open(newline="") as fh:
-        reader = csv.DictReader(fh)
+    data = path.read_bytes()
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        line = data.count(b"\n", 0, err.start) + 1
+        raise UserError(f"{path}: line {line} is not UTF-8 text (byte {data[err.start]:#04x}): not a metrics.csv "
+                        "written by objnav", file=path) from None
+    reader = csv.DictReader(io.StringIO(text, newline=""))
+    try:
         if reader.fieldnames is None or tuple(reader.fieldnames) not in (COLUMNS, LEGACY_COLUMNS):
             raise UserError(f"{path}: header is not the expected columns {', '.join(COLUMNS)}", file=path)
         rows = []
@@ -76,9 +85,11 @@ def read_metrics(path: Path) -> list[dict[str, float | None]]:
                 rows.append({k: (None if raw.get(k) in ("", None) else
                                  (int(raw[k]) if k in COUNTER_COLUMNS else float(raw[k])))
                              for k in COLUMNS})
-            except ValueError as err:
+            except (TypeError, ValueError) as err:
                 raise UserError(f"{path}: line {line} is not a metrics row ({err})", file=path) from err
-        return rows
+    except csv.Error as err:
+        raise UserError(f"{path}: line {reader.reader.line_num} is not CSV ({err})", file=path) from None
+    return rows
 
 
 @dataclass(frozen=True)
@@ -143,13 +154,15 @@ class MetricsLog:
     """Appends rows to ``run_dir/metrics.csv`` and, when available, TensorBoard scalars."""
 
     def __init__(self, run_dir: Path, resume_frames: int | None = None, tensorboard: bool = True,
-                 notice: Callable[[str], None] = print) -> None:
+                 notice: Callable[[str], None] = print, rows: list[dict[str, Any]] | None = None) -> None:
+        """``rows``: the file's rows when the caller read them already (``read_metrics``)."""
         self.path = Path(run_dir) / METRICS_FILE
         self.path.parent.mkdir(parents=True, exist_ok=True)
         if resume_frames is None:
             atomic_write_text(self.path, _rows_text([]))
         else:
-            kept = [r for r in read_metrics(self.path) if int(r["frames"] or 0) <= resume_frames]
+            rows = read_metrics(self.path) if rows is None else rows
+            kept = [r for r in rows if int(r["frames"] or 0) <= resume_frames]
             atomic_write_text(self.path, _rows_text(kept))
         self.writer = None
         if tensorboard:
