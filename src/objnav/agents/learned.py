@@ -34,11 +34,11 @@ from objnav.agents.drq_config import DrqConfig
 from objnav.agents.semexp import SemExpPolicy, orientation_bin
 from objnav.agents.semexp import action_to_cell as semexp_action_to_cell
 from objnav.agents.semexp_config import SemExpConfig
-from objnav.checkpoints import (KINDS, CheckpointError, check_checkpoint_path, load_error_line, mismatch_error,
-                                read_policy)
+from objnav.checkpoints import KINDS, CheckpointError, check_checkpoint_path, read_policy
 from objnav.config import from_dict, upgrade_legacy
 from objnav.mapping.config import GoalChannel, MappingConfig
 from objnav.mapping.policy_maps import policy_channels
+from objnav.weights_fit import load_error_line, mismatch_error
 
 UINT8_MAX = 255
 TRAIN_HINT = "train one with `objnav train --agent {kind} --profile cpu --out runs/{kind}`"

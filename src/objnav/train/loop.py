@@ -36,7 +36,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from objnav.checkpoints import CheckpointError, TrainingCheckpoint, atomic_save, load_error_line, mismatch_error
+from objnav.checkpoints import CheckpointError, TrainingCheckpoint, atomic_save
 from objnav.clock import Span, StopWatch
 from objnav.config import to_dict
 from objnav.errors import UserError
@@ -55,6 +55,7 @@ from objnav.train.metrics_log import MetricsLog
 from objnav.train.rollout import EpisodeStats
 from objnav.train.schedule import RoundSchedule, Snapshot, frozen_state
 from objnav.train.stop import RunStopped, stop_on_signals
+from objnav.weights_fit import load_error_line, mismatch_error
 from objnav.train.workers import WorkerPool
 
 EVAL_DIR = "eval"
