@@ -1,9 +1,9 @@
 """DrQ long-term-goal agent (paper Sec. III-C, equations (1)-(2), Algorithm 1).
 
-Read top to bottom: networks, what an update reports (:class:`CriticUpdate`,
-:class:`ActorUpdate`, :class:`DrqUpdate`), then :class:`DrqAgent` with ``act``,
+Read top to bottom: networks, then :class:`DrqAgent` with ``act``,
 ``update_critic`` (equations (1) and (2)), ``update_actor`` (SAC actor and temperature
-losses) and ``update`` (one step of Algorithm 1 on a replay batch).
+losses) and ``update`` (one step of Algorithm 1 on a replay batch), each reporting what it did
+(:mod:`.drq_updates`).
 
 Sharing, following DrQ (Kostrikov et al.) and the paper: one conv trunk (4 x conv 3x3, 32
 channels, ReLU) belongs to the critic. Actor and critic each have their own FC + LayerNorm
@@ -29,7 +29,6 @@ from __future__ import annotations
 import copy
 import functools
 import math
-from dataclasses import dataclass
 from typing import Any
 
 import torch
@@ -40,6 +39,7 @@ from objnav.agents.augment import centre_crop, make_augmentation
 from objnav.agents.drq_cells import action_to_cell, cell_to_action  # noqa: F401  (re-exported: the action space)
 from objnav.agents.nn_utils import eval_mode, frozen, mlp, orthogonal_init, soft_update
 from objnav.agents.drq_config import ACTION_DIM, DrqConfig
+from objnav.agents.drq_updates import ActorUpdate, CriticUpdate, DrqUpdate
 from objnav.agents.replay import ReplayBatch
 from objnav.sim.categories import NUM_GOALS
 
@@ -127,36 +127,6 @@ def squashed_log_prob(mu: Tensor, log_std: Tensor, action: Tensor) -> Tensor:
     (the same change-of-variables term)."""
     u = torch.atanh(action.clamp(-ATANH_LIMIT, ATANH_LIMIT))
     return squashed_sample(mu, log_std, (u - mu) / log_std.exp())[1]
-
-
-# ---------------------------------------------------------------- what an update reports
-@dataclass(frozen=True)
-class CriticUpdate:
-    """One critic step (equations (1) and (2)): means over the batch and its M views."""
-
-    loss: float  # J_Q of equation (2): the two heads' mean squared errors, added
-    q1: float  # Q_1(f(s_i, v_im), a_i, g_i)
-    q2: float  # Q_2(f(s_i, v_im), a_i, g_i)
-    target: float  # y_i of equation (1), with the shaped reward
-
-
-@dataclass(frozen=True)
-class ActorUpdate:
-    """One SAC actor and temperature step: means over the batch."""
-
-    loss: float  # J_pi = alpha log pi(a | s) - min_j Q_j(s, a)
-    entropy: float  # -log pi(a | s), a ~ pi: the policy's entropy estimate
-    alpha_loss: float  # J_alpha = alpha (-log pi(a | s) - target_entropy)
-    alpha: float  # the temperature after the step
-
-
-@dataclass(frozen=True)
-class DrqUpdate:
-    """One step of Algorithm 1: a critic step, and an actor step every ``actor_update_freq``."""
-
-    batch_reward: float  # mean unshaped reward of the replay batch
-    critic: CriticUpdate
-    actor: ActorUpdate | None  # None on the critic steps in between
 
 
 # ---------------------------------------------------------------- the agent

@@ -57,8 +57,7 @@ STOOL_GAP_M = 0.12  # between stools in a row
 SEATING_SPACING_M = 0.1  # around a couch or a dining set: room to sit down and get up
 TOILET_SPACING_M = 0.12  # elbow room beside a toilet
 RUG_SPACING_M = 0.1
-PICTURE_SPACING_M = 0.03
-FLOOR_THING_SPACING_M = 0.04
+PICTURE_SPACING_M, FLOOR_THING_SPACING_M = 0.03, 0.04
 # Poses tried per placement (per variant): most for what a room is named for (bed, toilet), fewest for extras.
 ATTEMPTS = {"bed": 60, "toilet": 60, "couch": 40, "desk set": 40, "vanity": 40, "wall item": 30, "plant": 30,
             "dining set": 25, "tv": 20, "kitchen run": 20, "bathtub": 20, "rug": 20, "stools": 15, "picture": 12,

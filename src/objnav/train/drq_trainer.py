@@ -24,7 +24,8 @@ import math
 from collections import defaultdict
 from typing import Any
 
-from objnav.agents.drq import DrqAgent, DrqUpdate
+from objnav.agents.drq import DrqAgent
+from objnav.agents.drq_updates import DrqUpdate
 from objnav.agents.learned import decode_map
 from objnav.agents.replay import ReplayBuffer
 from objnav.train.config import Config
