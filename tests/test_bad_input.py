@@ -194,10 +194,12 @@ def test_eval_of_a_checkpoint_that_does_not_fit_its_config_names_a_tensor(tmp_pa
 def _seg_weights(tmp_path: Path) -> dict:
     from objnav.perception.learned import save_weights
     from objnav.perception.network import MobileNetV3LRASPP, SegmenterArch
+    from objnav.perception.records import TrainingRecord
 
     path = tmp_path / "good.pt"
     torch.manual_seed(0)
-    save_weights(path, MobileNetV3LRASPP(SegmenterArch(width=0.5)).eval(), 5.0, {"houses": ["h"], "history": []})
+    record = TrainingRecord(houses=("h",), history=())
+    save_weights(path, MobileNetV3LRASPP(SegmenterArch(width=0.5)).eval(), 5.0, record)
     return torch.load(path, map_location="cpu", weights_only=True)
 
 

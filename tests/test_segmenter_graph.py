@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from objnav.perception.learned import LearnedSegmenter, save_weights
+from objnav.perception.records import TrainingRecord
 from objnav.perception.network import MobileNetV3LRASPP, SegmenterArch
 from objnav.sim.categories import NUM_GOALS
 from segmenter_helpers import H, W, random_frame
@@ -86,7 +87,7 @@ def test_an_agent_decides_the_same_with_the_graph_as_eagerly(tmp_path: Path) -> 
     with torch.no_grad():  # goal 0 ("chair") wins on part of each frame: detections reach the tracker
         net.high_classifier.bias[1] += 3.0
     weights = tmp_path / "seg.pt"
-    save_weights(weights, net, 5.0, {})
+    save_weights(weights, net, 5.0, TrainingRecord())
     cfg = load_config("cpu", overrides=["perception.kind=learned", f"perception.weights={weights}"])
     agents = [make_agent("frontier", cfg, 0) for _ in range(2)]
     agents[1].segmenter.graphs.enabled = False

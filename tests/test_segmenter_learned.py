@@ -15,6 +15,7 @@ from objnav.perception.evaluation import MIN_BLOB_PIXELS, CategoryStats, evaluat
 from objnav.perception.factory import make_segmenter
 from objnav.perception.learned import LearnedSegmenter, WeightsError, load_weights, save_weights
 from objnav.perception.network import MobileNetV3LRASPP, SegmenterArch
+from objnav.perception.records import TrainingRecord
 from objnav.perception.renders import FrameSet, goal_labels
 from objnav.perception.segmenter import GroundTruthSegmenter
 from objnav.perception.training import class_weights, segmentation_loss, train_segmenter
@@ -59,9 +60,10 @@ def test_weights_round_trip_and_batchnorm_folding(tmp_path: Path) -> None:
     net(torch.rand(4, 3, H, W))  # move BatchNorm statistics off their initial values
     net.eval()
     path = tmp_path / "seg.pt"
-    save_weights(path, net, 5.0, {"note": "test"})
+    save_weights(path, net, 5.0, TrainingRecord(extra={"note": "test"}))
     loaded = LearnedSegmenter.from_file(path)
-    assert loaded.record == {"note": "test"} and load_weights(path)["arch"]["width"] == 0.5
+    assert loaded.record == TrainingRecord(extra={"note": "test"}) and load_weights(path)["arch"]["width"] == 0.5
+    assert load_weights(path)["record"] == {"note": "test"}  # a user's own fields, stored as given
     x = torch.rand(2, 3, H, W)
     with torch.inference_mode():
         expected = torch.softmax(net(x), 1)[:, 1:]
@@ -119,7 +121,7 @@ def test_training_is_deterministic_and_resumes_exactly(tmp_path: Path, monkeypat
 
     tcfg = replace(SegmenterTrainConfig(), width=0.5, epochs=2, batch_size=4, crop_height=32, crop_width=48)
     train, val = _frames(8, 0), _frames(4, 1)
-    full = train_segmenter(train, val, tcfg, tmp_path / "full.pt", seed=5, record={}, progress=False)
+    full = train_segmenter(train, val, tcfg, tmp_path / "full.pt", seed=5, progress=False)
     assert not (tmp_path / "full.pt.partial.pt").exists()  # a finished run removes its partial state
     assert (tmp_path / "full.curve.csv").read_text().count("\n") == 3 and (tmp_path / "full.curve.png").is_file()
     real = training.write_curve
@@ -130,14 +132,14 @@ def test_training_is_deterministic_and_resumes_exactly(tmp_path: Path, monkeypat
 
     monkeypatch.setattr(training, "write_curve", crash_after_first_epoch)
     with pytest.raises(KeyboardInterrupt):
-        train_segmenter(train, val, tcfg, tmp_path / "cut.pt", seed=5, record={}, progress=False)
+        train_segmenter(train, val, tcfg, tmp_path / "cut.pt", seed=5, progress=False)
     monkeypatch.setattr(training, "write_curve", real)
     assert (tmp_path / "cut.pt.partial.pt").is_file() and not (tmp_path / "cut.pt").exists()
     with pytest.raises(ValueError, match="other settings"):
-        train_segmenter(train, val, replace(tcfg, lr=1e-3), tmp_path / "cut.pt", seed=5, record={}, progress=False)
-    resumed = train_segmenter(train, val, tcfg, tmp_path / "cut.pt", seed=5, record={}, progress=False)
+        train_segmenter(train, val, replace(tcfg, lr=1e-3), tmp_path / "cut.pt", seed=5, progress=False)
+    resumed = train_segmenter(train, val, tcfg, tmp_path / "cut.pt", seed=5, progress=False)
     # Same seed, interrupted and resumed: the same curve and bit-identical weights.
-    assert [r["val_loss"] for r in resumed["history"]] == [r["val_loss"] for r in full["history"]]
+    assert [r.val_loss for r in resumed.history] == [r.val_loss for r in full.history]
     sa = load_weights(tmp_path / "full.pt")["state_dict"]
     sb = load_weights(tmp_path / "cut.pt")["state_dict"]
     assert all(torch.equal(sa[k], sb[k]) for k in sa)
@@ -151,11 +153,11 @@ def test_training_on_a_gpu_learns_what_the_cpu_run_learns(tmp_path: Path) -> Non
     the weights file loads on the CPU."""
     tcfg = replace(SegmenterTrainConfig(), width=0.5, epochs=2, batch_size=4, crop_height=32, crop_width=48)
     train, val = _frames(8, 0), _frames(4, 1)
-    cpu = train_segmenter(train, val, tcfg, tmp_path / "cpu.pt", seed=5, record={}, progress=False)
-    gpu = train_segmenter(train, val, replace(tcfg, device="cuda"), tmp_path / "gpu.pt", seed=5, record={},
+    cpu = train_segmenter(train, val, tcfg, tmp_path / "cpu.pt", seed=5, progress=False)
+    gpu = train_segmenter(train, val, replace(tcfg, device="cuda"), tmp_path / "gpu.pt", seed=5,
                           progress=False)
-    assert gpu["device"] == "cuda" and gpu["train"] == cpu["train"]
-    assert [r["val_loss"] for r in gpu["history"]] == pytest.approx([r["val_loss"] for r in cpu["history"]], rel=0.05)
+    assert gpu.device == "cuda" and gpu.train == cpu.train
+    assert [r.val_loss for r in gpu.history] == pytest.approx([r.val_loss for r in cpu.history], rel=0.05)
     state = load_weights(tmp_path / "gpu.pt")["state_dict"]
     assert all(t.device.type == "cpu" for t in state.values())
 
@@ -211,29 +213,30 @@ def test_metrics_on_hand_made_frames() -> None:
     stats = [CategoryStats() for _ in GOAL_CATEGORIES]
     frame_stats(stats, pred, labels, instance, depth, far_m=4.999, semantic=semantic)
     chair, tv = stats[0].summary(1), stats[5].summary(1)
-    assert tv["fp_sources"] == pytest.approx({"monitor": 16 / 24, "wall": 8 / 24}) and chair["fp_sources"] == {}
+    assert tv.fp_sources == pytest.approx({"monitor": 16 / 24, "wall": 8 / 24}) and chair.fp_sources == {}
     assert stats[0].tp == 52 and stats[0].fn == 73 and stats[0].fp == 0
-    assert chair["near_views"] == 1 and chair["near_recall"] == 1.0
-    assert chair["views_by_distance"] == [0, 0, 1, 0, 1, 0] and chair["recall_by_distance"][4] == 0.0
-    assert tv["fp_frame_share"] == 1.0 and not tv["passes"] and chair["fp_frame_share"] == 0.0
+    assert chair.near_views == 1 and chair.near_recall == 1.0
+    assert chair.views_by_distance == (0, 0, 1, 0, 1, 0) and chair.recall_by_distance[4] == 0.0
+    assert tv.fp_frame_share == 1.0 and not tv.passes and chair.fp_frame_share == 0.0
     # The ratios the report prints, from the counts above: chair 52 tp, 0 fp, 73 fn of 100 + 25 true pixels.
-    assert chair["iou"] == pytest.approx(52 / 125)  # tp / (tp + fp + fn) = 52 / (52 + 0 + 73)
-    assert chair["precision"] == 1.0  # tp / (tp + fp) = 52 / 52: every predicted chair pixel is a chair
-    assert chair["recall"] == pytest.approx(52 / 125)  # tp / (tp + fn) = 52 / 125
+    assert chair.iou == pytest.approx(52 / 125)  # tp / (tp + fp + fn) = 52 / (52 + 0 + 73)
+    assert chair.precision == 1.0  # tp / (tp + fp) = 52 / 52: every predicted chair pixel is a chair
+    assert chair.recall == pytest.approx(52 / 125)  # tp / (tp + fn) = 52 / 125
     # Instance 7 (2.5 m, bin [2, 3)): 50 of 100 pixels >= 30%, detected; instance 8 (4.5 m, bin [4, 5)): 2 of 25.
-    assert chair["recall_by_distance"] == [None, None, 1.0, None, 0.0, None]
-    assert chair["passes"]  # near recall 1 of 1 >= 0.7 and 0 of 1 frames with a false blob <= 10%
+    assert chair.recall_by_distance == (None, None, 1.0, None, 0.0, None)
+    assert chair.passes  # near recall 1 of 1 >= 0.7 and 0 of 1 frames with a false blob <= 10%
     assert stats[5].tp == 0 and stats[5].fp == 24 and stats[5].fn == 0  # 4 x 6 tv pixels, no true tv
-    assert tv["iou"] == 0.0 and tv["precision"] == 0.0  # 0 / (0 + 24 + 0) and 0 / (0 + 24)
-    assert tv["near_views"] == 0 and math.isnan(tv["near_recall"])  # no tv to see: recall undefined, not 1
+    assert tv.iou == 0.0 and tv.precision == 0.0  # 0 / (0 + 24 + 0) and 0 / (0 + 24)
+    assert tv.near_views == 0 and math.isnan(tv.near_recall)  # no tv to see: recall undefined, not 1
     # Pooled over the goal categories: sum tp / sum (tp + fp + fn) = 52 / (125 + 24), only chair
     # and tv have pixels; the mean of the six per-category IoUs, (52 / 125 + 5 * 0) / 6, differs.
     frames = FrameSet(np.zeros((1, 30, 40, 3), np.uint8), depth[None].astype(np.float16), labels[None], instance[None],
                       np.zeros(1, np.int32), ("hand",), 5.0, semantic[None])  # 5 m depth limit: far_m = 4.999 as above
     metrics = evaluate(_FixedMasks(pred), frames, CameraIntrinsics.from_hfov(40, 30, 79.0), min_score=0.5)
-    assert metrics["pooled_iou"] == pytest.approx(52 / 149)
-    assert metrics["mean_iou"] == pytest.approx(52 / 125 / 6)
-    assert metrics["categories"]["chair"]["iou"] == pytest.approx(52 / 125) and not metrics["all_pass"]
+    assert metrics.pooled_iou == pytest.approx(52 / 149)
+    assert metrics.mean_iou == pytest.approx(52 / 125 / 6)
+    assert metrics.categories["chair"].iou == pytest.approx(52 / 125) and not metrics.all_pass
+    assert metrics.as_dict()["categories"]["chair"] == chair.as_dict()  # one frame: the same counts as above
     small = np.zeros((MIN_BLOB_PIXELS, MIN_BLOB_PIXELS), bool)
     small[0, : MIN_BLOB_PIXELS - 1] = True  # one pixel short of a blob
     assert not has_false_blob(small, np.zeros_like(small))
@@ -254,7 +257,7 @@ def test_agents_use_the_perception_setting_and_the_oracle_keeps_ground_truth(tmp
 
     weights = tmp_path / "seg.pt"
     torch.manual_seed(0)
-    save_weights(weights, MobileNetV3LRASPP(SegmenterArch(width=0.5)).eval(), 5.0, {})
+    save_weights(weights, MobileNetV3LRASPP(SegmenterArch(width=0.5)).eval(), 5.0, TrainingRecord())
     cfg = load_config("cpu", overrides=["perception.kind=learned", f"perception.weights={weights}"])
     frontier = make_agent("frontier", cfg, 0)
     oracle = make_agent("oracle", cfg, 0)
@@ -311,14 +314,13 @@ SAMPLE_FRAMES = 24
 
 
 def test_committed_weights_reach_the_reports_val_iou(tmp_path_factory) -> None:
-    import json
-
     from objnav.train.config import load_config
     from objnav.perception.evaluation import evaluate
+    from objnav.perception.metrics import read_metrics
     from objnav.perception.renders import render_split
     from objnav.task.dataset import VAL_SEED_BASE, SplitSpec, build_dataset
 
-    report = json.loads(REPORT_METRICS.read_text())
+    report = read_metrics(REPORT_METRICS).evaluation
     root = tmp_path_factory.mktemp("perceptionds") / "objnav_v1"
     one_house = SplitSpec("val", (VAL_SEED_BASE,), 2)
     build_dataset(root, [one_house], progress=False)
@@ -329,7 +331,7 @@ def test_committed_weights_reach_the_reports_val_iou(tmp_path_factory) -> None:
     intrinsics = CameraIntrinsics.from_hfov(cfg.sim.width, cfg.sim.height, cfg.sim.hfov_deg)
     metrics = evaluate(seg, frames, intrinsics, cfg.mapping.category_min_score)
     # Channels in the wrong order (or weights that do not load right) would give an IoU near 0.
-    assert metrics["pooled_iou"] >= report["pooled_iou"] - IOU_TOLERANCE, (metrics["pooled_iou"], report["pooled_iou"])
+    assert metrics.pooled_iou >= report.pooled_iou - IOU_TOLERANCE, (metrics.pooled_iou, report.pooled_iou)
 
 
 def test_a_noisy_depth_sensor_changes_only_the_segmenters_input() -> None:

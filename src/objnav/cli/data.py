@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Callable, Mapping, Optional
 
 import numpy as np
 import typer
@@ -14,6 +14,9 @@ from objnav.cli.common import (DATASET_ROOT, UP_AXIS_AUTO, CategoryMapOption, Qu
 from objnav.cli.scenes_user import check_pair, scene_settings, user_errors
 from objnav.config import ConfigError
 from objnav.train.config import load_config
+
+if TYPE_CHECKING:
+    from objnav.task.split_stats import SplitStats, ValueSpread
 
 data_app = typer.Typer(help="Build and describe the built-in ObjectNav dataset.", no_args_is_help=True)
 scenes_app = typer.Typer(help="Look at scenes: top-down plans and first-person views.", no_args_is_help=True)
@@ -47,49 +50,50 @@ def data_stats(
     from objnav.task.dataset import dataset_stats
 
     stats = dataset_stats(root)
-    typer.echo(json.dumps(stats, indent=1) if as_json else dataset_table(stats))
+    typer.echo(json.dumps({split: s.as_dict() for split, s in stats.items()}, indent=1) if as_json
+               else dataset_table(stats))
 
 
-def dataset_table(stats: dict) -> str:
+def dataset_table(stats: Mapping[str, SplitStats]) -> str:
     """The README's dataset table (Markdown) from :func:`objnav.task.dataset.dataset_stats`."""
     from objnav.sim.categories import GOAL_CATEGORIES
 
     from objnav.task.dataset import SPLITS
 
-    splits = [s for s in SPLITS if s in stats] + [s for s in stats if s not in SPLITS]
+    names = [s for s in SPLITS if s in stats] + [s for s in stats if s not in SPLITS]
+    splits = [stats[s] for s in names]
+
+    def cells(value: Callable[[SplitStats], object]) -> str:
+        return " | ".join(str(value(s)) for s in splits)
+
+    def span(spread: Callable[[SplitStats], ValueSpread], fmt: str) -> str:
+        return cells(lambda s: f"{spread(s).min:{fmt}} / {spread(s).median:{fmt}} / {spread(s).max:{fmt}}")
+
     rows = [
-        "| | " + " | ".join(splits) + " |",
-        "|---|" + "---|" * len(splits),
-        "| houses | " + " | ".join(str(stats[s]["houses"]) for s in splits) + " |",
-        "| episodes | " + " | ".join(str(stats[s]["episodes"]) for s in splits) + " |",
+        "| | " + " | ".join(names) + " |",
+        "|---|" + "---|" * len(names),
+        "| houses | " + cells(lambda s: s.houses) + " |",
+        "| episodes | " + cells(lambda s: s.episodes) + " |",
+        "| rooms per house (min / median / max) | " + span(lambda s: s.rooms_per_house, ".0f") + " |",
+        "| navigable area m2 (min / median / max) | " + span(lambda s: s.navigable_area_m2, ".1f") + " |",
+        "| objects per room (mean) | " + cells(lambda s: f"{s.objects_per_room.mean:.1f}") + " |",
+        "| objects per room (min / median / max) | " + span(lambda s: s.objects_per_room, ".0f") + " |",
+        "| share of objects that are goal objects | " + cells(lambda s: f"{s.goal_object_share:.2f}") + " |",
+        "| start geodesic distance m (min / median / max) | " + span(lambda s: s.start_geodesic_m, ".2f") + " |",
+        "| largest start-to-target distance m (sizes the global map) | "
+        + cells(lambda s: f"{s.max_start_to_target_m:.2f}") + " |",
+        "| share of episodes with geodesic/Euclidean >= 1.05 | " + cells(lambda s: f"{s.share_ratio_ge_1_05:.2f}")
+        + " |",
     ]
-
-    def span(key: str, fmt: str) -> str:
-        return " | ".join(
-            f"{stats[s][key]['min']:{fmt}} / {stats[s][key]['median']:{fmt}} / {stats[s][key]['max']:{fmt}}"
-            for s in splits)
-
-    rows.append("| rooms per house (min / median / max) | " + span("rooms_per_house", ".0f") + " |")
-    rows.append("| navigable area m2 (min / median / max) | " + span("navigable_area_m2", ".1f") + " |")
-    rows.append("| objects per room (mean) | " + " | ".join(f"{stats[s]['objects_per_room']['mean']:.1f}" for s in splits)
-                + " |")
-    rows.append("| objects per room (min / median / max) | " + span("objects_per_room", ".0f") + " |")
-    rows.append("| share of objects that are goal objects | "
-                + " | ".join(f"{stats[s]['goal_object_share']:.2f}" for s in splits) + " |")
-    rows.append("| start geodesic distance m (min / median / max) | " + span("start_geodesic_m", ".2f") + " |")
-    rows.append("| largest start-to-target distance m (sizes the global map) | "
-                + " | ".join(f"{stats[s]['max_start_to_target_m']:.2f}" for s in splits) + " |")
-    rows.append("| share of episodes with geodesic/Euclidean >= 1.05 | "
-                + " | ".join(f"{stats[s]['share_ratio_ge_1_05']:.2f}" for s in splits) + " |")
     for cat in GOAL_CATEGORIES:
         rows.append(f"| {cat}: objects / episodes | "
-                    + " | ".join(f"{stats[s]['objects_per_category'][cat]} / {stats[s]['episodes_per_category'][cat]}"
-                                 for s in splits) + " |")
-    rows += ["", "| non-goal objects (distractors, clutter) | " + " | ".join(splits) + " |", "|---|" + "---|" * len(splits)]
-    others = sorted({c for s in splits for c in stats[s]["objects_per_category"] if c not in GOAL_CATEGORIES},
-                    key=lambda c: -sum(stats[s]["objects_per_category"].get(c, 0) for s in splits))
+                    + cells(lambda s: f"{s.objects_per_category[cat]} / {s.episodes_per_category[cat]}") + " |")
+    rows += ["", "| non-goal objects (distractors, clutter) | " + " | ".join(names) + " |",
+             "|---|" + "---|" * len(names)]
+    others = sorted({c for s in splits for c in s.objects_per_category if c not in GOAL_CATEGORIES},
+                    key=lambda c: (-sum(s.objects_per_category.get(c, 0) for s in splits), c))  # ties: by name
     for cat in others:
-        rows.append(f"| {cat} | " + " | ".join(str(stats[s]["objects_per_category"].get(cat, 0)) for s in splits) + " |")
+        rows.append(f"| {cat} | " + cells(lambda s: s.objects_per_category.get(cat, 0)) + " |")
     return "\n".join(rows)
 
 

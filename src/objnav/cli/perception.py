@@ -44,9 +44,9 @@ def perception_train(
         record = api.train(cfg, out, data, seed, progress=not quiet)
     except (DatasetError, ValueError) as err:
         fail(str(err))
-    last = record["history"][-1]
-    typer.echo(f"{out}: {last['epoch']} epochs, val loss {last['val_loss']:.4f}, "
-               f"val goal mIoU {last['val_goal_miou']:.3f}")
+    last = record.history[-1]
+    typer.echo(f"{out}: {last.epoch} epochs, val loss {last.val_loss:.4f}, "
+               f"val goal mIoU {last.val_goal_miou:.3f}")
 
 
 @perception_app.command("report")
@@ -72,7 +72,7 @@ def perception_report(
                              progress=not quiet)
     except (DatasetError, WeightsError) as err:
         fail(str(err))
-    for name, c in metrics["categories"].items():
-        typer.echo(f"{name:13s} IoU {c['iou']:.3f}  recall<=3m {c['near_recall']:.3f}  "
-                   f"FP frames {c['fp_frame_share']:.3f}  {'pass' if c['passes'] else 'FAIL'}")
-    typer.echo(f"report in {out}/report.md ({metrics['ms_per_frame']['cpu_ms']:.2f} ms CPU per frame)")
+    for name, c in metrics.evaluation.categories.items():
+        typer.echo(f"{name:13s} IoU {c.iou:.3f}  recall<=3m {c.near_recall:.3f}  "
+                   f"FP frames {c.fp_frame_share:.3f}  {'pass' if c.passes else 'FAIL'}")
+    typer.echo(f"report in {out}/report.md ({metrics.ms_per_frame.cpu_ms:.2f} ms CPU per frame)")

@@ -6,13 +6,15 @@ import platform
 import subprocess
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Protocol
 
 import torch
 
 from objnav.devices import require_device
 from objnav.embodiment import Embodiment
 from objnav.perception.config import PerceptionConfig
+from objnav.perception.metrics import ReportMetrics
+from objnav.perception.records import TrainingRecord
 from objnav.sim.config import SimConfig
 from objnav.perception.renders import FrameSet, render_split, with_depth_noise
 from objnav.task.dataset import read_manifest
@@ -52,7 +54,7 @@ def val_frames(cfg: PerceptionSections, root: Path, seed: int, progress: bool) -
                         progress=progress)
 
 
-def train(cfg: PerceptionSections, out: Path, root: Path, seed: int, progress: bool = True) -> dict[str, Any]:
+def train(cfg: PerceptionSections, out: Path, root: Path, seed: int, progress: bool = True) -> TrainingRecord:
     """Render the train (and val) houses and train the segmenter into ``out``."""
     from objnav.perception.training import train_segmenter
 
@@ -61,14 +63,15 @@ def train(cfg: PerceptionSections, out: Path, root: Path, seed: int, progress: b
     torch.set_num_threads(tcfg.threads)
     train_set = render_split(root, TRAIN_SPLIT, cfg.sim, cfg.embodiment, tcfg, tcfg.frames_per_house, seed, progress=progress)
     val_set = val_frames(cfg, root, seed, progress)
-    record = {"profile": cfg.profile, "dataset": dataset_tag(root), "resolution": f"{cfg.sim.width}x{cfg.sim.height}",
-              "sim": asdict(cfg.sim), "embodiment": asdict(cfg.embodiment), "commit": _git_commit(),
-              "command": f"objnav perception train --out {out} --profile {cfg.profile} --seed {seed}"}
+    record = TrainingRecord(profile=cfg.profile, dataset=dataset_tag(root),
+                            resolution=f"{cfg.sim.width}x{cfg.sim.height}",
+                            sim=asdict(cfg.sim), embodiment=asdict(cfg.embodiment), commit=_git_commit(),
+                            command=f"objnav perception train --out {out} --profile {cfg.profile} --seed {seed}")
     return train_segmenter(train_set, val_set, tcfg, out, seed, record, progress=progress)
 
 
 def report(cfg: PerceptionSections, weights: Path, out: Path, root: Path, seed: int, command: str, min_score: float,
-           progress: bool = True) -> dict[str, Any]:
+           progress: bool = True) -> ReportMetrics:
     """Evaluate ``weights`` on val renders and write the report files into ``out``.
 
     ``min_score``: a pixel counts as a category from this score up (the mapper's
@@ -87,19 +90,18 @@ def report(cfg: PerceptionSections, weights: Path, out: Path, root: Path, seed: 
         frames = with_depth_noise(frames, depth_noise, (cfg.sim.depth_min_m, cfg.sim.depth_max_m), seed)
     intrinsics = CameraIntrinsics.from_hfov(cfg.sim.width, cfg.sim.height, cfg.sim.hfov_deg)
     torch.set_num_threads(1)
-    metrics = evaluate(segmenter, frames, intrinsics, min_score)
-    metrics.update({
-        "weights": str(weights), "dataset": dataset_tag(root), "val_houses": len(frames.houses),
-        "train_houses": len(rec.get("houses", [])), "train_frames": rec.get("frames"),
-        "epochs": len(rec.get("history", [])), "resolution": f"{cfg.sim.width}x{cfg.sim.height}",
-        "ms_per_frame": ms_per_frame(segmenter, frames, intrinsics), "trained_on": rec.get("dataset"),
-        "host": platform.node(), "commit": _git_commit(),
-        "seed": seed, "in_depth": segmenter.arch.in_depth,
-        "depth_noise": None if depth_noise is None else asdict(depth_noise),
-    })
+    metrics = ReportMetrics(
+        evaluation=evaluate(segmenter, frames, intrinsics, min_score),
+        weights=str(weights), dataset=dataset_tag(root), val_houses=len(frames.houses),
+        train_houses=len(rec.houses or ()), train_frames=rec.frames,
+        epochs=len(rec.history or ()), resolution=f"{cfg.sim.width}x{cfg.sim.height}",
+        ms_per_frame=ms_per_frame(segmenter, frames, intrinsics), trained_on=rec.dataset,
+        host=platform.node(), commit=_git_commit(),
+        seed=seed, in_depth=segmenter.arch.in_depth, depth_noise=depth_noise,
+    )
     out.mkdir(parents=True, exist_ok=True)
     frames_picture(segmenter, frames, intrinsics, min_score, out / "frames.png")
-    if rec.get("history"):
-        plot_curve(rec["history"], out / "val_loss.png")
+    if rec.history:
+        plot_curve(rec.history, out / "val_loss.png")
     write_report(out, metrics, command)
     return metrics

@@ -29,6 +29,7 @@ import numpy as np
 import torch
 from scipy import ndimage
 
+from objnav.perception.metrics import CategoryMetrics, FrameTiming, SegmenterMetrics
 from objnav.perception.renders import FrameSet
 from objnav.perception.segmenter import Segmenter
 from objnav.sim.categories import CATEGORIES, GOAL_CATEGORIES
@@ -70,21 +71,21 @@ class CategoryStats:
         top = np.argsort(-self.fp_on, kind="stable")[:FP_SOURCES_SHOWN]
         return {CATEGORIES[i]: float(self.fp_on[i] / total) for i in top if total and self.fp_on[i]}
 
-    def summary(self, frames: int) -> dict[str, object]:
-        iou = self.tp / max(1, self.tp + self.fp + self.fn)
-        precision = self.tp / max(1, self.tp + self.fp)
-        recall = self.tp / max(1, self.tp + self.fn)
+    def summary(self, frames: int) -> CategoryMetrics:
+        """The category's figures over ``frames`` frames."""
         near = self.near_detected / self.near_views if self.near_views else float("nan")
         fp_share = self.fp_frames / max(1, frames)
-        return {
-            "iou": iou, "precision": precision, "recall": recall,
-            "recall_by_distance": [float(d / v) if v else None for d, v in zip(self.detected, self.views)],
-            "views_by_distance": self.views.tolist(),
-            "near_recall": near, "near_views": self.near_views,
-            "fp_frame_share": fp_share,
-            "fp_sources": self.fp_sources(),
-            "passes": bool(self.near_views and near >= FLOOR_RECALL and fp_share <= FLOOR_FP_FRAMES),
-        }
+        return CategoryMetrics(
+            iou=self.tp / max(1, self.tp + self.fp + self.fn),
+            precision=self.tp / max(1, self.tp + self.fp),
+            recall=self.tp / max(1, self.tp + self.fn),
+            recall_by_distance=tuple(float(d / v) if v else None for d, v in zip(self.detected, self.views)),
+            views_by_distance=tuple(self.views.tolist()),
+            near_recall=near, near_views=self.near_views,
+            fp_frame_share=fp_share,
+            fp_sources=self.fp_sources(),
+            passes=bool(self.near_views and near >= FLOOR_RECALL and fp_share <= FLOOR_FP_FRAMES),
+        )
 
 
 def distance_bin(distance_m: float) -> int:
@@ -153,7 +154,7 @@ def predict_scores(segmenter: Segmenter, frames: FrameSet, index: np.ndarray,
 
 
 def evaluate(segmenter: Segmenter, frames: FrameSet, intrinsics: CameraIntrinsics,
-             min_score: float) -> dict[str, object]:
+             min_score: float) -> SegmenterMetrics:
     """Per-category metrics of ``segmenter`` on ``frames`` (which need instance ids)."""
     if frames.instance is None:
         raise ValueError("evaluate: frames were rendered without instance ids (with_instance=True)")
@@ -167,18 +168,18 @@ def evaluate(segmenter: Segmenter, frames: FrameSet, intrinsics: CameraIntrinsic
                         None if frames.semantic is None else frames.semantic[i])
     per = {name: st.summary(len(frames)) for name, st in zip(GOAL_CATEGORIES, stats)}
     tp = sum(st.tp for st in stats)
-    return {
-        "pooled_iou": tp / max(1, tp + sum(st.fp + st.fn for st in stats)),
-        "frames": len(frames),
-        "min_score": min_score,
-        "categories": per,
-        "mean_iou": float(np.mean([v["iou"] for v in per.values()])),
-        "all_pass": all(v["passes"] for v in per.values()),
-    }
+    return SegmenterMetrics(
+        pooled_iou=tp / max(1, tp + sum(st.fp + st.fn for st in stats)),
+        frames=len(frames),
+        min_score=min_score,
+        categories=per,
+        mean_iou=float(np.mean([c.iou for c in per.values()])),
+        all_pass=all(c.passes for c in per.values()),
+    )
 
 
 def ms_per_frame(segmenter: Segmenter, frames: FrameSet, intrinsics: CameraIntrinsics,
-                 n: int = TIMING_FRAMES) -> dict[str, float]:
+                 n: int = TIMING_FRAMES) -> FrameTiming:
     """Median milliseconds of ``segmenter.predict`` on single frames: wall clock and this
     thread's CPU time (the figure that a shared machine disturbs least). Call it on one
     torch thread."""
@@ -190,4 +191,4 @@ def ms_per_frame(segmenter: Segmenter, frames: FrameSet, intrinsics: CameraIntri
         if k >= TIMING_WARMUP:
             wall.append(time.perf_counter() - t0)
             cpu.append(time.thread_time() - c0)
-    return {"wall_ms": float(np.median(wall) * 1000.0), "cpu_ms": float(np.median(cpu) * 1000.0)}
+    return FrameTiming(wall_ms=float(np.median(wall) * 1000.0), cpu_ms=float(np.median(cpu) * 1000.0))

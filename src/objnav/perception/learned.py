@@ -3,7 +3,8 @@
 A weights file (``objnav perception train``) is a plain dict read with
 ``torch.load(weights_only=True)``: format tag, the network's :class:`SegmenterArch`, the
 state dict, the input scaling and the training record (settings, houses, val-loss
-history). Users' own weights load the same way, as long as they follow that layout.
+history; read back as a :class:`objnav.perception.records.TrainingRecord`). Users' own
+weights load the same way, as long as they follow that layout.
 
 Inference speed. At 160x120 on one CPU thread the network's cost is per-operator overhead
 (about 130 small operators) more than arithmetic, so two things are done at load time and
@@ -36,7 +37,9 @@ from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 from objnav.errors import UserError
 from objnav.perception.network import ConvBNAct, MobileNetV3LRASPP, SegmenterArch
+from objnav.perception.records import TrainingRecord
 from objnav.perception.segmenter import Segmenter, semantic_category_map
+from objnav.perception.stored import FieldCheck, is_number
 from objnav.types import Observations
 
 WEIGHTS_FORMAT = "objnav-segmenter"
@@ -63,7 +66,7 @@ def network_input(rgb: np.ndarray | torch.Tensor, depth: np.ndarray | torch.Tens
     return x
 
 
-def save_weights(path: Path | str, net: MobileNetV3LRASPP, depth_max_m: float, record: dict[str, Any]) -> None:
+def save_weights(path: Path | str, net: MobileNetV3LRASPP, depth_max_m: float, record: TrainingRecord) -> None:
     """Write a weights file atomically (fp32 state dict: a few MB)."""
     from objnav.fileio import atomic_path
 
@@ -73,7 +76,7 @@ def save_weights(path: Path | str, net: MobileNetV3LRASPP, depth_max_m: float, r
         "arch": net.arch.as_dict(),
         "depth_max_m": float(depth_max_m),
         "state_dict": {k: v.detach().cpu().clone() for k, v in net.state_dict().items()},
-        "record": record,
+        "record": record.as_dict(),
     }
     with atomic_path(path) as tmp:
         torch.save(payload, tmp)
@@ -96,39 +99,22 @@ def load_weights(path: Path | str) -> dict[str, Any]:
     return payload
 
 
-HISTORY_KEYS = ("epoch", "train_loss", "val_loss", "val_goal_miou")  # what a report plots of each epoch
-
-
-def _number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
-def stored_fields(path: Path | str, payload: dict[str, Any]) -> tuple[float, dict[str, Any]]:
+def stored_fields(path: Path | str, payload: dict[str, Any]) -> tuple[float, TrainingRecord]:
     """The depth scale and training record of a weights payload, each field checked: a
     malformed one is a :class:`WeightsError` naming the file and the field."""
-    def bad(field: str, what: str, value: Any) -> WeightsError:
-        shown = repr(value) if len(repr(value)) <= 60 else f"a {type(value).__name__}"
-        return WeightsError(f"{path}: field '{field}' must be {what}, got {shown}", file=path, field=field)
-
+    check = FieldCheck(path, WeightsError)
     for field in ("arch", "state_dict"):
         if not isinstance(payload.get(field), dict):
-            raise bad(field, "a mapping", payload.get(field))
+            raise check.fail(field, "a mapping", payload.get(field))
     depth = payload.get("depth_max_m")
-    if not _number(depth) or not 0.0 < depth < math.inf:
-        raise bad("depth_max_m", "a finite number of metres > 0", depth)
+    if not is_number(depth) or not 0.0 < depth < math.inf:
+        raise check.fail("depth_max_m", "a finite number of metres > 0", depth)
     record = payload.get("record")
-    record = {} if record is None else record
+    if record is None:
+        return float(depth), TrainingRecord()
     if not isinstance(record, dict):
-        raise bad("record", "a mapping", record)
-    if not isinstance(record.get("houses", []), list):
-        raise bad("record.houses", "a list", record["houses"])
-    history = record.get("history", [])
-    if not isinstance(history, list):
-        raise bad("record.history", "a list", history)
-    for i, row in enumerate(history):
-        if not isinstance(row, dict) or not all(_number(row.get(k)) for k in HISTORY_KEYS):
-            raise bad(f"record.history[{i}]", f"a mapping of numbers {', '.join(HISTORY_KEYS)}", row)
-    return float(depth), record
+        raise check.fail("record", "a mapping", record)
+    return float(depth), TrainingRecord.from_dict(record, check.at("record"))
 
 
 def build_network(payload: dict[str, Any]) -> MobileNetV3LRASPP:
@@ -233,14 +219,14 @@ class FrameGraphs:
 class LearnedSegmenter(Segmenter):
     """Per-goal scores in [0, 1] (the softmax of the goal classes) from RGB (+ depth)."""
 
-    def __init__(self, net: MobileNetV3LRASPP, depth_max_m: float, record: dict[str, Any] | None = None,
+    def __init__(self, net: MobileNetV3LRASPP, depth_max_m: float, record: TrainingRecord | None = None,
                  graph: bool = True) -> None:
         """``graph``: run traced, frozen graphs (:class:`FrameGraphs`); False runs eagerly."""
         self.category_map = semantic_category_map()
         self.net = fold_batchnorm(net.eval())
         self.arch = net.arch
         self.depth_max_m = depth_max_m
-        self.record = record or {}
+        self.record = TrainingRecord() if record is None else record
         if self.arch.num_classes != self.num_channels + 1:
             raise WeightsError(f"segmenter has {self.arch.num_classes} classes, expected {self.num_channels + 1} "
                                "(background + the goal categories)")

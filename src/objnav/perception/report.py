@@ -20,6 +20,7 @@ from objnav.perception.evaluation import (
     BLOB_OVERLAP_SHARE, DETECTED_SHARE, DISTANCE_BINS_M, FLOOR_FP_FRAMES, FLOOR_RECALL, MIN_BLOB_PIXELS,
     FP_SOURCES_SHOWN, MIN_VISIBLE_PIXELS, NEAR_M, predict_scores,
 )
+from objnav.perception.metrics import ReportMetrics, SegmenterMetrics
 from objnav.perception.renders import FrameSet
 from objnav.perception.segmenter import Segmenter
 from objnav.sim.categories import GOAL_CATEGORIES
@@ -82,7 +83,8 @@ def bin_labels() -> list[str]:
     return [f"{a:.0f}-{b:.0f} m" for a, b in zip(edges[:-1], edges[1:])] + [f">= {edges[-1]:.0f} m"]
 
 
-def recall_picture(metrics: dict[str, Any], path: Path) -> None:
+def recall_picture(metrics: SegmenterMetrics, path: Path) -> None:
+    """Object recall by distance bin, one line per goal category."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -91,7 +93,7 @@ def recall_picture(metrics: dict[str, Any], path: Path) -> None:
     labels = bin_labels()
     fig, ax = plt.subplots(figsize=(6.5, 3.2))
     for g, name in enumerate(GOAL_CATEGORIES):
-        values = [np.nan if v is None else v for v in metrics["categories"][name]["recall_by_distance"]]
+        values = [np.nan if v is None else v for v in metrics.categories[name].recall_by_distance]
         ax.plot(range(len(labels)), values, marker="o", color=PALETTE[g] / 255, label=name)
     ax.axhline(FLOOR_RECALL, color="grey", ls="--", lw=1)
     ax.set_xticks(range(len(labels)), labels, fontsize=8)
@@ -109,32 +111,33 @@ def _fmt(v: Any, digits: int = 3) -> str:
     return f"{v:.{digits}f}"
 
 
-def _depth_input(metrics: dict[str, Any]) -> str:
-    noise = metrics.get("depth_noise")
-    if not noise:
+def _depth_input(metrics: ReportMetrics) -> str:
+    noise = metrics.depth_noise
+    if noise is None:
         return "the true depth"
-    return (f"the robot's noisy depth sensor (`robot.depth`, Redwood-style, multiplier {noise['multiplier']}; "
+    return (f"the robot's noisy depth sensor (`robot.depth`, Redwood-style, multiplier {noise.multiplier}; "
             "labels and object distances from the true depth)")
 
 
-def report_markdown(metrics: dict[str, Any], command: str) -> str:
-    cats = metrics["categories"]
+def report_markdown(metrics: ReportMetrics, command: str) -> str:
+    """``report.md``: the tables of ``metrics`` and what their figures mean."""
+    cats, ev, timing = metrics.evaluation.categories, metrics.evaluation, metrics.ms_per_frame
     lines = [
         "# Perception report: the learned segmenter on val renders",
         "",
         f"Regenerate: `{command}`",
         "",
-        f"Weights: `{metrics['weights']}`; trained on {metrics['train_houses']} houses of "
-        f"`{metrics['trained_on']}` ({metrics['train_frames']} frames, {metrics['epochs']} epochs). "
-        f"Val: {metrics['frames']} renders of the {metrics['val_houses']} val houses of `{metrics['dataset']}`"
-        f"{' (not the dataset it was trained on: retrain on it)' if metrics['trained_on'] != metrics['dataset'] else ''}. "
+        f"Weights: `{metrics.weights}`; trained on {metrics.train_houses} houses of "
+        f"`{metrics.trained_on}` ({metrics.train_frames} frames, {metrics.epochs} epochs). "
+        f"Val: {ev.frames} renders of the {metrics.val_houses} val houses of `{metrics.dataset}`"
+        f"{' (not the dataset it was trained on: retrain on it)' if metrics.trained_on != metrics.dataset else ''}. "
         "A pixel counts as a "
-        f"category at score >= {metrics['min_score']} (the mapper's `category_min_score`). "
+        f"category at score >= {ev.min_score} (the mapper's `category_min_score`). "
         f"Depth input: {_depth_input(metrics)}.",
         "",
-        f"Speed: {metrics['ms_per_frame']['cpu_ms']:.2f} ms of CPU time ({metrics['ms_per_frame']['wall_ms']:.2f} ms "
-        f"wall clock) per {metrics['resolution']} frame on one thread, median of single-frame calls on "
-        f"`{metrics['host']}` at commit {metrics['commit']} (goal: at most 8 ms; `benchmarks/perception.py --json`).",
+        f"Speed: {timing.cpu_ms:.2f} ms of CPU time ({timing.wall_ms:.2f} ms "
+        f"wall clock) per {metrics.resolution} frame on one thread, median of single-frame calls on "
+        f"`{metrics.host}` at commit {metrics.commit} (goal: at most 8 ms; `benchmarks/perception.py --json`).",
         "",
         "| category | IoU | precision | recall | recall <= "
         f"{NEAR_M:.0f} m (views) | frames with a confident FP | floor |",
@@ -142,11 +145,11 @@ def report_markdown(metrics: dict[str, Any], command: str) -> str:
     ]
     for name in GOAL_CATEGORIES:
         c = cats[name]
-        lines.append(f"| {name} | {_fmt(c['iou'])} | {_fmt(c['precision'])} | {_fmt(c['recall'])} | "
-                     f"{_fmt(c['near_recall'])} ({c['near_views']}) | {_fmt(c['fp_frame_share'])} | "
-                     f"{'pass' if c['passes'] else 'FAIL'} |")
+        lines.append(f"| {name} | {_fmt(c.iou)} | {_fmt(c.precision)} | {_fmt(c.recall)} | "
+                     f"{_fmt(c.near_recall)} ({c.near_views}) | {_fmt(c.fp_frame_share)} | "
+                     f"{'pass' if c.passes else 'FAIL'} |")
     lines += [
-        f"| mean | {_fmt(metrics['mean_iou'])} | | | | | {'all pass' if metrics['all_pass'] else 'not all pass'} |",
+        f"| mean | {_fmt(ev.mean_iou)} | | | | | {'all pass' if ev.all_pass else 'not all pass'} |",
         "",
         "Object recall by distance (object views; detected when >= "
         f"{DETECTED_SHARE:.0%} of its visible pixels are predicted as its category):",
@@ -156,13 +159,13 @@ def report_markdown(metrics: dict[str, Any], command: str) -> str:
     ]
     for name in GOAL_CATEGORIES:
         c = cats[name]
-        cells = [f"{_fmt(r, 2)} ({v})" for r, v in zip(c["recall_by_distance"], c["views_by_distance"])]
+        cells = [f"{_fmt(r, 2)} ({v})" for r, v in zip(c.recall_by_distance, c.views_by_distance)]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines += ["", "What the confident false positives lie on (true category of their pixels, share of them):", "",
               "| category | " + " | ".join(f"#{k + 1}" for k in range(FP_SOURCES_SHOWN)) + " |",
               "|---|" + "---|" * FP_SOURCES_SHOWN]
     for name in GOAL_CATEGORIES:
-        src = list(cats[name].get("fp_sources", {}).items())
+        src = list(cats[name].fp_sources.items())
         cells = [f"{c} {share:.2f}" for c, share in src] + [""] * (FP_SOURCES_SHOWN - len(src))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines += [
@@ -183,8 +186,9 @@ def report_markdown(metrics: dict[str, Any], command: str) -> str:
     return "\n".join(lines)
 
 
-def write_report(out: Path, metrics: dict[str, Any], command: str) -> None:
+def write_report(out: Path, metrics: ReportMetrics, command: str) -> None:
+    """``metrics.json``, ``recall_distance.png`` and ``report.md`` into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=1, sort_keys=True) + "\n")
-    recall_picture(metrics, out / "recall_distance.png")
+    atomic_write_text(out / "metrics.json", json.dumps(metrics.as_dict(), indent=1, sort_keys=True) + "\n")
+    recall_picture(metrics.evaluation, out / "recall_distance.png")
     atomic_write_text(out / "report.md", report_markdown(metrics, command))

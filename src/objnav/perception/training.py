@@ -25,9 +25,9 @@ from __future__ import annotations
 import csv
 import io
 import math
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
-from typing import Any
+from typing import Sequence
 
 import numpy as np
 import torch
@@ -37,9 +37,11 @@ from tqdm import tqdm
 from objnav.clock import Span, StopWatch
 from objnav.fileio import atomic_path, atomic_write_text
 from objnav.perception.config import SegmenterTrainConfig
-from objnav.perception.learned import network_input, save_weights
+from objnav.perception.learned import WeightsError, network_input, save_weights
 from objnav.perception.network import MobileNetV3LRASPP, SegmenterArch
+from objnav.perception.records import EpochRow, TrainingRecord
 from objnav.perception.renders import FrameSet
+from objnav.perception.stored import FieldCheck
 from objnav.sim.categories import GOAL_CATEGORIES
 
 NUM_CLASSES = len(GOAL_CATEGORIES) + 1
@@ -131,29 +133,31 @@ def _lr_at(step: int, total: int, warmup: int, base: float) -> float:
     return base * 0.5 * (1.0 + math.cos(math.pi * progress))
 
 
-def write_curve(history: list[dict[str, float]], csv_path: Path, png_path: Path) -> None:
+def write_curve(history: Sequence[EpochRow], csv_path: Path, png_path: Path) -> None:
     """The per-epoch CSV and the loss curve picture, both atomically."""
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=list(CURVE_COLUMNS), lineterminator="\n")
     writer.writeheader()
     for row in history:
-        writer.writerow({k: row[k] for k in CURVE_COLUMNS})
+        values = row.as_dict()
+        writer.writerow({k: values[k] for k in CURVE_COLUMNS})
     atomic_write_text(csv_path, buf.getvalue())
     plot_curve(history, png_path)
 
 
-def plot_curve(history: list[dict[str, float]], png_path: Path) -> None:
+def plot_curve(history: Sequence[EpochRow], png_path: Path) -> None:
+    """Train and val loss, and the val goal mIoU, per epoch."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    epochs = [r["epoch"] for r in history]
+    epochs = [r.epoch for r in history]
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.2))
-    ax[0].plot(epochs, [r["train_loss"] for r in history], label="train (augmented)")
-    ax[0].plot(epochs, [r["val_loss"] for r in history], label="val")
+    ax[0].plot(epochs, [r.train_loss for r in history], label="train (augmented)")
+    ax[0].plot(epochs, [r.val_loss for r in history], label="val")
     ax[0].set_xlabel("epoch"); ax[0].set_ylabel("loss"); ax[0].legend(); ax[0].grid(alpha=0.3)
-    ax[1].plot(epochs, [r["val_goal_miou"] for r in history], color="tab:green")
+    ax[1].plot(epochs, [r.val_goal_miou for r in history], color="tab:green")
     ax[1].set_xlabel("epoch"); ax[1].set_ylabel("val mean IoU (goal classes)"); ax[1].grid(alpha=0.3)
     fig.tight_layout()
     with atomic_path(png_path) as tmp:
@@ -171,10 +175,11 @@ def train_segmenter(
     tcfg: SegmenterTrainConfig,
     out: Path | str,
     seed: int,
-    record: dict[str, Any],
+    record: TrainingRecord = TrainingRecord(),
     progress: bool = True,
-) -> dict[str, Any]:
-    """Train to ``tcfg.epochs``, resuming from ``<out>.partial.pt`` when it matches; returns the record."""
+) -> TrainingRecord:
+    """Train to ``tcfg.epochs``, resuming from ``<out>.partial.pt`` when it matches; returns the
+    record saved with the weights (``record``, the caller's provenance, with the run's fields added)."""
     out = Path(out)
     partial = out.with_name(out.name + PARTIAL_SUFFIX)
     # The device is where it runs, not what it learns: a run may resume on another one.
@@ -186,7 +191,7 @@ def train_segmenter(
                                            input_downsample=tcfg.input_downsample)).to(device)
     opt = torch.optim.AdamW(net.parameters(), lr=tcfg.lr, weight_decay=tcfg.weight_decay)
     weights = class_weights(train.labels, tcfg.class_weight_power, tcfg.max_class_weight).to(device)
-    history: list[dict[str, float]] = []
+    history: list[EpochRow] = []
     start_epoch = 0
     if partial.is_file():
         state = torch.load(partial, map_location="cpu", weights_only=True)
@@ -194,7 +199,8 @@ def train_segmenter(
             raise ValueError(f"{partial}: an unfinished run with other settings; delete it or use another --out")
         net.load_state_dict(state["model"])
         opt.load_state_dict(state["optimizer"])
-        history = list(state["history"])
+        check = FieldCheck(partial, WeightsError)
+        history = [EpochRow.from_dict(row, check, f"history[{i}]") for i, row in enumerate(state["history"])]
         start_epoch = int(state["epoch"])
     steps_per_epoch = math.ceil(len(train) / tcfg.batch_size)
     total_steps = steps_per_epoch * tcfg.epochs
@@ -223,16 +229,18 @@ def train_segmenter(
                 seen += len(index)
                 bar.set_postfix(loss=f"{running / seen:.3f}")
             val_loss, miou = evaluate_loss(net, val, weights, tcfg)
-            history.append({"epoch": epoch + 1, "train_loss": running / seen, "val_loss": val_loss,
-                            "val_goal_miou": miou, "seconds": span.running_s()})
+            history.append(EpochRow(epoch=epoch + 1, train_loss=running / seen, val_loss=val_loss,
+                                    val_goal_miou=miou, seconds=span.running_s()))
             if progress:
                 tqdm.write(f"epoch {epoch + 1}: train loss {running / seen:.4f}, val loss {val_loss:.4f}, "
-                           f"val goal mIoU {miou:.3f} ({history[-1]['seconds']:.0f} s)")
+                           f"val goal mIoU {miou:.3f} ({history[-1].seconds:.0f} s)")
             with atomic_path(partial) as tmp:
                 torch.save({"settings": settings, "model": net.state_dict(), "optimizer": opt.state_dict(),
-                            "history": history, "epoch": epoch + 1}, tmp)
+                            "history": [row.as_dict() for row in history], "epoch": epoch + 1}, tmp)
             write_curve(history, csv_path, png_path)
-    record = {**record, **settings, "history": history, "class_weights": weights.tolist(), "device": tcfg.device}
+    record = replace(record, train=settings["train"], seed=seed, houses=tuple(settings["houses"]),
+                     frames=settings["frames"], history=tuple(history), class_weights=tuple(weights.tolist()),
+                     device=tcfg.device)
     save_weights(out, net.eval().cpu(), train.depth_max_m, record)
     partial.unlink(missing_ok=True)
     return record

@@ -43,6 +43,7 @@ from objnav.fileio import atomic_write_bytes, write_json
 from objnav.task.goals import GOAL_REGION_VERSION, GoalIndex
 from objnav.task.houses import load_cached_navgrid, navgrid_for, navgrid_path
 from objnav.task import sampling
+from objnav.task.split_stats import STATS_DIGITS, SplitStats, ValueSpread
 
 DEFAULT_ROOT = DEFAULT_DATASET_ROOT
 DATASET_FORMAT = "objnav-objectnav-dataset"
@@ -54,7 +55,6 @@ TRAIN_SEED_BASE, TRAIN_HOUSES, TRAIN_EPISODES_PER_HOUSE = 100_000, 25, 500
 VAL_SEED_BASE, VAL_HOUSES, VAL_EPISODES_PER_HOUSE = 200_000, 5, 200
 TEST_SEED_BASE, TEST_HOUSES, TEST_EPISODES_PER_HOUSE = 300_000, 5, 200
 EPISODE_SEED = 7
-STATS_DIGITS = 3
 
 
 class DatasetError(UserError, RuntimeError):
@@ -323,17 +323,9 @@ def check_scene_files(root: Path | str, split: str | SplitSpec, episodes: Sequen
                                    file=where, field="start_position")
 
 
-def _summary(values: Sequence[float]) -> dict[str, float]:
-    a = np.asarray(values, dtype=np.float64)
-    if len(a) == 0:
-        return {"min": float("nan"), "median": float("nan"), "mean": float("nan"), "max": float("nan")}
-    return {k: round(float(v), STATS_DIGITS) for k, v in
-            (("min", a.min()), ("median", np.median(a)), ("mean", a.mean()), ("max", a.max()))}
-
-
 def dataset_stats(root: Path | str = DEFAULT_ROOT, splits: Iterable[str] | None = None,
-                  sim_cfg: SimConfig | None = None, body: Embodiment | None = None) -> dict[str, Any]:
-    """Numbers for the README table, per built split (reads files only, builds nothing)."""
+                  sim_cfg: SimConfig | None = None, body: Embodiment | None = None) -> dict[str, SplitStats]:
+    """Numbers for the README table, per built split name (reads files only, builds nothing)."""
     from objnav.sim.categories import DISTRACTOR_CATEGORIES, GOAL_CATEGORIES
 
     root = Path(root)
@@ -341,7 +333,7 @@ def dataset_stats(root: Path | str = DEFAULT_ROOT, splits: Iterable[str] | None 
     if manifest is None:
         raise DatasetError(f"{root / MANIFEST}: no dataset manifest (build the dataset first)")
     sim_cfg, body = sim_cfg or SimConfig(), body or Embodiment()
-    out: dict[str, Any] = {}
+    out: dict[str, SplitStats] = {}
     for split in splits or list(manifest["splits"]):
         info = manifest["splits"].get(split)
         if info is None:
@@ -373,19 +365,19 @@ def dataset_stats(root: Path | str = DEFAULT_ROOT, splits: Iterable[str] | None 
         reach = [float(np.linalg.norm(corners[(e.scene_id, e.object_category)] - e.start_position[:2], axis=1).max())
                  for e in eps]
         ratio = [e.geodesic_distance / e.euclidean_distance for e in eps if e.euclidean_distance > 0]
-        out[split] = {
-            "houses": len(info["houses"]),
-            "episodes": len(eps),
-            "rooms_per_house": _summary(rooms),
-            "navigable_area_m2": _summary(areas),
-            "objects_per_room": _summary(per_room),
-            "goal_object_share": round(sum(objects[c] for c in GOAL_CATEGORIES) / max(sum(objects.values()), 1),
-                                       STATS_DIGITS),
-            "objects_per_category": objects,
-            "episodes_per_category": per_cat,
-            "start_geodesic_m": _summary(geo),
-            "max_start_to_target_m": round(max(reach, default=0.0), STATS_DIGITS),
-            "share_ratio_ge_1_05": round(float(np.mean([r >= sampling.RATIO_THRESHOLD for r in ratio])), STATS_DIGITS)
+        out[split] = SplitStats(
+            houses=len(info["houses"]),
+            episodes=len(eps),
+            rooms_per_house=ValueSpread.of(rooms),
+            navigable_area_m2=ValueSpread.of(areas),
+            objects_per_room=ValueSpread.of(per_room),
+            goal_object_share=round(sum(objects[c] for c in GOAL_CATEGORIES) / max(sum(objects.values()), 1),
+                                    STATS_DIGITS),
+            objects_per_category=objects,
+            episodes_per_category=per_cat,
+            start_geodesic_m=ValueSpread.of(geo),
+            max_start_to_target_m=round(max(reach, default=0.0), STATS_DIGITS),
+            share_ratio_ge_1_05=round(float(np.mean([r >= sampling.RATIO_THRESHOLD for r in ratio])), STATS_DIGITS)
             if ratio else 0.0,
-        }
+        )
     return out

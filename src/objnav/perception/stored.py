@@ -1,0 +1,80 @@
+"""Typed reads of stored fields (a weights file's record, a report's ``metrics.json``).
+
+A field of the wrong kind is one error line naming the file and the field's full path
+(``record.history[3]``, ``categories.chair.iou``), never a ``KeyError`` deep in a report.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Callable, Mapping, TypeVar
+
+from objnav.errors import UserError
+
+SHOWN_CHARS = 60  # a wrong value longer than this is shown by its type only
+T = TypeVar("T")
+MISSING: Any = object()  # the default of a required field
+
+
+def is_number(value: Any) -> bool:
+    """An int or float (NaN included), not a bool."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def is_integer(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+class FieldCheck:
+    """Reads fields of one stored mapping; ``error`` (a :class:`UserError` class) names what is wrong."""
+
+    def __init__(self, file: Path | str, error: type[UserError], prefix: str = "") -> None:
+        self.file, self.error, self.prefix = file, error, prefix
+
+    def name(self, key: str) -> str:
+        """The full path of field ``key`` ("record.history", "categories.chair.iou")."""
+        return f"{self.prefix}.{key}" if self.prefix and not key.startswith("[") else f"{self.prefix}{key}"
+
+    def at(self, key: str) -> "FieldCheck":
+        """The check of the mapping held in field ``key``."""
+        return FieldCheck(self.file, self.error, self.name(key))
+
+    def fail(self, field: str, what: str, value: Any) -> UserError:
+        """The error for ``field`` (a full path) that should be ``what`` but holds ``value``."""
+        shown = repr(value) if len(repr(value)) <= SHOWN_CHARS else f"a {type(value).__name__}"
+        return self.error(f"{self.file}: field '{field}' must be {what}, got {shown}", file=self.file, field=field)
+
+    def mapping(self, value: Any) -> Mapping[str, Any]:
+        """``value`` (this check's own field) if it is a mapping."""
+        if not isinstance(value, Mapping):
+            raise self.fail(self.prefix, "a mapping", value)
+        return value
+
+    def get(self, data: Mapping[str, Any], key: str, ok: Callable[[Any], bool], what: str,
+            default: Any = MISSING) -> Any:
+        """Field ``key`` of ``data`` if ``ok`` says it fits; ``default`` when absent (required without one)."""
+        if key not in data:
+            if default is MISSING:
+                raise self.fail(self.name(key), what, None)
+            return default
+        value = data[key]
+        if not ok(value):
+            raise self.fail(self.name(key), what, value)
+        return value
+
+    def number(self, data: Mapping[str, Any], key: str, default: Any = MISSING) -> float:
+        """An int or float field, kept as stored (an int written back stays an int)."""
+        return self.get(data, key, is_number, "a number", default)
+
+    def integer(self, data: Mapping[str, Any], key: str, default: Any = MISSING) -> int:
+        return self.get(data, key, is_integer, "an integer", default)
+
+    def text(self, data: Mapping[str, Any], key: str, default: Any = MISSING) -> str:
+        return self.get(data, key, lambda v: isinstance(v, str), "a string", default)
+
+    def flag(self, data: Mapping[str, Any], key: str, default: Any = MISSING) -> bool:
+        return self.get(data, key, lambda v: isinstance(v, bool), "true or false", default)
+
+    def optional(self, data: Mapping[str, Any], key: str, read: Callable[[Mapping[str, Any], str], T]) -> T | None:
+        """Field ``key`` read by ``read`` (one of the methods above), None when absent or null."""
+        return None if data.get(key) is None else read(data, key)
