@@ -65,9 +65,9 @@ def eval_case(backend: Backend, workers: int, per_scene: int, max_steps: int, ro
         start = time.perf_counter()
         s = evaluate(AGENT, cfg, "val", per_scene, workers, out, root=root, progress=False, backend=backend)
         wall = time.perf_counter() - start
-    return {"case": "eval", "backend": backend.kind.value, "workers": workers, "episodes": s["episodes"],
-            "seconds": wall, "episodes_per_s": s["episodes"] / wall,
-            "episode_seconds_mean": s["episode_seconds"] / s["episodes"] if "episode_seconds" in s else None}
+    return {"case": "eval", "backend": backend.kind.value, "workers": workers, "episodes": s.episodes,
+            "seconds": wall, "episodes_per_s": s.episodes / wall,
+            "episode_seconds_mean": s.episode_seconds / s.episodes}
 
 
 def train_case(backend: Backend, workers: int, frames: int, max_steps: int, root: Path) -> dict[str, Any]:

@@ -24,6 +24,7 @@ from objnav.eval.local_pool import spawned_records
 from objnav.eval.plan import EvalError, episode_key, select_episodes, share_bounds, split_for_workers, take_next
 from objnav.eval.rollout import WorkerJob
 from objnav.eval.results import OPTIONAL_RECORD_FIELDS, RECORD_FIELDS, EpisodeLog, compare_table, record_key
+from objnav.eval.summary import EvalSummary
 from objnav.eval.video_maps import AGENT_RGB
 from objnav.task.dataset import SplitSpec, content_file
 from objnav.task.episodes import episodes_by_scene, load_episodes
@@ -82,7 +83,7 @@ def cfg() -> Config:
     return load_config("cpu", None, [f"task.max_episode_steps={MAX_STEPS}", "sim.width=160", "sim.height=120"])
 
 
-def run(root: Path, cfg: Config, out: Path, factory=walker, name: str = "walker", **kw) -> dict:
+def run(root: Path, cfg: Config, out: Path, factory=walker, name: str = "walker", **kw) -> EvalSummary:
     kw.setdefault("episodes_per_scene", PER_SCENE)
     return evaluate(name, cfg, TINY, out_dir=out, root=root, progress=False, agent_factory=factory, **kw)
 
@@ -164,17 +165,17 @@ def test_paired_episodes_for_every_agent(root: Path, cfg: Config, walker_run: Pa
         expected += [(e.scene_id, e.episode_id) for e in eps[:PER_SCENE]]
     assert a == b == expected
     walker_summary = json.loads((walker_run / "summary.json").read_text())
-    assert left["plan_digest"] == walker_summary["plan_digest"]
+    assert left.plan_digest == walker_summary["plan_digest"]
     assert all(r["path_length"] == 0.0 and r["steps"] == MAX_STEPS and not r["stop_called"]
                for r in lines(tmp_path / "left"))
     table = compare_table([walker_run, tmp_path / "left"], labels=["Walker", "Left"])
     assert table.splitlines()[0] == "| Method | Success | SPL | DTS (m) |"
-    assert f"| Left | {left['success']['mean']:.3f} [" in table
+    assert f"| Left | {left.success.mean:.3f} [" in table
     split = compare_table([walker_run, tmp_path / "left"], labels=["Walker", "Left"], outcomes=True).splitlines()
     assert split[0].endswith("| False-positive stop | Seen, not reached | Timeout exploring |")
     # An agent that never moves never calls STOP: its failures are timeouts, none a stop.
     fp, seen, timeout = (float(c) for c in split[3].strip("|").split("|")[4:7])
-    assert fp == 0.0 and seen + timeout == pytest.approx(1.0 - left["success"]["mean"], abs=1e-3)
+    assert fp == 0.0 and seen + timeout == pytest.approx(1.0 - left.success.mean, abs=1e-3)
     # Paired differences, walker minus left: the mean of the per-episode differences, by hand.
     diff = compare_table([walker_run, tmp_path / "left"], labels=["Walker", "Left"], differences=True).splitlines()
     by_id = {r["episode_id"]: r for r in lines(tmp_path / "left")}
@@ -199,7 +200,7 @@ PAIRED_DTS = ((1.0, 2.0, 3.0, 4.0), (0.5, 1.5, 2.5, 3.5))  # every episode 0.5 m
 def write_eval_folder(folder: Path, agent: str, success: tuple[int, ...], dts: tuple[float, ...],
                       reverse_log: bool = False) -> None:
     """An evaluation folder as the harness leaves it: episodes.jsonl, then the summary made from it."""
-    from objnav.eval.results import record_line, summarize_records, write_summary
+    from objnav.eval.results import EvalSummary, record_line, summarize_records, write_summary
 
     records = [{"episode_id": e, "scene_id": "val/h.glb", "category": "bed", "success": float(w), "spl": 0.5 * w,
                 "softspl": 0.5 * w, "dts": d, "path_length": 4.0, "collisions": 0, "steps": 30,
@@ -208,7 +209,8 @@ def write_eval_folder(folder: Path, agent: str, success: tuple[int, ...], dts: t
     folder.mkdir(parents=True)
     ordered = records[::-1] if reverse_log else records
     (folder / EPISODES_FILE).write_bytes(b"".join(record_line(r) for r in ordered))
-    write_summary(folder, {"agent": agent, "split": "val", "plan_digest": "same", **summarize_records(records)})
+    write_summary(folder, EvalSummary.from_stats(summarize_records(records), agent=agent, split="val",
+                                                 plan_digest="same"))
 
 
 def test_compare_differences_are_paired_per_episode(tmp_path: Path) -> None:
@@ -251,7 +253,7 @@ def test_resume_after_losing_half_the_log(root: Path, cfg: Config, walker_run: P
     assert stable(lines(out)) == stable(lines(walker_run))
     original = json.loads((walker_run / "summary.json").read_text())
     for key in ("episodes", "success", "spl", "softspl", "dts", "per_category", "per_house", "plan_digest"):
-        assert resumed[key] == original[key]
+        assert resumed.as_dict()[key] == original[key]
 
 
 def test_a_finished_folder_keeps_the_summary_that_made_it(root: Path, cfg: Config, walker_run: Path,
@@ -263,17 +265,19 @@ def test_a_finished_folder_keeps_the_summary_that_made_it(root: Path, cfg: Confi
     before = {name: (out / name).read_bytes() for name in ("summary.json", "summary.md")}
     again = run(root, cfg, out, command="objnav experiment table1 (collecting rows)")
     assert {name: (out / name).read_bytes() for name in before} == before
-    assert again == json.loads(before["summary.json"])
+    assert again.as_dict() == json.loads(before["summary.json"])
     # One more episode per house is new work: the summary is rewritten, with this call's command.
     more = run(root, cfg, out, episodes_per_scene=PER_SCENE + 1, command="objnav eval (more episodes)")
-    assert more["episodes"] == 2 * (PER_SCENE + 1) and more["command"] == "objnav eval (more episodes)"
+    assert more.episodes == 2 * (PER_SCENE + 1) and more.command == "objnav eval (more episodes)"
     assert json.loads((out / "summary.json").read_text())["command"] == "objnav eval (more episodes)"
 
 
 def test_two_workers_match_one(root: Path, cfg: Config, walker_run: Path, tmp_path: Path) -> None:
     two = run(root, cfg, tmp_path / "two", workers=2)
     assert stable(lines(tmp_path / "two")) == stable(lines(walker_run))
-    assert two["success"] == json.loads((walker_run / "summary.json").read_text())["success"]
+    assert two.success.as_dict() == json.loads((walker_run / "summary.json").read_text())["success"]
+    # What evaluate returns is what it wrote: the same values, keys in the file's order.
+    assert json.dumps(two.as_dict(), indent=1) + "\n" == (tmp_path / "two" / "summary.json").read_text()
 
 
 def test_an_idle_worker_takes_the_back_half_of_the_largest_share() -> None:
@@ -373,7 +377,7 @@ def test_training_settings_do_not_make_another_evaluation(root: Path, cfg: Confi
     shutil.copytree(walker_run, copy)
     longer = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, total_frames=cfg.train.total_frames + 1))
     before = lines(copy)
-    assert run(root, longer, copy)["success"] == json.loads((walker_run / "summary.json").read_text())["success"]
+    assert run(root, longer, copy).success.as_dict() == json.loads((walker_run / "summary.json").read_text())["success"]
     assert lines(copy) == before  # nothing ran again
     shorter = dataclasses.replace(cfg, task=dataclasses.replace(cfg.task, max_episode_steps=7))
     with pytest.raises(EvalError, match="config.task.max_episode_steps: was"):

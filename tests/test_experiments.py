@@ -12,7 +12,9 @@ import pytest
 from objnav.config import to_dict
 from objnav.eval.results import EpisodeLog
 from objnav.experiments import TABLES, ExperimentError, run_table
-from objnav.experiments.report import _average, _bar_chart, _Run, _spread_lines, _trailing_mean, _training_lines
+from objnav.eval.summary import SUMMARY_METRICS, EvalSummary, MetricStat
+from objnav.experiments.report import (TableRow, _average, _bar_chart, _Run, _spread_lines, _trailing_mean,
+                                       _training_lines)
 from objnav.eval.harness import evaluate
 from objnav.experiments.runner import (POLICY_FILE, finished_evaluation, part_config, run_folder, table_frames,
                                        trained_frames)
@@ -34,6 +36,13 @@ T_975_DF5, T_975_DF6 = 2.5706, 2.4469
 def without(record: dict) -> dict:
     return {k: v for k, v in record.items() if k != "seconds"}  # an episode's wall time differs between runs
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def made_up_summary(stats: dict[str, MetricStat]) -> EvalSummary:
+    """A summary with these metrics (the others 0 without an interval) and no groups."""
+    filled = {m: stats.get(m, MetricStat(0.0)) for m in SUMMARY_METRICS}
+    return EvalSummary(episodes=1, **filled, per_category={}, per_house={}, episode_seconds=0.0, agent="made-up",
+                       split="val")
 
 
 def kwargs(root: Path, tmp: Path, **extra) -> dict:
@@ -129,15 +138,19 @@ def test_the_seeds_table_trains_table1s_learned_rows_with_only_the_seed_changed(
 
 def test_seed_statistics_against_hand_computed_intervals() -> None:
     m = seed_mean([0.5, 0.6, 0.7])  # sd 0.1; t(0.975, 2) = 4.3027 (tables): half-width 4.3027 x 0.1 / sqrt(3)
-    assert (m["n"], m["mean"], m["sd"]) == (3, pytest.approx(0.6), pytest.approx(0.1))
-    assert m["ci95"] == pytest.approx([0.6 - 0.248414, 0.6 + 0.248414], abs=1e-5)
+    assert (m.n, m.mean, m.sd) == (3, pytest.approx(0.6), pytest.approx(0.1))
+    assert [m.ci_low, m.ci_high] == pytest.approx([0.6 - 0.248414, 0.6 + 0.248414], abs=1e-5)
+    assert list(m.as_dict()) == ["n", "mean", "sd", "ci95"]  # the table JSON's layout
     # Equal spreads and sizes: Welch's df is 2 (n - 1) = 4, t(0.975, 4) = 2.7764; se = sqrt(2 x 0.01 / 3).
     w = welch_difference([0.5, 0.6, 0.7], [0.3, 0.4, 0.5])
-    assert w["mean"] == pytest.approx(0.2) and w["df"] == pytest.approx(4.0)
-    assert w["ci95"] == pytest.approx([0.2 - 0.226697, 0.2 + 0.226697], abs=1e-5)
+    assert w.mean == pytest.approx(0.2) and w.df == pytest.approx(4.0)
+    assert [w.ci_low, w.ci_high] == pytest.approx([0.2 - 0.226697, 0.2 + 0.226697], abs=1e-5)
+    assert list(w.as_dict()) == ["mean", "ci95", "df"]
     f = minus_fixed([0.5, 0.6, 0.7], 0.55)
-    assert f["mean"] == pytest.approx(0.05) and f["ci95"] == pytest.approx([0.05 - 0.248414, 0.05 + 0.248414], abs=1e-5)
-    assert seed_mean([0.4])["ci95"] == [None, None] and welch_difference([0.4], [0.3, 0.5])["ci95"] == [None, None]
+    assert f.mean == pytest.approx(0.05) and [f.ci_low, f.ci_high] == pytest.approx([0.05 - 0.248414, 0.05 + 0.248414],
+                                                                                    abs=1e-5)
+    assert seed_mean([0.4]).as_dict()["ci95"] == [None, None]
+    assert welch_difference([0.4], [0.3, 0.5]).as_dict()["ci95"] == [None, None]
 
 
 def test_welchs_interval_takes_each_groups_own_spread_and_the_welch_satterthwaite_df() -> None:
@@ -146,33 +159,34 @@ def test_welchs_interval_takes_each_groups_own_spread_and_the_welch_satterthwait
     from scipy import stats as scipy_stats
 
     w = welch_difference([0.5, 0.6, 0.7], [0.1, 0.3, 0.5, 0.7, 0.9])
-    assert w["mean"] == pytest.approx(0.1)  # 0.6 - 0.5
+    assert w.mean == pytest.approx(0.1)  # 0.6 - 0.5
     # Variances of the means: 0.01 / 3 = 1/300 and (0.16 + 0.04 + 0 + 0.04 + 0.16) / 4 / 5 = 1/50; se^2 = 7/300.
     # df = (7/300)^2 / ((1/300)^2 / 2 + (1/50)^2 / 4) = (49/90000) / (19/180000) = 98/19.
-    assert w["df"] == pytest.approx(98 / 19)
+    assert w.df == pytest.approx(98 / 19)
     t = float(scipy_stats.t.ppf(0.975, 98 / 19))  # the reference quantile, cross-checked against the tables
     assert T_975_DF6 < t < T_975_DF5 and t == pytest.approx(2.54709, abs=1e-5)
     half = t * (7 / 300) ** 0.5  # 2.54709 x 0.152753 = 0.389075
-    assert w["ci95"] == pytest.approx([0.1 - half, 0.1 + half], abs=1e-9)
-    assert w["ci95"] == pytest.approx([-0.289075, 0.489075], abs=1e-6)  # the hand values
+    assert [w.ci_low, w.ci_high] == pytest.approx([0.1 - half, 0.1 + half], abs=1e-9)
+    assert [w.ci_low, w.ci_high] == pytest.approx([-0.289075, 0.489075], abs=1e-6)  # the hand values
 
 
 def test_the_seeds_tables_summary_reads_each_rows_mean() -> None:
     spec = TABLES["seeds"]
     (ours_label, ours), (other_label, other) = spec.seed_groups
     means = {**{n: 0.5 + 0.01 * k for k, n in enumerate(ours)}, **{n: 0.45 for n in other}, "frontier": 0.55}
-    parts = {p.name: p for p in spec.parts}
-    rows = [{"part": parts[n], "summary": {m: {"mean": v} for m in ("success", "spl", "dts")}} for n, v in means.items()]
+    rows = {n: made_up_summary({m: MetricStat(v) for m in ("success", "spl", "dts")}) for n, v in means.items()}
     summary = seed_summary(spec, rows)
-    assert summary["groups"][ours_label]["success"]["mean"] == pytest.approx(0.5 + 0.01 * (SEEDS_PER_ROW - 1) / 2)
-    assert summary["groups"][other_label]["success"]["sd"] == pytest.approx(0.0)
-    diff = summary["ours_minus"][other_label]["success"]
-    assert diff["mean"] == pytest.approx(0.05 + 0.01 * (SEEDS_PER_ROW - 1) / 2) and diff["ci95"][0] > 0
-    assert summary["minus_fixed"][f"{ours_label} minus Nearest frontier"]["success"]["mean"] == pytest.approx(
+    assert summary is not None
+    assert summary.groups[ours_label]["success"].mean == pytest.approx(0.5 + 0.01 * (SEEDS_PER_ROW - 1) / 2)
+    assert summary.groups[other_label]["success"].sd == pytest.approx(0.0)
+    diff = summary.ours_minus[other_label]["success"]
+    assert diff.mean == pytest.approx(0.05 + 0.01 * (SEEDS_PER_ROW - 1) / 2) and diff.ci_low > 0
+    assert summary.minus_fixed[f"{ours_label} minus Nearest frontier"]["success"].mean == pytest.approx(
         0.5 + 0.01 * (SEEDS_PER_ROW - 1) / 2 - 0.55)
+    assert list(summary.as_dict()) == ["values", "fixed", "groups", "ours_minus", "minus_fixed"]
     text = "\n".join(seed_lines(summary))
     assert f"| {ours_label} | {SEEDS_PER_ROW} | 0.540 [" in text and "Welch" in text
-    assert seed_lines(seed_summary(TABLES["table1"], rows)) == []  # a table without seed groups adds nothing
+    assert seed_summary(TABLES["table1"], rows) is None and seed_lines(None) == []  # no seed groups: nothing
 
 
 def test_the_seeds_table_is_written_with_its_summary_over_seeds(tmp_path: Path) -> None:
@@ -191,7 +205,8 @@ def test_the_seeds_table_is_written_with_its_summary_over_seeds(tmp_path: Path) 
                     "steps": 30, "start_distance": 2.0, "stop_called": True, "seconds": 1.0}
                    for k, w in enumerate(wins)]
         (folder / "episodes.jsonl").write_bytes(b"".join(record_line(r) for r in records))
-        write_summary(folder, {"agent": part.agent, "split": "val", "plan_digest": "same", **summarize_records(records)})
+        write_summary(folder, EvalSummary.from_stats(summarize_records(records), agent=part.agent, split="val",
+                                                     plan_digest="same"))
         results.append(PartResult(part, folder / "summary.json"))
     md = write_report(spec, results, tmp_path, profile="cpu", command="objnav experiment seeds",
                       episodes_per_scene=4, frames_per_run=FRAMES)
@@ -245,10 +260,10 @@ def test_the_bar_charts_error_bars_are_the_intervals_offsets_from_the_mean(tmp_p
     monkeypatch.setattr(Axes, "barh", lambda ax, y, width, **kw: (calls.append((list(y), list(width), kw["xerr"])),
                                                                    barh(ax, y, width, **kw))[1])
     parts = {p.name: p for p in TABLES["table1"].parts}
-    with_interval = {"mean": 0.6, "ci95": [0.4, 0.9]}
-    without_interval = {"mean": 0.3, "ci95": [None, None]}  # under 2 episodes: no bounds
-    rows = [{"part": parts["drq"], "summary": {m: with_interval for m, _ in METRICS}},
-            {"part": parts["random"], "summary": {m: without_interval for m, _ in METRICS}}]
+    with_interval = MetricStat(0.6, 0.4, 0.9)
+    without_interval = MetricStat(0.3, None, None)  # under 2 episodes: no bounds
+    rows = [TableRow(parts["drq"], made_up_summary({m: with_interval for m, _ in METRICS}), {}),
+            TableRow(parts["random"], made_up_summary({m: without_interval for m, _ in METRICS}), {})]
     _bar_chart(TABLES["table1"], rows, tmp_path / "bars.png", "Table I")
     assert len(calls) == len(METRICS)  # one panel a metric
     for y, width, (below, above) in calls:
@@ -260,22 +275,21 @@ def test_the_bar_charts_error_bars_are_the_intervals_offsets_from_the_mean(tmp_p
 
 def test_average_row_is_the_per_episode_mean_of_the_splits() -> None:
     keys = [("s", f"e{i}") for i in range(4)]
-    rows = [{"records": {k: {"success": float(v), "spl": v / 2, "dts": 1.0 - v} for k, v in zip(keys, vals)}}
-            for vals in ([1, 0, 1, 1], [0, 0, 1, 1])]
+    # Table II's spread: split 1 lies half their per-episode difference above the mean.
+    rows = [TableRow(TABLES["table2"].parts[i], made_up_summary(
+                {m: MetricStat(v) for m, v in (("success", success), ("spl", success / 2), ("dts", 1 - success))}),
+                {k: {"success": float(v), "spl": v / 2, "dts": 1.0 - v} for k, v in zip(keys, vals)})
+            for i, (vals, success) in enumerate((([1, 0, 1, 1], 0.75), ([0, 0, 1, 1], 0.5)))]
     avg = _average(rows)
-    assert avg["success"]["mean"] == pytest.approx((3 / 4 + 2 / 4) / 2)
-    assert avg["spl"]["mean"] == pytest.approx(5 / 16)
-    assert avg["dts"]["mean"] == pytest.approx(1.0 - 5 / 8)
-    lo, hi = avg["success"]["ci95"]
-    assert 0.0 <= lo <= avg["success"]["mean"] <= hi <= 1.0
+    assert avg["success"].mean == pytest.approx((3 / 4 + 2 / 4) / 2)
+    assert avg["spl"].mean == pytest.approx(5 / 16)
+    assert avg["dts"].mean == pytest.approx(1.0 - 5 / 8)
+    lo, hi = avg["success"].ci_low, avg["success"].ci_high
+    assert lo is not None and hi is not None and 0.0 <= lo <= avg["success"].mean <= hi <= 1.0
     # Per-episode success means 0.5, 0, 1, 1: a resample's mean is T/8, T the sum of 4 draws of 0, 1, 2 (in
     # halves; probabilities 1/4, 1/4, 1/2). P(T <= 1) = 5/256 = 0.020 < 0.025 < P(T <= 2) = 19/256 = 0.074:
     # 2.5% point 2/8; P(T = 8) = 1/16 > 0.025: 97.5% point 1. (0.020 is near 0.025: ~4 sd at 10000 resamples.)
     assert (lo, hi) == pytest.approx((0.25, 1.0), abs=1e-12)
-    # Table II's spread: split 1 lies half their per-episode difference above the mean.
-    for row, label, success in zip(rows, ("Split 1", "Split 2"), (0.75, 0.5)):
-        row["part"] = TABLES["table2"].parts[0 if label == "Split 1" else 1]
-        row["summary"] = {m: {"mean": v} for m, v in (("success", success), ("spl", success / 2), ("dts", 1 - success))}
     lines = _spread_lines(TABLES["table2"], rows)
     cells = {line.split(" | ")[0].strip("| "): line.split(" | ")[1] for line in lines if line.startswith("| Split ")}
     # Split 1 minus the mean, per episode: 0.5, 0, 0, 0; resampled mean 0.5 k/4, k ~ Bin(4, 1/4):

@@ -167,8 +167,8 @@ def test_registry_agents_from_checkpoints_run_episodes(root: Path, tmp_path: Pat
     cfg = tiny_config()
     drq = checkpoint_of("drq", tmp_path / "drq")
     summary = evaluate("drq", cfg, VAL_SPLIT, 1, 1, tmp_path / "eval", root=root, checkpoint=drq, progress=False)
-    assert summary["episodes"] == 1 and summary["checkpoint"] == str(drq.resolve())
-    assert 1 <= summary["steps"]["mean"] <= MAX_STEPS
+    assert summary.episodes == 1 and summary.checkpoint == str(drq.resolve())
+    assert 1 <= summary.steps.mean <= MAX_STEPS
     semexp = checkpoint_of("semexp", tmp_path / "semexp")
     agent = make_agent("semexp", cfg, 0, checkpoint=semexp)
     assert agent.name == "modular-semexp"

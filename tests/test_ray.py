@@ -143,9 +143,9 @@ def test_eval_on_ray_equals_the_local_backend_though_a_worker_is_killed(session,
     assert marker.exists()  # worker 0 was killed in the middle of an episode, and replaced
     local, remote = records(local_eval), records(out)
     keys = [(r["scene_id"], r["episode_id"]) for r in remote]
-    assert len(keys) == len(set(keys)) == len(plan) == 2 * PER_SCENE == summary["episodes"]  # none twice, none lost
+    assert len(keys) == len(set(keys)) == len(plan) == 2 * PER_SCENE == summary.episodes  # none twice, none lost
     assert by_key(remote) == by_key(local)  # every per-episode result, exactly
-    assert summary["backend"] == "ray"
+    assert summary.backend == "ray"
     videos = [sorted(p.name for p in (folder / "videos").iterdir()) for folder in (out, local_eval)]
     assert videos[0] == videos[1] and videos[0]
 

@@ -146,7 +146,7 @@ def test_resuming_an_old_log_relabels_it_first(root: Path, cfg: Config, fresh: P
     # The continued log and its summary follow one rule: as a fresh evaluation's.
     strip = lambda rows: [{k: v for k, v in r.items() if k != "seconds"} for r in rows]  # noqa: E731
     assert sorted(strip(lines(old)), key=str) == sorted(strip(lines(fresh)), key=str)
-    assert summary["outcomes"] == json.loads((fresh / "summary.json").read_text())["outcomes"]
+    assert summary.outcomes == json.loads((fresh / "summary.json").read_text())["outcomes"]
 
 
 def test_committed_results_follow_the_step_limit_rule() -> None:

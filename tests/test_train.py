@@ -258,7 +258,7 @@ def test_an_evaluation_goes_on_with_the_same_weights_wherever_they_lie(root: Pat
     export_policy(drq_run / LAST_CHECKPOINT, moved)
     again = evaluate("drq", cfg, VAL_SPLIT, 1, 1, out, root=root, checkpoint=moved, progress=False)
     assert EpisodeLog(out / "episodes.jsonl").read() == records  # kept, nothing run again
-    assert again["success"] == first["success"]
+    assert again.success == first.success
     doc = load_file(moved)
     name = sorted(doc["policy_state"]["actor"])[0]
     doc["policy_state"]["actor"][name] = doc["policy_state"]["actor"][name] + 1.0

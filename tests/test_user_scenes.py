@@ -164,11 +164,11 @@ def test_labelled_glb_evaluated_with_frontier_and_oracle(tmp_path: Path) -> None
                                      scenes=scenes, scene_settings=settings, progress=False)
                      for agent in ("oracle", "frontier")}
     for agent, summary in summaries.items():
-        assert summary["episodes"] == 3 and summary["success_region"] == {"view_points": 3}, agent
-        assert summary["split"] == "eps" and summary["scenes"]["category_map"].endswith("names.csv")
-    assert summaries["oracle"]["success"]["mean"] == 1.0
-    assert summaries["oracle"]["spl"]["mean"] > 0.5
-    assert 0.0 <= summaries["frontier"]["success"]["mean"] <= 1.0
+        assert summary.episodes == 3 and summary.success_region == {"view_points": 3}, agent
+        assert summary.split == "eps" and summary.scenes is not None and summary.scenes["category_map"].endswith("names.csv")
+    assert summaries["oracle"].success.mean == 1.0
+    assert summaries["oracle"].spl.mean > 0.5
+    assert 0.0 <= summaries["frontier"].success.mean <= 1.0
     assert [e.episode_id for e in load_episodes(tmp_path / "eps.json.gz")] == [e.episode_id for e in episodes]
 
 

@@ -25,7 +25,7 @@ from pathlib import Path
 
 from scipy import stats
 
-from objnav.eval.results import format_stat, load_summary
+from objnav.eval.results import EvalSummary, format_stat, load_summary
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
@@ -67,7 +67,7 @@ def sd_interval(sd: float, k: int) -> tuple[float, float]:
     return sd * math.sqrt(df / stats.chi2.ppf(1 - tail, df)), sd * math.sqrt(df / stats.chi2.ppf(tail, df))
 
 
-def picture(rows: dict[str, dict], seed_names: list[str], frontier: dict, path: Path) -> None:
+def picture(rows: dict[str, EvalSummary], seed_names: list[str], frontier: EvalSummary, path: Path) -> None:
     """Success with its 95% interval for every 120k-frame run, the seeds' spread shaded."""
     import matplotlib
 
@@ -76,15 +76,15 @@ def picture(rows: dict[str, dict], seed_names: list[str], frontier: dict, path: 
 
     names = list(rows)[::-1]
     fig, ax = plt.subplots(figsize=(8, 0.45 * len(names) + 1.4))
-    seed_means = [rows[n]["success"]["mean"] for n in seed_names]
+    seed_means = [rows[n].success.mean for n in seed_names]
     ax.axvspan(min(seed_means), max(seed_means), color="#edae49", alpha=0.3,
                label=f"range of the {len(seed_names)} seeds (same config)")
-    ax.axvline(frontier["success"]["mean"], color="#30638e", linestyle="--", label="nearest frontier")
+    ax.axvline(frontier.success.mean, color="#30638e", linestyle="--", label="nearest frontier")
     for y, name in enumerate(names):
-        s = rows[name]["success"]
-        lo, hi = s["ci95"]
+        s = rows[name].success
+        lo, hi = s.ci_low, s.ci_high
         colour = "#d1495b" if name in seed_names else "#333333"
-        ax.errorbar(s["mean"], y, xerr=[[s["mean"] - lo], [hi - s["mean"]]], fmt="o", color=colour, capsize=3)
+        ax.errorbar(s.mean, y, xerr=[[s.mean - lo], [hi - s.mean]], fmt="o", color=colour, capsize=3)
     ax.set_yticks(range(len(names)), names)
     ax.set_xlabel("val success (1000 paired episodes, 95% bootstrap interval)")
     ax.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=2, fontsize=8, frameon=False)
@@ -106,16 +106,17 @@ def main() -> None:
            "120k frames, frozen code); the other rows are Tables II and III's, one run each.", "",
            "| Run | " + " | ".join(label for _, label in METRICS) + " |", "|---|" + "---|" * len(METRICS)]
     for name, s in rows.items():
-        out.append(f"| {name} | " + " | ".join(format_stat(s[key]) for key, _ in METRICS) + " |")
-    out.append("| *Nearest frontier (not trained)* | " + " | ".join(format_stat(frontier[k]) for k, _ in METRICS) + " |")
+        out.append(f"| {name} | " + " | ".join(format_stat(s.stat(key)) for key, _ in METRICS) + " |")
+    out.append("| *Nearest frontier (not trained)* | "
+               + " | ".join(format_stat(frontier.stat(k)) for k, _ in METRICS) + " |")
 
     k = len(SEEDS)
-    success = [rows[n]["success"]["mean"] for n in seed_names]
+    success = [rows[n].success.mean for n in seed_names]
     sd = statistics.stdev(success)
     sd_lo, sd_hi = sd_interval(sd, k)
-    others = [rows[n]["success"]["mean"] for n in OTHER_ROWS]
+    others = [rows[n].success.mean for n in OTHER_ROWS]
     # One run's own episode noise: the standard error of a success rate over these episodes.
-    episodes = rows[seed_names[0]]["episodes"]
+    episodes = rows[seed_names[0]].episodes
     p = statistics.mean(success)
     episode_se = math.sqrt(p * (1 - p) / episodes)
     out += ["", "The seeds' spread of success:", "",

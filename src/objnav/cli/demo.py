@@ -82,15 +82,14 @@ def run_demo(out: Path, episodes_per_scene: int, checkpoint: Optional[Path], wor
 def _check_own_folder(folder: Path) -> None:
     """Refuse an evaluation folder that holds another command's evaluation: the demo replaces
     only its own earlier runs (its summaries record an ``objnav demo`` command line)."""
-    import json
+    from objnav.eval.summary import load_summary
 
     summary = folder / "summary.json"
     if not summary.is_file():
         return
-    try:
-        command = json.loads(summary.read_text(encoding="utf-8")).get("command") or ""
-        words = shlex.split(command)
-    except (OSError, ValueError, AttributeError):
+    try:  # a summary this objnav cannot read is not the demo's either (EvalError is a ValueError)
+        words = shlex.split(load_summary(summary).command or "")
+    except (OSError, ValueError):
         words = []
     if words[1:2] != [DEMO_COMMAND]:  # the program, then its command: objnav demo ...
         raise FileExistsError(f"{folder} holds an evaluation that objnav demo did not make ({summary}); "

@@ -65,11 +65,11 @@ def eval_command(
                            checkpoint=checkpoint, video=video, video_format=video_format, overwrite=overwrite,
                            progress=not quiet, command=shlex.join(["objnav", *sys.argv[1:]]), backend=where,
                            **user)
-    typer.echo(f"{agent} on {summary['split']}: {summary['episodes']} episodes, "
-               f"success {format_stat(summary['success'])}, SPL {format_stat(summary['spl'])}, "
-               f"DTS {format_stat(summary['dts'])} m")
-    if "success_region" in summary:
-        typer.echo(f"success regions: {summary['success_region']}")
+    typer.echo(f"{agent} on {summary.split}: {summary.episodes} episodes, "
+               f"success {format_stat(summary.success)}, SPL {format_stat(summary.spl)}, "
+               f"DTS {format_stat(summary.dts)} m")
+    if summary.success_region is not None:
+        typer.echo(f"success regions: {dict(summary.success_region)}")
     typer.echo(f"wrote {out / 'summary.json'} and {out / 'summary.md'}")
 
 

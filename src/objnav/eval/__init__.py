@@ -10,13 +10,15 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["EvalError", "compare_table", "evaluate", "load_summary", "select_episodes"]
+__all__ = ["EvalError", "EvalSummary", "MetricStat", "compare_table", "evaluate", "load_summary", "select_episodes"]
 
 _WHERE = {
     "EvalError": "objnav.eval.plan",
     "select_episodes": "objnav.eval.plan",
     "compare_table": "objnav.eval.results",
-    "load_summary": "objnav.eval.results",
+    "EvalSummary": "objnav.eval.summary",
+    "MetricStat": "objnav.eval.summary",
+    "load_summary": "objnav.eval.summary",
     "evaluate": "objnav.eval.harness",
 }
 

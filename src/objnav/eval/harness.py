@@ -36,6 +36,7 @@ from objnav.eval.provenance import git_commit, machine_info
 from objnav.eval.relabel import relabel_log
 from objnav.eval.results import (EPISODES_FILE, RUN_FILE, SUMMARY_FILE, EpisodeLog, record_key, summarize_records,
                                  write_summary)
+from objnav.eval.summary import EvalStats, EvalSummary, load_summary
 from objnav.fileio import LOCK_FILE, atomic_write_bytes, folder_lock
 from objnav.procs import terminate_as_interrupt
 from objnav.eval.rollout import (
@@ -95,7 +96,7 @@ def evaluate(
     success_region: str = "auto",
     backend: Backend = LOCAL,
     say_interrupted: bool = True,
-) -> dict[str, Any]:
+) -> EvalSummary:
     """Evaluate ``agent_name`` on the first ``episodes_per_scene`` episodes of each house.
 
     Returns the summary (also written to ``out_dir/summary.json``). ``seed`` defaults to
@@ -185,31 +186,29 @@ def evaluate(
         stats = summarize_records(ordered)
         if not todo and (previous := _unchanged_summary(out, stats, plan)) is not None:
             return previous  # nothing ran: the summary keeps the command, commit and time that made it
-        summary: dict[str, Any] = {
-            "agent": agent_name, "split": spec_name, "profile": cfg.profile,
-            **stats,
-            "seed": seed, "episodes_per_scene": episodes_per_scene, "checkpoint": checkpoint,
-            "plan_digest": plan_digest(plan), "workers": workers, "backend": backend.kind.value,
+        summary = EvalSummary.from_stats(
+            stats, agent=agent_name, split=spec_name, profile=cfg.profile,
+            seed=seed, episodes_per_scene=episodes_per_scene, checkpoint=checkpoint,
+            plan_digest=plan_digest(plan), workers=workers, backend=backend.kind.value,
             **({} if user is None else {"scenes": scenes_identity,
                                         "success_region": user_episodes.region_counts(plan, success_region)}),
-            "command": command if command is not None else shlex.join(sys.argv),
-            **git_commit(), "machine": machine_info(),
-            "seconds": round(time.perf_counter() - started, 3),
-        }
+            command=command if command is not None else shlex.join(sys.argv),
+            **git_commit(), machine=machine_info(),
+            seconds=round(time.perf_counter() - started, 3),
+        )
         write_summary(out, summary)
         return summary
 
 
-def _unchanged_summary(out: Path, stats: dict[str, Any], plan: Sequence[Episode]) -> dict[str, Any] | None:
+def _unchanged_summary(out: Path, stats: EvalStats, plan: Sequence[Episode]) -> EvalSummary | None:
     """The folder's summary.json if it already summarises exactly these records of this plan."""
     try:
-        previous = json.loads((out / "summary.json").read_text())
-    except (OSError, ValueError):
+        previous = load_summary(out / SUMMARY_FILE)
+    except EvalError:  # none, or not one this objnav reads: written anew
         return None
-    if previous.get("plan_digest") != plan_digest(plan):
+    if previous.plan_digest != plan_digest(plan):
         return None
-    same = all(previous.get(key) == value for key, value in json.loads(json.dumps(stats)).items())
-    return previous if same else None
+    return previous if previous.stats == stats else None
 
 
 def _check_numbers(workers: int, video: int, episodes_per_scene: int | None) -> None:

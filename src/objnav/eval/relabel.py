@@ -18,15 +18,17 @@ log and summary follow one rule.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 from objnav.eval.plan import EvalError
 from objnav.eval.provenance import git_commit
 from objnav.eval.results import (EPISODES_FILE, RUN_FILE, SUMMARY_FILE, EpisodeLog, record_key, record_line,
                                  summarize_records, write_summary)
+from objnav.eval.summary import Relabelling, load_summary
 from objnav.fileio import atomic_write_bytes
 from objnav.task.metrics import episode_outcome
 
@@ -42,8 +44,8 @@ class Relabelled:
     folder: Path
     changed: int
     episodes: int
-    before: dict[str, float]
-    after: dict[str, float]
+    before: Mapping[str, float]
+    after: Mapping[str, float]
 
 
 def step_limit(folder: Path) -> int:
@@ -93,14 +95,13 @@ def relabel(folder: Path | str, command: str) -> Relabelled:
     folder = Path(folder)
     max_steps = step_limit(folder)
     summary_path = folder / SUMMARY_FILE
-    try:
-        summary = json.loads(summary_path.read_text())
-    except OSError as exc:
-        raise EvalError(f"{summary_path}: no summary: finish the evaluation first (rerun its command)") from exc
+    if not summary_path.is_file():
+        raise EvalError(f"{summary_path}: no summary: finish the evaluation first (rerun its command)")
+    summary = load_summary(summary_path)
     records = EpisodeLog(folder / EPISODES_FILE).read()
-    if len(records) != summary.get("episodes"):
+    if len(records) != summary.episodes:
         raise EvalError(f"{folder / EPISODES_FILE}: {len(records)} episodes, but {summary_path} summarises "
-                        f"{summary.get('episodes')}; finish or re-run the evaluation")
+                        f"{summary.episodes}; finish or re-run the evaluation")
     lacking = [r["episode_id"] for r in records if "target_seen" not in r]
     if lacking:
         raise EvalError(f"{folder / EPISODES_FILE}: episode '{lacking[0]}' has no field 'target_seen' (a log from "
@@ -109,16 +110,17 @@ def relabel(folder: Path | str, command: str) -> Relabelled:
     # The plan's order (houses, then episodes, as the harness orders its summary): the bootstrap
     # intervals depend on it, so every other number must come out as the evaluation wrote it.
     stats = summarize_records(sorted(new, key=record_key))
-    moved = [k for k in KEPT_STATS if json.loads(json.dumps(stats.get(k))) != summary.get(k)]
+    moved = [k for k in KEPT_STATS if getattr(stats, k) != getattr(summary, k)]
     if moved:
         raise EvalError(f"{summary_path}: field '{moved[0]}' does not come out of {EPISODES_FILE} as recorded; "
                         "the log and the summary disagree: re-run the evaluation")
-    before = dict(summary.get("outcomes") or {})
-    if changed or stats.get("outcomes") != summary.get("outcomes"):
+    after = stats.outcomes or {}  # every record has an outcome here (target_seen checked above)
+    before = dict(summary.outcomes or {})
+    if changed or stats.outcomes != summary.outcomes:
         write_log(folder / EPISODES_FILE, new)
-        write_summary(folder, {**summary, "outcomes": stats["outcomes"],
-                               "relabelled": {"command": command, **git_commit()}})
-    return Relabelled(folder, changed, len(new), before, stats["outcomes"])
+        write_summary(folder, dataclasses.replace(summary, outcomes=stats.outcomes,
+                                                  relabelled=Relabelling(command, **git_commit())))
+    return Relabelled(folder, changed, len(new), before, after)
 
 
 def describe(result: Relabelled) -> str:

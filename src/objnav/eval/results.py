@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 from objnav.eval.plan import EpisodeKey, EvalError
+# The typed summary (objnav.eval.summary), also read from here: load_summary, MetricStat, ...
+from objnav.eval.summary import (SUMMARY_FILE, SUMMARY_METRICS, TABLE_METRICS, EvalStats, EvalSummary,  # noqa: F401
+                                 GroupStats, MetricStat, load_summary)
 from objnav.fileio import append_bytes, atomic_write_bytes
 from objnav.task.metrics import Outcome, summarize
 from objnav.task.habitat_episodes import VIEW_POINT_SUCCESS_M
@@ -30,9 +32,6 @@ RECORD_FIELDS = (
 )
 # Written when known, never required: logs from before the failure split lack them.
 OPTIONAL_RECORD_FIELDS = ("target_seen", "outcome")
-# Metrics summarised overall (mean and 95% CI), and those of the per-category/house tables.
-SUMMARY_METRICS = ("success", "spl", "softspl", "dts", "path_length", "collisions", "steps")
-TABLE_METRICS = ("success", "spl", "softspl", "dts")
 DIGITS = 3  # Markdown tables: metrics are fractions or metres; 1e-3 is far below any CI
 SECONDS_DIGITS = 3
 FAILURE_COLUMNS = {  # compare_table's failure-split columns
@@ -136,82 +135,74 @@ def record_line(record: Mapping[str, Any]) -> bytes:
     return (json.dumps({k: record[k] for k in fields}, allow_nan=False) + "\n").encode("utf-8")
 
 
-def _finite_or_none(value: float) -> float | None:
-    return float(value) if math.isfinite(value) else None
+def metric_stat(values: Sequence[float]) -> MetricStat:
+    """Mean and 95% interval of per-episode values (percentile bootstrap; no bounds below 2 episodes)."""
+    return MetricStat.of(summarize([float(v) for v in values]))
 
 
-def metric_stat(values: Sequence[float]) -> dict[str, Any]:
-    """``{"mean", "ci95": [lo, hi]}`` (percentile bootstrap; null bounds below 2 episodes)."""
-    s = summarize([float(v) for v in values])
-    return {"mean": s.mean, "ci95": [_finite_or_none(s.ci_low), _finite_or_none(s.ci_high)]}
+def _group_stats(records: Sequence[Mapping[str, Any]]) -> GroupStats:
+    return GroupStats(len(records), **{key: metric_stat([float(r[key]) for r in records]) for key in TABLE_METRICS})
 
 
-def _group_stats(records: Sequence[Mapping[str, Any]], metrics: Sequence[str]) -> dict[str, Any]:
-    out: dict[str, Any] = {"episodes": len(records)}
-    for key in metrics:
-        out[key] = metric_stat([float(r[key]) for r in records])
-    return out
-
-
-def _grouped(records: Sequence[Mapping[str, Any]], field: str) -> dict[str, Any]:
+def _grouped(records: Sequence[Mapping[str, Any]], field: str) -> dict[str, GroupStats]:
     groups: dict[str, list[Mapping[str, Any]]] = {}
     for r in records:
         groups.setdefault(str(r[field]), []).append(r)
-    return {name: _group_stats(groups[name], TABLE_METRICS) for name in sorted(groups)}
+    return {name: _group_stats(groups[name]) for name in sorted(groups)}
 
 
-def summarize_records(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+def summarize_records(records: Sequence[Mapping[str, Any]]) -> EvalStats:
     """The numbers of summary.json: overall, per category and per house, with 95% CIs."""
     if not records:
         raise EvalError("no finished episodes to summarise")
-    out: dict[str, Any] = {"episodes": len(records)}
-    for key in SUMMARY_METRICS:
-        out[key] = metric_stat([float(r[key]) for r in records])
-    out["per_category"] = _grouped(records, "category")
-    out["per_house"] = _grouped(records, "scene_id")
-    out["episode_seconds"] = round(sum(float(r["seconds"]) for r in records), SECONDS_DIGITS)
+    outcomes = None
     if all("outcome" in r for r in records):
-        out["outcomes"] = {o.value: sum(r["outcome"] == o.value for r in records) / len(records) for o in Outcome}
-    return out
+        outcomes = {o.value: sum(r["outcome"] == o.value for r in records) / len(records) for o in Outcome}
+    return EvalStats(len(records), **{key: metric_stat([float(r[key]) for r in records]) for key in SUMMARY_METRICS},
+                     per_category=_grouped(records, "category"), per_house=_grouped(records, "scene_id"),
+                     episode_seconds=round(sum(float(r["seconds"]) for r in records), SECONDS_DIGITS),
+                     outcomes=outcomes)
 
 
-def write_summary(out_dir: Path, summary: Mapping[str, Any]) -> None:
+def write_summary(out_dir: Path, summary: EvalSummary) -> None:
     """Write summary.json and summary.md atomically."""
-    atomic_write_bytes(out_dir / SUMMARY_FILE, (json.dumps(summary, indent=1, allow_nan=False) + "\n").encode())
+    text = json.dumps(summary.as_dict(), indent=1, allow_nan=False) + "\n"
+    atomic_write_bytes(out_dir / SUMMARY_FILE, text.encode())
     atomic_write_bytes(out_dir / "summary.md", (summary_markdown(summary) + "\n").encode("utf-8"))
 
 
-def format_stat(stat: Mapping[str, Any], digits: int = DIGITS) -> str:
+def format_stat(stat: MetricStat, digits: int = DIGITS) -> str:
     """``0.412 [0.381, 0.443]``: the mean and its 95% CI (``n/a`` bounds below 2 episodes)."""
-    lo, hi = stat["ci95"]
-    if lo is None or hi is None:
-        return f"{stat['mean']:.{digits}f} [n/a]"
-    return f"{stat['mean']:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+    if stat.ci_low is None or stat.ci_high is None:
+        return f"{stat.mean:.{digits}f} [n/a]"
+    return f"{stat.mean:.{digits}f} [{stat.ci_low:.{digits}f}, {stat.ci_high:.{digits}f}]"
 
 
-def _group_table(title: str, groups: Mapping[str, Any]) -> list[str]:
+def _group_table(title: str, groups: Mapping[str, GroupStats]) -> list[str]:
     rows = [f"### {title}", "", "| | Episodes | Success | SPL | SoftSPL | DTS (m) |", "|---|---|---|---|---|---|"]
     for name, g in groups.items():
-        rows.append(f"| {name} | {g['episodes']} | " + " | ".join(format_stat(g[k]) for k in TABLE_METRICS) + " |")
+        rows.append(f"| {name} | {g.episodes} | " + " | ".join(format_stat(g.stat(k)) for k in TABLE_METRICS) + " |")
     return rows + [""]
 
 
-def summary_markdown(summary: Mapping[str, Any]) -> str:
+def summary_markdown(summary: EvalSummary) -> str:
     """A readable page with the same numbers as summary.json (means and 95% CIs)."""
-    per = summary.get("episodes_per_scene")
+    per = summary.episodes_per_scene
     which = "every episode of each house" if per is None else f"first {per} per house"
+    relabelled = summary.relabelled
     lines = [
-        f"# Evaluation: {summary['agent']} on {summary['split']}",
+        f"# Evaluation: {summary.agent} on {summary.split}",
         "",
-        f"- profile: {summary.get('profile')}, seed: {summary.get('seed')}, episodes: {summary['episodes']}"
+        f"- profile: {summary.profile}, seed: {summary.seed}, episodes: {summary.episodes}"
         f" ({which})",
-        f"- paired-episode digest: `{summary.get('plan_digest')}`",
-        *([f"- success regions (episodes): {summary['success_region']} (view points: Habitat's, within {VIEW_POINT_SUCCESS_M} m; "
-           "instances: within the success distance of the labelled goal objects)"] if "success_region" in summary else []),
-        f"- git commit: `{summary.get('git_commit')}`{' (with uncommitted changes)' if summary.get('git_dirty') else ''}"
-        f"; wall time {summary.get('seconds')} s",
-        *([f"- failure split relabelled from the episode log by `{summary['relabelled']['command']}` at commit "
-           f"`{summary['relabelled'].get('git_commit')}`"] if "relabelled" in summary else []),
+        f"- paired-episode digest: `{summary.plan_digest}`",
+        *([f"- success regions (episodes): {dict(summary.success_region)} (view points: Habitat's, within "
+           f"{VIEW_POINT_SUCCESS_M} m; instances: within the success distance of the labelled goal objects)"]
+          if summary.success_region is not None else []),
+        f"- git commit: `{summary.git_commit}`{' (with uncommitted changes)' if summary.git_dirty else ''}"
+        f"; wall time {summary.seconds} s",
+        *([f"- failure split relabelled from the episode log by `{relabelled.command}` at commit "
+           f"`{relabelled.git_commit}`"] if relabelled is not None else []),
         "- intervals: 95% percentile-bootstrap confidence intervals of the mean (10000 resamples)",
         "",
         "| Metric | Mean [95% CI] |",
@@ -220,20 +211,19 @@ def summary_markdown(summary: Mapping[str, Any]) -> str:
     names = {"success": "Success", "spl": "SPL", "softspl": "SoftSPL", "dts": "DTS (m, geodesic)",
              "path_length": "Path length (m)", "collisions": "Collisions", "steps": "Steps"}
     for key in SUMMARY_METRICS:
-        lines.append(f"| {names[key]} | {format_stat(summary[key])} |")
+        lines.append(f"| {names[key]} | {format_stat(summary.stat(key))} |")
     lines.append("")
-    if "outcomes" in summary:
+    if summary.outcomes is not None:
         lines += ["### How episodes ended (share of all episodes)", "", "| Outcome | Share |", "|---|---|"]
-        lines += [f"| {OUTCOME_NAMES[name]} | {share:.{DIGITS}f} |" for name, share in summary["outcomes"].items()]
+        lines += [f"| {OUTCOME_NAMES[name]} | {share:.{DIGITS}f} |" for name, share in summary.outcomes.items()]
         lines.append("")
-    lines += _group_table("Per category", summary["per_category"])
-    lines += _group_table("Per house", summary["per_house"])
+    lines += _group_table("Per category", summary.per_category)
+    lines += _group_table("Per house", summary.per_house)
     return "\n".join(lines).rstrip()
 
 
 RUN_FILE = "run.json"  # an evaluation's identity: agent, split, profile, seed, checkpoint, config
 EPISODES_FILE = "episodes.jsonl"  # its episode log
-SUMMARY_FILE = "summary.json"
 
 
 def evaluated_checkpoint(eval_dir: Path) -> Path | None:
@@ -246,28 +236,6 @@ def evaluated_checkpoint(eval_dir: Path) -> Path | None:
     return Path(checkpoint) if isinstance(checkpoint, str) else None
 
 
-SUMMARY_REQUIRED = ("agent", "split", "episodes", "success", "spl", "dts")
-
-
-def load_summary(path: Path | str) -> dict[str, Any]:
-    """Read a summary.json, with errors naming the file and the missing field."""
-    path = Path(path)
-    if path.is_dir():
-        path = path / "summary.json"
-    try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError as err:
-        raise EvalError(f"{path}: summary not found") from err
-    except ValueError as err:
-        raise EvalError(f"{path}: not valid JSON: {err}") from err
-    if not isinstance(doc, dict):
-        raise EvalError(f"{path}: not a summary (top level must be an object)")
-    for key in SUMMARY_REQUIRED:
-        if key not in doc:
-            raise EvalError(f"{path}: not an objnav summary (field '{key}' missing)")
-    return doc
-
-
 def episode_records(summary_path: Path | str) -> dict[EpisodeKey, dict[str, Any]]:
     """The per-episode records beside a summary (its folder's ``episodes.jsonl``), by episode."""
     path = Path(summary_path)
@@ -276,7 +244,7 @@ def episode_records(summary_path: Path | str) -> dict[EpisodeKey, dict[str, Any]
 
 
 def paired_difference(a: Mapping[EpisodeKey, Mapping[str, Any]], b: Mapping[EpisodeKey, Mapping[str, Any]],
-                      metric: str) -> dict[str, Any]:
+                      metric: str) -> MetricStat:
     """Mean [95% CI] of ``a - b`` per episode, over the episodes of ``a`` (paired trials: ``b``
     must hold every one of them)."""
     missing = [k for k in a if k not in b]
@@ -304,18 +272,18 @@ def compare_table(summary_paths: Iterable[Path | str], labels: Sequence[str] | N
     if labels is not None and len(labels) != len(docs):
         raise EvalError(f"got {len(labels)} labels for {len(docs)} summaries")
     if require_paired:
-        first = (docs[0]["split"], docs[0].get("plan_digest"))
+        first = (docs[0].split, docs[0].plan_digest)
         for p, d in zip(paths[1:], docs[1:]):
-            if (d["split"], d.get("plan_digest")) != first:
+            if (d.split, d.plan_digest) != first:
                 raise EvalError(f"{p}: not paired with {paths[0]} (split or episode list differ)")
     failures = [o.value for o in Outcome if o is not Outcome.SUCCESS] if outcomes else []
     head = "| Method | Success | SPL | DTS (m) |" + "".join(f" {FAILURE_COLUMNS[f]} |" for f in failures)
     rows = [head, "|---|---|---|---|" + "---|" * len(failures)]
-    names = list(labels) if labels is not None else [d["agent"] for d in docs]
+    names = list(labels) if labels is not None else [d.agent for d in docs]
     for name, d in zip(names, docs):
-        split = d.get("outcomes")
+        split = d.outcomes
         cells = "".join(f" {split[f]:.{DIGITS}f} |" if split else " n/a |" for f in failures)
-        rows.append(f"| {name} | {format_stat(d['success'])} | {format_stat(d['spl'])} | {format_stat(d['dts'])} |" + cells)
+        rows.append(f"| {name} | {format_stat(d.success)} | {format_stat(d.spl)} | {format_stat(d.dts)} |" + cells)
     if differences and len(docs) > 1:
         if not require_paired:
             raise EvalError("paired differences need paired summaries (drop --allow-unpaired)")
@@ -330,13 +298,13 @@ def compare_table(summary_paths: Iterable[Path | str], labels: Sequence[str] | N
     return "\n".join(rows)
 
 
-def _category_table(docs: Sequence[Mapping[str, Any]], names: Sequence[str]) -> list[str]:
+def _category_table(docs: Sequence[EvalSummary], names: Sequence[str]) -> list[str]:
     """Success per goal category, one column per summary (``n/a``: none of its episodes)."""
-    cats = sorted({c for d in docs for c in d.get("per_category", {})})
+    cats = sorted({c for d in docs for c in d.per_category})
     lines = ["Success per goal category (mean [95% CI]):", "",
              "| Category | Episodes | " + " | ".join(names) + " |", "|---|---|" + "---|" * len(names)]
     for c in cats:
-        groups = [d.get("per_category", {}).get(c) for d in docs]
-        n = "/".join(str(k) for k in sorted({g["episodes"] for g in groups if g is not None}))
-        lines.append(f"| {c} | {n} | " + " | ".join(format_stat(g["success"]) if g else "n/a" for g in groups) + " |")
+        groups = [d.per_category.get(c) for d in docs]
+        n = "/".join(str(k) for k in sorted({g.episodes for g in groups if g is not None}))
+        lines.append(f"| {c} | {n} | " + " | ".join(format_stat(g.success) if g else "n/a" for g in groups) + " |")
     return lines

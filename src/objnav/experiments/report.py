@@ -10,18 +10,19 @@ from __future__ import annotations
 import dataclasses
 import json
 import textwrap
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from objnav.eval.plan import EvalError
+from objnav.eval.plan import EpisodeKey, EvalError
 from objnav.eval.provenance import git_commit, machine_info
 from objnav.eval.results import (FAILURE_COLUMNS, episode_records, evaluated_checkpoint, format_stat, load_summary,
                                  metric_stat, paired_difference)
+from objnav.eval.summary import EvalSummary, MetricStat
 from objnav.experiments.seeds import seed_chart, seed_lines, seed_summary
-from objnav.experiments.specs import METRICS, PAPER_NUMBERS, Budget, TableSpec
+from objnav.experiments.specs import METRICS, PAPER_NUMBERS, Budget, Part, TableSpec
 from objnav.fileio import atomic_path, atomic_write_text
 from objnav.train.metrics_log import METRICS_FILE, TrainingSummary, read_metrics, summarize_training
 
@@ -36,58 +37,67 @@ PROVENANCE_HEADING = "## How this was made"
 OUTCOME_COLUMNS = {"success": "Success", **FAILURE_COLUMNS}  # the failure split's columns, as `objnav compare`'s
 
 
-def _rows(spec: TableSpec, results: Sequence[Any]) -> list[dict[str, Any]]:
-    rows = []
-    for res in results:
-        summary = load_summary(res.summary_path)
-        rows.append({"part": res.part, "summary": summary, "records": episode_records(res.summary_path), "result": res})
-    first = rows[0]["summary"]
+@dataclasses.dataclass(frozen=True)
+class TableRow:
+    """One row of a table: its part, its evaluation's summary and per-episode records, and
+    where they lie (``result``: the runner's ``PartResult``)."""
+
+    part: Part
+    summary: EvalSummary
+    records: Mapping[EpisodeKey, Mapping[str, Any]]
+    result: Any = None
+
+
+def _rows(spec: TableSpec, results: Sequence[Any]) -> list[TableRow]:
+    rows = [TableRow(res.part, load_summary(res.summary_path), episode_records(res.summary_path), res)
+            for res in results]
+    first = rows[0].summary
     for row in rows[1:]:
-        s = row["summary"]
-        if (s["split"], s.get("plan_digest")) != (first["split"], first.get("plan_digest")):
-            raise EvalError(f"{row['result'].summary_path}: not the same episodes as "
-                            f"{rows[0]['result'].summary_path}; the table needs paired trials")
+        s = row.summary
+        if (s.split, s.plan_digest) != (first.split, first.plan_digest):
+            raise EvalError(f"{row.result.summary_path}: not the same episodes as "
+                            f"{rows[0].result.summary_path}; the table needs paired trials")
     return rows
 
 
-def _average_records(rows: list[dict[str, Any]]) -> dict[Any, dict[str, float]]:
+def _average_records(rows: Sequence[TableRow]) -> dict[Any, dict[str, float]]:
     """Each episode's metrics averaged over the rows (the rows are paired trials)."""
-    return {k: {m: sum(float(r["records"][k][m]) for r in rows) / len(rows) for m, _ in METRICS}
-            for k in rows[0]["records"]}
+    return {k: {m: sum(float(r.records[k][m]) for r in rows) / len(rows) for m, _ in METRICS}
+            for k in rows[0].records}
 
 
-def _average(rows: list[dict[str, Any]]) -> dict[str, Any]:
+def _average(rows: Sequence[TableRow]) -> dict[str, MetricStat]:
     """Per-episode mean over the rows, then the bootstrap: the Average row of Table II."""
     records = _average_records(rows)
     return {m: metric_stat([r[m] for r in records.values()]) for m, _ in METRICS}
 
 
-def _difference(a: dict[str, Any], b: dict[str, Any], metric: str) -> dict[str, Any]:
-    return paired_difference(a["records"], b["records"], metric)
+def _difference(a: TableRow, b: TableRow, metric: str) -> MetricStat:
+    return paired_difference(a.records, b.records, metric)
 
 
-def _table_lines(spec: TableSpec, rows: list[dict[str, Any]], average: dict[str, Any] | None,
+def _table_lines(spec: TableSpec, rows: list[TableRow], average: Mapping[str, MetricStat] | None,
                  partial: bool = False) -> list[str]:
     head = f"| {spec.first_column} | " + " | ".join(name for _, name in METRICS) + " |"
     lines = [head, "|---|" + "---|" * len(METRICS)]
-    main = [r for r in rows if not r["part"].reference]
-    refs = [r for r in rows if r["part"].reference]
+    main = [r for r in rows if not r.part.reference]
+    refs = [r for r in rows if r.part.reference]
     for r in main:
-        bold = r["part"].name == spec.ours and not spec.average_row
-        label = f"**{r['part'].label}**" if bold else r["part"].label
-        lines.append(f"| {label} | " + " | ".join(format_stat(r["summary"][m]) for m, _ in METRICS) + " |")
+        bold = r.part.name == spec.ours and not spec.average_row
+        label = f"**{r.part.label}**" if bold else r.part.label
+        lines.append(f"| {label} | " + " | ".join(format_stat(r.summary.stat(m)) for m, _ in METRICS) + " |")
     if average is not None:
         label = f"**Average** (of the {len(main)} rows above)" if partial else "**Average**"
         lines.append(f"| {label} | " + " | ".join(format_stat(average[m]) for m, _ in METRICS) + " |")
     for r in refs:
-        lines.append(f"| *{r['part'].label}* (not in the paper) | "
-                     + " | ".join(format_stat(r["summary"][m]) for m, _ in METRICS) + " |")
+        lines.append(f"| *{r.part.label}* (not in the paper) | "
+                     + " | ".join(format_stat(r.summary.stat(m)) for m, _ in METRICS) + " |")
     return lines
 
 
-def _spread_lines(spec: TableSpec, rows: list[dict[str, Any]]) -> list[str]:
+def _spread_lines(spec: TableSpec, rows: list[TableRow]) -> list[str]:
     """Table II: how far each split lies from the splits' mean, per episode, and their range."""
-    main = [r for r in rows if not r["part"].reference]
+    main = [r for r in rows if not r.part.reference]
     if len(main) < 2:
         return []
     mean = _average_records(main)
@@ -96,20 +106,20 @@ def _spread_lines(spec: TableSpec, rows: list[dict[str, Any]]) -> list[str]:
              f"| {spec.first_column} minus the mean | " + " | ".join(name for _, name in METRICS) + " |",
              "|---|" + "---|" * len(METRICS)]
     for r in main:
-        lines.append(f"| {r['part'].label} | " + " | ".join(format_stat(paired_difference(r["records"], mean, m))
-                                                           for m, _ in METRICS) + " |")
-    means = {m: [float(r["summary"][m]["mean"]) for r in main] for m, _ in METRICS}
+        lines.append(f"| {r.part.label} | " + " | ".join(format_stat(paired_difference(r.records, mean, m))
+                                                         for m, _ in METRICS) + " |")
+    means = {m: [float(r.summary.stat(m).mean) for r in main] for m, _ in METRICS}
     lines += ["", "Range of the splits' means (max minus min): "
               + ", ".join(f"{name.split(' ')[0]} {max(v) - min(v):.3f} ({min(v):.3f} to {max(v):.3f})"
                           for (m, name), v in zip(METRICS, means.values())) + "."]
     return lines
 
 
-def _difference_lines(spec: TableSpec, rows: list[dict[str, Any]]) -> list[str]:
+def _difference_lines(spec: TableSpec, rows: list[TableRow]) -> list[str]:
     if spec.average_row:
         return _spread_lines(spec, rows)
-    ours = next((r for r in rows if r["part"].name == spec.ours), None)
-    others = [r for r in rows if r["part"].name != spec.ours]
+    ours = next((r for r in rows if r.part.name == spec.ours), None)
+    others = [r for r in rows if r.part.name != spec.ours]
     if ours is None or not others:
         return []
     lines = ["", "Paired differences, ours minus each row, per episode (mean [95% CI]; "
@@ -117,21 +127,21 @@ def _difference_lines(spec: TableSpec, rows: list[dict[str, Any]]) -> list[str]:
              "| Ours minus | " + " | ".join(name for _, name in METRICS) + " |",
              "|---|" + "---|" * len(METRICS)]
     for r in others:
-        lines.append(f"| {r['part'].label} | "
+        lines.append(f"| {r.part.label} | "
                      + " | ".join(format_stat(_difference(ours, r, m)) for m, _ in METRICS) + " |")
     return lines
 
 
-def _outcome_lines(rows: list[dict[str, Any]]) -> list[str]:
+def _outcome_lines(rows: list[TableRow]) -> list[str]:
     """How every row's episodes end (fractions of its episodes; the failure split of the
     task's metrics: a STOP more than 1 m from the target, a target in view but never
     reached, the step limit while still exploring)."""
     lines = ["", "How the episodes end (fraction of each row's episodes):", "",
              "| Row | " + " | ".join(OUTCOME_COLUMNS.values()) + " |", "|---|" + "---:|" * len(OUTCOME_COLUMNS)]
     for r in rows:
-        outcomes = r["summary"].get("outcomes") or {}
+        outcomes = r.summary.outcomes or {}
         cells = [f"{outcomes[o]:.3f}" if o in outcomes else "n/a" for o in OUTCOME_COLUMNS]
-        lines.append(f"| {r['part'].label} | " + " | ".join(cells) + " |")
+        lines.append(f"| {r.part.label} | " + " | ".join(cells) + " |")
     return lines
 
 
@@ -144,15 +154,15 @@ class _Run:
     summary: TrainingSummary | None
 
 
-def _training_runs(rows: list[dict[str, Any]]) -> dict[Path, _Run]:
+def _training_runs(rows: list[TableRow]) -> dict[Path, _Run]:
     """Each training run once (a row evaluating another row's run adds none), its metrics log
     read once, from its copy beside the table (``PartResult.training_files``)."""
     runs: dict[Path, _Run] = {}
     for r in rows:
-        res = r["result"]
+        res = r.result
         if res.run_dir is not None and res.run_dir not in runs:
             metrics = read_metrics(res.training_files / METRICS_FILE) if res.training_files is not None else []
-            runs[res.run_dir] = _Run(r["part"].label, metrics, summarize_training(metrics))
+            runs[res.run_dir] = _Run(r.part.label, metrics, summarize_training(metrics))
     return runs
 
 
@@ -181,23 +191,23 @@ def _paper_lines(spec: TableSpec) -> list[str]:
     return lines
 
 
-def _provenance_lines(rows: list[dict[str, Any]], training: dict[Path, _Run], profile: str, command: str,
+def _provenance_lines(rows: list[TableRow], training: dict[Path, _Run], profile: str, command: str,
                       episodes_per_scene: int | None) -> list[str]:
     commit = git_commit()
     machine = machine_info()
-    s0 = rows[0]["summary"]
+    s0 = rows[0].summary
     lines = ["", PROVENANCE_HEADING, "",
              f"- command: `{command}`",
              f"- git commit: `{commit['git_commit']}`" + (" (with uncommitted changes)" if commit["git_dirty"] else ""),
              f"- machine: {machine['processor']}, {machine['cpus']} CPUs, {machine['platform']}, "
              f"Python {machine['python']}, torch {machine['torch']} (where the table was written; each "
              "summary.json records its own)",
-             f"- profile `{profile}`; {s0['episodes']} paired {s0['split']} episodes "
+             f"- profile `{profile}`; {s0.episodes} paired {s0.split} episodes "
              f"({'all' if episodes_per_scene is None else f'the first {episodes_per_scene}'} of each house), "
-             f"digest `{s0.get('plan_digest')}`",
+             f"digest `{s0.plan_digest}`",
              "- intervals: 95% percentile bootstrap of the mean over episodes (10000 resamples)", ""]
     for r in rows:
-        res = r["result"]
+        res = r.result
         where = f"`{res.summary_path.parent}`"
         if res.run_dir is not None:
             summary = training[res.run_dir].summary
@@ -206,26 +216,26 @@ def _provenance_lines(rows: list[dict[str, Any]], training: dict[Path, _Run], pr
             checkpoint = evaluated_checkpoint(res.summary_path.parent)
             trained_in = res.run_dir if checkpoint is None else checkpoint.parent
             where += f", trained {res.frames} frames in `{trained_in}`{wall} (result: its last.pt, never picked on val)"
-        lines.append(f"- {r['part'].label}: {where}")
+        lines.append(f"- {r.part.label}: {where}")
     return lines
 
 
-def _bar_chart(spec: TableSpec, rows: list[dict[str, Any]], path: Path, heading: str) -> None:
+def _bar_chart(spec: TableSpec, rows: list[TableRow], path: Path, heading: str) -> None:
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=BAR_FIGURE_SIZE, dpi=DPI)
     # Horizontal bars sharing one axis of row names: rotated under vertical bars, long names
     # ran into the neighbouring panel.
     axes = fig.subplots(1, len(METRICS), sharey=True)
-    labels = [textwrap.fill(r["part"].label, BAR_LABEL_CHARS) for r in rows]
+    labels = [textwrap.fill(r.part.label, BAR_LABEL_CHARS) for r in rows]
     for ax, (metric, name) in zip(axes, METRICS):
-        stats = [r["summary"][metric] for r in rows]
-        means = [st["mean"] for st in stats]
+        stats = [r.summary.stat(metric) for r in rows]
+        means = [st.mean for st in stats]
         # Error bars from the CI bounds; a missing bound (under 2 episodes) draws none.
-        lo = [st["mean"] - (st["ci95"][0] if st["ci95"][0] is not None else st["mean"]) for st in stats]
-        hi = [(st["ci95"][1] if st["ci95"][1] is not None else st["mean"]) - st["mean"] for st in stats]
-        colors = ["tab:orange" if r["part"].name == spec.ours else
-                  ("tab:gray" if r["part"].reference else "tab:blue") for r in rows]
+        lo = [st.mean - (st.ci_low if st.ci_low is not None else st.mean) for st in stats]
+        hi = [(st.ci_high if st.ci_high is not None else st.mean) - st.mean for st in stats]
+        colors = ["tab:orange" if r.part.name == spec.ours else
+                  ("tab:gray" if r.part.reference else "tab:blue") for r in rows]
         ax.barh(range(len(rows)), means, xerr=[lo, hi], capsize=3, color=colors)
         ax.set_title(name)
         ax.grid(axis="x", alpha=0.3)
@@ -305,7 +315,7 @@ def write_report(spec: TableSpec, results: Sequence[Any], out: Path, *, profile:
     are (``objnav experiment --so-far``); an average row then averages those rows only.
     """
     rows = _rows(spec, results)
-    average = _average([r for r in rows if not r["part"].reference]) if spec.average_row else None
+    average = _average([r for r in rows if not r.part.reference]) if spec.average_row else None
     title = spec.title + (f" ({len(rows)} of {len(rows) + len(pending)} rows so far)" if pending else "")
     bars, curves = out / f"{spec.name}_bars.png", out / f"{spec.name}_curves.png"
     _bar_chart(spec, rows, bars, title)
@@ -317,9 +327,9 @@ def write_report(spec: TableSpec, results: Sequence[Any], out: Path, *, profile:
     lines += [budget, ""] if budget else []
     lines += _table_lines(spec, rows, average, partial=bool(pending))
     lines += _difference_lines(spec, rows)
-    seeds = seed_summary(spec, rows)
+    seeds = seed_summary(spec, {r.part.name: r.summary for r in rows})
     lines += seed_lines(seeds)
-    if seeds:
+    if seeds is not None:
         groups_png = out / f"{spec.name}_groups.png"
         seed_chart(seeds, groups_png, title, BAR_FIGURE_SIZE, DPI)
         lines += ["", f"![seeds of each group]({groups_png.name})"]
@@ -332,11 +342,12 @@ def write_report(spec: TableSpec, results: Sequence[Any], out: Path, *, profile:
     atomic_write_text(md, "\n".join(lines) + "\n")
     doc = {"table": spec.name, "profile": profile, "command": command, "frames_per_run": frames_per_run, **git_commit(),
            "complete": not pending, "pending": [{"label": label, "state": state} for label, state in pending],
-           "rows": [{"part": r["part"].name, "label": r["part"].label, "reference": r["part"].reference,
-                     "summary": str(r["result"].summary_path), "frames": r["result"].frames,
-                     **{m: r["summary"][m] for m, _ in METRICS}} for r in rows],
+           "rows": [{"part": r.part.name, "label": r.part.label, "reference": r.part.reference,
+                     "summary": str(r.result.summary_path), "frames": r.result.frames,
+                     **{m: r.summary.stat(m).as_dict() for m, _ in METRICS}} for r in rows],
            "training": [{"label": run.label, **dataclasses.asdict(run.summary)} for run in training.values()
                         if run.summary is not None],
-           "average": average, **({"seeds": seeds} if seeds else {})}
+           "average": None if average is None else {m: stat.as_dict() for m, stat in average.items()},
+           **({} if seeds is None else {"seeds": seeds.as_dict()})}
     atomic_write_text(out / f"{spec.name}.json", json.dumps(doc, indent=1) + "\n")
     return md

@@ -179,8 +179,8 @@ class PeriodicEval:
                            overwrite=True, progress=False, agent_factory=factory,
                            command=f"objnav train (periodic evaluation at {frames} frames)", backend=self.backend,
                            say_interrupted=False)  # the trainer says what a stop kept
-        return {"eval_success": summary["success"]["mean"], "eval_spl": summary["spl"]["mean"],
-                "eval_dts": summary["dts"]["mean"], "eval_episodes": summary["episodes"]}
+        return {"eval_success": summary.success.mean, "eval_spl": summary.spl.mean,
+                "eval_dts": summary.dts.mean, "eval_episodes": summary.episodes}
 
 
 def train(
