@@ -95,6 +95,25 @@ def test_failed_episode_truncated_with_dts(scenes: Path) -> None:
     assert info["softspl"] == pytest.approx(0.25, abs=0.01)
 
 
+
+def test_episode_result_is_the_final_info_typed(scenes: Path) -> None:
+    """What evaluation logs and training records read: the same values as the last info."""
+    from objnav.task.metrics import Outcome
+
+    env = make_env(scenes, [ep("c0")], max_episode_steps=4)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.episode_result()
+    env.reset()
+    _, info, _, trunc = run(env, [F] * 4)
+    result = env.episode_result()
+    assert trunc and result.steps == 4 and result.path_length_m == pytest.approx(1.0)
+    assert (result.episode_id, result.scene_id, result.category) == ("c0", "corridor.glb", "chair")
+    assert result.success is False and result.called_stop is False and result.outcome is Outcome.TIMEOUT_EXPLORING
+    assert result.softspl == pytest.approx(0.25, abs=0.01)  # as in the test above, by hand
+    assert (result.spl, result.dts, result.collisions, result.start_distance_m, result.target_seen) == (
+        info["spl"], info["dts"], info["collisions"], info["start_distance"], info["target_seen"])
+    assert result.outcome.value == info["outcome"]
+
 @pytest.mark.parametrize("protocol", ["end", "stop"])
 def test_stop_outside_fails_and_inside_depends_on_protocol(scenes: Path, protocol: str) -> None:
     env = make_env(scenes, [ep("c0")], success_protocol=protocol, max_episode_steps=16)

@@ -151,11 +151,11 @@ def test_transition_rewards_equal_a_hand_computation(root: Path) -> None:
     for k in range(len(decided)):
         geodesic = sum(rewards[bounds[k]:bounds[k + 1]])
         hand.append(0.1 * geodesic + 0.02 * (explored[k + 1] - explored[k]))
-    if episode.info["success"]:
+    if episode.result.success:
         hand[-1] += 0.5
     np.testing.assert_allclose(episode.rewards, hand, rtol=1e-5, atol=1e-6)
     # Independently of the steps: the geodesic terms add up to start minus final distance.
-    assert episode.geodesic_m.sum() == pytest.approx(episode.info["start_distance"] - episode.info["dts"], abs=1e-4)
+    assert episode.geodesic_m.sum() == pytest.approx(episode.result.start_distance_m - episode.result.dts, abs=1e-4)
     assert episode.stats.steps == steps <= MAX_STEPS
     assert episode.terminal == (steps < MAX_STEPS)  # only a STOP before the limit is terminal
     transitions = list(episode.transitions())

@@ -20,7 +20,7 @@ from objnav.eval.plan import EpisodeKey, EvalError
 from objnav.eval.summary import (SUMMARY_FILE, SUMMARY_METRICS, TABLE_METRICS, EvalStats, EvalSummary,  # noqa: F401
                                  GroupStats, MetricStat, load_summary)
 from objnav.fileio import append_bytes, atomic_write_bytes
-from objnav.task.metrics import Outcome, summarize
+from objnav.task.metrics import EpisodeResult, Outcome, summarize
 from objnav.task.habitat_episodes import VIEW_POINT_SUCCESS_M
 
 LOG = logging.getLogger("objnav.eval")
@@ -47,24 +47,24 @@ OUTCOME_NAMES = {
 }
 
 
-def make_record(info: Mapping[str, Any], seconds: float) -> dict[str, Any]:
-    """The log line of an episode from the env's final ``info`` (see ObjectNavEnv)."""
+def make_record(result: EpisodeResult, seconds: float) -> dict[str, Any]:
+    """The log line of an ended episode (:meth:`objnav.task.env.ObjectNavEnv.episode_result`)."""
     return {
-        "episode_id": str(info["episode_id"]),
-        "scene_id": str(info["scene_id"]),
-        "category": str(info["object_category"]),
-        "success": bool(info["success"]),
-        "spl": float(info["spl"]),
-        "softspl": float(info["softspl"]),
-        "dts": float(info["dts"]),
-        "path_length": float(info["path_length"]),
-        "collisions": int(info["collisions"]),
-        "steps": int(info["steps"]),
-        "start_distance": float(info["start_distance"]),
-        "stop_called": bool(info["called_stop"]),
+        "episode_id": result.episode_id,
+        "scene_id": result.scene_id,
+        "category": result.category,
+        "success": result.success,
+        "spl": result.spl,
+        "softspl": result.softspl,
+        "dts": result.dts,
+        "path_length": result.path_length_m,
+        "collisions": result.collisions,
+        "steps": result.steps,
+        "start_distance": result.start_distance_m,
+        "stop_called": result.called_stop,
         "seconds": round(float(seconds), SECONDS_DIGITS),
-        "target_seen": bool(info["target_seen"]),
-        "outcome": str(info["outcome"]),
+        "target_seen": result.target_seen,
+        "outcome": result.outcome.value,
     }
 
 

@@ -167,14 +167,14 @@ def run_episode(env: Any, index: int, cfg: EvalSections, seed: int, agent_factor
     agent = agent_factory(cfg, s)
     observer = VideoObserver(video, ep)
     try:
-        info = agent_episode(env, agent, cfg.mapping, options={"episode_index": index}, seed=s, observer=observer)
+        agent_episode(env, agent, cfg.mapping, options={"episode_index": index}, seed=s, observer=observer)
     except BaseException:
         if observer.recorder is not None:
             observer.recorder.abort()
         raise
     if observer.recorder is not None:
         observer.recorder.close()
-    return make_record(info, span.running_s())
+    return make_record(env.episode_result(), span.running_s())
 
 
 def job_env(job: WorkerJob, scenes_dir: Path | None = None) -> Any:

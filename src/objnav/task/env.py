@@ -19,7 +19,9 @@ Reward: the decrease of the geodesic distance to the success region during the s
 metres (positive when approaching, 0 for turns); training code scales or aggregates it.
 An episode *terminates* on STOP and is *truncated* after ``max_episode_steps``. ``info``
 carries the metrics of :class:`objnav.task.metrics.EpisodeMetrics` at every step ("if the
-episode ended now"), final at the end, plus the episode's identity and ``collided``.
+episode ended now"), final at the end, plus the episode's identity and ``collided``;
+:meth:`ObjectNavEnv.episode_result` gives the same as a typed
+:class:`objnav.task.metrics.EpisodeResult`, which evaluation and training read.
 
 The robot (``robot_cfg``, :mod:`objnav.task.noise`): actuation noise changes where the agent
 really goes (still clipped by the navigable area), depth noise what it sees, pose noise
@@ -45,7 +47,7 @@ from objnav.task.episodes import Episode, EpisodeFileError, load_episodes
 from objnav.sim.scene_source import DEFAULT_SETTINGS, SceneSettings
 from objnav.task.habitat_episodes import INSTANCES, episode_region, region_kind
 from objnav.task.houses import House, HouseCache
-from objnav.task.metrics import EpisodeMetrics, target_in_view
+from objnav.task.metrics import EpisodeMetrics, EpisodeResult, target_in_view
 from objnav.task.motion import SEGMENT_SAMPLE_FRACTION, Pose2D, body_delta, move, wrap_angle
 from objnav.task.noise import ActuationNoise, DepthNoise, NoiseStreams, PoseSensor, episode_streams
 from objnav.task.registration import ENV_ID  # noqa: F401  (re-exported)
@@ -298,6 +300,13 @@ class ObjectNavEnv(gymnasium.Env):
             agent_position=np.array([self._pose.x, self._pose.y, self._pose.theta]),
         )
         return info
+
+    def episode_result(self) -> EpisodeResult:
+        """The current episode's identity and metrics so far (final once it has ended)."""
+        if self._episode is None:
+            raise RuntimeError("no episode yet: call reset() first")
+        ep = self._episode
+        return EpisodeResult.of(self._metrics, ep.episode_id, ep.scene_id, ep.object_category)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode == "rgb_array":

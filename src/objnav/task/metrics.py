@@ -209,9 +209,45 @@ class EpisodeMetrics:
             "called_stop": self.called_stop,
             "start_distance": self.start_distance_m,
             "target_seen": self.target_seen,
-            "outcome": episode_outcome(self.success, self.called_stop, self.dts, self.target_seen,
-                                       self.used_every_step).value,
+            "outcome": self.outcome.value,
         }
+
+    @property
+    def outcome(self) -> Outcome:
+        """How the episode ended (:func:`episode_outcome`)."""
+        return episode_outcome(self.success, self.called_stop, self.dts, self.target_seen, self.used_every_step)
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """An ended episode: which it was and its metrics, read by evaluation's log and training's
+    episode statistics (:meth:`objnav.task.env.ObjectNavEnv.episode_result`); ``info`` carries
+    the same values under string keys for gymnasium tools."""
+
+    episode_id: str
+    scene_id: str
+    category: str
+    success: bool
+    spl: float
+    softspl: float
+    dts: float
+    path_length_m: float
+    collisions: int
+    steps: int
+    start_distance_m: float
+    called_stop: bool
+    target_seen: bool
+    outcome: Outcome
+
+    @classmethod
+    def of(cls, metrics: EpisodeMetrics, episode_id: str, scene_id: str, category: str) -> "EpisodeResult":
+        return cls(
+            episode_id=str(episode_id), scene_id=str(scene_id), category=str(category),
+            success=metrics.success, spl=float(metrics.spl), softspl=float(metrics.softspl), dts=float(metrics.dts),
+            path_length_m=float(metrics.path_length_m), collisions=int(metrics.collisions), steps=int(metrics.steps),
+            start_distance_m=float(metrics.start_distance_m), called_stop=bool(metrics.called_stop),
+            target_seen=bool(metrics.target_seen), outcome=metrics.outcome,
+        )
 
 
 @dataclass(frozen=True)

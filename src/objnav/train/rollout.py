@@ -23,7 +23,7 @@ episode's explored area beyond the first decision's.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Iterator
 
 import numpy as np
@@ -37,6 +37,7 @@ from objnav.clock import Span, StopWatch
 from objnav.eval.rollout import seed_everything
 from objnav.mapping.channels import EXPLORED
 from objnav.mapping.policy_maps import policy_input
+from objnav.task.metrics import EpisodeResult
 from objnav.train.config import TrainConfig
 from objnav.types import Action
 
@@ -87,7 +88,7 @@ class EpisodeRollout:
     log_probs: np.ndarray  # (T,) SemExp's log pi(a | s)
     terminal: bool
     stats: EpisodeStats
-    info: dict[str, Any] = field(default_factory=dict)  # the env's final info (scalars)
+    result: EpisodeResult | None = None  # the env's final metrics (None: a synthetic episode)
 
     @property
     def num_decisions(self) -> int:
@@ -176,7 +177,8 @@ def run_training_episode(
     span = Span(watch)
     seed_everything(seed)
     log = DecisionLog(policy, sample, seed, random_decisions)
-    info = run_episode(env, agent, agent.mapping_cfg, options={"episode_index": index}, seed=seed, observer=log)
+    run_episode(env, agent, agent.mapping_cfg, options={"episode_index": index}, seed=seed, observer=log)
+    result = env.episode_result()
     geodesic, explored, steps_at, steps = log.geodesic, log.explored, log.steps_at, log.steps
     terminated = log.terminated
     explored.append(explored_area_m2(agent))
@@ -188,13 +190,13 @@ def run_training_episode(
     final = policy.final_record(final_policy_input(agent, goal), heading, goal)
     gains = np.diff(np.asarray(explored, np.float64))
     geo = np.asarray(geodesic, np.float64)
-    success = bool(info["success"])
+    success = result.success
     rewards = decision_rewards(geo, gains, success, cfg)
     terminal = bool(terminated) and steps < step_limit(agent, env)
     all_records = records + [final]
     stats = EpisodeStats(
-        episode_id=str(info["episode_id"]), scene_id=str(info["scene_id"]), success=success,
-        spl=float(info["spl"]), dts=float(info["dts"]), steps=steps, decisions=len(records),
+        episode_id=result.episode_id, scene_id=result.scene_id, success=success,
+        spl=result.spl, dts=result.dts, steps=steps, decisions=len(records),
         episode_return=float(rewards.sum()), terminal=terminal, seconds=span.running_s(),
     )
     return EpisodeRollout(
@@ -211,5 +213,5 @@ def run_training_episode(
         log_probs=np.asarray([r.log_prob for r in records], np.float32),
         terminal=terminal,
         stats=stats,
-        info={k: v for k, v in info.items() if isinstance(v, (bool, int, float, str))},
+        result=result,
     )
