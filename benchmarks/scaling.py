@@ -35,6 +35,7 @@ import pickle
 import resource
 import tempfile
 import time
+from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
 
@@ -91,16 +92,17 @@ def eval_overhead(backend: Backend, per_scene: int, max_steps: int, root: Path) 
     plan = select_episodes(load_split(root, "val"), per_scene)
     job = WorkerJob(cfg, root, "val", [(e.scene_id, e.episode_id) for e in plan], cfg.seed, RegistryAgent(AGENT),
                     episodes=plan)
-    if backend.is_ray:
-        from objnav.eval.ray_backend import ray_records
-
-        records = ray_records([job], backend)
-    else:
-        records = run_job(job)
     arrivals, seconds = [], []
-    for record in records:
-        arrivals.append(time.perf_counter())
-        seconds.append(record["seconds"])
+    with ExitStack() as cleanup:  # closes the Ray session and actors (ray_records leaves them to its caller)
+        if backend.is_ray:
+            from objnav.eval.ray_backend import ray_records
+
+            records = ray_records([job], backend, cleanup)
+        else:
+            records = run_job(job)
+        for record in records:
+            arrivals.append(time.perf_counter())
+            seconds.append(record["seconds"])
     intervals = [b - a for a, b in zip(arrivals, arrivals[1:])]
     extra = [i - s for i, s in zip(intervals, seconds[1:])]
     return {"backend": backend.kind.value, "units": len(extra), "unit_seconds": sum(intervals) / len(intervals),
