@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from objnav.eval.plan import EvalError
+from objnav.perception.stored import is_number
 from objnav.task.metrics import MetricSummary
 
 # Metrics summarised overall (mean and 95% CI), and those of the per-category/house tables.
@@ -32,10 +33,6 @@ PROVENANCE_FIELDS = ("profile", "seed", "episodes_per_scene", "checkpoint", "pla
 # dataset runs no scenes/success_region, runs never relabelled no relabelled.
 WHEN_SET = frozenset({"backend", "scenes", "success_region"})
 STAT_SHAPE = '{"mean": number, "ci95": [low, high]}'
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 def _finite_or_none(value: float) -> float | None:
@@ -71,8 +68,8 @@ class MetricStat:
     def from_dict(cls, doc: Any, where: str) -> MetricStat:
         """``where``: the file and field, for the error (e.g. ``x/summary.json: field 'spl'``)."""
         ci = doc.get("ci95") if isinstance(doc, dict) else None
-        if (not isinstance(doc, dict) or not _is_number(doc.get("mean")) or not isinstance(ci, list) or len(ci) != 2
-                or not all(b is None or _is_number(b) for b in ci)):
+        if (not isinstance(doc, dict) or not is_number(doc.get("mean")) or not isinstance(ci, list) or len(ci) != 2
+                or not all(b is None or is_number(b) for b in ci)):
             raise EvalError(f"{where} must be {STAT_SHAPE} (numbers, or null bounds), got {json.dumps(doc)[:80]}")
         return cls(doc["mean"], ci[0], ci[1])
 
@@ -245,10 +242,10 @@ class EvalSummary(EvalStats):
             if not isinstance(doc[key], str):
                 raise EvalError(f"{path}: field '{key}' must be a string, got {json.dumps(doc[key])[:80]}")
         outcomes = doc.get("outcomes")
-        if outcomes is not None and not (isinstance(outcomes, dict) and all(_is_number(v) for v in outcomes.values())):
+        if outcomes is not None and not (isinstance(outcomes, dict) and all(is_number(v) for v in outcomes.values())):
             raise EvalError(f"{path}: field 'outcomes' must map outcomes to shares, got {json.dumps(outcomes)[:80]}")
         seconds = doc["episode_seconds"]
-        if not _is_number(seconds):
+        if not is_number(seconds):
             raise EvalError(f"{path}: field 'episode_seconds' must be a number, got {seconds!r}")
         provenance = {k: _check(doc, k, kind, path) for k, kind in PROVENANCE_KINDS.items() if k in doc}
         known = {"agent", "split", *REQUIRED, "outcomes", "relabelled", *PROVENANCE_FIELDS}
