@@ -50,7 +50,7 @@ def main() -> None:
     from objnav.train.config import load_config
     from objnav.eval.provenance import short_commit
     from objnav.perception.learned import LearnedSegmenter
-    from objnav.perception.network import MobileNetV3LRASPP, SegmenterArch
+    from objnav.perception.training import untrained_network
     from objnav.sim.house import generate_house
     from objnav.sim.navgrid import NavGrid
     from objnav.sim.render import Renderer
@@ -62,9 +62,7 @@ def main() -> None:
     if os.path.isfile(args.weights):
         segmenter, source = LearnedSegmenter.from_file(args.weights), args.weights
     else:
-        tcfg = cfg.perception.train
-        net = MobileNetV3LRASPP(SegmenterArch(in_depth=tcfg.in_depth, width=tcfg.width,
-                                               input_downsample=tcfg.input_downsample))
+        net = untrained_network(cfg.perception.train)
         segmenter, source = LearnedSegmenter(net, sim.depth_max_m), "random weights (no weights file)"
     eager = LearnedSegmenter(segmenter.net, segmenter.depth_max_m, graph=False)
     scene = generate_house(args.seed)

@@ -16,8 +16,10 @@ too: this measures speed, not learning; the val split is the small one to build)
   round sends): the round's wall time at the driver minus its slowest unit's own time.
   Each is shown as a share of the local backend's time per unit.
 - ``paper``: one DrQ unit at the ``paper`` profile (640x480, 480-cell maps, 240 -> 208 DrQ
-  input) in a Ray actor: peak memory of the worker, seconds per frame, bytes of acting
-  weights and of one transition; then 16 and 64 workers by arithmetic (BENCHMARKS.md).
+  input) in a Ray actor, with the profile's learned segmenter (random initial weights of
+  its architecture where ``models/segmenter_paper.pt`` does not exist): peak memory of
+  the worker, seconds per frame, bytes of acting weights and of one transition; then 16
+  and 64 workers by arithmetic (BENCHMARKS.md).
 
 Episodes are cut at ``--max-steps`` (default 100) so the run stays short; shorter units
 make the overhead's share larger, not smaller.
@@ -174,19 +176,42 @@ def _actor_rss(pool: Any) -> float:
     return pool.ray.get(pool.actors[0].__ray_call__.remote(peak)) / KIB
 
 
+def paper_segmenter(folder: Path) -> tuple[tuple[str, ...], str]:
+    """Overrides that give the ``paper`` profile's segmenter, and where its weights came from.
+
+    Without the profile's weights file (it needs a 640x480 training run, a GPU's job), random
+    initial weights of the architecture the profile trains stand in: right for memory and
+    time per frame, not for behaviour (the probe's numbers are about cost only).
+    """
+    from objnav.perception.learned import save_weights
+    from objnav.perception.records import TrainingRecord
+    from objnav.perception.training import untrained_network
+
+    cfg = load_config("paper")
+    weights = cfg.perception.weights
+    if cfg.perception.kind != "learned" or (weights and Path(weights).is_file()):
+        return (), f"{cfg.perception.kind}: {weights}"
+    torch.manual_seed(0)
+    path = folder / "segmenter_paper_random_init.pt"
+    save_weights(path, untrained_network(cfg.perception.train).eval(), cfg.sim.depth_max_m, TrainingRecord())
+    return (f"perception.weights={path}",), f"learned: random initial weights ({weights} does not exist)"
+
+
 def paper_probe(root: Path) -> dict[str, Any]:
     """One DrQ unit at the paper profile in a Ray actor: memory, time per frame, bytes."""
     from objnav.train.ray_pool import RayPool
 
-    spec = _train_spec("paper", 1, PAPER_PROBE_STEPS, root, ("train.houses=1",))
-    pool = RayPool(spec, 1, RAY)
-    try:
-        (_, own, frames, results), = _rounds(pool, spec, 1)
-        rss = _actor_rss(pool)
-    finally:
-        pool.close()
+    with tempfile.TemporaryDirectory(prefix="scaling_paper_") as folder:
+        segmenter, source = paper_segmenter(Path(folder))
+        spec = _train_spec("paper", 1, PAPER_PROBE_STEPS, root, ("train.houses=1", *segmenter))
+        pool = RayPool(spec, 1, RAY)
+        try:
+            (_, own, frames, results), = _rounds(pool, spec, 1)
+            rss = _actor_rss(pool)
+        finally:
+            pool.close()
     episode = results[0].episodes[0]
-    return {"frames": frames, "seconds_per_frame": own / frames, "worker_peak_rss_mib": rss,
+    return {"segmenter": source, "frames": frames, "seconds_per_frame": own / frames, "worker_peak_rss_mib": rss,
             "weights_bytes": len(pickle.dumps(_weights(spec, 0))), "transition_obs_bytes": int(episode.obs[0].nbytes),
             "obs_shape": list(episode.obs.shape[1:])}
 

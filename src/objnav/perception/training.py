@@ -53,6 +53,13 @@ EVAL_BATCH = 32
 EPOCH_SEED_STRIDE = 1_000_003  # generator seed of epoch e: seed * stride + e
 
 
+def untrained_network(tcfg: SegmenterTrainConfig) -> MobileNetV3LRASPP:
+    """The network ``tcfg`` trains, freshly initialised (seed torch first for a fixed draw);
+    benchmarks time it where no trained weights file exists."""
+    return MobileNetV3LRASPP(SegmenterArch(num_classes=NUM_CLASSES, in_depth=tcfg.in_depth, width=tcfg.width,
+                                           input_downsample=tcfg.input_downsample))
+
+
 def class_weights(labels: np.ndarray, power: float, cap: float) -> torch.Tensor:
     """Inverse pixel frequency to ``power``, normalised so background weighs 1, capped at ``cap``."""
     freq = np.bincount(labels.ravel(), minlength=NUM_CLASSES).astype(np.float64)
@@ -187,8 +194,7 @@ def train_segmenter(
                 "houses": list(train.houses), "frames": len(train)}
     device = torch.device(tcfg.device)
     torch.manual_seed(seed)  # the initialisation, on the CPU whatever the device
-    net = MobileNetV3LRASPP(SegmenterArch(num_classes=NUM_CLASSES, in_depth=tcfg.in_depth, width=tcfg.width,
-                                           input_downsample=tcfg.input_downsample)).to(device)
+    net = untrained_network(tcfg).to(device)
     opt = torch.optim.AdamW(net.parameters(), lr=tcfg.lr, weight_decay=tcfg.weight_decay)
     weights = class_weights(train.labels, tcfg.class_weight_power, tcfg.max_class_weight).to(device)
     history: list[EpochRow] = []
