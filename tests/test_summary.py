@@ -65,6 +65,9 @@ def test_write_summary_rewrites_a_committed_folder_unchanged(tmp_path: Path) -> 
     (lambda d: d.update(outcomes=[0.5]), "field 'outcomes'"),
     (lambda d: d.pop("per_house"), "not an objnav summary (field 'per_house' missing)"),
     (lambda d: d.update(relabelled={"git_commit": "abc"}), "field 'relabelled'"),
+    (lambda d: d.update(relabelled={"command": "x", "git_dirty": "no"}), "field 'relabelled.git_dirty' must be bool"),
+    (lambda d: next(iter(d["per_house"].values())).update(episodes=True),
+     "field 'per_house[\"val/house_200000.glb\"].episodes' must be a count"),
 ])
 def test_a_malformed_field_is_named_with_its_file(tmp_path: Path, change, field: str) -> None:
     _, doc = committed_doc()
@@ -75,6 +78,7 @@ def test_a_malformed_field_is_named_with_its_file(tmp_path: Path, change, field:
     with pytest.raises(EvalError) as err:
         load_summary(path)
     assert str(err.value).startswith(f"{path}: ") and field in str(err.value)
+    assert err.value.file == str(path) and err.value.field and f"'{err.value.field}'" in str(err.value)
 
 
 def test_load_summary_names_a_missing_or_broken_file(tmp_path: Path) -> None:

@@ -4,7 +4,8 @@ An evaluation's summary crosses stages (the harness writes it; training's period
 evaluation, ``objnav eval``, ``objnav compare``, the experiment tables and ``objnav relabel``
 read it), so its values are typed fields, not string keys in a dict. ``as_dict()`` is the
 file's layout exactly, key order included, so a summary read and written back keeps its
-bytes; ``from_dict`` checks every field it types and names the file and field that is wrong.
+bytes; ``from_dict`` checks every field it types (through :class:`objnav.stored.FieldCheck`,
+as every stored file is read) and names the file and field that is wrong.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from objnav.eval.plan import EvalError
-from objnav.perception.stored import is_number
+from objnav.stored import FieldCheck, is_integer, is_number
 from objnav.task.metrics import MetricSummary
 
 # Metrics summarised overall (mean and 95% CI), and those of the per-category/house tables.
@@ -32,7 +33,7 @@ PROVENANCE_FIELDS = ("profile", "seed", "episodes_per_scene", "checkpoint", "pla
 # Written only when set: summaries from before the Ray backend have no backend, built-in
 # dataset runs no scenes/success_region, runs never relabelled no relabelled.
 WHEN_SET = frozenset({"backend", "scenes", "success_region"})
-STAT_SHAPE = '{"mean": number, "ci95": [low, high]}'
+STAT_SHAPE = '{"mean": number, "ci95": [low, high]} (numbers, or null bounds)'
 
 
 def _finite_or_none(value: float) -> float | None:
@@ -65,32 +66,21 @@ class MetricStat:
         return {"mean": self.mean, "ci95": [self.ci_low, self.ci_high]}
 
     @classmethod
-    def from_dict(cls, doc: Any, where: str) -> MetricStat:
-        """``where``: the file and field, for the error (e.g. ``x/summary.json: field 'spl'``)."""
-        ci = doc.get("ci95") if isinstance(doc, dict) else None
-        if (not isinstance(doc, dict) or not is_number(doc.get("mean")) or not isinstance(ci, list) or len(ci) != 2
-                or not all(b is None or is_number(b) for b in ci)):
-            raise EvalError(f"{where} must be {STAT_SHAPE} (numbers, or null bounds), got {json.dumps(doc)[:80]}")
+    def from_dict(cls, doc: Any, check: FieldCheck) -> MetricStat:
+        """``check``: the file and this statistic's field (``spl``, ``per_house["val/h.glb"].spl``)."""
+        ci = doc.get("ci95") if isinstance(doc, Mapping) else None
+        if (not isinstance(doc, Mapping) or not is_number(doc.get("mean")) or not isinstance(ci, list)
+                or len(ci) != 2 or not all(b is None or is_number(b) for b in ci)):
+            raise check.wrong(STAT_SHAPE, doc)
         return cls(doc["mean"], ci[0], ci[1])
 
 
-def _count(doc: Mapping[str, Any], key: str, where: str) -> int:
-    value = doc.get(key)
-    if not isinstance(value, int) or isinstance(value, bool) or value < 0:
-        raise EvalError(f"{_inner(where, key)} must be a count of episodes, got {json.dumps(value)[:80]}")
-    return value
+def _count(doc: Mapping[str, Any], key: str, check: FieldCheck) -> int:
+    return check.get(doc, key, lambda v: is_integer(v) and v >= 0, "a count of episodes")
 
 
-def _inner(where: str, name: str, group: bool = False) -> str:
-    """The location of field ``name`` (a group's: a house or category name, any text) inside
-    ``where`` (a file, or a file's field), e.g. ``x/summary.json: field 'per_house["val/h.glb"].spl'``."""
-    if not where.endswith("'"):
-        return f"{where}: field '{name}'"
-    return f"{where[:-1]}" + (f'["{name}"]' if group else f".{name}") + "'"
-
-
-def _stats(doc: Mapping[str, Any], names: tuple[str, ...], where: str) -> dict[str, MetricStat]:
-    return {m: MetricStat.from_dict(doc[m], _inner(where, m)) for m in names}
+def _stats(doc: Mapping[str, Any], names: tuple[str, ...], check: FieldCheck) -> dict[str, MetricStat]:
+    return {m: MetricStat.from_dict(doc[m], check.at(m)) for m in names}
 
 
 @dataclass(frozen=True)
@@ -112,20 +102,19 @@ class GroupStats:
         return {"episodes": self.episodes, **{m: self.stat(m).as_dict() for m in TABLE_METRICS}}
 
     @classmethod
-    def from_dict(cls, doc: Any, where: str) -> GroupStats:
-        if not isinstance(doc, dict):
-            raise EvalError(f"{where} must be an object of episodes and {', '.join(TABLE_METRICS)}, "
-                            f"got {json.dumps(doc)[:80]}")
+    def from_dict(cls, doc: Any, check: FieldCheck) -> GroupStats:
+        doc = check.mapping(doc, f"an object of episodes and {', '.join(TABLE_METRICS)}")
         missing = [k for k in ("episodes", *TABLE_METRICS) if k not in doc]
         if missing:
-            raise EvalError(f"{_inner(where, missing[0])} missing")
-        return cls(_count(doc, "episodes", where), **_stats(doc, TABLE_METRICS, where))
+            raise check.lacking(missing[0])
+        return cls(_count(doc, "episodes", check), **_stats(doc, TABLE_METRICS, check))
 
 
-def _groups(doc: Any, where: str) -> dict[str, GroupStats]:
-    if not isinstance(doc, dict):
-        raise EvalError(f"{where} must be an object of groups, got {type(doc).__name__}")
-    return {name: GroupStats.from_dict(g, _inner(where, name, group=True)) for name, g in doc.items()}
+def _groups(doc: Any, check: FieldCheck) -> dict[str, GroupStats]:
+    """A per-category or per-house table; a group's name (a house path, any text) is quoted in
+    the field's path: ``per_house["val/h.glb"].spl``."""
+    groups = check.mapping(doc, "an object of groups")
+    return {name: GroupStats.from_dict(g, check.at(f'["{name}"]')) for name, g in groups.items()}
 
 
 @dataclass(frozen=True)
@@ -234,26 +223,24 @@ class EvalSummary(EvalStats):
     def from_dict(cls, doc: Any, path: Path | str) -> EvalSummary:
         """A summary.json's object; ``path`` names the file in errors."""
         if not isinstance(doc, dict):
-            raise EvalError(f"{path}: not a summary (top level must be an object)")
+            raise EvalError(f"{path}: not a summary (top level must be an object)", file=path)
         lacking = [k for k in REQUIRED if k not in doc]
         if lacking:
-            raise EvalError(f"{path}: not an objnav summary (field '{lacking[0]}' missing)")
-        for key in ("agent", "split"):
-            if not isinstance(doc[key], str):
-                raise EvalError(f"{path}: field '{key}' must be a string, got {json.dumps(doc[key])[:80]}")
-        outcomes = doc.get("outcomes")
-        if outcomes is not None and not (isinstance(outcomes, dict) and all(is_number(v) for v in outcomes.values())):
-            raise EvalError(f"{path}: field 'outcomes' must map outcomes to shares, got {json.dumps(outcomes)[:80]}")
-        seconds = doc["episode_seconds"]
-        if not is_number(seconds):
-            raise EvalError(f"{path}: field 'episode_seconds' must be a number, got {seconds!r}")
-        provenance = {k: _check(doc, k, kind, path) for k, kind in PROVENANCE_KINDS.items() if k in doc}
+            raise EvalError(f"{path}: not an objnav summary (field '{lacking[0]}' missing)", file=path,
+                            field=lacking[0])
+        check = FieldCheck(path, EvalError)
+        outcomes = check.optional(doc, "outcomes", lambda d, k: check.get(
+            d, k, lambda v: isinstance(v, Mapping) and all(is_number(s) for s in v.values()),
+            "a map of outcomes to shares"))
+        provenance = {k: check.get(doc, k, lambda v, kinds=kinds: _fits(v, kinds), _kind_names(kinds))
+                      for k, kinds in PROVENANCE_KINDS.items() if k in doc}
         known = {"agent", "split", *REQUIRED, "outcomes", "relabelled", *PROVENANCE_FIELDS}
-        return cls(episodes=_count(doc, "episodes", str(path)), **_stats(doc, SUMMARY_METRICS, str(path)),
-                   per_category=_groups(doc["per_category"], f"{path}: field 'per_category'"),
-                   per_house=_groups(doc["per_house"], f"{path}: field 'per_house'"),
-                   episode_seconds=seconds, outcomes=outcomes, agent=doc["agent"], split=doc["split"],
-                   **provenance, relabelled=_relabelling(doc.get("relabelled"), path),
+        return cls(episodes=_count(doc, "episodes", check), **_stats(doc, SUMMARY_METRICS, check),
+                   per_category=_groups(doc["per_category"], check.at("per_category")),
+                   per_house=_groups(doc["per_house"], check.at("per_house")),
+                   episode_seconds=check.number(doc, "episode_seconds"), outcomes=outcomes,
+                   agent=check.text(doc, "agent"), split=check.text(doc, "split"),
+                   **provenance, relabelled=_relabelling(doc.get("relabelled"), check),
                    missing=frozenset(k for k in PROVENANCE_FIELDS if k not in doc and k not in WHEN_SET),
                    extra={k: v for k, v in doc.items() if k not in known})
 
@@ -267,24 +254,24 @@ PROVENANCE_KINDS: dict[str, tuple[type, ...]] = {
 }
 
 
-def _check(doc: Mapping[str, Any], key: str, kinds: type | tuple[type, ...], path: Path | str) -> Any:
-    value = doc[key]
-    kinds = kinds if isinstance(kinds, tuple) else (kinds,)
+def _fits(value: Any, kinds: tuple[type, ...]) -> bool:
+    """Null, or one of ``kinds`` (a bool is not an int here, unlike to Python)."""
     wrong_bool = isinstance(value, bool) and bool not in kinds
-    if value is not None and (wrong_bool or not isinstance(value, kinds)):
-        names = " or ".join(k.__name__ for k in kinds)
-        raise EvalError(f"{path}: field '{key}' must be {names}, got {json.dumps(value)[:80]}")
-    return value
+    return value is None or (not wrong_bool and isinstance(value, kinds))
 
 
-def _relabelling(doc: Any, path: Path | str) -> Relabelling | None:
+def _kind_names(kinds: tuple[type, ...]) -> str:
+    return " or ".join(k.__name__ for k in kinds) + " or null"
+
+
+def _relabelling(doc: Any, check: FieldCheck) -> Relabelling | None:
     if doc is None:
         return None
-    if not isinstance(doc, dict) or not isinstance(doc.get("command"), str):
-        raise EvalError(f"{path}: field 'relabelled' must be {{\"command\", \"git_commit\", \"git_dirty\"}}, "
-                        f"got {json.dumps(doc)[:80]}")
-    return Relabelling(doc["command"], _check(doc, "git_commit", str, path) if "git_commit" in doc else None,
-                       _check(doc, "git_dirty", bool, path) if "git_dirty" in doc else None)
+    inner = check.at("relabelled")
+    if not isinstance(doc, Mapping) or not isinstance(doc.get("command"), str):
+        raise inner.wrong('{"command", "git_commit", "git_dirty"}', doc)
+    return Relabelling(doc["command"], inner.get(doc, "git_commit", lambda v: _fits(v, (str,)), "str or null", None),
+                       inner.get(doc, "git_dirty", lambda v: _fits(v, (bool,)), "bool or null", None))
 
 
 def load_summary(path: Path | str) -> EvalSummary:

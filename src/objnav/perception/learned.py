@@ -39,7 +39,7 @@ from objnav.errors import UserError
 from objnav.perception.network import ConvBNAct, MobileNetV3LRASPP, SegmenterArch
 from objnav.perception.records import TrainingRecord
 from objnav.perception.segmenter import Segmenter, semantic_category_map
-from objnav.perception.stored import FieldCheck, is_number
+from objnav.stored import FieldCheck, is_number
 from objnav.types import Observations
 
 WEIGHTS_FORMAT = "objnav-segmenter"

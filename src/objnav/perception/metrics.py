@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from objnav.errors import UserError
-from objnav.perception.stored import FieldCheck, is_integer, is_number
+from objnav.stored import FieldCheck, is_integer, is_number
 from objnav.task.robot_config import DepthNoiseConfig
 from objnav.sim.categories import CATEGORIES
 

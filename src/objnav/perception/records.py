@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
 
-from objnav.perception.stored import FieldCheck, is_number
+from objnav.stored import FieldCheck, is_number
 
 HISTORY_KEYS = ("epoch", "train_loss", "val_loss", "val_goal_miou")  # what a report plots of each epoch
 

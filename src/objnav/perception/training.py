@@ -41,7 +41,7 @@ from objnav.perception.learned import WeightsError, network_input, save_weights
 from objnav.perception.network import MobileNetV3LRASPP, SegmenterArch
 from objnav.perception.records import EpochRow, TrainingRecord
 from objnav.perception.renders import FrameSet
-from objnav.perception.stored import FieldCheck
+from objnav.stored import FieldCheck
 from objnav.sim.categories import GOAL_CATEGORIES
 
 NUM_CLASSES = len(GOAL_CATEGORIES) + 1

@@ -1,7 +1,9 @@
-"""Typed reads of stored fields (a weights file's record, a report's ``metrics.json``).
+"""Typed reads of stored fields: every stage's files (a segmenter's weights record, a
+report's ``metrics.json``, an evaluation's ``summary.json``) read through one checker.
 
 A field of the wrong kind is one error line naming the file and the field's full path
-(``record.history[3]``, ``categories.chair.iou``), never a ``KeyError`` deep in a report.
+(``record.history[3]``, ``categories.chair.iou``, ``per_house["val/h.glb"].spl``), never a
+``KeyError`` deep in a report; the error is the reading stage's own :class:`UserError`.
 """
 
 from __future__ import annotations
@@ -44,10 +46,19 @@ class FieldCheck:
         shown = repr(value) if len(repr(value)) <= SHOWN_CHARS else f"a {type(value).__name__}"
         return self.error(f"{self.file}: field '{field}' must be {what}, got {shown}", file=self.file, field=field)
 
-    def mapping(self, value: Any) -> Mapping[str, Any]:
+    def wrong(self, what: str, value: Any) -> UserError:
+        """The error for this check's own field (its prefix), which should be ``what``."""
+        return self.fail(self.prefix, what, value)
+
+    def lacking(self, key: str) -> UserError:
+        """The error for a required field ``key`` that is absent."""
+        field = self.name(key)
+        return self.error(f"{self.file}: field '{field}' missing", file=self.file, field=field)
+
+    def mapping(self, value: Any, what: str = "a mapping") -> Mapping[str, Any]:
         """``value`` (this check's own field) if it is a mapping."""
         if not isinstance(value, Mapping):
-            raise self.fail(self.prefix, "a mapping", value)
+            raise self.wrong(what, value)
         return value
 
     def get(self, data: Mapping[str, Any], key: str, ok: Callable[[Any], bool], what: str,
