@@ -1,6 +1,6 @@
 """How long an evaluation's workers wait at its end: fixed shares against shared shares.
 
-Two parts, both printed:
+Two parts, both printed (``--json``: as one JSON object, nothing else):
 
 - ``replay``: every committed 1000-episode evaluation log under ``results/`` (its per-episode
   ``seconds``, in plan order), scheduled again on W workers two ways: fixed contiguous shares
@@ -114,21 +114,22 @@ def main() -> None:
     parser.add_argument("--no-measure", action="store_true", help="only the replay of the committed logs")
     args = parser.parse_args()
     out: dict[str, Any] = {"commit": short_commit(), "replay": replay(REPO / "results")}
+    if not args.no_measure:
+        out["measured"] = measured(args.agent, args.episodes_per_scene, args.repeats, args.root)
+    if args.json:
+        print(json.dumps(out, indent=1))
+        return
     print(f"replay of the committed 1000-episode logs (make-span in minutes), commit {out['commit']}")
     print(f"{'log':42s} {'ep. h':>6s}" + "".join(f" {'fixed ' + str(w):>9s} {'shared ' + str(w):>9s}"
                                                for w in REPLAY_WORKERS))
     for row in out["replay"]:
         print(f"{row['log']:42s} {row['episode_hours']:6.2f}" + "".join(
             f" {row[f'fixed_{w}']:9.1f} {row[f'shared_{w}']:9.1f}" for w in REPLAY_WORKERS))
-    if not args.no_measure:
-        out["measured"] = measured(args.agent, args.episodes_per_scene, args.repeats, args.root)
+    if "measured" in out:
         print(f"\nmeasured: {args.agent}, {args.episodes_per_scene} episodes per val house, 2 spawned workers")
         for row in out["measured"]:
             print(f"  {row['case']:6s} repeat {row['repeat']}: {row['episodes']} episodes, wall {row['wall_s']:.1f} s, "
                   f"episode seconds {row['episode_s']:.1f}, same records: {row['same_records']}")
-    if args.json:
-        print(json.dumps(out, indent=1))
-
 
 if __name__ == "__main__":
     main()

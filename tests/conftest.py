@@ -26,7 +26,7 @@ _DATASETS: dict[tuple[SplitSpec, ...], Path] = {}
 # Slowest first (their summed test time, `pytest --durations=0`, 2026-12-24: 134, 124, 84,
 # 74, 57, 41, 36 s of a 735 s suite). A scheduling hint only: an outdated list costs time,
 # never a result.
-SLOWEST_MODULES = ("test_ray", "test_failures_procs", "test_train_schedule", "test_experiments",
+SLOWEST_MODULES = ("test_benchmarks", "test_ray", "test_failures_procs", "test_train_schedule", "test_experiments",
                    "test_user_cli", "test_user_scenes", "test_train")
 
 
