@@ -24,6 +24,7 @@ import torch
 from objnav.config import ConfigError, upgrade_legacy
 from objnav.errors import UserError
 from objnav.fileio import atomic_path
+from objnav.stored import is_integer, is_number, shown
 
 CHECKPOINT_FORMAT = "objnav-train-checkpoint"
 CHECKPOINT_VERSION = 1
@@ -47,7 +48,6 @@ STREAM_TYPES: dict[str, type] = {"stream": int, "num_episodes": int, "run_seed":
 # The learner's own counters (:meth:`objnav.train.learner.LearnerCounters.extra_state`).
 LEARNER_EXTRA_TYPES: dict[str, type] = {"version": int, "updates": int, "update_seconds": float}
 TYPE_WORDS = {int: "an integer", float: "a number", str: "a string", list: "a list", dict: "a mapping"}
-SHOWN_CHARS = 40  # of a wrong value, in a message
 
 
 class CheckpointError(UserError, ValueError):
@@ -89,14 +89,6 @@ def load_file(path: Path) -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------- checking fields
-def shown(value: Any) -> str:
-    """A wrong value, short, for a message: a tensor by its shape, text cut."""
-    if torch.is_tensor(value) or isinstance(value, (dict, list, tuple)):
-        return f"a tensor of shape {tuple(value.shape)}" if torch.is_tensor(value) else f"a {type(value).__name__}"
-    text = repr(value)
-    return text if len(text) <= SHOWN_CHARS else text[:SHOWN_CHARS] + "..."
-
-
 def field_error(path: Path, field: str, problem: str) -> CheckpointError:
     """``<path>: field '<field>' <problem>``, with the file and field on the error."""
     return CheckpointError(f"{path}: field '{field}' {problem}", file=path, field=field)
@@ -106,9 +98,9 @@ def _checked(value: Any, kind: type, path: Path, field: str, minimum: float | No
     """``value`` if it is of ``kind`` (int: not a bool; float: any finite real number) and not
     below ``minimum``; else a :func:`field_error`."""
     if kind is int:
-        ok = isinstance(value, int) and not isinstance(value, bool)
+        ok = is_integer(value)
     elif kind is float:
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        ok = is_number(value) and math.isfinite(value)
     else:
         ok = isinstance(value, kind)
     if not ok:

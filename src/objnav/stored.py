@@ -13,7 +13,8 @@ from typing import Any, Callable, Mapping, TypeVar
 
 from objnav.errors import UserError
 
-SHOWN_CHARS = 60  # a wrong value longer than this is shown by its type only
+SHOWN_CHARS = 60  # a wrong value's text longer than this is cut (a container: shown by its type)
+SHOWN_ITEMS, SHOWN_DEPTH = 8, 3  # a container beyond these is shown by its type without making its text
 T = TypeVar("T")
 MISSING: Any = object()  # the default of a required field
 
@@ -25,6 +26,30 @@ def is_number(value: Any) -> bool:
 
 def is_integer(value: Any) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _small(value: Any, depth: int = 0) -> bool:
+    """A value whose text is cheap to make: a scalar, or a few of them in nested containers
+    (never a tensor, whose text could be megabytes)."""
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return True
+    if isinstance(value, (dict, list, tuple)) and len(value) <= SHOWN_ITEMS and depth < SHOWN_DEPTH:
+        items = [*value.keys(), *value.values()] if isinstance(value, dict) else value
+        return all(_small(v, depth + 1) for v in items)
+    return False
+
+
+def shown(value: Any) -> str:
+    """A wrong value, short, for a message: a tensor or array by its shape, a large container
+    by its type, long text cut."""
+    if hasattr(value, "shape") and hasattr(value, "dtype"):
+        return f"a tensor of shape {tuple(value.shape)}"
+    if not _small(value):
+        return f"a {type(value).__name__}"
+    text = repr(value)
+    if len(text) <= SHOWN_CHARS:
+        return text
+    return f"a {type(value).__name__}" if isinstance(value, (dict, list, tuple)) else text[:SHOWN_CHARS] + "..."
 
 
 class FieldCheck:
@@ -43,8 +68,8 @@ class FieldCheck:
 
     def fail(self, field: str, what: str, value: Any) -> UserError:
         """The error for ``field`` (a full path) that should be ``what`` but holds ``value``."""
-        shown = repr(value) if len(repr(value)) <= SHOWN_CHARS else f"a {type(value).__name__}"
-        return self.error(f"{self.file}: field '{field}' must be {what}, got {shown}", file=self.file, field=field)
+        return self.error(f"{self.file}: field '{field}' must be {what}, got {shown(value)}", file=self.file,
+                          field=field)
 
     def wrong(self, what: str, value: Any) -> UserError:
         """The error for this check's own field (its prefix), which should be ``what``."""

@@ -13,7 +13,8 @@ from typing import Any
 
 import torch
 
-from objnav.checkpoints import CheckpointError, shown
+from objnav.checkpoints import CheckpointError
+from objnav.stored import shown
 
 
 def first_mismatch(expected: Any, given: Any, prefix: str) -> tuple[str, str] | None:
