@@ -22,7 +22,8 @@ too: this measures speed, not learning; the val split is the small one to build)
   and 64 workers by arithmetic (BENCHMARKS.md).
 
 Episodes are cut at ``--max-steps`` (default 100) so the run stays short; shorter units
-make the overhead's share larger, not smaller.
+make the overhead's share larger, not smaller. A case that fails still leaves the figures
+of the cases before it printed (with ``error`` naming it), and the script exits non-zero.
 
     nice -n 10 python benchmarks/scaling.py [--json] [--workers 1,2] [--episodes-per-scene 2] [--frames 800]
 """
@@ -259,6 +260,22 @@ def main() -> None:
     ray_start = time.perf_counter() - start
     out: dict[str, Any] = {"commit": short_commit(), "ray_version": ray.__version__, "ray_start_seconds": ray_start,
                            "max_steps": args.max_steps, "results": [], "overhead": {}}
+    try:
+        measure(args, counts, out)
+    except BaseException as err:  # the figures measured so far still print, then the error stands
+        out["error"] = f"{type(err).__name__}: {err}"
+        raise
+    finally:
+        load.append(os.getloadavg()[0])
+        out["load_before_after"] = load
+        if args.json:
+            print(json.dumps(out, indent=1))
+        else:
+            print(json.dumps({k: v for k, v in out.items() if k != "results"}, indent=1))
+
+
+def measure(args: argparse.Namespace, counts: list[int], out: dict[str, Any]) -> None:
+    """Every case into ``out``, in order, so a failing case leaves the earlier ones there."""
     with ray_session(RAY):
         for backend in (LOCAL, RAY):
             for w in counts:
@@ -274,13 +291,6 @@ def main() -> None:
             out["paper_probe"] = probe = paper_probe(args.root)
             rate = [r for r in out["results"] if r["case"] == "train" and r["backend"] == "local"][-1]
             out["paper_estimate"] = paper_estimate(probe, rate["decisions"] / rate["frames"])
-    load.append(os.getloadavg()[0])
-    out["load_before_after"] = load
-    if args.json:
-        print(json.dumps(out, indent=1))
-    else:
-        print(json.dumps({k: v for k, v in out.items() if k != "results"}, indent=1))
-
 
 def _report(rows: list[dict[str, Any]], quiet: bool) -> None:
     if quiet:
