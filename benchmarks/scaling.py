@@ -292,6 +292,7 @@ def measure(args: argparse.Namespace, counts: list[int], out: dict[str, Any]) ->
             rate = [r for r in out["results"] if r["case"] == "train" and r["backend"] == "local"][-1]
             out["paper_estimate"] = paper_estimate(probe, rate["decisions"] / rate["frames"])
 
+
 def _report(rows: list[dict[str, Any]], quiet: bool) -> None:
     if quiet:
         return

@@ -44,8 +44,8 @@ drq:
   seed_decisions: 500
   # Each round acts with the weights of before the last round's updates: every stream
   # starts its next episode as soon as its own is in while the learner updates, instead
-  # of waiting for the slowest stream and the updates (README "Training the long-term-goal policy", BENCHMARKS.md
-  # "Training speed"). 0: 97c80ae's in-step schedule, bit for bit.
+  # of waiting for the slowest stream and the updates (README "Training the long-term-goal
+  # policy", BENCHMARKS.md "Training speed"). 0: 97c80ae's in-step schedule, bit for bit.
   actor_lag_rounds: 1
 train:
   # About 2 hours on the 2-core VM with DrQ and SemExp training side by side (Table I)
